@@ -1,0 +1,211 @@
+"""Command lines of the analysis chain: argument parsing and printing, no physics."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from symbolic.simple_walker import PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters, passive_gaits
+
+from .sweep import analyse_gait, retraction_sweep
+
+MODELS = ("simple", "passive")
+DEFAULT_SPEEDS = "-1.0:0.3:0.02"
+
+
+def parse_speeds(text: str) -> np.ndarray:
+    """``START:STOP:STEP`` (STOP included) or a comma list of normalized retraction speeds."""
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            if len(parts) != 3:
+                raise ValueError
+            start, stop, step = parts
+            if step <= 0 or stop < start:
+                raise argparse.ArgumentTypeError(
+                    f"speeds {text!r}: need START <= STOP and STEP > 0 in START:STOP:STEP")
+            n = int(math.floor((stop - start) / step + 1e-9)) + 1
+            values = start + step * np.arange(n)
+        else:
+            values = np.array([float(p) for p in text.split(",") if p.strip()])
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"cannot read speeds {text!r}: give START:STOP:STEP (e.g. -1:0.3:0.02) or a comma list") from None
+    if values.size == 0 or not np.all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(f"speeds {text!r} holds no finite number")
+    return np.round(values, 12)
+
+
+def _positive(name):
+    def check(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (value > 0 and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
+        return value
+    return check
+
+
+def _step_length(text):
+    value = _positive("step length")(text)
+    if not value < 2:
+        raise argparse.ArgumentTypeError(f"step length must lie in (0, 2) leg lengths, got {text}")
+    return value
+
+
+def _slope(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"slope must be a number in radians, got {text!r}") from None
+    if not abs(value) < 0.5:
+        raise argparse.ArgumentTypeError(f"slope must lie in (-0.5, 0.5) rad, got {text}")
+    return value
+
+
+def gsn_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m linsys.gsn",
+        description="Sweep a walker over swing-leg retraction speeds: fixed points, Floquet multipliers, "
+                    "the step-to-step system and the Gait Sensitivity Norm (Hobbelen & Wisse 2008).")
+    p.add_argument("--model", choices=MODELS, default="simple", help="walker model (default: simple)")
+    p.add_argument("--speeds", type=parse_speeds, default=parse_speeds(DEFAULT_SPEEDS),
+                   help=f"normalized retraction speeds, START:STOP:STEP or a comma list (default {DEFAULT_SPEEDS})")
+    p.add_argument("--step-length", type=_step_length, default=0.54, help="nominal step length [leg lengths] (0.54)")
+    p.add_argument("--froude", type=_positive("Froude number"), default=0.16, help="nominal Froude number (0.16)")
+    p.add_argument("--slope", type=_slope, default=None,
+                   help="floor slope [rad], downhill positive (0 for simple, 0.009 for passive)")
+    p.add_argument("--leg-length", type=_positive("leg length"), default=1.0,
+                   help="leg length [m], converts floor heights to metres (1.0)")
+    p.add_argument("--out", type=Path, default=Path("figures"), help="folder for the figures (figures/)")
+    p.add_argument("--no-figures", action="store_true", help="do not write figures")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    return p
+
+
+def _pairs(values):
+    return [[float(np.real(z)), float(np.imag(z))] for z in values]
+
+
+def _gait_record(analysis, **extra):
+    gait = analysis
+    fl = gait.floquet
+    record = dict(extra)
+    record.update({
+        "floquet_multipliers": _pairs(fl.multipliers) if fl else None,
+        "stable": bool(gait.stable),
+        "dominant_mode": fl.dominant.name if fl else None,
+        "inverse_gsn_mm": gait.inverse_gsn_mm,
+        "impulse_response": (gait.impulse_response.normalized.tolist() if gait.impulse_response else None),
+        "first_step_energy_share": gait.first_step_energy_share,
+    })
+    if gait.failure:
+        record["failure"] = gait.failure
+    return record
+
+
+def _simple_walker_factory(args):
+    base = SimpleWalkerParameters(step_length=args.step_length, froude=args.froude,
+                                  slope=0.0 if args.slope is None else args.slope, leg_length=args.leg_length)
+    return lambda speed: SimpleWalker(base, retraction_speed=float(speed))
+
+
+def run_gsn(args) -> dict:
+    """The whole ``linsys.gsn`` job as a JSON-ready dict (figures written if asked)."""
+    if args.model == "passive":
+        params = PassiveWalkerParameters(slope=0.009 if args.slope is None else args.slope, leg_length=args.leg_length)
+        gaits = [analyse_gait(w, fp.state) for w, fp in passive_gaits(params)]
+        names = ["long-period", "short-period"] + [f"gait {k}" for k in range(3, len(gaits) + 1)]
+        sweep = [_gait_record(g, gait=n, step_time=g.fixed_point.step_time, fixed_point=g.fixed_point.state.tolist())
+                 for n, g in zip(names, gaits)]
+        stable = [g for g in gaits if g.inverse_gsn_mm is not None]
+        best = max(stable, key=lambda g: g.inverse_gsn_mm) if stable else None
+        first = gaits[0].fixed_point if gaits else None
+        return {"model": "passive",
+                "nominal": {"step_time": first.step_time if first else None,
+                            "step_length": first.step.output("step_length") if first else None,
+                            "fixed_point": first.state.tolist() if first else None},
+                "sweep": sweep, "stable_range": None, "optimal_retraction_speed": None,
+                "max_inverse_gsn_mm": best.inverse_gsn_mm if best else None}
+    make = _simple_walker_factory(args)
+    try:
+        nominal = make(0.0).nominal
+    except ValueError as exc:
+        raise SystemExit(f"python -m linsys.gsn: error: {exc}") from None
+    result = retraction_sweep(make, args.speeds)
+    if not args.no_figures:
+        from .figures import floquet_figure, gsn_figure
+        args.out.mkdir(parents=True, exist_ok=True)
+        floquet_figure(result, args.out / "fig07_floquet_multipliers.png")
+        gsn_figure(result, args.out / "fig16_inverse_gsn.png")
+    return {
+        "model": args.model,
+        "nominal": {"step_time": nominal.step_time, "step_length": nominal.step_length,
+                    "fixed_point": nominal.fixed_point.tolist()},
+        "sweep": [_gait_record(g, retraction_speed=float(s)) for s, g in zip(result.speeds, result.gaits)],
+        "stable_range": list(result.stable_range) if result.stable_range else None,
+        "optimal_retraction_speed": result.optimal_speed,
+        "max_inverse_gsn_mm": result.max_inverse_gsn_mm,
+        "first_step_energy_share_range": _share_range(result),
+    }
+
+
+def _share_range(result):
+    shares = [g.first_step_energy_share for g in result.gaits if g.stable]
+    return [min(shares), max(shares)] if shares else None
+
+
+def _print_table(report, out=sys.stdout):
+    nom = report["nominal"]
+    print(f"model: {report['model']}   nominal step time {nom['step_time']:.4f}, step length "
+          f"{nom['step_length']:.4f}, fixed point {np.round(nom['fixed_point'], 6).tolist()}", file=out)
+    key = "retraction_speed" if report["model"] != "passive" else "gait"
+    print(f"{key:>16}  {'Floquet multipliers':<42} {'dominant':<12} {'1/GSN [mm]':>10}", file=out)
+    for row in report["sweep"]:
+        lam = row["floquet_multipliers"] or []
+        text = ", ".join(f"{re:+.4f}" + (f"{im:+.4f}j" if abs(im) > 0 else "") for re, im in lam) or "no fixed point"
+        inv = f"{row['inverse_gsn_mm']:.3f}" if row["inverse_gsn_mm"] is not None else "unstable"
+        label = f"{row[key]:+.3f}" if key == "retraction_speed" else row[key]
+        print(f"{label:>16}  {text:<42} {str(row['dominant_mode']):<12} {inv:>10}", file=out)
+    if report["stable_range"]:
+        lo, hi = report["stable_range"]
+        print(f"stable range: {lo:+.4f} to {hi:+.4f} (paper: -0.80 to 0.12)", file=out)
+        print(f"GSN-optimal retraction speed: {report['optimal_retraction_speed']:+.4f}, 1/GSN = "
+              f"{report['max_inverse_gsn_mm']:.3f} mm (paper: -0.35)", file=out)
+        lo, hi = report["first_step_energy_share_range"]
+        print(f"energy of a step-down left after the disturbed step: {100 * lo:.1f} % to {100 * hi:.1f} % "
+              "over the stable speeds (paper: 85 % to 91 %)", file=out)
+    elif report["model"] != "passive":
+        print("no retraction speed in the sweep gives a stable gait", file=out)
+
+
+def join_negative_values(argv, options=("--speeds",)):
+    """``--speeds -1:0.3:0.1`` -> ``--speeds=-1:0.3:0.1`` (argparse reads a leading '-' as an option)."""
+    out, it = [], iter(argv)
+    for arg in it:
+        if arg in options:
+            value = next(it, None)
+            out.append(arg if value is None else f"{arg}={value}")
+        else:
+            out.append(arg)
+    return out
+
+
+def gsn_command(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = gsn_parser().parse_args(join_negative_values(argv))
+    report = run_gsn(args)
+    if args.json:
+        json.dump(report, sys.stdout)
+        print()
+    else:
+        _print_table(report)
+        if not args.no_figures and args.model != "passive":
+            print(f"figures written to {args.out}/", file=sys.stdout)
+    return 0

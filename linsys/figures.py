@@ -1,0 +1,201 @@
+"""Figures of the paper from the analysis results, and ``python -m linsys.figures``.
+
+Every function takes results computed elsewhere and only draws them.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+MODE_STYLE = {"speed": ("tab:blue", "o"), "totter": ("tab:red", "s"), "oscillatory": ("tab:gray", "^")}
+
+
+def _shade(ax, sweep):
+    if sweep.stable_range:
+        ax.axvspan(*sweep.stable_range, color="0.92", zorder=0, label="stable")
+    ax.set_xlabel("normalized retraction speed $\\bar{\\dot\\phi}^-$ [-]")
+
+
+def _save(fig, path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def floquet_figure(sweep, path):
+    """Fig. 7: Floquet multipliers (real part) against retraction speed, by mode."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _shade(ax, sweep)
+    for name, (color, marker) in MODE_STYLE.items():
+        pts = [(s, m.multiplier.real) for s, g in zip(sweep.speeds, sweep.gaits) if g.floquet
+               for m in g.floquet.modes if m.name == name]
+        if pts:
+            x, y = zip(*pts)
+            ax.plot(x, y, marker, color=color, ms=3, label=f"'{name}' mode")
+    ax.axhline(1, color="k", lw=0.6)
+    ax.axhline(-1, color="k", lw=0.6)
+    ax.set_ylim(-1.5, 1.5)
+    ax.set_ylabel("Floquet multiplier $\\lambda$ [-]")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("Simple point-mass walker: Floquet multipliers")
+    return _save(fig, path)
+
+
+def eigenvector_figure(sweep, path, every: int = 5):
+    """Fig. 8: eigenvectors (dtheta, dthetadot) of both modes; dotted outside the stable range."""
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.6), sharey=True)
+    for ax, name in zip(axes, ("speed", "totter")):
+        for k, (s, g) in enumerate(zip(sweep.speeds, sweep.gaits)):
+            if k % every or not g.floquet or not g.floquet.mode(name):
+                continue
+            w = g.floquet.mode(name).eigenvector
+            style = "-" if g.stable else ":"
+            ax.annotate("", xy=(s + 0.08 * w[0], 0.08 * w[1]), xytext=(s, 0),
+                        arrowprops=dict(arrowstyle="->", linestyle=style, color=MODE_STYLE[name][0]))
+        ax.set_xlim(sweep.speeds[0] - 0.1, sweep.speeds[-1] + 0.1)
+        ax.set_ylim(-0.1, 0.1)
+        ax.set_title(f"'{name}' mode: arrow = ($\\Delta\\theta^+$, $\\Delta\\dot\\theta^+$)")
+        _shade(ax, sweep)
+    axes[0].set_ylabel("$\\Delta\\dot\\theta^+$ component")
+    return _save(fig, path)
+
+
+def _sensitivity_figure(sweep, path, attribute, ylabel, title):
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _shade(ax, sweep)
+    for name in ("speed", "totter"):
+        pts = [(s, getattr(g.floquet.mode(name), attribute)) for s, g in zip(sweep.speeds, sweep.gaits)
+               if g.floquet and g.floquet.mode(name) and getattr(g.floquet.mode(name), attribute) is not None]
+        if pts:
+            x, y = zip(*pts)
+            color, marker = MODE_STYLE[name]
+            ax.plot(x, y, marker + "-", color=color, ms=3, lw=0.8, label=f"'{name}' mode")
+    ax.axhline(0, color="k", lw=0.6)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def step_time_sensitivity_figure(sweep, path):
+    """Fig. 9: dT_norm/dE_eig of both modes."""
+    ax_range = _sensitivity_figure(sweep, path, "step_time_sensitivity", "$dT_{norm}/dE_{eig}$ [1/(Mgl)]",
+                                   "Step-time sensitivity to mode energy")
+    return ax_range
+
+
+def impact_sensitivity_figure(sweep, path):
+    """Fig. 10: dE_impact/dE_eig of both modes."""
+    return _sensitivity_figure(sweep, path, "impact_sensitivity", "$dE_{impact}/dE_{eig}$ [-]",
+                               "Impact energy change per unit mode energy")
+
+
+def impulse_figure(responses, path):
+    """Fig. 14: step-time response to a 4 mm step-down, linear (bars) and nonlinear (dots).
+
+    ``responses``: ``[(speed, linear ImpulseResponse, nonlinear ImpulseResponse), ...]``.
+    """
+    fig, axes = plt.subplots(1, len(responses), figsize=(3.2 * len(responses), 3.4), sharey=True)
+    for ax, (speed, lin, non) in zip(np.atleast_1d(axes), responses):
+        k = np.arange(len(lin.step_time_deviation))
+        ax.bar(k, 100 * lin.normalized, color="0.7", label="linear, eq. (6)")
+        kn = np.arange(len(non.step_time_deviation))
+        ax.plot(kn, 100 * non.normalized, "ko", ms=4, label="nonlinear model")
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_title(f"$\\bar{{\\dot\\phi}}^-$ = {speed:+.1f}")
+        ax.set_xlabel("step after the 4 mm step-down")
+    np.atleast_1d(axes)[0].set_ylabel("$(T_k - T^*)/T^*$ [%]")
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    return _save(fig, path)
+
+
+def gsn_figure(sweep, path):
+    """Fig. 16: 1/GSN [mm] against retraction speed."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _shade(ax, sweep)
+    x = [s for s, g in zip(sweep.speeds, sweep.gaits)]
+    y = [g.inverse_gsn_mm if g.inverse_gsn_mm is not None else 0.0 for g in sweep.gaits]
+    ax.plot(x, y, "k.-", lw=1)
+    if sweep.optimal_speed is not None:
+        ax.axvline(sweep.optimal_speed, color="tab:green", ls="--",
+                   label=f"optimum {sweep.optimal_speed:+.3f}: {sweep.max_inverse_gsn_mm:.2f} mm")
+        ax.legend(fontsize=8)
+    ax.set_ylabel("1/GSN [mm]")
+    ax.set_title("Simple point-mass walker: Gait Sensitivity Norm")
+    return _save(fig, path)
+
+
+def parameter_study_figure(study, path):
+    """Fig. 17: 1/GSN against retraction speed for each (step length, step time)."""
+    n_l, n_t = len(study.step_lengths), len(study.step_times)
+    fig, axes = plt.subplots(n_l, n_t, figsize=(3 * n_t, 2.4 * n_l), sharex=True, sharey=True, squeeze=False)
+    for i, L in enumerate(study.step_lengths):
+        for j, T in enumerate(study.step_times):
+            ax = axes[i, j]
+            ax.plot(study.speeds, study.inverse_gsn_mm[i, j], "k-")
+            ax.axvline(study.optimal_speed[i, j], color="tab:green", ls="--", lw=0.8)
+            ax.set_title(f"step length {L:g}, T* {T:g}", fontsize=8)
+            if j == 0:
+                ax.set_ylabel("1/GSN [mm]")
+            if i == n_l - 1:
+                ax.set_xlabel("$\\bar{\\dot\\phi}^-$")
+    return _save(fig, path)
+
+
+def make_all(out: Path, quick: bool = False) -> list:
+    """Compute and draw Figs. 7, 8, 9, 10, 14, 16 and 17 of the simple walker."""
+    from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
+
+    from .impulse_response import nonlinear_impulse_response
+    from .sweep import analyse_gait, parameter_study, retraction_sweep
+
+    out.mkdir(parents=True, exist_ok=True)
+    step = 0.05 if quick else 0.02
+    speeds = np.round(np.arange(-1.0, 0.3 + 1e-9, step), 10)
+    sweep = retraction_sweep(lambda s: SimpleWalker(retraction_speed=float(s)), speeds)
+    written = [
+        floquet_figure(sweep, out / "fig07_floquet_multipliers.png"),
+        eigenvector_figure(sweep, out / "fig08_eigenvectors.png", every=2 if quick else 5),
+        step_time_sensitivity_figure(sweep, out / "fig09_step_time_sensitivity.png"),
+        impact_sensitivity_figure(sweep, out / "fig10_impact_sensitivity.png"),
+        gsn_figure(sweep, out / "fig16_inverse_gsn.png"),
+    ]
+    responses = []
+    for speed in (-0.6, -0.3, 0.0):
+        gait = analyse_gait(SimpleWalker(retraction_speed=speed))
+        responses.append((speed, gait.impulse_response,
+                          nonlinear_impulse_response(gait.walker, gait.fixed_point)))
+    written.append(impulse_figure(responses, out / "fig14_impulse_response.png"))
+    study_speeds = np.round(np.arange(-1.0, 0.3 + 1e-9, 0.1 if quick else 0.05), 10)
+    lengths, times = (0.44, 0.54, 0.64), (3.0, 3.375, 3.75)
+
+    def make(length, time, speed):
+        return SimpleWalker(SimpleWalkerParameters(step_length=length, froude=length / time),
+                            retraction_speed=float(speed))
+
+    study = parameter_study(make, study_speeds, lengths, times)
+    written.append(parameter_study_figure(study, out / "fig17_parameter_study.png"))
+    return written
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m linsys.figures",
+                                description="Reproduce Figs. 7, 8, 9, 10, 14, 16 and 17 of the paper.")
+    p.add_argument("--out", type=Path, default=Path("figures"), help="output folder (figures/)")
+    p.add_argument("--quick", action="store_true", help="coarser speed grids")
+    args = p.parse_args(argv)
+    for path in make_all(args.out, args.quick):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""Analyses over many gaits: the retraction-speed sweep and the parameter study.
+
+``analyse_gait`` runs the whole chain on one walker (fixed point, Floquet,
+step-to-step system, GSN, impulse response); a sweep maps it over retraction
+speeds, locates the stable range's edges by bisection on the spectral radius
+and the GSN optimum by a bounded scalar search.  Nothing here knows which
+walker it analyses.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from symbolic.fixed_point import FixedPoint, FixedPointNotFound, fixed_point
+
+from .floquet import FloquetAnalysis, floquet_analysis
+from .gait_sensitivity import UnstableGait, inverse_gsn_mm
+from .impulse_response import ImpulseResponse, first_step_energy_share, linear_impulse_response
+from .step_to_step import StepToStepSystem, step_to_step_system
+
+
+@dataclass(frozen=True)
+class GaitAnalysis:
+    """The analysis chain's results for one gait (``None`` where it does not exist).
+
+    ``impulse_response`` is the linear response to a 4 mm step-down (eq. 6);
+    ``first_step_energy_share`` the share of that disturbance's energy left after
+    the disturbed step (section IV-C).
+    """
+
+    walker: object
+    fixed_point: FixedPoint | None
+    floquet: FloquetAnalysis | None
+    system: StepToStepSystem | None
+    inverse_gsn_mm: float | None
+    impulse_response: ImpulseResponse | None
+    failure: str | None = None
+    first_step_energy_share: float | None = None
+
+    @property
+    def stable(self) -> bool:
+        return self.floquet is not None and self.floquet.stable
+
+
+def analyse_gait(walker, guess=None) -> GaitAnalysis:
+    """Fixed point, Floquet modes, (A, B, C, D), 1/GSN and the linear impulse response."""
+    try:
+        fp = fixed_point(walker, guess)
+    except FixedPointNotFound as exc:
+        return GaitAnalysis(walker, None, None, None, None, None, exc.reason)
+    floquet = floquet_analysis(walker, fp)
+    system = step_to_step_system(walker, fp)
+    try:
+        inverse = inverse_gsn_mm(system)
+    except UnstableGait:
+        inverse = None
+    return GaitAnalysis(walker, fp, floquet, system, inverse, linear_impulse_response(system),
+                        first_step_energy_share=first_step_energy_share(walker, fp))
+
+
+@dataclass(frozen=True)
+class RetractionSweep:
+    """1/GSN and Floquet multipliers over normalized retraction speeds."""
+
+    speeds: np.ndarray
+    gaits: tuple
+    stable_range: tuple | None      #: (lo, hi) refined to ``tol``; None if no speed is stable
+    optimal_speed: float | None
+    max_inverse_gsn_mm: float | None
+
+
+def _radius(make_walker, speed):
+    a = analyse_gait(make_walker(speed))
+    return a.floquet.spectral_radius if a.floquet is not None else math.inf
+
+
+def _edge(make_walker, stable_speed, unstable_speed, tol):
+    lo, hi = stable_speed, unstable_speed
+    while abs(hi - lo) > tol:
+        mid = 0.5 * (lo + hi)
+        if _radius(make_walker, mid) < 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def retraction_sweep(make_walker: Callable[[float], object], speeds, tol: float = 1e-4,
+                     mapper=map) -> RetractionSweep:
+    """Analyse ``make_walker(speed)`` for every speed and refine range and optimum.
+
+    Parameters
+    ----------
+    make_walker : callable
+        Normalized retraction speed -> walker.
+    speeds : sequence of float
+    tol : float
+        Resolution of the stable range's edges and of the optimum [-].
+    mapper : callable
+        ``map``-like function running the per-speed analyses (in-process by default).
+    """
+    speeds = np.asarray(sorted(set(float(s) for s in speeds)))
+    gaits = tuple(mapper(lambda s: analyse_gait(make_walker(s)), speeds))
+    stable = np.array([g.stable for g in gaits])
+    if not stable.any():
+        return RetractionSweep(speeds, gaits, None, None, None)
+    values = np.array([g.inverse_gsn_mm if g.inverse_gsn_mm is not None else -np.inf for g in gaits])
+    best = int(np.argmax(values))
+    # the stable interval around the best speed, its edges refined by bisection
+    i, j = best, best
+    while i > 0 and stable[i - 1]:
+        i -= 1
+    while j < len(speeds) - 1 and stable[j + 1]:
+        j += 1
+    lo = _edge(make_walker, speeds[i], speeds[i - 1], tol) if i > 0 else speeds[i]
+    hi = _edge(make_walker, speeds[j], speeds[j + 1], tol) if j < len(speeds) - 1 else speeds[j]
+    a, b = speeds[max(best - 1, i)], speeds[min(best + 1, j)]
+    if b > a:
+        res = minimize_scalar(lambda s: -(analyse_gait(make_walker(s)).inverse_gsn_mm or 0.0),
+                              bounds=(a, b), method="bounded", options={"xatol": tol})
+        optimum, peak = float(res.x), float(-res.fun)
+        if peak < values[best]:
+            optimum, peak = float(speeds[best]), float(values[best])
+    else:
+        optimum, peak = float(speeds[best]), float(values[best])
+    return RetractionSweep(speeds, gaits, (float(lo), float(hi)), optimum, peak)
+
+
+@dataclass(frozen=True)
+class ParameterStudy:
+    """Fig. 17: 1/GSN against retraction speed for a grid of step lengths and times."""
+
+    speeds: np.ndarray
+    step_lengths: tuple
+    step_times: tuple
+    inverse_gsn_mm: np.ndarray      #: (n_lengths, n_times, n_speeds), NaN-free: 0 where unstable
+    optimal_speed: np.ndarray       #: (n_lengths, n_times)
+
+
+def parameter_study(make_walker: Callable[[float, float, float], object], speeds, step_lengths, step_times,
+                    mapper=map) -> ParameterStudy:
+    """1/GSN over ``speeds`` for every (step length, step time); unstable gaits give 0."""
+    speeds = np.asarray(speeds, dtype=float)
+    grid = [(L, T, s) for L in step_lengths for T in step_times for s in speeds]
+    results = list(mapper(lambda c: analyse_gait(make_walker(*c)).inverse_gsn_mm or 0.0, grid))
+    values = np.array(results).reshape(len(step_lengths), len(step_times), len(speeds))
+    optimum = speeds[np.argmax(values, axis=2)]
+    return ParameterStudy(speeds, tuple(step_lengths), tuple(step_times), values, optimum)

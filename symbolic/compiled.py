@@ -1,0 +1,136 @@
+"""CasADi Functions compiled to C once and called through ctypes.
+
+A CasADi ``Function`` called from Python costs about 25 microseconds of argument
+conversion, more than the whole step map takes in C.  Here the Function is written
+out with CasADi's code generator, compiled with the system C compiler into a
+shared library kept in a cache folder keyed by the hash of the generated source,
+and called through preallocated ctypes pointer arrays (about 1 microsecond).
+
+Without a C compiler (or with ``SWINGLEG_NO_COMPILE=1``) the same interface
+falls back to CasADi's own virtual machine, which gives identical numbers, only
+slower.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+_DOUBLE_P = ctypes.POINTER(ctypes.c_double)
+
+
+def cache_dir() -> Path:
+    """Folder of compiled step maps: ``$SWINGLEG_CACHE`` or ``~/.cache/swingleg``."""
+    root = os.environ.get("SWINGLEG_CACHE") or Path.home() / ".cache" / "swingleg"
+    path = Path(root)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _compiler() -> str | None:
+    if os.environ.get("SWINGLEG_NO_COMPILE"):
+        return None
+    return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+
+
+def compile_library(functions, name: str) -> dict:
+    """Compile several Functions into one shared library; return ``{name: CompiledFunction}``."""
+    lib = None
+    compiler = _compiler()
+    if compiler is not None:
+        lib = _build(functions, name, compiler)
+    return {f.name(): CompiledFunction(f, _lib=lib) for f in functions}
+
+
+def _build(functions, name, compiler):
+    with tempfile.TemporaryDirectory() as tmp:
+        src_name = f"{name}.c"
+        cg = ca.CodeGenerator(src_name, {"with_header": False})
+        for f in functions:
+            cg.add(f)
+        cg.generate(tmp + os.sep)
+        source = Path(tmp, src_name).read_bytes()
+        digest = hashlib.sha256(source + compiler.encode()).hexdigest()[:16]
+        target = cache_dir() / f"{name}_{digest}.so"
+        if not target.exists():
+            partial = target.with_suffix(f".{os.getpid()}.tmp")
+            cmd = [compiler, "-O2", "-fPIC", "-shared", str(Path(tmp, src_name)), "-o", str(partial), "-lm"]
+            done = subprocess.run(cmd, capture_output=True, text=True)
+            if done.returncode != 0:
+                raise RuntimeError(f"compiling {name} failed:\n{done.stderr[-2000:]}")
+            os.replace(partial, target)  # atomic: parallel processes never load half a file
+    return ctypes.CDLL(str(target))
+
+
+class CompiledFunction:
+    """A CasADi Function evaluated from compiled C.
+
+    Parameters
+    ----------
+    function : casadi.Function
+        Dense inputs and outputs only (every input is read as a flat column-major
+        vector of ``numel`` doubles).
+
+    Calling the object with one array per input returns a tuple with, per output,
+    a float (1x1), a 1-D array (a column) or a 2-D array; arrays are fresh copies.
+    """
+
+    def __init__(self, function: ca.Function, _lib=None):
+        self.function = function
+        self.name = function.name()
+        self._in_sizes = [function.size_in(i) for i in range(function.n_in())]
+        self._out_sizes = [function.size_out(i) for i in range(function.n_out())]
+        self._lib = _lib
+        if _lib is None and _compiler() is not None:
+            self._lib = _build([function], self.name, _compiler())
+        if self._lib is not None:
+            self._prepare_buffers()
+
+    def _prepare_buffers(self):
+        lib = self._lib
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        getattr(lib, f"{self.name}_work")(*[ctypes.byref(s) for s in sizes])
+        n_arg, n_res, n_iw, n_w = (s.value for s in sizes)
+        self._in_bufs = [np.zeros(r * c) for r, c in self._in_sizes]
+        self._out_bufs = [np.zeros(r * c) for r, c in self._out_sizes]
+        self._arg = (_DOUBLE_P * n_arg)(*[b.ctypes.data_as(_DOUBLE_P) for b in self._in_bufs])
+        self._res = (_DOUBLE_P * n_res)(*[b.ctypes.data_as(_DOUBLE_P) for b in self._out_bufs])
+        self._iw = (ctypes.c_longlong * max(n_iw, 1))()
+        self._w = (ctypes.c_double * max(n_w, 1))()
+        self._call = getattr(lib, self.name)
+        self._call.restype = ctypes.c_int
+
+    @property
+    def compiled(self) -> bool:
+        """True when calls go to compiled C, False on the CasADi fallback."""
+        return self._lib is not None
+
+    # -- calling --------------------------------------------------------------
+    def __call__(self, *args):
+        if len(args) != len(self._in_sizes):
+            raise TypeError(f"{self.name} takes {len(self._in_sizes)} inputs, got {len(args)}")
+        if self._lib is None:
+            out = self.function(*[np.asarray(a, dtype=float).reshape(s, order="F") for a, s in zip(args, self._in_sizes)])
+            out = out if isinstance(out, tuple) else (out,)
+            return tuple(self._shape(np.array(o, dtype=float).ravel(order="F"), s) for o, s in zip(out, self._out_sizes))
+        for buf, a in zip(self._in_bufs, args):
+            buf[:] = np.ravel(a, order="F")
+        if self._call(self._arg, self._res, self._iw, self._w, 0) != 0:
+            raise RuntimeError(f"{self.name} returned an error code")
+        return tuple(self._shape(b, s) for b, s in zip(self._out_bufs, self._out_sizes))
+
+    @staticmethod
+    def _shape(flat, size):
+        """1x1 -> float, column -> 1-D copy, matrix -> 2-D copy."""
+        if size == (1, 1):
+            return float(flat[0])
+        if size[1] == 1:
+            return flat.copy()
+        return flat.reshape(size, order="F").copy()

@@ -1,0 +1,88 @@
+"""The prescribed swing-leg trajectory and the retraction parameter (shared by every walker).
+
+Section II of the paper: the swing leg is swung forward along a cubic that starts
+from the actual interleg angle and rate just after heel strike and ends at a knot
+at ``knot_fraction`` (80 %) of the nominal step time, with velocity continuity into a
+straight line whose slope is the retraction speed.  The line passes through the
+nominal heel-strike point ``(T*, phi*)``, so every retraction speed has the same
+nominal gait.
+
+Normalized retraction speed, eq. (1)::
+
+    phibar = (T* / phi*) * dphi/dt   at heel strike
+
+``phi*`` is the signed nominal interleg angle at heel strike, so ``phibar < 0``
+means the interleg angle is shrinking at heel strike: the swing leg moves
+backwards (retracts) before it lands, whatever the sign convention of angles.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+
+def interleg_rate(normalized_speed: float, step_time: float, interleg_angle: float) -> float:
+    """Interleg angular rate [rad per time unit] of eq. (1) for ``phibar``."""
+    return normalized_speed * interleg_angle / step_time
+
+
+def normalized_retraction_speed(rate: float, step_time: float, interleg_angle: float) -> float:
+    """Eq. (1): ``phibar = T* / phi* * rate`` (dimensionless)."""
+    return step_time / interleg_angle * rate
+
+
+@dataclass(frozen=True)
+class SwingLegTrajectory:
+    """Desired interleg angle of the swing leg over one step.
+
+    Attributes
+    ----------
+    step_time : float
+        Nominal step time ``T*`` [s, or sqrt(l/g) for the simple walker].
+    interleg_angle : float
+        Nominal (signed) interleg angle at heel strike ``phi*`` [rad].
+    retraction_speed : float
+        Normalized retraction speed ``phibar`` of eq. (1) [-].
+    knot_fraction : float
+        Time of the knot where the final straight line starts, as a fraction of
+        ``T*`` [-] (0.8 in the paper).
+    """
+
+    step_time: float
+    interleg_angle: float
+    retraction_speed: float
+    knot_fraction: float = 0.8
+
+    def __post_init__(self):
+        if not 0.0 < self.knot_fraction < 1.0:
+            raise ValueError(f"knot_fraction must lie in (0, 1), got {self.knot_fraction!r}")
+        if not self.step_time > 0:
+            raise ValueError(f"step_time must be positive, got {self.step_time!r}")
+
+    @property
+    def rate(self) -> float:
+        """Slope of the final straight line [rad per time unit]."""
+        return interleg_rate(self.retraction_speed, self.step_time, self.interleg_angle)
+
+    def parameters(self) -> list[float]:
+        """Numbers for :func:`desired_interleg_angle`: ``[T*, phi*, rate, t_knot]``."""
+        return [self.step_time, self.interleg_angle, self.rate, self.knot_fraction * self.step_time]
+
+
+def desired_interleg_angle(t, angle0, rate0, step_time, interleg_angle, rate, t_knot):
+    """CasADi expression of the desired interleg angle at time ``t``.
+
+    The cubic on ``[0, t_knot]`` is the Hermite interpolant from ``(angle0, rate0)``
+    to the line's value and slope at the knot; after the knot the line
+    ``interleg_angle + rate * (t - step_time)``.
+    """
+    line = interleg_angle + rate * (t - step_time)
+    knot_angle = interleg_angle + rate * (t_knot - step_time)
+    s = t / t_knot
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    cubic = h00 * angle0 + h10 * t_knot * rate0 + h01 * knot_angle + h11 * t_knot * rate
+    return ca.if_else(t < t_knot, cubic, line)
