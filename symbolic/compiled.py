@@ -117,9 +117,11 @@ class CompiledFunction:
         if len(args) != len(self._in_sizes):
             raise TypeError(f"{self.name} takes {len(self._in_sizes)} inputs, got {len(args)}")
         if self._lib is None:
-            out = self.function(*[np.asarray(a, dtype=float).reshape(s, order="F") for a, s in zip(args, self._in_sizes)])
+            shaped = [np.asarray(a, dtype=float).reshape(s, order="F") for a, s in zip(args, self._in_sizes)]
+            out = self.function(*shaped)
             out = out if isinstance(out, tuple) else (out,)
-            return tuple(self._shape(np.array(o, dtype=float).ravel(order="F"), s) for o, s in zip(out, self._out_sizes))
+            return tuple(self._shape(np.array(o, dtype=float).ravel(order="F"), s)
+                         for o, s in zip(out, self._out_sizes))
         for buf, a in zip(self._in_bufs, args):
             buf[:] = np.ravel(a, order="F")
         if self._call(self._arg, self._res, self._iw, self._w, 0) != 0:

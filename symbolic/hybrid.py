@@ -154,7 +154,6 @@ class HybridStep:
         y = ca.Function(f"{name}_y", [x, t, v, h, p], [y_expr, ca.jtimes(y_expr, x, ph.flow) + ca.jacobian(y_expr, t)])
         # outputs' Jacobian at the event from the state sensitivity S (chain rule plus the
         # implicit-function correction for the event time, which moves with v and h)
-        vh = ca.vertcat(v, h)
         ydot = ca.jtimes(y_expr, x, ph.flow) + ca.jacobian(y_expr, t)
         dg = ca.horzcat(ca.mtimes(ca.jacobian(ph.guard, x), S) + ca.jacobian(ph.guard, v), ca.jacobian(ph.guard, h))
         dy_fixed_t = ca.horzcat(ca.mtimes(ca.jacobian(y_expr, x), S) + ca.jacobian(y_expr, v), ca.jacobian(y_expr, h))

@@ -148,7 +148,7 @@ def test_large_step_down_uses_the_robust_event_search():
 def test_garcia_long_period_gait_and_both_multipliers():
     """Published gait at gamma = 0.009 (Garcia et al. 1998) to 1e-8."""
     gaits = passive_gaits()
-    (long_walker, long_fp), (_, short_fp) = gaits[0], gaits[1]
+    (_, long_fp), (_, short_fp) = gaits[0], gaits[1]
     assert long_fp.state == pytest.approx([0.20031090049483, -0.19983247291764], abs=1e-8)
     assert long_fp.residual < 1e-10
     lam_long = np.linalg.eigvals(long_fp.jacobian)
