@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -9,11 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
+from symbolic.models import MODELS as WALKER_MODELS
 from symbolic.simple_walker import PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters, passive_gaits
 
 from .sweep import analyse_gait, retraction_sweep
 
-MODELS = ("simple", "passive")
+MODELS = tuple(WALKER_MODELS)
 DEFAULT_SPEEDS = "-1.0:0.3:0.02"
 
 
@@ -69,6 +71,34 @@ def _slope(text):
     return value
 
 
+def _whole(name, minimum=1):
+    def check(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{name} must be at least {minimum}, got {value}")
+        return value
+    return check
+
+
+def add_execution_options(p: argparse.ArgumentParser, default_workers: str):
+    g = p.add_argument_group("where the work runs (results are identical everywhere)")
+    g.add_argument("--workers", type=_whole("workers", 0), default=None,
+                   help=f"local Dask cluster of N worker processes; 0 runs in this process ({default_workers})")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="address of an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
+
+
+def make_runner(args, progress: bool, auto_workers: int | None = None):
+    """The Runner the options ask for; ``auto_workers`` when neither option is given."""
+    from .execution import Runner
+
+    workers = args.workers if args.workers is not None else auto_workers
+    return Runner(scheduler=args.scheduler, workers=workers or None, progress=progress)
+
+
 def gsn_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m linsys.gsn",
@@ -86,6 +116,7 @@ def gsn_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("figures"), help="folder for the figures (figures/)")
     p.add_argument("--no-figures", action="store_true", help="do not write figures")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    add_execution_options(p, "default: in this process, the sweep takes seconds")
     return p
 
 
@@ -113,7 +144,17 @@ def _gait_record(analysis, **extra):
 def _simple_walker_factory(args):
     base = SimpleWalkerParameters(step_length=args.step_length, froude=args.froude,
                                   slope=0.0 if args.slope is None else args.slope, leg_length=args.leg_length)
-    return lambda speed: SimpleWalker(base, retraction_speed=float(speed))
+    return WalkerAtSpeed(base)
+
+
+@dataclasses.dataclass(frozen=True)
+class WalkerAtSpeed:
+    """Picklable ``speed -> SimpleWalker`` for sweeps that run on other processes."""
+
+    base: SimpleWalkerParameters
+
+    def __call__(self, speed):
+        return SimpleWalker(self.base, retraction_speed=float(speed))
 
 
 def run_gsn(args) -> dict:
@@ -138,7 +179,8 @@ def run_gsn(args) -> dict:
         nominal = make(0.0).nominal
     except ValueError as exc:
         raise SystemExit(f"python -m linsys.gsn: error: {exc}") from None
-    result = retraction_sweep(make, args.speeds)
+    with make_runner(args, progress=not args.json) as runner:
+        result = retraction_sweep(make, args.speeds, mapper=runner.map)
     if not args.no_figures:
         from .figures import floquet_figure, gsn_figure
         args.out.mkdir(parents=True, exist_ok=True)
@@ -208,4 +250,93 @@ def gsn_command(argv=None) -> int:
         _print_table(report)
         if not args.no_figures and args.model != "passive":
             print(f"figures written to {args.out}/", file=sys.stdout)
+    return 0
+
+
+DEFAULT_REJECTION_SPEEDS = "-0.8:0.12:0.04"
+
+
+def rejection_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m linsys.rejection",
+        description="Actual disturbance rejection on random floors against 1/GSN (Fig. 19 left): the largest "
+                    "floor disturbance (2 sigma) at which the walker completes 97.5 %% of its steps.")
+    p.add_argument("--model", choices=("simple",), default="simple", help="walker model (default: simple)")
+    p.add_argument("--speeds", type=parse_speeds, default=parse_speeds(DEFAULT_REJECTION_SPEEDS),
+                   help=f"normalized retraction speeds (default {DEFAULT_REJECTION_SPEEDS})")
+    p.add_argument("--trials", type=_whole("trials"), default=200, help="trials per size (200)")
+    p.add_argument("--steps", type=_whole("steps"), default=80, help="steps per trial (80)")
+    p.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the floor sequences (0)")
+    p.add_argument("--tolerance-mm", type=_positive("tolerance"), default=0.01,
+                   help="bisection resolution of the disturbance size [mm] (0.01)")
+    p.add_argument("--bootstrap", type=_whole("bootstrap"), default=1000,
+                   help="bootstrap resamples for the confidence interval (1000)")
+    p.add_argument("--floor", choices=("differences", "levels"), default="differences",
+                   help="Gaussian per-step height differences (default) or Gaussian floor levels")
+    p.add_argument("--step-length", type=_step_length, default=0.54, help="nominal step length [leg lengths]")
+    p.add_argument("--froude", type=_positive("Froude number"), default=0.16, help="nominal Froude number")
+    p.add_argument("--leg-length", type=_positive("leg length"), default=1.0, help="leg length [m] (1.0)")
+    p.add_argument("--out", type=Path, default=Path("rejection"),
+                   help="folder for finished results (reused by reruns) and the figure (rejection/)")
+    p.add_argument("--no-figures", action="store_true", help="do not write the figure")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    add_execution_options(p, "default: a local cluster with one worker per CPU")
+    return p
+
+
+def run_rejection(args) -> dict:
+    import os
+
+    from .execution import ResultStore, SchedulerUnreachable
+    from .rejection import rejection_sweep
+
+    parameters = {"step_length": args.step_length, "froude": args.froude, "leg_length": args.leg_length}
+    try:
+        SimpleWalker(SimpleWalkerParameters(**parameters))
+    except ValueError as exc:
+        raise SystemExit(f"python -m linsys.rejection: error: {exc}") from None
+    store = ResultStore(args.out / "tasks")
+    auto = min(os.cpu_count() or 1, len(args.speeds)) if len(args.speeds) > 1 else None
+    try:
+        with make_runner(args, progress=not args.json, auto_workers=auto) as runner:
+            report = rejection_sweep(args.model, parameters, args.speeds, steps=args.steps, trials=args.trials,
+                                     seed=args.seed, tolerance_mm=args.tolerance_mm, bootstrap=args.bootstrap,
+                                     floor=args.floor, runner=runner, store=store)
+    except SchedulerUnreachable as exc:
+        raise SystemExit(f"python -m linsys.rejection: error: {exc}") from None
+    if not args.no_figures:
+        from .figures import rejection_figure
+        rejection_figure(report, args.out / "fig19_rejection_simple.png")
+    return report
+
+
+def _print_rejection(report, out=sys.stdout):
+    print(f"model: {report['model']}, {report['trials']} trials of {report['steps']} steps, seed {report['seed']}, "
+          f"Gaussian floor {report['floor']}", file=out)
+    print(f"{'speed':>8} {'1/GSN [mm]':>11} {'actual [mm]':>12} {'95 % CI [mm]':>18}  falls (backward/forward)",
+          file=out)
+    for row in report["sweep"]:
+        if not row["stable"]:
+            print(f"{row['retraction_speed']:+8.3f} {'unstable':>11}", file=out)
+            continue
+        lo, hi = row["ci_mm"]
+        falls = row.get("falls_at_estimate", {})
+        print(f"{row['retraction_speed']:+8.3f} {row['inverse_gsn_mm']:11.3f} {row['actual_rejection_mm']:12.3f} "
+              f"{f'[{lo:.3f}, {hi:.3f}]':>18}  {falls.get('backward', 0)}/{falls.get('forward', 0)}", file=out)
+    r2 = report["r2"]
+    print(f"R^2 of actual rejection against 1/GSN: {r2:.3f} (paper: 0.92)" if r2 is not None
+          else "R^2: fewer than three stable speeds", file=out)
+
+
+def rejection_command(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = rejection_parser().parse_args(join_negative_values(argv))
+    report = run_rejection(args)
+    if args.json:
+        slim = dict(report, sweep=[{k: r.get(k) for k in ("retraction_speed", "stable", "actual_rejection_mm",
+                                                         "ci_mm", "inverse_gsn_mm")} for r in report["sweep"]])
+        json.dump(slim, sys.stdout)
+        print()
+    else:
+        _print_rejection(report)
     return 0

@@ -150,17 +150,49 @@ def parameter_study_figure(study, path):
     return _save(fig, path)
 
 
-def make_all(out: Path, quick: bool = False) -> list:
-    """Compute and draw Figs. 7, 8, 9, 10, 14, 16 and 17 of the simple walker."""
+def rejection_figure(report, path):
+    """Fig. 19 (left): actual disturbance rejection (with its CI) and 1/GSN against retraction speed."""
+    rows = [r for r in report["sweep"] if r["stable"]]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    if rows:
+        speeds = np.array([r["retraction_speed"] for r in rows])
+        actual = np.array([r["actual_rejection_mm"] for r in rows])
+        ci = np.array([r["ci_mm"] for r in rows]).T
+        ax.errorbar(speeds, actual, yerr=[actual - ci[0], ci[1] - actual], fmt="ko", ms=4, capsize=2,
+                    label=f"actual rejection ({report['trials']} trials x {report['steps']} steps, 95 % CI)")
+        ax.plot(speeds, [r["inverse_gsn_mm"] for r in rows], "b-", label="1/GSN")
+    r2 = report.get("r2")
+    ax.set_title("Simple point-mass walker: GSN against random floors" + (f"  ($R^2$ = {r2:.2f})" if r2 else ""))
+    ax.set_xlabel("normalized retraction speed $\\bar{\\dot\\phi}^-$ [-]")
+    ax.set_ylabel("disturbance size $2\\sigma$ [mm]")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def walker_of_gait(step_length, step_time, speed):
+    """The simple walker with a given nominal step length [l], step time [sqrt(l/g)] and speed."""
     from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 
+    return SimpleWalker(SimpleWalkerParameters(step_length=step_length, froude=step_length / step_time),
+                        retraction_speed=float(speed))
+
+
+def make_all(out: Path, quick: bool = False, runner=None) -> list:
+    """Compute and draw Figs. 7, 8, 9, 10, 14, 16, 17 and 19 (left) of the simple walker.
+
+    Fig. 19's trials are kept in ``out/rejection-tasks`` so that a rerun reuses them.
+    """
+    from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
+
+    from .commands import WalkerAtSpeed
     from .impulse_response import nonlinear_impulse_response
     from .sweep import analyse_gait, parameter_study, retraction_sweep
 
+    mapper = runner.map if runner else map
     out.mkdir(parents=True, exist_ok=True)
     step = 0.05 if quick else 0.02
     speeds = np.round(np.arange(-1.0, 0.3 + 1e-9, step), 10)
-    sweep = retraction_sweep(lambda s: SimpleWalker(retraction_speed=float(s)), speeds)
+    sweep = retraction_sweep(WalkerAtSpeed(SimpleWalkerParameters()), speeds, mapper=mapper)
     written = [
         floquet_figure(sweep, out / "fig07_floquet_multipliers.png"),
         eigenvector_figure(sweep, out / "fig08_eigenvectors.png", every=2 if quick else 5),
@@ -177,23 +209,35 @@ def make_all(out: Path, quick: bool = False) -> list:
     study_speeds = np.round(np.arange(-1.0, 0.3 + 1e-9, 0.1 if quick else 0.05), 10)
     lengths, times = (0.44, 0.54, 0.64), (3.0, 3.375, 3.75)
 
-    def make(length, time, speed):
-        return SimpleWalker(SimpleWalkerParameters(step_length=length, froude=length / time),
-                            retraction_speed=float(speed))
-
-    study = parameter_study(make, study_speeds, lengths, times)
+    study = parameter_study(walker_of_gait, study_speeds, lengths, times, mapper=mapper)
     written.append(parameter_study_figure(study, out / "fig17_parameter_study.png"))
+    from .execution import ResultStore
+    from .rejection import rejection_sweep
+
+    if quick:
+        r_speeds, trials = np.round(np.arange(-0.8, 0.12 + 1e-9, 0.115), 10), 50
+    else:
+        r_speeds, trials = np.round(np.arange(-0.8, 0.12 + 1e-9, 0.04), 10), 200
+    report = rejection_sweep("simple", {}, r_speeds, trials=trials, runner=runner,
+                             store=ResultStore(out / "rejection-tasks"))
+    written.append(rejection_figure(report, out / "fig19_rejection_simple.png"))
     return written
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m linsys.figures",
-                                description="Reproduce Figs. 7, 8, 9, 10, 14, 16 and 17 of the paper.")
+                                description="Reproduce Figs. 7, 8, 9, 10, 14, 16, 17 and 19 (left) of the paper.")
     p.add_argument("--out", type=Path, default=Path("figures"), help="output folder (figures/)")
-    p.add_argument("--quick", action="store_true", help="coarser speed grids")
+    p.add_argument("--quick", action="store_true", help="coarser speed grids, 50 trials for Fig. 19")
+    from .commands import add_execution_options, make_runner
+
+    add_execution_options(p, "default: a local cluster with one worker per CPU")
     args = p.parse_args(argv)
-    for path in make_all(args.out, args.quick):
-        print(path)
+    import os
+
+    with make_runner(args, progress=True, auto_workers=os.cpu_count()) as runner:
+        for path in make_all(args.out, args.quick, runner):
+            print(path)
     return 0
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -73,6 +74,15 @@ class RetractionSweep:
     max_inverse_gsn_mm: float | None
 
 
+def _analyse_made(make_walker, arguments):
+    """Module-level (so picklable for Dask): analyse ``make_walker(*arguments)``."""
+    return analyse_gait(make_walker(*np.atleast_1d(arguments)))
+
+
+def _inverse_gsn_or_zero(make_walker, arguments):
+    return _analyse_made(make_walker, arguments).inverse_gsn_mm or 0.0
+
+
 def _radius(make_walker, speed):
     a = analyse_gait(make_walker(speed))
     return a.floquet.spectral_radius if a.floquet is not None else math.inf
@@ -101,10 +111,13 @@ def retraction_sweep(make_walker: Callable[[float], object], speeds, tol: float 
     tol : float
         Resolution of the stable range's edges and of the optimum [-].
     mapper : callable
-        ``map``-like function running the per-speed analyses (in-process by default).
+        ``map``-like function running the per-speed analyses: ``map`` (in this
+        process, the default) or :meth:`linsys.execution.Runner.map`; then
+        ``make_walker`` must be picklable (a module-level function or a frozen
+        dataclass with ``__call__``, not a lambda).
     """
     speeds = np.asarray(sorted(set(float(s) for s in speeds)))
-    gaits = tuple(mapper(lambda s: analyse_gait(make_walker(s)), speeds))
+    gaits = tuple(mapper(partial(_analyse_made, make_walker), speeds))
     stable = np.array([g.stable for g in gaits])
     if not stable.any():
         return RetractionSweep(speeds, gaits, None, None, None)
@@ -146,7 +159,7 @@ def parameter_study(make_walker: Callable[[float, float, float], object], speeds
     """1/GSN over ``speeds`` for every (step length, step time); unstable gaits give 0."""
     speeds = np.asarray(speeds, dtype=float)
     grid = [(L, T, s) for L in step_lengths for T in step_times for s in speeds]
-    results = list(mapper(lambda c: analyse_gait(make_walker(*c)).inverse_gsn_mm or 0.0, grid))
+    results = list(mapper(partial(_inverse_gsn_or_zero, make_walker), grid))
     values = np.array(results).reshape(len(step_lengths), len(step_times), len(speeds))
     optimum = speeds[np.argmax(values, axis=2)]
     return ParameterStudy(speeds, tuple(step_lengths), tuple(step_times), values, optimum)

@@ -138,3 +138,17 @@ def test_cli_bad_input(args, message):
     done = run_cli(*args, "--no-figures")
     assert done.returncode == 2
     assert message in done.stderr
+
+
+def test_sweep_on_a_local_cluster_equals_in_process():
+    serial = json.loads(run_cli("--json", "--no-figures", "--speeds", "-0.9:0.2:0.1").stdout)
+    parallel = json.loads(run_cli("--json", "--no-figures", "--speeds", "-0.9:0.2:0.1", "--workers", "2").stdout)
+    assert serial == parallel
+
+
+def test_figures_command_writes_every_figure(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "linsys.figures", "--quick", "--out", str(tmp_path),
+                           "--workers", "0"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    names = {p.name for p in tmp_path.glob("*.png")}
+    assert {f"fig{n:02d}" for n in (7, 8, 9, 10, 14, 16, 17, 19)} <= {n[:5] for n in names}

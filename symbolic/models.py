@@ -1,0 +1,29 @@
+"""Walker models by name, for command lines and for tasks sent to other processes.
+
+A task carries ``(model name, parameter dict)``, not a walker: the receiving
+process rebuilds the walker (and loads its compiled step map from the cache).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from .simple_walker import PassiveWalker, PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters
+
+MODELS = {
+    "simple": (SimpleWalkerParameters, SimpleWalker),
+    "passive": (PassiveWalkerParameters, PassiveWalker),
+}
+
+
+def build_walker(model: str, parameters: dict | None = None):
+    """The walker called ``model`` with the given parameter fields."""
+    try:
+        params_cls, walker_cls = MODELS[model]
+    except KeyError:
+        raise ValueError(f"unknown model {model!r}; choose from {', '.join(MODELS)}") from None
+    return walker_cls(params_cls(**(parameters or {})))
+
+
+def parameters_of(walker) -> dict:
+    """The parameter fields of a walker as a plain dict (JSON-ready)."""
+    return dataclasses.asdict(walker.parameters)
