@@ -225,21 +225,30 @@ def r_squared(rows) -> float | None:
 
 def rejection_sweep(model: str, parameters: dict, speeds, *, steps: int = 80, trials: int = 200, seed: int = 0,
                     tolerance_mm: float = 0.01, bootstrap: int = 1000, floor: str = "differences",
-                    runner=None, store=None) -> dict:
+                    scheduler: str | None = None, workers: int | None = None, runner=None, store=None) -> dict:
     """Fig. 19 (left): 1/GSN and actual rejection for every speed, and their R^2.
 
-    ``runner`` is a :class:`~linsys.execution.Runner` (in-process if None); with
-    ``store`` (a :class:`~linsys.execution.ResultStore`) finished speeds are kept
-    and a rerun skips them.
+    Runs in this process unless ``scheduler`` (a Dask scheduler address) or
+    ``workers`` (a local cluster) is given, or an open ``runner``
+    (:class:`~linsys.execution.Runner`) is passed.  With ``store`` (a folder or a
+    :class:`~linsys.execution.ResultStore`) finished speeds are kept and a rerun
+    skips them.
     """
-    from .execution import Runner, task_key
+    from .execution import ResultStore, Runner, task_key
 
     tasks = [{"model": model, "parameters": {**parameters, "retraction_speed": float(s)}, "steps": steps,
               "trials": trials, "seed": seed, "tolerance_mm": tolerance_mm, "bootstrap": bootstrap, "floor": floor}
              for s in speeds]
     keys = [task_key("rejection", t) for t in tasks]
-    runner = runner or Runner()
-    rows = runner.map(rejection_task, tasks, store=store, keys=keys if store else None, label="rejection")
+    if store is not None and not isinstance(store, ResultStore):
+        store = ResultStore(store)
+    own = runner is None
+    runner = runner or Runner(scheduler=scheduler, workers=workers)
+    try:
+        rows = runner.map(rejection_task, tasks, store=store, keys=keys if store else None, label="rejection")
+    finally:
+        if own:
+            runner.close()
     return {"model": model, "steps": steps, "trials": trials, "seed": seed, "floor": floor, "sweep": rows,
             "r2": r_squared(rows)}
 
