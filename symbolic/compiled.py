@@ -40,8 +40,20 @@ def _compiler() -> str | None:
     return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
 
 
+def dense(function: ca.Function) -> ca.Function:
+    """The same Function with dense inputs and outputs (generated C stores only nonzeros)."""
+    if all(function.sparsity_in(i).is_dense() for i in range(function.n_in())) and \
+            all(function.sparsity_out(i).is_dense() for i in range(function.n_out())):
+        return function
+    args = [ca.MX.sym(function.name_in(i), *function.size_in(i)) for i in range(function.n_in())]
+    outs = function.call(args)
+    return ca.Function(function.name(), args, [ca.densify(o) for o in outs],
+                       function.name_in(), function.name_out())
+
+
 def compile_library(functions, name: str) -> dict:
     """Compile several Functions into one shared library; return ``{name: CompiledFunction}``."""
+    functions = [dense(f) for f in functions]
     lib = None
     compiler = _compiler()
     if compiler is not None:
@@ -83,6 +95,7 @@ class CompiledFunction:
     """
 
     def __init__(self, function: ca.Function, _lib=None):
+        function = dense(function)
         self.function = function
         self.name = function.name()
         self._in_sizes = [function.size_in(i) for i in range(function.n_in())]

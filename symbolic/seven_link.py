@@ -24,7 +24,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
+from .compiled import CompiledFunction
+from .contacts import Constraint, accelerations, impact, release
 from .multibody import Body, PlanarMultibody
 
 
@@ -123,3 +126,162 @@ def rolling_contact(mb: PlanarMultibody, p: RealisticWalkerParameters, centre, s
     """
     theta = mb.angle(f"foot_{side}")
     return ca.vertcat(centre[0] + p.foot_radius * theta - x0, centre[1] - p.foot_radius - floor)
+
+
+# --------------------------------------------------------------------------- contact modes
+
+#: Candidate constraint rows of the seven-link walker, in this order.
+HIP = Constraint("hip", (0,))
+KNEE_STOP = {s: Constraint(f"knee_{s}", (r,), normal_row=r) for s, r in (("1", 1), ("2", 2))}
+KNEE_LATCH = {s: Constraint(f"knee_{s}", (r,)) for s, r in (("1", 1), ("2", 2))}
+HEEL = {"1": Constraint("heel_1", (3, 4), normal_row=4), "2": Constraint("heel_2", (7, 8), normal_row=8)}
+TOE = {"1": Constraint("toe_1", (5, 6), normal_row=6), "2": Constraint("toe_2", (9, 10), normal_row=10)}
+#: existing floor contacts are checked for a pulling impulse in this order (section II-B)
+IMPACT_ORDER = ("toe_1", "toe_2", "heel_1", "heel_2")
+
+
+def candidate_rows(mb: PlanarMultibody, p: RealisticWalkerParameters, anchors):
+    """All 11 candidate constraint functions; ``anchors`` are the rolling anchors x0 of
+    heel 1, toe 1, heel 2 and toe 2.  A floor contact's second row is its gap."""
+    rows = [bisecting_hip(mb)]
+    rows += [mb.angle(f"upper_leg_{s}") - mb.angle(f"lower_leg_{s}") for s in ("1", "2")]  # knee flexion >= 0
+    k = 0
+    for side in ("1", "2"):
+        for centre in foot_circle_centres(mb, p, side):
+            roll = rolling_contact(mb, p, centre, side, anchors[k])
+            rows += [roll[0], roll[1]]
+            k += 1
+    return ca.vertcat(*rows)
+
+
+class SevenLinkMechanics:
+    """Numeric mode-switching dynamics of the passive or actuated seven-link walker.
+
+    ``inputs u = [hip torque on leg 2 relative to leg 1, ankle 1 torque, ankle 2 torque]``
+    [N m].  The state is ``(q, qd)`` with the active constraints and rolling anchors.
+    """
+
+    def __init__(self, parameters: RealisticWalkerParameters | None = None):
+        self.parameters = p = parameters or RealisticWalkerParameters()
+        mb = self.mb = multibody(p)
+        u = ca.SX.sym("u", 3)
+        anchors = ca.SX.sym("x0", 4)
+        Q = (mb.joint_torque_force("upper_leg_2", u[0]) - mb.joint_torque_force("upper_leg_1", u[0])
+             + mb.joint_torque_force("foot_1", u[1]) + mb.joint_torque_force("foot_2", u[2]))
+        phi = candidate_rows(mb, p, anchors)
+        J = ca.jacobian(phi, mb.q)
+        Jd = ca.jtimes(ca.mtimes(J, mb.qd), mb.q, mb.qd)
+        energy = mb.kinetic_energy + mb.potential_energy
+        centres = ca.horzcat(*[c for s in ("1", "2") for c in foot_circle_centres(mb, p, s)])
+        thetas = ca.vertcat(mb.angle("foot_1"), mb.angle("foot_1"), mb.angle("foot_2"), mb.angle("foot_2"))
+        rolled = (centres[0, :].T + p.foot_radius * thetas)
+        self._terms = CompiledFunction(ca.Function(
+            "seven_link_terms", [mb.q, mb.qd, u, anchors],
+            [mb.mass_matrix, Q - mb.bias, J, Jd, phi, energy, rolled]))
+        self.n = mb.n
+
+    def terms(self, q, qd, u, anchors):
+        """``(M, f, J, Jdot qd, phi, energy, rolling anchors of the four circles now)``."""
+        return self._terms(q, qd, u, anchors)
+
+    def energy(self, q, qd):
+        return self.terms(q, qd, np.zeros(3), np.zeros(4))[5]
+
+    def acceleration(self, q, qd, u, active, anchors):
+        M, f, J, Jd = self.terms(q, qd, u, anchors)[:4]
+        return accelerations(M, f, J, Jd, active)[0]
+
+    def project(self, q, qd, active, anchors, iterations=5):
+        """Put (q, qd) back on the active constraints (Gauss-Newton, then the velocity null space)."""
+        rows = [r for c in active for r in c.rows]
+        if not rows:
+            return q, qd
+        for _ in range(iterations):
+            _, _, J, _, phi = self.terms(q, qd, np.zeros(3), anchors)[:5]
+            if np.max(np.abs(phi[rows])) < 1e-12:
+                break
+            q = q - np.linalg.lstsq(J[rows], phi[rows], rcond=None)[0]
+        J = self.terms(q, qd, np.zeros(3), anchors)[2][rows]
+        qd = qd - np.linalg.lstsq(J, J @ qd, rcond=None)[0]
+        return q, qd
+
+    def release(self, q, qd, u, active, anchors):
+        M, f, J, Jd = self.terms(q, qd, u, anchors)[:4]
+        return release(M, f, J, Jd, active)
+
+    def impact(self, q, qd, active, new, anchors):
+        M, _, J = self.terms(q, qd, np.zeros(3), anchors)[:3]
+        return impact(M, J, qd, list(active), list(new), IMPACT_ORDER)
+
+    # -- simulation --------------------------------------------------------------
+    def _rk4(self, q, qd, u, active, anchors, dt):
+        def rhs(q_, qd_):
+            return qd_, self.acceleration(q_, qd_, u, active, anchors)
+
+        k1 = rhs(q, qd)
+        k2 = rhs(q + dt / 2 * k1[0], qd + dt / 2 * k1[1])
+        k3 = rhs(q + dt / 2 * k2[0], qd + dt / 2 * k2[1])
+        k4 = rhs(q + dt * k3[0], qd + dt * k3[1])
+        q = q + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        qd = qd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        return self.project(q, qd, active, anchors)
+
+    def _violations(self, q, anchors, active):
+        """Inactive candidates whose gap is negative (a floor contact below the floor,
+        an unlatched knee past full extension), with the gap values."""
+        phi = self.terms(q, np.zeros(self.n), np.zeros(3), anchors)[4]
+        names = {c.name for c in active}
+        out = []
+        for side in ("1", "2"):
+            for c in (HEEL[side], TOE[side], KNEE_STOP[side]):
+                if c.name not in names and phi[c.normal_row] < 0:
+                    out.append((c, phi[c.normal_row]))
+        return out
+
+    def simulate(self, q, qd, active, anchors, duration, dt=1e-3, controller=None, event_tolerance=1e-9):
+        """Integrate with contact release, creation and impacts (section II-B).
+
+        ``controller(t, q, qd) -> u`` gives the joint torques (zero if None).  Returns
+        ``(q, qd, active, anchors, events)``; ``events`` lists ``(time, kind, names)``
+        with kinds ``"release"``, ``"impact"``.  A floor contact is created where its
+        circle touches the floor, a knee latches where it reaches full extension.
+        """
+        active, anchors = list(active), np.array(anchors, dtype=float)
+        q, qd = self.project(np.asarray(q, float), np.asarray(qd, float), active, anchors)
+        t, events = 0.0, []
+        while t < duration - 1e-12:
+            h = min(dt, duration - t)
+            u = np.zeros(3) if controller is None else controller(t, q, qd)
+            kept = self.release(q, qd, u, active, anchors)
+            if len(kept) != len(active):
+                events.append((t, "release", tuple(c.name for c in active if c not in kept)))
+                active = kept
+            q1, qd1 = self._rk4(q, qd, u, active, anchors, h)
+            hits = self._violations(q1, anchors, active)
+            if hits:
+                lo, hi = 0.0, h     # bisect the step to the first violation
+                while hi - lo > event_tolerance:
+                    mid = 0.5 * (lo + hi)
+                    qm, _ = self._rk4(q, qd, u, active, anchors, mid)
+                    if self._violations(qm, anchors, active):
+                        hi = mid
+                    else:
+                        lo = mid
+                q1, qd1 = self._rk4(q, qd, u, active, anchors, hi)
+                hits = self._violations(q1, anchors, active)
+                new = []
+                rolled = self.terms(q1, qd1, u, anchors)[6]
+                for c, _ in hits:
+                    if c.name.startswith("knee"):
+                        new.append(KNEE_LATCH[c.name[-1]])
+                    else:
+                        new.append(c)
+                        anchors[["heel_1", "toe_1", "heel_2", "toe_2"].index(c.name)] = rolled[
+                            ["heel_1", "toe_1", "heel_2", "toe_2"].index(c.name)]
+                result = self.impact(q1, qd1, active, new, anchors)
+                events.append((t + hi, "impact", tuple(c.name for c in new) + tuple(f"-{n}" for n in result.released)))
+                active, qd1 = list(result.active), result.qd
+                q1, qd1 = self.project(q1, qd1, active, anchors)
+                h = hi
+            q, qd, t = q1, qd1, t + h
+        return q, qd, active, anchors, events

@@ -86,3 +86,39 @@ def desired_interleg_angle(t, angle0, rate0, step_time, interleg_angle, rate, t_
     h11 = s**3 - s**2
     cubic = h00 * angle0 + h10 * t_knot * rate0 + h01 * knot_angle + h11 * t_knot * rate
     return ca.if_else(t < t_knot, cubic, line)
+
+
+def spline_interleg_angle(t, angle0, rate0, knot_times, knot_angles, step_time, interleg_angle, rate, t_knot):
+    """Desired interleg angle through extra knot points (the realistic walker's trajectory).
+
+    A clamped cubic spline runs from ``(0, angle0)`` with slope ``rate0`` through
+    the knots ``(knot_times[i], knot_angles[i])`` (C2 at each) to the start of the
+    final line at ``t_knot`` with the line's slope ``rate``; after ``t_knot`` the
+    line through ``(step_time, interleg_angle)``.  With no extra knots this is
+    :func:`desired_interleg_angle`.
+    """
+    times = [0.0, *knot_times, t_knot]
+    values = [angle0, *knot_angles, interleg_angle + rate * (t_knot - step_time)]
+    n = len(times) - 1
+    if n == 1:
+        return desired_interleg_angle(t, angle0, rate0, step_time, interleg_angle, rate, t_knot)
+    # interior slopes from second-derivative continuity (a small tridiagonal system)
+    h = [times[i + 1] - times[i] for i in range(n)]
+    d = [(values[i + 1] - values[i]) / h[i] for i in range(n)]
+    slopes = ca.SX.sym("m", n - 1)
+    full = [rate0, *[slopes[i] for i in range(n - 1)], rate]
+    # for Hermite segments, y''(t_i-) = y''(t_i+) reads:
+    # (m_{i-1} + 2 m_i - 3 d_{i-1}) / h_{i-1} = (3 d_i - 2 m_i - m_{i+1}) / h_i
+    eqs = ca.vertcat(*[(full[i - 1] + 2 * full[i] - 3 * d[i - 1]) / h[i - 1]
+                       - (3 * d[i] - 2 * full[i] - full[i + 1]) / h[i] for i in range(1, n)])
+    A = ca.jacobian(eqs, slopes)
+    b = -ca.substitute(eqs, slopes, ca.DM.zeros(n - 1))
+    solved = ca.solve(A, b)
+    full = [rate0, *[solved[i] for i in range(n - 1)], rate]
+    out = interleg_angle + rate * (t - step_time)
+    for i in reversed(range(n)):
+        s = (t - times[i]) / h[i]
+        seg = ((2 * s**3 - 3 * s**2 + 1) * values[i] + (s**3 - 2 * s**2 + s) * h[i] * full[i]
+               + (-2 * s**3 + 3 * s**2) * values[i + 1] + (s**3 - s**2) * h[i] * full[i + 1])
+        out = ca.if_else(t < times[i + 1], seg, out)
+    return out

@@ -189,3 +189,32 @@ def test_walker_survives_pickling():
     walker = pickle.loads(pickle.dumps(SimpleWalker(retraction_speed=-0.2)))
     assert fixed_point(walker).residual < 1e-10
     assert isinstance(pickle.loads(pickle.dumps(PassiveWalker())), PassiveWalker)
+
+
+def test_spline_through_extra_knots_is_c2_and_ends_on_the_line():
+    from symbolic.swing_leg import spline_interleg_angle
+
+    t = ca.SX.sym("t")
+    T, phi, rate, tk = 0.85, 0.5, -0.3, 0.68
+    expr = spline_interleg_angle(t, -0.45, 0.2, [0.3], [0.35], T, phi, rate, tk)
+    f = ca.Function("f", [t], [expr, ca.jacobian(expr, t), ca.jacobian(ca.jacobian(expr, t), t)])
+
+    def at(x):
+        return np.array([float(v) for v in f(x)])
+
+    assert at(0.0)[:2] == pytest.approx([-0.45, 0.2])
+    assert at(0.3)[0] == pytest.approx(0.35)
+    eps = 1e-7
+    assert at(0.3 - eps) == pytest.approx(at(0.3 + eps), abs=1e-4)      # C2 at the extra knot
+    assert at(tk - eps)[:2] == pytest.approx(at(tk + eps)[:2], abs=1e-5)  # C1 into the line
+    assert at(T)[:2] == pytest.approx([phi, rate])
+
+
+def test_compiled_function_returns_sparse_outputs_dense():
+    from symbolic.compiled import CompiledFunction
+
+    x = ca.SX.sym("x", 3)
+    jac = ca.jacobian(ca.vertcat(x[0] * x[1], ca.sin(x[2])), x)   # structural zeros
+    f = CompiledFunction(ca.Function("sparse_jacobian", [x], [jac]))
+    (out,) = f(np.array([2.0, 3.0, 0.5]))
+    assert out == pytest.approx(np.array([[3.0, 2.0, 0.0], [0.0, 0.0, math.cos(0.5)]]))

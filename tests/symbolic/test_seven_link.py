@@ -1,0 +1,45 @@
+"""The seven-link walker's mode-switching mechanics (issue 4, in progress)."""
+import math
+
+import numpy as np
+import pytest
+
+from symbolic.seven_link import HEEL, HIP, KNEE_LATCH, TOE, SevenLinkMechanics
+
+
+@pytest.fixture(scope="module")
+def mechanics():
+    return SevenLinkMechanics()
+
+
+def single_stance(mechanics, lean=0.05, trailing=-0.25):
+    """Foot 1 flat on the floor, both knees latched, leg 2 swung back off the floor, at rest."""
+    p = mechanics.parameters
+    q = np.zeros(9)
+    q[0], q[1] = -0.6 * math.sin(lean), p.foot_radius + 0.6 * math.cos(lean)
+    q[3] = q[4] = lean
+    q[6] = q[7] = trailing
+    q[2] = 0.5 * (q[3] + q[6])
+    anchors = np.array([-p.heel_ankle, p.foot_length - p.heel_ankle, 0.0, 0.0])
+    return q, np.zeros(9), [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["1"], TOE["1"]], anchors
+
+
+def test_continuous_phase_conserves_energy_on_its_constraints(mechanics):
+    q, qd, active, anchors = single_stance(mechanics)
+    e0 = mechanics.energy(q, qd)
+    q1, qd1, active1, anchors1, events = mechanics.simulate(q, qd, active, anchors, 0.06)
+    assert events == []                                           # no contact change yet
+    assert abs(mechanics.energy(q1, qd1) - e0) < 1e-6 * abs(e0)
+    phi = mechanics.terms(q1, qd1, np.zeros(3), anchors1)[4]
+    rows = [r for c in active1 for r in c.rows]
+    assert np.max(np.abs(phi[rows])) < 1e-9
+    assert qd1[3] > 0                                             # it falls forwards over the stance foot
+
+
+def test_trailing_toe_strikes_and_impacts_only_dissipate(mechanics):
+    q, qd, active, anchors = single_stance(mechanics)
+    e0 = mechanics.energy(q, qd)
+    q1, qd1, _, _, events = mechanics.simulate(q, qd, active, anchors, 0.07)
+    assert events and events[0][1] == "impact" and events[0][2][0] == "toe_2"
+    assert 0.06 < events[0][0] < 0.07
+    assert mechanics.energy(q1, qd1) < e0
