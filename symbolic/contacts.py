@@ -98,6 +98,11 @@ def accelerations(M, f, J, Jdqd, active):
     return _solve_kkt(M, J[rows], f, -Jdqd[rows])
 
 
+#: normal accelerations [m/s^2] below this count as zero: with redundant contacts (two flat
+#: feet in a closed chain) the others hold a removed contact in place up to rounding
+RELEASE_TOLERANCE = 1e-8
+
+
 def release(M, f, J, Jdqd, active):
     """Drop unilateral contacts whose point would accelerate away without them; return the kept list."""
     active = list(active)
@@ -110,7 +115,7 @@ def release(M, f, J, Jdqd, active):
             others = [o for o in active if o is not c]
             qdd, _ = accelerations(M, f, J, Jdqd, others)
             normal_acceleration = J[c.normal_row] @ qdd + Jdqd[c.normal_row]
-            if normal_acceleration > 0:
+            if normal_acceleration > RELEASE_TOLERANCE:
                 active = others
                 changed = True
                 break

@@ -43,3 +43,17 @@ def test_trailing_toe_strikes_and_impacts_only_dissipate(mechanics):
     assert events and events[0][1] == "impact" and events[0][2][0] == "toe_2"
     assert 0.06 < events[0][0] < 0.07
     assert mechanics.energy(q1, qd1) < e0
+
+
+def test_double_support_on_two_flat_feet_does_not_chatter(mechanics):
+    """Both feet flat, knees latched, ankles free: a closed chain with redundant contacts.
+    The legs tip about the ankles with the feet flat; no contact is released or re-made."""
+    p = mechanics.parameters
+    q = np.array([0.0, p.leg_length, 0, 0, 0, 0, 0, 0, 0.0])
+    anchors = np.array([-p.heel_ankle, p.foot_length - p.heel_ankle] * 2)
+    active = [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["1"], TOE["1"], HEEL["2"], TOE["2"]]
+    e0 = mechanics.energy(q, np.zeros(9))
+    q1, qd1, active1, _, events = mechanics.simulate(q, np.zeros(9), active, anchors, 0.2)
+    assert events == [] and len(active1) == len(active)
+    assert q1[0] < 0                     # the upper body's CoM is behind the hip: it tips backwards
+    assert abs(mechanics.energy(q1, qd1) - e0) < 1e-9 * abs(e0)
