@@ -57,3 +57,21 @@ def test_double_support_on_two_flat_feet_does_not_chatter(mechanics):
     assert events == [] and len(active1) == len(active)
     assert q1[0] < 0                     # the upper body's CoM is behind the hip: it tips backwards
     assert abs(mechanics.energy(q1, qd1) - e0) < 1e-9 * abs(e0)
+
+
+def test_realistic_walker_start_state_and_trajectory():
+    """The pieces of the controlled walker that are done: a consistent heel-strike state and
+    the hip trajectory through the nominal point (the gait itself is not solved yet)."""
+    from symbolic.realistic_walker import RealisticWalker, desired_interleg
+
+    walker = RealisticWalker()
+    q, qd, active, anchors = walker.initial_state()
+    phi = walker.mechanics.terms(q, qd, np.zeros(3), anchors)[4]
+    rows = [r for c in active for r in c.rows]
+    assert np.max(np.abs(phi[rows])) < 1e-10
+    J = walker.mechanics.terms(q, qd, np.zeros(3), anchors)[2]
+    assert np.max(np.abs(J[rows] @ qd)) < 1e-10
+    c = walker.control
+    angle, rate = desired_interleg(c, c.step_time, -0.3, 0.0)
+    assert angle == pytest.approx(c.interleg_angle)
+    assert rate == pytest.approx(c.retraction_speed * c.interleg_angle / c.step_time)

@@ -1,0 +1,188 @@
+"""The controlled seven-link walker: hip trajectory tracking, ankle push-off, one walking step.
+
+Status (issue 4, in progress): the controllers and the step simulation below run,
+but the nominal gait (step length 0.54 l, Froude number 0.16) is not yet solved
+for, so there is no fixed point or analysis yet.
+
+Each step starts at heel strike of the leading leg, which is relabelled leg 1
+(stance); leg 2 trails.  Section II-B's control, as implemented:
+
+* the hip follows the desired interleg angle ``phi = theta_upper_2 - theta_upper_1``
+  (a spline through the extra knot to the final line of slope set by the
+  retraction speed) with a high-gain PD controller;
+* push-off: from heel strike the trailing ankle applies a constant plantar-flexing
+  torque until it has turned through a fixed range; then the swing phase starts,
+  the trailing knee's latch is released and its ankle is held at a fixed angle by
+  a PD controller;
+* the swing knee latches at full extension (knee impact); the step ends when the
+  swing foot touches the floor.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .seven_link import HEEL, HIP, KNEE_LATCH, KNEE_STOP, TOE, RealisticWalkerParameters, SevenLinkMechanics
+from .swing_leg import interleg_rate, spline_interleg_angle
+from .walker import Fall, FallKind
+
+
+@dataclass(frozen=True)
+class RealisticControl:
+    """Controller and gait parameters of the realistic walker (SI units).
+
+    Attributes
+    ----------
+    retraction_speed : float        normalized, eq. (1) [-]
+    step_time : float               nominal T* [s]
+    interleg_angle : float          nominal phi* at heel strike [rad]
+    knot_fraction : float           start of the final line [fraction of T*]
+    extra_knot : tuple              (time [fraction of T*], angle [fraction of phi*])
+    hip_gains : tuple               (Kp [N m/rad], Kd [N m s/rad])
+    ankle_gains : tuple             swing ankle (Kp, Kd)
+    swing_ankle_angle : float       foot angle relative to the lower leg in swing [rad]
+    push_off_torque : float         [N m]
+    push_off_range : float          ankle rotation during push-off [rad]
+    """
+
+    retraction_speed: float = -0.5
+    step_time: float = 0.85
+    interleg_angle: float = 0.56
+    knot_fraction: float = 0.8
+    extra_knot: tuple = (0.35, 0.1)
+    hip_gains: tuple = (300.0, 15.0)
+    ankle_gains: tuple = (10.0, 0.3)
+    swing_ankle_angle: float = 0.15
+    push_off_torque: float = 4.0
+    push_off_range: float = 0.3
+
+
+def _trajectory_function():
+    t, a0, r0, T, phi, rate, tk, t1, p1 = (ca.SX.sym(n) for n in ("t", "a0", "r0", "T", "phi", "rate", "tk",
+                                                                    "t1", "p1"))
+    expr = spline_interleg_angle(t, a0, r0, [t1], [p1], T, phi, rate, tk)
+    return ca.Function("realistic_trajectory", [t, a0, r0, T, phi, rate, tk, t1, p1],
+                       [expr, ca.jacobian(expr, t)])
+
+
+_TRAJECTORY = None
+
+
+def desired_interleg(control: RealisticControl, t, start_angle, start_rate):
+    """Desired interleg angle and rate at time ``t`` into the step [rad, rad/s]."""
+    global _TRAJECTORY
+    if _TRAJECTORY is None:
+        _TRAJECTORY = _trajectory_function()
+    c = control
+    rate = interleg_rate(c.retraction_speed, c.step_time, c.interleg_angle)
+    out = _TRAJECTORY(t, start_angle, start_rate, c.step_time, c.interleg_angle, rate,
+                      c.knot_fraction * c.step_time, c.extra_knot[0] * c.step_time,
+                      c.extra_knot[1] * c.interleg_angle)
+    return float(out[0]), float(out[1])
+
+
+SWAP = np.array([0, 1, 2, 6, 7, 8, 3, 4, 5])
+RENAME = {"heel_1": "heel_2", "heel_2": "heel_1", "toe_1": "toe_2", "toe_2": "toe_1", "knee_1": "knee_2",
+          "knee_2": "knee_1", "hip": "hip"}
+
+
+def relabel(q, qd, active, anchors):
+    """Swap the legs so that the leg that just struck becomes leg 1 (stance)."""
+    lookup = {c.name: c for c in (HIP, *HEEL.values(), *TOE.values())}
+    new = []
+    for c in active:
+        name = RENAME[c.name]
+        if name.startswith("knee"):
+            side = name[-1]
+            new.append(KNEE_LATCH[side] if c.normal_row is None else KNEE_STOP[side])
+        else:
+            new.append(lookup[name])
+    return q[SWAP], qd[SWAP], new, np.asarray(anchors)[[2, 3, 0, 1]]
+
+
+@dataclass(frozen=True)
+class WalkingStep:
+    """One simulated step from heel strike to heel strike (after relabelling)."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    active: tuple
+    anchors: np.ndarray
+    step_time: float
+    step_length: float
+    events: tuple
+
+
+class RealisticWalker:
+    """The seven-link walker with its controllers (issue 4, in progress)."""
+
+    def __init__(self, parameters: RealisticWalkerParameters | None = None, control: RealisticControl | None = None,
+                 dt: float = 1e-3):
+        self.parameters = parameters or RealisticWalkerParameters()
+        self.control = control or RealisticControl()
+        self.mechanics = SevenLinkMechanics(self.parameters)
+        self.dt = dt
+
+    def walk_step(self, q, qd, active, anchors, max_time: float = 2.0):
+        """Simulate one step; return a :class:`WalkingStep` or a :class:`~symbolic.walker.Fall`."""
+        m, c = self.mechanics, self.control
+        active, anchors = list(active), np.array(anchors, dtype=float)
+        start_angle, start_rate = q[6] - q[3], qd[6] - qd[3]
+        ankle_start = q[8] - q[7]
+        pushing, swinging = True, False
+        t, events = 0.0, []
+        x_stance = float(q[0])
+        while t < max_time:
+            names = {k.name for k in active}
+            if pushing and (q[8] - q[7] <= ankle_start - c.push_off_range or not names & {"heel_2", "toe_2"}):
+                pushing, swinging = False, True
+                active = [KNEE_STOP["2"] if k.name == "knee_2" else k for k in active]
+                events.append((t, "swing", ()))
+
+            def controller(time, q_, qd_):
+                phi_d, rate_d = desired_interleg(c, t + time, start_angle, start_rate)
+                hip = c.hip_gains[0] * (phi_d - (q_[6] - q_[3])) + c.hip_gains[1] * (rate_d - (qd_[6] - qd_[3]))
+                if pushing:
+                    ankle = -c.push_off_torque
+                else:
+                    ankle = (c.ankle_gains[0] * (c.swing_ankle_angle - (q_[8] - q_[7]))
+                             - c.ankle_gains[1] * (qd_[8] - qd_[7]))
+                return np.array([hip, 0.0, ankle])
+
+            q, qd, active, anchors, ev = m.simulate(q, qd, active, anchors, self.dt, dt=self.dt,
+                                                    controller=controller)
+            events += [(t + e[0], e[1], e[2]) for e in ev]
+            t += self.dt
+            hip_height = q[1]
+            if hip_height < 0.3:
+                return Fall(FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD, "the hip dropped below 0.3 m", t)
+            struck = [e for e in ev if e[1] == "impact" and swinging and any(n in ("heel_2", "toe_2") for n in e[2])]
+            if struck:
+                length = float(q[0] - x_stance) * 2
+                q, qd, active, anchors = relabel(q, qd, active, anchors)
+                return WalkingStep(q, qd, tuple(active), anchors, t, length, tuple(events))
+        return Fall(FallKind.BACKWARD, f"no heel strike within {max_time} s", t)
+
+    def initial_state(self, speed: float = 0.4):
+        """A consistent state just after heel strike: leading heel and trailing toe on the floor."""
+        p, c = self.parameters, self.control
+        half = 0.5 * c.interleg_angle
+        q = np.zeros(9)
+        q[3] = q[4] = half           # leg 1 leads (foot ahead of the hip), knee straight
+        q[6] = q[7] = -half          # leg 2 trails
+        q[8] = -0.3                  # trailing foot tilted forward onto its toe
+        leg = p.upper_leg_length + p.lower_leg_length
+        q[0] = -leg * math.sin(half) + p.heel_ankle
+        q[1] = leg * math.cos(half) + p.foot_radius
+        m = self.mechanics
+        rolled = m.terms(q, np.zeros(9), np.zeros(3), np.zeros(4))[6]
+        anchors = np.array(rolled)
+        active = [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["1"], TOE["2"]]
+        q, _ = m.project(q, np.zeros(9), active, anchors, iterations=30)
+        qd = np.zeros(9)
+        qd[0] = speed
+        q, qd = m.project(q, qd, active, anchors)
+        return q, qd, active, anchors
