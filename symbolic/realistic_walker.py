@@ -182,7 +182,10 @@ class RealisticWalker:
         anchors = np.array(rolled)
         active = [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["1"], TOE["2"]]
         q, _ = m.project(q, np.zeros(9), active, anchors, iterations=30)
-        qd = np.zeros(9)
-        qd[0] = speed
-        q, qd = m.project(q, qd, active, anchors)
-        return q, qd, active, anchors
+        # the admissible velocities span the null space of the active constraints; take the
+        # smallest one whose hip moves forwards at `speed`
+        J = m.terms(q, np.zeros(9), np.zeros(3), anchors)[2][[r for k in active for r in k.rows]]
+        _, sv, vt = np.linalg.svd(J)
+        null = vt[np.sum(sv > 1e-10):].T
+        coeff = np.linalg.lstsq(null[:1], [speed], rcond=None)[0]
+        return q, null @ coeff, active, anchors

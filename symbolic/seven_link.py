@@ -136,6 +136,9 @@ KNEE_STOP = {s: Constraint(f"knee_{s}", (r,), normal_row=r) for s, r in (("1", 1
 KNEE_LATCH = {s: Constraint(f"knee_{s}", (r,)) for s, r in (("1", 1), ("2", 2))}
 HEEL = {"1": Constraint("heel_1", (3, 4), normal_row=4), "2": Constraint("heel_2", (7, 8), normal_row=8)}
 TOE = {"1": Constraint("toe_1", (5, 6), normal_row=6), "2": Constraint("toe_2", (9, 10), normal_row=10)}
+#: a gap counts as a violation below this [m or rad]: a contact released at rest must not be
+#: re-made by the rounding of the projection
+GAP_TOLERANCE = 1e-9
 #: existing floor contacts are checked for a pulling impulse in this order (section II-B)
 IMPACT_ORDER = ("toe_1", "toe_2", "heel_1", "heel_2")
 
@@ -234,7 +237,7 @@ class SevenLinkMechanics:
         out = []
         for side in ("1", "2"):
             for c in (HEEL[side], TOE[side], KNEE_STOP[side]):
-                if c.name not in names and phi[c.normal_row] < 0:
+                if c.name not in names and phi[c.normal_row] < -GAP_TOLERANCE:
                     out.append((c, phi[c.normal_row]))
         return out
 
