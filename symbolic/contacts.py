@@ -12,10 +12,9 @@ the rows of all constraints stacked.  A :class:`Constraint` names a block of row
 The rules, in the paper's words made exact:
 
 * **release** (:func:`release`), in every integration step: for each active
-  unilateral contact, the accelerations are computed once more *without* it;
-  if its contact point would then accelerate away from the floor (normal
-  acceleration > 0) the contact is released.  Contacts are checked in the
-  given order, one release per pass, until none is released.
+  unilateral contact, the accelerations are computed once more *without* it
+  (the other contacts kept); if its contact point would then accelerate away
+  from the floor (normal acceleration > 0) the contact is released.
 * **creation and impact** (:func:`impact`): when a constraint's gap becomes
   negative the contact is created and an impact computed in which the existing
   unilateral contacts are initially kept; the impulses of those existing
@@ -27,6 +26,7 @@ The rules, in the paper's words made exact:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import combinations
 
 import casadi as ca
 import numpy as np
@@ -69,25 +69,17 @@ def _rows(active):
 
 
 def _solve_kkt(M, Ja, top, bottom):
-    """Solve [[M, -Jaᵀ], [Ja, 0]] [x; force] = [top; bottom], dropping dependent rows.
+    """Solve M x = top + Jaᵀ force with Ja x = bottom, for (x, force).
 
-    A body with two floor contacts has two parallel horizontal rows (the paper
-    keeps one horizontal and two vertical constraints for a flat foot); the later
-    of two dependent rows is dropped and its force reported as zero.
+    With redundant rows (the heel and toe of a flat foot share the horizontal
+    direction; two flat feet close a loop) the forces are not unique; the
+    minimum-norm forces are taken, which share a load evenly between contacts.
     """
-    n = M.shape[0]
-    keep = []
-    for i in range(Ja.shape[0]):
-        trial = keep + [i]
-        if np.linalg.matrix_rank(Ja[trial], tol=1e-9 * max(1.0, np.abs(Ja).max())) == len(trial):
-            keep = trial
-    Jk = Ja[keep]
-    m = len(keep)
-    kkt = np.block([[M, -Jk.T], [Jk, np.zeros((m, m))]])
-    sol = np.linalg.solve(kkt, np.concatenate([top, bottom[keep]]))
-    force = np.zeros(Ja.shape[0])
-    force[keep] = sol[n:]
-    return sol[:n], force
+    Minv_top = np.linalg.solve(M, top)
+    Minv_JT = np.linalg.solve(M, Ja.T)
+    schur = Ja @ Minv_JT
+    force = np.linalg.pinv(schur, rcond=1e-10, hermitian=True) @ (bottom - Ja @ Minv_top)
+    return Minv_top + Minv_JT @ force, force
 
 
 def accelerations(M, f, J, Jdqd, active):
@@ -103,23 +95,48 @@ def accelerations(M, f, J, Jdqd, active):
 RELEASE_TOLERANCE = 1e-8
 
 
+def _subsets(items):
+    """All subsets of ``items``, largest first, each in the given order."""
+    return [list(c) for k in range(len(items), -1, -1) for c in combinations(items, k)]
+
+
 def release(M, f, J, Jdqd, active):
-    """Drop unilateral contacts whose point would accelerate away without them; return the kept list."""
+    """The active set that the floor can hold this instant; return the kept list.
+
+    First the paper's test: each active unilateral contact is tested on its own
+    (the others kept) and released if its point would then accelerate away.  The
+    result must be consistent: every kept contact pushes (normal force >= 0) and
+    no released one accelerates into the floor.  When it is not (contacts that
+    share a load, such as the heel and toe of one foot, can each pass the test
+    alone but not together) the largest consistent subset is taken instead, in
+    the given order (the complementarity conditions of rigid contact, solved by
+    enumeration; a walker has at most four floor contacts).
+    """
     active = list(active)
-    changed = True
-    while changed:
-        changed = False
-        for c in active:
-            if not c.unilateral:
-                continue
-            others = [o for o in active if o is not c]
-            qdd, _ = accelerations(M, f, J, Jdqd, others)
-            normal_acceleration = J[c.normal_row] @ qdd + Jdqd[c.normal_row]
-            if normal_acceleration > RELEASE_TOLERANCE:
-                active = others
-                changed = True
-                break
-    return active
+    unilateral = [c for c in active if c.unilateral]
+    bilateral = [c for c in active if not c.unilateral]
+    leaving = []
+    for c in unilateral:
+        others = [o for o in active if o is not c]
+        qdd, _ = accelerations(M, f, J, Jdqd, others)
+        if J[c.normal_row] @ qdd + Jdqd[c.normal_row] > RELEASE_TOLERANCE:
+            leaving.append(c)
+    first = [c for c in unilateral if c not in leaving]
+    for kept in [first] + _subsets(unilateral):
+        qdd, force = accelerations(M, f, J, Jdqd, bilateral + kept)
+        if _admissible(bilateral + kept, force, [c for c in unilateral if c not in kept],
+                       lambda c: J[c.normal_row] @ qdd + Jdqd[c.normal_row], RELEASE_TOLERANCE):
+            return bilateral + kept
+    return bilateral + first
+
+
+def _admissible(active, force, released, normal_rate, tolerance):
+    i = 0
+    for c in active:
+        if c.unilateral and force[i + c.rows.index(c.normal_row)] < -tolerance:
+            return False
+        i += len(c.rows)
+    return all(normal_rate(c) >= -tolerance for c in released)
 
 
 @dataclass(frozen=True)
@@ -132,8 +149,19 @@ class ImpactResult:
     released: tuple  #: names of existing contacts released by the iteration
 
 
+#: impulses [N s] and separation velocities [m/s] below this count as zero
+IMPACT_TOLERANCE = 1e-9
+
+
 def impact(M, J, qd_minus, existing, new, order=None) -> ImpactResult:
     """Plastic impact that creates ``new`` constraints and keeps admissible ``existing`` ones.
+
+    The paper's iteration first: the existing unilateral contacts are kept, and
+    checked in ``order``; the first with a negative normal impulse is released and
+    the impact solved again.  Its result must leave every released contact
+    separating (normal velocity >= 0); if it does not, the largest admissible set
+    of the touching contacts is taken instead (impulses >= 0, released contacts
+    separating), as for :func:`release`.
 
     Parameters
     ----------
@@ -150,16 +178,32 @@ def impact(M, J, qd_minus, existing, new, order=None) -> ImpactResult:
     if order is not None:
         rank = {name: i for i, name in enumerate(order)}
         check.sort(key=lambda c: rank.get(c.name, len(rank)))
-    released = []
-    while True:
-        rows = _rows(active)
+
+    def solve(constraints):
+        rows = _rows(constraints)
         qd, impulse = _solve_kkt(M, J[rows], M @ qd_minus, np.zeros(len(rows)))
         by_name, i = {}, 0
-        for c in active:
+        for c in constraints:
             by_name[c.name] = impulse[i:i + len(c.rows)]
             i += len(c.rows)
+        return qd, impulse, by_name
+
+    released = []
+    while True:
+        qd, impulse, by_name = solve(active)
         wrong = next((c for c in check if c in active and by_name[c.name][c.rows.index(c.normal_row)] < 0), None)
         if wrong is None:
-            return ImpactResult(qd, tuple(active), by_name, tuple(released))
+            break
         active.remove(wrong)
-        released.append(wrong.name)
+        released.append(wrong)
+    touching = [c for c in active + released if c.unilateral]
+    if all(J[c.normal_row] @ qd >= -IMPACT_TOLERANCE for c in released):
+        return ImpactResult(qd, tuple(active), by_name, tuple(c.name for c in released))
+    bilateral = [c for c in active if not c.unilateral]
+    for kept in _subsets(touching):
+        qd, impulse, by_name = solve(bilateral + kept)
+        gone = [c for c in touching if c not in kept]
+        if _admissible(bilateral + kept, impulse, gone, lambda c: J[c.normal_row] @ qd, IMPACT_TOLERANCE):
+            return ImpactResult(qd, tuple(bilateral + kept), by_name,
+                                tuple(c.name for c in gone if c in existing))
+    raise RuntimeError("no admissible set of contacts for this impact")

@@ -7,13 +7,15 @@ for, so there is no fixed point or analysis yet.
 Each step starts at heel strike of the leading leg, which is relabelled leg 1
 (stance); leg 2 trails.  Section II-B's control, as implemented:
 
-* the hip follows the desired interleg angle ``phi = theta_upper_2 - theta_upper_1``
-  (a spline through the extra knot to the final line of slope set by the
-  retraction speed) with a high-gain PD controller;
 * push-off: from heel strike the trailing ankle applies a constant plantar-flexing
-  torque until it has turned through a fixed range; then the swing phase starts,
-  the trailing knee's latch is released and its ankle is held at a fixed angle by
-  a PD controller;
+  torque until it has turned through a fixed range (or the foot has left the
+  floor); the hip is free meanwhile;
+* then the swing phase starts (as on Meta, section II-C): the trailing knee's latch
+  is released, its ankle is held at a fixed angle by a PD controller, and the hip
+  follows the desired interleg angle ``phi = theta_upper_2 - theta_upper_1`` (a
+  spline from the actual angle and rate at swing start, through the extra knot, to
+  the final line whose slope is set by the retraction speed) with a high-gain PD
+  controller;
 * the swing knee latches at full extension (knee impact); the step ends when the
   swing foot touches the floor.
 """
@@ -71,15 +73,21 @@ def _trajectory_function():
 _TRAJECTORY = None
 
 
-def desired_interleg(control: RealisticControl, t, start_angle, start_rate):
-    """Desired interleg angle and rate at time ``t`` into the step [rad, rad/s]."""
+def desired_interleg(control: RealisticControl, t, start_angle, start_rate, start_time: float = 0.0):
+    """Desired interleg angle and rate at time ``t`` after heel strike [rad, rad/s].
+
+    The spline starts at ``start_time`` (the start of the swing phase, when hip
+    tracking begins) from the actual interleg angle and rate there; knot times are
+    fractions of T* after heel strike, as on Meta.
+    """
     global _TRAJECTORY
     if _TRAJECTORY is None:
         _TRAJECTORY = _trajectory_function()
     c = control
     rate = interleg_rate(c.retraction_speed, c.step_time, c.interleg_angle)
-    out = _TRAJECTORY(t, start_angle, start_rate, c.step_time, c.interleg_angle, rate,
-                      c.knot_fraction * c.step_time, c.extra_knot[0] * c.step_time,
+    s = start_time
+    out = _TRAJECTORY(t - s, start_angle, start_rate, c.step_time - s, c.interleg_angle, rate,
+                      c.knot_fraction * c.step_time - s, c.extra_knot[0] * c.step_time - s,
                       c.extra_knot[1] * c.interleg_angle)
     return float(out[0]), float(out[1])
 
@@ -130,7 +138,7 @@ class RealisticWalker:
         """Simulate one step; return a :class:`WalkingStep` or a :class:`~symbolic.walker.Fall`."""
         m, c = self.mechanics, self.control
         active, anchors = list(active), np.array(anchors, dtype=float)
-        start_angle, start_rate = q[6] - q[3], qd[6] - qd[3]
+        start_angle, start_rate, start_time = q[6] - q[3], qd[6] - qd[3], 0.0
         ankle_start = q[8] - q[7]
         pushing, swinging = True, False
         t, events = 0.0, []
@@ -140,10 +148,13 @@ class RealisticWalker:
             if pushing and (q[8] - q[7] <= ankle_start - c.push_off_range or not names & {"heel_2", "toe_2"}):
                 pushing, swinging = False, True
                 active = [KNEE_STOP["2"] if k.name == "knee_2" else k for k in active]
+                start_angle, start_rate, start_time = q[6] - q[3], qd[6] - qd[3], t
                 events.append((t, "swing", ()))
 
             def controller(time, q_, qd_):
-                phi_d, rate_d = desired_interleg(c, t + time, start_angle, start_rate)
+                if pushing:  # the hip is left free during push-off; tracking starts with the swing
+                    return np.array([0.0, 0.0, -c.push_off_torque])
+                phi_d, rate_d = desired_interleg(c, t + time, start_angle, start_rate, start_time)
                 hip = c.hip_gains[0] * (phi_d - (q_[6] - q_[3])) + c.hip_gains[1] * (rate_d - (qd_[6] - qd_[3]))
                 if pushing:
                     ankle = -c.push_off_torque
