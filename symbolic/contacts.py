@@ -191,7 +191,8 @@ def impact(M, J, qd_minus, existing, new, order=None) -> ImpactResult:
     released = []
     while True:
         qd, impulse, by_name = solve(active)
-        wrong = next((c for c in check if c in active and by_name[c.name][c.rows.index(c.normal_row)] < 0), None)
+        wrong = next((c for c in check if c in active
+                      and by_name[c.name][c.rows.index(c.normal_row)] < -IMPACT_TOLERANCE), None)
         if wrong is None:
             break
         active.remove(wrong)

@@ -56,7 +56,7 @@ class RealisticControl:
     knot_fraction: float = 0.8
     extra_knot: tuple = (0.35, 0.1)
     hip_gains: tuple = (300.0, 15.0)
-    ankle_gains: tuple = (10.0, 0.3)
+    ankle_gains: tuple = (0.5, 0.015)
     swing_ankle_angle: float = 0.15
     push_off_torque: float = 4.0
     push_off_range: float = 0.3
@@ -163,8 +163,11 @@ class RealisticWalker:
                              - c.ankle_gains[1] * (qd_[8] - qd_[7]))
                 return np.array([hip, 0.0, ankle])
 
-            q, qd, active, anchors, ev = m.simulate(q, qd, active, anchors, self.dt, dt=self.dt,
-                                                    controller=controller)
+            try:
+                q, qd, active, anchors, ev = m.simulate(q, qd, active, anchors, self.dt, dt=self.dt,
+                                                        controller=controller)
+            except RuntimeError as exc:  # no admissible contact set: the walker is tumbling
+                return Fall(FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD, str(exc), t)
             events += [(t + e[0], e[1], e[2]) for e in ev]
             t += self.dt
             hip_height = q[1]

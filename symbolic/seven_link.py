@@ -139,6 +139,8 @@ TOE = {"1": Constraint("toe_1", (5, 6), normal_row=6), "2": Constraint("toe_2", 
 #: a gap counts as a violation below this [m or rad]: a contact released at rest must not be
 #: re-made by the rounding of the projection
 GAP_TOLERANCE = 1e-9
+#: a constraint met slower than this [m/s or rad/s] is joined without an impact
+CONTACT_SPEED = 1e-6
 #: existing floor contacts are checked for a pulling impulse in this order (section II-B)
 IMPACT_ORDER = ("toe_1", "toe_2", "heel_1", "heel_2")
 
@@ -281,9 +283,17 @@ class SevenLinkMechanics:
                         new.append(c)
                         anchors[["heel_1", "toe_1", "heel_2", "toe_2"].index(c.name)] = rolled[
                             ["heel_1", "toe_1", "heel_2", "toe_2"].index(c.name)]
-                result = self.impact(q1, qd1, active, new, anchors)
-                events.append((t + hi, "impact", tuple(c.name for c in new) + tuple(f"-{n}" for n in result.released)))
-                active, qd1 = list(result.active), result.qd
+                J = self.terms(q1, qd1, u, anchors)[2]
+                if max(abs(J[c.rows[-1]] @ qd1) for c in new) < CONTACT_SPEED:
+                    # arriving at rest relative to the floor: no impact, the contact simply
+                    # joins the active set and the release test decides whether it holds
+                    events.append((t + hi, "contact", tuple(c.name for c in new)))
+                    active = active + new
+                else:
+                    result = self.impact(q1, qd1, active, new, anchors)
+                    events.append((t + hi, "impact",
+                                   tuple(c.name for c in new) + tuple(f"-{n}" for n in result.released)))
+                    active, qd1 = list(result.active), result.qd
                 q1, qd1 = self.project(q1, qd1, active, anchors)
                 h = hi
             q, qd, t = q1, qd1, t + h
