@@ -1,8 +1,10 @@
 """The controlled seven-link walker: hip trajectory tracking, ankle push-off, one walking step.
 
-Status (issue 4, in progress): the controllers and the step simulation below run,
-but the nominal gait (step length 0.54 l, Froude number 0.16) is not yet solved
-for, so there is no fixed point or analysis yet.
+Status (issue 4, in progress): the controllers and the step simulation below run
+(from :meth:`RealisticWalker.initial_state` the first step goes cleanly through
+foot flat, push-off, swing, knee impact and heel strike), but the nominal gait
+(step length 0.54 l, Froude number 0.16) is not yet solved for: with the default
+parameters the walker rocks back in the second step's double support and falls.
 
 Each step starts at heel strike of the leading leg, which is relabelled leg 1
 (stance); leg 2 trails.  Section II-B's control, as implemented:
@@ -156,11 +158,8 @@ class RealisticWalker:
                     return np.array([0.0, 0.0, -c.push_off_torque])
                 phi_d, rate_d = desired_interleg(c, t + time, start_angle, start_rate, start_time)
                 hip = c.hip_gains[0] * (phi_d - (q_[6] - q_[3])) + c.hip_gains[1] * (rate_d - (qd_[6] - qd_[3]))
-                if pushing:
-                    ankle = -c.push_off_torque
-                else:
-                    ankle = (c.ankle_gains[0] * (c.swing_ankle_angle - (q_[8] - q_[7]))
-                             - c.ankle_gains[1] * (qd_[8] - qd_[7]))
+                ankle = (c.ankle_gains[0] * (c.swing_ankle_angle - (q_[8] - q_[7]))
+                         - c.ankle_gains[1] * (qd_[8] - qd_[7]))
                 return np.array([hip, 0.0, ankle])
 
             try:

@@ -141,6 +141,8 @@ TOE = {"1": Constraint("toe_1", (5, 6), normal_row=6), "2": Constraint("toe_2", 
 GAP_TOLERANCE = 1e-9
 #: a constraint met slower than this [m/s or rad/s] is joined without an impact
 CONTACT_SPEED = 1e-6
+#: the four floor circles, in the order of the rolling anchors
+CIRCLES = ("heel_1", "toe_1", "heel_2", "toe_2")
 #: existing floor contacts are checked for a pulling impulse in this order (section II-B)
 IMPACT_ORDER = ("toe_1", "toe_2", "heel_1", "heel_2")
 
@@ -281,8 +283,8 @@ class SevenLinkMechanics:
                         new.append(KNEE_LATCH[c.name[-1]])
                     else:
                         new.append(c)
-                        anchors[["heel_1", "toe_1", "heel_2", "toe_2"].index(c.name)] = rolled[
-                            ["heel_1", "toe_1", "heel_2", "toe_2"].index(c.name)]
+                        k = CIRCLES.index(c.name)
+                        anchors[k] = rolled[k]
                 J = self.terms(q1, qd1, u, anchors)[2]
                 if max(abs(J[c.rows[-1]] @ qd1) for c in new) < CONTACT_SPEED:
                     # arriving at rest relative to the floor: no impact, the contact simply
