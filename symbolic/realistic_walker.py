@@ -1,10 +1,11 @@
 """The controlled seven-link walker: hip trajectory tracking, ankle push-off, one walking step.
 
 Status (issue 4, in progress): the controllers and the step simulation below run
-(from :meth:`RealisticWalker.initial_state` the first step goes cleanly through
-foot flat, push-off, swing, knee impact and heel strike), but the nominal gait
-(step length 0.54 l, Froude number 0.16) is not yet solved for: with the default
-parameters the walker rocks back in the second step's double support and falls.
+and with the default parameters the walker walks from
+:meth:`RealisticWalker.initial_state` into a steady gait of about 0.875 s per
+step (foot flat, push-off, swing, knee impact, heel strike each step), but the
+nominal gait (step length 0.54 l, Froude number 0.16) is not yet solved for, and
+other parameter sets still end in a scuffed swing foot after a few steps.
 
 Each step starts at heel strike of the leading leg, which is relabelled leg 1
 (stance); leg 2 trails.  Section II-B's control, as implemented:
@@ -38,6 +39,9 @@ from .walker import Fall, FallKind
 class RealisticControl:
     """Controller and gait parameters of the realistic walker (SI units).
 
+    The defaults come from a grid search for a sustained gait (about 0.875 s per
+    step, 0.35 m steps, not yet the nominal gait the paper prescribes).
+
     Attributes
     ----------
     retraction_speed : float        normalized, eq. (1) [-]
@@ -56,12 +60,12 @@ class RealisticControl:
     step_time: float = 0.85
     interleg_angle: float = 0.56
     knot_fraction: float = 0.8
-    extra_knot: tuple = (0.35, 0.1)
+    extra_knot: tuple = (0.5, 0.3)
     hip_gains: tuple = (300.0, 15.0)
     ankle_gains: tuple = (0.5, 0.015)
-    swing_ankle_angle: float = 0.15
-    push_off_torque: float = 4.0
-    push_off_range: float = 0.3
+    swing_ankle_angle: float = 0.3
+    push_off_torque: float = 3.0
+    push_off_range: float = 0.4
 
 
 def _trajectory_function():
@@ -172,12 +176,22 @@ class RealisticWalker:
             hip_height = q[1]
             if hip_height < 0.3:
                 return Fall(FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD, "the hip dropped below 0.3 m", t)
-            struck = [e for e in ev if e[1] == "impact" and swinging and any(n in ("heel_2", "toe_2") for n in e[2])]
-            if struck:
+            landed = swinging and any(e[1] in ("impact", "contact") and {"heel_2", "toe_2"} & set(e[2]) for e in ev)
+            if landed and KNEE_LATCH["2"] in active and self._swing_ahead(q):
                 length = float(q[0] - x_stance) * 2
                 q, qd, active, anchors = relabel(q, qd, active, anchors)
                 return WalkingStep(q, qd, tuple(active), anchors, t, length, tuple(events))
         return Fall(FallKind.BACKWARD, f"no heel strike within {max_time} s", t)
+
+    def _swing_ahead(self, q) -> bool:
+        """Heel strike ends the step only with the swing ankle ahead of the stance ankle (a foot
+        that meets the floor earlier, with its knee still bent, is a scuff, not a step)."""
+        p = self.parameters
+
+        def ankle_ahead_of_hip(upper, lower):
+            return p.upper_leg_length * math.sin(q[upper]) + p.lower_leg_length * math.sin(q[lower])
+
+        return ankle_ahead_of_hip(6, 7) > ankle_ahead_of_hip(3, 4)
 
     def initial_state(self, speed: float = 0.4):
         """A consistent state just after heel strike: leading heel and trailing toe on the floor."""

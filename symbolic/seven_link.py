@@ -139,8 +139,9 @@ TOE = {"1": Constraint("toe_1", (5, 6), normal_row=6), "2": Constraint("toe_2", 
 #: a gap counts as a violation below this [m or rad]: a contact released at rest must not be
 #: re-made by the rounding of the projection
 GAP_TOLERANCE = 1e-9
-#: a constraint met slower than this [m/s or rad/s] is joined without an impact
-CONTACT_SPEED = 1e-6
+#: a constraint met slower than this [m/s or rad/s] is joined without an impact: it ends the
+#: Zeno cascade of ever smaller impacts between a landing flat foot and the trailing foot
+CONTACT_SPEED = 1e-3
 #: the four floor circles, in the order of the rolling anchors
 CIRCLES = ("heel_1", "toe_1", "heel_2", "toe_2")
 #: existing floor contacts are checked for a pulling impulse in this order (section II-B)

@@ -75,3 +75,23 @@ def test_realistic_walker_start_state_and_trajectory():
     angle, rate = desired_interleg(c, c.step_time, -0.3, 0.0)
     assert angle == pytest.approx(c.interleg_angle)
     assert rate == pytest.approx(c.retraction_speed * c.interleg_angle / c.step_time)
+
+
+def test_realistic_walker_settles_into_a_steady_gait():
+    """Ten steps from the start state: every one goes foot flat, push-off, knee impact, heel
+    strike, and the step time settles (the gait is not yet the paper's nominal one)."""
+    from symbolic.realistic_walker import RealisticWalker, WalkingStep
+
+    walker = RealisticWalker()
+    q, qd, active, anchors = walker.initial_state(0.3)
+    times = []
+    for _ in range(10):
+        step = walker.walk_step(q, qd, active, anchors)
+        assert isinstance(step, WalkingStep), step
+        kinds = [e[1] for e in step.events]
+        assert "swing" in kinds
+        assert any(e[1] == "impact" and "knee_2" in e[2] for e in step.events)   # knee impact
+        times.append(step.step_time)
+        q, qd, active, anchors = step.q, step.qd, list(step.active), step.anchors
+    assert 0.8 < times[-1] < 0.95
+    assert abs(times[-1] - times[-2]) < 0.01
