@@ -2,10 +2,12 @@
 
 Status (issue 4, in progress): the controllers and the step simulation below run
 and with the default parameters the walker walks from
-:meth:`RealisticWalker.initial_state` into a steady gait of about 0.875 s per
-step (foot flat, push-off, swing, knee impact, heel strike each step), but the
-nominal gait (step length 0.54 l, Froude number 0.16) is not yet solved for, and
-other parameter sets still end in a scuffed swing foot after a few steps.
+:meth:`RealisticWalker.initial_state` at about 0.875 s per step (foot flat,
+push-off, swing, knee impact, heel strike each step) for some twenty steps.  That
+gait is numerically marginal: with a 0.5 ms step it falls after four steps, and
+the feet's rates at heel strike vary by about 5 % from step to step, so there is
+no fixed point yet; nor is the nominal gait (step length 0.54 l, Froude number
+0.16) solved for.
 
 Each step starts at heel strike of the leading leg, which is relabelled leg 1
 (stance); leg 2 trails.  Section II-B's control, as implemented:
@@ -40,7 +42,8 @@ class RealisticControl:
     """Controller and gait parameters of the realistic walker (SI units).
 
     The defaults come from a grid search for a sustained gait (about 0.875 s per
-    step, 0.35 m steps, not yet the nominal gait the paper prescribes).
+    step, 0.35 m steps at a 1 ms time step; not yet the nominal gait the paper
+    prescribes).
 
     Attributes
     ----------
