@@ -137,11 +137,12 @@ class RealisticWalker:
     """The seven-link walker with its controllers (issue 4, in progress)."""
 
     def __init__(self, parameters: RealisticWalkerParameters | None = None, control: RealisticControl | None = None,
-                 dt: float = 1e-3):
+                 dt: float = 1e-3, hold: bool = True):
         self.parameters = parameters or RealisticWalkerParameters()
         self.control = control or RealisticControl()
         self.mechanics = SevenLinkMechanics(self.parameters)
         self.dt = dt
+        self.hold = hold  #: torques held over each time step (True) or continuous (False)
 
     def walk_step(self, q, qd, active, anchors, max_time: float = 2.0):
         """Simulate one step; return a :class:`WalkingStep` or a :class:`~symbolic.walker.Fall`."""
@@ -171,7 +172,7 @@ class RealisticWalker:
 
             try:
                 q, qd, active, anchors, ev = m.simulate(q, qd, active, anchors, self.dt, dt=self.dt,
-                                                        controller=controller)
+                                                        controller=controller, hold=self.hold)
             except RuntimeError as exc:  # no admissible contact set: the walker is tumbling
                 return Fall(FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD, str(exc), t)
             events += [(t + e[0], e[1], e[2]) for e in ev]

@@ -223,13 +223,20 @@ class SevenLinkMechanics:
 
     # -- simulation --------------------------------------------------------------
     def _rk4(self, q, qd, u, active, anchors, dt):
-        def rhs(q_, qd_):
-            return qd_, self.acceleration(q_, qd_, u, active, anchors)
+        """One RK4 step; ``u`` is a torque vector held over the step, or ``(controller, t0)``
+        for torques evaluated at every stage (continuous, ideal actuators)."""
+        def rhs(q_, qd_, tau):
+            if isinstance(u, tuple):
+                controller, t0 = u
+                torque = controller(t0 + tau, q_, qd_)
+            else:
+                torque = u
+            return qd_, self.acceleration(q_, qd_, torque, active, anchors)
 
-        k1 = rhs(q, qd)
-        k2 = rhs(q + dt / 2 * k1[0], qd + dt / 2 * k1[1])
-        k3 = rhs(q + dt / 2 * k2[0], qd + dt / 2 * k2[1])
-        k4 = rhs(q + dt * k3[0], qd + dt * k3[1])
+        k1 = rhs(q, qd, 0.0)
+        k2 = rhs(q + dt / 2 * k1[0], qd + dt / 2 * k1[1], dt / 2)
+        k3 = rhs(q + dt / 2 * k2[0], qd + dt / 2 * k2[1], dt / 2)
+        k4 = rhs(q + dt * k3[0], qd + dt * k3[1], dt)
         q = q + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
         qd = qd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
         return self.project(q, qd, active, anchors)
@@ -246,10 +253,13 @@ class SevenLinkMechanics:
                     out.append((c, phi[c.normal_row]))
         return out
 
-    def simulate(self, q, qd, active, anchors, duration, dt=1e-3, controller=None, event_tolerance=1e-9):
+    def simulate(self, q, qd, active, anchors, duration, dt=1e-3, controller=None, event_tolerance=1e-9,
+                 hold=True):
         """Integrate with contact release, creation and impacts (section II-B).
 
-        ``controller(t, q, qd) -> u`` gives the joint torques (zero if None).  Returns
+        ``controller(t, q, qd) -> u`` gives the joint torques (zero if None), held over
+        each step of ``dt`` (a discrete controller) or, with ``hold=False``, evaluated at
+        every Runge-Kutta stage (ideal continuous actuators).  Returns
         ``(q, qd, active, anchors, events)``; ``events`` lists ``(time, kind, names)``
         with kinds ``"release"``, ``"impact"``.  A floor contact is created where its
         circle touches the floor, a knee latches where it reaches full extension.
@@ -261,6 +271,8 @@ class SevenLinkMechanics:
             h = min(dt, duration - t)
             u = np.zeros(3) if controller is None else controller(t, q, qd)
             kept = self.release(q, qd, u, active, anchors)
+            if controller is not None and not hold:
+                u = (controller, t)
             if len(kept) != len(active):
                 events.append((t, "release", tuple(c.name for c in active if c not in kept)))
                 active = kept
@@ -278,7 +290,7 @@ class SevenLinkMechanics:
                 q1, qd1 = self._rk4(q, qd, u, active, anchors, hi)
                 hits = self._violations(q1, anchors, active)
                 new = []
-                rolled = self.terms(q1, qd1, u, anchors)[6]
+                rolled = self.terms(q1, qd1, np.zeros(3), anchors)[6]
                 for c, _ in hits:
                     if c.name.startswith("knee"):
                         new.append(KNEE_LATCH[c.name[-1]])
@@ -286,7 +298,7 @@ class SevenLinkMechanics:
                         new.append(c)
                         k = CIRCLES.index(c.name)
                         anchors[k] = rolled[k]
-                J = self.terms(q1, qd1, u, anchors)[2]
+                J = self.terms(q1, qd1, np.zeros(3), anchors)[2]
                 if max(abs(J[c.rows[-1]] @ qd1) for c in new) < CONTACT_SPEED:
                     # arriving at rest relative to the floor: no impact, the contact simply
                     # joins the active set and the release test decides whether it holds
