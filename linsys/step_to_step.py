@@ -54,7 +54,7 @@ class StepToStepSystem:
 
 def step_to_step_system(walker, fixed_point, failure_fraction: float = FAILURE_STEP_TIME_FRACTION):
     """(A, B, C, D) of ``walker`` at ``fixed_point``, floor height in metres."""
-    if not 0 < failure_fraction:
+    if not failure_fraction > 0:
         raise ValueError(f"failure_fraction must be positive, got {failure_fraction!r}")
     J = fixed_point.step.derivative("next_state")
     Jt = fixed_point.step.derivative("step_time")
