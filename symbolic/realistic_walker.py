@@ -1,20 +1,17 @@
 """The controlled seven-link walker: hip trajectory tracking, ankle push-off, one walking step.
 
-Status (issue 4, in progress): the controllers and the step simulation below run
-and with the default parameters the walker walks from
-:meth:`RealisticWalker.initial_state` at about 0.875 s per step (foot flat,
-push-off, swing, knee impact, heel strike each step) for some twenty steps.  That
-gait is numerically marginal: with a 0.5 ms step it falls after four steps, and
-the feet's rates at heel strike vary by about 5 % from step to step, so there is
-no fixed point yet; nor is the nominal gait (step length 0.54 l, Froude number
-0.16) solved for.
+Status (issue 4, in progress): with the default parameters the walker walks from
+:meth:`RealisticWalker.initial_state` into a limit cycle of 0.8731 s per step (foot
+flat, push-off, swing, knee impact, heel strike each step); the step times agree to
+1e-5 s at time steps of 1 and 0.5 ms.  The nominal gait of the paper (step length
+0.54 l, Froude number 0.16) is not yet solved for, and there is no step map for
+the analysis chain yet.
 
 Each step starts at heel strike of the leading leg, which is relabelled leg 1
 (stance); leg 2 trails.  Section II-B's control, as implemented:
 
 * push-off: from heel strike the trailing ankle applies a constant plantar-flexing
-  torque until it has turned through a fixed range (or the foot has left the
-  floor); the hip is free meanwhile;
+  torque until it has turned through a fixed range; the hip is free meanwhile;
 * then the swing phase starts (as on Meta, section II-C): the trailing knee's latch
   is released, its ankle is held at a fixed angle by a PD controller, and the hip
   follows the desired interleg angle ``phi = theta_upper_2 - theta_upper_1`` (a
@@ -41,9 +38,9 @@ from .walker import Fall, FallKind
 class RealisticControl:
     """Controller and gait parameters of the realistic walker (SI units).
 
-    The defaults come from a grid search for a sustained gait (about 0.875 s per
-    step, 0.35 m steps at a 1 ms time step; not yet the nominal gait the paper
-    prescribes).
+    The defaults come from a grid search for a sustained gait: a limit cycle of
+    0.8731 s per step and about 0.35 m steps, not yet the nominal gait the paper
+    prescribes.
 
     Attributes
     ----------
@@ -137,55 +134,74 @@ class RealisticWalker:
     """The seven-link walker with its controllers (issue 4, in progress)."""
 
     def __init__(self, parameters: RealisticWalkerParameters | None = None, control: RealisticControl | None = None,
-                 dt: float = 1e-3, hold: bool = True):
+                 dt: float = 1e-3, hold: bool = False):
         self.parameters = parameters or RealisticWalkerParameters()
         self.control = control or RealisticControl()
         self.mechanics = SevenLinkMechanics(self.parameters)
         self.dt = dt
-        self.hold = hold  #: torques held over each time step (True) or continuous (False)
+        #: torques continuous (False: the paper's ideal actuators) or held over each step of
+        #: dt (True: a discrete controller, as Meta's 1 kHz one)
+        self.hold = hold
 
     def walk_step(self, q, qd, active, anchors, max_time: float = 2.0):
-        """Simulate one step; return a :class:`WalkingStep` or a :class:`~symbolic.walker.Fall`."""
+        """Simulate one step; return a :class:`WalkingStep` or a :class:`~symbolic.walker.Fall`.
+
+        Two phases, each integrated from its exact start: push-off, ended where the
+        trailing ankle has turned through its range (located by bisection), as on
+        Meta; then the swing, ended at the heel strike itself (the state is the one
+        just after that impact).
+        """
         m, c = self.mechanics, self.control
         active, anchors = list(active), np.array(anchors, dtype=float)
-        start_angle, start_rate, start_time = q[6] - q[3], qd[6] - qd[3], 0.0
-        ankle_start = q[8] - q[7]
-        pushing, swinging = True, False
-        t, events = 0.0, []
+        ankle_end = q[8] - q[7] - c.push_off_range
         x_stance = float(q[0])
-        while t < max_time:
-            names = {k.name for k in active}
-            if pushing and (q[8] - q[7] <= ankle_start - c.push_off_range or not names & {"heel_2", "toe_2"}):
-                pushing, swinging = False, True
-                active = [KNEE_STOP["2"] if k.name == "knee_2" else k for k in active]
-                start_angle, start_rate, start_time = q[6] - q[3], qd[6] - qd[3], t
-                events.append((t, "swing", ()))
 
-            def controller(time, q_, qd_):
-                if pushing:  # the hip is left free during push-off; tracking starts with the swing
-                    return np.array([0.0, 0.0, -c.push_off_torque])
-                phi_d, rate_d = desired_interleg(c, t + time, start_angle, start_rate, start_time)
-                hip = c.hip_gains[0] * (phi_d - (q_[6] - q_[3])) + c.hip_gains[1] * (rate_d - (qd_[6] - qd_[3]))
-                ankle = (c.ankle_gains[0] * (c.swing_ankle_angle - (q_[8] - q_[7]))
-                         - c.ankle_gains[1] * (qd_[8] - qd_[7]))
-                return np.array([hip, 0.0, ankle])
+        def fall_of(exc_or_reason, t, qd_):
+            kind = FallKind.FORWARD if qd_[0] > 0 else FallKind.BACKWARD
+            return Fall(kind, str(exc_or_reason), t)
 
-            try:
-                q, qd, active, anchors, ev = m.simulate(q, qd, active, anchors, self.dt, dt=self.dt,
-                                                        controller=controller, hold=self.hold)
-            except RuntimeError as exc:  # no admissible contact set: the walker is tumbling
-                return Fall(FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD, str(exc), t)
-            events += [(t + e[0], e[1], e[2]) for e in ev]
-            t += self.dt
-            hip_height = q[1]
-            if hip_height < 0.3:
-                return Fall(FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD, "the hip dropped below 0.3 m", t)
-            landed = swinging and any(e[1] in ("impact", "contact") and {"heel_2", "toe_2"} & set(e[2]) for e in ev)
-            if landed and KNEE_LATCH["2"] in active and self._swing_ahead(q):
-                length = float(q[0] - x_stance) * 2
-                q, qd, active, anchors = relabel(q, qd, active, anchors)
-                return WalkingStep(q, qd, tuple(active), anchors, t, length, tuple(events))
-        return Fall(FallKind.BACKWARD, f"no heel strike within {max_time} s", t)
+        def push_off(time, q_, qd_):  # the hip is free; tracking starts with the swing
+            return np.array([0.0, 0.0, -c.push_off_torque])
+
+        try:
+            q, qd, active, anchors, events, t = m.simulate_until(
+                q, qd, active, anchors, max_time, dt=self.dt, controller=push_off, hold=self.hold,
+                witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end)
+        except RuntimeError as exc:  # no admissible contact set: the walker is tumbling
+            return fall_of(exc, 0.0, qd)
+        if t >= max_time - 1e-12:
+            return fall_of(f"push-off did not end within {max_time} s", t, qd)
+        swing_start = t
+        events.append((t, "swing", ()))
+        active = [KNEE_STOP["2"] if k.name == "knee_2" else k for k in active]
+        start_angle, start_rate = q[6] - q[3], qd[6] - qd[3]
+
+        def swing(time, q_, qd_):
+            phi_d, rate_d = desired_interleg(c, swing_start + time, start_angle, start_rate, swing_start)
+            hip = c.hip_gains[0] * (phi_d - (q_[6] - q_[3])) + c.hip_gains[1] * (rate_d - (qd_[6] - qd_[3]))
+            ankle = (c.ankle_gains[0] * (c.swing_ankle_angle - (q_[8] - q_[7]))
+                     - c.ankle_gains[1] * (qd_[8] - qd_[7]))
+            return np.array([hip, 0.0, ankle])
+
+        def landed(q_, qd_, active_, event):
+            return (event[1] in ("impact", "contact") and bool({"heel_2", "toe_2"} & set(event[2]))
+                    and KNEE_LATCH["2"] in active_ and self._swing_ahead(q_))
+
+        try:
+            q, qd, active, anchors, ev, t_swing = m.simulate_until(
+                q, qd, active, anchors, max_time - swing_start, dt=self.dt, controller=swing, hold=self.hold,
+                witness=lambda q_, qd_: q_[1] - 0.3, stop=landed)
+        except RuntimeError as exc:
+            return fall_of(exc, swing_start, qd)
+        events += [(swing_start + e[0], e[1], e[2]) for e in ev]
+        t = swing_start + t_swing
+        if ev and ev[-1][1] == "witness":
+            return fall_of("the hip dropped below 0.3 m", t, qd)
+        if not (ev and landed(q, qd, active, ev[-1])):
+            return fall_of(f"no heel strike within {max_time} s", t, qd)
+        length = float(q[0] - x_stance) * 2
+        q, qd, active, anchors = relabel(q, qd, active, anchors)
+        return WalkingStep(q, qd, tuple(active), anchors, t, length, tuple(events))
 
     def _swing_ahead(self, q) -> bool:
         """Heel strike ends the step only with the swing ankle ahead of the stance ankle (a foot

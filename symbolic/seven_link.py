@@ -261,8 +261,18 @@ class SevenLinkMechanics:
         each step of ``dt`` (a discrete controller) or, with ``hold=False``, evaluated at
         every Runge-Kutta stage (ideal continuous actuators).  Returns
         ``(q, qd, active, anchors, events)``; ``events`` lists ``(time, kind, names)``
-        with kinds ``"release"``, ``"impact"``.  A floor contact is created where its
-        circle touches the floor, a knee latches where it reaches full extension.
+        with kinds ``"release"``, ``"impact"``, ``"contact"``.  A floor contact is created
+        where its circle touches the floor, a knee latches where it reaches full extension.
+        """
+        return self.simulate_until(q, qd, active, anchors, duration, dt, controller, event_tolerance, hold)[:5]
+
+    def simulate_until(self, q, qd, active, anchors, duration, dt=1e-3, controller=None, event_tolerance=1e-9,
+                       hold=True, witness=None, stop=None):
+        """:meth:`simulate` that may end early; returns ``(..., events, time)``.
+
+        ``witness(q, qd) -> float``: the run ends where it first becomes <= 0, located
+        to ``event_tolerance`` (a ``"witness"`` event).  ``stop(q, qd, active, event)``:
+        checked after every contact event; the run ends there when it returns True.
         """
         active, anchors = list(active), np.array(anchors, dtype=float)
         q, qd = self.project(np.asarray(q, float), np.asarray(qd, float), active, anchors)
@@ -276,6 +286,8 @@ class SevenLinkMechanics:
             if len(kept) != len(active):
                 events.append((t, "release", tuple(c.name for c in active if c not in kept)))
                 active = kept
+                if stop is not None and stop(q, qd, active, events[-1]):
+                    return q, qd, active, anchors, events, t
             q1, qd1 = self._rk4(q, qd, u, active, anchors, h)
             hits = self._violations(q1, anchors, active)
             if hits:
@@ -311,5 +323,19 @@ class SevenLinkMechanics:
                     active, qd1 = list(result.active), result.qd
                 q1, qd1 = self.project(q1, qd1, active, anchors)
                 h = hi
+                if stop is not None and stop(q1, qd1, active, events[-1]):
+                    return q1, qd1, active, anchors, events, t + h
+            elif witness is not None and witness(q1, qd1) <= 0:
+                lo, hi = 0.0, h     # bisect the step to where the witness reaches zero
+                while hi - lo > event_tolerance:
+                    mid = 0.5 * (lo + hi)
+                    qm, qdm = self._rk4(q, qd, u, active, anchors, mid)
+                    if witness(qm, qdm) <= 0:
+                        hi = mid
+                    else:
+                        lo = mid
+                q1, qd1 = self._rk4(q, qd, u, active, anchors, hi)
+                events.append((t + hi, "witness", ()))
+                return q1, qd1, active, anchors, events, t + hi
             q, qd, t = q1, qd1, t + h
-        return q, qd, active, anchors, events
+        return q, qd, active, anchors, events, t

@@ -77,19 +77,33 @@ def test_realistic_walker_start_state_and_trajectory():
     assert rate == pytest.approx(c.retraction_speed * c.interleg_angle / c.step_time)
 
 
-def test_realistic_walker_walks_its_first_steps():
-    """Four steps from the start state, each through foot flat, push-off, swing, knee impact and
-    heel strike.  The gait is numerically marginal (it changes with the time step), so the test
-    stops at four steps and asserts the sequence, not a limit cycle."""
+def test_realistic_walker_converges_to_a_limit_cycle():
+    """From the start state the walker settles, step after step, into a gait: every step goes
+    through push-off, swing, knee impact and heel strike, and the step time converges."""
     from symbolic.realistic_walker import RealisticWalker, WalkingStep
 
     walker = RealisticWalker()
     q, qd, active, anchors = walker.initial_state(0.3)
-    for _ in range(4):
+    times = []
+    for _ in range(12):
         step = walker.walk_step(q, qd, active, anchors)
         assert isinstance(step, WalkingStep), step
         assert "swing" in [e[1] for e in step.events]
         assert any(e[1] == "impact" and "knee_2" in e[2] for e in step.events)   # knee impact
-        assert 0.8 < step.step_time < 0.95
-        assert 0.3 < step.q[1] < 0.62                                             # hip still up
+        times.append(step.step_time)
         q, qd, active, anchors = step.q, step.qd, list(step.active), step.anchors
+    assert 0.8 < times[-1] < 0.95
+    assert abs(times[-1] - times[-2]) < 1e-4 < abs(times[1] - times[0])
+
+
+def test_a_walking_step_is_converged_in_the_time_step():
+    """Events are located by bisection and each phase starts at its exact time, so one step
+    gives the same step time at 1 ms and 0.5 ms."""
+    from symbolic.realistic_walker import RealisticWalker
+
+    steps = []
+    for dt in (1e-3, 5e-4):
+        walker = RealisticWalker(dt=dt)
+        steps.append(walker.walk_step(*walker.initial_state(0.3)))
+    assert steps[0].step_time == pytest.approx(steps[1].step_time, abs=1e-5)
+    assert steps[0].qd == pytest.approx(steps[1].qd, abs=1e-4)
