@@ -302,7 +302,9 @@ class SevenLinkMechanics:
                 q1, qd1 = self._rk4(q, qd, u, active, anchors, hi)
                 hits = self._violations(q1, anchors, active)
                 new = []
-                rolled = self.terms(q1, qd1, np.zeros(3), anchors)[6]
+                # the anchors shift only the rolling constraints' constants, not J
+                terms = self.terms(q1, qd1, np.zeros(3), anchors)
+                J, rolled = terms[2], terms[6]
                 for c, _ in hits:
                     if c.name.startswith("knee"):
                         new.append(KNEE_LATCH[c.name[-1]])
@@ -310,7 +312,6 @@ class SevenLinkMechanics:
                         new.append(c)
                         k = CIRCLES.index(c.name)
                         anchors[k] = rolled[k]
-                J = self.terms(q1, qd1, np.zeros(3), anchors)[2]
                 if max(abs(J[c.rows[-1]] @ qd1) for c in new) < CONTACT_SPEED:
                     # arriving at rest relative to the floor: no impact, the contact simply
                     # joins the active set and the release test decides whether it holds
