@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from symbolic.fixed_point import FixedPointNotFound, fixed_point
-from symbolic.floor import floor_heights, floor_normals  # noqa: F401  (floor_normals: part of this API)
+from symbolic.floor import check_floor_kind, floor_heights, floor_normals  # noqa: F401  (floor_normals: API)
 from symbolic.models import build_walker
 
 from .gait_sensitivity import UnstableGait, inverse_gsn_mm
@@ -121,7 +121,7 @@ def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed:
             raise ValueError(f"{name} must be a positive whole number, got {value!r}")
     if not tolerance_mm > 0:
         raise ValueError(f"tolerance_mm must be positive, got {tolerance_mm!r}")
-    floor_heights(np.zeros((1, 1)), 1.0, floor)  # rejects an unknown floor kind before any work
+    check_floor_kind(floor)
     normals = floor_normals(seed, trials, steps)
     evaluated = {}
 

@@ -28,12 +28,18 @@ def floor_normals(seed: int, trials: int, steps: int) -> np.ndarray:
                      for i in range(trials)])
 
 
+def check_floor_kind(kind: str) -> str:
+    """``kind`` if it is one of :data:`FLOOR_KINDS`, else a ValueError that names it."""
+    if kind not in FLOOR_KINDS:
+        raise ValueError(f"unknown floor kind {kind!r}; choose from {', '.join(FLOOR_KINDS)}")
+    return kind
+
+
 def floor_heights(normals: np.ndarray, sigma: float, kind: str = "differences") -> np.ndarray:
     """Per-step floor height differences (positive = step-down) for ``sigma`` [any length unit]."""
+    check_floor_kind(kind)
     if kind == "differences":
         return sigma * normals
-    if kind == "levels":
-        levels = sigma * normals
-        previous = np.concatenate([np.zeros(levels.shape[:-1] + (1,)), levels[..., :-1]], axis=-1)
-        return previous - levels
-    raise ValueError(f"unknown floor kind {kind!r}; choose from {', '.join(FLOOR_KINDS)}")
+    levels = sigma * normals
+    previous = np.concatenate([np.zeros(levels.shape[:-1] + (1,)), levels[..., :-1]], axis=-1)
+    return previous - levels
