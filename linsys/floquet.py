@@ -34,7 +34,7 @@ class FloquetMode:
     Attributes
     ----------
     multiplier : complex
-    eigenvector : ndarray, shape (n_v,)
+    eigenvector : ndarray, shape (n_v,) over the dynamic states (see :func:`dynamic_states`)
         Unit length, faster-than-nominal sign (real for real multipliers).
     name : str
         ``"speed"``, ``"totter"`` or ``"oscillatory"``.
@@ -81,15 +81,26 @@ class FloquetAnalysis:
         return next((m for m in self.modes if m.name == name), None)
 
 
+def dynamic_states(walker) -> list:
+    """Indices of the states that Floquet analysis sees: all but the walker's
+    ``disturbance_states`` (states that only carry the last disturbance, such as the
+    seven-link walker's trailing floor offset; their rows of A are zero, so each adds
+    an exact zero multiplier and nothing else)."""
+    skip = set(getattr(walker, "disturbance_states", ()))
+    return [i for i, name in enumerate(walker.state_names) if name not in skip]
+
+
 def floquet_analysis(walker, fixed_point) -> FloquetAnalysis:
     """Floquet multipliers, named modes and their sensitivities at ``fixed_point``."""
     step = fixed_point.step
-    A = fixed_point.jacobian
+    keep = dynamic_states(walker)
+    A = fixed_point.jacobian[np.ix_(keep, keep)]
     values, vectors = np.linalg.eig(A)
-    grad_energy = walker.energy_gradient(fixed_point.state)
-    dT = step.derivative("step_time")[0, :-1]
-    dloss = step.derivative("impact_energy_loss")[0, :-1]
-    speed_index = list(walker.state_names).index("thetadot") if "thetadot" in walker.state_names else -1
+    grad_energy = walker.energy_gradient(fixed_point.state)[keep]
+    dT = step.derivative("step_time")[0, :-1][keep]
+    dloss = step.derivative("impact_energy_loss")[0, :-1][keep]
+    names = [walker.state_names[i] for i in keep]
+    speed_index = names.index("thetadot") if "thetadot" in names else -1
     modes = []
     for lam, w in zip(values, vectors.T):
         real = abs(lam.imag) <= 1e-12 * max(1.0, abs(lam))

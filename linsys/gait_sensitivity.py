@@ -28,7 +28,22 @@ def gait_sensitivity_norm(system) -> float:
     radius = float(np.max(np.abs(np.linalg.eigvals(system.A))))
     if radius >= 1.0:
         raise UnstableGait(f"spectral radius {radius:.4f} >= 1: the H2 norm is infinite")
-    return float(control.norm(system.statespace, p=2))
+    ss = system.statespace
+    value = float(control.norm(ss, p=2, print_warning=False))
+    if math.isfinite(value):
+        return value
+    # python-control (0.10) reports inf when the controllability Gramian is singular and
+    # rounding leaves an eigenvalue a hair below zero (a state the floor cannot excite,
+    # such as a multiplier of exactly zero): solve the same Lyapunov equation and accept
+    # it when it is positive semidefinite to rounding
+    A, B, C, D = (np.asarray(m) for m in (ss.A, ss.B, ss.C, ss.D))
+    P = control.dlyap(A, B @ B.T)
+    P = 0.5 * (P + P.T)
+    eigenvalues = np.linalg.eigvalsh(P)
+    if eigenvalues.min() < -1e-9 * max(1.0, eigenvalues.max()):
+        raise UnstableGait(f"the controllability Gramian is indefinite (eigenvalue {eigenvalues.min():.3g}) "
+                           f"although the spectral radius is {radius:.4f}")
+    return float(np.sqrt(np.trace(C @ P @ C.T + D @ D.T)))
 
 
 def inverse_gsn_mm(system) -> float:

@@ -76,10 +76,15 @@ def nonlinear_impulse_response(walker, fixed_point, steps: int = 7, floor_step: 
 def first_step_energy_share(walker, fixed_point) -> float:
     """Share of a step-down's potential energy still in the walker after that step (section IV-C).
 
-    A step-down of ``dh`` adds ``M g dh``; the heel strike of the disturbed step
+    A step-down of ``dh`` adds ``M g dh`` (``walker.weight`` times ``dh``); the heel strike of the disturbed step
     removes part of it.  The share left is the change of the next start state's
     energy (measured from the new stance foot) per unit of added energy; the paper
     finds 85 % to 91 % over the stable range.
     """
     dv = fixed_point.step.derivative("next_state")[:, -1]
-    return float(walker.energy_gradient(fixed_point.step.next_state) @ dv)
+    left = float(walker.energy_gradient(fixed_point.step.next_state) @ dv)
+    if getattr(walker, "section_before_impact", False):
+        # the state is taken just before the closing heel strike: that impact's extra loss
+        # (the loss of the next step's first event, the same map at the fixed point) comes off
+        left -= float(fixed_point.step.derivative("impact_energy_loss")[0, :-1] @ dv)
+    return left / walker.weight

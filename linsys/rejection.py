@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from symbolic.fixed_point import FixedPointNotFound, fixed_point
+from symbolic.walker import FallKind
 from symbolic.floor import check_floor_kind, floor_heights, floor_normals  # noqa: F401  (floor_normals: API)
 from symbolic.models import build_walker
 
@@ -67,7 +68,7 @@ class Level:
 def evaluate_level(walker, start, size_mm: float, normals: np.ndarray, floor: str = "differences") -> Level:
     """Walk every trial at disturbance size ``size_mm`` (= 2 sigma)."""
     steps = normals.shape[1]
-    fractions, falls = [], {"backward": 0, "forward": 0}
+    fractions, falls = [], {kind.value: 0 for kind in FallKind}
     for heights in _heights(walker, size_mm, normals, floor):
         done, fall = walk(walker, start, heights)
         fractions.append(done / steps)

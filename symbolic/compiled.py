@@ -135,8 +135,11 @@ class CompiledFunction:
             out = out if isinstance(out, tuple) else (out,)
             return tuple(self._shape(np.array(o, dtype=float).ravel(order="F"), s)
                          for o, s in zip(out, self._out_sizes))
-        for buf, a in zip(self._in_bufs, args):
-            buf[:] = np.ravel(a, order="F")
+        for buf, a, size in zip(self._in_bufs, args, self._in_sizes):
+            if size[1] == 1:   # scalars and columns: no reordering needed
+                buf[:] = a
+            else:
+                buf[:] = np.ravel(a, order="F")
         if self._call(self._arg, self._res, self._iw, self._w, 0) != 0:
             raise RuntimeError(f"{self.name} returned an error code")
         return tuple(self._shape(b, s) for b, s in zip(self._out_bufs, self._out_sizes))

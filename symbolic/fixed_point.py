@@ -55,7 +55,7 @@ class FixedPoint:
         return self.step.step_time
 
 
-def fixed_point(walker, guess=None, tol: float = 1e-10, max_iterations: int = 40) -> FixedPoint:
+def fixed_point(walker, guess=None, tol: float | None = None, max_iterations: int = 40) -> FixedPoint:
     """Newton iteration on the step map of ``walker``.
 
     Parameters
@@ -63,8 +63,9 @@ def fixed_point(walker, guess=None, tol: float = 1e-10, max_iterations: int = 40
     walker : Walker
     guess : array_like, optional
         Start of the iteration; the walker's ``nominal_state`` by default.
-    tol : float
-        Required ``max |P(v) - v|``.
+    tol : float, optional
+        Required ``max |P(v) - v|``: the walker's ``fixed_point_tolerance`` if it has
+        one (a step map that is only accurate to some level), else 1e-10.
     max_iterations : int
 
     Raises
@@ -74,9 +75,11 @@ def fixed_point(walker, guess=None, tol: float = 1e-10, max_iterations: int = 40
         or no convergence within ``max_iterations``.
     """
     v = np.array(walker.nominal_state if guess is None else guess, dtype=float)
+    if tol is None:
+        tol = getattr(walker, "fixed_point_tolerance", 1e-10)
 
-    def evaluate(state):
-        step = walker.step(state, 0.0, jacobian=True)
+    def evaluate(state, jacobian=True):
+        step = walker.step(state, 0.0, jacobian=jacobian)
         if isinstance(step, Fall):
             return step, None
         return step, step.next_state - state
@@ -99,12 +102,16 @@ def fixed_point(walker, guess=None, tol: float = 1e-10, max_iterations: int = 40
             raise FixedPointNotFound("A - I is singular: a multiplier equals one", v) from None
         alpha = 1.0
         for _ in range(30):
-            trial_step, trial_r = evaluate(v + alpha * delta)
+            # trial points without the Jacobian: a finite-difference one costs many steps
+            trial_step, trial_r = evaluate(v + alpha * delta, jacobian=False)
             if trial_r is not None and (polished or np.max(np.abs(trial_r)) < (1 - 1e-4 * alpha) * norm):
                 break
             alpha *= 0.5
         else:
             raise FixedPointNotFound("Newton's line search found no decrease of the residual "
                                      f"(residual {norm:.3g})", v)
-        v, step, r = v + alpha * delta, trial_step, trial_r
+        v = v + alpha * delta
+        step, r = evaluate(v)
+        if r is None:
+            raise FixedPointNotFound(f"the walker falls ({step.kind.value}: {step.reason}) at an accepted iterate", v)
     raise FixedPointNotFound(f"no convergence in {max_iterations} iterations (residual {norm:.3g})", v)

@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import dataclasses
 
+from .realistic_walker import RealisticSetup, designed_walker
 from .simple_walker import PassiveWalker, PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters
 
 MODELS = {
     "simple": (SimpleWalkerParameters, SimpleWalker),
     "passive": (PassiveWalkerParameters, PassiveWalker),
+    "realistic": (RealisticSetup, designed_walker),
 }
 
 
@@ -25,5 +27,5 @@ def build_walker(model: str, parameters: dict | None = None):
 
 
 def parameters_of(walker) -> dict:
-    """The parameter fields of a walker as a plain dict (JSON-ready)."""
-    return dataclasses.asdict(walker.parameters)
+    """The fields ``build_walker`` takes for this walker, as a plain dict (JSON-ready)."""
+    return dataclasses.asdict(getattr(walker, "setup", walker.parameters))

@@ -24,14 +24,15 @@ Each step starts at heel strike of the leading leg, which is relabelled leg 1
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
 
-from .seven_link import HEEL, HIP, KNEE_LATCH, KNEE_STOP, TOE, RealisticWalkerParameters, SevenLinkMechanics
+from .seven_link import (HEEL, HIP, KNEE_LATCH, KNEE_STOP, N_ANCHORS, TOE, RealisticWalkerParameters,
+                         SevenLinkMechanics)
 from .swing_leg import interleg_rate, spline_interleg_angle
-from .walker import Fall, FallKind
+from .walker import Fall, FallKind, Step
 
 
 @dataclass(frozen=True)
@@ -68,34 +69,80 @@ class RealisticControl:
     push_off_range: float = 0.4
 
 
-def _trajectory_function():
-    t, a0, r0, T, phi, rate, tk, t1, p1 = (ca.SX.sym(n) for n in ("t", "a0", "r0", "T", "phi", "rate", "tk",
-                                                                    "t1", "p1"))
-    expr = spline_interleg_angle(t, a0, r0, [t1], [p1], T, phi, rate, tk)
-    return ca.Function("realistic_trajectory", [t, a0, r0, T, phi, rate, tk, t1, p1],
-                       [expr, ca.jacobian(expr, t)])
+#: layout of the realistic torque law's parameter vector (times in seconds after heel strike)
+LAW_PARAMETERS = ("push_off_torque", "hip_kp", "hip_kd", "ankle_kp", "ankle_kd", "ankle_angle",
+                  "start_angle", "start_rate", "step_time", "interleg_angle", "rate", "knot_time",
+                  "extra_knot_time", "extra_knot_angle", "swing_start")
 
 
-_TRAJECTORY = None
+def torque_law() -> ca.Function:
+    """The realistic walker's controllers as one CasADi Function ``(t, q, qd, p) -> u``.
+
+    Push-off: ``u = (0, 0, -push_off_torque)`` with all gains zero.  Swing: the hip's
+    PD controller tracks the desired interleg angle (a spline from the swing start,
+    whose times are counted from it) and the swing ankle's PD controller holds its
+    angle.  ``t`` is the time since heel strike; ``p`` is laid out as
+    :data:`LAW_PARAMETERS`."""
+    t, q, qd = ca.SX.sym("t"), ca.SX.sym("q", 9), ca.SX.sym("qd", 9)
+    p = ca.SX.sym("p", len(LAW_PARAMETERS))
+    torque, hip_kp, hip_kd, ankle_kp, ankle_kd, ankle_ref, a0, r0, T, phi, rate, tk, t1, p1, s = ca.vertsplit(p)
+    tau = ca.SX.sym("tau")
+    spline = spline_interleg_angle(tau, a0, r0, [t1], [p1], T, phi, rate, tk)
+    trajectory = ca.Function("trajectory", [tau, p], [spline, ca.jacobian(spline, tau)])
+    desired, desired_rate = trajectory(t - s, p)
+    hip = hip_kp * (desired - (q[6] - q[3])) + hip_kd * (desired_rate - (qd[6] - qd[3]))
+    ankle = ankle_kp * (ankle_ref - (q[8] - q[7])) - ankle_kd * (qd[8] - qd[7]) - torque
+    return ca.Function("realistic_torque_law", [t, q, qd, p], [ca.vertcat(hip, 0, ankle)])
+
+
+def swing_parameters(control: RealisticControl, start_angle, start_rate, start_time: float) -> np.ndarray:
+    """Torque-law parameters of the swing phase that starts ``start_time`` after heel strike.
+
+    The spline starts there from the actual interleg angle and rate; knot times are
+    fractions of T* after heel strike, as on Meta, given to the spline on its own clock."""
+    c, s = control, start_time
+    rate = interleg_rate(c.retraction_speed, c.step_time, c.interleg_angle)
+    return np.array([0.0, *c.hip_gains, *c.ankle_gains, c.swing_ankle_angle, start_angle, start_rate,
+                     c.step_time - s, c.interleg_angle, rate, c.knot_fraction * c.step_time - s,
+                     c.extra_knot[0] * c.step_time - s, c.extra_knot[1] * c.interleg_angle, s])
+
+
+def push_off_parameters(control: RealisticControl) -> np.ndarray:
+    """Torque-law parameters of the push-off: a constant ankle torque, the hip free."""
+    p = np.zeros(len(LAW_PARAMETERS))
+    p[0] = control.push_off_torque
+    p[8], p[11], p[12] = 1.0, 1.0, 0.5   # any well-defined spline (its gains are zero)
+    return p
 
 
 def desired_interleg(control: RealisticControl, t, start_angle, start_rate, start_time: float = 0.0):
-    """Desired interleg angle and rate at time ``t`` after heel strike [rad, rad/s].
+    """Desired interleg angle and rate at time ``t`` after heel strike [rad, rad/s]."""
+    p = swing_parameters(control, start_angle, start_rate, start_time)
+    zero = np.zeros(9)
+    # at zero joint angles and rates the hip torque with unit gains is the desired angle or rate
+    p[1:5] = (1.0, 0.0, 0.0, 0.0)
+    angle = float(_law()(t, zero, zero, p)[0])
+    p[1:3] = (0.0, 1.0)
+    rate = float(_law()(t, zero, zero, p)[0])
+    return angle, rate
 
-    The spline starts at ``start_time`` (the start of the swing phase, when hip
-    tracking begins) from the actual interleg angle and rate there; knot times are
-    fractions of T* after heel strike, as on Meta.
-    """
-    global _TRAJECTORY
-    if _TRAJECTORY is None:
-        _TRAJECTORY = _trajectory_function()
-    c = control
-    rate = interleg_rate(c.retraction_speed, c.step_time, c.interleg_angle)
-    s = start_time
-    out = _TRAJECTORY(t - s, start_angle, start_rate, c.step_time - s, c.interleg_angle, rate,
-                      c.knot_fraction * c.step_time - s, c.extra_knot[0] * c.step_time - s,
-                      c.extra_knot[1] * c.interleg_angle)
-    return float(out[0]), float(out[1])
+
+_LAW = None
+_MECHANICS = {}
+
+
+def _mechanics(parameters: RealisticWalkerParameters) -> SevenLinkMechanics:
+    """One compiled mechanics per parameter set, shared by the walkers of a sweep."""
+    if parameters not in _MECHANICS:
+        _MECHANICS[parameters] = SevenLinkMechanics(parameters, _law())
+    return _MECHANICS[parameters]
+
+
+def _law():
+    global _LAW
+    if _LAW is None:
+        _LAW = torque_law()
+    return _LAW
 
 
 SWAP = np.array([0, 1, 2, 6, 7, 8, 3, 4, 5])
@@ -103,105 +150,228 @@ RENAME = {"heel_1": "heel_2", "heel_2": "heel_1", "toe_1": "toe_2", "toe_2": "to
           "knee_2": "knee_1", "hip": "hip"}
 
 
-def relabel(q, qd, active, anchors):
-    """Swap the legs so that the leg that just struck becomes leg 1 (stance)."""
+def swap_legs(constraints) -> list:
+    """The same constraints with legs 1 and 2 swapped."""
     lookup = {c.name: c for c in (HIP, *HEEL.values(), *TOE.values())}
-    new = []
-    for c in active:
+    out = []
+    for c in constraints:
         name = RENAME[c.name]
         if name.startswith("knee"):
             side = name[-1]
-            new.append(KNEE_LATCH[side] if c.normal_row is None else KNEE_STOP[side])
+            out.append(KNEE_LATCH[side] if c.normal_row is None else KNEE_STOP[side])
         else:
-            new.append(lookup[name])
-    return q[SWAP], qd[SWAP], new, np.asarray(anchors)[[2, 3, 0, 1]]
+            out.append(lookup[name])
+    return out
+
+
+def relabel(q, qd, active, anchors):
+    """Swap the legs so that the landing leg becomes leg 1 (stance)."""
+    return q[SWAP], qd[SWAP], swap_legs(active), np.asarray(anchors)[[2, 3, 0, 1, 5, 4]]
+
+
+#: the section's contacts, just before heel strike (relabelled): latched knees, the bisecting
+#: hip and the trailing foot flat on its floor; the leading heel is about to land
+SECTION_CONTACTS = ("hip", "knee_1", "knee_2", "heel_2", "toe_2")
+SECTION_LANDING = ("heel_1",)
 
 
 @dataclass(frozen=True)
 class WalkingStep:
-    """One simulated step from heel strike to heel strike (after relabelling)."""
+    """One simulated step, from just before one heel strike to just before the next.
+
+    The end state is relabelled (the landing leg is leg 1) with the contacts it is
+    about to make in ``pending``.  ``heel_strike_loss`` is the energy that the impact
+    at the start of this step dissipates [J]; ``step_length`` the distance between the
+    heel contact points at the closing heel strike [m]; ``interleg_angle`` the angle
+    between the upper legs there [rad]."""
 
     q: np.ndarray
     qd: np.ndarray
     active: tuple
     anchors: np.ndarray
+    pending: tuple
     step_time: float
     step_length: float
+    interleg_angle: float
+    heel_strike_loss: float
     events: tuple
 
 
 class RealisticWalker:
-    """The seven-link walker with its controllers (issue 4, in progress)."""
+    """The seven-link walker with its controllers, seen by the analysis chain as a step map.
+
+    The Poincare section lies just before heel strike (legs relabelled, so the landing
+    leg is leg 1): the trailing foot is flat on its floor, both knees are latched and
+    the leading heel touches its floor.  The step-to-step state is
+    ``v = (theta, phi, thetadot, phidot, foot_rate, floor_offset)``:
+
+    * ``theta``: the landing (new stance) leg's angle (absolute, 0 = vertical,
+      positive with the foot ahead of the hip; it decreases during the step) [rad];
+    * ``phi``: interleg angle, trailing minus landing leg (negative here) [rad];
+    * ``thetadot``, ``phidot``: their rates [rad/s];
+    * ``foot_rate``: the landing foot's angular velocity [rad/s];
+    * ``floor_offset``: the trailing foot's floor above the landing foot's [m], which
+      is the last step's floor height: it carries a step-down into the next push-off.
+
+    The rest of the state follows from the section's contacts.  The section sits
+    before the impact because the contacts after it change with the retraction speed
+    (the trailing foot stays on its heel, or the impact lifts it off the floor), while
+    the contacts before it do not; each step begins with its own heel strike.  The
+    nonzero Floquet multipliers do not depend on where the section lies.
+
+    The step map's Jacobian is a central finite difference (the mode switches and
+    exactly located events keep the map smooth on the section, but CasADi's
+    sensitivities do not pass through the Python event logic).  Its steps
+    (:attr:`difference_steps`) sit between the map's rounding (about 1e-10) and its
+    curvature; with ``verify_jacobian = True`` every Jacobian is computed again with
+    steps four times larger and the step's ``jacobian_error`` says by how much the two
+    differ.
+    """
+
+    name = "realistic"
+    state_names = ("theta", "phi", "thetadot", "phidot", "foot_rate", "floor_offset")
+    state_units = ("rad", "rad", "rad/s", "rad/s", "rad/s", "m")
+    #: the section lies just before heel strike: a step's own impact is its first event
+    section_before_impact = True
+    length_unit = 1.0
+    #: Newton's residual target; the step map is accurate to about 1e-11 (events located to 1e-12 s)
+    fixed_point_tolerance = 1e-9
+    #: central-difference steps of the Jacobian, per state coordinate and for the floor height
+    difference_steps = (1e-6, 1e-6, 1e-5, 1e-5, 1e-5, 1e-6, 1e-6)
+    #: states that only carry the last disturbance (their rows of A are zero; Floquet
+    #: analysis leaves them out, the step-to-step system keeps them)
+    disturbance_states = ("floor_offset",)
+    verify_jacobian = False
 
     def __init__(self, parameters: RealisticWalkerParameters | None = None, control: RealisticControl | None = None,
-                 dt: float = 1e-3, hold: bool = False):
+                 dt: float = 2e-3, hold: bool = False, event_tolerance: float = 1e-12, **changes):
         self.parameters = parameters or RealisticWalkerParameters()
-        self.control = control or RealisticControl()
-        self.mechanics = SevenLinkMechanics(self.parameters)
+        control = control or RealisticControl()
+        self.control = replace(control, **changes) if changes else control
+        if not dt > 0:
+            raise ValueError(f"dt must be positive, got {dt!r}")
+        self.mechanics = _mechanics(self.parameters)
         self.dt = dt
         #: torques continuous (False: the paper's ideal actuators) or held over each step of
         #: dt (True: a discrete controller, as Meta's 1 kHz one)
         self.hold = hold
+        self.event_tolerance = event_tolerance
+        self._nominal_state = None
 
-    def walk_step(self, q, qd, active, anchors, max_time: float = 2.0):
+    def __getstate__(self):  # compiled code is rebuilt (from the cache) in the receiving process
+        return {k: getattr(self, k) for k in ("parameters", "control", "dt", "hold", "event_tolerance",
+                                              "_nominal_state", "setup") if hasattr(self, k)}
+
+    def __setstate__(self, state):
+        self.__init__(state["parameters"], state["control"], state["dt"], state["hold"], state["event_tolerance"])
+        self._nominal_state = state["_nominal_state"]
+        if "setup" in state:
+            self.setup = state["setup"]
+
+    # -- one step of the full model ------------------------------------------------
+    def walk_step(self, q, qd, active, anchors, pending=(), floor_height: float = 0.0, max_time: float = 2.0):
         """Simulate one step; return a :class:`WalkingStep` or a :class:`~symbolic.walker.Fall`.
 
-        Two phases, each integrated from its exact start: push-off, ended where the
-        trailing ankle has turned through its range (located by bisection), as on
-        Meta; then the swing, ended at the heel strike itself (the state is the one
-        just after that impact).
+        The step starts with the heel strike that makes the ``pending`` contacts (none
+        from a state already after it, such as :meth:`initial_state`).  Then two
+        phases, each integrated from its exact start: push-off, ended where the
+        trailing ankle has turned through its range, as on Meta; and the swing, ended
+        just before the swing foot's heel strike.  The swing foot lands on a floor
+        ``floor_height`` lower (step-down positive); it moves to that floor once it has
+        left the old one and is above the new one.  The returned state is relabelled
+        and shifted so that the new stance floor is at height 0.
         """
         m, c = self.mechanics, self.control
         active, anchors = list(active), np.array(anchors, dtype=float)
-        ankle_end = q[8] - q[7] - c.push_off_range
-        x_stance = float(q[0])
+        options = dict(dt=self.dt, hold=self.hold, event_tolerance=self.event_tolerance)
 
         def fall_of(exc_or_reason, t, qd_):
             kind = FallKind.FORWARD if qd_[0] > 0 else FallKind.BACKWARD
             return Fall(kind, str(exc_or_reason), t)
 
-        def push_off(time, q_, qd_):  # the hip is free; tracking starts with the swing
-            return np.array([0.0, 0.0, -c.push_off_torque])
-
+        events, loss = [], 0.0
+        if pending:
+            try:
+                qd, active, event = m.make_contacts(q, qd, active, list(pending), anchors)
+            except RuntimeError as exc:
+                return fall_of(exc, 0.0, qd)
+            q, qd = m.project(q, qd, active, anchors)
+            events.append(event)
+            loss = event[3]
+        ankle_end = q[8] - q[7] - c.push_off_range
         try:
-            q, qd, active, anchors, events, t = m.simulate_until(
-                q, qd, active, anchors, max_time, dt=self.dt, controller=push_off, hold=self.hold,
-                witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end)
+            q, qd, active, anchors, ev, t = m.simulate_until(
+                q, qd, active, anchors, max_time, law_parameters=push_off_parameters(c),
+                witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end, **options)
         except RuntimeError as exc:  # no admissible contact set: the walker is tumbling
             return fall_of(exc, 0.0, qd)
+        events += ev
         if t >= max_time - 1e-12:
             return fall_of(f"push-off did not end within {max_time} s", t, qd)
         swing_start = t
-        events.append((t, "swing", ()))
+        events.append((t, "swing", (), 0.0))
         active = [KNEE_STOP["2"] if k.name == "knee_2" else k for k in active]
-        start_angle, start_rate = q[6] - q[3], qd[6] - qd[3]
+        law = swing_parameters(c, q[6] - q[3], qd[6] - qd[3], swing_start)
+        landing_floor = -float(floor_height)
 
-        def swing(time, q_, qd_):
-            phi_d, rate_d = desired_interleg(c, swing_start + time, start_angle, start_rate, swing_start)
-            hip = c.hip_gains[0] * (phi_d - (q_[6] - q_[3])) + c.hip_gains[1] * (rate_d - (qd_[6] - qd_[3]))
-            ankle = (c.ankle_gains[0] * (c.swing_ankle_angle - (q_[8] - q_[7]))
-                     - c.ankle_gains[1] * (qd_[8] - qd_[7]))
-            return np.array([hip, 0.0, ankle])
+        def on_floor(active_):
+            return bool({"heel_2", "toe_2"} & {k.name for k in active_})
 
-        def landed(q_, qd_, active_, event):
-            return (event[1] in ("impact", "contact") and bool({"heel_2", "toe_2"} & set(event[2]))
-                    and KNEE_LATCH["2"] in active_ and self._swing_ahead(q_))
+        def landing(q_, qd_, active_, new):
+            return (bool({"heel_2", "toe_2"} & {k.name for k in new}) and KNEE_LATCH["2"] in active_
+                    and self._swing_ahead(q_))
 
+        def left_floor(q_, qd_, active_, event):
+            return not on_floor(active_)
+
+        def hip_low(q_, qd_):
+            return q_[1] - 0.3
+
+        def above_landing(q_, qd_):
+            # positive while part of the swing foot is still below the landing floor
+            gaps = m.terms(q_, qd_, np.zeros(3), anchors)[4][[8, 10]]
+            return landing_floor - (min(gaps) + anchors[5])
+
+        # the swing foot moves to its landing floor once it has left the old one and is
+        # above the new one (it never meets the edge of a floor step)
+        phases = []   # (witness, stop)
+        if on_floor(active):
+            phases.append((hip_low, left_floor))
+        if landing_floor != anchors[5]:
+            phases.append((lambda q_, qd_: min(hip_low(q_, qd_), above_landing(q_, qd_)), None))
+        phases.append((hip_low, None))
+        ev = []
         try:
-            q, qd, active, anchors, ev, t_swing = m.simulate_until(
-                q, qd, active, anchors, max_time - swing_start, dt=self.dt, controller=swing, hold=self.hold,
-                witness=lambda q_, qd_: q_[1] - 0.3, stop=landed)
+            for witness, stop in phases:
+                if witness is not hip_low and above_landing(q, qd) <= 0:
+                    anchors[5] = landing_floor   # already above the landing floor
+                    continue
+                q, qd, active, anchors, ev, t = m.simulate_until(
+                    q, qd, active, anchors, swing_start + max_time - t, law_parameters=law, start_time=t,
+                    witness=witness, stop=stop, before_contact=landing, **options)
+                events += ev
+                if not ev or ev[-1][1] == "pending" or hip_low(q, qd) <= 0:
+                    break
+                if witness is not hip_low:
+                    anchors[5] = landing_floor
         except RuntimeError as exc:
             return fall_of(exc, swing_start, qd)
-        events += [(swing_start + e[0], e[1], e[2]) for e in ev]
-        t = swing_start + t_swing
-        if ev and ev[-1][1] == "witness":
+        if hip_low(q, qd) <= 0:
             return fall_of("the hip dropped below 0.3 m", t, qd)
-        if not (ev and landed(q, qd, active, ev[-1])):
+        if not (ev and ev[-1][1] == "pending"):
             return fall_of(f"no heel strike within {max_time} s", t, qd)
-        length = float(q[0] - x_stance) * 2
+        pending = [k for k in (HEEL["2"], TOE["2"]) if k.name in ev[-1][2]]
+        rolled = m.terms(q, qd, np.zeros(3), anchors)[6]
+        r = self.parameters.foot_radius
+        # heel contact points lie below the heel circles' centres (x = rolled anchor - r theta_foot)
+        length = float((rolled[2] - r * q[8]) - (rolled[0] - r * q[5]))
+        interleg = float(q[6] - q[3])
         q, qd, active, anchors = relabel(q, qd, active, anchors)
-        return WalkingStep(q, qd, tuple(active), anchors, t, length, tuple(events))
+        pending = swap_legs(pending)
+        q = q.copy()
+        q[1] -= anchors[4]            # the new stance floor becomes height 0
+        anchors[4:] -= anchors[4]
+        return WalkingStep(q, qd, tuple(active), anchors, tuple(pending), t, length, interleg, loss, tuple(events))
 
     def _swing_ahead(self, q) -> bool:
         """Heel strike ends the step only with the swing ankle ahead of the stance ankle (a foot
@@ -212,6 +382,139 @@ class RealisticWalker:
             return p.upper_leg_length * math.sin(q[upper]) + p.lower_leg_length * math.sin(q[lower])
 
         return ankle_ahead_of_hip(6, 7) > ankle_ahead_of_hip(3, 4)
+
+    # -- the Poincare section ----------------------------------------------------------
+    def section_state(self, v):
+        """The full state ``(q, qd, active, anchors, pending)`` on the section at ``v``.
+
+        Raises ValueError when no consistent configuration exists (legs too far apart
+        for both feet to reach their floors)."""
+        v = np.asarray(v, dtype=float)
+        if v.shape != (len(self.state_names),):
+            raise ValueError(f"a realistic-walker state has {len(self.state_names)} entries "
+                             f"{self.state_names}, got shape {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"a realistic-walker state must be finite, got {v.tolist()}")
+        theta, phi, thetadot, phidot, foot_rate, offset = v
+        m = self.mechanics
+        q = np.zeros(9)
+        q[3] = q[4] = theta
+        q[6] = q[7] = theta + phi
+        q[2] = theta + 0.5 * phi
+        q[1] = self.parameters.leg_length + offset
+        anchors = np.zeros(N_ANCHORS)
+        anchors[5] = offset
+        free = [1, 5]   # hip height (trailing foot flat on its floor) and leading foot angle (heel touching)
+        for _ in range(30):
+            _, _, J, _, rows = m.terms(q, np.zeros(9), np.zeros(3), anchors)[:5]
+            gaps = rows[[4, 8]]
+            if np.max(np.abs(gaps)) < 1e-14:
+                break
+            q[free] -= np.linalg.solve(J[np.ix_([4, 8], free)], gaps)
+        else:
+            raise ValueError(f"no configuration on the section for v = {v.tolist()}")
+        anchors[:4] = m.terms(q, np.zeros(9), np.zeros(3), anchors)[6]
+        active = [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["2"], TOE["2"]]
+        J = m.terms(q, np.zeros(9), np.zeros(3), anchors)[2][[0, 1, 2, 7, 8, 10]]  # toe's x row is redundant
+        known, unknown = [3, 5, 6], [0, 1, 2, 4, 7, 8]
+        qd = np.zeros(9)
+        qd[3], qd[5], qd[6] = thetadot, foot_rate, thetadot + phidot
+        qd[unknown] = np.linalg.solve(J[:, unknown], -J[:, known] @ qd[known])
+        return q, qd, active, anchors, (HEEL["1"],)
+
+    def coordinates(self, q, qd, anchors) -> np.ndarray:
+        """The section coordinates ``v`` of a relabelled state just before heel strike."""
+        return np.array([q[3], q[6] - q[3], qd[3], qd[6] - qd[3], qd[5], anchors[5] - anchors[4]])
+
+    def on_section(self, step: WalkingStep) -> bool:
+        """The step ended on the section: the trailing foot flat, the leading heel landing."""
+        return ({k.name for k in step.active} == set(SECTION_CONTACTS)
+                and tuple(k.name for k in step.pending) == SECTION_LANDING)
+
+    # -- the walker interface of the analysis chain -------------------------------------
+    @property
+    def weight(self) -> float:
+        """``M g`` [N]."""
+        p = self.parameters
+        mass = p.body_mass + 2 * (p.upper_leg_mass + p.lower_leg_mass + p.foot_mass)
+        return mass * p.gravity
+
+    @property
+    def nominal_step_time(self) -> float:
+        return self.control.step_time
+
+    @property
+    def nominal_state(self) -> np.ndarray:
+        """A state near the limit cycle: the walker's own gait after 25 steps from
+        :meth:`initial_state`, or, where it does not settle, the default controller's."""
+        if self._nominal_state is None:
+            self._nominal_state = _settled_state(self)
+            if self._nominal_state is None and self.control != RealisticControl():
+                self._nominal_state = _settled_state(RealisticWalker(self.parameters, dt=self.dt))
+            if self._nominal_state is None:
+                raise RuntimeError("the default realistic walker does not settle into a gait")
+        return self._nominal_state.copy()
+
+    def step(self, v, floor_height: float = 0.0, jacobian: bool = False):
+        """One step from section coordinates ``v`` over a floor ``floor_height`` lower [m]."""
+        result = self._step_values(v, floor_height)
+        if isinstance(result, Fall) or not jacobian:
+            return result
+        base = np.append(np.asarray(v, float), float(floor_height))
+        columns, errors = [], []
+        for i, eps in enumerate(self.difference_steps):
+            pair = []
+            for scale in ((1.0, 4.0) if self.verify_jacobian else (1.0,)):
+                sides = []
+                for sign in (1.0, -1.0):
+                    x = base.copy()
+                    x[i] += sign * scale * eps
+                    side = self._step_values(x[:-1], x[-1])
+                    if isinstance(side, Fall):
+                        return Fall(side.kind, f"a finite-difference neighbour falls: {side.reason}", side.time)
+                    sides.append(side.values)
+                pair.append((sides[0] - sides[1]) / (2 * scale * eps))
+            columns.append(pair[0])
+            if self.verify_jacobian:
+                errors.append(np.max(np.abs(pair[0] - pair[1])))
+        return Step(result.next_state, result.step_time, result.impact_energy_loss, result.values, result.index,
+                    np.column_stack(columns), jacobian_error=float(max(errors)) if errors else None)
+
+    def _step_values(self, v, floor_height):
+        try:
+            start = self.section_state(v)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            return Fall(FallKind.OFF_SECTION, str(exc), 0.0)
+        walked = self.walk_step(*start, floor_height=floor_height)
+        if isinstance(walked, Fall):
+            return walked
+        if not self.on_section(walked):
+            return Fall(FallKind.OFF_SECTION,
+                        f"the step ended with contacts {sorted(k.name for k in walked.active)}, landing with "
+                        f"{[k.name for k in walked.pending]}, off the section (trailing foot flat, leading heel "
+                        "landing)", walked.step_time)
+        nxt = self.coordinates(walked.q, walked.qd, walked.anchors)
+        values = np.concatenate([nxt, [walked.step_time, walked.heel_strike_loss, walked.step_length,
+                                       walked.interleg_angle]])
+        n = len(nxt)
+        index = {"next_state": slice(0, n), "step_time": slice(n, n + 1), "impact_energy_loss": slice(n + 1, n + 2),
+                 "step_length": slice(n + 2, n + 3), "interleg_angle": slice(n + 3, n + 4)}
+        return Step(nxt, walked.step_time, walked.heel_strike_loss, values, index)
+
+    def energy(self, v) -> float:
+        """Mechanical energy on the section [J], potential energy from the stance floor."""
+        q, qd = self.section_state(v)[:2]
+        return float(self.mechanics.energy(q, qd))
+
+    def energy_gradient(self, v, eps: float = 1e-7) -> np.ndarray:
+        """``dE/dv`` by central differences [J per state unit]."""
+        v = np.asarray(v, dtype=float)
+        out = np.zeros(len(v))
+        for i in range(len(v)):
+            d = np.zeros(len(v))
+            d[i] = eps
+            out[i] = (self.energy(v + d) - self.energy(v - d)) / (2 * eps)
+        return out
 
     def initial_state(self, speed: float = 0.4):
         """A consistent state just after heel strike: leading heel and trailing toe on the floor."""
@@ -225,8 +528,8 @@ class RealisticWalker:
         q[0] = -leg * math.sin(half) + p.heel_ankle
         q[1] = leg * math.cos(half) + p.foot_radius
         m = self.mechanics
-        rolled = m.terms(q, np.zeros(9), np.zeros(3), np.zeros(4))[6]
-        anchors = np.array(rolled)
+        rolled = m.terms(q, np.zeros(9), np.zeros(3), np.zeros(N_ANCHORS))[6]
+        anchors = np.concatenate([rolled, [0.0, 0.0]])
         active = [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["1"], TOE["2"]]
         q, _ = m.project(q, np.zeros(9), active, anchors, iterations=30)
         # the admissible velocities span the null space of the active constraints; take the
@@ -236,3 +539,147 @@ class RealisticWalker:
         null = vt[np.sum(sv > 1e-10):].T
         coeff = np.linalg.lstsq(null[:1], [speed], rcond=None)[0]
         return q, null @ coeff, active, anchors
+
+
+def _settled_state(walker, steps: int = 25):
+    """Section coordinates after ``steps`` steps from the walker's initial state, or None."""
+    q, qd, active, anchors = walker.initial_state(0.3)
+    pending = ()
+    for _ in range(steps):
+        step = walker.walk_step(q, qd, active, anchors, pending)
+        if isinstance(step, Fall):
+            return None
+        q, qd, active, anchors, pending = step.q, step.qd, list(step.active), step.anchors, step.pending
+    if not walker.on_section(step):
+        return None
+    return walker.coordinates(step.q, step.qd, step.anchors)
+
+
+@dataclass(frozen=True)
+class NominalGait:
+    """The gait every retraction speed shares: step length and Froude number.
+
+    Attributes
+    ----------
+    step_length : float   distance between heel contacts [leg lengths] (0.54)
+    froude : float        ``v / sqrt(g l)`` with v = step length / step time, as the paper
+                          defines it (section II) [-] (0.16)
+    """
+
+    step_length: float = 0.54
+    froude: float = 0.16
+
+    def __post_init__(self):
+        if not 0 < self.step_length < 1.5:
+            raise ValueError(f"step_length must lie in (0, 1.5) leg lengths, got {self.step_length!r}")
+        if not self.froude > 0:
+            raise ValueError(f"froude must be positive, got {self.froude!r}")
+
+    def step_time(self, parameters: RealisticWalkerParameters) -> float:
+        """T* = L / (Fr sqrt(g l)) [s]."""
+        leg = parameters.leg_length
+        return self.step_length * leg / (self.froude * math.sqrt(parameters.gravity * leg))
+
+
+class GaitDesignFailed(RuntimeError):
+    """No controller setting gives the nominal gait; ``reason`` says why."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+def design_gait(walker: RealisticWalker, gait: NominalGait = NominalGait(), tol: float = 1e-9,
+                max_iterations: int = 12):
+    """Solve the push-off torque and the nominal interleg angle phi* for the nominal gait.
+
+    Newton iteration on ``z = (v, push_off_torque, phi*)`` for ``P(v) = v``, step
+    time = T* and step length = L*, with a forward-difference Jacobian; the
+    controller's T* is set to the target first.  Returns ``(walker, v)``: a walker with
+    the solved controller and its fixed point.
+
+    Raises
+    ------
+    GaitDesignFailed
+        With the reason: a fall, or no convergence.
+    """
+    p = walker.parameters
+    T_star = gait.step_time(p)
+    L_star = gait.step_length * p.leg_length
+
+    def make(z):
+        control = replace(walker.control, step_time=T_star, push_off_torque=float(z[-2]),
+                          interleg_angle=float(z[-1]))
+        return RealisticWalker(p, control, dt=walker.dt, hold=walker.hold, event_tolerance=walker.event_tolerance)
+
+    def residual(z):
+        w = make(z)
+        step = w.step(z[:-2])
+        if isinstance(step, Fall):
+            raise GaitDesignFailed(f"the walker falls during the design ({step.kind.value}: {step.reason})")
+        return np.concatenate([step.next_state - z[:-2], [(step.step_time - T_star) / T_star,
+                                                          (step.output("step_length") - L_star) / L_star]])
+
+    z = np.concatenate([walker.nominal_state, [walker.control.push_off_torque, walker.control.interleg_angle]])
+    r = residual(z)
+    steps = np.array([*walker.difference_steps[:-1], 1e-6, 1e-6])
+    for _ in range(max_iterations):
+        if np.max(np.abs(r)) < tol:
+            w = make(z)
+            return w, z[:-2]
+        J = np.empty((len(r), len(z)))
+        for i, eps in enumerate(steps):
+            dz = z.copy()
+            dz[i] += eps
+            J[:, i] = (residual(dz) - r) / eps
+        delta = np.linalg.lstsq(J, -r, rcond=None)[0]
+        alpha = 1.0
+        while True:
+            try:
+                trial = residual(z + alpha * delta)
+                if np.max(np.abs(trial)) < np.max(np.abs(r)) or alpha < 1e-3:
+                    break
+            except GaitDesignFailed:
+                if alpha < 1e-3:
+                    raise
+            alpha *= 0.5
+        z, r = z + alpha * delta, trial
+    raise GaitDesignFailed(f"no convergence in {max_iterations} iterations (residual {np.max(np.abs(r)):.3g})")
+
+
+@dataclass(frozen=True)
+class RealisticSetup:
+    """What a sweep varies on the realistic walker, as plain fields (JSON- and Dask-ready).
+
+    The mechanics are Table I (:class:`RealisticWalkerParameters`) and the controller
+    :class:`RealisticControl` with these changes; the push-off torque and phi* are then
+    solved for the nominal gait (:func:`design_gait`).
+
+    Attributes
+    ----------
+    retraction_speed : float   normalized, eq. (1) [-]
+    step_length : float        nominal step length [leg lengths] (0.54)
+    froude : float             nominal ``v / sqrt(g l)`` [-] (0.16)
+    dt : float                 integration time step [s] (2e-3; events are located exactly)
+    """
+
+    retraction_speed: float = -0.5
+    step_length: float = 0.54
+    froude: float = 0.16
+    dt: float = 2e-3
+
+    def __post_init__(self):
+        if not (isinstance(self.retraction_speed, (int, float)) and math.isfinite(self.retraction_speed)):
+            raise ValueError(f"retraction_speed must be a finite number, got {self.retraction_speed!r}")
+        if not 0 < self.dt <= 0.01:
+            raise ValueError(f"dt must lie in (0, 0.01] s, got {self.dt!r}")
+        NominalGait(self.step_length, self.froude)
+
+
+def designed_walker(setup: RealisticSetup = RealisticSetup()) -> RealisticWalker:
+    """The realistic walker at ``setup.retraction_speed`` with its nominal gait solved."""
+    walker = RealisticWalker(control=RealisticControl(retraction_speed=float(setup.retraction_speed)), dt=setup.dt)
+    designed, state = design_gait(walker, NominalGait(setup.step_length, setup.froude))
+    designed._nominal_state = state
+    designed.setup = setup
+    return designed

@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from .compiled import CompiledFunction
-from .contacts import Constraint, accelerations, impact, release
+from .contacts import RELEASE_TOLERANCE, Constraint, accelerations, impact, release
 from .multibody import Body, PlanarMultibody
 
 
@@ -148,32 +148,58 @@ CIRCLES = ("heel_1", "toe_1", "heel_2", "toe_2")
 IMPACT_ORDER = ("toe_1", "toe_2", "heel_1", "heel_2")
 
 
+#: length of the contact constants: the rolling anchors x0 of heel 1, toe 1, heel 2 and toe 2
+#: [m], then the floor level under foot 1 and under foot 2 [m, up positive]
+N_ANCHORS = 6
+
+
 def candidate_rows(mb: PlanarMultibody, p: RealisticWalkerParameters, anchors):
-    """All 11 candidate constraint functions; ``anchors`` are the rolling anchors x0 of
-    heel 1, toe 1, heel 2 and toe 2.  A floor contact's second row is its gap."""
+    """All 11 candidate constraint functions for the contact constants ``anchors``
+    (see :data:`N_ANCHORS`).  A floor contact's second row is its gap."""
     rows = [bisecting_hip(mb)]
     rows += [mb.angle(f"upper_leg_{s}") - mb.angle(f"lower_leg_{s}") for s in ("1", "2")]  # knee flexion >= 0
     k = 0
-    for side in ("1", "2"):
+    for j, side in enumerate(("1", "2")):
         for centre in foot_circle_centres(mb, p, side):
-            roll = rolling_contact(mb, p, centre, side, anchors[k])
+            roll = rolling_contact(mb, p, centre, side, anchors[k], floor=anchors[4 + j])
             rows += [roll[0], roll[1]]
             k += 1
     return ca.vertcat(*rows)
+
+
+#: at most this many floor contacts are active at once (heel and toe of two feet)
+MAX_FLOOR_CONTACTS = 4
+N_ROWS = 11
+
+
+def held_torque_law():
+    """The default torque law: ``u = p``, torques given from outside and held over a step."""
+    t, q, qd, p = ca.SX.sym("t"), ca.SX.sym("q", 9), ca.SX.sym("qd", 9), ca.SX.sym("p", 3)
+    return ca.Function("held_torque", [t, q, qd, p], [p])
 
 
 class SevenLinkMechanics:
     """Numeric mode-switching dynamics of the passive or actuated seven-link walker.
 
     ``inputs u = [hip torque on leg 2 relative to leg 1, ankle 1 torque, ankle 2 torque]``
-    [N m].  The state is ``(q, qd)`` with the active constraints and rolling anchors.
+    [N m], given by a torque law, a CasADi Function ``(t, q, qd, p) -> u`` that the
+    integration step is compiled with (default :func:`held_torque_law`, ``u = p``).
+    The state is ``(q, qd)`` with the active constraints and the contact constants
+    ``anchors`` (rolling anchors and floor levels, :data:`N_ANCHORS`).
+
+    One time step (RK4, the projection back onto the constraints, every gap after
+    the step and the release test before it) is one compiled C call.  Active sets
+    enter it as masks over the 11 candidate rows: a mask keeps only independent
+    rows (the heel and toe of a flat foot share their horizontal row), which gives
+    the same accelerations as the minimum-norm solution of all rows.
     """
 
-    def __init__(self, parameters: RealisticWalkerParameters | None = None):
+    def __init__(self, parameters: RealisticWalkerParameters | None = None, torque_law: ca.Function | None = None):
         self.parameters = p = parameters or RealisticWalkerParameters()
+        self.torque_law = torque_law or held_torque_law()
         mb = self.mb = multibody(p)
         u = ca.SX.sym("u", 3)
-        anchors = ca.SX.sym("x0", 4)
+        anchors = ca.SX.sym("x0", N_ANCHORS)
         Q = (mb.joint_torque_force("upper_leg_2", u[0]) - mb.joint_torque_force("upper_leg_1", u[0])
              + mb.joint_torque_force("foot_1", u[1]) + mb.joint_torque_force("foot_2", u[2]))
         phi = candidate_rows(mb, p, anchors)
@@ -183,17 +209,84 @@ class SevenLinkMechanics:
         centres = ca.horzcat(*[c for s in ("1", "2") for c in foot_circle_centres(mb, p, s)])
         thetas = ca.vertcat(mb.angle("foot_1"), mb.angle("foot_1"), mb.angle("foot_2"), mb.angle("foot_2"))
         rolled = (centres[0, :].T + p.foot_radius * thetas)
-        self._terms = CompiledFunction(ca.Function(
-            "seven_link_terms", [mb.q, mb.qd, u, anchors],
-            [mb.mass_matrix, Q - mb.bias, J, Jd, phi, energy, rolled]))
+        terms = ca.Function("seven_link_terms", [mb.q, mb.qd, u, anchors],
+                            [mb.mass_matrix, Q - mb.bias, J, Jd, phi, energy, rolled])
+        self._terms = CompiledFunction(terms)
+        self._step = CompiledFunction(self._step_function(terms))
         self.n = mb.n
+        self.n_law_parameters = self.torque_law.size1_in(3)
+        self._mask_cache = {}
+
+    def _step_function(self, terms: ca.Function) -> ca.Function:
+        """``(q, qd, qdd, h, t, mask, release masks, release rows, anchors, p, hold)
+        -> (q1, qd1, qdd1, gaps, release rates, forces, u)``.
+
+        ``qdd`` is the acceleration at the start (the previous call's ``qdd1``), so each
+        call evaluates the dynamics four times: three RK4 stages and the end state, where
+        it also returns what the next step needs: the gaps of every candidate row, the
+        release test's normal accelerations, the contact forces and the torques."""
+        n, m, k = 9, N_ROWS, MAX_FLOOR_CONTACTS
+        q0, qd0, qdd0 = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
+        h, t0, hold = ca.SX.sym("h"), ca.SX.sym("t"), ca.SX.sym("hold")
+        mask, anchors = ca.SX.sym("mask", m), ca.SX.sym("anchors", N_ANCHORS)
+        release_masks, release_rows = ca.SX.sym("release_masks", m, k), ca.SX.sym("release_rows", m, k)
+        p = ca.SX.sym("p", self.torque_law.size1_in(3))
+
+        def constrained(M, f, J, Jd, row_mask):
+            # masked rows get a unit diagonal and zero right-hand side: their force is zero
+            Minv_f, Minv_JT = ca.solve(M, f), ca.solve(M, J.T)
+            D = ca.diag(row_mask)
+            schur = D @ J @ Minv_JT @ D + ca.diag(1 - row_mask)
+            force = row_mask * ca.solve(schur, row_mask * (-Jd - J @ Minv_f))
+            return Minv_f + Minv_JT @ force, force
+
+        u_start = self.torque_law(t0, q0, qd0, p)
+
+        def torque(tau, q, qd):
+            return hold * u_start + (1 - hold) * self.torque_law(t0 + tau, q, qd, p)
+
+        def rhs(tau, q, qd):
+            M, f, J, Jd = terms(q, qd, torque(tau, q, qd), anchors)[:4]
+            return constrained(M, f, J, Jd, mask)[0]
+
+        v2 = qd0 + h / 2 * qdd0
+        a2 = rhs(h / 2, q0 + h / 2 * qd0, v2)
+        v3 = qd0 + h / 2 * a2
+        a3 = rhs(h / 2, q0 + h / 2 * v2, v3)
+        v4 = qd0 + h * a3
+        a4 = rhs(h, q0 + h * v3, v4)
+        q1 = q0 + h / 6 * (qd0 + 2 * v2 + 2 * v3 + v4)
+        qd1 = qd0 + h / 6 * (qdd0 + 2 * a2 + 2 * a3 + a4)
+        # back onto the active constraints: two Gauss-Newton steps (the drift of one step is
+        # tiny, so this converges to rounding) and the velocity's projection on their null space
+        zero_u = ca.DM.zeros(3)
+        for _ in range(2):
+            _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
+            Jm = ca.diag(mask) @ J1
+            q1 = q1 - Jm.T @ ca.solve(Jm @ Jm.T + ca.diag(1 - mask), mask * phi1)
+        _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
+        Jm = ca.diag(mask) @ J1
+        qd1 = qd1 - Jm.T @ ca.solve(Jm @ Jm.T + ca.diag(1 - mask), Jm @ qd1)
+        # the end state: the next step's start (a held torque is re-sampled there too)
+        u1 = self.torque_law(t0 + h, q1, qd1, p)
+        M, f, J, Jd = terms(q1, qd1, u1, anchors)[:4]
+        qdd1, force1 = constrained(M, f, J, Jd, mask)
+        rates = []
+        for i in range(k):
+            qdd_i, _ = constrained(M, f, J, Jd, release_masks[:, i])
+            rates.append(ca.dot(release_rows[:, i], J @ qdd_i + Jd))
+        # two flat inputs and one flat output: a call then costs about 3 us of Python
+        start = ca.vertcat(q0, qd0, qdd0, h, t0)
+        mode = ca.vertcat(mask, ca.vec(release_masks), ca.vec(release_rows), anchors, p, hold)
+        end = ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1)
+        return ca.Function("seven_link_step", [start, mode], [end]).expand()
 
     def terms(self, q, qd, u, anchors):
         """``(M, f, J, Jdot qd, phi, energy, rolling anchors of the four circles now)``."""
         return self._terms(q, qd, u, anchors)
 
     def energy(self, q, qd):
-        return self.terms(q, qd, np.zeros(3), np.zeros(4))[5]
+        return self.terms(q, qd, np.zeros(3), np.zeros(N_ANCHORS))[5]
 
     def acceleration(self, q, qd, u, active, anchors):
         M, f, J, Jd = self.terms(q, qd, u, anchors)[:4]
@@ -221,122 +314,236 @@ class SevenLinkMechanics:
         M, _, J = self.terms(q, qd, np.zeros(3), anchors)[:3]
         return impact(M, J, qd, list(active), list(new), IMPACT_ORDER)
 
+    def make_contacts(self, q, qd, active, new, anchors, time=0.0):
+        """Create the constraints ``new`` at ``(q, qd)``: ``(qd after, active after, event)``.
+
+        A constraint met slower than :data:`CONTACT_SPEED` simply joins the active set
+        (the release test then decides whether it holds); otherwise the impact
+        iteration of :meth:`impact` runs.  ``anchors`` must hold the new contacts'
+        rolling constants."""
+        J = self.terms(q, qd, np.zeros(3), anchors)[2]
+        if max(abs(J[c.rows[-1]] @ qd) for c in new) < CONTACT_SPEED:
+            return qd, list(active) + list(new), (time, "contact", tuple(c.name for c in new), 0.0)
+        result = self.impact(q, qd, active, new, anchors)
+        loss = self.energy(q, qd) - self.energy(q, result.qd)
+        names = tuple(c.name for c in new) + tuple(f"-{n}" for n in result.released)
+        return result.qd, list(result.active), (time, "impact", names, loss)
+
     # -- simulation --------------------------------------------------------------
-    def _rk4(self, q, qd, u, active, anchors, dt):
-        """One RK4 step; ``u`` is a torque vector held over the step, or ``(controller, t0)``
-        for torques evaluated at every stage (continuous, ideal actuators)."""
-        def rhs(q_, qd_, tau):
-            if isinstance(u, tuple):
-                controller, t0 = u
-                torque = controller(t0 + tau, q_, qd_)
-            else:
-                torque = u
-            return qd_, self.acceleration(q_, qd_, torque, active, anchors)
+    def masks(self, q, active, anchors):
+        """The compiled step's view of an active set: ``(mask, release masks, release rows)``.
 
-        k1 = rhs(q, qd, 0.0)
-        k2 = rhs(q + dt / 2 * k1[0], qd + dt / 2 * k1[1], dt / 2)
-        k3 = rhs(q + dt / 2 * k2[0], qd + dt / 2 * k2[1], dt / 2)
-        k4 = rhs(q + dt * k3[0], qd + dt * k3[1], dt)
-        q = q + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        qd = qd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        return self.project(q, qd, active, anchors)
+        ``mask`` keeps the independent rows of the active constraints (rank decided at
+        ``q``, rows taken in order); column i of the release masks is the same for the
+        set without its i-th unilateral contact, whose normal row column i selects."""
+        key = tuple(c.name for c in active)
+        if key in self._mask_cache:   # the rank pattern of a contact set does not change within it
+            return self._mask_cache[key]
+        J = self.terms(q, np.zeros(self.n), np.zeros(3), anchors)[2]
 
-    def _violations(self, q, anchors, active):
-        """Inactive candidates whose gap is negative (a floor contact below the floor,
-        an unlatched knee past full extension), with the gap values."""
-        phi = self.terms(q, np.zeros(self.n), np.zeros(3), anchors)[4]
-        names = {c.name for c in active}
-        out = []
-        for side in ("1", "2"):
-            for c in (HEEL[side], TOE[side], KNEE_STOP[side]):
-                if c.name not in names and phi[c.normal_row] < -GAP_TOLERANCE:
-                    out.append((c, phi[c.normal_row]))
-        return out
+        def independent(constraints):
+            out, kept = np.zeros(N_ROWS), []
+            for r in (r for c in constraints for r in c.rows):
+                if np.linalg.matrix_rank(J[kept + [r]], tol=1e-8) > len(kept):
+                    kept.append(r)
+            out[kept] = 1.0
+            return out
 
-    def simulate(self, q, qd, active, anchors, duration, dt=1e-3, controller=None, event_tolerance=1e-9,
+        mask = independent(active)
+        release_masks = np.tile(mask[:, None], (1, MAX_FLOOR_CONTACTS))
+        release_rows = np.zeros((N_ROWS, MAX_FLOOR_CONTACTS))
+        for i, c in enumerate(c for c in active if c.unilateral):
+            release_masks[:, i] = independent([o for o in active if o is not c])
+            release_rows[c.normal_row, i] = 1.0
+        self._mask_cache[key] = mask, release_masks, release_rows
+        return self._mask_cache[key]
+
+    def simulate(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9,
                  hold=True):
         """Integrate with contact release, creation and impacts (section II-B).
 
-        ``controller(t, q, qd) -> u`` gives the joint torques (zero if None), held over
-        each step of ``dt`` (a discrete controller) or, with ``hold=False``, evaluated at
-        every Runge-Kutta stage (ideal continuous actuators).  Returns
-        ``(q, qd, active, anchors, events)``; ``events`` lists ``(time, kind, names)``
-        with kinds ``"release"``, ``"impact"``, ``"contact"``.  A floor contact is created
-        where its circle touches the floor, a knee latches where it reaches full extension.
+        The torque law's parameters ``law_parameters`` (zero torques by default) are
+        fixed for the run; its torques are held over each step of ``dt`` (a discrete
+        controller) or, with ``hold=False``, evaluated at every Runge-Kutta stage (ideal
+        continuous actuators).  Returns ``(q, qd, active, anchors, events)``; ``events``
+        lists ``(time, kind, names, dissipated energy [J])`` with kinds ``"release"``,
+        ``"impact"``, ``"contact"`` (an impact's names: the contacts made, then ``-name``
+        for those it released).  A floor contact is created where its circle touches the floor, a
+        knee latches where it reaches full extension.
         """
-        return self.simulate_until(q, qd, active, anchors, duration, dt, controller, event_tolerance, hold)[:5]
+        return self.simulate_until(q, qd, active, anchors, duration, dt, law_parameters, event_tolerance, hold)[:5]
 
-    def simulate_until(self, q, qd, active, anchors, duration, dt=1e-3, controller=None, event_tolerance=1e-9,
-                       hold=True, witness=None, stop=None):
+    def simulate_until(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9,
+                       hold=True, witness=None, stop=None, start_time=0.0, before_contact=None):
         """:meth:`simulate` that may end early; returns ``(..., events, time)``.
 
         ``witness(q, qd) -> float``: the run ends where it first becomes <= 0, located
         to ``event_tolerance`` (a ``"witness"`` event).  ``stop(q, qd, active, event)``:
         checked after every contact event; the run ends there when it returns True.
+        ``start_time``: the clock at the start (the torque law's ``t``, and event times).
+        ``before_contact(q, qd, active, new) -> bool``: asked when contacts ``new`` are
+        about to be made; when it returns True the run ends just before, with the
+        pre-impact state (a ``"pending"`` event naming them; the anchors already hold
+        their rolling constants).
+
+        Every event is located in time to ``event_tolerance``: a gap closing, the
+        witness, and a floor contact that starts to pull or whose point would lift
+        off on its own (the release test is part of each compiled step's end state),
+        so the result does not depend on where the time grid falls.
         """
         active, anchors = list(active), np.array(anchors, dtype=float)
+        if anchors.shape != (N_ANCHORS,):
+            raise ValueError(f"anchors must hold {N_ANCHORS} contact constants (four rolling anchors and two "
+                             f"floor levels), got shape {anchors.shape}")
+        p = np.zeros(self.n_law_parameters) if law_parameters is None else np.asarray(law_parameters, float)
+        if p.shape != (self.n_law_parameters,):
+            raise ValueError(f"law_parameters must have {self.n_law_parameters} entries, got shape {p.shape}")
+        hold_flag = 1.0 if hold else 0.0
         q, qd = self.project(np.asarray(q, float), np.asarray(qd, float), active, anchors)
-        t, events = 0.0, []
-        while t < duration - 1e-12:
-            h = min(dt, duration - t)
-            u = np.zeros(3) if controller is None else controller(t, q, qd)
-            kept = self.release(q, qd, u, active, anchors)
-            if controller is not None and not hold:
-                u = (controller, t)
-            if len(kept) != len(active):
-                events.append((t, "release", tuple(c.name for c in active if c not in kept)))
-                active = kept
-                if stop is not None and stop(q, qd, active, events[-1]):
-                    return q, qd, active, anchors, events, t
-            q1, qd1 = self._rk4(q, qd, u, active, anchors, h)
-            hits = self._violations(q1, anchors, active)
-            if hits:
-                lo, hi = 0.0, h     # bisect the step to the first violation
-                while hi - lo > event_tolerance:
-                    mid = 0.5 * (lo + hi)
-                    qm, _ = self._rk4(q, qd, u, active, anchors, mid)
-                    if self._violations(qm, anchors, active):
-                        hi = mid
-                    else:
-                        lo = mid
-                q1, qd1 = self._rk4(q, qd, u, active, anchors, hi)
-                hits = self._violations(q1, anchors, active)
+        t, events = float(start_time), []
+        end_time = t + duration
+        masks = self.masks(q, active, anchors)
+
+        def mode_vector():
+            mask, release_masks, release_rows = masks
+            return np.concatenate([mask, release_masks.ravel(order="F"), release_rows.ravel(order="F"), anchors,
+                                   p, [hold_flag]])
+
+        mode = mode_vector()
+        edges = np.cumsum([0, 9, 9, 9, N_ROWS, MAX_FLOOR_CONTACTS, N_ROWS, 3])
+        parts = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+
+        def advance(start, h):
+            end = self._step(np.concatenate([start[0], start[1], start[2], [h, t]]), mode)[0]
+            return [end[s] for s in parts]
+
+        def earliest_gap(gaps):
+            # the smallest gap of an inactive floor contact or unlatched knee stop
+            names = {c.name for c in active}
+            rows = [c.normal_row for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
+                    if c.name not in names]
+            return min(gaps[rows]) + GAP_TOLERANCE if rows else np.inf
+
+        def event_value(out, with_release):
+            value = earliest_gap(out[3])
+            if not with_release:
+                return value
+            # located a tolerance past the quick test's threshold, so that the exact test
+            # (the same threshold on slightly different rounding) agrees there
+            return min(value, self._release_margin(active, out[4], out[5]) + RELEASE_TOLERANCE)
+
+        now = advance((q, qd, np.zeros(self.n)), 0.0)
+        while t < end_time - 1e-12:
+            q, qd = now[0], now[1]
+            with_release = self._release_margin(active, now[4], now[5]) >= 0
+            if not with_release:
+                kept = self.release(q, qd, now[6], active, anchors)
+                if len(kept) != len(active):
+                    events.append((t, "release", tuple(c.name for c in active if c not in kept), 0.0))
+                    active = kept
+                    masks = self.masks(q, active, anchors)
+                    mode = mode_vector()
+                    if stop is not None and stop(q, qd, active, events[-1]):
+                        return q, qd, active, anchors, events, t
+                    now = advance(now, 0.0)
+                    continue
+                # the quick test is stricter than the exact one here (redundant contacts
+                # share a load): test again at the next step
+            h = min(dt, end_time - t)
+            out = advance(now, h)
+            value = event_value(out, with_release)
+            if value < 0:
+                start = now
+                h = _locate(lambda s: event_value(advance(start, s), with_release), h, event_tolerance,
+                            event_value(now, with_release), value)
+                out = advance(now, h)
+                hits = self._violations(out[3], active)
+                if not hits:           # a release: handled at the start of the next step
+                    now, t = out, t + h
+                    continue
+                q1, qd1 = out[0], out[1]
                 new = []
-                # the anchors shift only the rolling constraints' constants, not J
-                terms = self.terms(q1, qd1, np.zeros(3), anchors)
-                J, rolled = terms[2], terms[6]
-                for c, _ in hits:
+                rolled = self.terms(q1, qd1, np.zeros(3), anchors)[6]
+                for c in hits:
                     if c.name.startswith("knee"):
                         new.append(KNEE_LATCH[c.name[-1]])
                     else:
                         new.append(c)
                         k = CIRCLES.index(c.name)
                         anchors[k] = rolled[k]
-                if max(abs(J[c.rows[-1]] @ qd1) for c in new) < CONTACT_SPEED:
-                    # arriving at rest relative to the floor: no impact, the contact simply
-                    # joins the active set and the release test decides whether it holds
-                    events.append((t + hi, "contact", tuple(c.name for c in new)))
-                    active = active + new
-                else:
-                    result = self.impact(q1, qd1, active, new, anchors)
-                    events.append((t + hi, "impact",
-                                   tuple(c.name for c in new) + tuple(f"-{n}" for n in result.released)))
-                    active, qd1 = list(result.active), result.qd
-                q1, qd1 = self.project(q1, qd1, active, anchors)
-                h = hi
-                if stop is not None and stop(q1, qd1, active, events[-1]):
+                if before_contact is not None and before_contact(q1, qd1, active, new):
+                    events.append((t + h, "pending", tuple(c.name for c in new), 0.0))
                     return q1, qd1, active, anchors, events, t + h
-            elif witness is not None and witness(q1, qd1) <= 0:
-                lo, hi = 0.0, h     # bisect the step to where the witness reaches zero
-                while hi - lo > event_tolerance:
-                    mid = 0.5 * (lo + hi)
-                    qm, qdm = self._rk4(q, qd, u, active, anchors, mid)
-                    if witness(qm, qdm) <= 0:
-                        hi = mid
-                    else:
-                        lo = mid
-                q1, qd1 = self._rk4(q, qd, u, active, anchors, hi)
-                events.append((t + hi, "witness", ()))
-                return q1, qd1, active, anchors, events, t + hi
-            q, qd, t = q1, qd1, t + h
-        return q, qd, active, anchors, events, t
+                qd1, active, event = self.make_contacts(q1, qd1, active, new, anchors, t + h)
+                events.append(event)
+                q1, qd1 = self.project(q1, qd1, active, anchors)
+                masks = self.masks(q1, active, anchors)
+                mode = mode_vector()
+                t += h
+                if stop is not None and stop(q1, qd1, active, events[-1]):
+                    return q1, qd1, active, anchors, events, t
+                now = advance((q1, qd1, np.zeros(self.n)), 0.0)
+            elif witness is not None and witness(out[0], out[1]) <= 0:
+                start = now
+                h = _locate(lambda s: witness(*advance(start, s)[:2]), h, event_tolerance,
+                            witness(now[0], now[1]), witness(out[0], out[1]))
+                out = advance(now, h)
+                events.append((t + h, "witness", (), 0.0))
+                return out[0], out[1], active, anchors, events, t + h
+            else:
+                now, t = out, t + h
+        return now[0], now[1], active, anchors, events, t
+
+    @staticmethod
+    def _release_margin(active, rates, forces) -> float:
+        """The quick release test as one number, negative when it fails: every active floor
+        contact must push, and none may lift off on its own.  When it fails,
+        :func:`~symbolic.contacts.release` decides."""
+        floor = [c for c in active if c.unilateral]
+        margins = [RELEASE_TOLERANCE - rates[i] for i in range(len(floor))]
+        margins += [forces[c.normal_row] + RELEASE_TOLERANCE for c in floor]
+        return min(margins) if margins else np.inf
+
+    @staticmethod
+    def _violations(gaps, active):
+        """Inactive candidates whose gap is negative (a floor contact below the floor,
+        an unlatched knee past full extension)."""
+        names = {c.name for c in active}
+        return [c for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
+                if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE]
+
+
+def _locate(g, h, tolerance, g_start, g_end):
+    """The first ``s`` in ``(0, h]`` where ``g(s) <= 0``, given ``g(0) = g_start > 0 >= g(h) = g_end``,
+    to ``tolerance``.
+
+    Illinois (regula falsi) steps while they shrink the bracket well, bisection when
+    they do not; returns the right end of the final bracket, where ``g <= 0``."""
+    lo, hi = 0.0, h
+    g_lo, g_hi = g_start, g_end
+    if not g_lo > 0:   # already violated at the start: the event is at the start
+        return 0.0
+    side = 0
+    while hi - lo > tolerance:
+        width = hi - lo
+        s = hi - g_hi * (hi - lo) / (g_hi - g_lo) if np.isfinite(g_hi) and g_hi != g_lo else 0.5 * (lo + hi)
+        s = min(max(s, lo + 0.05 * width), hi - 0.05 * width)  # keep the trial inside the bracket
+        g_s = g(s)
+        if g_s <= 0:
+            hi, g_hi = s, g_s
+            if side == -1:
+                g_lo *= 0.5
+            side = -1
+        else:
+            lo, g_lo = s, g_s
+            if side == 1:
+                g_hi *= 0.5
+            side = 1
+        if hi - lo > 0.5 * width and (hi - lo) > tolerance:   # a poor secant step: bisect once
+            mid = 0.5 * (lo + hi)
+            g_m = g(mid)
+            if g_m <= 0:
+                hi, g_hi = mid, g_m
+            else:
+                lo, g_lo = mid, g_m
+    return hi

@@ -280,6 +280,8 @@ class _PointMassWalker:
 
     state_names = ("theta", "thetadot")
     state_units = ("rad", "rad per sqrt(l/g)")
+    #: weight M g in model units (M = g = 1): energy added per unit of floor step-down
+    weight = 1.0
 
     def __getstate__(self):  # compiled code is rebuilt in the receiving process
         return {"parameters": self.parameters}

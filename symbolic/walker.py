@@ -8,6 +8,8 @@ and the GSN never ask which walker they have:
   independent initial conditions of a step, just after heel strike);
 * ``nominal_step_time`` [model time units];
 * ``length_unit`` [m per model length unit], to give floor heights in metres;
+* ``weight`` [model energy units per model length unit]: ``M g``, the energy a
+  unit step-down adds;
 * ``step(v, floor_height, jacobian)`` -> :class:`Step` or :class:`Fall`;
 * ``energy(v)`` and ``energy_gradient(v)``: mechanical energy of a start-of-step
   state [model energy units], for the mode energies of Figs. 9 and 10.
@@ -25,6 +27,9 @@ class FallKind(enum.Enum):
 
     BACKWARD = "backward"  #: the stance leg never passed vertical
     FORWARD = "forward"    #: the swing foot did not land before the hip reached the floor
+    #: the step ended in a state the step-to-step coordinates cannot describe (for the
+    #: seven-link walker: a heel strike with other contacts than the section's)
+    OFF_SECTION = "off_section"
 
 
 @dataclass(frozen=True)
@@ -55,6 +60,9 @@ class Step:
         ``{output name: slice}`` into ``values`` and the rows of ``jacobian``.
     jacobian : ndarray, shape (n_values, n_v + 1), optional
         Derivatives of ``values`` with respect to ``(v, h)``.
+    jacobian_error : float, optional
+        For a finite-difference Jacobian, the largest change of an entry when the
+        difference step is made four times larger (None for exact derivatives).
     """
 
     next_state: np.ndarray
@@ -63,6 +71,7 @@ class Step:
     values: np.ndarray
     index: dict
     jacobian: np.ndarray | None = None
+    jacobian_error: float | None = None
     fell: bool = field(default=False, init=False)
 
     def output(self, name: str):

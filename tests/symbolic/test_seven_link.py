@@ -20,7 +20,7 @@ def single_stance(mechanics, lean=0.05, trailing=-0.25):
     q[3] = q[4] = lean
     q[6] = q[7] = trailing
     q[2] = 0.5 * (q[3] + q[6])
-    anchors = np.array([-p.heel_ankle, p.foot_length - p.heel_ankle, 0.0, 0.0])
+    anchors = np.array([-p.heel_ankle, p.foot_length - p.heel_ankle, 0.0, 0.0, 0.0, 0.0])
     return q, np.zeros(9), [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["1"], TOE["1"]], anchors
 
 
@@ -50,7 +50,7 @@ def test_double_support_on_two_flat_feet_does_not_chatter(mechanics):
     The legs tip about the ankles with the feet flat; no contact is released or re-made."""
     p = mechanics.parameters
     q = np.array([0.0, p.leg_length, 0, 0, 0, 0, 0, 0, 0.0])
-    anchors = np.array([-p.heel_ankle, p.foot_length - p.heel_ankle] * 2)
+    anchors = np.array([-p.heel_ankle, p.foot_length - p.heel_ankle] * 2 + [0.0, 0.0])
     active = [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["1"], TOE["1"], HEEL["2"], TOE["2"]]
     e0 = mechanics.energy(q, np.zeros(9))
     q1, qd1, active1, _, events = mechanics.simulate(q, np.zeros(9), active, anchors, 0.2)
