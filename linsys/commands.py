@@ -11,12 +11,19 @@ from pathlib import Path
 import numpy as np
 
 from symbolic.models import MODELS as WALKER_MODELS
+from symbolic.realistic_walker import NominalGait, RealisticSetup, RealisticWalkerParameters, designed_walker
 from symbolic.simple_walker import PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters, passive_gaits
 
 from .sweep import analyse_gait, retraction_sweep
 
 MODELS = tuple(WALKER_MODELS)
-DEFAULT_SPEEDS = "-1.0:0.3:0.02"
+#: default retraction speeds per model: a grid that reaches past both stable edges
+DEFAULT_SPEEDS = {"simple": "-1.0:0.3:0.02", "realistic": "-1.5:0.6:0.07"}
+#: default resolution of the stable edges and the optimum per model
+DEFAULT_TOLERANCE = {"simple": 1e-4, "realistic": 2e-3}
+#: the paper's numbers, printed beside ours
+PAPER = {"simple": {"stable_range": "-0.80 to 0.12", "optimum": "-0.35"},
+         "realistic": {"stable_range": "-1.1 to 0.4", "optimum": "-0.50"}}
 
 
 def parse_speeds(text: str) -> np.ndarray:
@@ -105,14 +112,19 @@ def gsn_parser() -> argparse.ArgumentParser:
         description="Sweep a walker over swing-leg retraction speeds: fixed points, Floquet multipliers, "
                     "the step-to-step system and the Gait Sensitivity Norm (Hobbelen & Wisse 2008).")
     p.add_argument("--model", choices=MODELS, default="simple", help="walker model (default: simple)")
-    p.add_argument("--speeds", type=parse_speeds, default=parse_speeds(DEFAULT_SPEEDS),
-                   help=f"normalized retraction speeds, START:STOP:STEP or a comma list (default {DEFAULT_SPEEDS})")
+    p.add_argument("--speeds", type=parse_speeds, default=None,
+                   help="normalized retraction speeds, START:STOP:STEP or a comma list (default "
+                        + ", ".join(f"{m} {s}" for m, s in DEFAULT_SPEEDS.items()) + ")")
+    p.add_argument("--tolerance", type=_positive("tolerance"), default=None,
+                   help="resolution of the stable edges and the optimum (default "
+                        + ", ".join(f"{m} {t:g}" for m, t in DEFAULT_TOLERANCE.items()) + ")")
     p.add_argument("--step-length", type=_step_length, default=0.54, help="nominal step length [leg lengths] (0.54)")
     p.add_argument("--froude", type=_positive("Froude number"), default=0.16, help="nominal Froude number (0.16)")
     p.add_argument("--slope", type=_slope, default=None,
                    help="floor slope [rad], downhill positive (0 for simple, 0.009 for passive)")
     p.add_argument("--leg-length", type=_positive("leg length"), default=1.0,
-                   help="leg length [m], converts floor heights to metres (1.0)")
+                   help="simple and passive models: leg length [m], converts floor heights to metres (1.0); "
+                        "the realistic model's is Table I's 0.62 m")
     p.add_argument("--out", type=Path, default=Path("figures"), help="folder for the figures (figures/)")
     p.add_argument("--no-figures", action="store_true", help="do not write figures")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
@@ -157,6 +169,25 @@ class WalkerAtSpeed:
         return SimpleWalker(self.base, retraction_speed=float(speed))
 
 
+@dataclasses.dataclass(frozen=True)
+class RealisticAtSpeed:
+    """Picklable ``speed -> realistic walker`` with the nominal gait solved at that speed."""
+
+    base: RealisticSetup
+
+    def __call__(self, speed):
+        return designed_walker(dataclasses.replace(self.base, retraction_speed=float(speed)))
+
+
+def _realistic_factory(args, prog):
+    if args.slope is not None:
+        raise SystemExit(f"{prog}: error: --slope applies to the simple and passive models only")
+    try:
+        return RealisticAtSpeed(RealisticSetup(step_length=args.step_length, froude=args.froude))
+    except ValueError as exc:
+        raise SystemExit(f"{prog}: error: {exc}") from None
+
+
 def run_gsn(args) -> dict:
     """The whole ``linsys.gsn`` job as a JSON-ready dict (figures written if asked)."""
     if args.model == "passive":
@@ -174,22 +205,38 @@ def run_gsn(args) -> dict:
                             "fixed_point": first.state.tolist() if first else None},
                 "sweep": sweep, "stable_range": None, "optimal_retraction_speed": None,
                 "max_inverse_gsn_mm": best.inverse_gsn_mm if best else None}
-    make = _simple_walker_factory(args)
-    try:
-        nominal = make(0.0).nominal
-    except ValueError as exc:
-        raise SystemExit(f"python -m linsys.gsn: error: {exc}") from None
+    speeds = args.speeds if args.speeds is not None else parse_speeds(DEFAULT_SPEEDS[args.model])
+    tol = args.tolerance if args.tolerance is not None else DEFAULT_TOLERANCE[args.model]
+    if args.model == "realistic":
+        make = _realistic_factory(args, "python -m linsys.gsn")
+        gait = NominalGait(args.step_length, args.froude)
+        table = RealisticWalkerParameters()
+        nominal = {"step_time": gait.step_time(table), "step_length": gait.step_length * table.leg_length,
+                   "fixed_point": None}
+        figures = {"floquet": "fig11_floquet_realistic.png", "gsn": "fig18_inverse_gsn_realistic.png"}
+    else:
+        make = _simple_walker_factory(args)
+        try:
+            gait = make(0.0).nominal
+        except ValueError as exc:
+            raise SystemExit(f"python -m linsys.gsn: error: {exc}") from None
+        nominal = {"step_time": gait.step_time, "step_length": gait.step_length,
+                   "fixed_point": gait.fixed_point.tolist()}
+        figures = {"floquet": "fig07_floquet_multipliers.png", "gsn": "fig16_inverse_gsn.png"}
     with make_runner(args, progress=not args.json) as runner:
-        result = retraction_sweep(make, args.speeds, mapper=runner.map)
+        result = retraction_sweep(make, speeds, tol=tol, mapper=runner.map)
+    if nominal["fixed_point"] is None:   # the realistic gait is designed per speed: show the one nearest 0
+        near = min((g for g in result.gaits if g.fixed_point is not None),
+                   key=lambda g: abs(g.walker.control.retraction_speed), default=None)
+        nominal["fixed_point"] = near.fixed_point.state.tolist() if near else None
     if not args.no_figures:
         from .figures import floquet_figure, gsn_figure
         args.out.mkdir(parents=True, exist_ok=True)
-        floquet_figure(result, args.out / "fig07_floquet_multipliers.png")
-        gsn_figure(result, args.out / "fig16_inverse_gsn.png")
+        floquet_figure(result, args.out / figures["floquet"], model=args.model)
+        gsn_figure(result, args.out / figures["gsn"], model=args.model)
     return {
         "model": args.model,
-        "nominal": {"step_time": nominal.step_time, "step_length": nominal.step_length,
-                    "fixed_point": nominal.fixed_point.tolist()},
+        "nominal": nominal,
         "sweep": [_gait_record(g, retraction_speed=float(s)) for s, g in zip(result.speeds, result.gaits)],
         "stable_range": list(result.stable_range) if result.stable_range else None,
         "optimal_retraction_speed": result.optimal_speed,
@@ -205,8 +252,9 @@ def _share_range(result):
 
 def _print_table(report, out=sys.stdout):
     nom = report["nominal"]
+    point = np.round(nom["fixed_point"], 6).tolist() if nom["fixed_point"] is not None else None
     print(f"model: {report['model']}   nominal step time {nom['step_time']:.4f}, step length "
-          f"{nom['step_length']:.4f}, fixed point {np.round(nom['fixed_point'], 6).tolist()}", file=out)
+          f"{nom['step_length']:.4f}, fixed point {point}", file=out)
     key = "retraction_speed" if report["model"] != "passive" else "gait"
     print(f"{key:>16}  {'Floquet multipliers':<42} {'dominant':<12} {'1/GSN [mm]':>10}", file=out)
     for row in report["sweep"]:
@@ -217,12 +265,15 @@ def _print_table(report, out=sys.stdout):
         print(f"{label:>16}  {text:<42} {str(row['dominant_mode']):<12} {inv:>10}", file=out)
     if report["stable_range"]:
         lo, hi = report["stable_range"]
-        print(f"stable range: {lo:+.4f} to {hi:+.4f} (paper: -0.80 to 0.12)", file=out)
+        paper = PAPER[report["model"]]
+        print(f"stable range: {lo:+.4f} to {hi:+.4f} (paper: {paper['stable_range']})", file=out)
         print(f"GSN-optimal retraction speed: {report['optimal_retraction_speed']:+.4f}, 1/GSN = "
-              f"{report['max_inverse_gsn_mm']:.3f} mm (paper: -0.35)", file=out)
+              f"{report['max_inverse_gsn_mm']:.3f} mm (paper: {paper['optimum']})", file=out)
         lo, hi = report["first_step_energy_share_range"]
+        paper = (" (paper: 85 % to 91 %)" if report["model"] == "simple"
+                 else " (the paper gives it for the simple model)")
         print(f"energy of a step-down left after the disturbed step: {100 * lo:.1f} % to {100 * hi:.1f} % "
-              "over the stable speeds (paper: 85 % to 91 %)", file=out)
+              f"over the stable speeds{paper}", file=out)
     elif report["model"] != "passive":
         print("no retraction speed in the sweep gives a stable gait", file=out)
 
@@ -253,7 +304,10 @@ def gsn_command(argv=None) -> int:
     return 0
 
 
-DEFAULT_REJECTION_SPEEDS = "-0.8:0.12:0.04"
+DEFAULT_REJECTION_SPEEDS = {"simple": "-0.8:0.12:0.04", "realistic": "-1.3:0.3:0.1"}
+#: trials and steps per trial by default: a realistic step costs about 1000 times a simple one
+DEFAULT_TRIALS = {"simple": 200, "realistic": 50}
+DEFAULT_STEPS = {"simple": 80, "realistic": 40}
 
 
 def rejection_parser() -> argparse.ArgumentParser:
@@ -261,11 +315,15 @@ def rejection_parser() -> argparse.ArgumentParser:
         prog="python -m linsys.rejection",
         description="Actual disturbance rejection on random floors against 1/GSN (Fig. 19 left): the largest "
                     "floor disturbance (2 sigma) at which the walker completes 97.5 %% of its steps.")
-    p.add_argument("--model", choices=("simple",), default="simple", help="walker model (default: simple)")
-    p.add_argument("--speeds", type=parse_speeds, default=parse_speeds(DEFAULT_REJECTION_SPEEDS),
-                   help=f"normalized retraction speeds (default {DEFAULT_REJECTION_SPEEDS})")
-    p.add_argument("--trials", type=_whole("trials"), default=200, help="trials per size (200)")
-    p.add_argument("--steps", type=_whole("steps"), default=80, help="steps per trial (80)")
+    p.add_argument("--model", choices=("simple", "realistic"), default="simple",
+                   help="walker model (default: simple)")
+    p.add_argument("--speeds", type=parse_speeds, default=None,
+                   help="normalized retraction speeds (default "
+                        + ", ".join(f"{m} {s}" for m, s in DEFAULT_REJECTION_SPEEDS.items()) + ")")
+    p.add_argument("--trials", type=_whole("trials"), default=None,
+                   help="trials per size (" + ", ".join(f"{m} {n}" for m, n in DEFAULT_TRIALS.items()) + ")")
+    p.add_argument("--steps", type=_whole("steps"), default=None,
+                   help="steps per trial (" + ", ".join(f"{m} {n}" for m, n in DEFAULT_STEPS.items()) + ")")
     p.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the floor sequences (0)")
     p.add_argument("--tolerance-mm", type=_positive("tolerance"), default=0.01,
                    help="bisection resolution of the disturbance size [mm] (0.01)")
@@ -290,23 +348,30 @@ def run_rejection(args) -> dict:
     from .execution import ResultStore, SchedulerUnreachable
     from .rejection import rejection_sweep
 
-    parameters = {"step_length": args.step_length, "froude": args.froude, "leg_length": args.leg_length}
+    speeds = args.speeds if args.speeds is not None else parse_speeds(DEFAULT_REJECTION_SPEEDS[args.model])
+    trials = args.trials if args.trials is not None else DEFAULT_TRIALS[args.model]
+    steps = args.steps if args.steps is not None else DEFAULT_STEPS[args.model]
     try:
-        SimpleWalker(SimpleWalkerParameters(**parameters))
+        if args.model == "realistic":
+            parameters = {"step_length": args.step_length, "froude": args.froude}
+            RealisticSetup(**parameters)
+        else:
+            parameters = {"step_length": args.step_length, "froude": args.froude, "leg_length": args.leg_length}
+            SimpleWalker(SimpleWalkerParameters(**parameters))
     except ValueError as exc:
         raise SystemExit(f"python -m linsys.rejection: error: {exc}") from None
     store = ResultStore(args.out / "tasks")
-    auto = min(os.cpu_count() or 1, len(args.speeds)) if len(args.speeds) > 1 else None
+    auto = min(os.cpu_count() or 1, len(speeds)) if len(speeds) > 1 else None
     try:
         with make_runner(args, progress=not args.json, auto_workers=auto) as runner:
-            report = rejection_sweep(args.model, parameters, args.speeds, steps=args.steps, trials=args.trials,
+            report = rejection_sweep(args.model, parameters, speeds, steps=steps, trials=trials,
                                      seed=args.seed, tolerance_mm=args.tolerance_mm, bootstrap=args.bootstrap,
                                      floor=args.floor, runner=runner, store=store)
     except SchedulerUnreachable as exc:
         raise SystemExit(f"python -m linsys.rejection: error: {exc}") from None
     if not args.no_figures:
         from .figures import rejection_figure
-        rejection_figure(report, args.out / "fig19_rejection_simple.png")
+        rejection_figure(report, args.out / f"fig19_rejection_{args.model}.png")
     return report
 
 

@@ -30,8 +30,11 @@ def _save(fig, path):
     return path
 
 
-def floquet_figure(sweep, path):
-    """Fig. 7: Floquet multipliers (real part) against retraction speed, by mode."""
+TITLES = {"simple": "Simple point-mass walker", "realistic": "Realistic seven-link walker"}
+
+
+def floquet_figure(sweep, path, model: str = "simple"):
+    """Figs. 7 and 11: Floquet multipliers (real part) against retraction speed, by mode."""
     fig, ax = plt.subplots(figsize=(6, 4))
     _shade(ax, sweep)
     for name, (color, marker) in MODE_STYLE.items():
@@ -45,7 +48,7 @@ def floquet_figure(sweep, path):
     ax.set_ylim(-1.5, 1.5)
     ax.set_ylabel("Floquet multiplier $\\lambda$ [-]")
     ax.legend(loc="lower right", fontsize=8)
-    ax.set_title("Simple point-mass walker: Floquet multipliers")
+    ax.set_title(f"{TITLES[model]}: Floquet multipliers")
     return _save(fig, path)
 
 
@@ -98,8 +101,8 @@ def impact_sensitivity_figure(sweep, path):
                                "Impact energy change per unit mode energy")
 
 
-def impulse_figure(responses, path):
-    """Fig. 14: step-time response to a 4 mm step-down, linear (bars) and nonlinear (dots).
+def impulse_figure(responses, path, model: str = "simple"):
+    """Figs. 14 and 15: step-time response to a 4 mm step-down, linear (bars) and nonlinear (dots).
 
     ``responses``: ``[(speed, linear ImpulseResponse, nonlinear ImpulseResponse), ...]``.
     """
@@ -109,16 +112,20 @@ def impulse_figure(responses, path):
         ax.bar(k, 100 * lin.normalized, color="0.7", label="linear, eq. (6)")
         kn = np.arange(len(non.step_time_deviation))
         ax.plot(kn, 100 * non.normalized, "ko", ms=4, label="nonlinear model")
+        if non.fall is not None:
+            ax.annotate(f"falls ({non.fall.kind.value}) in step {len(kn)}", (0.97, 0.04),
+                        xycoords="axes fraction", ha="right", fontsize=7, color="tab:red")
         ax.axhline(0, color="k", lw=0.6)
         ax.set_title(f"$\\bar{{\\dot\\phi}}^-$ = {speed:+.1f}")
         ax.set_xlabel("step after the 4 mm step-down")
     np.atleast_1d(axes)[0].set_ylabel("$(T_k - T^*)/T^*$ [%]")
     np.atleast_1d(axes)[0].legend(fontsize=7)
+    fig.suptitle(f"{TITLES[model]}: response to a 4 mm step-down", fontsize=10)
     return _save(fig, path)
 
 
-def gsn_figure(sweep, path):
-    """Fig. 16: 1/GSN [mm] against retraction speed."""
+def gsn_figure(sweep, path, model: str = "simple"):
+    """Figs. 16 and 18: 1/GSN [mm] against retraction speed."""
     fig, ax = plt.subplots(figsize=(6, 4))
     _shade(ax, sweep)
     x = [s for s, g in zip(sweep.speeds, sweep.gaits)]
@@ -129,7 +136,7 @@ def gsn_figure(sweep, path):
                    label=f"optimum {sweep.optimal_speed:+.3f}: {sweep.max_inverse_gsn_mm:.2f} mm")
         ax.legend(fontsize=8)
     ax.set_ylabel("1/GSN [mm]")
-    ax.set_title("Simple point-mass walker: Gait Sensitivity Norm")
+    ax.set_title(f"{TITLES[model]}: Gait Sensitivity Norm")
     return _save(fig, path)
 
 
@@ -151,18 +158,21 @@ def parameter_study_figure(study, path):
 
 
 def rejection_figure(report, path):
-    """Fig. 19 (left): actual disturbance rejection (with its CI) and 1/GSN against retraction speed."""
+    """Fig. 19 (left: simple, right: realistic): actual disturbance rejection (with its CI) and
+    1/GSN against retraction speed."""
     rows = [r for r in report["sweep"] if r["stable"]]
     fig, ax = plt.subplots(figsize=(6, 4))
     if rows:
         speeds = np.array([r["retraction_speed"] for r in rows])
         actual = np.array([r["actual_rejection_mm"] for r in rows])
         ci = np.array([r["ci_mm"] for r in rows]).T
-        ax.errorbar(speeds, actual, yerr=[actual - ci[0], ci[1] - actual], fmt="ko", ms=4, capsize=2,
+        # a percentile interval of few trials need not contain the estimate: clip the bars at it
+        yerr = [np.clip(actual - ci[0], 0, None), np.clip(ci[1] - actual, 0, None)]
+        ax.errorbar(speeds, actual, yerr=yerr, fmt="ko", ms=4, capsize=2,
                     label=f"actual rejection ({report['trials']} trials x {report['steps']} steps, 95 % CI)")
         ax.plot(speeds, [r["inverse_gsn_mm"] for r in rows], "b-", label="1/GSN")
     r2 = report.get("r2")
-    ax.set_title("Simple point-mass walker: GSN against random floors" + (f"  ($R^2$ = {r2:.2f})" if r2 else ""))
+    ax.set_title(f"{TITLES[report['model']]}: GSN against random floors" + (f"  ($R^2$ = {r2:.2f})" if r2 else ""))
     ax.set_xlabel("normalized retraction speed $\\bar{\\dot\\phi}^-$ [-]")
     ax.set_ylabel("disturbance size $2\\sigma$ [mm]")
     ax.legend(fontsize=8)
@@ -177,19 +187,43 @@ def walker_of_gait(step_length, step_time, speed):
                         retraction_speed=float(speed))
 
 
-def make_all(out: Path, quick: bool = False, runner=None) -> list:
-    """Compute and draw Figs. 7, 8, 9, 10, 14, 16, 17 and 19 (left) of the simple walker.
+def make_all(out: Path, quick: bool = False, runner=None, models=("simple", "realistic"),
+             realistic_rejection: bool = False) -> list:
+    """Compute and draw the paper's figures of the simulation models.
 
-    Fig. 19's trials are kept in ``out/rejection-tasks`` so that a rerun reuses them.
+    Simple walker: Figs. 7, 8, 9, 10, 14, 16, 17 and 19 (left).  Realistic walker:
+    Figs. 11, 15 and 18, and with ``realistic_rejection`` Fig. 19 (right), whose trials
+    take about an hour on two cores.  Trials are kept in ``out/rejection-tasks`` so
+    that a rerun reuses them.
     """
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    if "simple" in models:
+        written += _simple_figures(out, quick, runner)
+    if "realistic" in models:
+        written += _realistic_figures(out, quick, runner, realistic_rejection)
+    return written
+
+
+def _responses(walkers):
+    """``(speed, linear, nonlinear)`` impulse responses of each ``(speed, walker)``."""
+    from .impulse_response import nonlinear_impulse_response
+    from .sweep import analyse_gait
+
+    out = []
+    for speed, walker in walkers:
+        gait = analyse_gait(walker)
+        out.append((speed, gait.impulse_response, nonlinear_impulse_response(gait.walker, gait.fixed_point)))
+    return out
+
+
+def _simple_figures(out, quick, runner):
     from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 
     from .commands import WalkerAtSpeed
-    from .impulse_response import nonlinear_impulse_response
-    from .sweep import analyse_gait, parameter_study, retraction_sweep
+    from .sweep import parameter_study, retraction_sweep
 
     mapper = runner.map if runner else map
-    out.mkdir(parents=True, exist_ok=True)
     step = 0.05 if quick else 0.02
     speeds = np.round(np.arange(-1.0, 0.3 + 1e-9, step), 10)
     sweep = retraction_sweep(WalkerAtSpeed(SimpleWalkerParameters()), speeds, mapper=mapper)
@@ -200,11 +234,7 @@ def make_all(out: Path, quick: bool = False, runner=None) -> list:
         impact_sensitivity_figure(sweep, out / "fig10_impact_sensitivity.png"),
         gsn_figure(sweep, out / "fig16_inverse_gsn.png"),
     ]
-    responses = []
-    for speed in (-0.6, -0.3, 0.0):
-        gait = analyse_gait(SimpleWalker(retraction_speed=speed))
-        responses.append((speed, gait.impulse_response,
-                          nonlinear_impulse_response(gait.walker, gait.fixed_point)))
+    responses = _responses([(s, SimpleWalker(retraction_speed=s)) for s in (-0.6, -0.3, 0.0)])
     written.append(impulse_figure(responses, out / "fig14_impulse_response.png"))
     study_speeds = np.round(np.arange(-1.0, 0.3 + 1e-9, 0.1 if quick else 0.05), 10)
     lengths, times = (0.44, 0.54, 0.64), (3.0, 3.375, 3.75)
@@ -224,11 +254,45 @@ def make_all(out: Path, quick: bool = False, runner=None) -> list:
     return written
 
 
+#: Fig. 15's retraction speeds: fast retraction, the GSN optimum's neighbourhood, none
+REALISTIC_RESPONSE_SPEEDS = (-1.0, -0.5, 0.0)
+
+
+def _realistic_figures(out, quick, runner, with_rejection):
+    from symbolic.realistic_walker import RealisticSetup
+
+    from .commands import DEFAULT_REJECTION_SPEEDS, DEFAULT_STEPS, DEFAULT_TRIALS, RealisticAtSpeed, parse_speeds
+    from .sweep import retraction_sweep
+
+    mapper = runner.map if runner else map
+    make = RealisticAtSpeed(RealisticSetup())
+    speeds = np.round(np.arange(-1.5, 0.6 + 1e-9, 0.15 if quick else 0.07), 10)
+    sweep = retraction_sweep(make, speeds, tol=1e-2 if quick else 2e-3, mapper=mapper)
+    written = [floquet_figure(sweep, out / "fig11_floquet_realistic.png", model="realistic"),
+               gsn_figure(sweep, out / "fig18_inverse_gsn_realistic.png", model="realistic")]
+    responses = _responses([(s, make(s)) for s in REALISTIC_RESPONSE_SPEEDS])
+    written.append(impulse_figure(responses, out / "fig15_impulse_response_realistic.png", model="realistic"))
+    if with_rejection:
+        from .execution import ResultStore
+        from .rejection import rejection_sweep
+
+        report = rejection_sweep("realistic", {}, parse_speeds(DEFAULT_REJECTION_SPEEDS["realistic"]),
+                                 trials=DEFAULT_TRIALS["realistic"], steps=DEFAULT_STEPS["realistic"],
+                                 tolerance_mm=0.02, runner=runner, store=ResultStore(out / "rejection-tasks"))
+        written.append(rejection_figure(report, out / "fig19_rejection_realistic.png"))
+    return written
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m linsys.figures",
-                                description="Reproduce Figs. 7, 8, 9, 10, 14, 16, 17 and 19 (left) of the paper.")
+                                description="Reproduce the paper's figures of the simulation models: Figs. 7 to 11 "
+                                            "and 14 to 19.")
     p.add_argument("--out", type=Path, default=Path("figures"), help="output folder (figures/)")
-    p.add_argument("--quick", action="store_true", help="coarser speed grids, 50 trials for Fig. 19")
+    p.add_argument("--quick", action="store_true", help="coarser speed grids, 50 trials for Fig. 19 (left)")
+    p.add_argument("--model", choices=("simple", "realistic", "all"), default="all",
+                   help="which walker's figures (default all)")
+    p.add_argument("--realistic-rejection", action="store_true",
+                   help="also Fig. 19 (right): the realistic walker on random floors (about an hour on 2 cores)")
     from .commands import add_execution_options, make_runner
 
     add_execution_options(p, "default: a local cluster with one worker per CPU")
@@ -236,7 +300,8 @@ def main(argv=None) -> int:
     import os
 
     with make_runner(args, progress=True, auto_workers=os.cpu_count()) as runner:
-        for path in make_all(args.out, args.quick, runner):
+        models = ("simple", "realistic") if args.model == "all" else (args.model,)
+        for path in make_all(args.out, args.quick, runner, models, args.realistic_rejection):
             print(path)
     return 0
 

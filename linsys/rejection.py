@@ -43,7 +43,12 @@ SUPPORT = (0.85, 0.93, 1.07)
 
 
 def walk(walker, start, heights):
-    """Walk over the floor ``heights`` [model length units]: (steps completed, the Fall or None)."""
+    """Walk over the floor ``heights`` [model length units]: (steps completed, the Fall or None).
+
+    A walker with its own ``walk`` (one that carries more state from step to step than
+    its step-to-step coordinates, such as the seven-link walker) walks itself."""
+    if hasattr(walker, "walk"):
+        return walker.walk(start, heights)
     v = start
     for k, h in enumerate(heights):
         step = walker.step(v, h)

@@ -88,15 +88,16 @@ def _radius(make_walker, speed):
     return a.floquet.spectral_radius if a.floquet is not None else math.inf
 
 
-def _edge(make_walker, stable_speed, unstable_speed, tol):
-    lo, hi = stable_speed, unstable_speed
-    while abs(hi - lo) > tol:
-        mid = 0.5 * (lo + hi)
-        if _radius(make_walker, mid) < 1.0:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+def _edges(make_walker, brackets, tol, mapper):
+    """Bisect every ``(stable speed, unstable speed)`` bracket to ``tol``, all brackets
+    in step (one ``mapper`` call per round, so they run side by side)."""
+    brackets = [list(b) for b in brackets]
+    while any(abs(hi - lo) > tol for lo, hi in brackets):
+        open_ = [k for k, (lo, hi) in enumerate(brackets) if abs(hi - lo) > tol]
+        mids = [0.5 * sum(brackets[k]) for k in open_]
+        for k, mid, radius in zip(open_, mids, mapper(partial(_radius, make_walker), mids)):
+            brackets[k][0 if radius < 1.0 else 1] = mid
+    return [0.5 * (lo + hi) for lo, hi in brackets]
 
 
 def retraction_sweep(make_walker: Callable[[float], object], speeds, tol: float = 1e-4,
@@ -129,8 +130,11 @@ def retraction_sweep(make_walker: Callable[[float], object], speeds, tol: float 
         i -= 1
     while j < len(speeds) - 1 and stable[j + 1]:
         j += 1
-    lo = _edge(make_walker, speeds[i], speeds[i - 1], tol) if i > 0 else speeds[i]
-    hi = _edge(make_walker, speeds[j], speeds[j + 1], tol) if j < len(speeds) - 1 else speeds[j]
+    brackets = ([(speeds[i], speeds[i - 1])] if i > 0 else []) + \
+        ([(speeds[j], speeds[j + 1])] if j < len(speeds) - 1 else [])
+    refined = iter(_edges(make_walker, brackets, tol, mapper))
+    lo = next(refined) if i > 0 else speeds[i]
+    hi = next(refined) if j < len(speeds) - 1 else speeds[j]
     a, b = speeds[max(best - 1, i)], speeds[min(best + 1, j)]
     if b > a:
         res = minimize_scalar(lambda s: -(analyse_gait(make_walker(s)).inverse_gsn_mm or 0.0),

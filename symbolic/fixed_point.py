@@ -87,12 +87,15 @@ def fixed_point(walker, guess=None, tol: float | None = None, max_iterations: in
     step, r = evaluate(v)
     if r is None:
         raise FixedPointNotFound(f"the walker falls ({step.kind.value}: {step.reason}) from the initial guess", v)
+    # one more Newton step below tol takes an exact step map's state to rounding level; a
+    # walker whose map is accurate only to about tol says so with fixed_point_polish = False
+    polish = getattr(walker, "fixed_point_polish", True)
     polished = False
     for iteration in range(max_iterations + 1):
         norm = float(np.max(np.abs(r)))
-        if norm < tol and polished:
+        if norm < tol and (polished or not polish):
             return FixedPoint(v, step, norm, iteration)
-        polished = norm < tol  # one more Newton step takes the state to rounding level
+        polished = norm < tol
         if iteration == max_iterations:
             break
         jac = step.derivative("next_state")[:, :-1] - np.eye(len(v))

@@ -236,6 +236,7 @@ class RealisticWalker:
     length_unit = 1.0
     #: Newton's residual target; the step map is accurate to about 1e-11 (events located to 1e-12 s)
     fixed_point_tolerance = 1e-9
+    fixed_point_polish = False
     #: central-difference steps of the Jacobian, per state coordinate and for the floor height
     difference_steps = (1e-6, 1e-6, 1e-5, 1e-5, 1e-5, 1e-6, 1e-6)
     #: states that only carry the last disturbance (their rows of A are zero; Floquet
@@ -269,7 +270,8 @@ class RealisticWalker:
             self.setup = state["setup"]
 
     # -- one step of the full model ------------------------------------------------
-    def walk_step(self, q, qd, active, anchors, pending=(), floor_height: float = 0.0, max_time: float = 2.0):
+    def walk_step(self, q, qd, active, anchors, pending=(), floor_height: float = 0.0, max_time: float = 2.0,
+                  record=None):
         """Simulate one step; return a :class:`WalkingStep` or a :class:`~symbolic.walker.Fall`.
 
         The step starts with the heel strike that makes the ``pending`` contacts (none
@@ -279,11 +281,12 @@ class RealisticWalker:
         just before the swing foot's heel strike.  The swing foot lands on a floor
         ``floor_height`` lower (step-down positive); it moves to that floor once it has
         left the old one and is above the new one.  The returned state is relabelled
-        and shifted so that the new stance floor is at height 0.
+        and shifted so that the new stance floor is at height 0.  ``record``: a list
+        that receives ``(t, q, active contact names)`` after every time step.
         """
         m, c = self.mechanics, self.control
         active, anchors = list(active), np.array(anchors, dtype=float)
-        options = dict(dt=self.dt, hold=self.hold, event_tolerance=self.event_tolerance)
+        options = dict(dt=self.dt, hold=self.hold, event_tolerance=self.event_tolerance, record=record)
 
         def fall_of(exc_or_reason, t, qd_):
             kind = FallKind.FORWARD if qd_[0] > 0 else FallKind.BACKWARD
@@ -500,6 +503,24 @@ class RealisticWalker:
         index = {"next_state": slice(0, n), "step_time": slice(n, n + 1), "impact_energy_loss": slice(n + 1, n + 2),
                  "step_length": slice(n + 2, n + 3), "interleg_angle": slice(n + 3, n + 4)}
         return Step(nxt, walked.step_time, walked.heel_strike_loss, values, index)
+
+    def walk(self, v, heights):
+        """Walk from section state ``v`` over the floor ``heights`` [m, step-down positive]:
+        ``(steps completed, the Fall or None)``.
+
+        The full state is carried from step to step, so a step that ends off the section
+        (for example with the stance foot on its toe at heel strike) walks on as it
+        would on the floor, instead of counting as a fall."""
+        try:
+            q, qd, active, anchors, pending = self.section_state(v)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            return 0, Fall(FallKind.OFF_SECTION, str(exc), 0.0)
+        for k, h in enumerate(heights):
+            step = self.walk_step(q, qd, active, anchors, pending, floor_height=float(h))
+            if isinstance(step, Fall):
+                return k, step
+            q, qd, active, anchors, pending = step.q, step.qd, list(step.active), step.anchors, step.pending
+        return len(heights), None
 
     def energy(self, v) -> float:
         """Mechanical energy on the section [J], potential energy from the stance floor."""

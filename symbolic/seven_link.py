@@ -212,6 +212,12 @@ class SevenLinkMechanics:
         terms = ca.Function("seven_link_terms", [mb.q, mb.qd, u, anchors],
                             [mb.mass_matrix, Q - mb.bias, J, Jd, phi, energy, rolled])
         self._terms = CompiledFunction(terms)
+        # joint and contact-circle positions, for drawing
+        drawn = [mb.point("body", -2 * p.body_com_height, 0.0), mb.point("body", 0.0)]
+        for side in ("1", "2"):
+            drawn += [mb.point(f"lower_leg_{side}", 0.0), mb.point(f"foot_{side}", 0.0),
+                      *foot_circle_centres(mb, p, side)]
+        self._points = ca.Function("seven_link_points", [mb.q], [ca.horzcat(*drawn)])
         self._step = CompiledFunction(self._step_function(terms))
         self.n = mb.n
         self.n_law_parameters = self.torque_law.size1_in(3)
@@ -284,6 +290,11 @@ class SevenLinkMechanics:
     def terms(self, q, qd, u, anchors):
         """``(M, f, J, Jdot qd, phi, energy, rolling anchors of the four circles now)``."""
         return self._terms(q, qd, u, anchors)
+
+    def points(self, q) -> np.ndarray:
+        """Positions [m], shape (2, 10): top of the upper body, hip, then per leg the knee,
+        the ankle and the heel and toe circle centres."""
+        return np.array(self._points(q))
 
     def energy(self, q, qd):
         return self.terms(q, qd, np.zeros(3), np.zeros(N_ANCHORS))[5]
@@ -374,7 +385,7 @@ class SevenLinkMechanics:
         return self.simulate_until(q, qd, active, anchors, duration, dt, law_parameters, event_tolerance, hold)[:5]
 
     def simulate_until(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9,
-                       hold=True, witness=None, stop=None, start_time=0.0, before_contact=None):
+                       hold=True, witness=None, stop=None, start_time=0.0, before_contact=None, record=None):
         """:meth:`simulate` that may end early; returns ``(..., events, time)``.
 
         ``witness(q, qd) -> float``: the run ends where it first becomes <= 0, located
@@ -384,7 +395,8 @@ class SevenLinkMechanics:
         ``before_contact(q, qd, active, new) -> bool``: asked when contacts ``new`` are
         about to be made; when it returns True the run ends just before, with the
         pre-impact state (a ``"pending"`` event naming them; the anchors already hold
-        their rolling constants).
+        their rolling constants).  ``record``: a list that receives ``(t, q, active
+        names)`` after every time step, for drawing.
 
         Every event is located in time to ``event_tolerance``: a gap closing, the
         witness, and a floor contact that starts to pull or whose point would lift
@@ -492,6 +504,8 @@ class SevenLinkMechanics:
                 return out[0], out[1], active, anchors, events, t + h
             else:
                 now, t = out, t + h
+            if record is not None:
+                record.append((t, now[0].copy(), tuple(c.name for c in active)))
         return now[0], now[1], active, anchors, events, t
 
     @staticmethod

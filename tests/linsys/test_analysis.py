@@ -146,9 +146,29 @@ def test_sweep_on_a_local_cluster_equals_in_process():
     assert serial == parallel
 
 
+def test_cli_realistic_model(tmp_path):
+    """The same table and JSON for the seven-link walker: five multipliers per speed (the four
+    of the paper's count and one exact zero of the section before heel strike), the nominal
+    gait of the paper, and Figs. 11 and 18."""
+    done = run_cli("--model", "realistic", "--json", "--speeds", "-0.5,0", "--tolerance", "0.1",
+                   "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["nominal"]["step_length"] == pytest.approx(0.54 * 0.62)
+    assert report["nominal"]["step_time"] == pytest.approx(0.3348 / (0.16 * (9.81 * 0.62) ** 0.5), rel=1e-4)
+    rows = {r["retraction_speed"]: r for r in report["sweep"]}
+    assert all(r["stable"] and len(r["floquet_multipliers"]) == 5 for r in rows.values())
+    assert rows[-0.5]["dominant_mode"] == "totter" and rows[0.0]["dominant_mode"] == "speed"
+    assert 3.0 < report["max_inverse_gsn_mm"] < 4.5
+    assert {p.name for p in tmp_path.glob("*.png")} == {"fig11_floquet_realistic.png",
+                                                         "fig18_inverse_gsn_realistic.png"}
+    bad = run_cli("--model", "realistic", "--slope", "0.01", "--no-figures")
+    assert bad.returncode != 0 and "--slope applies to the simple and passive models" in bad.stderr
+
+
 def test_figures_command_writes_every_figure(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "linsys.figures", "--quick", "--out", str(tmp_path),
-                           "--workers", "0"], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-m", "linsys.figures", "--quick", "--model", "simple",
+                           "--out", str(tmp_path), "--workers", "0"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     names = {p.name for p in tmp_path.glob("*.png")}
     assert {f"fig{n:02d}" for n in (7, 8, 9, 10, 14, 16, 17, 19)} <= {n[:5] for n in names}

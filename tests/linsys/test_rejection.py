@@ -95,6 +95,17 @@ def test_cli_json(tmp_path):
     assert (tmp_path / "fig19_rejection_simple.png").exists()
 
 
+def test_cli_realistic_model(tmp_path):
+    """The seven-link walker on random floors: a handful of short trials at one speed."""
+    done = run_cli("--model", "realistic", "--speeds=-0.5", "--trials", "3", "--steps", "6", "--tolerance-mm",
+                   "0.5", "--bootstrap", "20", "--out", str(tmp_path), "--workers", "0", "--json")
+    assert done.returncode == 0, done.stderr
+    row = json.loads(done.stdout)["sweep"][0]
+    assert row["stable"] and 3.0 < row["inverse_gsn_mm"] < 4.5
+    assert 1.0 < row["actual_rejection_mm"] < 10.0
+    assert (tmp_path / "fig19_rejection_realistic.png").exists()
+
+
 @pytest.mark.parametrize("args, message", [
     (["--trials", "0"], "trials must be at least 1"),
     (["--steps", "-3"], "steps must be at least 1"),
