@@ -34,7 +34,7 @@ def record_gait(walker, state, steps: int, floor_heights=None) -> list:
     for k in range(steps):
         record = []
         step = walker.walk_step(q, qd, active, anchors, pending, floor_height=heights[k], record=record)
-        samples += [(clock + t, k, t, qk, names) for t, qk, names in record]
+        samples += [(clock + t, k, t, qk, {c.name for c in contacts}) for t, qk, _, contacts, _ in record]
         if isinstance(step, Fall):
             break
         clock += step.step_time

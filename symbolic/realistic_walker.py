@@ -282,7 +282,7 @@ class RealisticWalker:
         ``floor_height`` lower (step-down positive); it moves to that floor once it has
         left the old one and is above the new one.  The returned state is relabelled
         and shifted so that the new stance floor is at height 0.  ``record``: a list
-        that receives ``(t, q, active contact names)`` after every time step.
+        that receives ``(t, q, qd, active, anchors)`` after every time step.
         """
         m, c = self.mechanics, self.control
         active, anchors = list(active), np.array(anchors, dtype=float)

@@ -22,6 +22,7 @@ down; positive angles turn counter-clockwise, with the walker walking towards +x
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -172,6 +173,22 @@ MAX_FLOOR_CONTACTS = 4
 N_ROWS = 11
 
 
+class ModeView(NamedTuple):
+    """An active set as the compiled step sees it.
+
+    ``mask``: the independent rows of the active constraints; column i of
+    ``release_masks`` the same for the set without its i-th floor contact, whose
+    normal row column i of ``release_rows`` selects; ``closing``: the normal rows of
+    the inactive candidates (floor contacts and knee stops that may close);
+    ``floor``: the normal rows of the active floor contacts and knee stops."""
+
+    mask: np.ndarray
+    release_masks: np.ndarray
+    release_rows: np.ndarray
+    closing: np.ndarray
+    floor: np.ndarray
+
+
 def held_torque_law():
     """The default torque law: ``u = p``, torques given from outside and held over a step."""
     t, q, qd, p = ca.SX.sym("t"), ca.SX.sym("q", 9), ca.SX.sym("qd", 9), ca.SX.sym("p", 3)
@@ -238,9 +255,13 @@ class SevenLinkMechanics:
         release_masks, release_rows = ca.SX.sym("release_masks", m, k), ca.SX.sym("release_rows", m, k)
         p = ca.SX.sym("p", self.torque_law.size1_in(3))
 
-        def constrained(M, f, J, Jd, row_mask):
+        def inverse_mass(M, f, J):
+            solved = ca.solve(M, ca.horzcat(f, J.T))
+            return solved[:, 0], solved[:, 1:]
+
+        def constrained(M, f, J, Jd, row_mask, inverted=None):
             # masked rows get a unit diagonal and zero right-hand side: their force is zero
-            Minv_f, Minv_JT = ca.solve(M, f), ca.solve(M, J.T)
+            Minv_f, Minv_JT = inverted or inverse_mass(M, f, J)
             D = ca.diag(row_mask)
             schur = D @ J @ Minv_JT @ D + ca.diag(1 - row_mask)
             force = row_mask * ca.solve(schur, row_mask * (-Jd - J @ Minv_f))
@@ -276,16 +297,17 @@ class SevenLinkMechanics:
         # the end state: the next step's start (a held torque is re-sampled there too)
         u1 = self.torque_law(t0 + h, q1, qd1, p)
         M, f, J, Jd = terms(q1, qd1, u1, anchors)[:4]
-        qdd1, force1 = constrained(M, f, J, Jd, mask)
+        inverted = inverse_mass(M, f, J)      # shared by the release tests
+        qdd1, force1 = constrained(M, f, J, Jd, mask, inverted)
         rates = []
         for i in range(k):
-            qdd_i, _ = constrained(M, f, J, Jd, release_masks[:, i])
+            qdd_i, _ = constrained(M, f, J, Jd, release_masks[:, i], inverted)
             rates.append(ca.dot(release_rows[:, i], J @ qdd_i + Jd))
         # two flat inputs and one flat output: a call then costs about 3 us of Python
         start = ca.vertcat(q0, qd0, qdd0, h, t0)
         mode = ca.vertcat(mask, ca.vec(release_masks), ca.vec(release_rows), anchors, p, hold)
         end = ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1)
-        return ca.Function("seven_link_step", [start, mode], [end]).expand()
+        return ca.Function("seven_link_step", [start, mode], [end], {"cse": True}).expand()
 
     def terms(self, q, qd, u, anchors):
         """``(M, f, J, Jdot qd, phi, energy, rolling anchors of the four circles now)``."""
@@ -341,8 +363,8 @@ class SevenLinkMechanics:
         return result.qd, list(result.active), (time, "impact", names, loss)
 
     # -- simulation --------------------------------------------------------------
-    def masks(self, q, active, anchors):
-        """The compiled step's view of an active set: ``(mask, release masks, release rows)``.
+    def masks(self, q, active, anchors) -> "ModeView":
+        """The compiled step's view of an active set (a :class:`ModeView`).
 
         ``mask`` keeps the independent rows of the active constraints (rank decided at
         ``q``, rows taken in order); column i of the release masks is the same for the
@@ -366,7 +388,12 @@ class SevenLinkMechanics:
         for i, c in enumerate(c for c in active if c.unilateral):
             release_masks[:, i] = independent([o for o in active if o is not c])
             release_rows[c.normal_row, i] = 1.0
-        self._mask_cache[key] = mask, release_masks, release_rows
+        names = {c.name for c in active}
+        closing = [c.normal_row for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
+                   if c.name not in names]
+        floor = [c.normal_row for c in active if c.unilateral]
+        self._mask_cache[key] = ModeView(mask, release_masks, release_rows, np.array(closing, dtype=int),
+                                         np.array(floor, dtype=int))
         return self._mask_cache[key]
 
     def simulate(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9,
@@ -395,8 +422,8 @@ class SevenLinkMechanics:
         ``before_contact(q, qd, active, new) -> bool``: asked when contacts ``new`` are
         about to be made; when it returns True the run ends just before, with the
         pre-impact state (a ``"pending"`` event naming them; the anchors already hold
-        their rolling constants).  ``record``: a list that receives ``(t, q, active
-        names)`` after every time step, for drawing.
+        their rolling constants).  ``record``: a list that receives ``(t, q, qd, active,
+        anchors)`` after every time step, for drawing.
 
         Every event is located in time to ``event_tolerance``: a gap closing, the
         witness, and a floor contact that starts to pull or whose point would lift
@@ -417,9 +444,8 @@ class SevenLinkMechanics:
         masks = self.masks(q, active, anchors)
 
         def mode_vector():
-            mask, release_masks, release_rows = masks
-            return np.concatenate([mask, release_masks.ravel(order="F"), release_rows.ravel(order="F"), anchors,
-                                   p, [hold_flag]])
+            return np.concatenate([masks.mask, masks.release_masks.ravel(order="F"),
+                                   masks.release_rows.ravel(order="F"), anchors, p, [hold_flag]])
 
         mode = mode_vector()
         edges = np.cumsum([0, 9, 9, 9, N_ROWS, MAX_FLOOR_CONTACTS, N_ROWS, 3])
@@ -431,10 +457,7 @@ class SevenLinkMechanics:
 
         def earliest_gap(gaps):
             # the smallest gap of an inactive floor contact or unlatched knee stop
-            names = {c.name for c in active}
-            rows = [c.normal_row for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
-                    if c.name not in names]
-            return min(gaps[rows]) + GAP_TOLERANCE if rows else np.inf
+            return gaps[masks.closing].min() + GAP_TOLERANCE if len(masks.closing) else np.inf
 
         def event_value(out, with_release):
             value = earliest_gap(out[3])
@@ -442,12 +465,12 @@ class SevenLinkMechanics:
                 return value
             # located a tolerance past the quick test's threshold, so that the exact test
             # (the same threshold on slightly different rounding) agrees there
-            return min(value, self._release_margin(active, out[4], out[5]) + RELEASE_TOLERANCE)
+            return min(value, _release_margin(masks, out[4], out[5]) + RELEASE_TOLERANCE)
 
         now = advance((q, qd, np.zeros(self.n)), 0.0)
         while t < end_time - 1e-12:
             q, qd = now[0], now[1]
-            with_release = self._release_margin(active, now[4], now[5]) >= 0
+            with_release = _release_margin(masks, now[4], now[5]) >= 0
             if not with_release:
                 kept = self.release(q, qd, now[6], active, anchors)
                 if len(kept) != len(active):
@@ -505,18 +528,8 @@ class SevenLinkMechanics:
             else:
                 now, t = out, t + h
             if record is not None:
-                record.append((t, now[0].copy(), tuple(c.name for c in active)))
+                record.append((t, now[0].copy(), now[1].copy(), tuple(active), anchors.copy()))
         return now[0], now[1], active, anchors, events, t
-
-    @staticmethod
-    def _release_margin(active, rates, forces) -> float:
-        """The quick release test as one number, negative when it fails: every active floor
-        contact must push, and none may lift off on its own.  When it fails,
-        :func:`~symbolic.contacts.release` decides."""
-        floor = [c for c in active if c.unilateral]
-        margins = [RELEASE_TOLERANCE - rates[i] for i in range(len(floor))]
-        margins += [forces[c.normal_row] + RELEASE_TOLERANCE for c in floor]
-        return min(margins) if margins else np.inf
 
     @staticmethod
     def _violations(gaps, active):
@@ -525,6 +538,15 @@ class SevenLinkMechanics:
         names = {c.name for c in active}
         return [c for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
                 if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE]
+
+
+def _release_margin(view: ModeView, rates, forces) -> float:
+    """The quick release test as one number, negative when it fails: every active floor
+    contact must push, and none may lift off on its own.  When it fails,
+    :func:`~symbolic.contacts.release` decides."""
+    if not len(view.floor):
+        return np.inf
+    return min(RELEASE_TOLERANCE - rates[:len(view.floor)].max(), forces[view.floor].min() + RELEASE_TOLERANCE)
 
 
 def _locate(g, h, tolerance, g_start, g_end):
