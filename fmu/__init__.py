@@ -1,5 +1,6 @@
-"""Meta's hardware exported as an FMI co-simulation FMU, and the fmpy master algorithm.
+"""Meta's hardware exported as an FMI 2.0 co-simulation FMU (issue 5).
 
-Not built yet: issue 5 adds ``python -m fmu.export`` and the co-simulation with the
-seven-link mechanics.
+``python -m fmu.export --out DIR`` builds ``MetaHardware.fmu`` from the CasADi derivation in
+:mod:`hardware.dynamics` (see :mod:`fmu.export`).  Still to come: the fmpy master algorithm
+that co-simulates it with the seven-link mechanics, and FMI 3.0.
 """

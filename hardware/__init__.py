@@ -1,5 +1,11 @@
-"""Meta's hardware: motors, gearboxes, cable drives, series elastic ankles, sensors, 1 kHz control.
+"""Meta's hardware: motors, gearboxes, cable drives and series elastic ankles (issue 5).
 
-Not built yet: issue 5 adds it, as CasADi expressions with frozen parameter
-dataclasses, for the FMU in :mod:`fmu`.
+:mod:`hardware.parameters` holds the drives as frozen dataclasses (data-sheet values,
+the paper's ratios and sensor figures, the derived SEA stiffness, and the stated
+assumptions); :mod:`hardware.dynamics` derives their equations with CasADi, the source
+of the FMU in :mod:`fmu`.  Still to come: the sensors and the 1 kHz controller.
 """
+from .dynamics import hardware_model
+from .parameters import DriveParameters, MetaHardware, MotorParameters, SupplyParameters
+
+__all__ = ["DriveParameters", "MetaHardware", "MotorParameters", "SupplyParameters", "hardware_model"]
