@@ -188,6 +188,14 @@ class ModeView(NamedTuple):
     closing: np.ndarray
     floor: np.ndarray
 
+    def vector(self) -> np.ndarray:
+        """Masks, release columns and the event rows, as the compiled step reads them."""
+        closing, floor, used = np.zeros(N_ROWS), np.zeros(N_ROWS), np.zeros(MAX_FLOOR_CONTACTS)
+        closing[self.closing] = floor[self.floor] = 1.0
+        used[:len(self.floor)] = 1.0
+        return np.concatenate([self.mask, self.release_masks.ravel(order="F"), self.release_rows.ravel(order="F"),
+                               closing, floor, used])
+
 
 def held_torque_law():
     """The default torque law: ``u = p``, torques given from outside and held over a step."""
@@ -303,10 +311,18 @@ class SevenLinkMechanics:
         for i in range(k):
             qdd_i, _ = constrained(M, f, J, Jd, release_masks[:, i], inverted)
             rates.append(ca.dot(release_rows[:, i], J @ qdd_i + Jd))
+        # the two event values the loop needs, so that Python reads two numbers per step:
+        # the smallest gap of a constraint that may close, and the quick release test's
+        # margin (negative when an active floor contact pulls or would lift off on its own)
+        closing, floor, used = ca.SX.sym("closing", m), ca.SX.sym("floor", m), ca.SX.sym("used", k)
+        big = 1e10
+        closing_gap = ca.mmin(phi1 + big * (1 - closing)) + GAP_TOLERANCE
+        margin = ca.mmin(ca.vertcat(RELEASE_TOLERANCE - ca.vertcat(*rates) + big * (1 - used),
+                                    force1 + RELEASE_TOLERANCE + big * (1 - floor)))
         # two flat inputs and one flat output: a call then costs about 3 us of Python
         start = ca.vertcat(q0, qd0, qdd0, h, t0)
-        mode = ca.vertcat(mask, ca.vec(release_masks), ca.vec(release_rows), anchors, p, hold)
-        end = ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1)
+        mode = ca.vertcat(mask, ca.vec(release_masks), ca.vec(release_rows), anchors, p, hold, closing, floor, used)
+        end = ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1, closing_gap, margin)
         return ca.Function("seven_link_step", [start, mode], [end], {"cse": True}).expand()
 
     def terms(self, q, qd, u, anchors):
@@ -444,35 +460,34 @@ class SevenLinkMechanics:
         masks = self.masks(q, active, anchors)
 
         def mode_vector():
-            return np.concatenate([masks.mask, masks.release_masks.ravel(order="F"),
-                                   masks.release_rows.ravel(order="F"), anchors, p, [hold_flag]])
+            v = masks.vector()
+            head = 2 * N_ROWS * MAX_FLOOR_CONTACTS + N_ROWS
+            return np.concatenate([v[:head], anchors, p, [hold_flag], v[head:]])
 
         mode = mode_vector()
-        edges = np.cumsum([0, 9, 9, 9, N_ROWS, MAX_FLOOR_CONTACTS, N_ROWS, 3])
-        parts = [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+        # the compiled step's output, one flat vector: q, qd, qdd (the next start), the gaps,
+        # the release rates, the forces, the torques, the closing gap and the release margin
+        Q, QD, GAPS, U = slice(0, 9), slice(9, 18), slice(27, 38), slice(53, 56)
 
-        def advance(start, h):
-            end = self._step(np.concatenate([start[0], start[1], start[2], [h, t]]), mode)[0]
-            return [end[s] for s in parts]
+        def advance(end, h):
+            return self._step(np.append(end[:27], (h, t)), mode)[0]
 
-        def earliest_gap(gaps):
-            # the smallest gap of an inactive floor contact or unlatched knee stop
-            return gaps[masks.closing].min() + GAP_TOLERANCE if len(masks.closing) else np.inf
+        def fresh(q_, qd_):
+            return advance(np.concatenate([q_, qd_, np.zeros(self.n)]), 0.0)
 
         def event_value(out, with_release):
-            value = earliest_gap(out[3])
             if not with_release:
-                return value
+                return out[-2]
             # located a tolerance past the quick test's threshold, so that the exact test
             # (the same threshold on slightly different rounding) agrees there
-            return min(value, _release_margin(masks, out[4], out[5]) + RELEASE_TOLERANCE)
+            return min(out[-2], out[-1] + RELEASE_TOLERANCE)
 
-        now = advance((q, qd, np.zeros(self.n)), 0.0)
+        now = fresh(q, qd)
         while t < end_time - 1e-12:
-            q, qd = now[0], now[1]
-            with_release = _release_margin(masks, now[4], now[5]) >= 0
+            q, qd = now[Q], now[QD]
+            with_release = now[-1] >= 0
             if not with_release:
-                kept = self.release(q, qd, now[6], active, anchors)
+                kept = self.release(q, qd, now[U], active, anchors)
                 if len(kept) != len(active):
                     events.append((t, "release", tuple(c.name for c in active if c not in kept), 0.0))
                     active = kept
@@ -492,11 +507,11 @@ class SevenLinkMechanics:
                 h = _locate(lambda s: event_value(advance(start, s), with_release), h, event_tolerance,
                             event_value(now, with_release), value)
                 out = advance(now, h)
-                hits = self._violations(out[3], active)
+                hits = self._violations(out[GAPS], active)
                 if not hits:           # a release: handled at the start of the next step
                     now, t = out, t + h
                     continue
-                q1, qd1 = out[0], out[1]
+                q1, qd1 = out[Q], out[QD]
                 new = []
                 rolled = self.terms(q1, qd1, np.zeros(3), anchors)[6]
                 for c in hits:
@@ -517,19 +532,23 @@ class SevenLinkMechanics:
                 t += h
                 if stop is not None and stop(q1, qd1, active, events[-1]):
                     return q1, qd1, active, anchors, events, t
-                now = advance((q1, qd1, np.zeros(self.n)), 0.0)
-            elif witness is not None and witness(out[0], out[1]) <= 0:
+                now = fresh(q1, qd1)
+            elif witness is not None and witness(out[Q], out[QD]) <= 0:
                 start = now
-                h = _locate(lambda s: witness(*advance(start, s)[:2]), h, event_tolerance,
-                            witness(now[0], now[1]), witness(out[0], out[1]))
+
+                def witnessed(s):
+                    end = advance(start, s)
+                    return witness(end[Q], end[QD])
+
+                h = _locate(witnessed, h, event_tolerance, witness(now[Q], now[QD]), witness(out[Q], out[QD]))
                 out = advance(now, h)
                 events.append((t + h, "witness", (), 0.0))
-                return out[0], out[1], active, anchors, events, t + h
+                return out[Q], out[QD], active, anchors, events, t + h
             else:
                 now, t = out, t + h
             if record is not None:
-                record.append((t, now[0].copy(), now[1].copy(), tuple(active), anchors.copy()))
-        return now[0], now[1], active, anchors, events, t
+                record.append((t, now[Q].copy(), now[QD].copy(), tuple(active), anchors.copy()))
+        return now[Q].copy(), now[QD].copy(), active, anchors, events, t
 
     @staticmethod
     def _violations(gaps, active):
@@ -538,15 +557,6 @@ class SevenLinkMechanics:
         names = {c.name for c in active}
         return [c for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
                 if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE]
-
-
-def _release_margin(view: ModeView, rates, forces) -> float:
-    """The quick release test as one number, negative when it fails: every active floor
-    contact must push, and none may lift off on its own.  When it fails,
-    :func:`~symbolic.contacts.release` decides."""
-    if not len(view.floor):
-        return np.inf
-    return min(RELEASE_TOLERANCE - rates[:len(view.floor)].max(), forces[view.floor].min() + RELEASE_TOLERANCE)
 
 
 def _locate(g, h, tolerance, g_start, g_end):
