@@ -54,6 +54,7 @@ DESCRIPTIONS = {
     "joint_angle": "joint angle from the mechanics", "joint_rate": "joint rate from the mechanics",
     "torque": "torque on the joint", "motor_current": "motor current (sensor)",
     "drive_angle": "motor angle over the total ratio (encoder, at the joint)",
+    "drive_rate": "motor speed over the total ratio (at the joint)",
 }
 
 

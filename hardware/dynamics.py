@@ -17,9 +17,9 @@ in both directions (a simplification: a back-driven gearhead is less efficient s
 
 States ``x`` (9): per drive ``(i [A], theta_m [rad at the motor], w_m [rad/s at the motor])``.
 Inputs ``u`` (9): the three motor voltages [V], the three joint angles [rad] and the three
-joint rates [rad/s] (hip: interleg angle, swing minus stance leg; ankles: foot minus
-lower leg).  Outputs ``y`` (9): the three joint torques [N m], the three motor currents
-[A] and the three drive angles ``theta_m / N`` [rad at the joint].
+joint rates [rad/s] (hip: interleg angle, leg 2 minus leg 1; ankles: foot minus lower
+leg).  Outputs ``y`` (12): the three joint torques [N m], the three motor currents [A],
+the three drive angles ``theta_m / N`` [rad at the joint] and their rates [rad/s].
 """
 from __future__ import annotations
 
@@ -37,8 +37,8 @@ INPUT_NAMES = (tuple(f"{d}.voltage" for d in DRIVES) + tuple(f"{d}.joint_angle" 
                + tuple(f"{d}.joint_rate" for d in DRIVES))
 INPUT_UNITS = ("V",) * 3 + ("rad",) * 3 + ("rad/s",) * 3
 OUTPUT_NAMES = (tuple(f"{d}.torque" for d in DRIVES) + tuple(f"{d}.motor_current" for d in DRIVES)
-                + tuple(f"{d}.drive_angle" for d in DRIVES))
-OUTPUT_UNITS = ("N.m",) * 3 + ("A",) * 3 + ("rad",) * 3
+                + tuple(f"{d}.drive_angle" for d in DRIVES) + tuple(f"{d}.drive_rate" for d in DRIVES))
+OUTPUT_UNITS = ("N.m",) * 3 + ("A",) * 3 + ("rad",) * 3 + ("rad/s",) * 3
 #: speed below which Coulomb friction is smoothed [rad/s at the motor]
 FRICTION_SMOOTHING = 0.1
 #: Runge-Kutta substeps per call of the step function (the electrical time constant is 0.13 ms)
@@ -78,7 +78,7 @@ def _drive_terms(x, voltage, joint_angle, joint_rate, p, drive):
     v = ca.fmin(ca.fmax(v, back_emf - R * i_max), back_emf + R * i_max)
     di = (v - R * i - back_emf) / L
     dw = (kt * i - b * w_m - tau_c * ca.tanh(w_m / FRICTION_SMOOTHING) - torque / (eta * N)) / (Jm + Jg)
-    return ca.vertcat(di, w_m, dw), torque, i, theta_m / N
+    return ca.vertcat(di, w_m, dw), torque, i, ca.vertcat(theta_m / N, w_m / N)
 
 
 def hardware_model() -> HardwareModel:
@@ -96,7 +96,8 @@ def hardware_model() -> HardwareModel:
         currents.append(i)
         angles.append(angle)
     rhs = ca.Function("meta_hardware_rhs", [x, u, p_vec], [ca.vertcat(*rates)], ["x", "u", "p"], ["xdot"])
-    output = ca.Function("meta_hardware_output", [x, u, p_vec], [ca.vertcat(*torques, *currents, *angles)],
+    output = ca.Function("meta_hardware_output", [x, u, p_vec],
+                         [ca.vertcat(*torques, *currents, *[a[0] for a in angles], *[a[1] for a in angles])],
                          ["x", "u", "p"], ["y"])
     h = ca.SX.sym("h")
     xs, dt = x, h / SUBSTEPS

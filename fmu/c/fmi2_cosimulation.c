@@ -169,12 +169,13 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     Instance* inst = (Instance*)c;
     size_t i;
     for (i = 0; i < nvr; i++) {
-        if (vr[i] >= VR_OUTPUTS) {
-            log_message(inst, fmi2Error, "error", "only parameters and inputs can be set");
+        if (vr[i] >= N_REALS || (vr[i] >= VR_OUTPUTS && vr[i] < VR_STATES)) {
+            log_message(inst, fmi2Error, "error", "only parameters, inputs and (before initialization) states "
+                        "can be set");
             return fmi2Error;
         }
-        if (vr[i] < VR_INPUTS && inst->phase == STEPPING) {
-            log_message(inst, fmi2Error, "error", "parameters are fixed after initialization");
+        if ((vr[i] < VR_INPUTS || vr[i] >= VR_STATES) && inst->phase == STEPPING) {
+            log_message(inst, fmi2Error, "error", "parameters and start states are fixed after initialization");
             return fmi2Error;
         }
         if (!finite_values(&value[i], 1)) {

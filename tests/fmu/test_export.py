@@ -80,3 +80,25 @@ def test_cli_bad_options(args, message, tmp_path):
     done = subprocess.run([sys.executable, "-m", "fmu.export", "--out", str(tmp_path), *args],
                           capture_output=True, text=True)
     assert done.returncode == 2 and message in done.stderr
+
+
+def test_states_can_be_set_before_initialization_only(fmu_path):
+    """A master starts the drives in equilibrium with the joints; afterwards the FMU owns them."""
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)), modelIdentifier="MetaHardware",
+                    instanceName="t")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.setReal([vr["ankle_1.motor_angle"]], [9.2])             # 0.1 rad at the joint (ratio 92)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    angle, torque = fmu.getReal([vr["ankle_1.drive_angle"], vr["ankle_1.torque"]])
+    assert angle == pytest.approx(0.1) and torque == pytest.approx(0.1 * SEA_STIFFNESS)
+    with pytest.raises(Exception):
+        fmu.setReal([vr["ankle_1.motor_angle"]], [0.0])
+    fmu.terminate()
+    fmu.freeInstance()
