@@ -1,0 +1,165 @@
+"""The master algorithm: Meta's drives (the FMU, through fmpy) co-simulated with the seven-link mechanics.
+
+Every communication step of 1 ms (a Jacobi scheme, both sides from the state at the
+step's start):
+
+1. the controller (:class:`hardware.controller.MetaController`) reads its sensors and
+   sets the three motor voltages;
+2. the FMU gets the voltages and the joints' angles and rates, held over the step, and
+   advances its drives;
+3. the mechanics advance with each joint driven by its coupling spring and damper to the
+   drive's position at the step's start, extrapolated with the drive's rate, and handle
+   every contact event inside the step.
+
+The couplings' springs sit in the mechanics, on the light side: the drives are heavy (the
+motor's inertia times the ratio squared), so holding their motion over a millisecond is
+accurate, while a foot on its 20 N m/rad series elastic element swings at about 60 Hz and
+would not survive a torque held for a millisecond.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hardware.controller import ControllerParameters, MetaController, joint_angles
+from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
+from hardware.parameters import MetaHardware
+from symbolic.seven_link import KNEE_LATCH, KNEE_STOP, SevenLinkMechanics
+
+
+def coupling_law() -> ca.Function:
+    """Torque law of the co-simulated mechanics: ``(t, q, qd, p) -> u``, with
+    ``p = (drive angles (3), drive rates (3), stiffnesses (3), dampings (3), t0)``."""
+    t, q, qd = ca.SX.sym("t"), ca.SX.sym("q", 9), ca.SX.sym("qd", 9)
+    p = ca.SX.sym("p", 13)
+    angles = ca.vertcat(q[6] - q[3], q[5] - q[4], q[8] - q[7])
+    rates = ca.vertcat(qd[6] - qd[3], qd[5] - qd[4], qd[8] - qd[7])
+    drive, drive_rate, k, d, t0 = p[0:3], p[3:6], p[6:9], p[9:12], p[12]
+    torque = k * (drive + drive_rate * (t - t0) - angles) + d * (drive_rate - rates)
+    return ca.Function("coupling_law", [t, q, qd, p], [torque])
+
+
+_MECHANICS = {}
+
+
+def coupled_mechanics(parameters) -> SevenLinkMechanics:
+    if parameters not in _MECHANICS:
+        _MECHANICS[parameters] = SevenLinkMechanics(parameters, coupling_law())
+    return _MECHANICS[parameters]
+
+
+@dataclass(frozen=True)
+class CoSimulationResult:
+    """Heel strikes [s] and the step times between them; ``fall`` is a reason or None."""
+
+    heel_strikes: np.ndarray
+    fall: str | None
+    time: float
+
+    @property
+    def step_times(self) -> np.ndarray:
+        return np.diff(self.heel_strikes)
+
+
+class DriveFMU:
+    """The FMU's drives through fmpy's FMI 2.0 interface."""
+
+    def __init__(self, path: Path, hardware: MetaHardware):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        md = read_model_description(str(path))
+        self._dir = extract(str(path))
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName="meta")
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.parameters = [(vr[n], v) for n, v in hardware.flat().items()]
+        self.inputs = [vr[n] for n in INPUT_NAMES]
+        self.outputs = [vr[n] for n in OUTPUT_NAMES]
+        self.states = [vr[n] for n in STATE_NAMES]
+        self.fmu.instantiate()
+
+    def start(self, states, inputs):
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.setReal([r for r, _ in self.parameters], [v for _, v in self.parameters])
+        self.fmu.setReal(self.states, list(states))
+        self.fmu.setReal(self.inputs, list(inputs))
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def outputs_now(self) -> np.ndarray:
+        return np.array(self.fmu.getReal(self.outputs))
+
+    def step(self, t, h, inputs):
+        self.fmu.setReal(self.inputs, list(inputs))
+        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def close(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | None = None,
+                controller: ControllerParameters | None = None, step: float = 1e-3,
+                max_time: float | None = None) -> CoSimulationResult:
+    """Walk ``steps`` steps from the realistic walker's section state ``state``.
+
+    ``walker`` (a :class:`~symbolic.realistic_walker.RealisticWalker`) gives the Table I
+    mechanics, the controller's gait parameters and the start; the drives start in
+    equilibrium with the torques the controller asks for."""
+    hardware = hardware or MetaHardware()
+    controller = controller or ControllerParameters(sample_time=step)
+    mech = coupled_mechanics(walker.parameters)
+    ctrl = MetaController(walker.control, hardware, controller)
+    q, qd, active, anchors, pending = walker.section_state(state)
+    qd, active, _ = mech.make_contacts(q, qd, active, list(pending), anchors)
+    q, qd = mech.project(q, qd, active, anchors)
+    ctrl.stance = "B"
+    ctrl.heel_strike(0.0, q)
+    drives = [hardware.hip, hardware.ankle, hardware.ankle]
+    angles, rates = joint_angles(q, qd)
+    torques = ctrl.desired_torques(0.0, q, qd)
+    x0 = []
+    for d, a, r, tau in zip(drives, angles, rates, torques):
+        x0 += [tau / (d.efficiency * d.ratio * d.motor.torque_constant), d.ratio * (a + tau / d.stiffness),
+               d.ratio * r]
+    fmu = DriveFMU(Path(fmu_path), hardware)
+    fmu.start(x0, [0.0, 0.0, 0.0, *angles, *rates])
+    stiffness = np.array([d.stiffness for d in drives])
+    damping = np.array([d.damping for d in drives])
+    strikes, t, fall = [0.0], 0.0, None
+    horizon = max_time if max_time is not None else 2.0 * steps * walker.control.step_time
+    try:
+        while len(strikes) <= steps and t < horizon:
+            y = fmu.outputs_now()
+            drive_angle, drive_rate = y[6:9], y[9:12]
+            q_read, qd_read = ctrl.read(q, qd)
+            swing = "B" if ctrl.stance == "A" else "A"
+            swing_side = "2" if swing == "B" else "1"
+            if ctrl.push_off_done(q_read):
+                ctrl.start_swing(t, q_read, qd_read)
+                active = [KNEE_STOP[swing_side] if c.name == f"knee_{swing_side}" else c for c in active]
+            elif (ctrl.phase == "swing" and f"heel_{swing_side}" in {c.name for c in active}
+                  and KNEE_LATCH[swing_side] in active and t - ctrl.heel_strike_time > 0.3 * walker.control.step_time):
+                ctrl.heel_strike(t, q_read)
+                strikes.append(t)
+            angles_read, rates_read = joint_angles(q_read, qd_read)
+            torque = ctrl.desired_torques(t, q_read, qd_read)
+            volts = ctrl.voltages(torque, angles_read, rates_read, ctrl.read_drives(drive_angle), drive_rate)
+            angles, rates = joint_angles(q, qd)
+            fmu.step(t, step, [*volts, *angles, *rates])
+            law = np.concatenate([drive_angle, drive_rate, stiffness, damping, [t]])
+            q, qd, active, anchors, _ = mech.simulate_until(q, qd, active, anchors, step, dt=step,
+                                                            law_parameters=law, hold=False, start_time=t)[:5]
+            t += step
+            if q[1] < 0.3:
+                fall = "the hip dropped below 0.3 m"
+                break
+    except RuntimeError as exc:
+        fall = str(exc)
+    finally:
+        fmu.close()
+    return CoSimulationResult(np.array(strikes), fall, t)

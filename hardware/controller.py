@@ -1,0 +1,158 @@
+"""Meta's sensors and 1 kHz controller (section II-C), as the co-simulation runs them.
+
+Every millisecond the controller reads its sensors, held over the sample (zero-order
+hold both ways):
+
+* joint encoders: the hip's interleg angle and the ankles at 2e-4 rad, the knees at
+  3e-3 rad (quantized when ``quantize``);
+* the drives' encoders (the motor angle over the ratio) and the SEA torque, read from
+  the spring's elongation at 4e-3 N m;
+* the heel switches (a heel on the floor).
+
+It runs the section II-C logic: a heel switch of the swing leg starts the push-off (the
+trailing ankle commands a constant spring elongation, that is a constant torque), which
+ends when the trailing ankle has travelled its range; then the swing starts (the swing
+knee's latch is released, the swing ankle is position controlled, the hip follows the
+desired trajectory).  The desired joint torques are the realistic walker's torque law
+(:func:`symbolic.realistic_walker.torque_law`), so that with ideal hardware the two
+walkers coincide.  Each drive realizes its torque through its compliant coupling: the
+motor is position controlled to ``joint angle + torque / stiffness``, with a static
+feedforward of the voltage that holds that torque.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from symbolic.realistic_walker import RealisticControl, push_off_parameters, swing_parameters, torque_law
+
+from .parameters import ENCODER_RESOLUTION, KNEE_ENCODER_RESOLUTION, SEA_TORQUE_RESOLUTION, MetaHardware
+
+
+@dataclass(frozen=True)
+class SensorParameters:
+    """Sensor resolutions [rad, N m] (the paper's) and whether readings are quantized."""
+
+    encoder: float = ENCODER_RESOLUTION
+    knee_encoder: float = KNEE_ENCODER_RESOLUTION
+    sea_torque: float = SEA_TORQUE_RESOLUTION
+    quantize: bool = True
+
+
+@dataclass(frozen=True)
+class DriveGains:
+    """Gains of the motor loops [V/rad and V s/rad] (limited, as on Meta)."""
+
+    hip: float = 700.0
+    ankle: float = 250.0
+    damping: float = 5.0          #: [V s/rad] on the rate error, both drives
+
+
+@dataclass(frozen=True)
+class ControllerParameters:
+    """The 1 kHz controller: sample time [s], sensors, drive gains."""
+
+    sample_time: float = 1e-3
+    sensors: SensorParameters = field(default_factory=SensorParameters)
+    gains: DriveGains = field(default_factory=DriveGains)
+
+
+def _quantized(value, resolution, on):
+    return resolution * np.round(np.asarray(value) / resolution) if on else np.asarray(value, dtype=float)
+
+
+class MetaController:
+    """The discrete controller; :meth:`voltages` is called once per sample.
+
+    Legs are physical (A = mechanics leg 1, B = leg 2); ``stance`` says which one stands.
+    """
+
+    def __init__(self, control: RealisticControl, hardware: MetaHardware, parameters: ControllerParameters):
+        self.control, self.hardware, self.parameters = control, hardware, parameters
+        self._law = torque_law()
+        self.stance = "A"
+        self.phase = "push_off"
+        self.heel_strike_time = 0.0
+        self.push_off_start = None
+        self.law = push_off_parameters(control)
+        self.events = []
+
+    # -- the sensor readings -------------------------------------------------------
+    def read(self, q, qd):
+        """``(q, qd)`` as the encoders see them: angles quantized to their resolution, rates
+        to the resolution per sample (what a difference of two readings can resolve)."""
+        s = self.parameters.sensors
+        dt = self.parameters.sample_time
+        q_read = np.array(q, dtype=float)
+        q_read[2:] = _quantized(q[2:], s.encoder, s.quantize)
+        q_read[[4, 7]] = _quantized(q[[4, 7]], s.knee_encoder, s.quantize)
+        qd_read = _quantized(np.asarray(qd, float) * dt, s.encoder, s.quantize) / dt
+        return q_read, qd_read
+
+    def read_drives(self, drive_angles):
+        """The drives' encoders (motor angle over the ratio) [rad at the joint]."""
+        s = self.parameters.sensors
+        return _quantized(drive_angles, s.encoder, s.quantize)
+
+    # -- the phase logic ---------------------------------------------------------------
+    def heel_strike(self, t, q):
+        """The swing leg's heel switch closed: swap stance, start the push-off."""
+        self.stance = "B" if self.stance == "A" else "A"
+        self.phase = "push_off"
+        self.heel_strike_time = t
+        self.law = push_off_parameters(self.control)
+        lab_q = self._labelled(q)
+        self.push_off_start = lab_q[8] - lab_q[7]
+        self.events.append((t, "heel_strike", self.stance))
+
+    def start_swing(self, t, q, qd):
+        lab_q, lab_qd = self._labelled(q), self._labelled(qd)
+        s = t - self.heel_strike_time
+        self.law = swing_parameters(self.control, lab_q[6] - lab_q[3], lab_qd[6] - lab_qd[3], s)
+        self.phase = "swing"
+        self.events.append((t, "swing", self.stance))
+
+    def push_off_done(self, q) -> bool:
+        lab_q = self._labelled(q)
+        return self.phase == "push_off" and (lab_q[8] - lab_q[7]) - self.push_off_start <= -self.control.push_off_range
+
+    # -- the torques and the voltages ---------------------------------------------------
+    def _labelled(self, x):
+        from symbolic.realistic_walker import SWAP
+
+        return np.asarray(x)[SWAP] if self.stance == "B" else np.asarray(x)
+
+    def desired_torques(self, t, q, qd) -> np.ndarray:
+        """The torque law on the readings, in physical drives ``(hip: B relative to A, ankle A, ankle B)``."""
+        u = np.array(self._law(t - self.heel_strike_time, self._labelled(q), self._labelled(qd), self.law)).ravel()
+        if self.stance == "A":
+            return u
+        return np.array([-u[0], u[2], u[1]])
+
+    def voltages(self, torques, joint_angles, joint_rates, drive_angles, drive_rates) -> np.ndarray:
+        """Each drive's motor voltage for its desired joint torque (physical order).
+
+        The motor follows ``joint angle + torque / stiffness`` with a PD loop, the back-emf
+        of the joint's own motion fed forward (so that a drive asked for no torque moves
+        with its joint instead of dragging it) and the voltage that holds the torque."""
+        hw, g = self.hardware, self.parameters.gains
+        out = np.zeros(3)
+        for k, (drive, gain) in enumerate(((hw.hip, g.hip), (hw.ankle, g.ankle), (hw.ankle, g.ankle))):
+            m = drive.motor
+            target = joint_angles[k] + torques[k] / drive.stiffness
+            hold = m.resistance * torques[k] / (drive.efficiency * drive.ratio * m.torque_constant)
+            follow = m.torque_constant * drive.ratio * joint_rates[k]
+            out[k] = gain * (target - drive_angles[k]) + g.damping * (joint_rates[k] - drive_rates[k]) + follow + hold
+        v = hw.supply.voltage
+        return np.clip(out, -v, v)
+
+
+def joint_angles(q, qd):
+    """The drives' joints (hip: leg B minus leg A upper leg; ankles: foot minus lower leg)."""
+    angles = np.array([q[6] - q[3], q[5] - q[4], q[8] - q[7]])
+    rates = np.array([qd[6] - qd[3], qd[5] - qd[4], qd[8] - qd[7]])
+    return angles, rates
+
+
+__all__ = ["ControllerParameters", "DriveGains", "MetaController", "SensorParameters", "joint_angles"]
