@@ -109,7 +109,10 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
 
     ``walker`` (a :class:`~symbolic.realistic_walker.RealisticWalker`) gives the Table I
     mechanics, the controller's gait parameters and the start; the drives start in
-    equilibrium with the torques the controller asks for."""
+    equilibrium with the torques the controller asks for.  ``step`` is the communication
+    step and the controller's sample time [s].  The result holds the heel strikes as the
+    controller detected them, and the reason of a fall (None if it walked ``steps``
+    steps)."""
     hardware = hardware or MetaHardware()
     controller = controller or ControllerParameters(sample_time=step)
     mech = coupled_mechanics(walker.parameters)
@@ -153,7 +156,8 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
             fmu.step(t, step, [*volts, *angles, *rates])
             law = np.concatenate([drive_angle, drive_rate, stiffness, damping, [t]])
             q, qd, active, anchors, _ = mech.simulate_until(q, qd, active, anchors, step, dt=step,
-                                                            law_parameters=law, hold=False, start_time=t)[:5]
+                                                            law_parameters=law, hold=False, start_time=t,
+                                                            consistent=True)[:5]
             t += step
             if q[1] < 0.3:
                 fall = "the hip dropped below 0.3 m"

@@ -58,6 +58,17 @@ class ControllerParameters:
     gains: DriveGains = field(default_factory=DriveGains)
 
 
+_LAW = None
+
+
+def _compiled_law():
+    global _LAW
+    if _LAW is None:
+        from symbolic.compiled import CompiledFunction
+        _LAW = CompiledFunction(torque_law())
+    return _LAW
+
+
 def _quantized(value, resolution, on):
     return resolution * np.round(np.asarray(value) / resolution) if on else np.asarray(value, dtype=float)
 
@@ -70,7 +81,7 @@ class MetaController:
 
     def __init__(self, control: RealisticControl, hardware: MetaHardware, parameters: ControllerParameters):
         self.control, self.hardware, self.parameters = control, hardware, parameters
-        self._law = torque_law()
+        self._law = _compiled_law()
         self.stance = "A"
         self.phase = "push_off"
         self.heel_strike_time = 0.0
@@ -125,7 +136,7 @@ class MetaController:
 
     def desired_torques(self, t, q, qd) -> np.ndarray:
         """The torque law on the readings, in physical drives ``(hip: B relative to A, ankle A, ankle B)``."""
-        u = np.array(self._law(t - self.heel_strike_time, self._labelled(q), self._labelled(qd), self.law)).ravel()
+        u = self._law(t - self.heel_strike_time, self._labelled(q), self._labelled(qd), self.law)[0]
         if self.stance == "A":
             return u
         return np.array([-u[0], u[2], u[1]])

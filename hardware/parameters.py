@@ -18,7 +18,8 @@ Every value is a field a user can change.  Where a value comes from, stated once
   planetary gearheads' efficiencies (three stages 0.72, two stages 0.81) and inertias
   (reflected to the motor, 0.8 and 0.4 g cm^2), the hip cable drive's ratio (1:1) and
   stiffness (2000 N m/rad at the joint), the cable damping, the motors' viscous friction,
-  a 24 V supply and a 5 A amplifier current limit.
+  a 24 V supply and a 15 A amplifier current limit (the lowest of 5, 10 and 15 A at which
+  the co-simulated walker walks with the default controller; Meta's own is not given).
 
 Angles of a drive are measured at its joint; a drive's torque acts on its joint (the hip:
 on the swing leg relative to the stance leg, as the seven-link model's ``u[0]``).
@@ -129,7 +130,7 @@ class SupplyParameters:
     """
 
     voltage: float = 24.0
-    current_limit: float = 5.0
+    current_limit: float = 15.0
 
     def __post_init__(self):
         _positive("supply", "voltage", self.voltage)

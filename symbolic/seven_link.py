@@ -187,14 +187,17 @@ class ModeView(NamedTuple):
     release_rows: np.ndarray
     closing: np.ndarray
     floor: np.ndarray
+    packed: np.ndarray      #: all of it as the compiled step reads it (see :func:`_pack`)
 
-    def vector(self) -> np.ndarray:
-        """Masks, release columns and the event rows, as the compiled step reads them."""
-        closing, floor, used = np.zeros(N_ROWS), np.zeros(N_ROWS), np.zeros(MAX_FLOOR_CONTACTS)
-        closing[self.closing] = floor[self.floor] = 1.0
-        used[:len(self.floor)] = 1.0
-        return np.concatenate([self.mask, self.release_masks.ravel(order="F"), self.release_rows.ravel(order="F"),
-                               closing, floor, used])
+
+def _pack(mask, release_masks, release_rows, closing, floor) -> np.ndarray:
+    """Masks, release columns and the event rows in the compiled step's layout."""
+    closing_mask, floor_mask, used = np.zeros(N_ROWS), np.zeros(N_ROWS), np.zeros(MAX_FLOOR_CONTACTS)
+    closing_mask[closing] = floor_mask[floor] = 1.0
+    used[:len(floor)] = 1.0
+    return np.concatenate([mask, release_masks.ravel(order="F"), release_rows.ravel(order="F"),
+                           closing_mask, floor_mask, used])
+
 
 
 def held_torque_law():
@@ -408,8 +411,9 @@ class SevenLinkMechanics:
         closing = [c.normal_row for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
                    if c.name not in names]
         floor = [c.normal_row for c in active if c.unilateral]
-        self._mask_cache[key] = ModeView(mask, release_masks, release_rows, np.array(closing, dtype=int),
-                                         np.array(floor, dtype=int))
+        closing, floor = np.array(closing, dtype=int), np.array(floor, dtype=int)
+        self._mask_cache[key] = ModeView(mask, release_masks, release_rows, closing, floor,
+                                         _pack(mask, release_masks, release_rows, closing, floor))
         return self._mask_cache[key]
 
     def simulate(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9,
@@ -428,7 +432,8 @@ class SevenLinkMechanics:
         return self.simulate_until(q, qd, active, anchors, duration, dt, law_parameters, event_tolerance, hold)[:5]
 
     def simulate_until(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9,
-                       hold=True, witness=None, stop=None, start_time=0.0, before_contact=None, record=None):
+                       hold=True, witness=None, stop=None, start_time=0.0, before_contact=None, record=None,
+                       consistent=False):
         """:meth:`simulate` that may end early; returns ``(..., events, time)``.
 
         ``witness(q, qd) -> float``: the run ends where it first becomes <= 0, located
@@ -439,7 +444,8 @@ class SevenLinkMechanics:
         about to be made; when it returns True the run ends just before, with the
         pre-impact state (a ``"pending"`` event naming them; the anchors already hold
         their rolling constants).  ``record``: a list that receives ``(t, q, qd, active,
-        anchors)`` after every time step, for drawing.
+        anchors)`` after every time step, for drawing.  ``consistent=True`` skips the
+        projection of the start state onto the constraints (a state this method returned).
 
         Every event is located in time to ``event_tolerance``: a gap closing, the
         witness, and a floor contact that starts to pull or whose point would lift
@@ -454,13 +460,15 @@ class SevenLinkMechanics:
         if p.shape != (self.n_law_parameters,):
             raise ValueError(f"law_parameters must have {self.n_law_parameters} entries, got shape {p.shape}")
         hold_flag = 1.0 if hold else 0.0
-        q, qd = self.project(np.asarray(q, float), np.asarray(qd, float), active, anchors)
+        q, qd = np.asarray(q, float), np.asarray(qd, float)
+        if not consistent:
+            q, qd = self.project(q, qd, active, anchors)
         t, events = float(start_time), []
         end_time = t + duration
         masks = self.masks(q, active, anchors)
 
         def mode_vector():
-            v = masks.vector()
+            v = masks.packed
             head = 2 * N_ROWS * MAX_FLOOR_CONTACTS + N_ROWS
             return np.concatenate([v[:head], anchors, p, [hold_flag], v[head:]])
 

@@ -1,0 +1,49 @@
+"""The drives' FMU co-simulated with the seven-link mechanics through fmpy."""
+import numpy as np
+import pytest
+
+from fmu.cosimulation import co_simulate
+from fmu.export import build_fmu
+from hardware.controller import ControllerParameters, DriveGains, SensorParameters
+from hardware.parameters import MetaHardware
+from symbolic.fixed_point import fixed_point
+from symbolic.realistic_walker import RealisticSetup, designed_walker
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    walker = designed_walker(RealisticSetup(retraction_speed=-0.45))
+    return build_fmu(tmp_path_factory.mktemp("fmu")), walker, fixed_point(walker)
+
+
+def idealized(scale):
+    """Frictionless drives with ``scale`` times less inertia, loops ``sqrt(scale)`` times
+    stiffer, unquantized sensors and no supply limits: ideal actuators as scale grows."""
+    hw = MetaHardware()
+    changes = {"hip.motor.coulomb_friction": 0.0, "ankle.motor.coulomb_friction": 0.0,
+               "hip.motor.rotor_inertia": hw.hip.motor.rotor_inertia / scale,
+               "ankle.motor.rotor_inertia": hw.ankle.motor.rotor_inertia / scale,
+               "hip.gear_inertia": hw.hip.gear_inertia / scale, "ankle.gear_inertia": hw.ankle.gear_inertia / scale,
+               "supply.voltage": 400.0, "supply.current_limit": 100.0}
+    gains = DriveGains(hip=700.0 * scale ** 0.5, ankle=250.0 * scale ** 0.5)
+    return MetaHardware.from_flat(changes), gains
+
+
+def test_near_ideal_drives_approach_the_ideal_actuators_gait(setup):
+    path, walker, gait = setup
+    errors = []
+    for scale, step in ((1.0, 1e-3), (16.0, 2.5e-4)):
+        hardware, gains = idealized(scale)
+        controller = ControllerParameters(sample_time=step, sensors=SensorParameters(quantize=False), gains=gains)
+        result = co_simulate(path, walker, gait.state, steps=4, hardware=hardware, controller=controller, step=step)
+        assert result.fall is None and len(result.step_times) == 4
+        errors.append(abs(np.mean(result.step_times[1:]) / gait.step_time - 1))
+    assert errors[1] < errors[0] and errors[1] < 0.03
+
+
+def test_the_default_hardware_walks_with_its_sensors_and_limits(setup):
+    """Meta's drives with friction, quantized encoders and SEA torque, the supply's limits."""
+    path, walker, gait = setup
+    result = co_simulate(path, walker, gait.state, steps=6)
+    assert result.fall is None and len(result.step_times) == 6
+    assert np.all((result.step_times > 0.6) & (result.step_times < 1.3))
