@@ -29,9 +29,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from symbolic.fixed_point import FixedPointNotFound, fixed_point
-from symbolic.walker import FallKind
 from symbolic.floor import check_floor_kind, floor_heights, floor_normals  # noqa: F401  (floor_normals: API)
 from symbolic.models import build_walker
+from symbolic.roots import illinois
+from symbolic.walker import FallKind
 
 from .gait_sensitivity import UnstableGait, inverse_gsn_mm
 from .step_to_step import step_to_step_system
@@ -154,24 +155,8 @@ def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed:
         if hi > 1e4:
             raise RuntimeError("the walker survives floors of over 10 m: check the model")
         f_hi = excess(hi)
-    # Illinois (regula falsi that halves the weight of a stale end) keeps [lo, hi]
-    # around the crossing like bisection, in about half the evaluations
-    side = 0
-    while hi - lo > tolerance_mm:
-        mid = lo - f_lo * (hi - lo) / (f_hi - f_lo)
-        if not lo + 0.25 * tolerance_mm < mid < hi - 0.25 * tolerance_mm:
-            mid = 0.5 * (lo + hi)
-        f_mid = excess(mid)
-        if f_mid < 0:
-            lo, f_lo = mid, f_mid
-            if side == -1:
-                f_hi *= 0.5
-            side = -1
-        else:
-            hi, f_hi = mid, f_mid
-            if side == 1:
-                f_lo *= 0.5
-            side = 1
+    # the walker copes below the crossing: search the sign change of -excess
+    lo, hi = illinois(lambda s: -excess(s), lo, hi, -f_lo, -f_hi, tolerance_mm)
     sizes = np.array(sorted(evaluated))
     estimate = _crossing(sizes, np.array([evaluated[s].fractions for s in sizes]))
     # support for the bootstrap: a resample's crossing is interpolated between evaluated

@@ -30,6 +30,7 @@ import numpy as np
 from .compiled import CompiledFunction
 from .contacts import RELEASE_TOLERANCE, Constraint, accelerations, impact, release
 from .multibody import Body, PlanarMultibody
+from .roots import illinois
 
 
 @dataclass(frozen=True)
@@ -569,35 +570,7 @@ class SevenLinkMechanics:
 
 def _locate(g, h, tolerance, g_start, g_end):
     """The first ``s`` in ``(0, h]`` where ``g(s) <= 0``, given ``g(0) = g_start > 0 >= g(h) = g_end``,
-    to ``tolerance``.
-
-    Illinois (regula falsi) steps while they shrink the bracket well, bisection when
-    they do not; returns the right end of the final bracket, where ``g <= 0``."""
-    lo, hi = 0.0, h
-    g_lo, g_hi = g_start, g_end
-    if not g_lo > 0:   # already violated at the start: the event is at the start
+    to ``tolerance``: the right end of the final bracket, where ``g <= 0``."""
+    if not g_start > 0:   # already violated at the start: the event is at the start
         return 0.0
-    side = 0
-    while hi - lo > tolerance:
-        width = hi - lo
-        s = hi - g_hi * (hi - lo) / (g_hi - g_lo) if np.isfinite(g_hi) and g_hi != g_lo else 0.5 * (lo + hi)
-        s = min(max(s, lo + 0.05 * width), hi - 0.05 * width)  # keep the trial inside the bracket
-        g_s = g(s)
-        if g_s <= 0:
-            hi, g_hi = s, g_s
-            if side == -1:
-                g_lo *= 0.5
-            side = -1
-        else:
-            lo, g_lo = s, g_s
-            if side == 1:
-                g_hi *= 0.5
-            side = 1
-        if hi - lo > 0.5 * width and (hi - lo) > tolerance:   # a poor secant step: bisect once
-            mid = 0.5 * (lo + hi)
-            g_m = g(mid)
-            if g_m <= 0:
-                hi, g_hi = mid, g_m
-            else:
-                lo, g_lo = mid, g_m
-    return hi
+    return illinois(g, 0.0, h, g_start, g_end, tolerance)[1]
