@@ -27,7 +27,7 @@ import numpy as np
 from hardware.controller import ControllerParameters, MetaController, joint_angles
 from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
-from symbolic.seven_link import KNEE_LATCH, KNEE_STOP, SevenLinkMechanics
+from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, SevenLinkMechanics
 
 
 def coupling_law() -> ca.Function:
@@ -53,9 +53,11 @@ def coupled_mechanics(parameters) -> SevenLinkMechanics:
 
 @dataclass(frozen=True)
 class CoSimulationResult:
-    """Heel strikes [s] and the step times between them; ``fall`` is a reason or None."""
+    """Heel strikes [s] and the step times between them, the interleg angle at each heel strike
+    after the first [rad, magnitude]; ``fall`` is a reason or None."""
 
     heel_strikes: np.ndarray
+    interleg_angles: np.ndarray
     fall: str | None
     time: float
 
@@ -104,15 +106,20 @@ class DriveFMU:
 
 def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | None = None,
                 controller: ControllerParameters | None = None, step: float = 1e-3,
-                max_time: float | None = None) -> CoSimulationResult:
+                max_time: float | None = None, floor_heights=None) -> CoSimulationResult:
     """Walk ``steps`` steps from the realistic walker's section state ``state``.
 
     ``walker`` (a :class:`~symbolic.realistic_walker.RealisticWalker`) gives the Table I
     mechanics, the controller's gait parameters and the start; the drives start in
     equilibrium with the torques the controller asks for.  ``step`` is the communication
-    step and the controller's sample time [s].  The result holds the heel strikes as the
+    step and the controller's sample time [s].  ``floor_heights`` [m, step-down positive]:
+    the floor under each step's landing foot, below the stance foot's; the swing foot moves
+    to it once it is clear of both floors.  The result holds the heel strikes as the
     controller detected them, and the reason of a fall (None if it walked ``steps``
     steps)."""
+    heights = np.zeros(steps) if floor_heights is None else np.asarray(floor_heights, dtype=float)
+    if heights.shape != (steps,) or not np.all(np.isfinite(heights)):
+        raise ValueError(f"floor_heights must hold {steps} finite heights, got shape {heights.shape}")
     hardware = hardware or MetaHardware()
     controller = controller or ControllerParameters(sample_time=step)
     mech = coupled_mechanics(walker.parameters)
@@ -133,7 +140,8 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     fmu.start(x0, [0.0, 0.0, 0.0, *angles, *rates])
     stiffness = np.array([d.stiffness for d in drives])
     damping = np.array([d.damping for d in drives])
-    strikes, t, fall = [0.0], 0.0, None
+    strikes, interleg, t, fall = [0.0], [], 0.0, None
+    level_set = False            # has this step's swing foot moved to its landing floor?
     horizon = max_time if max_time is not None else 2.0 * steps * walker.control.step_time
     try:
         while len(strikes) <= steps and t < horizon:
@@ -142,13 +150,26 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
             q_read, qd_read = ctrl.read(q, qd)
             swing = "B" if ctrl.stance == "A" else "A"
             swing_side = "2" if swing == "B" else "1"
+            names = {c.name for c in active}
             if ctrl.push_off_done(q_read):
                 ctrl.start_swing(t, q_read, qd_read)
                 active = [KNEE_STOP[swing_side] if c.name == f"knee_{swing_side}" else c for c in active]
-            elif (ctrl.phase == "swing" and f"heel_{swing_side}" in {c.name for c in active}
+                level_set = False
+            elif (ctrl.phase == "swing" and f"heel_{swing_side}" in names
                   and KNEE_LATCH[swing_side] in active and t - ctrl.heel_strike_time > 0.3 * walker.control.step_time):
                 ctrl.heel_strike(t, q_read)
                 strikes.append(t)
+                interleg.append(abs(q[6] - q[3]))
+            elif ctrl.phase == "swing" and not level_set and not {f"heel_{swing_side}", f"toe_{swing_side}"} & names:
+                # the floor levels are anchors 4 (foot 1) and 5 (foot 2)
+                own, other = (4, 5) if swing_side == "1" else (5, 4)
+                landing = anchors[other] - heights[len(strikes) - 1]
+                gaps = mech.terms(q, qd, np.zeros(3), anchors)[4]
+                lowest = min(gaps[HEEL[swing_side].normal_row], gaps[TOE[swing_side].normal_row]) + anchors[own]
+                if lowest > max(landing, anchors[own]):
+                    anchors = anchors.copy()
+                    anchors[own] = landing
+                    level_set = True
             angles_read, rates_read = joint_angles(q_read, qd_read)
             torque = ctrl.desired_torques(t, q_read, qd_read)
             volts = ctrl.voltages(torque, angles_read, rates_read, ctrl.read_drives(drive_angle), drive_rate)
@@ -166,4 +187,4 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
         fall = str(exc)
     finally:
         fmu.close()
-    return CoSimulationResult(np.array(strikes), fall, t)
+    return CoSimulationResult(np.array(strikes), np.array(interleg), fall, t)

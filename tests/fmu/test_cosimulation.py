@@ -47,3 +47,19 @@ def test_the_default_hardware_walks_with_its_sensors_and_limits(setup):
     result = co_simulate(path, walker, gait.state, steps=6)
     assert result.fall is None and len(result.step_times) == 6
     assert np.all((result.step_times > 0.6) & (result.step_times < 1.3))
+
+
+def test_the_effective_retraction_experiment_recovers_the_desired_slope(tmp_path):
+    """Fig. 6 in small: the interleg angle at heel strike against step time follows the
+    desired line, so the fitted slope gives back the desired retraction speed."""
+    import json
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "fmu.experiments", "retraction", "--speeds=-0.5", "--steps", "20",
+                           "--out", str(tmp_path), "--workers", "0", "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    row = json.loads(done.stdout)["sweep"][0]
+    assert row["fall"] is None and row["steps_walked"] == 20
+    assert row["effective_retraction_speed"] == pytest.approx(-0.5, abs=0.1)
+    assert (tmp_path / "fig06_effective_retraction.png").exists()
