@@ -18,8 +18,10 @@ Every value is a field a user can change.  Where a value comes from, stated once
   planetary gearheads' efficiencies (three stages 0.72, two stages 0.81) and inertias
   (reflected to the motor, 0.8 and 0.4 g cm^2), the hip cable drive's ratio (1:1) and
   stiffness (2000 N m/rad at the joint), the cable damping, the motors' viscous friction,
-  a 24 V supply and a 15 A amplifier current limit (the lowest of 5, 10 and 15 A at which
-  the co-simulated walker walks with the default controller; Meta's own is not given).
+  a 36 V supply and a 15 A amplifier current limit.  Meta's own are not given.  With a
+  24 V supply the hip's back-emf limits the swing and the co-simulated gait limps (step
+  times alternate between 0.77 and 1.0 s); at 36 V it does not, and the motor stays below
+  its 12 000 rpm limit (no-load speed 11 400 rpm).  Below 15 A it falls.
 
 Angles of a drive are measured at its joint; a drive's torque acts on its joint (the hip:
 on the swing leg relative to the stance leg, as the seven-link model's ``u[0]``).
@@ -129,7 +131,7 @@ class SupplyParameters:
     current_limit : float   amplifier current limit [A]
     """
 
-    voltage: float = 24.0
+    voltage: float = 36.0
     current_limit: float = 15.0
 
     def __post_init__(self):

@@ -44,9 +44,11 @@ def test_near_ideal_drives_approach_the_ideal_actuators_gait(setup):
 def test_the_default_hardware_walks_with_its_sensors_and_limits(setup):
     """Meta's drives with friction, quantized encoders and SEA torque, the supply's limits."""
     path, walker, gait = setup
-    result = co_simulate(path, walker, gait.state, steps=6)
-    assert result.fall is None and len(result.step_times) == 6
-    assert np.all((result.step_times > 0.6) & (result.step_times < 1.3))
+    result = co_simulate(path, walker, gait.state, steps=8)
+    assert result.fall is None and len(result.step_times) == 8
+    settled = result.step_times[3:]
+    assert np.ptp(settled) < 0.02                                     # a steady gait, not a limp
+    assert abs(np.mean(settled) / gait.step_time - 1) < 0.06         # within 6 % of the ideal gait
 
 
 def test_the_effective_retraction_experiment_recovers_the_desired_slope(tmp_path):
