@@ -47,27 +47,158 @@ def effective_retraction_task(arguments: dict) -> dict:
     return row
 
 
-def effective_retraction(speeds, steps: int = 300, roughness_mm: float = 0.5, seed: int = 0,
-                         out: Path = Path("prototype"), runner=None) -> dict:
-    """Fig. 6 for each desired retraction speed; the FMU is built once into ``out``."""
+def _run_on_prototype(kind, task, tasks, out, runner, label) -> list:
+    """Build the FMU into ``out`` once, then map ``task`` over ``tasks`` on the runner, each
+    finished one kept in ``out/tasks`` under a key of its arguments."""
     from linsys.execution import ResultStore, Runner, task_key
 
     from .export import build_fmu
 
     out = Path(out)
-    fmu = build_fmu(out)
-    tasks = [{"retraction_speed": float(s), "steps": steps, "roughness_mm": roughness_mm, "seed": seed,
-              "fmu": str(fmu.resolve())} for s in speeds]
-    keys = [task_key("effective-retraction", {k: v for k, v in t.items() if k != "fmu"}) for t in tasks]
+    fmu = str(build_fmu(out).resolve())
+    keys = [task_key(kind, t) for t in tasks]
     own = runner is None
     runner = runner or Runner()
     try:
-        rows = runner.map(effective_retraction_task, tasks, store=ResultStore(out / "tasks"), keys=keys,
-                          label="prototype")
+        return runner.map(task, [{**t, "fmu": fmu} for t in tasks], store=ResultStore(out / "tasks"), keys=keys,
+                          label=label)
     finally:
         if own:
             runner.close()
+
+
+def effective_retraction(speeds, steps: int = 300, roughness_mm: float = 0.5, seed: int = 0,
+                         out: Path = Path("prototype"), runner=None) -> dict:
+    """Fig. 6 for each desired retraction speed."""
+    tasks = [{"retraction_speed": float(s), "steps": steps, "roughness_mm": roughness_mm, "seed": seed}
+             for s in speeds]
+    rows = _run_on_prototype("effective-retraction", effective_retraction_task, tasks, out, runner, "prototype")
     return {"steps": steps, "roughness_mm": roughness_mm, "seed": seed, "sweep": rows}
+
+
+#: the paper's protocol (section IV-A): a single 4 mm step-down, the next six steps recorded,
+#: a trial rejected when the step before the disturbance is more than 5 % off the nominal
+STEP_DOWN_MM = 4.0
+RECORDED_STEPS = 7
+REJECT_FRACTION = 0.05
+WARMUP_STEPS = 8
+
+
+def response_task(arguments: dict) -> dict:
+    """One trial: warm-up steps over a rough floor (seeded by the trial), a 4 mm step-down, six
+    level steps.  Returns the warm-up (step time, interleg angle) pairs, the step-time
+    deviations from the step before the disturbance, and eq. (8)'s GSN estimate [1/m]."""
+    from symbolic.fixed_point import fixed_point
+    from symbolic.floor import floor_heights, floor_normals
+    from symbolic.realistic_walker import RealisticSetup, designed_walker
+
+    from .cosimulation import co_simulate
+
+    speed, trial = float(arguments["retraction_speed"]), int(arguments["trial"])
+    walker = designed_walker(RealisticSetup(retraction_speed=speed))
+    gait = fixed_point(walker)
+    warm = int(arguments["warmup"])
+    sigma = arguments["roughness_mm"] / 2 / 1000
+    rough = next(iter(floor_heights(floor_normals(arguments["seed"] * 100_003 + trial, 1, warm), sigma,
+                                    "differences")))
+    heights = np.concatenate([rough, [STEP_DOWN_MM / 1000], np.zeros(RECORDED_STEPS - 1)])
+    result = co_simulate(Path(arguments["fmu"]), walker, gait.state, warm + RECORDED_STEPS, floor_heights=heights)
+    times, angles = result.step_times, result.interleg_angles
+    row = {"retraction_speed": speed, "trial": trial, "fall": result.fall,
+           "warmup_step_times": times[:warm].tolist(), "warmup_interleg_angles": angles[:warm].tolist(),
+           "nominal_step_time": walker.control.step_time, "nominal_interleg_angle": walker.control.interleg_angle}
+    if len(times) < warm + RECORDED_STEPS:
+        row.update(accepted=False, deviations=None, gsn=None)
+        return row
+    before = float(times[warm - 1])
+    deviations = times[warm:warm + RECORDED_STEPS] - before
+    row.update(step_time_before=before, deviations=deviations.tolist(),
+               accepted=bool(abs(before / walker.control.step_time - 1) <= REJECT_FRACTION),
+               gsn=float(np.sqrt(np.sum((deviations / (0.2 * before)) ** 2)) / (STEP_DOWN_MM / 1000)))
+    return row
+
+
+def disturbance_response(speeds, trials: int = 50, roughness_mm: float = 0.5, seed: int = 0,
+                         out: Path = Path("prototype"), runner=None) -> dict:
+    """Figs. 15 and 18 on the virtual prototype: ``trials`` trials per desired speed."""
+    tasks = [{"retraction_speed": float(s), "trial": k, "warmup": WARMUP_STEPS, "roughness_mm": roughness_mm,
+              "seed": seed} for s in speeds for k in range(trials)]
+    rows = _run_on_prototype("response", response_task, tasks, out, runner, "trials")
+    summary = []
+    for s in speeds:
+        mine = [r for r in rows if r["retraction_speed"] == float(s)]
+        kept = [r for r in mine if r["accepted"]]
+        T = np.concatenate([r["warmup_step_times"][2:] for r in mine]) if mine else np.array([])
+        A = np.concatenate([r["warmup_interleg_angles"][2:] for r in mine]) if mine else np.array([])
+        effective = None
+        if len(T) >= 3 and np.ptp(T) > 0:
+            slope = float(np.polyfit(T, A, 1)[0])
+            effective = slope * mine[0]["nominal_step_time"] / mine[0]["nominal_interleg_angle"]
+        inverse = [1000.0 / r["gsn"] for r in kept if r["gsn"]]
+        summary.append({"retraction_speed": float(s), "trials": len(mine), "accepted": len(kept),
+                        "falls": sum(r["fall"] is not None for r in mine), "effective_retraction_speed": effective,
+                        "median_inverse_gsn_mm": float(np.median(inverse)) if inverse else None})
+    return {"trials": trials, "roughness_mm": roughness_mm, "seed": seed, "step_down_mm": STEP_DOWN_MM,
+            "summary": summary, "rows": rows}
+
+
+def response_figures(report: dict, out: Path) -> list:
+    """Fig. 15 (step-time deviations after the step-down, boxplots beside the realistic model's
+    dots) and Fig. 18 (eq. 8's 1/GSN as boxplots at the effective speeds, beside the model's line)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from linsys.impulse_response import nonlinear_impulse_response
+    from linsys.sweep import analyse_gait
+    from symbolic.realistic_walker import RealisticSetup, designed_walker
+
+    out = Path(out)
+    summary = report["summary"]
+    fig, axes = plt.subplots(1, len(summary), figsize=(3.6 * len(summary), 3.4), sharey=True, squeeze=False)
+    models = {}
+    for ax, row in zip(axes[0], summary):
+        s = row["retraction_speed"]
+        kept = [r for r in report["rows"] if r["retraction_speed"] == s and r["accepted"]]
+        data = np.array([r["deviations"] for r in kept]) if kept else np.zeros((0, RECORDED_STEPS))
+        T_star = kept[0]["step_time_before"] if kept else 1.0
+        if len(data):
+            ax.boxplot(100 * data / T_star, positions=np.arange(RECORDED_STEPS), widths=0.5)
+        gait = analyse_gait(designed_walker(RealisticSetup(retraction_speed=s)))
+        models[s] = gait
+        response = nonlinear_impulse_response(gait.walker, gait.fixed_point, steps=RECORDED_STEPS)
+        ax.plot(np.arange(len(response.normalized)), 100 * response.normalized, "ko", ms=4, label="realistic model")
+        ax.axhline(0, color="k", lw=0.6)
+        ax.set_title(f"desired {s:+.2f} ({row['accepted']}/{row['trials']} trials)", fontsize=9)
+        ax.set_xlabel("step after the 4 mm step-down")
+    axes[0][0].set_ylabel("$(T_k - T^*)/T^*$ [%]")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("Virtual Meta against the realistic model (Fig. 15)", fontsize=10)
+    fig.tight_layout()
+    paths = [out / "fig15_prototype_response.png"]
+    fig.savefig(paths[0], dpi=120)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for row in summary:
+        s = row["retraction_speed"]
+        kept = [1000.0 / r["gsn"] for r in report["rows"] if r["retraction_speed"] == s and r["accepted"] and r["gsn"]]
+        x = row["effective_retraction_speed"] if row["effective_retraction_speed"] is not None else s
+        if kept:
+            ax.boxplot([kept], positions=[x], widths=0.08)
+    speeds = sorted(models)
+    ax.plot(speeds, [models[s].inverse_gsn_mm or 0.0 for s in speeds], "b.-", label="realistic model, 1/GSN")
+    ax.set_xlabel("(effective) normalized retraction speed [-]")
+    ax.set_ylabel("1/GSN [mm]")
+    ax.set_xlim(min(speeds) - 0.3, max(speeds) + 0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Virtual Meta: eq. (8)'s GSN estimate (Fig. 18)", fontsize=10)
+    fig.tight_layout()
+    paths.append(out / "fig18_prototype_gsn.png")
+    fig.savefig(paths[1], dpi=120)
+    plt.close(fig)
+    return paths
 
 
 def retraction_figure(report: dict, path: Path) -> Path:
@@ -111,17 +242,40 @@ def main(argv=None) -> int:
                                 description="Experiments on the virtual prototype (Meta's drives co-simulated with "
                                             "the seven-link mechanics).")
     sub = p.add_subparsers(dest="experiment", required=True)
-    r = sub.add_parser("retraction", help="Fig. 6: the effective retraction speed of desired trajectories")
-    r.add_argument("--speeds", type=parse_speeds, default=parse_speeds("-0.5"),
-                   help="desired normalized retraction speeds (default -0.5)")
-    r.add_argument("--steps", type=_whole("steps"), default=300, help="steps per speed (300)")
-    r.add_argument("--roughness-mm", type=_positive("roughness"), default=0.5,
-                   help="floor roughness 2 sigma [mm] (0.5)")
-    r.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the floor (0)")
-    r.add_argument("--out", type=Path, default=Path("prototype"), help="folder for the FMU, results, figure")
-    r.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-    add_execution_options(r, "default: in this process")
+
+    def experiment(name, help_text, speeds, count, roughness_help):
+        e = sub.add_parser(name, help=help_text)
+        e.add_argument("--speeds", type=parse_speeds, default=parse_speeds(speeds),
+                       help=f"desired normalized retraction speeds (default {speeds})")
+        e.add_argument(f"--{count[0]}", type=_whole(count[0]), default=count[1], help=f"{count[2]} ({count[1]})")
+        e.add_argument("--roughness-mm", type=_positive("roughness"), default=0.5,
+                       help=f"floor roughness 2 sigma [mm]{roughness_help} (0.5)")
+        e.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the floors (0)")
+        e.add_argument("--out", type=Path, default=Path("prototype"), help="folder for the FMU, results, figures")
+        e.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+        add_execution_options(e, "default: in this process")
+
+    experiment("retraction", "Fig. 6: the effective retraction speed of desired trajectories", "-0.5",
+               ("steps", 300, "steps per speed"), "")
+    experiment("response", "Figs. 15 and 18: trials with a 4 mm step-down and eq. (8)'s GSN estimate",
+               "-1.0,-0.5,0", ("trials", 50, "trials per speed"), " during the warm-up steps")
     args = p.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    if args.experiment == "response":
+        with make_runner(args, progress=not args.json) as runner:
+            report = disturbance_response(args.speeds, args.trials, args.roughness_mm, args.seed, args.out, runner)
+        figures = response_figures(report, args.out)
+        if args.json:
+            json.dump({k: v for k, v in report.items() if k != "rows"}, sys.stdout)
+            print()
+        else:
+            print(f"{'desired':>8} {'effective':>10} {'accepted':>9} {'falls':>6} {'1/GSN [mm]':>11}")
+            for row in report["summary"]:
+                eff, inv = row["effective_retraction_speed"], row["median_inverse_gsn_mm"]
+                print(f"{row['retraction_speed']:+8.3f} {eff if eff is None else f'{eff:+.3f}':>10} "
+                      f"{row['accepted']:>4}/{row['trials']:<4} {row['falls']:>6} "
+                      f"{inv if inv is None else f'{inv:.3f}':>11}")
+            print("figures written to " + ", ".join(str(f) for f in figures))
+        return 0
     with make_runner(args, progress=not args.json) as runner:
         report = effective_retraction(args.speeds, args.steps, args.roughness_mm, args.seed, args.out, runner)
     figure = retraction_figure(report, args.out / "fig06_effective_retraction.png")

@@ -65,3 +65,20 @@ def test_the_effective_retraction_experiment_recovers_the_desired_slope(tmp_path
     assert row["fall"] is None and row["steps_walked"] == 20
     assert row["effective_retraction_speed"] == pytest.approx(-0.5, abs=0.1)
     assert (tmp_path / "fig06_effective_retraction.png").exists()
+
+
+def test_the_disturbance_response_experiment_measures_eq8(tmp_path):
+    """Figs. 15 and 18 in small: two trials with a 4 mm step-down; the GSN estimate of eq. (8)
+    from the step-time deviations, in the range of the realistic model's 1/GSN."""
+    import json
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "fmu.experiments", "response", "--speeds=-0.5", "--trials", "2",
+                           "--out", str(tmp_path), "--workers", "0", "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    row = json.loads(done.stdout)["summary"][0]
+    assert row["trials"] == 2 and row["falls"] == 0 and row["accepted"] >= 1
+    assert 2.0 < row["median_inverse_gsn_mm"] < 6.0
+    assert row["effective_retraction_speed"] == pytest.approx(-0.5, abs=0.15)
+    assert {p.name for p in tmp_path.glob("fig*.png")} == {"fig15_prototype_response.png", "fig18_prototype_gsn.png"}
