@@ -18,6 +18,7 @@ would not survive a torque held for a millisecond.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -106,7 +107,7 @@ class DriveFMU:
 
 def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | None = None,
                 controller: ControllerParameters | None = None, step: float = 1e-3,
-                max_time: float | None = None, floor_heights=None) -> CoSimulationResult:
+                max_time: float | None = None, floor_heights=None, timings: dict | None = None) -> CoSimulationResult:
     """Walk ``steps`` steps from the realistic walker's section state ``state``.
 
     ``walker`` (a :class:`~symbolic.realistic_walker.RealisticWalker`) gives the Table I
@@ -116,7 +117,9 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     the floor under each step's landing foot, below the stance foot's; the swing foot moves
     to it once it is clear of both floors.  The result holds the heel strikes as the
     controller detected them, and the reason of a fall (None if it walked ``steps``
-    steps)."""
+    steps).  ``timings``: a dict that receives the wall time spent in the FMU, the
+    mechanics and the controller [s], for the benchmark."""
+    clock = {"fmu": 0.0, "mechanics": 0.0, "controller": 0.0}
     heights = np.zeros(steps) if floor_heights is None else np.asarray(floor_heights, dtype=float)
     if heights.shape != (steps,) or not np.all(np.isfinite(heights)):
         raise ValueError(f"floor_heights must hold {steps} finite heights, got shape {heights.shape}")
@@ -145,6 +148,7 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     horizon = max_time if max_time is not None else 2.0 * steps * walker.control.step_time
     try:
         while len(strikes) <= steps and t < horizon:
+            start_of_sample = time.perf_counter()
             y = fmu.outputs_now()
             drive_angle, drive_rate = y[6:9], y[9:12]
             q_read, qd_read = ctrl.read(q, qd)
@@ -174,11 +178,16 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
             torque = ctrl.desired_torques(t, q_read, qd_read)
             volts = ctrl.voltages(torque, angles_read, rates_read, ctrl.read_drives(drive_angle), drive_rate)
             angles, rates = joint_angles(q, qd)
+            tick = time.perf_counter()
             fmu.step(t, step, [*volts, *angles, *rates])
+            tock = time.perf_counter()
             law = np.concatenate([drive_angle, drive_rate, stiffness, damping, [t]])
             q, qd, active, anchors, _ = mech.simulate_until(q, qd, active, anchors, step, dt=step,
                                                             law_parameters=law, hold=False, start_time=t,
                                                             consistent=True)[:5]
+            clock["fmu"] += tock - tick
+            clock["mechanics"] += time.perf_counter() - tock
+            clock["controller"] += tick - start_of_sample
             t += step
             if q[1] < 0.3:
                 fall = "the hip dropped below 0.3 m"
@@ -187,4 +196,6 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
         fall = str(exc)
     finally:
         fmu.close()
+    if timings is not None:
+        timings.update(clock)
     return CoSimulationResult(np.array(strikes), np.array(interleg), fall, t)

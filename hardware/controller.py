@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from symbolic.realistic_walker import RealisticControl, push_off_parameters, swing_parameters, torque_law
+from symbolic.realistic_walker import SWAP, RealisticControl, push_off_parameters, swing_parameters, torque_law
 
 from .parameters import ENCODER_RESOLUTION, KNEE_ENCODER_RESOLUTION, SEA_TORQUE_RESOLUTION, MetaHardware
 
@@ -88,17 +88,30 @@ class MetaController:
         self.push_off_start = None
         self.law = push_off_parameters(control)
         self.events = []
+        # per-drive constants of the torque loops (hip, ankle A, ankle B), as arrays
+        drives = (hardware.hip, hardware.ankle, hardware.ankle)
+        g = parameters.gains
+        self._compliance = np.array([1.0 / d.stiffness for d in drives])
+        self._hold = np.array([d.motor.resistance / (d.efficiency * d.ratio * d.motor.torque_constant)
+                               for d in drives])
+        self._follow = np.array([d.motor.torque_constant * d.ratio for d in drives])
+        self._gain = np.array([g.hip, g.ankle, g.ankle])
+        s = parameters.sensors
+        # joint-angle resolutions of q[2:] (body, legs, feet; the knees' lower legs coarser)
+        self._resolution = np.full(7, s.encoder)
+        self._resolution[[2, 5]] = s.knee_encoder
 
     # -- the sensor readings -------------------------------------------------------
     def read(self, q, qd):
         """``(q, qd)`` as the encoders see them: angles quantized to their resolution, rates
         to the resolution per sample (what a difference of two readings can resolve)."""
         s = self.parameters.sensors
+        if not s.quantize:
+            return np.array(q, dtype=float), np.array(qd, dtype=float)
         dt = self.parameters.sample_time
         q_read = np.array(q, dtype=float)
-        q_read[2:] = _quantized(q[2:], s.encoder, s.quantize)
-        q_read[[4, 7]] = _quantized(q[[4, 7]], s.knee_encoder, s.quantize)
-        qd_read = _quantized(np.asarray(qd, float) * dt, s.encoder, s.quantize) / dt
+        q_read[2:] = self._resolution * np.round(q_read[2:] / self._resolution)
+        qd_read = s.encoder * np.round(np.asarray(qd, float) * (dt / s.encoder)) / dt
         return q_read, qd_read
 
     def read_drives(self, drive_angles):
@@ -130,9 +143,7 @@ class MetaController:
 
     # -- the torques and the voltages ---------------------------------------------------
     def _labelled(self, x):
-        from symbolic.realistic_walker import SWAP
-
-        return np.asarray(x)[SWAP] if self.stance == "B" else np.asarray(x)
+        return x[SWAP] if self.stance == "B" else x
 
     def desired_torques(self, t, q, qd) -> np.ndarray:
         """The torque law on the readings, in physical drives ``(hip: B relative to A, ankle A, ankle B)``."""
@@ -147,15 +158,10 @@ class MetaController:
         The motor follows ``joint angle + torque / stiffness`` with a PD loop, the back-emf
         of the joint's own motion fed forward (so that a drive asked for no torque moves
         with its joint instead of dragging it) and the voltage that holds the torque."""
-        hw, g = self.hardware, self.parameters.gains
-        out = np.zeros(3)
-        for k, (drive, gain) in enumerate(((hw.hip, g.hip), (hw.ankle, g.ankle), (hw.ankle, g.ankle))):
-            m = drive.motor
-            target = joint_angles[k] + torques[k] / drive.stiffness
-            hold = m.resistance * torques[k] / (drive.efficiency * drive.ratio * m.torque_constant)
-            follow = m.torque_constant * drive.ratio * joint_rates[k]
-            out[k] = gain * (target - drive_angles[k]) + g.damping * (joint_rates[k] - drive_rates[k]) + follow + hold
-        v = hw.supply.voltage
+        target = joint_angles + torques * self._compliance
+        out = (self._gain * (target - drive_angles) + self.parameters.gains.damping * (joint_rates - drive_rates)
+               + self._follow * joint_rates + self._hold * torques)
+        v = self.hardware.supply.voltage
         return np.clip(out, -v, v)
 
 
