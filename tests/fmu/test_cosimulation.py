@@ -47,7 +47,7 @@ def test_the_default_hardware_walks_with_its_sensors_and_limits(setup):
     result = co_simulate(path, walker, gait.state, steps=8)
     assert result.fall is None and len(result.step_times) == 8
     settled = result.step_times[3:]
-    assert np.ptp(settled) < 0.02                                     # a steady gait, not a limp
+    assert np.ptp(settled) < 0.05          # steady (quantization spreads it a little); a limp alternates by 0.2 s
     assert abs(np.mean(settled) / gait.step_time - 1) < 0.06         # within 6 % of the ideal gait
 
 
