@@ -535,13 +535,15 @@ class SevenLinkMechanics:
                     return q1, qd1, active, anchors, events, t + h
                 qd1, active, event = self.make_contacts(q1, qd1, active, new, anchors, t + h)
                 events.append(event)
-                q1, qd1 = self.project(q1, qd1, active, anchors)
                 masks = self.masks(q1, active, anchors)
                 mode = mode_vector()
                 t += h
+                # the compiled step of zero length projects onto the new contacts (the impact
+                # left the velocities on them; the positions penetrate by the gap tolerance)
+                now = fresh(q1, qd1)
+                q1, qd1 = now[Q].copy(), now[QD].copy()
                 if stop is not None and stop(q1, qd1, active, events[-1]):
                     return q1, qd1, active, anchors, events, t
-                now = fresh(q1, qd1)
             elif witness is not None and witness(out[Q], out[QD]) <= 0:
                 start = now
 
