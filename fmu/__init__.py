@@ -1,7 +1,7 @@
-"""Meta's hardware exported as an FMI 2.0 co-simulation FMU (issue 5).
+"""Meta's hardware exported as an FMI 2.0 or 3.0 co-simulation FMU (issue 5).
 
 ``python -m fmu.export --out DIR`` builds ``MetaHardware.fmu`` from the CasADi derivation in
 :mod:`hardware.dynamics` (see :mod:`fmu.export`); :mod:`fmu.cosimulation` is the fmpy master
-algorithm that co-simulates it with the seven-link mechanics.  Still to come: the
-experiments of Figs. 6, 15 and 18, and FMI 3.0.
+algorithm that co-simulates it with the seven-link mechanics; :mod:`fmu.experiments` the
+virtual prototype's experiments (Figs. 6, 15 and 18).
 """

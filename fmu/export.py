@@ -12,7 +12,8 @@ wrapper (``fmu/c/fmi2_cosimulation.c``, no equations) stores the variables and c
   in the model description, so tools on other platforms can compile it
   (``cc -shared -fPIC sources/*.c -Isources -lm``).
 
-FMI 3.0 is not written yet (see the README).
+With ``--fmi-version 3.0`` the same derivation and core give an FMI 3.0 co-simulation FMU
+(``binaries/x86_64-linux``, ``sources/buildDescription.xml``).
 """
 from __future__ import annotations
 
@@ -39,8 +40,7 @@ DESCRIPTION = ("Meta's hip and ankle drives (maxon RE 35, gearheads, cable drive
                "generated from the CasADi derivation in swingleg's hardware.dynamics")
 #: longest time one call of the generated step function covers [s]; a communication step is split
 MAX_STEP = 1e-3
-WRAPPER = Path(__file__).with_name("c") / "fmi2_cosimulation.c"
-HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+C_SOURCES = Path(__file__).with_name("c")
 
 DESCRIPTIONS = {
     "resistance": "terminal resistance", "inductance": "terminal inductance",
@@ -65,7 +65,7 @@ def _fmi_headers() -> Path:
 
 
 def _units() -> list:
-    return sorted(set(PARAMETER_UNITS.values()) | set(STATE_UNITS) | set(INPUT_UNITS) | set(OUTPUT_UNITS))
+    return sorted(set(PARAMETER_UNITS.values()) | set(STATE_UNITS) | set(INPUT_UNITS) | set(OUTPUT_UNITS) | {"s"})
 
 
 def _describe(name: str) -> str:
@@ -73,61 +73,115 @@ def _describe(name: str) -> str:
     return f"{owner.replace('_', ' ')}: {DESCRIPTIONS[last]}"
 
 
-def model_description(hardware: MetaHardware, guid: str) -> str:
-    """The FMI 2.0 modelDescription.xml text."""
-    parameters = hardware.flat()
-    rows, vr = [], 0
+def variables(hardware: MetaHardware) -> list:
+    """Every variable once, for both FMI versions: ``(name, value reference, causality,
+    variability, initial, unit, start)``; value references follow the wrapper's layout."""
+    rows = [(name, "parameter", "fixed", "exact", PARAMETER_UNITS[name.rpartition(".")[2]], value)
+            for name, value in hardware.flat().items()]
+    rows += [(name, "input", "continuous", None, unit, 0.0) for name, unit in zip(INPUT_NAMES, INPUT_UNITS)]
+    rows += [(name, "output", "continuous", "calculated", unit, None) for name, unit in zip(OUTPUT_NAMES, OUTPUT_UNITS)]
+    rows += [(name, "local", "continuous", "exact", unit, 0.0) for name, unit in zip(STATE_NAMES, STATE_UNITS)]
+    return [(name, vr, *rest) for vr, (name, *rest) in enumerate(rows)]
 
-    def variable(name, causality, variability, unit, start=None, initial=None):
-        nonlocal vr
-        attrs = f'name={quoteattr(name)} valueReference="{vr}" description={quoteattr(_describe(name))} ' \
-                f'causality="{causality}" variability="{variability}"'
-        if initial:
-            attrs += f' initial="{initial}"'
-        start_attr = f' start="{start!r}"' if start is not None else ""
-        rows.append(f'    <ScalarVariable {attrs}>\n      <Real unit="{unit}"{start_attr}/>\n    </ScalarVariable>')
-        vr += 1
-        return vr
 
-    for name, value in parameters.items():
-        variable(name, "parameter", "fixed", PARAMETER_UNITS[name.rpartition(".")[2]], value, "exact")
-    for name, unit in zip(INPUT_NAMES, INPUT_UNITS):
-        variable(name, "input", "continuous", unit, 0.0)
-    first_output = vr + 1
-    for name, unit in zip(OUTPUT_NAMES, OUTPUT_UNITS):
-        variable(name, "output", "continuous", unit, None, "calculated")
-    for name, unit in zip(STATE_NAMES, STATE_UNITS):
-        variable(name, "local", "continuous", unit, 0.0, "exact")
-    outputs = "\n".join(f'      <Unknown index="{first_output + k}"/>' for k in range(len(OUTPUT_NAMES)))
+def _attributes(name, vr, causality, variability, initial):
+    text = (f'name={quoteattr(name)} valueReference="{vr}" description={quoteattr(_describe(name))} '
+            f'causality="{causality}" variability="{variability}"')
+    return text + (f' initial="{initial}"' if initial else "")
+
+
+def model_description(hardware: MetaHardware, guid: str, fmi_version: str = "2.0") -> str:
+    """The modelDescription.xml text for FMI 2.0 or 3.0."""
+    rows = variables(hardware)
     units = "\n".join(f'    <Unit name="{u}"/>' for u in _units())
-    sources = "\n".join(f'        <File name="{f}"/>' for f in ("meta_hardware_step.c", "fmi2_cosimulation.c"))
-    variables = "\n".join(rows)
-    return f'''<?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="{MODEL_IDENTIFIER}" guid="{guid}"
-  description="{DESCRIPTION}"
-  generationTool="swingleg fmu.export" variableNamingConvention="structured" numberOfEventIndicators="0">
+    outputs = [r for r in rows if r[2] == "output"]
+
+    def middle(body):
+        return (f'  <UnitDefinitions>\n{units}\n  </UnitDefinitions>\n'
+                f'  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="{MAX_STEP!r}"/>\n'
+                f'  <ModelVariables>\n{body}\n  </ModelVariables>')
+
+    head = (f'modelName="{MODEL_IDENTIFIER}" description="{DESCRIPTION}"\n  generationTool="swingleg fmu.export" '
+            'variableNamingConvention="structured"')
+    if fmi_version == "2.0":
+        body = "\n".join(f'    <ScalarVariable {_attributes(*r[:5])}>\n      <Real unit="{r[5]}"'
+                         + (f' start="{r[6]!r}"' if r[6] is not None else "") + '/>\n    </ScalarVariable>'
+                         for r in rows)
+        unknowns = "\n".join(f'      <Unknown index="{r[1] + 1}"/>' for r in outputs)
+        sources = "\n".join(f'        <File name="{f}"/>' for f in ("meta_hardware_step.c", "fmi2_cosimulation.c"))
+        return f'''<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" guid="{guid}" {head} numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true"
     canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true">
     <SourceFiles>
 {sources}
     </SourceFiles>
   </CoSimulation>
-  <UnitDefinitions>
-{units}
-  </UnitDefinitions>
-  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="{MAX_STEP!r}"/>
-  <ModelVariables>
-{variables}
-  </ModelVariables>
+{middle(body)}
   <ModelStructure>
     <Outputs>
-{outputs}
+{unknowns}
     </Outputs>
     <InitialUnknowns>
-{outputs}
+{unknowns}
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>
+'''
+    time_vr = len(rows)     # the wrapper's reference for the independent variable
+    body = "\n".join(f'    <Float64 {_attributes(*r[:5])} unit="{r[5]}"' + (f' start="{r[6]!r}"' if r[6] is not None
+                                                                            else "") + "/>" for r in rows)
+    body = (f'    <Float64 name="time" valueReference="{time_vr}" causality="independent" variability="continuous" '
+            f'description="simulation time" unit="s"/>\n' + body)
+    structure = "\n".join(f'    <Output valueReference="{r[1]}"/>' for r in outputs)
+    structure += "\n" + "\n".join(f'    <InitialUnknown valueReference="{r[1]}"/>' for r in outputs)
+    return f'''<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" instantiationToken="{guid}" {head}>
+  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true"
+    canBeInstantiatedOnlyOncePerProcess="false" providesIntermediateUpdate="false"
+    canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false"/>
+{middle(body)}
+  <ModelStructure>
+{structure}
+  </ModelStructure>
+</fmiModelDescription>
+'''
+
+
+#: the FMI 3.0 functions fmi3_cosimulation.c implements; fmi3_stubs.c answers the rest
+FMI3_IMPLEMENTED = {"fmi3GetVersion", "fmi3SetDebugLogging", "fmi3InstantiateCoSimulation", "fmi3FreeInstance",
+                    "fmi3EnterInitializationMode", "fmi3ExitInitializationMode", "fmi3EnterStepMode",
+                    "fmi3Terminate", "fmi3Reset", "fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep"}
+
+
+def fmi3_stubs() -> str:
+    """C definitions, from the FMI 3.0 header, of every function this FMU does not offer:
+    they return an error (or no instance)."""
+    import re
+
+    header = (_fmi_headers() / "fmi3FunctionTypes.h").read_text()
+    out = ["/* written by swingleg's fmu/export.py from fmi3FunctionTypes.h: what this FMU does not offer */",
+           '#include "fmi3Functions.h"', ""]
+    for returns, name, params in re.findall(r"typedef\s+([\w\s\*]+?)\s*(fmi3\w+)TYPE\s*\(([^;]*?)\);", header, re.S):
+        if name in FMI3_IMPLEMENTED:
+            continue
+        params = " ".join(params.split())
+        body = {"fmi3Status": "return fmi3Error;", "fmi3Instance": "return NULL;", "void": ""}[returns.strip()]
+        out.append(f"{returns.strip()} {name}({params}) {{ {body} }}")
+    return "\n".join(out) + "\n"
+
+
+def _build_description() -> str:
+    files = "\n".join(f'      <SourceFile name="{f}"/>' for f in ("meta_hardware_step.c", "fmi3_cosimulation.c",
+                                                                      "fmi3_stubs.c"))
+    return f'''<?xml version="1.0" encoding="UTF-8"?>
+<fmiBuildDescription fmiVersion="3.0">
+  <BuildConfiguration modelIdentifier="{MODEL_IDENTIFIER}">
+    <SourceFileSet language="C99">
+{files}
+    </SourceFileSet>
+  </BuildConfiguration>
+</fmiBuildDescription>
 '''
 
 
@@ -149,17 +203,26 @@ def _config_header(hardware: MetaHardware, guid: str) -> str:
 '''
 
 
-def build_fmu(out: Path, hardware: MetaHardware | None = None, fmi_version: str = "2.0") -> Path:
-    """Write ``out/MetaHardware.fmu`` and return its path.
+#: per FMI version: the wrapper, the headers, the platform folder of the binary
+VERSIONS = {
+    "2.0": ("fmi2_cosimulation.c", ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"), "linux64"),
+    "3.0": ("fmi3_cosimulation.c", ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
+            "x86_64-linux"),
+}
 
-    Raises ValueError for an FMI version other than 2.0 and RuntimeError when the C
-    compiler fails (with its message)."""
-    if fmi_version != "2.0":
-        raise ValueError(f"fmi_version must be '2.0' (FMI 3.0 is not written yet), got {fmi_version!r}")
+
+def build_fmu(out: Path, hardware: MetaHardware | None = None, fmi_version: str = "2.0") -> Path:
+    """Write ``out/MetaHardware.fmu`` (FMI 2.0 or 3.0 co-simulation) and return its path.
+
+    Raises ValueError for another FMI version and RuntimeError when the C compiler fails
+    (with its message)."""
+    if fmi_version not in VERSIONS:
+        raise ValueError(f"fmi_version must be one of {sorted(VERSIONS)}, got {fmi_version!r}")
+    wrapper, headers, platform = VERSIONS[fmi_version]
     hardware = hardware or MetaHardware()
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None:
-        raise RuntimeError("no C compiler (cc or gcc) on PATH: the FMU's linux64 binary cannot be built")
+        raise RuntimeError("no C compiler (cc or gcc) on PATH: the FMU's binary cannot be built")
     model = hardware_model()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -173,14 +236,20 @@ def build_fmu(out: Path, hardware: MetaHardware | None = None, fmi_version: str 
         generated = (sources / "meta_hardware_step.c").read_bytes()
         guid = "{" + str(uuid.UUID(hashlib.md5(generated + repr(hardware).encode()).hexdigest())) + "}"
         (sources / "model_config.h").write_text(_config_header(hardware, guid))
-        shutil.copy(WRAPPER, sources / WRAPPER.name)
-        for header in HEADERS:
+        for name in (wrapper, "drive_core.h"):
+            shutil.copy(C_SOURCES / name, sources / name)
+        for header in headers:
             shutil.copy(_fmi_headers() / header, sources / header)
-        (root / "modelDescription.xml").write_text(model_description(hardware, guid))
-        binaries = root / "binaries" / "linux64"
+        c_files = [sources / "meta_hardware_step.c", sources / wrapper]
+        if fmi_version == "3.0":
+            (sources / "fmi3_stubs.c").write_text(fmi3_stubs())
+            (sources / "buildDescription.xml").write_text(_build_description())
+            c_files.append(sources / "fmi3_stubs.c")
+        (root / "modelDescription.xml").write_text(model_description(hardware, guid, fmi_version))
+        binaries = root / "binaries" / platform
         binaries.mkdir(parents=True)
-        cmd = [compiler, "-shared", "-fPIC", "-O2", "-I", str(sources), str(sources / "meta_hardware_step.c"),
-               str(sources / WRAPPER.name), "-o", str(binaries / f"{MODEL_IDENTIFIER}.so"), "-lm"]
+        cmd = [compiler, "-shared", "-fPIC", "-O2", "-std=c99", "-I", str(sources), *map(str, c_files),
+               "-o", str(binaries / f"{MODEL_IDENTIFIER}.so"), "-lm"]
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0:
             raise RuntimeError(f"compiling the FMU failed:\n{done.stderr[-2000:]}")
@@ -206,7 +275,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m fmu.export",
                                 description="Build Meta's drives as an FMI co-simulation FMU for external tools.")
     p.add_argument("--out", type=Path, required=True, help="folder for MetaHardware.fmu")
-    p.add_argument("--fmi-version", choices=("2.0",), default="2.0", help="FMI version (2.0)")
+    p.add_argument("--fmi-version", choices=tuple(VERSIONS), default="2.0", help="FMI version (2.0)")
     p.add_argument("--set", type=_assignment, action="append", default=[], metavar="NAME=VALUE",
                    help="change a hardware parameter's start value, e.g. --set ankle.stiffness=25 "
                         "(names as in the model description)")

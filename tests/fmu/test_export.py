@@ -12,19 +12,19 @@ from hardware.dynamics import INPUT_NAMES, hardware_model
 from hardware.parameters import SEA_STIFFNESS, MetaHardware
 
 
-@pytest.fixture(scope="module")
-def fmu_path(tmp_path_factory):
-    return build_fmu(tmp_path_factory.mktemp("fmu"))
+@pytest.fixture(scope="module", params=["2.0", "3.0"])
+def fmu_path(request, tmp_path_factory):
+    return build_fmu(tmp_path_factory.mktemp("fmu"), fmi_version=request.param)
 
 
 def test_the_fmu_passes_fmpys_validator_and_describes_every_variable(fmu_path):
     assert validate_fmu(str(fmu_path)) == []
     md = read_model_description(str(fmu_path))
-    assert md.fmiVersion == "2.0" and md.coSimulation is not None
+    assert md.fmiVersion in ("2.0", "3.0") and md.coSimulation is not None
     by_name = {v.name: v for v in md.modelVariables}
     assert by_name["ankle.stiffness"].causality == "parameter" and by_name["ankle.stiffness"].variability == "fixed"
     assert float(by_name["ankle.stiffness"].start) == pytest.approx(SEA_STIFFNESS)
-    assert all(v.unit and v.description for v in md.modelVariables)
+    assert all(v.unit and v.description for v in md.modelVariables if v.causality != "independent")
     assert {v.name for v in md.modelVariables if v.causality == "input"} == set(INPUT_NAMES)
 
 
@@ -88,6 +88,8 @@ def test_states_can_be_set_before_initialization_only(fmu_path):
     from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(str(fmu_path))
+    if md.fmiVersion != "2.0":
+        pytest.skip("the master uses the FMI 2.0 interface")
     vr = {v.name: v.valueReference for v in md.modelVariables}
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)), modelIdentifier="MetaHardware",
                     instanceName="t")
