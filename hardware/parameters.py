@@ -20,8 +20,8 @@ Every value is a field a user can change.  Where a value comes from, stated once
   stiffness (2000 N m/rad at the joint), the cable damping, the motors' viscous friction,
   a 36 V supply and a 15 A amplifier current limit.  Meta's own are not given.  With a
   24 V supply the hip's back-emf limits the swing and the co-simulated gait limps (step
-  times alternate between 0.77 and 1.0 s); at 36 V it does not, and the motor stays below
-  its 12 000 rpm limit (no-load speed 11 400 rpm).  Below 15 A it falls.
+  times alternate between 0.77 and 1.0 s); at 36 V it limps only in stretches, and the
+  motor stays below its 12 000 rpm limit (no-load speed 11 400 rpm).  Below 15 A it falls.
 
 Angles of a drive are measured at its joint; a drive's torque acts on its joint (the hip:
 on the swing leg relative to the stance leg, as the seven-link model's ``u[0]``).

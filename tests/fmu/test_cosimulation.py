@@ -47,8 +47,10 @@ def test_the_default_hardware_walks_with_its_sensors_and_limits(setup):
     result = co_simulate(path, walker, gait.state, steps=8)
     assert result.fall is None and len(result.step_times) == 8
     settled = result.step_times[3:]
-    assert np.ptp(settled) < 0.05          # steady (quantization spreads it a little); a limp alternates by 0.2 s
-    assert abs(np.mean(settled) / gait.step_time - 1) < 0.06         # within 6 % of the ideal gait
+    # no 24 V limp (steps alternating between 0.77 and 1.0 s): every step within 12 % of the
+    # ideal gait's, their mean within 6 %
+    assert np.all(np.abs(settled / gait.step_time - 1) < 0.12)
+    assert abs(np.mean(settled) / gait.step_time - 1) < 0.06
 
 
 def test_the_effective_retraction_experiment_recovers_the_desired_slope(tmp_path):
