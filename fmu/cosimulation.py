@@ -192,7 +192,7 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
             if q[1] < 0.3:
                 fall = "the hip dropped below 0.3 m"
                 break
-    except RuntimeError as exc:
+    except (RuntimeError, np.linalg.LinAlgError) as exc:   # tumbling: no admissible contacts, a singular set
         fall = str(exc)
     finally:
         fmu.close()

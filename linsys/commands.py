@@ -90,6 +90,12 @@ def _whole(name, minimum=1):
     return check
 
 
+def add_time_step_option(p: argparse.ArgumentParser):
+    p.add_argument("--dt", type=_positive("dt"), default=RealisticSetup.dt,
+                   help=f"realistic model: integration time step [s] ({RealisticSetup.dt:g}; events are located "
+                        "to 1e-12 s whatever it is)")
+
+
 def add_execution_options(p: argparse.ArgumentParser, default_workers: str):
     g = p.add_argument_group("where the work runs (results are identical everywhere)")
     g.add_argument("--workers", type=_whole("workers", 0), default=None,
@@ -125,6 +131,7 @@ def gsn_parser() -> argparse.ArgumentParser:
     p.add_argument("--leg-length", type=_positive("leg length"), default=1.0,
                    help="simple and passive models: leg length [m], converts floor heights to metres (1.0); "
                         "the realistic model's is Table I's 0.62 m")
+    add_time_step_option(p)
     p.add_argument("--out", type=Path, default=Path("figures"), help="folder for the figures (figures/)")
     p.add_argument("--no-figures", action="store_true", help="do not write figures")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
@@ -183,7 +190,7 @@ def _realistic_factory(args, prog):
     if args.slope is not None:
         raise SystemExit(f"{prog}: error: --slope applies to the simple and passive models only")
     try:
-        return RealisticAtSpeed(RealisticSetup(step_length=args.step_length, froude=args.froude))
+        return RealisticAtSpeed(RealisticSetup(step_length=args.step_length, froude=args.froude, dt=args.dt))
     except ValueError as exc:
         raise SystemExit(f"{prog}: error: {exc}") from None
 
@@ -334,6 +341,7 @@ def rejection_parser() -> argparse.ArgumentParser:
     p.add_argument("--step-length", type=_step_length, default=0.54, help="nominal step length [leg lengths]")
     p.add_argument("--froude", type=_positive("Froude number"), default=0.16, help="nominal Froude number")
     p.add_argument("--leg-length", type=_positive("leg length"), default=1.0, help="leg length [m] (1.0)")
+    add_time_step_option(p)
     p.add_argument("--out", type=Path, default=Path("rejection"),
                    help="folder for finished results (reused by reruns) and the figure (rejection/)")
     p.add_argument("--no-figures", action="store_true", help="do not write the figure")
@@ -353,7 +361,7 @@ def run_rejection(args) -> dict:
     steps = args.steps if args.steps is not None else DEFAULT_STEPS[args.model]
     try:
         if args.model == "realistic":
-            parameters = {"step_length": args.step_length, "froude": args.froude}
+            parameters = {"step_length": args.step_length, "froude": args.froude, "dt": args.dt}
             RealisticSetup(**parameters)
         else:
             parameters = {"step_length": args.step_length, "froude": args.froude, "leg_length": args.leg_length}

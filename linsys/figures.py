@@ -276,7 +276,8 @@ def _realistic_figures(out, quick, runner, with_rejection):
         from .execution import ResultStore
         from .rejection import rejection_sweep
 
-        report = rejection_sweep("realistic", {}, parse_speeds(DEFAULT_REJECTION_SPEEDS["realistic"]),
+        parameters = {"step_length": 0.54, "froude": 0.16, "dt": RealisticSetup.dt}   # as the command line's
+        report = rejection_sweep("realistic", parameters, parse_speeds(DEFAULT_REJECTION_SPEEDS["realistic"]),
                                  trials=DEFAULT_TRIALS["realistic"], steps=DEFAULT_STEPS["realistic"],
                                  tolerance_mm=0.02, runner=runner, store=ResultStore(out / "rejection-tasks"))
         written.append(rejection_figure(report, out / "fig19_rejection_realistic.png"))

@@ -245,7 +245,7 @@ class RealisticWalker:
     verify_jacobian = False
 
     def __init__(self, parameters: RealisticWalkerParameters | None = None, control: RealisticControl | None = None,
-                 dt: float = 2e-3, hold: bool = False, event_tolerance: float = 1e-12, **changes):
+                 dt: float = 4e-3, hold: bool = False, event_tolerance: float = 1e-12, **changes):
         self.parameters = parameters or RealisticWalkerParameters()
         control = control or RealisticControl()
         self.control = replace(control, **changes) if changes else control
@@ -296,7 +296,7 @@ class RealisticWalker:
         if pending:
             try:
                 qd, active, event = m.make_contacts(q, qd, active, list(pending), anchors)
-            except RuntimeError as exc:
+            except (RuntimeError, np.linalg.LinAlgError) as exc:
                 return fall_of(exc, 0.0, qd)
             q, qd = m.project(q, qd, active, anchors)
             events.append(event)
@@ -306,7 +306,7 @@ class RealisticWalker:
             q, qd, active, anchors, ev, t = m.simulate_until(
                 q, qd, active, anchors, max_time, law_parameters=push_off_parameters(c),
                 witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end, **options)
-        except RuntimeError as exc:  # no admissible contact set: the walker is tumbling
+        except (RuntimeError, np.linalg.LinAlgError) as exc:  # no admissible contacts, diverging: tumbling
             return fall_of(exc, 0.0, qd)
         events += ev
         if t >= max_time - 1e-12:
@@ -357,7 +357,7 @@ class RealisticWalker:
                     break
                 if witness is not hip_low:
                     anchors[5] = landing_floor
-        except RuntimeError as exc:
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
             return fall_of(exc, swing_start, qd)
         if hip_low(q, qd) <= 0:
             return fall_of("the hip dropped below 0.3 m", t, qd)
@@ -681,13 +681,14 @@ class RealisticSetup:
     retraction_speed : float   normalized, eq. (1) [-]
     step_length : float        nominal step length [leg lengths] (0.54)
     froude : float             nominal ``v / sqrt(g l)`` [-] (0.16)
-    dt : float                 integration time step [s] (2e-3; events are located exactly)
+    dt : float                 integration time step [s] (4e-3: every event is located to 1e-12 s,
+                               so the time step sets only the RK4 error, 4e-7 s in a step time)
     """
 
     retraction_speed: float = -0.5
     step_length: float = 0.54
     froude: float = 0.16
-    dt: float = 2e-3
+    dt: float = 4e-3
 
     def __post_init__(self):
         if not (isinstance(self.retraction_speed, (int, float)) and math.isfinite(self.retraction_speed)):

@@ -479,7 +479,10 @@ class SevenLinkMechanics:
         Q, QD, GAPS, U = slice(0, 9), slice(9, 18), slice(27, 38), slice(53, 56)
 
         def advance(end, h):
-            return self._step(np.append(end[:27], (h, t)), mode)[0]
+            out = self._step(np.append(end[:27], (h, t)), mode)[0]
+            if not np.all(np.isfinite(out[:27])):
+                raise RuntimeError(f"the integration diverged at t = {t:.6g} s (a non-finite state)")
+            return out
 
         def fresh(q_, qd_):
             return advance(np.concatenate([q_, qd_, np.zeros(self.n)]), 0.0)

@@ -4,7 +4,7 @@
 
 (a) one step map ``RealisticWalker.step(v)`` (a full step with its heel strike,
     push-off, swing, knee impact and every contact event) at the default time step
-    of 2 ms and at 4 ms, with the change of step time between them;
+    of 4 ms and at 2 ms, with the change of step time between them;
 (b) the baseline: the same 0.3 s of single support integrated with the same RK4,
     projection and release test per time step, but evaluated in numpy from the
     compiled model terms (our first implementation), against the compiled step
@@ -59,10 +59,10 @@ def numpy_baseline(mechanics, q, qd, active, anchors, law, duration, dt):
 def main():
     walker = designed_walker(RealisticSetup(retraction_speed=-0.5))
     v = fixed_point(walker).state
-    step_2ms, step = best_of(lambda: walker.step(v))
-    coarse = designed_walker(RealisticSetup(retraction_speed=-0.5, dt=4e-3))
-    step_4ms, step4 = best_of(lambda: coarse.step(v))
-    print(f"(a) one step map: {1e3 * step_2ms:.1f} ms at dt = 2 ms, {1e3 * step_4ms:.1f} ms at dt = 4 ms "
+    step_4ms, step4 = best_of(lambda: walker.step(v))
+    fine = designed_walker(RealisticSetup(retraction_speed=-0.5, dt=2e-3))
+    step_2ms, step = best_of(lambda: fine.step(v))
+    print(f"(a) one step map: {1e3 * step_4ms:.1f} ms at the default dt = 4 ms, {1e3 * step_2ms:.1f} ms at 2 ms "
           f"(step time differs by {abs(step.step_time - step4.step_time):.1e} s); target < 20 ms")
 
     # the longest stretch of the step without a contact event

@@ -107,3 +107,10 @@ def test_a_walking_step_is_converged_in_the_time_step():
         steps.append(walker.walk_step(*walker.initial_state(0.3)))
     assert steps[0].step_time == pytest.approx(steps[1].step_time, abs=1e-5)
     assert steps[0].qd == pytest.approx(steps[1].qd, abs=1e-4)
+
+
+def test_a_diverging_integration_is_an_error_not_a_nan(mechanics):
+    """A non-finite state stops the run with a reason (the walkers turn it into a typed fall)."""
+    q, qd, active, anchors = single_stance(mechanics)
+    with pytest.raises(RuntimeError, match="diverged"):
+        mechanics.simulate(q, qd, active, anchors, 0.01, law_parameters=[np.nan, 0.0, 0.0])
