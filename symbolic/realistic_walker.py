@@ -1,11 +1,8 @@
 """The controlled seven-link walker: hip trajectory tracking, ankle push-off, one walking step.
 
-Status (issue 4, in progress): with the default parameters the walker walks from
-:meth:`RealisticWalker.initial_state` into a limit cycle of 0.8731 s per step (foot
-flat, push-off, swing, knee impact, heel strike each step); the step times agree to
-1e-5 s at time steps of 1 and 0.5 ms.  The nominal gait of the paper (step length
-0.54 l, Froude number 0.16) is not yet solved for, and there is no step map for
-the analysis chain yet.
+The walker is a step map for the analysis chain (:class:`RealisticWalker`); its nominal
+gait (step length 0.54 l, Froude number 0.16) is solved at every retraction speed by
+:func:`design_gait`, and :func:`designed_walker` builds it from a :class:`RealisticSetup`.
 
 Each step starts at heel strike of the leading leg, which is relabelled leg 1
 (stance); leg 2 trails.  Section II-B's control, as implemented:
@@ -39,9 +36,8 @@ from .walker import Fall, FallKind, Step
 class RealisticControl:
     """Controller and gait parameters of the realistic walker (SI units).
 
-    The defaults come from a grid search for a sustained gait: a limit cycle of
-    0.8731 s per step and about 0.35 m steps, not yet the nominal gait the paper
-    prescribes.
+    The defaults come from a grid search for a sustained gait; :func:`design_gait` then
+    solves ``push_off_torque`` and ``interleg_angle`` for the nominal gait.
 
     Attributes
     ----------

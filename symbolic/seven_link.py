@@ -1,8 +1,8 @@
 """The realistic seven-link walker of Table I (section II-B): its parameters and mechanics.
 
-Status (issue 4, in progress): the parameters, the multibody tree and the holonomic
-constraints (bisecting hip, knee latches, rolling heel and toe contacts) are here;
-the contact logic, the controllers and the step map come next.
+The candidate constraints (bisecting hip, knee stops and latches, rolling heels and
+toes) and :class:`SevenLinkMechanics`, which integrates them with contact release,
+creation and impacts in one compiled C call per time step.
 
 Reading of Table I, stated once:
 
