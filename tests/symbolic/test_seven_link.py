@@ -1,4 +1,4 @@
-"""The seven-link walker's mode-switching mechanics (issue 4, in progress)."""
+"""The seven-link walker's mode-switching mechanics: energy, contacts, impacts, time steps."""
 import math
 
 import numpy as np
@@ -60,8 +60,7 @@ def test_double_support_on_two_flat_feet_does_not_chatter(mechanics):
 
 
 def test_realistic_walker_start_state_and_trajectory():
-    """The pieces of the controlled walker that are done: a consistent heel-strike state and
-    the hip trajectory through the nominal point (the gait itself is not solved yet)."""
+    """A consistent heel-strike start state, and the hip trajectory through the nominal point."""
     from symbolic.realistic_walker import RealisticWalker, desired_interleg
 
     walker = RealisticWalker()
