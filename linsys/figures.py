@@ -172,7 +172,7 @@ def rejection_figure(report, path):
                     label=f"actual rejection ({report['trials']} trials x {report['steps']} steps, 95 % CI)")
         ax.plot(speeds, [r["inverse_gsn_mm"] for r in rows], "b-", label="1/GSN")
     r2 = report.get("r2")
-    ax.set_title(f"{TITLES[report['model']]}: GSN against random floors" + (f"  ($R^2$ = {r2:.2f})" if r2 else ""))
+    ax.set_title(f"{TITLES[report['model']]}: random floors" + (f" ($R^2$ = {r2:.2f})" if r2 else ""), fontsize=10)
     ax.set_xlabel("normalized retraction speed $\\bar{\\dot\\phi}^-$ [-]")
     ax.set_ylabel("disturbance size $2\\sigma$ [mm]")
     ax.legend(fontsize=8)
@@ -193,7 +193,7 @@ def make_all(out: Path, quick: bool = False, runner=None, models=("simple", "rea
 
     Simple walker: Figs. 7, 8, 9, 10, 14, 16, 17 and 19 (left).  Realistic walker:
     Figs. 11, 15 and 18, and with ``realistic_rejection`` Fig. 19 (right), whose trials
-    take about an hour on two cores.  Trials are kept in ``out/rejection-tasks`` so
+    take about two hours on two cores.  Trials are kept in ``out/rejection-tasks`` so
     that a rerun reuses them.
     """
     out.mkdir(parents=True, exist_ok=True)
@@ -293,7 +293,7 @@ def main(argv=None) -> int:
     p.add_argument("--model", choices=("simple", "realistic", "all"), default="all",
                    help="which walker's figures (default all)")
     p.add_argument("--realistic-rejection", action="store_true",
-                   help="also Fig. 19 (right): the realistic walker on random floors (about an hour on 2 cores)")
+                   help="also Fig. 19 (right): the realistic walker on random floors (about two hours on 2 cores)")
     from .commands import add_execution_options, make_runner
 
     add_execution_options(p, "default: a local cluster with one worker per CPU")

@@ -21,6 +21,8 @@ down; positive angles turn counter-clockwise, with the walker walking towards +x
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -480,7 +482,7 @@ class SevenLinkMechanics:
 
         def advance(end, h):
             out = self._step(np.append(end[:27], (h, t)), mode)[0]
-            if not np.all(np.isfinite(out[:27])):
+            if not math.isfinite(out[:27].sum()):    # a NaN or an infinity anywhere makes the sum one
                 raise RuntimeError(f"the integration diverged at t = {t:.6g} s (a non-finite state)")
             return out
 
