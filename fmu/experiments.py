@@ -181,12 +181,15 @@ def response_figures(report: dict, out: Path) -> list:
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6, 4))
+    positions = []
     for row in summary:
         s = row["retraction_speed"]
         kept = [1000.0 / r["gsn"] for r in report["rows"] if r["retraction_speed"] == s and r["accepted"] and r["gsn"]]
         x = row["effective_retraction_speed"] if row["effective_retraction_speed"] is not None else s
         if kept:
-            ax.boxplot([kept], positions=[x], widths=0.08)
+            ax.boxplot([kept], positions=[x], widths=0.08, manage_ticks=False)
+            positions.append(x)
+    ax.set_xticks(positions, [f"{x:+.2f}" for x in positions])
     speeds = sorted(models)
     ax.plot(speeds, [models[s].inverse_gsn_mm or 0.0 for s in speeds], "b.-", label="realistic model, 1/GSN")
     ax.set_xlabel("(effective) normalized retraction speed [-]")
