@@ -28,7 +28,7 @@ import numpy as np
 from hardware.controller import ControllerParameters, MetaController, joint_angles
 from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
-from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, SevenLinkMechanics
+from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, shared_mechanics
 
 
 def coupling_law() -> ca.Function:
@@ -41,15 +41,6 @@ def coupling_law() -> ca.Function:
     drive, drive_rate, k, d, t0 = p[0:3], p[3:6], p[6:9], p[9:12], p[12]
     torque = k * (drive + drive_rate * (t - t0) - angles) + d * (drive_rate - rates)
     return ca.Function("coupling_law", [t, q, qd, p], [torque])
-
-
-_MECHANICS = {}
-
-
-def coupled_mechanics(parameters) -> SevenLinkMechanics:
-    if parameters not in _MECHANICS:
-        _MECHANICS[parameters] = SevenLinkMechanics(parameters, coupling_law())
-    return _MECHANICS[parameters]
 
 
 @dataclass(frozen=True)
@@ -125,7 +116,7 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
         raise ValueError(f"floor_heights must hold {steps} finite heights, got shape {heights.shape}")
     hardware = hardware or MetaHardware()
     controller = controller or ControllerParameters(sample_time=step)
-    mech = coupled_mechanics(walker.parameters)
+    mech = shared_mechanics(walker.parameters, coupling_law)
     ctrl = MetaController(walker.control, hardware, controller)
     q, qd, active, anchors, pending = walker.section_state(state)
     qd, active, _ = mech.make_contacts(q, qd, active, list(pending), anchors)

@@ -21,6 +21,7 @@ feedforward of the voltage that holds that torque.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,15 +59,11 @@ class ControllerParameters:
     gains: DriveGains = field(default_factory=DriveGains)
 
 
-_LAW = None
-
-
+@functools.lru_cache(maxsize=None)
 def _compiled_law():
-    global _LAW
-    if _LAW is None:
-        from symbolic.compiled import CompiledFunction
-        _LAW = CompiledFunction(torque_law())
-    return _LAW
+    from symbolic.compiled import CompiledFunction
+
+    return CompiledFunction(torque_law())
 
 
 def _quantized(value, resolution, on):

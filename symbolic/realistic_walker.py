@@ -20,6 +20,7 @@ Each step starts at heel strike of the leading leg, which is relabelled leg 1
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -27,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from .seven_link import (HEEL, HIP, KNEE_LATCH, KNEE_STOP, N_ANCHORS, TOE, RealisticWalkerParameters,
-                         SevenLinkMechanics)
+                         shared_mechanics)
 from .swing_leg import interleg_rate, spline_interleg_angle
 from .walker import Fall, FallKind, Step
 
@@ -123,22 +124,9 @@ def desired_interleg(control: RealisticControl, t, start_angle, start_rate, star
     return angle, rate
 
 
-_LAW = None
-_MECHANICS = {}
-
-
-def _mechanics(parameters: RealisticWalkerParameters) -> SevenLinkMechanics:
-    """One compiled mechanics per parameter set, shared by the walkers of a sweep."""
-    if parameters not in _MECHANICS:
-        _MECHANICS[parameters] = SevenLinkMechanics(parameters, _law())
-    return _MECHANICS[parameters]
-
-
-def _law():
-    global _LAW
-    if _LAW is None:
-        _LAW = torque_law()
-    return _LAW
+@functools.lru_cache(maxsize=None)
+def _law() -> ca.Function:
+    return torque_law()
 
 
 SWAP = np.array([0, 1, 2, 6, 7, 8, 3, 4, 5])
@@ -247,7 +235,7 @@ class RealisticWalker:
         self.control = replace(control, **changes) if changes else control
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt!r}")
-        self.mechanics = _mechanics(self.parameters)
+        self.mechanics = shared_mechanics(self.parameters, _law)
         self.dt = dt
         #: torques continuous (False: the paper's ideal actuators) or held over each step of
         #: dt (True: a discrete controller, as Meta's 1 kHz one)

@@ -21,6 +21,7 @@ down; positive angles turn counter-clockwise, with the walker walking towards +x
 """
 from __future__ import annotations
 
+import functools
 import math
 
 from dataclasses import dataclass
@@ -573,6 +574,13 @@ class SevenLinkMechanics:
         names = {c.name for c in active}
         return [c for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
                 if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE]
+
+
+@functools.lru_cache(maxsize=None)
+def shared_mechanics(parameters: RealisticWalkerParameters, law_factory) -> SevenLinkMechanics:
+    """One compiled mechanics per parameter set and torque law (``law_factory()`` gives the
+    CasADi Function), shared by every walker of a sweep or a co-simulation."""
+    return SevenLinkMechanics(parameters, law_factory())
 
 
 def _locate(g, h, tolerance, g_start, g_end):
