@@ -12,8 +12,8 @@ size and every retraction speed), let ``F(s)`` be the mean over trials of the
 fraction of the ``steps`` steps completed before a fall at size ``s``.  The
 actual disturbance rejection is the size where ``F`` falls through 0.975,
 located to ``tolerance_mm`` by a bracketing root search on ``F(s) - 0.975``
-(the Illinois variant of regula falsi, which keeps the crossing bracketed
-like bisection but needs about half the sizes).  Its value is the
+(the ITP method, which keeps the crossing bracketed like bisection but
+needs fewer sizes; ``symbolic.roots``).  Its value is the
 linear interpolation of ``F`` at the crossing between the evaluated sizes that
 bracket it.  The **confidence interval** is the bootstrap percentile interval:
 the trials are resampled with replacement ``bootstrap`` times, and the same
@@ -31,7 +31,7 @@ import numpy as np
 from symbolic.fixed_point import FixedPointNotFound, fixed_point
 from symbolic.floor import check_floor_kind, floor_heights, floor_normals  # noqa: F401  (floor_normals: API)
 from symbolic.models import build_walker
-from symbolic.roots import illinois
+from symbolic.roots import bracket_root
 from symbolic.walker import FallKind
 
 from .gait_sensitivity import UnstableGait, inverse_gsn_mm
@@ -141,7 +141,7 @@ def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed:
         missed = 1.0 - float(evaluated[size].fractions.mean())
         return max(math.log(missed) if missed > 0 else floor_u, floor_u) - math.log(1 - TARGET_FRACTION)
 
-    # bracket the crossing around the guess (the GSN's prediction), then Illinois
+    # bracket the crossing around the guess (the GSN's prediction), then shrink the bracket
     lo, hi = 0.5 * guess_mm, guess_mm
     f_lo, f_hi = excess(lo), excess(hi)
     while f_lo >= 0:
@@ -156,7 +156,7 @@ def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed:
             raise RuntimeError("the walker survives floors of over 10 m: check the model")
         f_hi = excess(hi)
     # the walker copes below the crossing: search the sign change of -excess
-    lo, hi = illinois(lambda s: -excess(s), lo, hi, -f_lo, -f_hi, tolerance_mm)
+    lo, hi = bracket_root(lambda s: -excess(s), lo, hi, -f_lo, -f_hi, tolerance_mm)
     sizes = np.array(sorted(evaluated))
     estimate = _crossing(sizes, np.array([evaluated[s].fractions for s in sizes]))
     # support for the bootstrap: a resample's crossing is interpolated between evaluated

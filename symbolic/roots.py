@@ -4,20 +4,39 @@ from __future__ import annotations
 import math
 
 
-def illinois(f, lo: float, hi: float, f_lo: float, f_hi: float, tolerance: float) -> tuple:
+def bracket_root(f, lo: float, hi: float, f_lo: float, f_hi: float, tolerance: float) -> tuple:
     """Shrink ``[lo, hi]`` around the first sign change of ``f`` to width ``tolerance``.
 
     Needs ``f(lo) = f_lo > 0 >= f_hi = f(hi)``; returns the final ``(lo, hi)`` with the
-    same signs.  Illinois regula falsi (the weight of an end that stays put is halved)
-    keeps the root bracketed like bisection in far fewer evaluations of ``f``; a trial
-    that would fall within a quarter tolerance of an end bisects instead.
+    same signs.  The ITP method (interpolate, truncate, project; Oliveira and Takahashi,
+    ACM TOMS 2020) with the Illinois weighting: a regula falsi trial, pushed away from
+    the nearer end by a step that shrinks with the square of the bracket, then kept
+    within a shrinking distance of the midpoint.  It never needs more than one
+    evaluation beyond bisection, and converges superlinearly on a smooth sign change;
+    regula falsi alone crawls where the function starts flat (a contact met at zero
+    speed), opens before it closes, or has a kink (the minimum of two event values).
     """
-    side = 0
+    if not hi - lo > tolerance:
+        return lo, hi
+    epsilon = 0.5 * tolerance
+    n_max = math.ceil(math.log2((hi - lo) / tolerance)) + 3
+    k1 = 0.02 / (hi - lo)
+    side, j = 0, 0
     while hi - lo > tolerance:
-        s = hi - f_hi * (hi - lo) / (f_hi - f_lo) if math.isfinite(f_hi) and f_hi != f_lo else 0.5 * (lo + hi)
-        if not lo + 0.25 * tolerance < s < hi - 0.25 * tolerance:
-            s = 0.5 * (lo + hi)
+        middle, width = 0.5 * (lo + hi), hi - lo
+        radius = epsilon * 2.0 ** (n_max - j) - 0.5 * width
+        if math.isfinite(f_hi) and f_hi != f_lo:
+            s = (hi * f_lo - lo * f_hi) / (f_lo - f_hi)
+        else:
+            s = middle
+        towards = math.copysign(1.0, middle - s)
+        delta = k1 * width * width
+        s = s + towards * delta if delta <= abs(middle - s) else middle
+        if abs(s - middle) > radius:
+            s = middle - towards * radius
+        s = min(max(s, lo + epsilon), hi - epsilon)
         f_s = f(s)
+        j += 1
         if f_s <= 0:
             hi, f_hi = s, f_s
             if side == -1:

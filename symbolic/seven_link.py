@@ -33,7 +33,7 @@ import numpy as np
 from .compiled import CompiledFunction
 from .contacts import RELEASE_TOLERANCE, Constraint, accelerations, impact, release
 from .multibody import Body, PlanarMultibody
-from .roots import illinois
+from .roots import bracket_root
 
 
 @dataclass(frozen=True)
@@ -588,4 +588,4 @@ def _locate(g, h, tolerance, g_start, g_end):
     to ``tolerance``: the right end of the final bracket, where ``g <= 0``."""
     if not g_start > 0:   # already violated at the start: the event is at the start
         return 0.0
-    return illinois(g, 0.0, h, g_start, g_end, tolerance)[1]
+    return bracket_root(g, 0.0, h, g_start, g_end, tolerance)[1]
