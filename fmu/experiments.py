@@ -81,7 +81,7 @@ def effective_retraction(speeds, steps: int = 300, roughness_mm: float = 0.5, se
 STEP_DOWN_MM = 4.0
 RECORDED_STEPS = 7
 REJECT_FRACTION = 0.05
-WARMUP_STEPS = 8
+WARMUP_STEPS = 14
 
 
 def response_task(arguments: dict) -> dict:

@@ -112,30 +112,47 @@ def release(M, f, J, Jdqd, active):
     the given order (the complementarity conditions of rigid contact, solved by
     enumeration; a walker has at most four floor contacts).
     """
+    return choose_release(active, kkt_solver(M, f, J, Jdqd))
+
+
+def kkt_solver(M, f, J, Jdqd):
+    """The solver :func:`choose_release` asks, from the model terms at one instant:
+    ``solve(kept) -> (normal_force, normal_rate)``, the normal force [N] on a kept
+    unilateral contact and the normal acceleration [m/s^2] of any contact's point."""
+    def solve(kept):
+        qdd, force = accelerations(M, f, J, Jdqd, kept)
+        normal, i = {}, 0
+        for c in kept:
+            if c.unilateral:
+                normal[c.name] = force[i + c.rows.index(c.normal_row)]
+            i += len(c.rows)
+        return (lambda c: normal[c.name]), (lambda c: J[c.normal_row] @ qdd + Jdqd[c.normal_row])
+    return solve
+
+
+def choose_release(active, solve):
+    """:func:`release`'s decision on any ``solve(kept) -> (normal_force, normal_rate)``
+    (see :func:`kkt_solver`), so that a model that has the forces and rates of some
+    sets already (a compiled step computes them) can serve those without a solve."""
     active = list(active)
     unilateral = [c for c in active if c.unilateral]
     bilateral = [c for c in active if not c.unilateral]
     leaving = []
     for c in unilateral:
-        others = [o for o in active if o is not c]
-        qdd, _ = accelerations(M, f, J, Jdqd, others)
-        if J[c.normal_row] @ qdd + Jdqd[c.normal_row] > RELEASE_TOLERANCE:
+        _, rate = solve([o for o in active if o is not c])
+        if rate(c) > RELEASE_TOLERANCE:
             leaving.append(c)
     first = [c for c in unilateral if c not in leaving]
     for kept in [first] + _subsets(unilateral):
-        qdd, force = accelerations(M, f, J, Jdqd, bilateral + kept)
-        if _admissible(bilateral + kept, force, [c for c in unilateral if c not in kept],
-                       lambda c: J[c.normal_row] @ qdd + Jdqd[c.normal_row], RELEASE_TOLERANCE):
+        force, rate = solve(bilateral + kept)
+        if _admissible(bilateral + kept, force, [c for c in unilateral if c not in kept], rate, RELEASE_TOLERANCE):
             return bilateral + kept
     return bilateral + first
 
 
-def _admissible(active, force, released, normal_rate, tolerance):
-    i = 0
-    for c in active:
-        if c.unilateral and force[i + c.rows.index(c.normal_row)] < -tolerance:
-            return False
-        i += len(c.rows)
+def _admissible(active, normal_force, released, normal_rate, tolerance):
+    if any(c.unilateral and normal_force(c) < -tolerance for c in active):
+        return False
     return all(normal_rate(c) >= -tolerance for c in released)
 
 
@@ -204,7 +221,9 @@ def impact(M, J, qd_minus, existing, new, order=None) -> ImpactResult:
     for kept in _subsets(touching):
         qd, impulse, by_name = solve(bilateral + kept)
         gone = [c for c in touching if c not in kept]
-        if _admissible(bilateral + kept, impulse, gone, lambda c: J[c.normal_row] @ qd, IMPACT_TOLERANCE):
+        normal = {c.name: by_name[c.name][c.rows.index(c.normal_row)] for c in bilateral + kept if c.unilateral}
+        if _admissible(bilateral + kept, lambda c: normal[c.name], gone, lambda c: J[c.normal_row] @ qd,
+                       IMPACT_TOLERANCE):
             return ImpactResult(qd, tuple(bilateral + kept), by_name,
                                 tuple(c.name for c in gone if c in existing))
     raise RuntimeError("no admissible set of contacts for this impact")

@@ -30,8 +30,8 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from .compiled import CompiledFunction
-from .contacts import RELEASE_TOLERANCE, Constraint, accelerations, impact, release
+from .compiled import CompiledFunction, compile_library
+from .contacts import RELEASE_TOLERANCE, Constraint, accelerations, choose_release, impact, kkt_solver, release
 from .multibody import Body, PlanarMultibody
 from .roots import bracket_root
 
@@ -184,7 +184,10 @@ class ModeView(NamedTuple):
     ``release_masks`` the same for the set without its i-th floor contact, whose
     normal row column i of ``release_rows`` selects; ``closing``: the normal rows of
     the inactive candidates (floor contacts and knee stops that may close);
-    ``floor``: the normal rows of the active floor contacts and knee stops."""
+    ``floor``: the normal rows of the active floor contacts and knee stops;
+    ``exact``: per set (the whole one, then column i's) whether it keeps the normal
+    rows of all its floor contacts, so that its compiled normal forces are the
+    release test's (with a normal row dropped as dependent, its load is shared)."""
 
     mask: np.ndarray
     release_masks: np.ndarray
@@ -192,6 +195,7 @@ class ModeView(NamedTuple):
     closing: np.ndarray
     floor: np.ndarray
     packed: np.ndarray      #: all of it as the compiled step reads it (see :func:`_pack`)
+    exact: tuple = ()
 
 
 def _pack(mask, release_masks, release_rows, closing, floor) -> np.ndarray:
@@ -202,6 +206,21 @@ def _pack(mask, release_masks, release_rows, closing, floor) -> np.ndarray:
     return np.concatenate([mask, release_masks.ravel(order="F"), release_rows.ravel(order="F"),
                            closing_mask, floor_mask, used])
 
+
+
+# the compiled step's flat output: the next start (q, qd, qdd), the gaps of every
+# candidate row, the release rates, the forces, the torques, the forces of each release
+# set, then the closing gap and the release margin
+_Q, _QD, _GAPS, _RATES, _FORCES, _U = (slice(0, 9), slice(9, 18), slice(27, 38), slice(38, 38 + MAX_FLOOR_CONTACTS),
+                                       slice(42, 53), slice(53, 56))
+_RELEASE_FORCES = slice(56, 56 + N_ROWS * MAX_FLOOR_CONTACTS)
+
+
+def spd_solve(A, b):
+    """``A \\ b`` for a symmetric positive definite ``A`` by a symbolic LDL^T factorization
+    (half the operations of the QR that ``casadi.solve`` expands to, and no square roots)."""
+    D, LT, p = ca.ldl(ca.densify(A), False)
+    return ca.ldl_solve(ca.densify(b), D, LT, p)
 
 
 def held_torque_law():
@@ -250,19 +269,27 @@ class SevenLinkMechanics:
             drawn += [mb.point(f"lower_leg_{side}", 0.0), mb.point(f"foot_{side}", 0.0),
                       *foot_circle_centres(mb, p, side)]
         self._points = ca.Function("seven_link_points", [mb.q], [ca.horzcat(*drawn)])
-        self._step = CompiledFunction(self._step_function(terms))
+        step, begin = self._step_function(terms)
+        compiled = compile_library([step, begin], "seven_link_step")
+        self._step, self._start = compiled[step.name()], compiled[begin.name()]
         self.n = mb.n
         self.n_law_parameters = self.torque_law.size1_in(3)
         self._mask_cache = {}
 
-    def _step_function(self, terms: ca.Function) -> ca.Function:
-        """``(q, qd, qdd, h, t, mask, release masks, release rows, anchors, p, hold)
-        -> (q1, qd1, qdd1, gaps, release rates, forces, u)``.
+    def _step_function(self, terms: ca.Function) -> tuple:
+        """The compiled step and start: ``(start, mode) -> end``, flat vectors.
+
+        ``start = (q, qd, qdd, h, t)``, ``mode`` the packed :class:`ModeView` with the
+        anchors, the law's parameters and the hold flag; ``end`` (see ``_Q`` and the
+        slices after it) the next start (q1, qd1, qdd1), the gaps of every candidate
+        row, the release tests' normal accelerations, the contact forces, the torques,
+        each release set's forces, the closing gap and the release margin.
 
         ``qdd`` is the acceleration at the start (the previous call's ``qdd1``), so each
-        call evaluates the dynamics four times: three RK4 stages and the end state, where
-        it also returns what the next step needs: the gaps of every candidate row, the
-        release test's normal accelerations, the contact forces and the torques."""
+        step evaluates the dynamics four times: three RK4 stages and the end state.
+        The start function is the step of zero length without its stages: the
+        projection and the end evaluation at ``(q, qd)``, for a run's first state and
+        the state just after an event."""
         n, m, k = 9, N_ROWS, MAX_FLOOR_CONTACTS
         q0, qd0, qdd0 = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
         h, t0, hold = ca.SX.sym("h"), ca.SX.sym("t"), ca.SX.sym("hold")
@@ -271,7 +298,7 @@ class SevenLinkMechanics:
         p = ca.SX.sym("p", self.torque_law.size1_in(3))
 
         def inverse_mass(M, f, J):
-            solved = ca.solve(M, ca.horzcat(f, J.T))
+            solved = spd_solve(M, ca.horzcat(f, J.T))
             return solved[:, 0], solved[:, 1:]
 
         def constrained(M, f, J, Jd, row_mask, inverted=None):
@@ -279,7 +306,7 @@ class SevenLinkMechanics:
             Minv_f, Minv_JT = inverted or inverse_mass(M, f, J)
             D = ca.diag(row_mask)
             schur = D @ J @ Minv_JT @ D + ca.diag(1 - row_mask)
-            force = row_mask * ca.solve(schur, row_mask * (-Jd - J @ Minv_f))
+            force = row_mask * spd_solve(schur, row_mask * (-Jd - J @ Minv_f))
             return Minv_f + Minv_JT @ force, force
 
         u_start = self.torque_law(t0, q0, qd0, p)
@@ -297,40 +324,49 @@ class SevenLinkMechanics:
         a3 = rhs(h / 2, q0 + h / 2 * v2, v3)
         v4 = qd0 + h * a3
         a4 = rhs(h, q0 + h * v3, v4)
-        q1 = q0 + h / 6 * (qd0 + 2 * v2 + 2 * v3 + v4)
-        qd1 = qd0 + h / 6 * (qdd0 + 2 * a2 + 2 * a3 + a4)
-        # back onto the active constraints: two Gauss-Newton steps (the drift of one step is
-        # tiny, so this converges to rounding) and the velocity's projection on their null space
-        zero_u = ca.DM.zeros(3)
-        for _ in range(2):
-            _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
-            Jm = ca.diag(mask) @ J1
-            q1 = q1 - Jm.T @ ca.solve(Jm @ Jm.T + ca.diag(1 - mask), mask * phi1)
-        _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
-        Jm = ca.diag(mask) @ J1
-        qd1 = qd1 - Jm.T @ ca.solve(Jm @ Jm.T + ca.diag(1 - mask), Jm @ qd1)
-        # the end state: the next step's start (a held torque is re-sampled there too)
-        u1 = self.torque_law(t0 + h, q1, qd1, p)
-        M, f, J, Jd = terms(q1, qd1, u1, anchors)[:4]
-        inverted = inverse_mass(M, f, J)      # shared by the release tests
-        qdd1, force1 = constrained(M, f, J, Jd, mask, inverted)
-        rates = []
-        for i in range(k):
-            qdd_i, _ = constrained(M, f, J, Jd, release_masks[:, i], inverted)
-            rates.append(ca.dot(release_rows[:, i], J @ qdd_i + Jd))
-        # the two event values the loop needs, so that Python reads two numbers per step:
-        # the smallest gap of a constraint that may close, and the quick release test's
-        # margin (negative when an active floor contact pulls or would lift off on its own)
         closing, floor, used = ca.SX.sym("closing", m), ca.SX.sym("floor", m), ca.SX.sym("used", k)
-        big = 1e10
-        closing_gap = ca.mmin(phi1 + big * (1 - closing)) + GAP_TOLERANCE
-        margin = ca.mmin(ca.vertcat(RELEASE_TOLERANCE - ca.vertcat(*rates) + big * (1 - used),
-                                    force1 + RELEASE_TOLERANCE + big * (1 - floor)))
-        # two flat inputs and one flat output: a call then costs about 3 us of Python
         start = ca.vertcat(q0, qd0, qdd0, h, t0)
         mode = ca.vertcat(mask, ca.vec(release_masks), ca.vec(release_rows), anchors, p, hold, closing, floor, used)
-        end = ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1, closing_gap, margin)
-        return ca.Function("seven_link_step", [start, mode], [end], {"cse": True}).expand()
+
+        def finish(q1, qd1, t1):
+            """Projection onto the active constraints, then everything the next step needs."""
+            # two Gauss-Newton steps (the drift of one step is tiny, so this converges to
+            # rounding) and the velocity's projection on their null space
+            zero_u = ca.DM.zeros(3)
+            for _ in range(2):
+                _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
+                Jm = ca.diag(mask) @ J1
+                q1 = q1 - Jm.T @ spd_solve(Jm @ Jm.T + ca.diag(1 - mask), mask * phi1)
+            _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
+            Jm = ca.diag(mask) @ J1
+            qd1 = qd1 - Jm.T @ spd_solve(Jm @ Jm.T + ca.diag(1 - mask), Jm @ qd1)
+            # the end state: the next step's start (a held torque is re-sampled there too)
+            u1 = self.torque_law(t1, q1, qd1, p)
+            M, f, J, Jd = terms(q1, qd1, u1, anchors)[:4]
+            inverted = inverse_mass(M, f, J)      # shared by the release tests
+            qdd1, force1 = constrained(M, f, J, Jd, mask, inverted)
+            rates, release_forces = [], []
+            for i in range(k):
+                qdd_i, force_i = constrained(M, f, J, Jd, release_masks[:, i], inverted)
+                rates.append(ca.dot(release_rows[:, i], J @ qdd_i + Jd))
+                release_forces.append(force_i)
+            # the two event values the loop needs, so that Python reads two numbers per step:
+            # the smallest gap of a constraint that may close, and the quick release test's
+            # margin (negative when an active floor contact pulls or would lift off on its own)
+            big = 1e10
+            closing_gap = ca.mmin(phi1 + big * (1 - closing)) + GAP_TOLERANCE
+            margin = ca.mmin(ca.vertcat(RELEASE_TOLERANCE - ca.vertcat(*rates) + big * (1 - used),
+                                        force1 + RELEASE_TOLERANCE + big * (1 - floor)))
+            # one flat output: a call then costs about 3 us of Python
+            return ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1, *release_forces, closing_gap,
+                              margin)
+
+        q1 = q0 + h / 6 * (qd0 + 2 * v2 + 2 * v3 + v4)
+        qd1 = qd0 + h / 6 * (qdd0 + 2 * a2 + 2 * a3 + a4)
+        step = ca.Function("seven_link_step", [start, mode], [finish(q1, qd1, t0 + h)], {"cse": True}).expand()
+        # a start state (or one just after an impact): the same end evaluation, no integration
+        begin = ca.Function("seven_link_start", [start, mode], [finish(q0, qd0, t0)], {"cse": True}).expand()
+        return step, begin
 
     def terms(self, q, qd, u, anchors):
         """``(M, f, J, Jdot qd, phi, energy, rolling anchors of the four circles now)``."""
@@ -392,7 +428,8 @@ class SevenLinkMechanics:
         ``mask`` keeps the independent rows of the active constraints (rank decided at
         ``q``, rows taken in order); column i of the release masks is the same for the
         set without its i-th unilateral contact, whose normal row column i selects."""
-        key = tuple(c.name for c in active)
+        # a knee's stop (unilateral) and its latch (bilateral) share a name and a row
+        key = tuple((c.name, c.unilateral) for c in active)
         if key in self._mask_cache:   # the rank pattern of a contact set does not change within it
             return self._mask_cache[key]
         J = self.terms(q, np.zeros(self.n), np.zeros(3), anchors)[2]
@@ -416,8 +453,10 @@ class SevenLinkMechanics:
                    if c.name not in names]
         floor = [c.normal_row for c in active if c.unilateral]
         closing, floor = np.array(closing, dtype=int), np.array(floor, dtype=int)
+        exact = (bool(np.all(mask[floor] == 1.0)),) + tuple(
+            bool(np.all(release_masks[[r for r in floor if r != floor[i]], i] == 1.0)) for i in range(len(floor)))
         self._mask_cache[key] = ModeView(mask, release_masks, release_rows, closing, floor,
-                                         _pack(mask, release_masks, release_rows, closing, floor))
+                                         _pack(mask, release_masks, release_rows, closing, floor), exact)
         return self._mask_cache[key]
 
     def simulate(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9,
@@ -477,9 +516,7 @@ class SevenLinkMechanics:
             return np.concatenate([v[:head], anchors, p, [hold_flag], v[head:]])
 
         mode = mode_vector()
-        # the compiled step's output, one flat vector: q, qd, qdd (the next start), the gaps,
-        # the release rates, the forces, the torques, the closing gap and the release margin
-        Q, QD, GAPS, U = slice(0, 9), slice(9, 18), slice(27, 38), slice(53, 56)
+        Q, QD, GAPS = _Q, _QD, _GAPS     # of the compiled step's flat output
 
         def advance(end, h):
             out = self._step(np.append(end[:27], (h, t)), mode)[0]
@@ -488,7 +525,10 @@ class SevenLinkMechanics:
             return out
 
         def fresh(q_, qd_):
-            return advance(np.concatenate([q_, qd_, np.zeros(self.n)]), 0.0)
+            out = self._start(np.concatenate([q_, qd_, np.zeros(self.n), (0.0, t)]), mode)[0]
+            if not math.isfinite(out[:27].sum()):
+                raise RuntimeError(f"the integration diverged at t = {t:.6g} s (a non-finite state)")
+            return out
 
         def event_value(out, with_release):
             if not with_release:
@@ -502,7 +542,7 @@ class SevenLinkMechanics:
             q, qd = now[Q], now[QD]
             with_release = now[-1] >= 0
             if not with_release:
-                kept = self.release(q, qd, now[U], active, anchors)
+                kept = self._release_at(now, active, anchors, masks)
                 if len(kept) != len(active):
                     events.append((t, "release", tuple(c.name for c in active if c not in kept), 0.0))
                     active = kept
@@ -510,7 +550,7 @@ class SevenLinkMechanics:
                     mode = mode_vector()
                     if stop is not None and stop(q, qd, active, events[-1]):
                         return q, qd, active, anchors, events, t
-                    now = advance(now, 0.0)
+                    now = fresh(q, qd)
                     continue
                 # the quick test is stricter than the exact one here (redundant contacts
                 # share a load): test again at the next step
@@ -566,6 +606,37 @@ class SevenLinkMechanics:
             if record is not None:
                 record.append((t, now[Q].copy(), now[QD].copy(), tuple(active), anchors.copy()))
         return now[Q].copy(), now[QD].copy(), active, anchors, events, t
+
+    def _release_at(self, out, active, anchors, view):
+        """:func:`~symbolic.contacts.release` at a compiled step's end state ``out``.
+
+        The whole active set and the sets without one floor contact are served from
+        the step's own forces and rates (no solve) where ``view.exact`` allows; any
+        other set the decision asks for is solved from the model terms."""
+        floor = [c for c in active if c.unilateral]
+        names = frozenset(c.name for c in active)
+        solved = []
+
+        def kkt(kept):
+            if not solved:
+                M, f, J, Jd = self.terms(out[_Q], out[_QD], out[_U], anchors)[:4]
+                solved.append(kkt_solver(M, f, J, Jd))
+            return solved[0](kept)
+
+        def exact_or_kkt(kept):
+            missing = names - {c.name for c in kept}
+            if not missing and view.exact[0]:
+                forces = out[_FORCES]
+                return (lambda c: forces[c.normal_row]), (lambda c: kkt(kept)[1](c))
+            if len(missing) == 1 and len(kept) == len(active) - 1:
+                i = next(j for j, c in enumerate(floor) if c.name in missing)
+                if view.exact[1 + i]:
+                    column = out[_RELEASE_FORCES][N_ROWS * i:N_ROWS * (i + 1)]
+                    rate = out[_RATES][i]
+                    return (lambda c: column[c.normal_row]), (lambda c: rate if c is floor[i] else kkt(kept)[1](c))
+            return kkt(kept)
+
+        return choose_release(active, exact_or_kkt)
 
     @staticmethod
     def _violations(gaps, active):

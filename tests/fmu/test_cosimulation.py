@@ -84,3 +84,25 @@ def test_the_disturbance_response_experiment_measures_eq8(tmp_path):
     assert 2.0 < row["median_inverse_gsn_mm"] < 6.0
     assert row["effective_retraction_speed"] == pytest.approx(-0.5, abs=0.15)
     assert {p.name for p in tmp_path.glob("fig*.png")} == {"fig15_prototype_response.png", "fig18_prototype_gsn.png"}
+
+
+def test_release_decisions_from_the_compiled_step_match_the_kkt_solves(setup, monkeypatch):
+    """The release test served from the compiled step's forces and rates decides as the
+    numpy KKT solves of :func:`symbolic.contacts.release` do, at every state where the
+    quick test asked for it (co-simulated steps: the heel-only phase asks every millisecond)."""
+    from symbolic import seven_link
+
+    path, walker, gait = setup
+    served = seven_link.SevenLinkMechanics._release_at
+    compared = []
+
+    def checked(self, out, active, anchors, view):
+        kept = served(self, out, active, anchors, view)
+        reference = self.release(out[seven_link._Q], out[seven_link._QD], out[seven_link._U], active, anchors)
+        compared.append(([c.name for c in kept], [c.name for c in reference]))
+        return kept
+
+    monkeypatch.setattr(seven_link.SevenLinkMechanics, "_release_at", checked)
+    co_simulate(path, walker, gait.state, steps=3)
+    assert len(compared) > 50
+    assert all(a == b for a, b in compared)

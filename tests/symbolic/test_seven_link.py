@@ -113,3 +113,14 @@ def test_a_diverging_integration_is_an_error_not_a_nan(mechanics):
     q, qd, active, anchors = single_stance(mechanics)
     with pytest.raises(RuntimeError, match="diverged"):
         mechanics.simulate(q, qd, active, anchors, 0.01, law_parameters=[np.nan, 0.0, 0.0])
+
+
+def test_a_knee_stop_and_its_latch_get_their_own_mode_views(mechanics):
+    """Same name, same row: the stop is unilateral (the release test covers it), the latch is not."""
+    from symbolic.seven_link import KNEE_STOP
+
+    q, _, active, anchors = single_stance(mechanics)
+    latched = mechanics.masks(q, active, anchors)
+    stopped = mechanics.masks(q, [KNEE_STOP["2"] if c.name == "knee_2" else c for c in active], anchors)
+    assert len(latched.floor) == 2 and len(stopped.floor) == 3
+    assert KNEE_STOP["2"].normal_row in stopped.floor
