@@ -62,3 +62,38 @@ def gsn_by_sum(system, terms: int = 10_000) -> float:
         total += float(np.trace(y.T @ y))
         x = A @ x
     return math.sqrt(total)
+
+
+def gsn_gradient(system, derivatives) -> tuple:
+    """The GSN and its derivatives with respect to design parameters.
+
+    ``derivatives``: per parameter, ``(dA, dB, dC, dD)``, the derivatives of the
+    unweighted matrices (the weights held fixed).  With the weighted matrices, the
+    Gramian ``P = A P A^T + B B^T`` and its adjoint ``Q = A^T Q A + C^T C``,
+
+        d GSN^2 = tr(Q (dA P A^T + A P dA^T + dB B^T + B dB^T)) + 2 tr(dC P C^T) + 2 tr(dD D^T)
+
+    (the derivative of a discrete Lyapunov equation; both Gramians by python-control).
+    Returns ``(GSN [per unit input], array of dGSN / dparameter)``.
+
+    Raises
+    ------
+    UnstableGait
+        When a Floquet multiplier lies on or outside the unit circle.
+    """
+    radius = float(np.max(np.abs(np.linalg.eigvals(system.A))))
+    if radius >= 1.0:
+        raise UnstableGait(f"spectral radius {radius:.4f} >= 1: the H2 norm is infinite")
+    A, B, C, D = system.weighted()
+    w_in, w_out = system.input_scales, 1.0 / system.output_scales
+    P = control.dlyap(A, B @ B.T)
+    Q = control.dlyap(A.T, C.T @ C)
+    P, Q = 0.5 * (P + P.T), 0.5 * (Q + Q.T)
+    value = float(np.sqrt(max(np.trace(C @ P @ C.T + D @ D.T), 0.0)))
+    grads = []
+    for dA, dB, dC, dD in derivatives:
+        dB, dC, dD = dB * w_in, dC * w_out[:, None], dD * w_out[:, None] * w_in
+        forcing = dA @ P @ A.T + A @ P @ dA.T + dB @ B.T + B @ dB.T
+        d_squared = np.trace(Q @ forcing) + 2 * np.trace(dC @ P @ C.T) + 2 * np.trace(dD @ D.T)
+        grads.append(0.5 * d_squared / value)
+    return value, np.array(grads)

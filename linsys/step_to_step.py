@@ -3,11 +3,19 @@
     dv_{n+1} = A dv_n + B de_n
     g_n      = C dv_n + D de_n
 
-with the paper's choice (section IV-A): the disturbance ``e`` is the floor height
-of the step [m, positive = step-down] and the gait indicator ``g`` is the step
-time.  For the Gait Sensitivity Norm the input is one metre of floor height and
-the output is the step-time deviation divided by the deviation at which a fall
-is expected, ``0.2 T*`` (the nominal duration of swing-leg retraction).
+The paper's choice (section IV-A) is the default: the disturbance ``e`` is the floor
+height of the step [m, positive = step-down] and the gait indicator ``g`` is the step
+time.  For the Gait Sensitivity Norm the input is one metre of floor height and the
+output is the step-time deviation divided by the deviation at which a fall is
+expected, ``0.2 T*`` (the nominal duration of swing-leg retraction).
+
+Any other set is the user's choice (:class:`Disturbance`, :class:`Indicator`):
+
+* disturbances ``floor_height`` [m] and ``hip_impulse`` (a horizontal velocity change
+  of the hip at the start of the step [m/s], forwards positive: an impulse per unit
+  of body mass), each with a ``scale``, the size that counts as one unit of input;
+* indicators ``step_time`` and ``step_length``, each weighted by the deviation at
+  which a fall is expected, a fraction ``failure`` of its nominal value.
 """
 from __future__ import annotations
 
@@ -19,6 +27,83 @@ import numpy as np
 #: step-time deviation, as a fraction of T*, at which a forward fall is expected
 FAILURE_STEP_TIME_FRACTION = 0.2
 
+DISTURBANCES = {"floor_height": "m", "hip_impulse": "m/s"}
+INDICATORS = {"step_time": "the model's time unit", "step_length": "m"}
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """A disturbance input of the step-to-step system.
+
+    Attributes
+    ----------
+    name : str
+        ``"floor_height"`` [m, step-down positive] or ``"hip_impulse"`` [m/s, the hip's
+        horizontal velocity change at the start of the step, forwards positive].
+    scale : float
+        The size of one unit of input, in the disturbance's unit (1 m: the GSN is then
+        per metre of floor height, as in the paper).
+    """
+
+    name: str = "floor_height"
+    scale: float = 1.0
+
+    def __post_init__(self):
+        if self.name not in DISTURBANCES:
+            raise ValueError(f"unknown disturbance {self.name!r}; choose from {', '.join(DISTURBANCES)}")
+        if not (isinstance(self.scale, (int, float)) and self.scale > 0):
+            raise ValueError(f"the scale of disturbance {self.name!r} must be positive, got {self.scale!r}")
+
+
+@dataclass(frozen=True)
+class Indicator:
+    """A gait indicator, weighted by the deviation at which a fall is expected.
+
+    Attributes
+    ----------
+    name : str
+        ``"step_time"`` or ``"step_length"``.
+    failure : float
+        That deviation as a fraction of the indicator's nominal value (0.2 for the
+        step time, as in the paper).
+    """
+
+    name: str = "step_time"
+    failure: float = FAILURE_STEP_TIME_FRACTION
+
+    def __post_init__(self):
+        if self.name not in INDICATORS:
+            raise ValueError(f"unknown gait indicator {self.name!r}; choose from {', '.join(INDICATORS)}")
+        if not (isinstance(self.failure, (int, float)) and self.failure > 0):
+            raise ValueError(f"the failure fraction of indicator {self.name!r} must be positive, "
+                             f"got {self.failure!r}")
+
+
+PAPER_DISTURBANCES = (Disturbance(),)
+PAPER_INDICATORS = (Indicator(),)
+
+
+def parse_disturbances(text: str) -> tuple:
+    """``"floor_height,hip_impulse:0.05"`` -> Disturbances (``name[:scale]``)."""
+    out = []
+    for item in filter(None, (s.strip() for s in text.split(","))):
+        name, _, scale = item.partition(":")
+        out.append(Disturbance(name, float(scale)) if scale else Disturbance(name))
+    if not out:
+        raise ValueError(f"no disturbance in {text!r}")
+    return tuple(out)
+
+
+def parse_indicators(text: str) -> tuple:
+    """``"step_time,step_length:0.1"`` -> Indicators (``name[:failure fraction]``)."""
+    out = []
+    for item in filter(None, (s.strip() for s in text.split(","))):
+        name, _, failure = item.partition(":")
+        out.append(Indicator(name, float(failure)) if failure else Indicator(name))
+    if not out:
+        raise ValueError(f"no gait indicator in {text!r}")
+    return tuple(out)
+
 
 @dataclass(frozen=True)
 class StepToStepSystem:
@@ -27,11 +112,14 @@ class StepToStepSystem:
     Attributes
     ----------
     A : ndarray (n_v, n_v)      d v_{n+1} / d v_n
-    B : ndarray (n_v, 1)        d v_{n+1} / d h_n      [state units per m]
-    C : ndarray (1, n_v)        d T_n / d v_n          [time units per state unit]
-    D : ndarray (1, 1)          d T_n / d h_n          [time units per m]
+    B : ndarray (n_v, n_e)      d v_{n+1} / d e_n      [state units per disturbance unit]
+    C : ndarray (n_g, n_v)      d g_n / d v_n          [indicator units per state unit]
+    D : ndarray (n_g, n_e)      d g_n / d e_n
     step_time : float           T* [model time units]
-    failure_fraction : float    step-time weighting, a fraction of T*
+    failure_fraction : float    step-time weighting, a fraction of T* (the paper's indicator)
+    disturbances : tuple of Disturbance
+    indicators : tuple of Indicator
+    nominal : tuple of float    each indicator's nominal value (T*, L*, ...)
     """
 
     A: np.ndarray
@@ -40,25 +128,72 @@ class StepToStepSystem:
     D: np.ndarray
     step_time: float
     failure_fraction: float = FAILURE_STEP_TIME_FRACTION
+    disturbances: tuple = PAPER_DISTURBANCES
+    indicators: tuple = PAPER_INDICATORS
+    nominal: tuple | None = None
 
     @property
     def output_scale(self) -> float:
-        """Step-time deviation that counts as one unit of gait indicator."""
+        """Step-time deviation that counts as one unit of gait indicator (the paper's)."""
         return self.failure_fraction * self.step_time
 
     @property
+    def output_scales(self) -> np.ndarray:
+        """Per indicator, the deviation that counts as one unit (failure x nominal)."""
+        nominal = self.nominal or (self.step_time,) * len(self.indicators)
+        return np.array([ind.failure * value for ind, value in zip(self.indicators, nominal)])
+
+    @property
+    def input_scales(self) -> np.ndarray:
+        return np.array([d.scale for d in self.disturbances])
+
+    def weighted(self) -> tuple:
+        """``(A, B W_e, W_g C, W_g D W_e)``: the matrices the GSN is the H2 norm of."""
+        w_in, w_out = self.input_scales, 1.0 / self.output_scales
+        return self.A, self.B * w_in, self.C * w_out[:, None], self.D * w_out[:, None] * w_in
+
+    @property
     def statespace(self) -> control.StateSpace:
-        """Weighted discrete system (input: 1 m of floor height; output: dT / (0.2 T*))."""
-        return control.ss(self.A, self.B, self.C / self.output_scale, self.D / self.output_scale, dt=True)
+        """Weighted discrete system (inputs: one scale of each disturbance; outputs: each
+        indicator's deviation over its failure deviation)."""
+        return control.ss(*self.weighted(), dt=True)
 
 
-def step_to_step_system(walker, fixed_point, failure_fraction: float = FAILURE_STEP_TIME_FRACTION):
-    """(A, B, C, D) of ``walker`` at ``fixed_point``, floor height in metres."""
+def hip_impulse_columns(walker, fixed_point) -> np.ndarray:
+    """d v / d (hip velocity change [m/s]) at the start of the step, shape (n_v, 1)."""
+    columns = getattr(walker, "hip_impulse_direction", None)
+    if columns is None:
+        raise ValueError(f"the {getattr(walker, 'name', type(walker).__name__)} walker does not model a hip impulse; "
+                         "its disturbances: floor_height")
+    return np.asarray(columns(fixed_point.state), dtype=float).reshape(-1, 1)
+
+
+def step_to_step_system(walker, fixed_point, failure_fraction: float = FAILURE_STEP_TIME_FRACTION,
+                        disturbances=PAPER_DISTURBANCES, indicators=PAPER_INDICATORS):
+    """(A, B, C, D) of ``walker`` at ``fixed_point`` for the given disturbances and indicators
+    (the paper's by default: floor height in metres, step time)."""
     if not failure_fraction > 0:
         raise ValueError(f"failure_fraction must be positive, got {failure_fraction!r}")
+    if tuple(indicators) == PAPER_INDICATORS and failure_fraction != FAILURE_STEP_TIME_FRACTION:
+        indicators = (Indicator("step_time", failure_fraction),)
     J = fixed_point.step.derivative("next_state")
-    Jt = fixed_point.step.derivative("step_time")
-    per_metre = 1.0 / walker.length_unit
-    return StepToStepSystem(A=J[:, :-1].copy(), B=J[:, -1:] * per_metre, C=Jt[:, :-1].copy(),
-                            D=Jt[:, -1:] * per_metre, step_time=fixed_point.step_time,
-                            failure_fraction=failure_fraction)
+    A = J[:, :-1].copy()
+    B_cols, D_cols = [], []
+    rows = [fixed_point.step.derivative(ind.name) for ind in indicators]
+    C = np.vstack([r[:, :-1] for r in rows])
+    for d in disturbances:
+        if d.name == "floor_height":
+            per_metre = 1.0 / walker.length_unit
+            B_cols.append(J[:, -1:] * per_metre)
+            D_cols.append(np.vstack([r[:, -1:] for r in rows]) * per_metre)
+        else:   # hip impulse: a jump of the start state, then the step
+            G = hip_impulse_columns(walker, fixed_point)
+            B_cols.append(A @ G)
+            D_cols.append(C @ G)
+    nominal = tuple(fixed_point.step.output(ind.name) * (walker.length_unit if ind.name == "step_length" else 1.0)
+                    for ind in indicators)
+    scale_lengths = np.array([walker.length_unit if ind.name == "step_length" else 1.0 for ind in indicators])
+    return StepToStepSystem(A=A, B=np.hstack(B_cols), C=C * scale_lengths[:, None],
+                            D=np.hstack(D_cols) * scale_lengths[:, None], step_time=fixed_point.step_time,
+                            failure_fraction=failure_fraction, disturbances=tuple(disturbances),
+                            indicators=tuple(indicators), nominal=nominal)

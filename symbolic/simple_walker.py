@@ -28,6 +28,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .hybrid import HybridPhase, HybridStep, NoHeelStrike
+from .multibody import GRAVITY
+from .push_off import PushOffPolicy, policy_energy
 from .swing_leg import SwingLegTrajectory, desired_interleg_angle
 from .walker import Fall, FallKind, Step
 
@@ -145,8 +147,16 @@ def start_energy(theta, thetadot, gamma):
 
 
 # --------------------------------------------------------------------------- hybrid phases
-def _common_outputs(x, t, v, h, phi_minus, energy, phidot_minus):
+def _common_outputs(x, t, v, h, phi_minus, energy, phidot_minus, policy=None):
+    """Outputs at heel strike; ``policy = (gain, maximum, K*)`` makes the push-off energy
+    depend on the kinetic energy after heel strike (:mod:`symbolic.push_off`), with
+    ``energy`` its nominal value."""
     transition = heel_strike_and_push_off()
+    if policy is not None:
+        # the heel-strike loss does not depend on the push-off: K = |v-|^2 / 2 - loss (M = l = 1)
+        loss = transition(x[0], x[1], phi_minus, 0.0)[4]
+        kinetic = 0.5 * x[1] ** 2 - loss
+        energy = policy_energy(energy, policy[0], policy[1], policy[2], kinetic, ca.fmin, ca.fmax)
     th_p, thd_p, _, _, loss, impulse = transition(x[0], x[1], phi_minus, energy)
     foot = swing_foot_position(x[0], phi_minus)
     return {
@@ -154,6 +164,7 @@ def _common_outputs(x, t, v, h, phi_minus, energy, phidot_minus):
         "step_time": t,
         "impact_energy_loss": loss,
         "push_off_impulse": impulse,
+        "push_off_energy": energy,
         "interleg_angle": phi_minus,
         "interleg_rate": phidot_minus,
         "stance_angle": x[0],
@@ -171,10 +182,12 @@ def _fallen(theta, gamma):
 def actuated_step_map(steps: int = INTEGRATION_STEPS) -> HybridStep:
     """Compiled step map of the walker with the prescribed swing leg.
 
-    Parameters ``p = [gamma, E_push, T*, phi*, rate, t_knot]``.
+    Parameters ``p = [gamma, E_push, T*, phi*, rate, t_knot, gain, E_max, K*]``: the
+    slope, the nominal push-off energy, the swing-leg trajectory and the push-off
+    policy (:class:`~symbolic.push_off.PushOffPolicy`; ``gain = 0`` is constant).
     """
     x, t, v, h = ca.SX.sym("x", 2), ca.SX.sym("t"), ca.SX.sym("v", 2), ca.SX.sym("h")
-    p = ca.SX.sym("p", 6)
+    p = ca.SX.sym("p", 9)
     gamma, energy = p[0], p[1]
     eom = equations_of_motion(0.0)
     qdd = eom(ca.vertcat(x[0], 0), ca.vertcat(x[1], 0), gamma)
@@ -188,7 +201,7 @@ def actuated_step_map(steps: int = INTEGRATION_STEPS) -> HybridStep:
         guard=swing_foot_height(x[0], phi_d) + h,
         armed=-phi_d - SCUFFING_BAND,
         fallen=_fallen(x[0], gamma),
-        outputs=_common_outputs(x, t, v, h, phi_d, energy, phid_d),
+        outputs=_common_outputs(x, t, v, h, phi_d, energy, phid_d, policy=p[6:9]),
     )
     return HybridStep(phase, f"simple_actuated_{steps}", steps=steps)
 
@@ -208,7 +221,7 @@ def passive_step_map(steps: int = INTEGRATION_STEPS) -> HybridStep:
         guard=swing_foot_height(x[0], x[2]) + h,
         armed=-x[2] - SCUFFING_BAND,
         fallen=_fallen(x[0], p[0]),
-        outputs=_common_outputs(x, t, v, h, x[2], 0.0, x[3]),
+        outputs=_common_outputs(x, t, v, h, x[2], ca.SX(0.0), x[3]),
     )
     return HybridStep(phase, f"simple_passive_{steps}", steps=steps)
 
@@ -241,6 +254,11 @@ class SimpleWalkerParameters:
         Leg length [m] used only to express floor heights in metres.
     knot_fraction : float
         Start of the final straight line of the swing trajectory [fraction of T*].
+    push_off_gain : float
+        The push-off policy's gain [-]: energy added per unit of kinetic-energy
+        deficit after heel strike (0: the paper's constant push-off).
+    push_off_maximum : float or None
+        The push-off policy's largest energy [M g l]; None for no limit.
     """
 
     retraction_speed: float = -0.35
@@ -249,6 +267,8 @@ class SimpleWalkerParameters:
     slope: float = 0.0
     leg_length: float = 1.0
     knot_fraction: float = 0.8
+    push_off_gain: float = 0.0
+    push_off_maximum: float | None = None
 
     def __post_init__(self):
         _check_range("step_length", self.step_length, 0.0, 2.0)
@@ -257,6 +277,12 @@ class SimpleWalkerParameters:
         _check_range("slope", self.slope, -0.5, 0.5)
         _check_range("knot_fraction", self.knot_fraction, 0.0, 1.0)
         _check_range("retraction_speed", self.retraction_speed, -math.inf, math.inf)
+        PushOffPolicy(self.push_off_gain, self.push_off_maximum)   # checks the policy fields
+
+    @property
+    def push_off(self) -> PushOffPolicy:
+        """The push-off policy of these parameters."""
+        return PushOffPolicy(self.push_off_gain, self.push_off_maximum)
 
     @property
     def step_time(self) -> float:
@@ -273,6 +299,7 @@ class NominalGait:
     fixed_point: np.ndarray   #: (theta+, thetadot+) [rad, rad/sqrt(l/g)]
     interleg_angle: float     #: phi* at heel strike [rad]
     push_off_energy: float    #: E_push [M g l]
+    kinetic_energy: float = 0.0   #: K* just after heel strike, before push-off [M g l]
 
 
 class _PointMassWalker:
@@ -296,6 +323,14 @@ class _PointMassWalker:
 
     def energy(self, v) -> float:
         return float(start_energy(v[0], v[1], self.parameters.slope))
+
+    def hip_impulse_direction(self, v) -> np.ndarray:
+        """d v / d (the hip's horizontal velocity change [m/s]) at the start of a step.
+
+        The stance leg is rigid and its foot pinned, so it takes the part of the jump
+        along the leg; the hip keeps the part across it, ``-cos(theta)`` per unit of
+        forward velocity in model units (sqrt(g l), with g = 9.81 m/s^2)."""
+        return np.array([0.0, -math.cos(v[0]) / math.sqrt(GRAVITY * self.parameters.leg_length)])
 
     def energy_gradient(self, v) -> np.ndarray:
         return np.array([-math.sin(v[0] - self.parameters.slope), v[1]])
@@ -342,7 +377,12 @@ class SimpleWalker(_PointMassWalker):
         self.nominal = self._design_nominal_gait()
         self.trajectory = SwingLegTrajectory(self.nominal.step_time, self.nominal.interleg_angle,
                                              self.parameters.retraction_speed, self.parameters.knot_fraction)
-        self._p = np.array([self.parameters.slope, self.nominal.push_off_energy, *self.trajectory.parameters()])
+        self.push_off = self.parameters.push_off
+        if self.push_off.limit < self.nominal.push_off_energy:
+            raise ValueError(f"push_off_maximum {self.push_off.maximum} is below the nominal gait's push-off energy "
+                             f"{self.nominal.push_off_energy:.6g} M g l")
+        self._p = np.array([self.parameters.slope, self.nominal.push_off_energy, *self.trajectory.parameters(),
+                            self.push_off.gain, self.push_off.limit, self.nominal.kinetic_energy])
         self._time_guess = self.nominal.step_time
 
     @property
@@ -359,7 +399,7 @@ class SimpleWalker(_PointMassWalker):
         T, gamma = par.step_time, par.slope
         phi_star = -2 * theta
         # the guard at T* does not depend on the retraction speed or push-off
-        p0 = np.array([gamma, 0.0, T, phi_star, 0.0, par.knot_fraction * T])
+        p0 = np.array([gamma, 0.0, T, phi_star, 0.0, par.knot_fraction * T, 0.0, 1.0, 0.0])
         where = self._map.output_slice("stance_angle").start
 
         def miss(rate):
@@ -378,7 +418,7 @@ class SimpleWalker(_PointMassWalker):
         energy = 0.5 * (rate**2 - float(after[1]) ** 2)
         if energy < 0:
             raise ValueError(f"slope {gamma} gives more energy than this gait loses; push-off would be negative")
-        return NominalGait(T, par.step_length, np.array([theta, rate]), phi_star, energy)
+        return NominalGait(T, par.step_length, np.array([theta, rate]), phi_star, energy, 0.5 * float(after[1]) ** 2)
 
 
 @dataclass(frozen=True)

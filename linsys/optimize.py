@@ -1,0 +1,385 @@
+"""Design optimization: the largest 1/GSN over design parameters, with exact gradients.
+
+    python -m linsys.optimize [--parameters retraction_speed,push_off_gain] [--start NAME=VALUE,...]
+                              [--margin 0.05] [--disturbances floor_height] [--indicators step_time]
+                              [--compare-sweep N] [--json]
+
+For the simple walker the design parameters enter its compiled step map, and CasADi
+differentiates the step map twice (:mod:`symbolic.sensitivity`): A, B, C, D and their
+derivatives with respect to the design come from one evaluation, and the GSN's
+gradient from the derivative of its Lyapunov equation
+(:func:`linsys.gait_sensitivity.gsn_gradient`).  SciPy's SLSQP maximizes 1/GSN under
+the stability margin (every Floquet multiplier inside ``1 - margin``; its gradient
+from the multipliers' eigenvectors) and the bounds.
+
+Design parameters (:data:`DESIGN_PARAMETERS`): the normalized retraction speed of eq.
+(1) and the push-off policy's gain (:mod:`symbolic.push_off`).  Both leave the nominal
+gait where it is (the trajectory passes through the nominal heel-strike point, and
+the policy adds the nominal energy on the nominal gait), so the fixed point stays the
+designed one and moves only in rounding; the code still follows it by Newton
+iteration and carries its derivative, so a parameter that moves it needs no change.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+from scipy.optimize import minimize
+
+from symbolic.sensitivity import sensitivity_of
+from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
+
+from .gait_sensitivity import UnstableGait, gsn_gradient
+from .step_to_step import PAPER_DISTURBANCES, PAPER_INDICATORS, StepToStepSystem, parse_disturbances, \
+    parse_indicators
+
+#: name -> (default bounds, what it is)
+DESIGN_PARAMETERS = {
+    "retraction_speed": ((-1.5, 1.0), "normalized retraction speed of eq. (1) [-]"),
+    "push_off_gain": ((-1.0, 3.0), "push-off energy per unit of kinetic-energy deficit after heel strike [-]"),
+}
+
+
+class DesignError(ValueError):
+    """A design parameter or bound the optimizer cannot use."""
+
+
+def _p_of(walker: SimpleWalker, name: str) -> tuple:
+    """Index of ``name`` in the step map's parameter vector and d p / d name."""
+    nominal = walker.nominal
+    if name == "retraction_speed":
+        return 4, nominal.interleg_angle / nominal.step_time
+    if name == "push_off_gain":
+        return 6, 1.0
+    raise DesignError(f"unknown design parameter {name!r}; choose from {', '.join(DESIGN_PARAMETERS)}")
+
+
+@dataclass
+class Evaluation:
+    """One design point: 1/GSN [mm], its gradient, the multipliers and their moduli' gradient."""
+
+    values: np.ndarray
+    inverse_gsn_mm: float
+    gradient: np.ndarray          #: d(1/GSN [mm]) / d parameters
+    multipliers: np.ndarray
+    radius: float
+    radius_gradient: np.ndarray
+    residual: float               #: the fixed point's residual
+
+
+@dataclass
+class DesignOptimum:
+    """What :func:`optimize_design` found.
+
+    Attributes
+    ----------
+    parameters : dict        the optimal design {name: value}
+    inverse_gsn_mm : float   1/GSN there [mm]
+    gradient_norm : float    |d(1/GSN)/d design| there [mm per unit]; small at an interior optimum
+    multipliers : list       Floquet multipliers there (complex as [re, im])
+    jacobian_evaluations : int   step-map Jacobian (and second-derivative) evaluations
+    step_map_evaluations : int   step maps in all (the fixed points' Newton steps included)
+    success : bool
+    message : str
+    seconds : float
+    history : list           (parameters, 1/GSN) of every evaluated design
+    """
+
+    parameters: dict
+    inverse_gsn_mm: float
+    gradient_norm: float
+    multipliers: list
+    jacobian_evaluations: int
+    step_map_evaluations: int
+    success: bool
+    message: str
+    seconds: float
+    bounds: dict = field(default_factory=dict)
+    margin: float = 0.05
+    history: list = field(default_factory=list)
+
+
+class DesignProblem:
+    """1/GSN of a simple walker as a function of chosen design parameters."""
+
+    def __init__(self, parameters: SimpleWalkerParameters | None = None, names=("retraction_speed",),
+                 disturbances=PAPER_DISTURBANCES, indicators=PAPER_INDICATORS):
+        if not names:
+            raise DesignError("choose at least one design parameter")
+        for n in names:
+            if n not in DESIGN_PARAMETERS:
+                raise DesignError(f"unknown design parameter {n!r}; choose from {', '.join(DESIGN_PARAMETERS)}")
+        self.names = tuple(names)
+        self.base = SimpleWalker(parameters or SimpleWalkerParameters())
+        self.disturbances, self.indicators = tuple(disturbances), tuple(indicators)
+        self.sensitivity = sensitivity_of(self.base._map)
+        self.index = [_p_of(self.base, n) for n in self.names]
+        self.jacobian_evaluations = 0
+        self.step_map_evaluations = 0
+        self._cache = {}
+
+    def start(self) -> np.ndarray:
+        return np.array([getattr(self.base.parameters, n) for n in self.names], dtype=float)
+
+    def walker(self, values) -> SimpleWalker:
+        """The walker of a design (the same nominal gait, the design's trajectory and policy)."""
+        return SimpleWalker(replace(self.base.parameters, **dict(zip(self.names, map(float, values)))))
+
+    def p_vector(self, values) -> np.ndarray:
+        p = self.base._p.copy()
+        for (i, slope), value, name in zip(self.index, values, self.names):
+            p[i] = slope * value if name == "retraction_speed" else value
+        return p
+
+    def evaluate(self, values) -> Evaluation:
+        key = tuple(np.round(np.asarray(values, float), 15))
+        if key in self._cache:
+            return self._cache[key]
+        p = self.p_vector(values)
+        v, T = self.base.nominal_state, self.base.nominal_step_time
+        S = self.sensitivity
+        n_v, nxt = S.n_v, S.index["next_state"]
+        residual = math.inf
+        for _ in range(8):   # Newton on the fixed point with the exact Jacobian
+            raw = self.base._map.evaluate(v, 0.0, p, T, jacobian=False)
+            self.step_map_evaluations += 1
+            T = raw.step_time
+            r = raw.outputs[nxt] - v
+            residual = float(np.max(np.abs(r)))
+            y, J, H, _ = S(v, 0.0, p, T)
+            self.jacobian_evaluations += 1
+            if residual < 1e-12:
+                break
+            v = v - np.linalg.solve(J[nxt, :n_v] - np.eye(n_v), r)
+        A = J[nxt, :n_v]
+        dv = []           # d v* / d design: (I - A)^-1 dF/dp dp/dtheta
+        for i, slope in self.index:
+            dF = J[nxt, n_v + 1 + i] * slope
+            dv.append(np.linalg.solve(np.eye(n_v) - A, dF))
+        system = self._system(v, y, J)
+        derivatives = []
+        for (i, slope), dvk in zip(self.index, dv):
+            dJ = H[:, :, :n_v] @ dvk + H[:, :, n_v + i] * slope
+            derivatives.append(self._matrices(v, J, dJ, dvk))
+        multipliers = np.linalg.eigvals(A)
+        radius = float(np.max(np.abs(multipliers)))
+        radius_gradient = self._radius_gradient(A, [d[0] for d in derivatives])
+        try:
+            gsn, gsn_grad = gsn_gradient(system, derivatives)
+            inverse = 1000.0 / gsn
+            gradient = -1000.0 * gsn_grad / gsn ** 2
+        except UnstableGait:
+            inverse, gradient = 0.0, np.zeros(len(self.names))
+        out = Evaluation(np.asarray(values, float).copy(), inverse, gradient, multipliers, radius, radius_gradient,
+                         residual)
+        self._cache[key] = out
+        return out
+
+    def _matrices(self, v, J, dJ, dv):
+        """(A, B, C, D) from a Jacobian ``J`` of the step outputs (or their derivatives from dJ)."""
+        S = self.sensitivity
+        n_v = S.n_v
+        nxt = S.index["next_state"]
+        rows = [S.index[ind.name] for ind in self.indicators]
+        unit = self.base.length_unit
+        scale = np.array([unit if ind.name == "step_length" else 1.0 for ind in self.indicators])
+        A = dJ[nxt, :n_v]
+        C = np.vstack([dJ[r, :n_v] for r in rows]) * scale[:, None]
+        B_cols, D_cols = [], []
+        for d in self.disturbances:
+            if d.name == "floor_height":
+                B_cols.append(dJ[nxt, n_v:n_v + 1] / unit)
+                D_cols.append(np.vstack([dJ[r, n_v:n_v + 1] for r in rows]) * scale[:, None] / unit)
+            else:
+                G = self.base.hip_impulse_direction(v).reshape(-1, 1)
+                # G moves with v*: its derivative by central differences of the analytic direction
+                eps = 1e-7
+                dG = np.column_stack([(self.base.hip_impulse_direction(v + eps * e) -
+                                       self.base.hip_impulse_direction(v - eps * e)) / (2 * eps)
+                                      for e in np.eye(n_v)]) @ dv if dv is not None else 0.0 * G.ravel()
+                A0, C0 = J[nxt, :n_v], np.vstack([J[r, :n_v] for r in rows]) * scale[:, None]
+                if dv is None:
+                    B_cols.append(A @ G)
+                    D_cols.append(C @ G)
+                else:
+                    B_cols.append(A @ G + A0 @ dG.reshape(-1, 1))
+                    D_cols.append(C @ G + C0 @ dG.reshape(-1, 1))
+        return A, np.hstack(B_cols), C, np.hstack(D_cols)
+
+    def _system(self, v, y, J) -> StepToStepSystem:
+        A, B, C, D = self._matrices(v, J, J, None)
+        S = self.sensitivity
+        nominal = tuple(float(y[S.index[ind.name]][0]) * (self.base.length_unit if ind.name == "step_length" else 1.0)
+                        for ind in self.indicators)
+        return StepToStepSystem(A, B, C, D, step_time=self.base.nominal_step_time,
+                                disturbances=self.disturbances, indicators=self.indicators, nominal=nominal)
+
+    @staticmethod
+    def _radius_gradient(A, dAs) -> np.ndarray:
+        """d max|lambda| / d design, from the dominant multiplier's left and right eigenvectors."""
+        lam, right = np.linalg.eig(A)
+        k = int(np.argmax(np.abs(lam)))
+        left = np.linalg.inv(right)[k]          # row: left eigenvector with left @ right[:, k] = 1
+        if abs(lam[k]) == 0:
+            return np.zeros(len(dAs))
+        return np.array([float(np.real(np.conj(lam[k]) * (left @ dA @ right[:, k])) / abs(lam[k])) for dA in dAs])
+
+
+def optimize_design(parameters: SimpleWalkerParameters | None = None, names=("retraction_speed",), start=None,
+                    bounds=None, margin: float = 0.05, disturbances=PAPER_DISTURBANCES,
+                    indicators=PAPER_INDICATORS, max_iterations: int = 40) -> DesignOptimum:
+    """Maximize 1/GSN of the simple walker over the design parameters ``names``.
+
+    Parameters
+    ----------
+    parameters : SimpleWalkerParameters, optional
+        The walker; its values of ``names`` are the start unless ``start`` is given.
+    names : sequence of str
+        Design parameters, from :data:`DESIGN_PARAMETERS`.
+    start : dict, optional
+        Start values {name: value}.
+    bounds : dict, optional
+        {name: (low, high)}; defaults from :data:`DESIGN_PARAMETERS`.
+    margin : float
+        Every Floquet multiplier must lie inside ``1 - margin`` (0 <= margin < 1).
+    disturbances, indicators : sequences of Disturbance and Indicator
+        The GSN's inputs and outputs (the paper's by default).
+    """
+    if not 0.0 <= margin < 1.0:
+        raise DesignError(f"margin must lie in [0, 1), got {margin!r}")
+    problem = DesignProblem(parameters, names, disturbances, indicators)
+    x0 = problem.start()
+    for k, v in (start or {}).items():
+        if k not in problem.names:
+            raise DesignError(f"start value for {k!r}, which is not among the design parameters {problem.names}")
+        x0[problem.names.index(k)] = float(v)
+    box = {n: DESIGN_PARAMETERS[n][0] for n in problem.names}
+    for k, b in (bounds or {}).items():
+        if k not in box:
+            raise DesignError(f"bounds for {k!r}, which is not among the design parameters {problem.names}")
+        if not (len(b) == 2 and b[0] < b[1]):
+            raise DesignError(f"bounds for {k!r} must be (low, high) with low < high, got {b!r}")
+        box[k] = tuple(map(float, b))
+    history = []
+    t0 = time.perf_counter()
+
+    def objective(x):
+        e = problem.evaluate(x)
+        history.append(({n: float(a) for n, a in zip(problem.names, x)}, e.inverse_gsn_mm))
+        return -e.inverse_gsn_mm, -e.gradient
+
+    def stability(x):
+        return (1.0 - margin) - problem.evaluate(x).radius
+
+    def stability_gradient(x):
+        return -problem.evaluate(x).radius_gradient
+
+    result = minimize(objective, x0, jac=True, method="SLSQP", bounds=[box[n] for n in problem.names],
+                      constraints=[{"type": "ineq", "fun": stability, "jac": stability_gradient}],
+                      options={"maxiter": max_iterations, "ftol": 1e-12})
+    best = problem.evaluate(result.x)
+    lo = np.array([box[n][0] for n in problem.names])
+    hi = np.array([box[n][1] for n in problem.names])
+    free = (result.x > lo + 1e-9) & (result.x < hi - 1e-9)
+    # at an optimum on the stability margin or a bound only the free, unconstrained part must vanish
+    on_margin = abs(best.radius - (1 - margin)) < 1e-6
+    grad = best.gradient if on_margin else best.gradient * free
+    return DesignOptimum(
+        parameters={n: float(a) for n, a in zip(problem.names, result.x)},
+        inverse_gsn_mm=best.inverse_gsn_mm, gradient_norm=float(np.linalg.norm(grad)),
+        multipliers=[[float(z.real), float(z.imag)] for z in best.multipliers],
+        jacobian_evaluations=problem.jacobian_evaluations, step_map_evaluations=problem.step_map_evaluations,
+        success=bool(result.success), message=str(result.message), seconds=time.perf_counter() - t0,
+        bounds=box, margin=margin, history=history)
+
+
+def _parse_values(text: str) -> dict:
+    out = {}
+    for item in filter(None, (s.strip() for s in text.split(","))):
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise DesignError(f"expected NAME=VALUE, got {item!r}")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise DesignError(f"the value of {name.strip()!r} must be a number, got {value!r}") from None
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m linsys.optimize", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--parameters", default="retraction_speed",
+                        help=f"design parameters, comma-separated, from: {', '.join(DESIGN_PARAMETERS)}")
+    parser.add_argument("--start", default="", help="start values NAME=VALUE,... (default: the walker's)")
+    parser.add_argument("--bounds", default="", help="bounds NAME=LOW:HIGH,... (defaults per parameter)")
+    parser.add_argument("--margin", type=float, default=0.05, help="stability margin on the multipliers (0.05)")
+    parser.add_argument("--disturbances", default="floor_height", help="NAME[:SCALE],... (floor_height, hip_impulse)")
+    parser.add_argument("--indicators", default="step_time", help="NAME[:FAILURE],... (step_time, step_length)")
+    parser.add_argument("--set", default="", help="walker parameters NAME=VALUE,... (for example push_off_maximum=0.02)")
+    parser.add_argument("--compare-sweep", type=int, default=0, metavar="N",
+                        help="also sweep the first parameter over N values between its bounds (the others at "
+                             "the optimum) and report the sweep's best")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    args = parser.parse_args(argv)
+    try:
+        names = tuple(n.strip() for n in args.parameters.split(",") if n.strip())
+        bounds = {}
+        for item in filter(None, (s.strip() for s in args.bounds.split(","))):
+            name, _, rng = item.partition("=")
+            low, _, high = rng.partition(":")
+            bounds[name.strip()] = (float(low), float(high))
+        walker_parameters = SimpleWalkerParameters(**_parse_values(args.set))
+        optimum = optimize_design(walker_parameters, names, _parse_values(args.start), bounds, args.margin,
+                                  parse_disturbances(args.disturbances), parse_indicators(args.indicators))
+    except (ValueError, TypeError) as exc:
+        parser.error(str(exc))
+    report = asdict(optimum)
+    if args.compare_sweep:
+        report["sweep"] = compare_sweep(walker_parameters, optimum, names, args.compare_sweep,
+                                        parse_disturbances(args.disturbances), parse_indicators(args.indicators))
+    if args.json:
+        json.dump(report, sys.stdout, indent=2)
+        print()
+        return 0
+    print(f"optimum of 1/GSN over {', '.join(names)} (SLSQP with exact gradients, margin {args.margin}):")
+    for n, v in optimum.parameters.items():
+        print(f"  {n:<18} {v:+.5f}")
+    print(f"  1/GSN              {optimum.inverse_gsn_mm:.4f} mm")
+    print(f"  gradient norm      {optimum.gradient_norm:.2e} mm per unit")
+    print(f"  multipliers        " + ", ".join(f"{complex(*m):.4f}" for m in optimum.multipliers))
+    print(f"  evaluations        {optimum.jacobian_evaluations} step-map Jacobians, "
+          f"{optimum.step_map_evaluations} step maps, {optimum.seconds:.2f} s")
+    print(f"  converged          {optimum.success} ({optimum.message})")
+    if args.compare_sweep:
+        s = report["sweep"]
+        print(f"the sweep it replaces: {s['points']} values of {names[0]}, best {s['best_value']:+.5f} with "
+              f"1/GSN {s['best_inverse_gsn_mm']:.4f} mm, {s['jacobian_evaluations']} Jacobians")
+    return 0
+
+
+def compare_sweep(parameters, optimum: DesignOptimum, names, points: int, disturbances=PAPER_DISTURBANCES,
+                  indicators=PAPER_INDICATORS) -> dict:
+    """Sweep the first design parameter over ``points`` values within its bounds (the others
+    at the optimum): the grid search the optimizer replaces."""
+    problem = DesignProblem(parameters, names, disturbances, indicators)
+    low, high = optimum.bounds[names[0]]
+    grid = np.linspace(low, high, points)
+    best = (-math.inf, math.nan)
+    for g in grid:
+        x = np.array([optimum.parameters[n] for n in names])
+        x[0] = g
+        e = problem.evaluate(x)
+        if e.radius < 1.0 and e.inverse_gsn_mm > best[0]:
+            best = (e.inverse_gsn_mm, float(g))
+    return {"points": points, "best_value": best[1], "best_inverse_gsn_mm": best[0],
+            "spacing": float(grid[1] - grid[0]) if points > 1 else 0.0,
+            "jacobian_evaluations": problem.jacobian_evaluations}
+
+
+if __name__ == "__main__":
+    sys.exit(main())
