@@ -320,7 +320,8 @@ def main(argv=None) -> int:
     parser.add_argument("--margin", type=float, default=0.05, help="stability margin on the multipliers (0.05)")
     parser.add_argument("--disturbances", default="floor_height", help="NAME[:SCALE],... (floor_height, hip_impulse)")
     parser.add_argument("--indicators", default="step_time", help="NAME[:FAILURE],... (step_time, step_length)")
-    parser.add_argument("--set", default="", help="walker parameters NAME=VALUE,... (for example push_off_maximum=0.02)")
+    parser.add_argument("--set", default="",
+                        help="walker parameters NAME=VALUE,... (for example push_off_maximum=0.02)")
     parser.add_argument("--compare-sweep", type=int, default=0, metavar="N",
                         help="also sweep the first parameter over N values between its bounds (the others at "
                              "the optimum) and report the sweep's best")
@@ -351,7 +352,7 @@ def main(argv=None) -> int:
         print(f"  {n:<18} {v:+.5f}")
     print(f"  1/GSN              {optimum.inverse_gsn_mm:.4f} mm")
     print(f"  gradient norm      {optimum.gradient_norm:.2e} mm per unit")
-    print(f"  multipliers        " + ", ".join(f"{complex(*m):.4f}" for m in optimum.multipliers))
+    print("  multipliers        " + ", ".join(f"{complex(*m):.4f}" for m in optimum.multipliers))
     print(f"  evaluations        {optimum.jacobian_evaluations} step-map Jacobians, "
           f"{optimum.step_map_evaluations} step maps, {optimum.seconds:.2f} s")
     print(f"  converged          {optimum.success} ({optimum.message})")
