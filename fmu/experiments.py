@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from symbolic.swing_leg import fitted_retraction_speed
+
 
 def effective_retraction_task(arguments: dict) -> dict:
     """One desired retraction speed on the virtual prototype, as a JSON-ready dict."""
@@ -38,10 +40,10 @@ def effective_retraction_task(arguments: dict) -> dict:
            "nominal_step_time": walker.control.step_time, "nominal_interleg_angle": walker.control.interleg_angle}
     # the first steps leave the ideal limit cycle for the prototype's own
     keep = slice(min(5, max(len(times) - 3, 0)), None)
-    if len(times[keep]) >= 3:
-        slope, offset = np.polyfit(times[keep], angles[keep], 1)
-        row.update(fit_slope=float(slope), fit_offset=float(offset),
-                   effective_retraction_speed=float(slope * walker.control.step_time / walker.control.interleg_angle))
+    if len(times[keep]) >= 3 and np.ptp(times[keep]) > 0:
+        effective, slope, offset = fitted_retraction_speed(times[keep], angles[keep], walker.control.step_time,
+                                                           walker.control.interleg_angle)
+        row.update(fit_slope=slope, fit_offset=offset, effective_retraction_speed=effective)
     else:
         row.update(fit_slope=None, fit_offset=None, effective_retraction_speed=None)
     return row
@@ -78,6 +80,7 @@ def effective_retraction(speeds, steps: int = 300, roughness_mm: float = 0.5, se
 
 #: the paper's protocol (section IV-A): a single 4 mm step-down, the next six steps recorded,
 #: a trial rejected when the step before the disturbance is more than 5 % off the nominal
+#: (the prototype's own: :func:`prototype_step_time`)
 STEP_DOWN_MM = 4.0
 RECORDED_STEPS = 7
 REJECT_FRACTION = 0.05
@@ -112,10 +115,19 @@ def response_task(arguments: dict) -> dict:
         return row
     before = float(times[warm - 1])
     deviations = times[warm:warm + RECORDED_STEPS] - before
+    # accepted or not is decided against the prototype's nominal, over all trials of the speed
     row.update(step_time_before=before, deviations=deviations.tolist(),
-               accepted=bool(abs(before / walker.control.step_time - 1) <= REJECT_FRACTION),
                gsn=float(np.sqrt(np.sum((deviations / (0.2 * before)) ** 2)) / (STEP_DOWN_MM / 1000)))
     return row
+
+
+def prototype_step_time(rows) -> float:
+    """The virtual prototype's nominal step time at one speed: the median warm-up step of all
+    its trials (their first two steps left out, while it settles from the model's gait)."""
+    times = np.concatenate([r["warmup_step_times"][2:] for r in rows]) if rows else np.array([])
+    if not len(times):
+        raise ValueError("no warm-up steps to take the prototype's nominal step time from")
+    return float(np.median(times))
 
 
 def disturbance_response(speeds, trials: int = 50, roughness_mm: float = 0.5, seed: int = 0,
@@ -127,15 +139,21 @@ def disturbance_response(speeds, trials: int = 50, roughness_mm: float = 0.5, se
     summary = []
     for s in speeds:
         mine = [r for r in rows if r["retraction_speed"] == float(s)]
+        nominal = prototype_step_time(mine)
+        for r in mine:      # against the prototype's own nominal, as a robot knows only its own
+            r["prototype_step_time"] = nominal
+            r["accepted"] = bool(r.get("step_time_before") and abs(r["step_time_before"] / nominal - 1)
+                                 <= REJECT_FRACTION)
         kept = [r for r in mine if r["accepted"]]
         T = np.concatenate([r["warmup_step_times"][2:] for r in mine]) if mine else np.array([])
         A = np.concatenate([r["warmup_interleg_angles"][2:] for r in mine]) if mine else np.array([])
         effective = None
         if len(T) >= 3 and np.ptp(T) > 0:
-            slope = float(np.polyfit(T, A, 1)[0])
-            effective = slope * mine[0]["nominal_step_time"] / mine[0]["nominal_interleg_angle"]
+            effective = fitted_retraction_speed(T, A, mine[0]["nominal_step_time"],
+                                                mine[0]["nominal_interleg_angle"])[0]
         inverse = [1000.0 / r["gsn"] for r in kept if r["gsn"]]
         summary.append({"retraction_speed": float(s), "trials": len(mine), "accepted": len(kept),
+                        "prototype_step_time": nominal,
                         "falls": sum(r["fall"] is not None for r in mine), "effective_retraction_speed": effective,
                         "median_inverse_gsn_mm": float(np.median(inverse)) if inverse else None})
     return {"trials": trials, "roughness_mm": roughness_mm, "seed": seed, "step_down_mm": STEP_DOWN_MM,

@@ -45,7 +45,7 @@ class SensorParameters:
 class DriveGains:
     """Gains of the motor loops [V/rad and V s/rad] (limited, as on Meta)."""
 
-    hip: float = 1400.0
+    hip: float = 700.0
     ankle: float = 250.0
     damping: float = 5.0          #: [V s/rad] on the rate error, both drives
 

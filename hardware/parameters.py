@@ -18,10 +18,12 @@ Every value is a field a user can change.  Where a value comes from, stated once
   planetary gearheads' efficiencies (three stages 0.72, two stages 0.81) and inertias
   (reflected to the motor, 0.8 and 0.4 g cm^2), the hip cable drive's ratio (1:1) and
   stiffness (2000 N m/rad at the joint), the cable damping, the motors' viscous friction,
-  a 36 V supply and a 15 A amplifier current limit.  Meta's own are not given.  With a
+  a 36 V supply and a 30 A amplifier current limit.  Meta's own are not given.  With a
   24 V supply the hip's back-emf limits the swing and the co-simulated gait limps (step
-  times alternate between 0.77 and 1.0 s); at 36 V it limps only in stretches, and the
-  motor stays below its 12 000 rpm limit (no-load speed 11 400 rpm).  Below 15 A it falls.
+  times alternate between 0.77 and 1.0 s); at 36 V the motor stays below its 12 000 rpm
+  limit (no-load speed 11 400 rpm).  The swing's first 0.1 s asks the hip for about 20 A
+  (the winding's stall current is 39 A); at 15 A the swing lags behind its trajectory on
+  every other step and the gait limps (0.79 and 1.0 s), at 30 A it does not.
 
 Angles of a drive are measured at its joint; a drive's torque acts on its joint (the hip:
 on the swing leg relative to the stance leg, as the seven-link model's ``u[0]``).
@@ -132,7 +134,7 @@ class SupplyParameters:
     """
 
     voltage: float = 36.0
-    current_limit: float = 15.0
+    current_limit: float = 30.0
 
     def __post_init__(self):
         _positive("supply", "voltage", self.voltage)

@@ -33,6 +33,7 @@ from scipy.optimize import minimize
 
 from symbolic.sensitivity import sensitivity_of
 from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
+from symbolic.spring_swing_walker import SpringSwingParameters, SpringSwingWalker
 
 from .gait_sensitivity import UnstableGait, gsn_gradient
 from .step_to_step import PAPER_DISTURBANCES, PAPER_INDICATORS, StepToStepSystem, parse_disturbances, \
@@ -40,23 +41,77 @@ from .step_to_step import PAPER_DISTURBANCES, PAPER_INDICATORS, StepToStepSystem
 
 #: name -> (default bounds, what it is)
 DESIGN_PARAMETERS = {
-    "retraction_speed": ((-1.5, 1.0), "normalized retraction speed of eq. (1) [-]"),
+    "retraction_speed": ((-1.5, 1.0), "normalized retraction speed of eq. (1) [-] (simple)"),
     "push_off_gain": ((-1.0, 3.0), "push-off energy per unit of kinetic-energy deficit after heel strike [-]"),
+    "hip_stiffness": ((0.05, 0.5), "hip spring per unit foot mass, k/(m g l) [-] (spring)"),
 }
+#: the design parameters of each model
+MODEL_PARAMETERS = {"simple": ("retraction_speed", "push_off_gain"), "spring": ("hip_stiffness", "push_off_gain")}
 
 
 class DesignError(ValueError):
     """A design parameter or bound the optimizer cannot use."""
 
 
-def _p_of(walker: SimpleWalker, name: str) -> tuple:
-    """Index of ``name`` in the step map's parameter vector and d p / d name."""
-    nominal = walker.nominal
-    if name == "retraction_speed":
-        return 4, nominal.interleg_angle / nominal.step_time
-    if name == "push_off_gain":
-        return 6, 1.0
-    raise DesignError(f"unknown design parameter {name!r}; choose from {', '.join(DESIGN_PARAMETERS)}")
+class SimpleDesign:
+    """The prescribed-swing simple walker: the design enters its step map's parameters linearly."""
+
+    model = "simple"
+
+    def __init__(self, parameters=None):
+        self.base = SimpleWalker(parameters or SimpleWalkerParameters())
+
+    def walker(self, values: dict):
+        return SimpleWalker(replace(self.base.parameters, **values))
+
+    def p_vector(self, values: dict):
+        """The step map's parameters of a design, and a function of the step's Jacobian that
+        gives their derivatives (n_p x n_design)."""
+        p = self.base._p.copy()
+        nominal = self.base.nominal
+        slopes = {"retraction_speed": (4, nominal.interleg_angle / nominal.step_time), "push_off_gain": (6, 1.0)}
+        for name, value in values.items():
+            i, k = slopes[name]
+            p[i] = k * value
+        dp = np.zeros((len(p), len(values)))
+        for j, name in enumerate(values):
+            i, k = slopes[name]
+            dp[i, j] = k
+        return p, (lambda J, index: dp), 0
+
+
+class SpringDesign:
+    """The sprung-swing walker: its rest angle is re-designed with the stiffness (the same
+    nominal gait), so d rest / d kappa comes from the design condition T(v*, p) = T*."""
+
+    model = "spring"
+
+    def __init__(self, parameters=None):
+        self.base = SpringSwingWalker(parameters or SpringSwingParameters())
+
+    def walker(self, values: dict):
+        return SpringSwingWalker(replace(self.base.parameters, **values))
+
+    def p_vector(self, values: dict):
+        walker = self.walker(values)
+        p = walker._p.copy()
+        names = list(values)
+
+        def jacobian(J, index):
+            dp = np.zeros((len(p), len(names)))
+            T = J[index["step_time"]][0]
+            n_v = len(walker.state_names)
+            dT_dkappa, dT_drest = T[n_v + 1 + 2], T[n_v + 1 + 3]
+            for j, name in enumerate(names):
+                if name == "hip_stiffness":
+                    dp[2, j], dp[3, j] = 1.0, -dT_dkappa / dT_drest
+                else:   # the gain enters as it is; the nominal gait does not move with it
+                    dp[4, j] = 1.0
+            return dp
+        return p, jacobian, walker.design_evaluations
+
+
+DESIGNS = {"simple": SimpleDesign, "spring": SpringDesign}
 
 
 @dataclass
@@ -105,20 +160,23 @@ class DesignOptimum:
 
 
 class DesignProblem:
-    """1/GSN of a simple walker as a function of chosen design parameters."""
+    """1/GSN of a walker model as a function of chosen design parameters."""
 
-    def __init__(self, parameters: SimpleWalkerParameters | None = None, names=("retraction_speed",),
-                 disturbances=PAPER_DISTURBANCES, indicators=PAPER_INDICATORS):
+    def __init__(self, parameters=None, names=("retraction_speed",), disturbances=PAPER_DISTURBANCES,
+                 indicators=PAPER_INDICATORS, model: str = "simple"):
+        if model not in DESIGNS:
+            raise DesignError(f"unknown model {model!r} for the optimizer; choose from {', '.join(DESIGNS)}")
         if not names:
             raise DesignError("choose at least one design parameter")
         for n in names:
-            if n not in DESIGN_PARAMETERS:
-                raise DesignError(f"unknown design parameter {n!r}; choose from {', '.join(DESIGN_PARAMETERS)}")
+            if n not in MODEL_PARAMETERS[model]:
+                raise DesignError(f"unknown design parameter {n!r} for the {model} model; choose from "
+                                  f"{', '.join(MODEL_PARAMETERS[model])}")
         self.names = tuple(names)
-        self.base = SimpleWalker(parameters or SimpleWalkerParameters())
+        self.design = DESIGNS[model](parameters)
+        self.base = self.design.base
         self.disturbances, self.indicators = tuple(disturbances), tuple(indicators)
         self.sensitivity = sensitivity_of(self.base._map)
-        self.index = [_p_of(self.base, n) for n in self.names]
         self.jacobian_evaluations = 0
         self.step_map_evaluations = 0
         self._cache = {}
@@ -126,21 +184,16 @@ class DesignProblem:
     def start(self) -> np.ndarray:
         return np.array([getattr(self.base.parameters, n) for n in self.names], dtype=float)
 
-    def walker(self, values) -> SimpleWalker:
-        """The walker of a design (the same nominal gait, the design's trajectory and policy)."""
-        return SimpleWalker(replace(self.base.parameters, **dict(zip(self.names, map(float, values)))))
-
-    def p_vector(self, values) -> np.ndarray:
-        p = self.base._p.copy()
-        for (i, slope), value, name in zip(self.index, values, self.names):
-            p[i] = slope * value if name == "retraction_speed" else value
-        return p
+    def walker(self, values):
+        """The walker of a design (the same nominal gait, the design's own swing leg and policy)."""
+        return self.design.walker(dict(zip(self.names, map(float, values))))
 
     def evaluate(self, values) -> Evaluation:
         key = tuple(np.round(np.asarray(values, float), 15))
         if key in self._cache:
             return self._cache[key]
-        p = self.p_vector(values)
+        p, p_jacobian, designing = self.design.p_vector(dict(zip(self.names, map(float, values))))
+        self.step_map_evaluations += designing
         v, T = self.base.nominal_state, self.base.nominal_step_time
         S = self.sensitivity
         n_v, nxt = S.n_v, S.index["next_state"]
@@ -157,14 +210,13 @@ class DesignProblem:
                 break
             v = v - np.linalg.solve(J[nxt, :n_v] - np.eye(n_v), r)
         A = J[nxt, :n_v]
-        dv = []           # d v* / d design: (I - A)^-1 dF/dp dp/dtheta
-        for i, slope in self.index:
-            dF = J[nxt, n_v + 1 + i] * slope
-            dv.append(np.linalg.solve(np.eye(n_v) - A, dF))
+        dp = p_jacobian(J, S.index)            # (n_p, n_design)
         system = self._system(v, y, J)
         derivatives = []
-        for (i, slope), dvk in zip(self.index, dv):
-            dJ = H[:, :, :n_v] @ dvk + H[:, :, n_v + i] * slope
+        for k in range(len(self.names)):
+            # d v* / d design: (I - A)^-1 dF/dp dp/dtheta (zero where the nominal gait stays)
+            dvk = np.linalg.solve(np.eye(n_v) - A, J[nxt, n_v + 1:] @ dp[:, k])
+            dJ = H[:, :, :n_v] @ dvk + H[:, :, n_v:] @ dp[:, k]
             derivatives.append(self._matrices(v, J, dJ, dvk))
         multipliers = np.linalg.eigvals(A)
         radius = float(np.max(np.abs(multipliers)))
@@ -230,14 +282,14 @@ class DesignProblem:
         return np.array([float(np.real(np.conj(lam[k]) * (left @ dA @ right[:, k])) / abs(lam[k])) for dA in dAs])
 
 
-def optimize_design(parameters: SimpleWalkerParameters | None = None, names=("retraction_speed",), start=None,
-                    bounds=None, margin: float = 0.05, disturbances=PAPER_DISTURBANCES,
-                    indicators=PAPER_INDICATORS, max_iterations: int = 40) -> DesignOptimum:
-    """Maximize 1/GSN of the simple walker over the design parameters ``names``.
+def optimize_design(parameters=None, names=("retraction_speed",), start=None, bounds=None, margin: float = 0.05,
+                    disturbances=PAPER_DISTURBANCES, indicators=PAPER_INDICATORS, max_iterations: int = 40,
+                    model: str = "simple") -> DesignOptimum:
+    """Maximize 1/GSN of a walker over the design parameters ``names``.
 
     Parameters
     ----------
-    parameters : SimpleWalkerParameters, optional
+    parameters : SimpleWalkerParameters or SpringSwingParameters, optional
         The walker; its values of ``names`` are the start unless ``start`` is given.
     names : sequence of str
         Design parameters, from :data:`DESIGN_PARAMETERS`.
@@ -249,10 +301,13 @@ def optimize_design(parameters: SimpleWalkerParameters | None = None, names=("re
         Every Floquet multiplier must lie inside ``1 - margin`` (0 <= margin < 1).
     disturbances, indicators : sequences of Disturbance and Indicator
         The GSN's inputs and outputs (the paper's by default).
+    model : str
+        ``"simple"`` (prescribed swing leg) or ``"spring"`` (the sprung swing leg of
+        :mod:`symbolic.spring_swing_walker`).
     """
     if not 0.0 <= margin < 1.0:
         raise DesignError(f"margin must lie in [0, 1), got {margin!r}")
-    problem = DesignProblem(parameters, names, disturbances, indicators)
+    problem = DesignProblem(parameters, names, disturbances, indicators, model)
     x0 = problem.start()
     for k, v in (start or {}).items():
         if k not in problem.names:
@@ -283,12 +338,17 @@ def optimize_design(parameters: SimpleWalkerParameters | None = None, names=("re
                       constraints=[{"type": "ineq", "fun": stability, "jac": stability_gradient}],
                       options={"maxiter": max_iterations, "ftol": 1e-12})
     best = problem.evaluate(result.x)
+    # first-order optimality: the gradient less its part along the active constraints'
+    # normals (bounds at their limits, the margin when the multipliers sit on it)
     lo = np.array([box[n][0] for n in problem.names])
     hi = np.array([box[n][1] for n in problem.names])
-    free = (result.x > lo + 1e-9) & (result.x < hi - 1e-9)
-    # at an optimum on the stability margin or a bound only the free, unconstrained part must vanish
-    on_margin = abs(best.radius - (1 - margin)) < 1e-6
-    grad = best.gradient if on_margin else best.gradient * free
+    normals = [np.eye(len(x0))[k] for k in range(len(x0)) if result.x[k] <= lo[k] + 1e-9 or result.x[k] >= hi[k] - 1e-9]
+    if abs(best.radius - (1 - margin)) < 1e-6:
+        normals.append(best.radius_gradient)
+    grad = best.gradient
+    if normals:
+        N = np.column_stack(normals)
+        grad = grad - N @ np.linalg.lstsq(N, grad, rcond=None)[0]
     return DesignOptimum(
         parameters={n: float(a) for n, a in zip(problem.names, result.x)},
         inverse_gsn_mm=best.inverse_gsn_mm, gradient_norm=float(np.linalg.norm(grad)),
@@ -313,8 +373,11 @@ def _parse_values(text: str) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m linsys.optimize", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--parameters", default="retraction_speed",
-                        help=f"design parameters, comma-separated, from: {', '.join(DESIGN_PARAMETERS)}")
+    parser.add_argument("--model", choices=tuple(DESIGNS), default="simple",
+                        help="simple (prescribed swing leg) or spring (a sprung swing leg) (simple)")
+    parser.add_argument("--parameters", default=None,
+                        help="design parameters, comma-separated: retraction_speed, push_off_gain (simple); "
+                             "hip_stiffness, push_off_gain (spring) (default: the first)")
     parser.add_argument("--start", default="", help="start values NAME=VALUE,... (default: the walker's)")
     parser.add_argument("--bounds", default="", help="bounds NAME=LOW:HIGH,... (defaults per parameter)")
     parser.add_argument("--margin", type=float, default=0.05, help="stability margin on the multipliers (0.05)")
@@ -328,21 +391,25 @@ def main(argv=None) -> int:
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args(argv)
     try:
-        names = tuple(n.strip() for n in args.parameters.split(",") if n.strip())
+        names = tuple(n.strip() for n in (args.parameters or MODEL_PARAMETERS[args.model][0]).split(",")
+                      if n.strip())
         bounds = {}
         for item in filter(None, (s.strip() for s in args.bounds.split(","))):
             name, _, rng = item.partition("=")
             low, _, high = rng.partition(":")
             bounds[name.strip()] = (float(low), float(high))
-        walker_parameters = SimpleWalkerParameters(**_parse_values(args.set))
+        walker_parameters = (SimpleWalkerParameters if args.model == "simple" else SpringSwingParameters)(
+            **_parse_values(args.set))
         optimum = optimize_design(walker_parameters, names, _parse_values(args.start), bounds, args.margin,
-                                  parse_disturbances(args.disturbances), parse_indicators(args.indicators))
+                                  parse_disturbances(args.disturbances), parse_indicators(args.indicators),
+                                  model=args.model)
     except (ValueError, TypeError) as exc:
         parser.error(str(exc))
     report = asdict(optimum)
     if args.compare_sweep:
         report["sweep"] = compare_sweep(walker_parameters, optimum, names, args.compare_sweep,
-                                        parse_disturbances(args.disturbances), parse_indicators(args.indicators))
+                                        parse_disturbances(args.disturbances), parse_indicators(args.indicators),
+                                        args.model)
     if args.json:
         json.dump(report, sys.stdout, indent=2)
         print()
@@ -364,17 +431,20 @@ def main(argv=None) -> int:
 
 
 def compare_sweep(parameters, optimum: DesignOptimum, names, points: int, disturbances=PAPER_DISTURBANCES,
-                  indicators=PAPER_INDICATORS) -> dict:
+                  indicators=PAPER_INDICATORS, model: str = "simple") -> dict:
     """Sweep the first design parameter over ``points`` values within its bounds (the others
     at the optimum): the grid search the optimizer replaces."""
-    problem = DesignProblem(parameters, names, disturbances, indicators)
+    problem = DesignProblem(parameters, names, disturbances, indicators, model)
     low, high = optimum.bounds[names[0]]
     grid = np.linspace(low, high, points)
     best = (-math.inf, math.nan)
     for g in grid:
         x = np.array([optimum.parameters[n] for n in names])
         x[0] = g
-        e = problem.evaluate(x)
+        try:
+            e = problem.evaluate(x)
+        except ValueError:      # no design there (a spring with no rest angle that lands at T*)
+            continue
         if e.radius < 1.0 and e.inverse_gsn_mm > best[0]:
             best = (e.inverse_gsn_mm, float(g))
     return {"points": points, "best_value": best[1], "best_inverse_gsn_mm": best[0],

@@ -55,7 +55,7 @@ def swing_foot_height(theta, phi):
     return swing_foot_position(theta, phi)[1]
 
 
-def equations_of_motion(foot_mass_ratio=0.0):
+def equations_of_motion(foot_mass_ratio=0.0, hip_spring=False):
     """Lagrange's equations of the two-leg point-mass model, derived by CasADi.
 
     The hip mass contributes ``L_M`` and each unit foot mass ``L_m``.  In the limit
@@ -63,10 +63,15 @@ def equations_of_motion(foot_mass_ratio=0.0):
     ``L_M`` does not depend on, is divided by ``m``; this keeps the mass matrix
     regular, so the same expressions serve ``mu = 0`` (Garcia's model).
 
+    ``hip_spring=True`` adds a torsional spring between the legs, ``kappa (phi - phi_rest)``
+    per unit foot mass (``kappa = k / (m g l)``): it acts on the swing row, and its
+    reaction on the stance row vanishes with ``mu``.
+
     Returns
     -------
     casadi.Function
-        ``(q=[theta, phi], qd, gamma) -> qdd``.
+        ``(q=[theta, phi], qd, gamma) -> qdd``, or ``(q, qd, gamma, kappa, phi_rest) -> qdd``
+        with the spring.
     """
     q = ca.SX.sym("q", 2)
     qd = ca.SX.sym("qd", 2)
@@ -86,10 +91,16 @@ def equations_of_motion(foot_mass_ratio=0.0):
     foot = lagrange_residual(lambda q_: swing_foot_position(q_[0], q_[1]))
     if not ca.is_equal(ca.simplify(hip[1]), ca.SX(0)):
         raise AssertionError("the hip's Lagrangian must not depend on the interleg angle")
-    residual = ca.vertcat(hip[0] + foot_mass_ratio * foot[0], foot[1])
+    spring = []
+    swing_row = foot[1]
+    if hip_spring:
+        spring = [ca.SX.sym("kappa"), ca.SX.sym("phi_rest")]
+        swing_row = swing_row + spring[0] * (q[1] - spring[1])
+    residual = ca.vertcat(hip[0] + foot_mass_ratio * foot[0], swing_row)
     mass = ca.jacobian(residual, qdd)
     bias = ca.substitute(residual, qdd, ca.DM.zeros(2))
-    return ca.Function("eom", [q, qd, gamma], [-ca.solve(mass, bias)], ["q", "qd", "gamma"], ["qdd"])
+    names = ["q", "qd", "gamma"] + (["kappa", "phi_rest"] if hip_spring else [])
+    return ca.Function("eom", [q, qd, gamma, *spring], [-ca.solve(mass, bias)], names, ["qdd"])
 
 
 def heel_strike_and_push_off():
@@ -147,20 +158,21 @@ def start_energy(theta, thetadot, gamma):
 
 
 # --------------------------------------------------------------------------- hybrid phases
-def _common_outputs(x, t, v, h, phi_minus, energy, phidot_minus, policy=None):
+def _common_outputs(x, t, v, h, phi_minus, energy, phidot_minus, policy=None, swing_state=False):
     """Outputs at heel strike; ``policy = (gain, maximum, K*)`` makes the push-off energy
     depend on the kinetic energy after heel strike (:mod:`symbolic.push_off`), with
-    ``energy`` its nominal value."""
+    ``energy`` its nominal value.  ``swing_state``: the next state carries the swing
+    leg's interleg angle and rate too (a swing leg with dynamics of its own)."""
     transition = heel_strike_and_push_off()
     if policy is not None:
         # the heel-strike loss does not depend on the push-off: K = |v-|^2 / 2 - loss (M = l = 1)
         loss = transition(x[0], x[1], phi_minus, 0.0)[4]
         kinetic = 0.5 * x[1] ** 2 - loss
         energy = policy_energy(energy, policy[0], policy[1], policy[2], kinetic, ca.fmin, ca.fmax)
-    th_p, thd_p, _, _, loss, impulse = transition(x[0], x[1], phi_minus, energy)
+    th_p, thd_p, ph_p, phd_p, loss, impulse = transition(x[0], x[1], phi_minus, energy)
     foot = swing_foot_position(x[0], phi_minus)
     return {
-        "next_state": ca.vertcat(th_p, thd_p),
+        "next_state": ca.vertcat(th_p, thd_p, ph_p, phd_p) if swing_state else ca.vertcat(th_p, thd_p),
         "step_time": t,
         "impact_energy_loss": loss,
         "push_off_impulse": impulse,
@@ -224,6 +236,29 @@ def passive_step_map(steps: int = INTEGRATION_STEPS) -> HybridStep:
         outputs=_common_outputs(x, t, v, h, x[2], ca.SX(0.0), x[3]),
     )
     return HybridStep(phase, f"simple_passive_{steps}", steps=steps)
+
+
+@lru_cache(maxsize=None)
+def spring_swing_step_map(steps: int = INTEGRATION_STEPS) -> HybridStep:
+    """Compiled step map of the walker whose swing leg swings freely on a hip spring.
+
+    State ``v = (theta, thetadot, phi, phidot)`` just after push-off; parameters
+    ``p = [gamma, E_push, kappa, phi_rest, gain, E_max, K*]``.
+    """
+    x, t, v, h = ca.SX.sym("x", 4), ca.SX.sym("t"), ca.SX.sym("v", 4), ca.SX.sym("h")
+    p = ca.SX.sym("p", 7)
+    eom = equations_of_motion(0.0, hip_spring=True)
+    qdd = eom(x[[0, 2]], x[[1, 3]], p[0], p[2], p[3])
+    phase = HybridPhase(
+        state=x, time=t, start=v, floor=h, params=p,
+        lift=v,
+        flow=ca.vertcat(x[1], qdd[0], x[3], qdd[1]),
+        guard=swing_foot_height(x[0], x[2]) + h,
+        armed=-x[2] - SCUFFING_BAND,
+        fallen=_fallen(x[0], p[0]),
+        outputs=_common_outputs(x, t, v, h, x[2], p[1], x[3], policy=p[4:7], swing_state=True),
+    )
+    return HybridStep(phase, f"simple_spring_{steps}", steps=steps)
 
 
 # --------------------------------------------------------------------------- walkers
@@ -337,8 +372,9 @@ class _PointMassWalker:
 
     def _evaluate(self, v, h, jacobian):
         v = np.asarray(v, dtype=float)
-        if v.shape != (2,) or not (math.isfinite(v[0]) and math.isfinite(v[1])):
-            raise ValueError(f"state must be two finite numbers (theta, thetadot), got {v!r}")
+        n = len(self.state_names)
+        if v.shape != (n,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"state must be {n} finite numbers ({', '.join(self.state_names)}), got {v!r}")
         if not math.isfinite(h):
             raise ValueError(f"floor_height must be finite, got {h!r}")
         gamma = self.parameters.slope

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 
 def interleg_rate(normalized_speed: float, step_time: float, interleg_angle: float) -> float:
@@ -122,3 +123,20 @@ def spline_interleg_angle(t, angle0, rate0, knot_times, knot_angles, step_time, 
                + (-2 * s**3 + 3 * s**2) * values[i + 1] + (s**3 - s**2) * h[i] * full[i + 1])
         out = ca.if_else(t < times[i + 1], seg, out)
     return out
+
+
+def fitted_retraction_speed(step_times, interleg_angles, step_time: float, interleg_angle: float) -> tuple:
+    """The effective retraction speed of Fig. 6 from perturbed steps.
+
+    The least-squares line of the interleg angle at heel strike [rad] against the step
+    time over a set of steps; eq. (1) normalizes its slope with the nominal ``T*`` and
+    ``phi*`` (both signed alike as the angles, so the sign convention cancels).
+    Returns ``(effective speed, slope, offset)``; needs three or more steps of
+    different durations.
+    """
+    times, angles = np.asarray(step_times, float), np.asarray(interleg_angles, float)
+    if times.shape != angles.shape or len(times) < 3 or np.ptp(times) == 0:
+        raise ValueError(f"a fit needs three or more steps of different durations, got {len(times)} step times "
+                         f"and {len(angles)} angles")
+    slope, offset = np.polyfit(times, angles, 1)
+    return float(normalized_retraction_speed(slope, step_time, interleg_angle)), float(slope), float(offset)

@@ -132,3 +132,19 @@ def test_the_optimize_command(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "linsys.optimize", "--parameters", "knee_stiffness"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "knee_stiffness" in bad.stderr
+
+
+def test_the_spring_walkers_gradient_follows_its_redesigned_rest_angle():
+    """d(1/GSN)/d kappa carries d rest / d kappa from the design condition T(v*, p) = T*."""
+    problem = DesignProblem(names=("hip_stiffness", "push_off_gain"), model="spring")
+    x = np.array([0.2, 0.3])
+    e = problem.evaluate(x)
+    for k in range(2):
+        h = np.eye(2)[k] * 1e-5
+        fd = (problem.evaluate(x + h).inverse_gsn_mm - problem.evaluate(x - h).inverse_gsn_mm) / 2e-5
+        assert e.gradient[k] == pytest.approx(fd, rel=1e-4)
+    optimum = optimize_design(names=("hip_stiffness",), model="spring")
+    scan = {k: DesignProblem(names=("hip_stiffness",), model="spring").evaluate([k]).inverse_gsn_mm
+            for k in (optimum.parameters["hip_stiffness"] - 0.01, optimum.parameters["hip_stiffness"] + 0.01)}
+    assert all(value < optimum.inverse_gsn_mm for value in scan.values())
+    assert optimum.jacobian_evaluations <= 25
