@@ -14,6 +14,7 @@ from symbolic.models import MODELS as WALKER_MODELS
 from symbolic.realistic_walker import NominalGait, RealisticSetup, RealisticWalkerParameters, designed_walker
 from symbolic.simple_walker import PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters, passive_gaits
 
+from .step_to_step import PAPER_DISTURBANCES, PAPER_INDICATORS, parse_disturbances, parse_indicators
 from .sweep import analyse_gait, retraction_sweep
 
 MODELS = tuple(WALKER_MODELS)
@@ -132,11 +133,52 @@ def gsn_parser() -> argparse.ArgumentParser:
                    help="simple and passive models: leg length [m], converts floor heights to metres (1.0); "
                         "the realistic model's is Table I's 0.62 m")
     add_time_step_option(p)
+    add_push_off_options(p)
+    p.add_argument("--disturbances", type=_disturbances, default=PAPER_DISTURBANCES,
+                   help="the GSN's disturbances NAME[:SCALE],...: floor_height [m], hip_impulse [m/s] "
+                        "(floor_height: the paper's)")
+    p.add_argument("--indicators", type=_indicators, default=PAPER_INDICATORS,
+                   help="the GSN's gait indicators NAME[:FAILURE],...: step_time, step_length, each weighted by "
+                        "FAILURE times its nominal value (step_time:0.2, the paper's)")
     p.add_argument("--out", type=Path, default=Path("figures"), help="folder for the figures (figures/)")
     p.add_argument("--no-figures", action="store_true", help="do not write figures")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     add_execution_options(p, "default: in this process, the sweep takes seconds")
     return p
+
+
+def add_push_off_options(p):
+    p.add_argument("--push-off-gain", type=_finite("push-off gain"), default=0.0,
+                   help="state-dependent push-off: energy per unit of kinetic-energy deficit after heel strike "
+                        "(0: the paper's constant push-off)")
+    p.add_argument("--push-off-maximum", type=_positive("push-off maximum"), default=None,
+                   help="largest push-off energy (M g l for simple, J for realistic; default: no limit)")
+
+
+def _finite(name):
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        return value
+    return parse
+
+
+def _disturbances(text):
+    try:
+        return parse_disturbances(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _indicators(text):
+    try:
+        return parse_indicators(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _pairs(values):
@@ -162,8 +204,20 @@ def _gait_record(analysis, **extra):
 
 def _simple_walker_factory(args):
     base = SimpleWalkerParameters(step_length=args.step_length, froude=args.froude,
-                                  slope=0.0 if args.slope is None else args.slope, leg_length=args.leg_length)
-    return WalkerAtSpeed(base)
+                                  slope=0.0 if args.slope is None else args.slope, leg_length=args.leg_length,
+                                  push_off_gain=getattr(args, "push_off_gain", 0.0),
+                                  push_off_maximum=getattr(args, "push_off_maximum", None))
+    return WalkerAtSpeed(base, *_gsn_choice(args))
+
+
+def _gsn_choice(args):
+    return (tuple(getattr(args, "disturbances", PAPER_DISTURBANCES)),
+            tuple(getattr(args, "indicators", PAPER_INDICATORS)))
+
+
+def _with_choice(walker, disturbances, indicators):
+    walker.gsn_disturbances, walker.gsn_indicators = disturbances, indicators
+    return walker
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,9 +225,12 @@ class WalkerAtSpeed:
     """Picklable ``speed -> SimpleWalker`` for sweeps that run on other processes."""
 
     base: SimpleWalkerParameters
+    disturbances: tuple = PAPER_DISTURBANCES
+    indicators: tuple = PAPER_INDICATORS
 
     def __call__(self, speed):
-        return SimpleWalker(self.base, retraction_speed=float(speed))
+        return _with_choice(SimpleWalker(self.base, retraction_speed=float(speed)), self.disturbances,
+                            self.indicators)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -181,16 +238,22 @@ class RealisticAtSpeed:
     """Picklable ``speed -> realistic walker`` with the nominal gait solved at that speed."""
 
     base: RealisticSetup
+    disturbances: tuple = PAPER_DISTURBANCES
+    indicators: tuple = PAPER_INDICATORS
 
     def __call__(self, speed):
-        return designed_walker(dataclasses.replace(self.base, retraction_speed=float(speed)))
+        return _with_choice(designed_walker(dataclasses.replace(self.base, retraction_speed=float(speed))),
+                            self.disturbances, self.indicators)
 
 
 def _realistic_factory(args, prog):
     if args.slope is not None:
         raise SystemExit(f"{prog}: error: --slope applies to the simple and passive models only")
     try:
-        return RealisticAtSpeed(RealisticSetup(step_length=args.step_length, froude=args.froude, dt=args.dt))
+        return RealisticAtSpeed(RealisticSetup(step_length=args.step_length, froude=args.froude, dt=args.dt,
+                                               push_off_gain=getattr(args, "push_off_gain", 0.0),
+                                               push_off_maximum=getattr(args, "push_off_maximum", None)),
+                                *_gsn_choice(args))
     except ValueError as exc:
         raise SystemExit(f"{prog}: error: {exc}") from None
 
@@ -342,6 +405,7 @@ def rejection_parser() -> argparse.ArgumentParser:
     p.add_argument("--froude", type=_positive("Froude number"), default=0.16, help="nominal Froude number")
     p.add_argument("--leg-length", type=_positive("leg length"), default=1.0, help="leg length [m] (1.0)")
     add_time_step_option(p)
+    add_push_off_options(p)
     p.add_argument("--out", type=Path, default=Path("rejection"),
                    help="folder for finished results (reused by reruns) and the figure (rejection/)")
     p.add_argument("--no-figures", action="store_true", help="do not write the figure")
@@ -362,9 +426,16 @@ def run_rejection(args) -> dict:
     try:
         if args.model == "realistic":
             parameters = {"step_length": args.step_length, "froude": args.froude, "dt": args.dt}
-            RealisticSetup(**parameters)
         else:
             parameters = {"step_length": args.step_length, "froude": args.froude, "leg_length": args.leg_length}
+        # only when asked, so that finished results of the constant push-off keep their keys
+        if args.push_off_gain:
+            parameters["push_off_gain"] = args.push_off_gain
+        if args.push_off_maximum is not None:
+            parameters["push_off_maximum"] = args.push_off_maximum
+        if args.model == "realistic":
+            RealisticSetup(**parameters)
+        else:
             SimpleWalker(SimpleWalkerParameters(**parameters))
     except ValueError as exc:
         raise SystemExit(f"python -m linsys.rejection: error: {exc}") from None

@@ -1,11 +1,14 @@
 """Passive swing-leg retraction against the prescribed trajectory, at the same effective speed.
 
-    python -m linsys.passive_retraction [--stiffness=0.05:0.5:0.05] [--steps 300] [--roughness-mm 0.5]
-                                        [--seed 0] [--out figures/] [--json]
+    python -m linsys.passive_retraction [--model simple|realistic] [--stiffness=0.05:0.5:0.05]
+                                        [--damping D] [--steps 300] [--roughness-mm 0.5] [--seed 0]
+                                        [--out figures/] [--json]
 
-For each hip-spring stiffness of the simple walker with a freely swinging, sprung
-swing leg (:mod:`symbolic.spring_swing_walker`, the same nominal gait at every
-stiffness) this gives its Floquet multipliers and 1/GSN, the swing leg's own
+For each hip-spring stiffness of a walker whose swing leg swings freely on a hip spring
+(simple: :mod:`symbolic.spring_swing_walker`, kappa = k/(m g l); realistic: the hip
+a spring and damper in swing instead of the trajectory, k in N m/rad; both with the
+rest angle solved for the same nominal gait at every stiffness) this gives its
+Floquet multipliers and 1/GSN, the swing leg's own
 normalized speed at the nominal heel strike, and the effective retraction speed
 measured as Fig. 6 measures it on Meta: the slope of the interleg angle at heel
 strike against the step time over ``steps`` steps on a seeded rough floor,
@@ -25,9 +28,10 @@ import numpy as np
 
 from symbolic.fixed_point import FixedPointNotFound, fixed_point
 from symbolic.floor import floor_heights, floor_normals
+from symbolic.realistic_walker import GaitDesignFailed, RealisticSetup, designed_walker
 from symbolic.simple_walker import SimpleWalker
 from symbolic.spring_swing_walker import NoSpringDesign, SpringSwingParameters, SpringSwingWalker
-from symbolic.swing_leg import fitted_retraction_speed
+from symbolic.swing_leg import fitted_retraction_speed, normalized_retraction_speed
 
 from .gait_sensitivity import UnstableGait, inverse_gsn_mm
 from .step_to_step import step_to_step_system
@@ -52,31 +56,46 @@ class PassiveRetraction:
     reason: str | None = None
 
 
-def _prescribed(speed: float) -> float | None:
+def _prescribed(speed: float, model: str = "simple") -> float | None:
     try:
-        w = SimpleWalker(retraction_speed=speed)
+        w = SimpleWalker(retraction_speed=speed) if model == "simple" else \
+            designed_walker(RealisticSetup(retraction_speed=speed))
         return inverse_gsn_mm(step_to_step_system(w, fixed_point(w)))
-    except (UnstableGait, FixedPointNotFound):
+    except (UnstableGait, FixedPointNotFound, GaitDesignFailed):
         return None
 
 
-def analyse_stiffness(stiffness: float, steps: int = 300, roughness_mm: float = 0.5, seed: int = 0,
-                      leg_length: float = 1.0) -> PassiveRetraction:
-    """Design, analyse and walk the spring walker of one stiffness (see the module docstring)."""
-    frequency = math.sqrt(1.0 + stiffness)
-    try:
+def _spring_walker(model, stiffness, damping, leg_length):
+    """The walker, its nominal (T*, phi*) and its swing leg's own speed at heel strike."""
+    if model == "simple":
         walker = SpringSwingWalker(SpringSwingParameters(hip_stiffness=stiffness, leg_length=leg_length))
         gait = fixed_point(walker)
-    except (NoSpringDesign, FixedPointNotFound) as exc:
-        return PassiveRetraction(stiffness, frequency, None, (), None, None, None, None, reason=str(exc))
+        return walker, gait, walker.nominal.step_time, walker.nominal.interleg_angle, walker.rest_angle, \
+            walker.swing_retraction_speed
+    walker = designed_walker(RealisticSetup(hip_stiffness=stiffness, hip_damping=damping))
+    gait = fixed_point(walker)
+    c = walker.control
+    # the section sits just before heel strike: its interleg rate is the landing one
+    swing = normalized_retraction_speed(float(gait.state[walker.state_names.index("phidot")]), c.step_time,
+                                        c.interleg_angle)
+    return walker, gait, c.step_time, c.interleg_angle, c.hip_spring_rest, swing
+
+
+def analyse_stiffness(stiffness: float, steps: int = 300, roughness_mm: float = 0.5, seed: int = 0,
+                      leg_length: float = 1.0, model: str = "simple", damping: float = 0.0) -> PassiveRetraction:
+    """Design, analyse and walk the spring walker of one stiffness (see the module docstring)."""
+    frequency = math.sqrt(1.0 + stiffness) if model == "simple" else math.nan
+    try:
+        walker, gait, T_star, phi_star, rest, swing = _spring_walker(model, stiffness, damping, leg_length)
+    except (NoSpringDesign, FixedPointNotFound, GaitDesignFailed) as exc:
+        return PassiveRetraction(stiffness, frequency, None, (), None, None, None, None,
+                                 reason=getattr(exc, "reason", str(exc)))
     system = step_to_step_system(walker, gait)
     moduli = tuple(float(m) for m in sorted(np.abs(np.linalg.eigvals(system.A)), reverse=True))
-    swing = walker.swing_retraction_speed
     try:
         inverse = inverse_gsn_mm(system)
     except UnstableGait as exc:
-        return PassiveRetraction(stiffness, frequency, walker.rest_angle, moduli, None, swing, None, None,
-                                 reason=str(exc))
+        return PassiveRetraction(stiffness, frequency, rest, moduli, None, swing, None, None, reason=str(exc))
     sigma = roughness_mm / 2 / 1000 / walker.length_unit
     heights = next(iter(floor_heights(floor_normals(seed, 1, steps), sigma, "differences")))
     v, times, angles = gait.state, [], []
@@ -87,22 +106,20 @@ def analyse_stiffness(stiffness: float, steps: int = 300, roughness_mm: float = 
         times.append(step.step_time)
         angles.append(step.output("interleg_angle"))
         v = step.next_state
-    nominal = walker.nominal
-    effective = fitted_retraction_speed(times, angles, nominal.step_time, nominal.interleg_angle)[0] \
-        if len(times) >= 3 else None
-    return PassiveRetraction(stiffness, frequency, walker.rest_angle, moduli, inverse, swing, effective,
-                             _prescribed(effective) if effective is not None else None, len(times),
+    effective = fitted_retraction_speed(times, angles, T_star, phi_star)[0] if len(times) >= 3 else None
+    return PassiveRetraction(stiffness, frequency, rest, moduli, inverse, swing, effective,
+                             _prescribed(effective, model) if effective is not None else None, len(times),
                              None if len(times) == steps else f"fell after {len(times)} steps")
 
 
-def figure(rows, out: Path) -> Path:
+def figure(rows, out: Path, model: str = "simple") -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    speeds = np.linspace(-0.84, 0.12, 25)
-    prescribed = [_prescribed(float(s)) for s in speeds]
+    speeds = np.linspace(-0.84, 0.12, 25) if model == "simple" else np.linspace(-1.3, 0.3, 17)
+    prescribed = [_prescribed(float(s), model) for s in speeds]
     fig, ax = plt.subplots(figsize=(5.2, 3.6))
     ax.plot(speeds, [np.nan if p is None else p for p in prescribed], "k-", label="prescribed trajectory (sweep)")
     ok = [r for r in rows if r.inverse_gsn_mm is not None and r.effective_speed is not None]
@@ -112,12 +129,13 @@ def figure(rows, out: Path) -> Path:
         ax.annotate(f"κ={r.hip_stiffness:g}", (r.effective_speed, r.inverse_gsn_mm), fontsize=7,
                     textcoords="offset points", xytext=(4, 4))
     ax.set_xlabel("effective normalized retraction speed [-]")
-    ax.set_ylabel("1/GSN [mm] (l = 1 m)")
+    ax.set_ylabel("1/GSN [mm]" + (" (l = 1 m)" if model == "simple" else ""))
+    ax.set_title(f"{model} walker: a hip spring against the prescribed trajectory", fontsize=9)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     out.mkdir(parents=True, exist_ok=True)
-    path = out / "passive_retraction.png"
+    path = out / f"passive_retraction_{model}.png"
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
@@ -139,20 +157,30 @@ def _grid(text: str) -> np.ndarray:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m linsys.passive_retraction", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--stiffness", type=_grid, default=_grid("0.05:0.5:0.05"),
-                        help="hip stiffnesses kappa = k/(m g l): START:STOP:STEP or a comma list (0.05:0.5:0.05)")
-    parser.add_argument("--steps", type=int, default=300, help="rough-floor steps for the Fig. 6 fit (300)")
+    parser.add_argument("--model", choices=("simple", "realistic"), default="simple", help="walker (simple)")
+    parser.add_argument("--stiffness", type=_grid, default=None,
+                        help="hip stiffnesses: START:STOP:STEP or a comma list; simple: kappa = k/(m g l) "
+                             "(0.05:0.5:0.05), realistic: N m/rad (8:16:1)")
+    parser.add_argument("--damping", type=float, default=1.0,
+                        help="realistic: the hip spring's damping [N m s/rad] (1.0)")
+    parser.add_argument("--steps", type=int, default=None,
+                        help="rough-floor steps for the Fig. 6 fit (simple 300, realistic 100)")
     parser.add_argument("--roughness-mm", type=float, default=0.5, help="2 sigma of the floor differences [mm] (0.5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the floor (0)")
     parser.add_argument("--out", type=Path, default=Path("figures"), help="folder for the figure (figures/)")
     parser.add_argument("--no-figures", action="store_true")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     args = parser.parse_args(argv)
-    if args.steps < 3 or not args.roughness_mm > 0:
-        parser.error(f"--steps must be at least 3 and --roughness-mm positive, got {args.steps} and "
-                     f"{args.roughness_mm}")
-    rows = [analyse_stiffness(float(k), args.steps, args.roughness_mm, args.seed) for k in args.stiffness]
-    path = None if args.no_figures else figure(rows, args.out)
+    if args.stiffness is None:
+        args.stiffness = _grid("0.05:0.5:0.05" if args.model == "simple" else "8:16:1")
+    if args.steps is None:
+        args.steps = 300 if args.model == "simple" else 100
+    if args.steps < 3 or not args.roughness_mm > 0 or args.damping < 0:
+        parser.error(f"--steps must be at least 3, --roughness-mm positive and --damping >= 0, got {args.steps}, "
+                     f"{args.roughness_mm} and {args.damping}")
+    rows = [analyse_stiffness(float(k), args.steps, args.roughness_mm, args.seed, model=args.model,
+                              damping=args.damping) for k in args.stiffness]
+    path = None if args.no_figures else figure(rows, args.out, args.model)
     if args.json:
         json.dump({"rows": [r.__dict__ for r in rows], "figure": str(path) if path else None}, sys.stdout, indent=2)
         print()

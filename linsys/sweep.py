@@ -21,7 +21,7 @@ from symbolic.fixed_point import FixedPoint, FixedPointNotFound, fixed_point
 from .floquet import FloquetAnalysis, floquet_analysis
 from .gait_sensitivity import UnstableGait, inverse_gsn_mm
 from .impulse_response import ImpulseResponse, first_step_energy_share, linear_impulse_response
-from .step_to_step import StepToStepSystem, step_to_step_system
+from .step_to_step import PAPER_DISTURBANCES, PAPER_INDICATORS, StepToStepSystem, step_to_step_system
 
 
 @dataclass(frozen=True)
@@ -48,13 +48,17 @@ class GaitAnalysis:
 
 
 def analyse_gait(walker, guess=None) -> GaitAnalysis:
-    """Fixed point, Floquet modes, (A, B, C, D), 1/GSN and the linear impulse response."""
+    """Fixed point, Floquet modes, (A, B, C, D), 1/GSN and the linear impulse response.
+
+    The GSN's disturbances and indicators are the walker's ``gsn_disturbances`` and
+    ``gsn_indicators`` when it has them (set by the command-line factories), else the paper's."""
     try:
         fp = fixed_point(walker, guess)
     except FixedPointNotFound as exc:
         return GaitAnalysis(walker, None, None, None, None, None, exc.reason)
     floquet = floquet_analysis(walker, fp)
-    system = step_to_step_system(walker, fp)
+    system = step_to_step_system(walker, fp, disturbances=getattr(walker, "gsn_disturbances", PAPER_DISTURBANCES),
+                                 indicators=getattr(walker, "gsn_indicators", PAPER_INDICATORS))
     try:
         inverse = inverse_gsn_mm(system)
     except UnstableGait:

@@ -27,6 +27,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
+from .push_off import PushOffPolicy
 from .seven_link import (HEEL, HIP, KNEE_LATCH, KNEE_STOP, N_ANCHORS, TOE, RealisticWalkerParameters,
                          shared_mechanics)
 from .swing_leg import interleg_rate, spline_interleg_angle
@@ -50,8 +51,17 @@ class RealisticControl:
     hip_gains : tuple               (Kp [N m/rad], Kd [N m s/rad])
     ankle_gains : tuple             swing ankle (Kp, Kd)
     swing_ankle_angle : float       foot angle relative to the lower leg in swing [rad]
-    push_off_torque : float         [N m]
+    push_off_torque : float         [N m] (the nominal one, with a push-off policy)
     push_off_range : float          ankle rotation during push-off [rad]
+    push_off_gain : float           the push-off policy's gain [-] (:mod:`symbolic.push_off`;
+                                    0: constant torque, as in the paper)
+    push_off_maximum : float|None   the policy's largest push-off energy [J]; None for no limit
+    nominal_kinetic_energy : float  K* just after the nominal heel strike [J] (set by
+                                    :func:`designed_walker`)
+    hip_spring : float or None      passive retraction by design: in swing the hip is a
+                                    torsional spring of this stiffness [N m/rad] to the rest
+                                    angle ``hip_spring_rest`` [rad] with ``hip_spring_damping``
+                                    [N m s/rad], instead of tracking the trajectory (None)
     """
 
     retraction_speed: float = -0.5
@@ -64,6 +74,25 @@ class RealisticControl:
     swing_ankle_angle: float = 0.3
     push_off_torque: float = 3.0
     push_off_range: float = 0.4
+    push_off_gain: float = 0.0
+    push_off_maximum: float | None = None
+    nominal_kinetic_energy: float = 0.0
+    hip_spring: float | None = None
+    hip_spring_rest: float = 0.0
+    hip_spring_damping: float = 0.0
+
+    @property
+    def push_off(self) -> PushOffPolicy:
+        return PushOffPolicy(self.push_off_gain, self.push_off_maximum)
+
+    def push_off_torque_for(self, kinetic_energy: float) -> float:
+        """The ankle torque [N m] of the policy after a heel strike that left ``kinetic_energy``
+        [J]: the constant torque over the fixed range does the policy's work."""
+        if not self.push_off_gain:
+            return self.push_off_torque
+        work = self.push_off.energy(self.push_off_torque * self.push_off_range, self.nominal_kinetic_energy,
+                                    kinetic_energy)
+        return work / self.push_off_range
 
 
 #: layout of the realistic torque law's parameter vector (times in seconds after heel strike)
@@ -98,6 +127,12 @@ def swing_parameters(control: RealisticControl, start_angle, start_rate, start_t
     The spline starts there from the actual interleg angle and rate; knot times are
     fractions of T* after heel strike, as on Meta, given to the spline on its own clock."""
     c, s = control, start_time
+    if c.hip_spring is not None:
+        # a spline through the rest angle alone is the rest angle: the PD is a spring and damper
+        rest = c.hip_spring_rest
+        return np.array([0.0, c.hip_spring, c.hip_spring_damping, *c.ankle_gains, c.swing_ankle_angle, rest, 0.0,
+                         c.step_time - s, rest, 0.0, c.knot_fraction * c.step_time - s,
+                         c.extra_knot[0] * c.step_time - s, rest, s])
     rate = interleg_rate(c.retraction_speed, c.step_time, c.interleg_angle)
     return np.array([0.0, *c.hip_gains, *c.ankle_gains, c.swing_ankle_angle, start_angle, start_rate,
                      c.step_time - s, c.interleg_angle, rate, c.knot_fraction * c.step_time - s,
@@ -286,9 +321,11 @@ class RealisticWalker:
             events.append(event)
             loss = event[3]
         ankle_end = q[8] - q[7] - c.push_off_range
+        push = push_off_parameters(c)
+        push[0] = c.push_off_torque_for(self.kinetic_energy(q, qd))
         try:
             q, qd, active, anchors, ev, t = m.simulate_until(
-                q, qd, active, anchors, max_time, law_parameters=push_off_parameters(c),
+                q, qd, active, anchors, max_time, law_parameters=push,
                 witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end, **options)
         except (RuntimeError, np.linalg.LinAlgError) as exc:  # no admissible contacts, diverging: tumbling
             return fall_of(exc, 0.0, qd)
@@ -467,6 +504,16 @@ class RealisticWalker:
         return Step(result.next_state, result.step_time, result.impact_energy_loss, result.values, result.index,
                     np.column_stack(columns), jacobian_error=float(max(errors)) if errors else None)
 
+    def with_control(self, control: RealisticControl) -> "RealisticWalker":
+        """The same walker with other controller parameters."""
+        return RealisticWalker(self.parameters, control, dt=self.dt, hold=self.hold,
+                               event_tolerance=self.event_tolerance)
+
+    def kinetic_energy(self, q, qd) -> float:
+        """``qd^T M qd / 2`` [J]."""
+        M = self.mechanics.terms(q, qd, np.zeros(3), np.zeros(N_ANCHORS))[0]
+        return float(0.5 * qd @ M @ qd)
+
     def _step_values(self, v, floor_height):
         try:
             start = self.section_state(v)
@@ -601,7 +648,8 @@ def design_gait(walker: RealisticWalker, gait: NominalGait = NominalGait(), tol:
     Newton iteration on ``z = (v, push_off_torque, phi*)`` for ``P(v) = v``, step
     time = T* and step length = L*, with a forward-difference Jacobian; the
     controller's T* is set to the target first.  Returns ``(walker, v)``: a walker with
-    the solved controller and its fixed point.
+    the solved controller and its fixed point.  With a hip spring the rest angle is
+    solved instead of phi*, and phi* is then the interleg angle the gait lands with.
 
     Raises
     ------
@@ -612,9 +660,11 @@ def design_gait(walker: RealisticWalker, gait: NominalGait = NominalGait(), tol:
     T_star = gait.step_time(p)
     L_star = gait.step_length * p.leg_length
 
+    spring = walker.control.hip_spring is not None
+    free = "hip_spring_rest" if spring else "interleg_angle"
+
     def make(z):
-        control = replace(walker.control, step_time=T_star, push_off_torque=float(z[-2]),
-                          interleg_angle=float(z[-1]))
+        control = replace(walker.control, step_time=T_star, push_off_torque=float(z[-2]), **{free: float(z[-1])})
         return RealisticWalker(p, control, dt=walker.dt, hold=walker.hold, event_tolerance=walker.event_tolerance)
 
     def residual(z):
@@ -625,12 +675,15 @@ def design_gait(walker: RealisticWalker, gait: NominalGait = NominalGait(), tol:
         return np.concatenate([step.next_state - z[:-2], [(step.step_time - T_star) / T_star,
                                                           (step.output("step_length") - L_star) / L_star]])
 
-    z = np.concatenate([walker.nominal_state, [walker.control.push_off_torque, walker.control.interleg_angle]])
+    z = np.concatenate([walker.nominal_state, [walker.control.push_off_torque, getattr(walker.control, free)]])
     r = residual(z)
     steps = np.array([*walker.difference_steps[:-1], 1e-6, 1e-6])
     for _ in range(max_iterations):
         if np.max(np.abs(r)) < tol:
             w = make(z)
+            if spring:
+                landed = w.step(z[:-2]).output("interleg_angle")
+                w = w.with_control(replace(w.control, interleg_angle=float(landed)))
             return w, z[:-2]
         J = np.empty((len(r), len(z)))
         for i, eps in enumerate(steps):
@@ -667,25 +720,61 @@ class RealisticSetup:
     froude : float             nominal ``v / sqrt(g l)`` [-] (0.16)
     dt : float                 integration time step [s] (4e-3: every event is located to 1e-12 s,
                                so the time step sets only the RK4 error, 4e-7 s in a step time)
+    push_off_gain : float      the push-off policy's gain [-] (0: the paper's constant push-off)
+    push_off_maximum : float or None   its largest push-off energy [J]
+    hip_stiffness : float or None      a hip spring in swing instead of the trajectory [N m/rad]
+                               (passive retraction by design; its rest angle is solved)
+    hip_damping : float        the hip spring's damping [N m s/rad]
     """
 
     retraction_speed: float = -0.5
     step_length: float = 0.54
     froude: float = 0.16
     dt: float = 4e-3
+    push_off_gain: float = 0.0
+    push_off_maximum: float | None = None
+    hip_stiffness: float | None = None
+    hip_damping: float = 0.0
 
     def __post_init__(self):
+        if self.hip_stiffness is not None and not (isinstance(self.hip_stiffness, (int, float))
+                                                   and self.hip_stiffness > 0):
+            raise ValueError(f"hip_stiffness must be positive [N m/rad] or None, got {self.hip_stiffness!r}")
+        if not (isinstance(self.hip_damping, (int, float)) and self.hip_damping >= 0):
+            raise ValueError(f"hip_damping must be >= 0 [N m s/rad], got {self.hip_damping!r}")
         if not (isinstance(self.retraction_speed, (int, float)) and math.isfinite(self.retraction_speed)):
             raise ValueError(f"retraction_speed must be a finite number, got {self.retraction_speed!r}")
         if not 0 < self.dt <= 0.01:
             raise ValueError(f"dt must lie in (0, 0.01] s, got {self.dt!r}")
         NominalGait(self.step_length, self.froude)
+        PushOffPolicy(self.push_off_gain, self.push_off_maximum)   # checks the policy fields
 
 
 def designed_walker(setup: RealisticSetup = RealisticSetup()) -> RealisticWalker:
-    """The realistic walker at ``setup.retraction_speed`` with its nominal gait solved."""
-    walker = RealisticWalker(control=RealisticControl(retraction_speed=float(setup.retraction_speed)), dt=setup.dt)
+    """The realistic walker at ``setup.retraction_speed`` with its nominal gait solved.
+
+    The gait is designed with the constant push-off; a push-off policy is then attached
+    with ``K*`` from that gait's heel strike, so that it adds the nominal work there and
+    the nominal gait stays the fixed point."""
+    control = RealisticControl(retraction_speed=float(setup.retraction_speed))
+    if setup.hip_stiffness is not None:
+        # start the rest angle's search where the trajectory's line would land
+        control = replace(control, hip_spring=float(setup.hip_stiffness), hip_spring_damping=float(setup.hip_damping),
+                          hip_spring_rest=control.interleg_angle)
+    walker = RealisticWalker(control=control, dt=setup.dt)
     designed, state = design_gait(walker, NominalGait(setup.step_length, setup.froude))
+    if setup.push_off_gain or setup.push_off_maximum is not None:
+        c = designed.control
+        if setup.push_off_maximum is not None and setup.push_off_maximum < c.push_off_torque * c.push_off_range:
+            raise ValueError(f"push_off_maximum {setup.push_off_maximum} J is below the nominal gait's push-off "
+                             f"work {c.push_off_torque * c.push_off_range:.4g} J")
+        q, qd, active, anchors, pending = designed.section_state(state)
+        qd, active, _ = designed.mechanics.make_contacts(q, qd, active, list(pending), anchors)
+        q, qd = designed.mechanics.project(q, qd, active, anchors)     # as walk_step does
+        kinetic = designed.kinetic_energy(q, qd)
+        designed = designed.with_control(replace(c, push_off_gain=float(setup.push_off_gain),
+                                                 push_off_maximum=setup.push_off_maximum,
+                                                 nominal_kinetic_energy=kinetic))
     designed._nominal_state = state
     designed.setup = setup
     return designed

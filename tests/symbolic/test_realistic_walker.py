@@ -120,3 +120,26 @@ def test_the_walker_walks_random_floors_with_its_full_state(designed, gait):
     assert done == 2 and fall.kind is FallKind.FORWARD
     done, fall = designed.walk(gait.state, [0.0, -0.01, 0.0, 0.0])
     assert done == 2 and fall.kind is FallKind.BACKWARD
+
+
+def test_a_push_off_policy_keeps_the_realistic_gait_and_changes_its_gsn():
+    """Issue 7 on the seven-link walker: the policy adds the nominal work on the nominal gait."""
+    from linsys.gait_sensitivity import inverse_gsn_mm
+
+    constant = designed_walker(RealisticSetup(retraction_speed=0.0))
+    policy = designed_walker(RealisticSetup(retraction_speed=0.0, push_off_gain=1.0))
+    assert policy.control.nominal_kinetic_energy > 0
+    step = policy.step(constant.nominal_state)
+    assert np.max(np.abs(step.next_state - constant.nominal_state)) < 1e-9
+    gains = [inverse_gsn_mm(step_to_step_system(w, fixed_point(w))) for w in (constant, policy)]
+    assert gains[1] > 1.5 * gains[0]
+
+
+def test_a_hip_spring_instead_of_the_trajectory_walks_the_nominal_gait():
+    """Passive retraction by design on the seven-link walker: the rest angle is solved."""
+    walker = designed_walker(RealisticSetup(hip_stiffness=10.0, hip_damping=1.0))
+    gait = fixed_point(walker)
+    assert gait.residual < 1e-8
+    assert gait.step_time == pytest.approx(walker.control.step_time, rel=1e-8)
+    assert walker.control.hip_spring == 10.0 and 0.0 < walker.control.hip_spring_rest < 0.6
+    assert gait.step.output("interleg_angle") == pytest.approx(walker.control.interleg_angle, rel=1e-9)

@@ -66,4 +66,4 @@ def test_the_passive_retraction_command(tmp_path):
     assert stable["inverse_gsn_mm"] > 2.0 and stable["effective_speed"] < 0 < stable["swing_speed"]
     assert stable["prescribed_inverse_gsn_mm"] > stable["inverse_gsn_mm"]
     assert unstable["inverse_gsn_mm"] is None and unstable["multipliers"][0] > 1
-    assert (tmp_path / "passive_retraction.png").exists()
+    assert (tmp_path / "passive_retraction_simple.png").exists()
