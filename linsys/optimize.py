@@ -12,12 +12,19 @@ gradient from the derivative of its Lyapunov equation
 the stability margin (every Floquet multiplier inside ``1 - margin``; its gradient
 from the multipliers' eigenvectors) and the bounds.
 
-Design parameters (:data:`DESIGN_PARAMETERS`): the normalized retraction speed of eq.
-(1) and the push-off policy's gain (:mod:`symbolic.push_off`).  Both leave the nominal
-gait where it is (the trajectory passes through the nominal heel-strike point, and
-the policy adds the nominal energy on the nominal gait), so the fixed point stays the
-designed one and moves only in rounding; the code still follows it by Newton
-iteration and carries its derivative, so a parameter that moves it needs no change.
+Design parameters (:data:`DESIGN_PARAMETERS`), per model (:data:`MODEL_PARAMETERS`):
+
+* simple: the normalized retraction speed of eq. (1), the push-off policy's gain
+  (:mod:`symbolic.push_off`), the nominal step length [l] and step time [sqrt(l/g)];
+* spring (:mod:`symbolic.spring_swing_walker`): the hip stiffness and the push-off gain.
+
+Retraction speed and gain leave the nominal gait where it is.  Step length, step time
+and stiffness re-design the walker, and the derivatives of what the design solves
+(push-off energy and K*; the spring's rest angle) come from the design conditions
+differentiated exactly (the fixed point keeps T*).  The fixed point is followed by
+Newton iteration with its derivative ``(I - A)^-1 dF/dp dp/dtheta``, and the GSN's
+weights move with the nominal indicators (0.2 T*).  Every derivative is CasADi's; the
+tests check them against central differences of the whole chain.
 """
 from __future__ import annotations
 
@@ -44,9 +51,12 @@ DESIGN_PARAMETERS = {
     "retraction_speed": ((-1.5, 1.0), "normalized retraction speed of eq. (1) [-] (simple)"),
     "push_off_gain": ((-1.0, 3.0), "push-off energy per unit of kinetic-energy deficit after heel strike [-]"),
     "hip_stiffness": ((0.05, 0.5), "hip spring per unit foot mass, k/(m g l) [-] (spring)"),
+    "step_length": ((0.3, 0.9), "nominal step length [leg lengths] (simple)"),
+    "step_time": ((2.0, 5.0), "nominal step time [sqrt(l/g)] (simple)"),
 }
 #: the design parameters of each model
-MODEL_PARAMETERS = {"simple": ("retraction_speed", "push_off_gain"), "spring": ("hip_stiffness", "push_off_gain")}
+MODEL_PARAMETERS = {"simple": ("retraction_speed", "push_off_gain", "step_length", "step_time"),
+                    "spring": ("hip_stiffness", "push_off_gain")}
 
 
 class DesignError(ValueError):
@@ -54,30 +64,89 @@ class DesignError(ValueError):
 
 
 class SimpleDesign:
-    """The prescribed-swing simple walker: the design enters its step map's parameters linearly."""
+    """The prescribed-swing simple walker.
+
+    Retraction speed and push-off gain enter its step map's parameters linearly and
+    keep the nominal gait.  The nominal step length and step time move the gait: the
+    walker is designed anew (its push-off energy E0 and post-strike kinetic energy K*
+    follow), and their derivatives come from the design conditions, differentiated
+    exactly: the fixed point keeps the step time ``T*`` and ``K* = K(v*, p)``.
+    """
 
     model = "simple"
+    #: step-map parameter indices: [gamma, E0, T*, phi*, rate, t_knot, gain, E_max, K*]
+    E0, T_STAR, PHI_STAR, RATE, T_KNOT, GAIN, K_STAR = 1, 2, 3, 4, 5, 6, 8
 
     def __init__(self, parameters=None):
         self.base = SimpleWalker(parameters or SimpleWalkerParameters())
 
     def walker(self, values: dict):
-        return SimpleWalker(replace(self.base.parameters, **values))
+        values = dict(values)
+        L = values.pop("step_length", self.base.parameters.step_length)
+        T = values.pop("step_time", self.base.nominal_step_time)
+        return SimpleWalker(replace(self.base.parameters, step_length=float(L), froude=float(L / T), **values))
 
     def p_vector(self, values: dict):
-        """The step map's parameters of a design, and a function of the step's Jacobian that
-        gives their derivatives (n_p x n_design)."""
-        p = self.base._p.copy()
-        nominal = self.base.nominal
-        slopes = {"retraction_speed": (4, nominal.interleg_angle / nominal.step_time), "push_off_gain": (6, 1.0)}
-        for name, value in values.items():
-            i, k = slopes[name]
-            p[i] = k * value
-        dp = np.zeros((len(p), len(values)))
-        for j, name in enumerate(values):
-            i, k = slopes[name]
-            dp[i, j] = k
-        return p, (lambda J, index: dp), 0
+        """The design's walker, its step map's parameters, a function of the step's
+        Jacobian that gives their derivatives (n_p x n_design), and the step maps the
+        design took."""
+        moving = {"step_length", "step_time"} & set(values)
+        walker = self.walker(values) if moving else self.base
+        p = walker._p.copy()
+        nominal = walker.nominal
+        speed = walker.parameters.retraction_speed
+        for name, value in values.items():      # the gait-keeping parameters, without a new design
+            if name == "retraction_speed":
+                p[self.RATE] = nominal.interleg_angle / nominal.step_time * value
+                speed = value
+            elif name == "push_off_gain":
+                p[self.GAIN] = value
+        names = list(values)
+
+        def jacobian(J, index, y):
+            dp = np.zeros((len(p), len(names)))
+            T, phi = nominal.step_time, nominal.interleg_angle
+            for j, name in enumerate(names):
+                if name == "retraction_speed":
+                    dp[self.RATE, j] = phi / T
+                elif name == "push_off_gain":
+                    dp[self.GAIN, j] = 1.0
+                elif name == "step_length":
+                    d_phi = -1.0 / math.cos(nominal.fixed_point[0])      # phi* = -2 asin(L/2)
+                    dp[self.PHI_STAR, j] = d_phi
+                    dp[self.RATE, j] = speed / T * d_phi
+                else:   # step_time
+                    dp[self.T_STAR, j] = 1.0
+                    dp[self.T_KNOT, j] = walker.parameters.knot_fraction
+                    dp[self.RATE, j] = -speed * phi / T ** 2
+                if name in moving:
+                    dp[:, j] = self._design_response(J, index, y, dp[:, j], 1.0 if name == "step_time" else 0.0)
+            return dp
+        return walker, p, jacobian, (walker.nominal_design_evaluations if moving else 0)
+
+    def _design_response(self, J, index, y, explicit, step_time_change):
+        """``explicit`` plus the changes of E0 and K* that keep the design conditions."""
+        n_v = 2
+        nxt = index["next_state"]
+        A, F_p = J[nxt, :n_v], J[nxt, n_v + 1:]
+        T_v, T_p = J[index["step_time"]][0, :n_v], J[index["step_time"]][0, n_v + 1:]
+        rate = J[index["stance_rate"]][0]
+        loss = J[index["impact_energy_loss"]][0]
+        stance_rate = float(y[index["stance_rate"]][0])
+        K_v = stance_rate * rate[:n_v] - loss[:n_v]
+        K_p = stance_rate * rate[n_v + 1:] - loss[n_v + 1:]
+        resolvent = np.linalg.inv(np.eye(n_v) - A)
+
+        def conditions(dp):
+            dv = resolvent @ F_p @ dp
+            return np.array([T_v @ dv + T_p @ dp, (K_v @ dv + K_p @ dp) - dp[self.K_STAR]])
+
+        unit = np.zeros((len(explicit), 2))
+        unit[self.E0, 0] = unit[self.K_STAR, 1] = 1.0
+        base = conditions(explicit)
+        M = np.column_stack([conditions(explicit + unit[:, k]) - base for k in range(2)])   # linear: exact
+        ab = np.linalg.solve(M, np.array([step_time_change, 0.0]) - base)
+        return explicit + unit @ ab
 
 
 class SpringDesign:
@@ -97,7 +166,7 @@ class SpringDesign:
         p = walker._p.copy()
         names = list(values)
 
-        def jacobian(J, index):
+        def jacobian(J, index, y):
             dp = np.zeros((len(p), len(names)))
             T = J[index["step_time"]][0]
             n_v = len(walker.state_names)
@@ -108,7 +177,7 @@ class SpringDesign:
                 else:   # the gain enters as it is; the nominal gait does not move with it
                     dp[4, j] = 1.0
             return dp
-        return p, jacobian, walker.design_evaluations
+        return walker, p, jacobian, walker.design_evaluations
 
 
 DESIGNS = {"simple": SimpleDesign, "spring": SpringDesign}
@@ -192,9 +261,9 @@ class DesignProblem:
         key = tuple(np.round(np.asarray(values, float), 15))
         if key in self._cache:
             return self._cache[key]
-        p, p_jacobian, designing = self.design.p_vector(dict(zip(self.names, map(float, values))))
+        walker, p, p_jacobian, designing = self.design.p_vector(dict(zip(self.names, map(float, values))))
         self.step_map_evaluations += designing
-        v, T = self.base.nominal_state, self.base.nominal_step_time
+        v, T = walker.nominal_state, walker.nominal_step_time
         S = self.sensitivity
         n_v, nxt = S.n_v, S.index["next_state"]
         residual = math.inf
@@ -210,14 +279,21 @@ class DesignProblem:
                 break
             v = v - np.linalg.solve(J[nxt, :n_v] - np.eye(n_v), r)
         A = J[nxt, :n_v]
-        dp = p_jacobian(J, S.index)            # (n_p, n_design)
-        system = self._system(v, y, J)
+        dp = p_jacobian(J, S.index, y)            # (n_p, n_design)
+        system = self._system(v, y, J, T)
+        nominal = np.array(system.nominal)
         derivatives = []
         for k in range(len(self.names)):
             # d v* / d design: (I - A)^-1 dF/dp dp/dtheta (zero where the nominal gait stays)
             dvk = np.linalg.solve(np.eye(n_v) - A, J[nxt, n_v + 1:] @ dp[:, k])
             dJ = H[:, :, :n_v] @ dvk + H[:, :, n_v:] @ dp[:, k]
-            derivatives.append(self._matrices(v, J, dJ, dvk))
+            dA, dB, dC, dD = self._matrices(v, J, dJ, dvk)
+            # the weights move with the nominal indicators (0.2 T*, ...): d(C/s) = (dC - C ds/s)/s
+            scale = np.array([self.base.length_unit if ind.name == "step_length" else 1.0 for ind in self.indicators])
+            d_nominal = np.array([(J[S.index[ind.name]][0, :n_v] @ dvk + J[S.index[ind.name]][0, n_v + 1:] @ dp[:, k])
+                                  for ind in self.indicators]) * scale
+            relative = (d_nominal / nominal)[:, None]
+            derivatives.append((dA, dB, dC - system.C * relative, dD - system.D * relative))
         multipliers = np.linalg.eigvals(A)
         radius = float(np.max(np.abs(multipliers)))
         radius_gradient = self._radius_gradient(A, [d[0] for d in derivatives])
@@ -263,12 +339,12 @@ class DesignProblem:
                     D_cols.append(C @ G + C0 @ dG.reshape(-1, 1))
         return A, np.hstack(B_cols), C, np.hstack(D_cols)
 
-    def _system(self, v, y, J) -> StepToStepSystem:
+    def _system(self, v, y, J, step_time) -> StepToStepSystem:
         A, B, C, D = self._matrices(v, J, J, None)
         S = self.sensitivity
         nominal = tuple(float(y[S.index[ind.name]][0]) * (self.base.length_unit if ind.name == "step_length" else 1.0)
                         for ind in self.indicators)
-        return StepToStepSystem(A, B, C, D, step_time=self.base.nominal_step_time,
+        return StepToStepSystem(A, B, C, D, step_time=step_time,
                                 disturbances=self.disturbances, indicators=self.indicators, nominal=nominal)
 
     @staticmethod

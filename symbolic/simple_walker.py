@@ -438,8 +438,11 @@ class SimpleWalker(_PointMassWalker):
         p0 = np.array([gamma, 0.0, T, phi_star, 0.0, par.knot_fraction * T, 0.0, 1.0, 0.0])
         where = self._map.output_slice("stance_angle").start
 
+        self.nominal_design_evaluations = 0      #: step maps the design took
+
         def miss(rate):
             # stance angle at T* beyond the mirror of the start: monotonic in the initial rate
+            self.nominal_design_evaluations += 1
             return self._map._eval_nj(np.array([theta, rate]), 0.0, p0, T)[0][where] + theta
 
         slowest = -math.sqrt(max(2 * (1 - math.cos(theta - gamma)), 0.0)) - 1e-9

@@ -148,3 +148,20 @@ def test_the_spring_walkers_gradient_follows_its_redesigned_rest_angle():
             for k in (optimum.parameters["hip_stiffness"] - 0.01, optimum.parameters["hip_stiffness"] + 0.01)}
     assert all(value < optimum.inverse_gsn_mm for value in scan.values())
     assert optimum.jacobian_evaluations <= 25
+
+
+def test_gradients_with_respect_to_the_nominal_gait_follow_its_redesign():
+    """Step length and step time move the gait: E0 and K* are re-designed, the fixed point
+    moves and the weight 0.2 T* with it; the exact gradient must still match differences."""
+    problem = DesignProblem(names=("retraction_speed", "step_length", "step_time", "push_off_gain"))
+    x = np.array([-0.3, 0.6, 3.0, 0.4])
+    e = problem.evaluate(x)
+    assert e.residual < 1e-12
+    for k in range(4):
+        h = np.eye(4)[k] * 1e-5
+        fd = (problem.evaluate(x + h).inverse_gsn_mm - problem.evaluate(x - h).inverse_gsn_mm) / 2e-5
+        assert e.gradient[k] == pytest.approx(fd, rel=1e-6)
+    walker = problem.walker(x)
+    assert walker.nominal.step_time == pytest.approx(3.0) and walker.nominal.step_length == pytest.approx(0.6)
+    assert e.inverse_gsn_mm == pytest.approx(inverse_gsn_mm(step_to_step_system(walker, fixed_point(walker))),
+                                             rel=1e-6)
