@@ -34,6 +34,7 @@ import math
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import minimize
@@ -464,6 +465,8 @@ def main(argv=None) -> int:
     parser.add_argument("--compare-sweep", type=int, default=0, metavar="N",
                         help="also sweep the first parameter over N values between its bounds (the others at "
                              "the optimum) and report the sweep's best")
+    parser.add_argument("--figure", type=Path, default=None, metavar="PNG",
+                        help="two design parameters: draw 1/GSN over their bounds with the optimizer's path")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args(argv)
     try:
@@ -482,6 +485,12 @@ def main(argv=None) -> int:
     except (ValueError, TypeError) as exc:
         parser.error(str(exc))
     report = asdict(optimum)
+    if args.figure is not None:
+        if len(names) != 2:
+            parser.error(f"--figure draws two design parameters, got {len(names)}: {', '.join(names)}")
+        report["figure"] = str(design_figure(walker_parameters, optimum, names, args.figure,
+                                             parse_disturbances(args.disturbances), parse_indicators(args.indicators),
+                                             args.model))
     if args.compare_sweep:
         report["sweep"] = compare_sweep(walker_parameters, optimum, names, args.compare_sweep,
                                         parse_disturbances(args.disturbances), parse_indicators(args.indicators),
@@ -504,6 +513,47 @@ def main(argv=None) -> int:
         print(f"the sweep it replaces: {s['points']} values of {names[0]}, best {s['best_value']:+.5f} with "
               f"1/GSN {s['best_inverse_gsn_mm']:.4f} mm, {s['jacobian_evaluations']} Jacobians")
     return 0
+
+
+def design_figure(parameters, optimum: DesignOptimum, names, path: Path, disturbances=PAPER_DISTURBANCES,
+                  indicators=PAPER_INDICATORS, model: str = "simple", points: int = 41) -> Path:
+    """1/GSN over the bounds of two design parameters (0 where unstable), the stability
+    margin's contour and the optimizer's path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    problem = DesignProblem(parameters, names, disturbances, indicators, model)
+    (a0, a1), (b0, b1) = optimum.bounds[names[0]], optimum.bounds[names[1]]
+    xs, ys = np.linspace(a0, a1, points), np.linspace(b0, b1, points)
+    Z, R = np.full((points, points), np.nan), np.full((points, points), np.nan)
+    for i, yv in enumerate(ys):
+        for j, xv in enumerate(xs):
+            try:
+                e = problem.evaluate([xv, yv])
+            except ValueError:
+                continue
+            Z[i, j], R[i, j] = e.inverse_gsn_mm, e.radius
+    fig, ax = plt.subplots(figsize=(5.6, 4.2))
+    mesh = ax.contourf(xs, ys, Z, levels=30, cmap="viridis")
+    fig.colorbar(mesh, ax=ax, label="1/GSN [mm]")
+    ax.contour(xs, ys, R, levels=[1.0 - optimum.margin], colors="w", linestyles="--", linewidths=1)
+    path_x = [h[0][names[0]] for h in optimum.history]
+    path_y = [h[0][names[1]] for h in optimum.history]
+    ax.plot(path_x, path_y, "r.-", lw=0.8, ms=3, label="SLSQP iterates")
+    ax.plot([optimum.parameters[names[0]]], [optimum.parameters[names[1]]], "r*", ms=12,
+            label=f"optimum, 1/GSN {optimum.inverse_gsn_mm:.1f} mm")
+    ax.set_xlabel(names[0].replace("_", " "))
+    ax.set_ylabel(names[1].replace("_", " "))
+    ax.set_title(f"{model} walker: 1/GSN (white dashes: multipliers at {1 - optimum.margin:g})", fontsize=9)
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
 
 
 def compare_sweep(parameters, optimum: DesignOptimum, names, points: int, disturbances=PAPER_DISTURBANCES,

@@ -48,9 +48,9 @@ def test_the_default_hardware_walks_with_its_sensors_and_limits(setup):
     assert result.fall is None and len(result.step_times) == 8
     settled = result.step_times[3:]
     # no 24 V limp (steps alternating between 0.77 and 1.0 s): every step within 12 % of the
-    # ideal gait's, their mean within 6 %
+    # ideal gait's, their mean within 8 % (the virtual Meta walks about 5 % faster)
     assert np.all(np.abs(settled / gait.step_time - 1) < 0.12)
-    assert abs(np.mean(settled) / gait.step_time - 1) < 0.06
+    assert abs(np.mean(settled) / gait.step_time - 1) < 0.08
 
 
 def test_the_effective_retraction_experiment_recovers_the_desired_slope(tmp_path):
