@@ -83,26 +83,29 @@ PAPER_DISTURBANCES = (Disturbance(),)
 PAPER_INDICATORS = (Indicator(),)
 
 
-def parse_disturbances(text: str) -> tuple:
-    """``"floor_height,hip_impulse:0.05"`` -> Disturbances (``name[:scale]``)."""
+def _parse_named(text: str, kind, what: str) -> tuple:
+    """``"a,b:0.1"`` -> ``(kind("a"), kind("b", 0.1))``."""
     out = []
     for item in filter(None, (s.strip() for s in text.split(","))):
-        name, _, scale = item.partition(":")
-        out.append(Disturbance(name, float(scale)) if scale else Disturbance(name))
+        name, _, number = item.partition(":")
+        try:
+            value = float(number) if number else None
+        except ValueError:
+            raise ValueError(f"{what} {name!r}: the number after ':' must be a number, got {number!r}") from None
+        out.append(kind(name) if value is None else kind(name, value))
     if not out:
-        raise ValueError(f"no disturbance in {text!r}")
+        raise ValueError(f"no {what} in {text!r}")
     return tuple(out)
+
+
+def parse_disturbances(text: str) -> tuple:
+    """``"floor_height,hip_impulse:0.05"`` -> Disturbances (``name[:scale]``)."""
+    return _parse_named(text, Disturbance, "disturbance")
 
 
 def parse_indicators(text: str) -> tuple:
     """``"step_time,step_length:0.1"`` -> Indicators (``name[:failure fraction]``)."""
-    out = []
-    for item in filter(None, (s.strip() for s in text.split(","))):
-        name, _, failure = item.partition(":")
-        out.append(Indicator(name, float(failure)) if failure else Indicator(name))
-    if not out:
-        raise ValueError(f"no gait indicator in {text!r}")
-    return tuple(out)
+    return _parse_named(text, Indicator, "gait indicator")
 
 
 @dataclass(frozen=True)
