@@ -59,7 +59,12 @@ class CoSimulationResult:
 
 
 class DriveFMU:
-    """The FMU's drives through fmpy's FMI 2.0 interface."""
+    """The FMU's drives through fmpy's FMI 2.0 interface.
+
+    The per-millisecond calls (fmi2SetReal, fmi2DoStep, fmi2GetReal) go to the FMI
+    functions fmpy loaded, with value-reference and value arrays allocated once: fmpy's
+    ``setReal``/``getReal`` build both on every call, which cost more than the drives'
+    own step."""
 
     def __init__(self, path: Path, hardware: MetaHardware):
         from fmpy import extract, read_model_description
@@ -75,6 +80,16 @@ class DriveFMU:
         self.outputs = [vr[n] for n in OUTPUT_NAMES]
         self.states = [vr[n] for n in STATE_NAMES]
         self.fmu.instantiate()
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+        functions = self.fmu._functions
+        self._set, self._get, self._do = functions["fmi2SetReal"], functions["fmi2GetReal"], functions["fmi2DoStep"]
+        self._in_vr = (fmi2ValueReference * len(self.inputs))(*self.inputs)
+        self._in_values = (fmi2Real * len(self.inputs))()
+        self._out_vr = (fmi2ValueReference * len(self.outputs))(*self.outputs)
+        self._out_values = (fmi2Real * len(self.outputs))()
+        self._in_view = np.frombuffer(self._in_values, dtype=np.float64)
+        self._out_view = np.frombuffer(self._out_values, dtype=np.float64)
 
     def start(self, states, inputs):
         self.fmu.setupExperiment(startTime=0.0)
@@ -84,12 +99,19 @@ class DriveFMU:
         self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
 
+    @staticmethod
+    def _check(name, status):
+        if status > 1:      # fmi2Warning: anything worse is an error
+            raise RuntimeError(f"the drives' FMU: {name} returned status {status}")
+
     def outputs_now(self) -> np.ndarray:
-        return np.array(self.fmu.getReal(self.outputs))
+        self._check("fmi2GetReal", self._get(self.fmu.component, self._out_vr, len(self.outputs), self._out_values))
+        return self._out_view.copy()
 
     def step(self, t, h, inputs):
-        self.fmu.setReal(self.inputs, list(inputs))
-        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        self._in_view[:] = inputs
+        self._check("fmi2SetReal", self._set(self.fmu.component, self._in_vr, len(self.inputs), self._in_values))
+        self._check("fmi2DoStep", self._do(self.fmu.component, t, h, 1))
 
     def close(self):
         self.fmu.terminate()

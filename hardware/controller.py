@@ -67,7 +67,7 @@ def _compiled_law():
 
 
 def _quantized(value, resolution, on):
-    return resolution * np.round(np.asarray(value) / resolution) if on else np.asarray(value, dtype=float)
+    return resolution * np.rint(np.asarray(value) / resolution) if on else np.asarray(value, dtype=float)
 
 
 class MetaController:
@@ -107,8 +107,8 @@ class MetaController:
             return np.array(q, dtype=float), np.array(qd, dtype=float)
         dt = self.parameters.sample_time
         q_read = np.array(q, dtype=float)
-        q_read[2:] = self._resolution * np.round(q_read[2:] / self._resolution)
-        qd_read = s.encoder * np.round(np.asarray(qd, float) * (dt / s.encoder)) / dt
+        q_read[2:] = self._resolution * np.rint(q_read[2:] / self._resolution)
+        qd_read = (s.encoder / dt) * np.rint(np.asarray(qd, float) * (dt / s.encoder))
         return q_read, qd_read
 
     def read_drives(self, drive_angles):
@@ -159,14 +159,15 @@ class MetaController:
         out = (self._gain * (target - drive_angles) + self.parameters.gains.damping * (joint_rates - drive_rates)
                + self._follow * joint_rates + self._hold * torques)
         v = self.hardware.supply.voltage
-        return np.clip(out, -v, v)
+        return np.minimum(np.maximum(out, -v), v)
+
+
+_DISTAL, _PROXIMAL = np.array([6, 5, 8]), np.array([3, 4, 7])
 
 
 def joint_angles(q, qd):
     """The drives' joints (hip: leg B minus leg A upper leg; ankles: foot minus lower leg)."""
-    angles = np.array([q[6] - q[3], q[5] - q[4], q[8] - q[7]])
-    rates = np.array([qd[6] - qd[3], qd[5] - qd[4], qd[8] - qd[7]])
-    return angles, rates
+    return q[_DISTAL] - q[_PROXIMAL], qd[_DISTAL] - qd[_PROXIMAL]
 
 
 __all__ = ["ControllerParameters", "DriveGains", "MetaController", "SensorParameters", "joint_angles"]

@@ -188,20 +188,23 @@ def walker_of_gait(step_length, step_time, speed):
 
 
 def make_all(out: Path, quick: bool = False, runner=None, models=("simple", "realistic"),
-             realistic_rejection: bool = False) -> list:
+             realistic_rejection=False, results: dict | None = None) -> list:
     """Compute and draw the paper's figures of the simulation models.
 
     Simple walker: Figs. 7, 8, 9, 10, 14, 16, 17 and 19 (left).  Realistic walker:
     Figs. 11, 15 and 18, and with ``realistic_rejection`` Fig. 19 (right), whose trials
-    take about two hours on two cores.  Trials are kept in ``out/rejection-tasks`` so
-    that a rerun reuses them.
+    take about two hours on two cores (True: the command line's defaults; or a dict of
+    ``speeds``, ``trials`` and ``steps``).  Trials are kept in ``out/rejection-tasks`` so
+    that a rerun reuses them.  ``results``, if given, receives what the figures show
+    (the sweeps, the parameter study, the rejection reports), for the reproduction report.
     """
     out.mkdir(parents=True, exist_ok=True)
     written = []
+    results = {} if results is None else results
     if "simple" in models:
-        written += _simple_figures(out, quick, runner)
+        written += _simple_figures(out, quick, runner, results)
     if "realistic" in models:
-        written += _realistic_figures(out, quick, runner, realistic_rejection)
+        written += _realistic_figures(out, quick, runner, realistic_rejection, results)
     return written
 
 
@@ -217,7 +220,7 @@ def _responses(walkers):
     return out
 
 
-def _simple_figures(out, quick, runner):
+def _simple_figures(out, quick, runner, results):
     from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 
     from .commands import WalkerAtSpeed
@@ -227,6 +230,7 @@ def _simple_figures(out, quick, runner):
     step = 0.05 if quick else 0.02
     speeds = np.round(np.arange(-1.0, 0.3 + 1e-9, step), 10)
     sweep = retraction_sweep(WalkerAtSpeed(SimpleWalkerParameters()), speeds, mapper=mapper)
+    results["simple_sweep"] = sweep
     written = [
         floquet_figure(sweep, out / "fig07_floquet_multipliers.png"),
         eigenvector_figure(sweep, out / "fig08_eigenvectors.png", every=2 if quick else 5),
@@ -240,6 +244,7 @@ def _simple_figures(out, quick, runner):
     lengths, times = (0.44, 0.54, 0.64), (3.0, 3.375, 3.75)
 
     study = parameter_study(walker_of_gait, study_speeds, lengths, times, mapper=mapper)
+    results["parameter_study"] = study
     written.append(parameter_study_figure(study, out / "fig17_parameter_study.png"))
     from .execution import ResultStore
     from .rejection import rejection_sweep
@@ -250,6 +255,7 @@ def _simple_figures(out, quick, runner):
         r_speeds, trials = np.round(np.arange(-0.8, 0.12 + 1e-9, 0.04), 10), 200
     report = rejection_sweep("simple", {}, r_speeds, trials=trials, runner=runner,
                              store=ResultStore(out / "rejection-tasks"))
+    results["simple_rejection"] = report
     written.append(rejection_figure(report, out / "fig19_rejection_simple.png"))
     return written
 
@@ -258,7 +264,7 @@ def _simple_figures(out, quick, runner):
 REALISTIC_RESPONSE_SPEEDS = (-1.0, -0.5, 0.0)
 
 
-def _realistic_figures(out, quick, runner, with_rejection):
+def _realistic_figures(out, quick, runner, with_rejection, results):
     from symbolic.realistic_walker import RealisticSetup
 
     from .commands import DEFAULT_REJECTION_SPEEDS, DEFAULT_STEPS, DEFAULT_TRIALS, RealisticAtSpeed, parse_speeds
@@ -268,6 +274,7 @@ def _realistic_figures(out, quick, runner, with_rejection):
     make = RealisticAtSpeed(RealisticSetup())
     speeds = np.round(np.arange(-1.5, 0.6 + 1e-9, 0.15 if quick else 0.07), 10)
     sweep = retraction_sweep(make, speeds, tol=1e-2 if quick else 2e-3, mapper=mapper)
+    results["realistic_sweep"] = sweep
     written = [floquet_figure(sweep, out / "fig11_floquet_realistic.png", model="realistic"),
                gsn_figure(sweep, out / "fig18_inverse_gsn_realistic.png", model="realistic")]
     responses = _responses([(s, make(s)) for s in REALISTIC_RESPONSE_SPEEDS])
@@ -277,9 +284,13 @@ def _realistic_figures(out, quick, runner, with_rejection):
         from .rejection import rejection_sweep
 
         parameters = {"step_length": 0.54, "froude": 0.16, "dt": RealisticSetup.dt}   # as the command line's
-        report = rejection_sweep("realistic", parameters, parse_speeds(DEFAULT_REJECTION_SPEEDS["realistic"]),
-                                 trials=DEFAULT_TRIALS["realistic"], steps=DEFAULT_STEPS["realistic"],
+        plan = with_rejection if isinstance(with_rejection, dict) else {}
+        report = rejection_sweep("realistic", parameters,
+                                 plan.get("speeds", parse_speeds(DEFAULT_REJECTION_SPEEDS["realistic"])),
+                                 trials=plan.get("trials", DEFAULT_TRIALS["realistic"]),
+                                 steps=plan.get("steps", DEFAULT_STEPS["realistic"]),
                                  tolerance_mm=0.02, runner=runner, store=ResultStore(out / "rejection-tasks"))
+        results["realistic_rejection"] = report
         written.append(rejection_figure(report, out / "fig19_rejection_realistic.png"))
     return written
 

@@ -165,6 +165,17 @@ class CompiledFunction:
             raise RuntimeError(f"{self.name} returned an error code")
         return tuple(self._shape(b, s) for b, s in zip(self._out_bufs, self._out_sizes))
 
+    def call_flat(self, *args) -> np.ndarray:
+        """The first output as a fresh flat array, for inputs that are flat vectors already
+        (the hot loop of the seven-link mechanics: no shape handling, no tuple)."""
+        if self._lib is None:
+            return np.array(self(*args)[0], dtype=float).ravel(order="F")
+        for buf, a in zip(self._in_bufs, args):
+            buf[:] = a
+        if self._call(self._arg, self._res, self._iw, self._w, 0) != 0:
+            raise RuntimeError(f"{self.name} returned an error code")
+        return self._out_bufs[0].copy()
+
     @staticmethod
     def _shape(flat, size):
         """1x1 -> float, column -> 1-D copy, matrix -> 2-D copy."""

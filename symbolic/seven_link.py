@@ -428,10 +428,12 @@ class SevenLinkMechanics:
         ``mask`` keeps the independent rows of the active constraints (rank decided at
         ``q``, rows taken in order); column i of the release masks is the same for the
         set without its i-th unilateral contact, whose normal row column i selects."""
-        # a knee's stop (unilateral) and its latch (bilateral) share a name and a row
-        key = tuple((c.name, c.unilateral) for c in active)
-        if key in self._mask_cache:   # the rank pattern of a contact set does not change within it
-            return self._mask_cache[key]
+        # keyed by the constraints' identities (a knee's stop and its latch share a name and a
+        # row); each entry keeps its constraints, so that an identity is never reused
+        key = tuple(map(id, active))
+        hit = self._mask_cache.get(key)
+        if hit is not None:   # the rank pattern of a contact set does not change within it
+            return hit[1]
         J = self.terms(q, np.zeros(self.n), np.zeros(3), anchors)[2]
 
         def independent(constraints):
@@ -455,9 +457,10 @@ class SevenLinkMechanics:
         closing, floor = np.array(closing, dtype=int), np.array(floor, dtype=int)
         exact = (bool(np.all(mask[floor] == 1.0)),) + tuple(
             bool(np.all(release_masks[[r for r in floor if r != floor[i]], i] == 1.0)) for i in range(len(floor)))
-        self._mask_cache[key] = ModeView(mask, release_masks, release_rows, closing, floor,
-                                         _pack(mask, release_masks, release_rows, closing, floor), exact)
-        return self._mask_cache[key]
+        view = ModeView(mask, release_masks, release_rows, closing, floor,
+                        _pack(mask, release_masks, release_rows, closing, floor), exact)
+        self._mask_cache[key] = (tuple(active), view)
+        return view
 
     def simulate(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9,
                  hold=True):
@@ -517,18 +520,23 @@ class SevenLinkMechanics:
 
         mode = mode_vector()
         Q, QD, GAPS = _Q, _QD, _GAPS     # of the compiled step's flat output
+        buffer = np.empty(29)            # the start (q, qd, qdd, h, t), refilled for every call
+        step_call, start_call = self._step.call_flat, self._start.call_flat
 
-        def advance(end, h):
-            out = self._step(np.append(end[:27], (h, t)), mode)[0]
+        def checked(out):
             if not math.isfinite(out[:27].sum()):    # a NaN or an infinity anywhere makes the sum one
                 raise RuntimeError(f"the integration diverged at t = {t:.6g} s (a non-finite state)")
             return out
 
+        def advance(end, h):
+            buffer[:27] = end[:27]
+            buffer[27], buffer[28] = h, t
+            return checked(step_call(buffer, mode))
+
         def fresh(q_, qd_):
-            out = self._start(np.concatenate([q_, qd_, np.zeros(self.n), (0.0, t)]), mode)[0]
-            if not math.isfinite(out[:27].sum()):
-                raise RuntimeError(f"the integration diverged at t = {t:.6g} s (a non-finite state)")
-            return out
+            buffer[:9], buffer[9:18], buffer[18:27] = q_, qd_, 0.0
+            buffer[27], buffer[28] = 0.0, t
+            return checked(start_call(buffer, mode))
 
         def event_value(out, with_release):
             if not with_release:
