@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from linsys.gait_sensitivity import gsn_estimate
 from symbolic.swing_leg import fitted_retraction_speed
 
 
@@ -117,7 +118,7 @@ def response_task(arguments: dict) -> dict:
     deviations = times[warm:warm + RECORDED_STEPS] - before
     # accepted or not is decided against the prototype's nominal, over all trials of the speed
     row.update(step_time_before=before, deviations=deviations.tolist(),
-               gsn=float(np.sqrt(np.sum((deviations / (0.2 * before)) ** 2)) / (STEP_DOWN_MM / 1000)))
+               gsn=gsn_estimate(deviations, before, STEP_DOWN_MM / 1000))
     return row
 
 
@@ -184,8 +185,11 @@ def response_figures(report: dict, out: Path) -> list:
         if len(data):
             ax.boxplot(100 * data / T_star, positions=np.arange(RECORDED_STEPS), widths=0.5)
         gait = analyse_gait(designed_walker(RealisticSetup(retraction_speed=s)))
-        models[s] = gait
         response = nonlinear_impulse_response(gait.walker, gait.fixed_point, steps=RECORDED_STEPS)
+        # the model measured as the prototype is: eq. (8) on its own 4 mm response
+        models[s] = (gait.inverse_gsn_mm or 0.0,
+                     1000.0 / gsn_estimate(response.step_time_deviation, gait.fixed_point.step_time,
+                                           response.floor_step))
         ax.plot(np.arange(len(response.normalized)), 100 * response.normalized, "ko", ms=4, label="realistic model")
         ax.axhline(0, color="k", lw=0.6)
         ax.set_title(f"desired {s:+.2f} ({row['accepted']}/{row['trials']} trials)", fontsize=9)
@@ -209,7 +213,8 @@ def response_figures(report: dict, out: Path) -> list:
             positions.append(x)
     ax.set_xticks(positions, [f"{x:+.2f}" for x in positions])
     speeds = sorted(models)
-    ax.plot(speeds, [models[s].inverse_gsn_mm or 0.0 for s in speeds], "b.-", label="realistic model, 1/GSN")
+    ax.plot(speeds, [models[s][0] for s in speeds], "b.-", label="realistic model, 1/GSN")
+    ax.plot(speeds, [models[s][1] for s in speeds], "g.--", label="realistic model, eq. (8) on a 4 mm step-down")
     ax.set_xlabel("(effective) normalized retraction speed [-]")
     ax.set_ylabel("1/GSN [mm]")
     ax.set_xlim(min(speeds) - 0.3, max(speeds) + 0.3)

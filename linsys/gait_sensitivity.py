@@ -97,3 +97,16 @@ def gsn_gradient(system, derivatives) -> tuple:
         d_squared = np.trace(Q @ forcing) + 2 * np.trace(dC @ P @ C.T) + 2 * np.trace(dD @ D.T)
         grads.append(0.5 * d_squared / value)
     return value, np.array(grads)
+
+
+def gsn_estimate(step_time_deviations, step_time: float, floor_step: float) -> float:
+    """Eq. (8): the GSN [per unit of floor_step] from a measured response to one floor step.
+
+    ``step_time_deviations`` [time units] of the steps from the disturbed one on, against a
+    step time ``step_time`` (the nominal, or on a robot the step before the disturbance),
+    weighted by 0.2 of it as the GSN's output is."""
+    deviations = np.asarray(step_time_deviations, dtype=float)
+    if not (step_time > 0 and floor_step > 0 and len(deviations)):
+        raise ValueError(f"eq. (8) needs deviations, a positive step time and floor step, got {len(deviations)} "
+                         f"deviations, {step_time!r} and {floor_step!r}")
+    return float(np.sqrt(np.sum((deviations / (0.2 * step_time)) ** 2)) / floor_step)

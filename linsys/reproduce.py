@@ -36,9 +36,10 @@ EXPLANATIONS = {
                     "retraction and falls below it with retraction (README, Fig. 19 right).",
     "realistic_rejection_at_optimum": "Our best actual rejection is at zero retraction, not at the GSN optimum, "
                                       "for the reason of the R2 row; the paper computed three speeds only.",
-    "prototype_optimum": "The virtual Meta's eq. (8) estimate rises all the way to no retraction: at small "
-                         "retraction it walks 10 % faster than the model and its steps weight the deviations "
-                         "by 0.2 times that shorter step (README, Meta).",
+    "prototype_optimum": "The virtual Meta's eq. (8) estimate rises all the way to no retraction, and so does the "
+                         "realistic model's own eq. (8) on a 4 mm step-down (its linear 1/GSN peaks at -0.43): the "
+                         "step-down is not small for this walker, and the difference lies in the realistic model, "
+                         "not in the emulation of Meta (README, Meta).",
     "prototype_tolerance": "The virtual Meta's best eq. (8) estimate is at no retraction (see the optimum row), "
                            "where it lies above the model's 1/GSN.",
     "simple_r2_quick": "The quick run has 50 trials per size at 9 speeds; the full run gives 0.969.",

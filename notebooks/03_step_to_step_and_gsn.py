@@ -30,7 +30,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import sympy as sp
 
-from linsys.gait_sensitivity import gait_sensitivity_norm, gsn_by_sum, inverse_gsn_mm
+from linsys.gait_sensitivity import gait_sensitivity_norm, gsn_by_sum, gsn_estimate, inverse_gsn_mm
 from linsys.impulse_response import linear_impulse_response, nonlinear_impulse_response
 from linsys.step_to_step import step_to_step_system
 from symbolic.fixed_point import fixed_point
@@ -104,7 +104,7 @@ plt.show()
 # %%
 for step_down in (4e-3, 1e-3, 1e-4):
     non = nonlinear_impulse_response(walker, gait, steps=30, floor_step=step_down)
-    estimate = np.sqrt(np.sum((non.step_time_deviation / (0.2 * gait.step_time)) ** 2)) / non.floor_step
+    estimate = gsn_estimate(non.step_time_deviation, gait.step_time, non.floor_step)
     print(f"eq. (8) from a {1000 * step_down:g} mm step-down: {estimate:.2f} per metre; the H2 norm: {gsn:.2f}")
 assert abs(estimate / gsn - 1) < 0.01
 
