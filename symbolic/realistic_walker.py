@@ -27,6 +27,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
+from .contacts import accelerations
 from .push_off import PushOffPolicy
 from .seven_link import (HEEL, HIP, KNEE_LATCH, KNEE_STOP, N_ANCHORS, TOE, RealisticWalkerParameters,
                          shared_mechanics)
@@ -445,6 +446,22 @@ class RealisticWalker:
         qd[3], qd[5], qd[6] = thetadot, foot_rate, thetadot + phidot
         qd[unknown] = np.linalg.solve(J[:, unknown], -J[:, known] @ qd[known])
         return q, qd, active, anchors, (HEEL["1"],)
+
+    def hip_impulse_direction(self, v) -> np.ndarray:
+        """d v / d (the hip's horizontal velocity change [m/s]) on the section.
+
+        A forward impulse at the hip of the walker's mass times the velocity change (an
+        impulse per unit of body mass, as for the simple walker), taken by the section's
+        contacts as a plastic impulse (``M dqd = e_x m dv + J^T lambda``, ``J dqd = 0``).
+        The section sits just before heel strike, so the jump comes there."""
+        q, qd, active, anchors, _ = self.section_state(v)
+        p = self.parameters
+        mass = p.body_mass + 2 * (p.upper_leg_mass + p.lower_leg_mass + p.foot_mass)
+        M, _, J = self.mechanics.terms(q, qd, np.zeros(3), anchors)[:3]
+        push = np.zeros(len(qd))
+        push[0] = mass
+        jump, _ = accelerations(M, push, J, np.zeros(J.shape[0]), active)
+        return self.coordinates(q, qd + jump, anchors) - self.coordinates(q, qd, anchors)
 
     def coordinates(self, q, qd, anchors) -> np.ndarray:
         """The section coordinates ``v`` of a relabelled state just before heel strike."""

@@ -143,3 +143,17 @@ def test_a_hip_spring_instead_of_the_trajectory_walks_the_nominal_gait():
     assert gait.step_time == pytest.approx(walker.control.step_time, rel=1e-8)
     assert walker.control.hip_spring == 10.0 and 0.0 < walker.control.hip_spring_rest < 0.6
     assert gait.step.output("interleg_angle") == pytest.approx(walker.control.interleg_angle, rel=1e-9)
+
+
+def test_a_hip_impulse_on_the_realistic_walker_matches_a_perturbed_step():
+    from linsys.step_to_step import Disturbance
+
+    walker = designed_walker(RealisticSetup(retraction_speed=-0.45))
+    gait = fixed_point(walker)
+    system = step_to_step_system(walker, gait, disturbances=(Disturbance("hip_impulse", 0.05),))
+    G = walker.hip_impulse_direction(gait.state)
+    eps = 1e-4
+    up, down = walker.step(gait.state + eps * G), walker.step(gait.state - eps * G)
+    fd = (up.next_state - down.next_state) / (2 * eps)
+    assert np.allclose(system.B[:, 0], fd, rtol=1e-4, atol=1e-6)
+    assert G[0] == G[1] == G[5] == 0.0 and G[2] > 0       # a forward push speeds the stance leg up
