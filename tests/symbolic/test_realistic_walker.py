@@ -156,4 +156,6 @@ def test_a_hip_impulse_on_the_realistic_walker_matches_a_perturbed_step():
     up, down = walker.step(gait.state + eps * G), walker.step(gait.state - eps * G)
     fd = (up.next_state - down.next_state) / (2 * eps)
     assert np.allclose(system.B[:, 0], fd, rtol=1e-4, atol=1e-6)
-    assert G[0] == G[1] == G[5] == 0.0 and G[2] > 0       # a forward push speeds the stance leg up
+    # the stance leg tips forward, and the bisecting hip (the heavy upper body hardly turns)
+    # makes the leading leg mirror it: its foot swings further ahead
+    assert G[0] == G[1] == G[5] == 0.0 and G[2] > 0
