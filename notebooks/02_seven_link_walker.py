@@ -120,6 +120,26 @@ plt.show()
 assert abs(walked.step_time - walker.control.step_time) < 1e-6
 
 # %% [markdown]
+# ## The impact iteration at heel strike
+#
+# At the section the leading heel is about to land while the trailing foot stands flat.
+# The impact keeps the existing contacts first and checks their impulses in the stated
+# order; a contact that would pull on the floor is released and the impact solved
+# again, until every impulse pushes:
+
+# %%
+q, qd, active, anc, pending = walker.section_state(gait.state)
+result = walker.mechanics.impact(q, qd, active, list(pending), anc)
+print("contacts before:", [c.name for c in active], " landing:", [c.name for c in pending])
+print("released by the iteration:", result.released)
+for name, impulse in result.impulses.items():
+    print(f"  {name:<8} impulse {np.round(impulse, 4)} N s")
+normal = {c.name: result.impulses[c.name][c.rows.index(c.normal_row)] for c in result.active if c.unilateral}
+assert all(value >= -1e-9 for value in normal.values())
+energy = walker.mechanics.energy
+print(f"energy lost in the impact: {energy(q, qd) - energy(q, result.qd):.4f} J")
+
+# %% [markdown]
 # ## The walker drawn at a few instants
 
 # %%
