@@ -197,10 +197,9 @@ def response_figures(report: dict, out: Path) -> list:
     axes[0][0].set_ylabel("$(T_k - T^*)/T^*$ [%]")
     axes[0][0].legend(fontsize=7)
     fig.suptitle("Virtual Meta against the realistic model (Fig. 15)", fontsize=10)
-    fig.tight_layout()
-    paths = [out / "fig15_prototype_response.png"]
-    fig.savefig(paths[0], dpi=120)
-    plt.close(fig)
+    from linsys.figures import save_figure
+
+    paths = [save_figure(fig, out / "fig15_prototype_response.png")]
 
     fig, ax = plt.subplots(figsize=(6, 4))
     positions = []
@@ -220,10 +219,7 @@ def response_figures(report: dict, out: Path) -> list:
     ax.set_xlim(min(speeds) - 0.3, max(speeds) + 0.3)
     ax.legend(fontsize=8)
     ax.set_title("Virtual Meta: eq. (8)'s GSN estimate (Fig. 18)", fontsize=10)
-    fig.tight_layout()
-    paths.append(out / "fig18_prototype_gsn.png")
-    fig.savefig(paths[1], dpi=120)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "fig18_prototype_gsn.png"))
     return paths
 
 
@@ -252,12 +248,9 @@ def retraction_figure(report: dict, path: Path) -> Path:
         ax.set_ylabel("interleg angle at heel strike [rad]")
         ax.legend(fontsize=7)
     fig.suptitle("Virtual Meta: effective swing-leg retraction (Fig. 6)", fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    from linsys.figures import save_figure
+
+    return save_figure(fig, path)
 
 
 def main(argv=None) -> int:

@@ -23,11 +23,17 @@ def _shade(ax, sweep):
     ax.set_xlabel("normalized retraction speed $\\bar{\\dot\\phi}^-$ [-]")
 
 
-def _save(fig, path):
+def save_figure(fig, path, dpi: int = 120) -> Path:
+    """Lay out, write (making the folder) and close a figure; returns its path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
+
+
+_save = save_figure
 
 
 TITLES = {"simple": "Simple point-mass walker", "realistic": "Realistic seven-link walker"}

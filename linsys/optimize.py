@@ -548,12 +548,9 @@ def design_figure(parameters, optimum: DesignOptimum, names, path: Path, disturb
     ax.set_ylabel(names[1].replace("_", " "))
     ax.set_title(f"{model} walker: 1/GSN (white dashes: multipliers at {1 - optimum.margin:g})", fontsize=9)
     ax.legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    from .figures import save_figure
+
+    return save_figure(fig, path, dpi=130)
 
 
 def compare_sweep(parameters, optimum: DesignOptimum, names, points: int, disturbances=PAPER_DISTURBANCES,

@@ -133,12 +133,9 @@ def figure(rows, out: Path, model: str = "simple") -> Path:
     ax.set_title(f"{model} walker: a hip spring against the prescribed trajectory", fontsize=9)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / f"passive_retraction_{model}.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    from .figures import save_figure
+
+    return save_figure(fig, Path(out) / f"passive_retraction_{model}.png", dpi=130)
 
 
 def _grid(text: str) -> np.ndarray:
