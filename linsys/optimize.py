@@ -246,6 +246,9 @@ class DesignProblem:
         self.design = DESIGNS[model](parameters)
         self.base = self.design.base
         self.disturbances, self.indicators = tuple(disturbances), tuple(indicators)
+        #: per indicator, metres per model length (a step length is in leg lengths in the map)
+        self._scale = np.array([self.base.length_unit if ind.name == "step_length" else 1.0
+                                for ind in self.indicators])
         self.sensitivity = sensitivity_of(self.base._map)
         self.jacobian_evaluations = 0
         self.step_map_evaluations = 0
@@ -290,9 +293,8 @@ class DesignProblem:
             dJ = H[:, :, :n_v] @ dvk + H[:, :, n_v:] @ dp[:, k]
             dA, dB, dC, dD = self._matrices(v, J, dJ, dvk)
             # the weights move with the nominal indicators (0.2 T*, ...): d(C/s) = (dC - C ds/s)/s
-            scale = np.array([self.base.length_unit if ind.name == "step_length" else 1.0 for ind in self.indicators])
             d_nominal = np.array([(J[S.index[ind.name]][0, :n_v] @ dvk + J[S.index[ind.name]][0, n_v + 1:] @ dp[:, k])
-                                  for ind in self.indicators]) * scale
+                                  for ind in self.indicators]) * self._scale
             relative = (d_nominal / nominal)[:, None]
             derivatives.append((dA, dB, dC - system.C * relative, dD - system.D * relative))
         multipliers = np.linalg.eigvals(A)
@@ -315,8 +317,7 @@ class DesignProblem:
         n_v = S.n_v
         nxt = S.index["next_state"]
         rows = [S.index[ind.name] for ind in self.indicators]
-        unit = self.base.length_unit
-        scale = np.array([unit if ind.name == "step_length" else 1.0 for ind in self.indicators])
+        unit, scale = self.base.length_unit, self._scale
         A = dJ[nxt, :n_v]
         C = np.vstack([dJ[r, :n_v] for r in rows]) * scale[:, None]
         B_cols, D_cols = [], []
@@ -343,8 +344,7 @@ class DesignProblem:
     def _system(self, v, y, J, step_time) -> StepToStepSystem:
         A, B, C, D = self._matrices(v, J, J, None)
         S = self.sensitivity
-        nominal = tuple(float(y[S.index[ind.name]][0]) * (self.base.length_unit if ind.name == "step_length" else 1.0)
-                        for ind in self.indicators)
+        nominal = tuple(float(y[S.index[ind.name]][0]) * k for ind, k in zip(self.indicators, self._scale))
         return StepToStepSystem(A, B, C, D, step_time=step_time,
                                 disturbances=self.disturbances, indicators=self.indicators, nominal=nominal)
 
