@@ -42,6 +42,13 @@ def test_second_derivatives_of_the_step_map_match_finite_differences():
         assert np.max(np.abs(fd - H[:, :, k])) < 1e-6 * np.max(np.abs(fd))
 
 
+def central_differences(problem, x, h=1e-5):
+    """d(1/GSN)/dx by central differences of the whole chain (design, fixed point, GSN)."""
+    x = np.asarray(x, dtype=float)
+    return np.array([(problem.evaluate(x + h * e).inverse_gsn_mm - problem.evaluate(x - h * e).inverse_gsn_mm)
+                     / (2 * h) for e in np.eye(len(x))])
+
+
 @pytest.mark.parametrize("disturbances", [("floor_height",), ("floor_height", "hip_impulse")])
 def test_the_gsn_gradient_matches_finite_differences(disturbances):
     problem = DesignProblem(names=("retraction_speed", "push_off_gain"),
@@ -49,10 +56,7 @@ def test_the_gsn_gradient_matches_finite_differences(disturbances):
     x = np.array([-0.2, 0.6])
     e = problem.evaluate(x)
     assert e.residual < 1e-12
-    for k in range(2):
-        h = np.eye(2)[k] * 1e-5
-        fd = (problem.evaluate(x + h).inverse_gsn_mm - problem.evaluate(x - h).inverse_gsn_mm) / 2e-5
-        assert e.gradient[k] == pytest.approx(fd, rel=1e-5)
+    assert e.gradient == pytest.approx(central_differences(problem, x), rel=1e-5)
     # and the value is the analysis chain's own (whose Jacobian sits at the event time
     # before the step map's last Newton correction, up to 1e-7 T away)
     walker = problem.walker(x)
@@ -139,10 +143,7 @@ def test_the_spring_walkers_gradient_follows_its_redesigned_rest_angle():
     problem = DesignProblem(names=("hip_stiffness", "push_off_gain"), model="spring")
     x = np.array([0.2, 0.3])
     e = problem.evaluate(x)
-    for k in range(2):
-        h = np.eye(2)[k] * 1e-5
-        fd = (problem.evaluate(x + h).inverse_gsn_mm - problem.evaluate(x - h).inverse_gsn_mm) / 2e-5
-        assert e.gradient[k] == pytest.approx(fd, rel=1e-4)
+    assert e.gradient == pytest.approx(central_differences(problem, x), rel=1e-4)
     optimum = optimize_design(names=("hip_stiffness",), model="spring")
     scan = {k: DesignProblem(names=("hip_stiffness",), model="spring").evaluate([k]).inverse_gsn_mm
             for k in (optimum.parameters["hip_stiffness"] - 0.01, optimum.parameters["hip_stiffness"] + 0.01)}
@@ -157,10 +158,7 @@ def test_gradients_with_respect_to_the_nominal_gait_follow_its_redesign():
     x = np.array([-0.3, 0.6, 3.0, 0.4])
     e = problem.evaluate(x)
     assert e.residual < 1e-12
-    for k in range(4):
-        h = np.eye(4)[k] * 1e-5
-        fd = (problem.evaluate(x + h).inverse_gsn_mm - problem.evaluate(x - h).inverse_gsn_mm) / 2e-5
-        assert e.gradient[k] == pytest.approx(fd, rel=1e-6)
+    assert e.gradient == pytest.approx(central_differences(problem, x), rel=1e-6)
     walker = problem.walker(x)
     assert walker.nominal.step_time == pytest.approx(3.0) and walker.nominal.step_length == pytest.approx(0.6)
     assert e.inverse_gsn_mm == pytest.approx(inverse_gsn_mm(step_to_step_system(walker, fixed_point(walker))),
