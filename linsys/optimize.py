@@ -44,8 +44,8 @@ from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 from symbolic.spring_swing_walker import SpringSwingParameters, SpringSwingWalker
 
 from .gait_sensitivity import UnstableGait, gsn_gradient
-from .step_to_step import PAPER_DISTURBANCES, PAPER_INDICATORS, StepToStepSystem, parse_disturbances, \
-    parse_indicators
+from .step_to_step import (PAPER_DISTURBANCES, PAPER_INDICATORS, StepToStepSystem, length_scales,
+                           parse_disturbances, parse_indicators, system_matrices)
 
 #: name -> (default bounds, what it is)
 DESIGN_PARAMETERS = {
@@ -246,9 +246,7 @@ class DesignProblem:
         self.design = DESIGNS[model](parameters)
         self.base = self.design.base
         self.disturbances, self.indicators = tuple(disturbances), tuple(indicators)
-        #: per indicator, metres per model length (a step length is in leg lengths in the map)
-        self._scale = np.array([self.base.length_unit if ind.name == "step_length" else 1.0
-                                for ind in self.indicators])
+        self._scale = length_scales(self.indicators, self.base.length_unit)
         self.sensitivity = sensitivity_of(self.base._map)
         self.jacobian_evaluations = 0
         self.step_map_evaluations = 0
@@ -312,34 +310,32 @@ class DesignProblem:
         return out
 
     def _matrices(self, v, J, dJ, dv):
-        """(A, B, C, D) from a Jacobian ``J`` of the step outputs (or their derivatives from dJ)."""
+        """(A, B, C, D) from the step's Jacobian ``J`` at ``v``; with ``dJ`` and ``dv`` (the
+        derivatives of J and of v* along a design parameter) their derivatives."""
         S = self.sensitivity
-        n_v = S.n_v
-        nxt = S.index["next_state"]
+        n_v, nxt = S.n_v, S.index["next_state"]
         rows = [S.index[ind.name] for ind in self.indicators]
-        unit, scale = self.base.length_unit, self._scale
-        A = dJ[nxt, :n_v]
-        C = np.vstack([dJ[r, :n_v] for r in rows]) * scale[:, None]
-        B_cols, D_cols = [], []
-        for d in self.disturbances:
-            if d.name == "floor_height":
-                B_cols.append(dJ[nxt, n_v:n_v + 1] / unit)
-                D_cols.append(np.vstack([dJ[r, n_v:n_v + 1] for r in rows]) * scale[:, None] / unit)
-            else:
-                G = self.base.hip_impulse_direction(v).reshape(-1, 1)
-                # G moves with v*: its derivative by central differences of the analytic direction
-                eps = 1e-7
-                dG = np.column_stack([(self.base.hip_impulse_direction(v + eps * e) -
-                                       self.base.hip_impulse_direction(v - eps * e)) / (2 * eps)
-                                      for e in np.eye(n_v)]) @ dv if dv is not None else 0.0 * G.ravel()
-                A0, C0 = J[nxt, :n_v], np.vstack([J[r, :n_v] for r in rows]) * scale[:, None]
-                if dv is None:
-                    B_cols.append(A @ G)
-                    D_cols.append(C @ G)
-                else:
-                    B_cols.append(A @ G + A0 @ dG.reshape(-1, 1))
-                    D_cols.append(C @ G + C0 @ dG.reshape(-1, 1))
-        return A, np.hstack(B_cols), C, np.hstack(D_cols)
+        hip = any(d.name == "hip_impulse" for d in self.disturbances)
+        G = self.base.hip_impulse_direction(v) if hip else None
+
+        def assemble(jac, direction):
+            # the (state, floor height) columns of the next state and of each indicator
+            return system_matrices(jac[nxt, :n_v + 1], [jac[r, :n_v + 1] for r in rows], self.disturbances,
+                                   self.indicators, self.base.length_unit, direction)
+
+        matrices = assemble(dJ, G)
+        if dv is None or not hip:
+            return matrices
+        # d(A G) = dA G + A dG: G moves with v*, its derivative by central differences of
+        # the analytic direction
+        eps = 1e-7
+        dG = np.column_stack([(self.base.hip_impulse_direction(v + eps * e) -
+                               self.base.hip_impulse_direction(v - eps * e)) / (2 * eps)
+                              for e in np.eye(n_v)]) @ dv
+        _, B_extra, _, D_extra = assemble(J, dG)
+        hip_columns = np.array([d.name == "hip_impulse" for d in self.disturbances])
+        A, B, C, D = matrices
+        return A, B + B_extra * hip_columns, C, D + D_extra * hip_columns
 
     def _system(self, v, y, J, step_time) -> StepToStepSystem:
         A, B, C, D = self._matrices(v, J, J, None)

@@ -171,6 +171,32 @@ def hip_impulse_columns(walker, fixed_point) -> np.ndarray:
     return np.asarray(columns(fixed_point.state), dtype=float).reshape(-1, 1)
 
 
+def length_scales(indicators, length_unit: float) -> np.ndarray:
+    """Per indicator, metres per model unit (a step length is in leg lengths in a step map)."""
+    return np.array([length_unit if ind.name == "step_length" else 1.0 for ind in indicators])
+
+
+def system_matrices(next_state, indicator_rows, disturbances, indicators, length_unit: float,
+                    hip_direction=None) -> tuple:
+    """(A, B, C, D) from Jacobian rows: ``next_state`` (n_v, n_v + 1) and each indicator's
+    (1, n_v + 1), columns (state, floor height in model units).  A floor height becomes
+    a column per metre; a hip impulse is a jump ``hip_direction`` (n_v,) of the start
+    state, then the step (B = A G, D = C G).  Rows and columns may be derivatives too."""
+    A = next_state[:, :-1]
+    C = np.vstack([r[:, :-1] for r in indicator_rows]) * length_scales(indicators, length_unit)[:, None]
+    D_floor = np.vstack([r[:, -1:] for r in indicator_rows]) * length_scales(indicators, length_unit)[:, None]
+    B_cols, D_cols = [], []
+    for d in disturbances:
+        if d.name == "floor_height":
+            B_cols.append(next_state[:, -1:] / length_unit)
+            D_cols.append(D_floor / length_unit)
+        else:
+            G = np.asarray(hip_direction, dtype=float).reshape(-1, 1)
+            B_cols.append(A @ G)
+            D_cols.append(C @ G)
+    return A.copy(), np.hstack(B_cols), C, np.hstack(D_cols)
+
+
 def step_to_step_system(walker, fixed_point, failure_fraction: float = FAILURE_STEP_TIME_FRACTION,
                         disturbances=PAPER_DISTURBANCES, indicators=PAPER_INDICATORS):
     """(A, B, C, D) of ``walker`` at ``fixed_point`` for the given disturbances and indicators
@@ -179,24 +205,11 @@ def step_to_step_system(walker, fixed_point, failure_fraction: float = FAILURE_S
         raise ValueError(f"failure_fraction must be positive, got {failure_fraction!r}")
     if tuple(indicators) == PAPER_INDICATORS and failure_fraction != FAILURE_STEP_TIME_FRACTION:
         indicators = (Indicator("step_time", failure_fraction),)
-    J = fixed_point.step.derivative("next_state")
-    A = J[:, :-1].copy()
-    B_cols, D_cols = [], []
-    rows = [fixed_point.step.derivative(ind.name) for ind in indicators]
-    C = np.vstack([r[:, :-1] for r in rows])
-    for d in disturbances:
-        if d.name == "floor_height":
-            per_metre = 1.0 / walker.length_unit
-            B_cols.append(J[:, -1:] * per_metre)
-            D_cols.append(np.vstack([r[:, -1:] for r in rows]) * per_metre)
-        else:   # hip impulse: a jump of the start state, then the step
-            G = hip_impulse_columns(walker, fixed_point)
-            B_cols.append(A @ G)
-            D_cols.append(C @ G)
-    nominal = tuple(fixed_point.step.output(ind.name) * (walker.length_unit if ind.name == "step_length" else 1.0)
-                    for ind in indicators)
-    scale_lengths = np.array([walker.length_unit if ind.name == "step_length" else 1.0 for ind in indicators])
-    return StepToStepSystem(A=A, B=np.hstack(B_cols), C=C * scale_lengths[:, None],
-                            D=np.hstack(D_cols) * scale_lengths[:, None], step_time=fixed_point.step_time,
-                            failure_fraction=failure_fraction, disturbances=tuple(disturbances),
-                            indicators=tuple(indicators), nominal=nominal)
+    hip = hip_impulse_columns(walker, fixed_point) if any(d.name == "hip_impulse" for d in disturbances) else None
+    A, B, C, D = system_matrices(fixed_point.step.derivative("next_state"),
+                                 [fixed_point.step.derivative(ind.name) for ind in indicators], disturbances,
+                                 indicators, walker.length_unit, hip)
+    nominal = tuple(fixed_point.step.output(ind.name) * k
+                    for ind, k in zip(indicators, length_scales(indicators, walker.length_unit)))
+    return StepToStepSystem(A=A, B=B, C=C, D=D, step_time=fixed_point.step_time, failure_fraction=failure_fraction,
+                            disturbances=tuple(disturbances), indicators=tuple(indicators), nominal=nominal)
