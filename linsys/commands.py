@@ -50,16 +50,23 @@ def parse_speeds(text: str) -> np.ndarray:
     return np.round(values, 12)
 
 
-def _positive(name):
+def _finite(name, positive=False):
+    """An argparse type: a finite number (and positive, if asked), named in its error."""
     def check(text):
         try:
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (value > 0 and math.isfinite(value)):
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        if positive and not value > 0:
             raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
         return value
     return check
+
+
+def _positive(name):
+    return _finite(name, positive=True)
 
 
 def _step_length(text):
@@ -153,18 +160,6 @@ def add_push_off_options(p):
                         "(0: the paper's constant push-off)")
     p.add_argument("--push-off-maximum", type=_positive("push-off maximum"), default=None,
                    help="largest push-off energy (M g l for simple, J for realistic; default: no limit)")
-
-
-def _finite(name):
-    def parse(text):
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
-        return value
-    return parse
 
 
 def _disturbances(text):

@@ -33,8 +33,6 @@ def save_figure(fig, path, dpi: int = 120) -> Path:
     return path
 
 
-_save = save_figure
-
 
 TITLES = {"simple": "Simple point-mass walker", "realistic": "Realistic seven-link walker"}
 
@@ -55,7 +53,7 @@ def floquet_figure(sweep, path, model: str = "simple"):
     ax.set_ylabel("Floquet multiplier $\\lambda$ [-]")
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title(f"{TITLES[model]}: Floquet multipliers")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def eigenvector_figure(sweep, path, every: int = 5):
@@ -74,7 +72,7 @@ def eigenvector_figure(sweep, path, every: int = 5):
         ax.set_title(f"'{name}' mode: arrow = ($\\Delta\\theta^+$, $\\Delta\\dot\\theta^+$)")
         _shade(ax, sweep)
     axes[0].set_ylabel("$\\Delta\\dot\\theta^+$ component")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _sensitivity_figure(sweep, path, attribute, ylabel, title):
@@ -91,7 +89,7 @@ def _sensitivity_figure(sweep, path, attribute, ylabel, title):
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def step_time_sensitivity_figure(sweep, path):
@@ -127,7 +125,7 @@ def impulse_figure(responses, path, model: str = "simple"):
     np.atleast_1d(axes)[0].set_ylabel("$(T_k - T^*)/T^*$ [%]")
     np.atleast_1d(axes)[0].legend(fontsize=7)
     fig.suptitle(f"{TITLES[model]}: response to a 4 mm step-down", fontsize=10)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def gsn_figure(sweep, path, model: str = "simple"):
@@ -143,7 +141,7 @@ def gsn_figure(sweep, path, model: str = "simple"):
         ax.legend(fontsize=8)
     ax.set_ylabel("1/GSN [mm]")
     ax.set_title(f"{TITLES[model]}: Gait Sensitivity Norm")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def parameter_study_figure(study, path):
@@ -160,7 +158,7 @@ def parameter_study_figure(study, path):
                 ax.set_ylabel("1/GSN [mm]")
             if i == n_l - 1:
                 ax.set_xlabel("$\\bar{\\dot\\phi}^-$")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def rejection_figure(report, path):
@@ -182,7 +180,7 @@ def rejection_figure(report, path):
     ax.set_xlabel("normalized retraction speed $\\bar{\\dot\\phi}^-$ [-]")
     ax.set_ylabel("disturbance size $2\\sigma$ [mm]")
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def walker_of_gait(step_length, step_time, speed):

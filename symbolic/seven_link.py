@@ -207,7 +207,6 @@ def _pack(mask, release_masks, release_rows, closing, floor) -> np.ndarray:
                            closing_mask, floor_mask, used])
 
 
-
 # the compiled step's flat output: the next start (q, qd, qdd), the gaps of every
 # candidate row, the release rates, the forces, the torques, the forces of each release
 # set, then the closing gap and the release margin
