@@ -5,8 +5,11 @@ generator writes the step function (RK4 over each call, inputs held), a generic 
 wrapper (``fmu/c/fmi2_cosimulation.c``, no equations) stores the variables and calls it, and
 ``model_config.h`` gives the wrapper the sizes and start values.  The archive holds:
 
-* ``modelDescription.xml``: every variable with its unit, description, start value,
-  causality and variability (parameters are ``fixed``: set them before initialization);
+* ``modelDescription.xml``: every variable with its unit (and the unit's SI base units),
+  description, start value, causality and variability (parameters are ``fixed``: set them
+  before initialization); each output's dependencies on the inputs, from the CasADi
+  sparsity; the project's version, author and license; a generation time that is
+  reproducible and a GUID that is a hash of the model description and every source;
 * ``binaries/linux64/MetaHardware.so``, compiled here;
 * ``sources/``: the generated and wrapper C, ``model_config.h`` and the FMI headers, listed
   in the model description, so tools on other platforms can compile it
@@ -14,17 +17,25 @@ wrapper (``fmu/c/fmi2_cosimulation.c``, no equations) stores the variables and c
 
 With ``--fmi-version 3.0`` the same derivation and core give an FMI 3.0 co-simulation FMU
 (``binaries/x86_64-linux``, ``sources/buildDescription.xml``).
+
+The C core checks at the end of initialization that every parameter lies in its range, with
+checks written here from :data:`hardware.parameters.PARAMETER_RANGES`.
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
+import math
+import os
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
 import uuid
 import zipfile
+from datetime import datetime, timezone
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -32,30 +43,99 @@ import casadi as ca
 
 from hardware.dynamics import INPUT_NAMES, INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS, STATE_NAMES, STATE_UNITS, \
     hardware_model
-from hardware.parameters import PARAMETER_UNITS, MetaHardware
+from hardware.parameters import PARAMETER_RANGES, PARAMETER_UNITS, MetaHardware, Range
 from symbolic.compiled import dense
 
 MODEL_IDENTIFIER = "MetaHardware"
 DESCRIPTION = ("Meta's hip and ankle drives (maxon RE 35, gearheads, cable drives, series elastic ankles), "
                "generated from the CasADi derivation in swingleg's hardware.dynamics")
 #: longest time one call of the generated step function covers [s]; a communication step is split
+#: into equal substeps no longer than this
 MAX_STEP = 1e-3
+#: most substeps in one communication step: a longer step is refused rather than left to run
+#: for hours (1000 s of drive time, about half a minute of computing)
+MAX_SUBSTEPS = 1_000_000
 C_SOURCES = Path(__file__).with_name("c")
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
+#: descriptions by causality and the last part of a name
 DESCRIPTIONS = {
-    "resistance": "terminal resistance", "inductance": "terminal inductance",
-    "torque_constant": "torque constant (equal to the back-emf constant)", "rotor_inertia": "rotor inertia",
-    "viscous_friction": "viscous friction at the motor", "coulomb_friction": "Coulomb friction at the motor",
-    "gear_ratio": "planetary gearhead ratio", "cable_ratio": "cable-drive reduction",
-    "efficiency": "gearhead efficiency", "gear_inertia": "gearhead inertia reflected to the motor",
-    "stiffness": "coupling stiffness at the joint (cable or series elastic element)",
-    "damping": "coupling damping at the joint", "voltage": "supply voltage", "current_limit": "amplifier current limit",
-    "current": "motor current", "motor_angle": "motor shaft angle", "motor_speed": "motor shaft speed",
-    "joint_angle": "joint angle from the mechanics", "joint_rate": "joint rate from the mechanics",
-    "torque": "torque on the joint", "motor_current": "motor current (sensor)",
-    "drive_angle": "motor angle over the total ratio (encoder, at the joint)",
-    "drive_rate": "motor speed over the total ratio (at the joint)",
+    "parameter": {
+        "resistance": "terminal resistance", "inductance": "terminal inductance",
+        "torque_constant": "torque constant (equal to the back-emf constant)", "rotor_inertia": "rotor inertia",
+        "viscous_friction": "viscous friction at the motor", "coulomb_friction": "Coulomb friction at the motor",
+        "gear_ratio": "planetary gearhead ratio", "cable_ratio": "cable-drive reduction",
+        "efficiency": "gearhead efficiency", "gear_inertia": "gearhead inertia reflected to the motor",
+        "stiffness": "coupling stiffness at the joint (cable or series elastic element)",
+        "damping": "coupling damping at the joint", "voltage": "supply voltage, the largest motor voltage",
+        "current_limit": "amplifier current limit"},
+    "input": {
+        "voltage": "commanded motor voltage (clipped to the supply voltage and to the current limit)",
+        "joint_angle": "joint angle from the mechanics", "joint_rate": "joint rate from the mechanics"},
+    "output": {
+        "torque": "torque on the joint", "motor_current": "motor current (sensor)",
+        "drive_angle": "motor angle over the total ratio (encoder, at the joint)",
+        "drive_rate": "motor speed over the total ratio (at the joint)"},
+    "local": {"current": "motor current", "motor_angle": "motor shaft angle", "motor_speed": "motor shaft speed"},
 }
+
+#: the SI base units of the unit symbols used here, as exponents
+_SI = {"kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "A": {"A": 1}, "rad": {"rad": 1},
+       "N": {"kg": 1, "m": 1, "s": -2}, "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+       "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2}, "H": {"kg": 1, "m": 2, "s": -2, "A": -2}}
+
+
+def base_unit(unit: str) -> dict:
+    """The exponents of the SI base units (and rad) of a unit written as the FMI standard's
+    examples do (``N.m.s/rad``, ``kg.m2``, ``1``); raises ValueError for an unknown symbol."""
+    exponents: dict = {}
+    numerator, _, denominator = unit.partition("/")
+    for sign, part in ((1, numerator), (-1, denominator)):
+        for token in filter(None, part.split(".")):
+            if token == "1":
+                continue
+            match = re.fullmatch(r"([A-Za-z]+)(-?\d*)", token)
+            if not match or match[1] not in _SI:
+                raise ValueError(f"unit {unit!r}: unknown symbol {token!r}")
+            power = int(match[2] or 1)
+            for base, k in _SI[match[1]].items():
+                exponents[base] = exponents.get(base, 0) + sign * power * k
+    return {base: k for base, k in exponents.items() if k != 0}
+
+
+def project_metadata() -> dict:
+    """swingleg's version, author and license: from the installed package's metadata, else from
+    pyproject.toml, the one place they are written."""
+    from importlib.metadata import PackageNotFoundError, metadata
+
+    try:
+        meta = metadata("swingleg")
+        return {"version": meta["Version"], "author": meta.get("Author") or meta.get("Author-email", ""),
+                "license": meta.get("License-Expression") or meta.get("License", "")}
+    except PackageNotFoundError:
+        import tomllib
+
+        project = tomllib.loads((PROJECT_ROOT / "pyproject.toml").read_text())["project"]
+        return {"version": project["version"], "author": ", ".join(a["name"] for a in project.get("authors", [])),
+                "license": project["license"]["text"]}
+
+
+def generation_time() -> datetime:
+    """When the FMU was generated, reproducibly: ``SOURCE_DATE_EPOCH`` when set (the
+    reproducible-builds convention), else the last commit of the FMU's sources, else the
+    newest modification of those files."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is None:
+        try:
+            done = subprocess.run(["git", "-C", str(PROJECT_ROOT), "log", "-1", "--format=%ct", "--", "fmu",
+                                   "hardware", "pyproject.toml"], capture_output=True, text=True, timeout=30)
+            epoch = done.stdout.strip() if done.returncode == 0 else None
+        except (OSError, subprocess.TimeoutExpired):
+            epoch = None
+    if not epoch:
+        files = [*C_SOURCES.iterdir(), Path(__file__), *(PROJECT_ROOT / "hardware").glob("*.py")]
+        epoch = max(f.stat().st_mtime for f in files)
+    return datetime.fromtimestamp(int(float(epoch)), tz=timezone.utc)
 
 
 def _fmi_headers() -> Path:
@@ -68,9 +148,9 @@ def _units() -> list:
     return sorted(set(PARAMETER_UNITS.values()) | set(STATE_UNITS) | set(INPUT_UNITS) | set(OUTPUT_UNITS) | {"s"})
 
 
-def _describe(name: str) -> str:
+def _describe(name: str, causality: str) -> str:
     owner, _, last = name.rpartition(".")
-    return f"{owner.replace('_', ' ')}: {DESCRIPTIONS[last]}"
+    return f"{owner.replace('_', ' ')}: {DESCRIPTIONS[causality][last]}"
 
 
 def variables(hardware: MetaHardware) -> list:
@@ -85,29 +165,86 @@ def variables(hardware: MetaHardware) -> list:
 
 
 def _attributes(name, vr, causality, variability, initial):
-    text = (f'name={quoteattr(name)} valueReference="{vr}" description={quoteattr(_describe(name))} '
+    text = (f'name={quoteattr(name)} valueReference="{vr}" description={quoteattr(_describe(name, causality))} '
             f'causality="{causality}" variability="{variability}"')
     return text + (f' initial="{initial}"' if initial else "")
 
 
-def model_description(hardware: MetaHardware, guid: str, fmi_version: str = "2.0") -> str:
-    """The modelDescription.xml text for FMI 2.0 or 3.0."""
+@functools.lru_cache(maxsize=1)
+def _model():
+    return hardware_model()
+
+
+@functools.lru_cache(maxsize=1)
+def dependencies() -> dict:
+    """Which knowns each output depends on, from the sparsity of the CasADi output function
+    ``y(x, u, p)``: ``{"direct": [(input indices, kinds)] per output, "initial": [(indices into
+    [parameters | inputs | states])] per output}``.  A kind is ``constant`` (a constant
+    factor), ``fixed`` (a factor of parameters only) or ``dependent``."""
+    model = _model()
+    x, u = ca.SX.sym("x", len(STATE_NAMES)), ca.SX.sym("u", len(INPUT_NAMES))
+    p = ca.SX.sym("p", len(model.parameter_names))
+    y = model.output(x, u, p)
+    direct = ca.jacobian(y, u)
+    varying = ca.vertcat(x, u)
+    initial = ca.jacobian(y, ca.vertcat(p, u, x)).sparsity()
+    rows_direct, rows_initial = [], []
+    for i in range(y.shape[0]):
+        inputs = [j for j in range(u.shape[0]) if direct.sparsity().has_nz(i, j)]
+        kinds = ["dependent" if ca.depends_on(direct[i, j], varying) else
+                 "fixed" if ca.depends_on(direct[i, j], p) else "constant" for j in inputs]
+        rows_direct.append((inputs, kinds))
+        rows_initial.append([j for j in range(initial.size2()) if initial.has_nz(i, j)])
+    return {"direct": rows_direct, "initial": rows_initial}
+
+
+def _unit_definitions() -> str:
+    def unit(name):
+        exponents = " ".join(f'{base}="{k}"' for base, k in base_unit(name).items())
+        return f'    <Unit name="{name}">\n      <BaseUnit{" " + exponents if exponents else ""}/>\n    </Unit>'
+
+    return "\n".join(unit(u) for u in _units())
+
+
+def model_description(hardware: MetaHardware, guid: str, fmi_version: str = "2.0",
+                      generated: datetime | None = None) -> str:
+    """The modelDescription.xml text for FMI 2.0 or 3.0 (``generated``: the generation time,
+    left out when None)."""
     rows = variables(hardware)
-    units = "\n".join(f'    <Unit name="{u}"/>' for u in _units())
     outputs = [r for r in rows if r[2] == "output"]
+    meta = project_metadata()
+    # value references (3.0) or 1-based variable indices (2.0) of the knowns: the inputs, and for
+    # the initial unknowns [parameters | inputs | states] too
+    vr_inputs = [r[1] for r in rows if r[2] == "input"]
+    vr_known = [r[1] for r in rows if r[2] == "parameter"] + vr_inputs + [r[1] for r in rows if r[2] == "local"]
+    offset = 1 if fmi_version == "2.0" else 0
+    found = dependencies()
+
+    def unknowns(tag, key, initial):
+        lines = []
+        for r, direct, known in zip(outputs, found["direct"], found["initial"]):
+            if initial:
+                attributes = f'dependencies="{" ".join(str(vr_known[j] + offset) for j in known)}"'
+            else:
+                attributes = f'dependencies="{" ".join(str(vr_inputs[j] + offset) for j in direct[0])}"'
+                attributes += f' dependenciesKind="{" ".join(direct[1])}"' if direct[0] else ""
+            lines.append(f'{tag} {key}="{r[1] + offset}" {attributes}/>')
+        return "\n".join(lines)
 
     def middle(body):
-        return (f'  <UnitDefinitions>\n{units}\n  </UnitDefinitions>\n'
+        return (f'  <UnitDefinitions>\n{_unit_definitions()}\n  </UnitDefinitions>\n'
                 f'  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="{MAX_STEP!r}"/>\n'
                 f'  <ModelVariables>\n{body}\n  </ModelVariables>')
 
-    head = (f'modelName="{MODEL_IDENTIFIER}" description="{DESCRIPTION}"\n  generationTool="swingleg fmu.export" '
-            'variableNamingConvention="structured"')
+    when = f'generationDateAndTime="{generated.strftime("%Y-%m-%dT%H:%M:%SZ")}" ' if generated else ""
+    head = (f'modelName="{MODEL_IDENTIFIER}" description={quoteattr(DESCRIPTION)}\n'
+            f'  author={quoteattr(meta["author"])} version={quoteattr(meta["version"])}\n'
+            f'  copyright={quoteattr("Copyright (c) " + meta["author"])} license={quoteattr(meta["license"])}\n'
+            f'  generationTool="swingleg {meta["version"]} fmu.export" {when}variableNamingConvention="structured"')
     if fmi_version == "2.0":
         body = "\n".join(f'    <ScalarVariable {_attributes(*r[:5])}>\n      <Real unit="{r[5]}"'
                          + (f' start="{r[6]!r}"' if r[6] is not None else "") + '/>\n    </ScalarVariable>'
                          for r in rows)
-        unknowns = "\n".join(f'      <Unknown index="{r[1] + 1}"/>' for r in outputs)
         sources = "\n".join(f'        <File name="{f}"/>' for f in ("meta_hardware_step.c", "fmi2_cosimulation.c"))
         return f'''<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" guid="{guid}" {head} numberOfEventIndicators="0">
@@ -120,10 +257,10 @@ def model_description(hardware: MetaHardware, guid: str, fmi_version: str = "2.0
 {middle(body)}
   <ModelStructure>
     <Outputs>
-{unknowns}
+{unknowns("      <Unknown", "index", False)}
     </Outputs>
     <InitialUnknowns>
-{unknowns}
+{unknowns("      <Unknown", "index", True)}
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>
@@ -133,8 +270,8 @@ def model_description(hardware: MetaHardware, guid: str, fmi_version: str = "2.0
                                                                             else "") + "/>" for r in rows)
     body = (f'    <Float64 name="time" valueReference="{time_vr}" causality="independent" variability="continuous" '
             f'description="simulation time" unit="s"/>\n' + body)
-    structure = "\n".join(f'    <Output valueReference="{r[1]}"/>' for r in outputs)
-    structure += "\n" + "\n".join(f'    <InitialUnknown valueReference="{r[1]}"/>' for r in outputs)
+    structure = unknowns("    <Output", "valueReference", False) + "\n" + unknowns("    <InitialUnknown",
+                                                                                     "valueReference", True)
     return f'''<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="3.0" instantiationToken="{guid}" {head}>
   <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true"
@@ -185,21 +322,45 @@ def _build_description() -> str:
 '''
 
 
+def c_condition(rule: Range, v: str = "v") -> str:
+    """The C test of a parameter range, on a value named ``v``."""
+    terms = [f"isfinite({v})", f"{v} {'>=' if rule.lower_closed else '>'} {rule.lower!r}"]
+    if rule.upper != math.inf:
+        terms.append(f"{v} {'<=' if rule.upper_closed else '<'} {rule.upper!r}")
+    return " && ".join(terms)
+
+
 def _config_header(hardware: MetaHardware, guid: str) -> str:
     def array(values):
         return "{" + ", ".join(repr(float(v)) for v in values) + "}"
 
-    return f'''/* written by swingleg's fmu/export.py: sizes, start values and the GUID of this FMU */
+    names = list(hardware.flat())
+    rules = [PARAMETER_RANGES[n.rpartition(".")[2]] for n in names]
+    cases = "\n".join(f"        case {k}: return {c_condition(rule)};" for k, rule in enumerate(rules))
+    return f'''/* written by swingleg's fmu/export.py: sizes, start values, the GUID of this FMU and the
+ * parameters' ranges (hardware/parameters.py's PARAMETER_RANGES) */
+#include <math.h>
 #define MODEL_GUID "{guid}"
 #define STEP_FUNCTION meta_hardware_step
-#define N_PARAMETERS {len(hardware.flat())}
+#define OUTPUT_FUNCTION meta_hardware_output
+#define N_PARAMETERS {len(names)}
 #define N_INPUTS {len(INPUT_NAMES)}
 #define N_OUTPUTS {len(OUTPUT_NAMES)}
 #define N_STATES {len(STATE_NAMES)}
 #define MAX_STEP {MAX_STEP!r}
+#define MAX_SUBSTEPS {MAX_SUBSTEPS}LL
 #define PARAMETER_START {array(hardware.flat().values())}
 #define INPUT_START {array([0.0] * len(INPUT_NAMES))}
 #define STATE_START {array([0.0] * len(STATE_NAMES))}
+#define PARAMETER_NAMES {{{", ".join(f'"{n}"' for n in names)}}}
+#define PARAMETER_RULES {{{", ".join(f'"{r.describe()}"' for r in rules)}}}
+
+static int parameter_admissible(int k, double v) {{
+    switch (k) {{
+{cases}
+        default: return 0;
+    }}
+}}
 '''
 
 
@@ -211,53 +372,82 @@ VERSIONS = {
 }
 
 
+def _sources(hardware: MetaHardware, fmi_version: str, guid: str) -> dict:
+    """The archive's text and sources but the binary, by their paths in it, with this GUID."""
+    wrapper, headers, _ = VERSIONS[fmi_version]
+    model = _model()
+    with tempfile.TemporaryDirectory() as tmp:
+        generator = ca.CodeGenerator("meta_hardware_step.c", {"with_header": True})
+        generator.add(dense(model.step))
+        generator.add(dense(model.output))
+        generator.generate(tmp + "/")
+        files = {f"sources/{f.name}": f.read_bytes() for f in Path(tmp).iterdir()}
+    files["sources/model_config.h"] = _config_header(hardware, guid).encode()
+    for name in (wrapper, "drive_core.h"):
+        files[f"sources/{name}"] = (C_SOURCES / name).read_bytes()
+    for header in headers:
+        files[f"sources/{header}"] = (_fmi_headers() / header).read_bytes()
+    if fmi_version == "3.0":
+        files["sources/fmi3_stubs.c"] = fmi3_stubs().encode()
+        files["sources/buildDescription.xml"] = _build_description().encode()
+    return files
+
+
+def fmu_guid(hardware: MetaHardware, fmi_version: str = "2.0") -> str:
+    """The GUID (2.0) or instantiation token (3.0): a hash of the model description and of every
+    source the binary is compiled from, so that it changes whenever the model or its sources do
+    (but not with the generation time)."""
+    files = _sources(hardware, fmi_version, "")
+    files["modelDescription.xml"] = model_description(hardware, "", fmi_version).encode()
+    digest = hashlib.md5()
+    for name in sorted(files):
+        digest.update(name.encode() + b"\0" + files[name] + b"\0")
+    return "{" + str(uuid.UUID(digest.hexdigest())) + "}"
+
+
 def build_fmu(out: Path, hardware: MetaHardware | None = None, fmi_version: str = "2.0") -> Path:
     """Write ``out/MetaHardware.fmu`` (FMI 2.0 or 3.0 co-simulation) and return its path.
 
+    The same sources give the same archive: its entries carry the generation time
+    (:func:`generation_time`) and the binary is compiled from paths inside the archive's tree.
     Raises ValueError for another FMI version and RuntimeError when the C compiler fails
     (with its message)."""
     if fmi_version not in VERSIONS:
         raise ValueError(f"fmi_version must be one of {sorted(VERSIONS)}, got {fmi_version!r}")
-    wrapper, headers, platform = VERSIONS[fmi_version]
+    wrapper, _, platform = VERSIONS[fmi_version]
     hardware = hardware or MetaHardware()
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None:
         raise RuntimeError("no C compiler (cc or gcc) on PATH: the FMU's binary cannot be built")
-    model = hardware_model()
+    guid = fmu_guid(hardware, fmi_version)
+    generated = generation_time()
+    files = _sources(hardware, fmi_version, guid)
+    files["modelDescription.xml"] = model_description(hardware, guid, fmi_version, generated).encode()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        sources = root / "sources"
-        sources.mkdir()
-        generator = ca.CodeGenerator("meta_hardware_step.c", {"with_header": True})
-        generator.add(dense(model.step))
-        generator.generate(str(sources) + "/")
-        generated = (sources / "meta_hardware_step.c").read_bytes()
-        guid = "{" + str(uuid.UUID(hashlib.md5(generated + repr(hardware).encode()).hexdigest())) + "}"
-        (sources / "model_config.h").write_text(_config_header(hardware, guid))
-        for name in (wrapper, "drive_core.h"):
-            shutil.copy(C_SOURCES / name, sources / name)
-        for header in headers:
-            shutil.copy(_fmi_headers() / header, sources / header)
-        c_files = [sources / "meta_hardware_step.c", sources / wrapper]
-        if fmi_version == "3.0":
-            (sources / "fmi3_stubs.c").write_text(fmi3_stubs())
-            (sources / "buildDescription.xml").write_text(_build_description())
-            c_files.append(sources / "fmi3_stubs.c")
-        (root / "modelDescription.xml").write_text(model_description(hardware, guid, fmi_version))
-        binaries = root / "binaries" / platform
-        binaries.mkdir(parents=True)
-        cmd = [compiler, "-shared", "-fPIC", "-O2", "-std=c99", "-I", str(sources), *map(str, c_files),
-               "-o", str(binaries / f"{MODEL_IDENTIFIER}.so"), "-lm"]
-        done = subprocess.run(cmd, capture_output=True, text=True)
+        for name, data in files.items():
+            (root / name).parent.mkdir(parents=True, exist_ok=True)
+            (root / name).write_bytes(data)
+        binary = f"binaries/{platform}/{MODEL_IDENTIFIER}.so"
+        (root / binary).parent.mkdir(parents=True)
+        c_files = ["sources/meta_hardware_step.c", f"sources/{wrapper}"]
+        c_files += ["sources/fmi3_stubs.c"] if fmi_version == "3.0" else []
+        cmd = [compiler, "-shared", "-fPIC", "-O2", "-std=c99", "-I", "sources", *c_files, "-o", binary, "-lm"]
+        done = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
         if done.returncode != 0:
             raise RuntimeError(f"compiling the FMU failed:\n{done.stderr[-2000:]}")
-        target = out / f"{MODEL_IDENTIFIER}.fmu"
-        with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
-            for path in sorted(root.rglob("*")):
-                if path.is_file():
-                    zf.write(path, path.relative_to(root).as_posix())
+        files[binary] = (root / binary).read_bytes()
+    # zip's timestamps start in 1980
+    stamp = max(generated, datetime(1980, 1, 1, tzinfo=timezone.utc)).timetuple()[:6]
+    target = out / f"{MODEL_IDENTIFIER}.fmu"
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name in sorted(files):
+            info = zipfile.ZipInfo(name, date_time=stamp)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, files[name])
     return target
 
 

@@ -34,10 +34,49 @@ import math
 from dataclasses import dataclass, field, fields
 
 
-def _positive(owner, name, value, allow_zero=False):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and (value >= 0 if allow_zero else value > 0)):
-        need = "non-negative" if allow_zero else "positive"
-        raise ValueError(f"{owner}.{name} must be a finite {need} number, got {value!r}")
+@dataclass(frozen=True)
+class Range:
+    """The values a parameter may take: finite, above ``lower`` and below ``upper``, each bound
+    included when its ``*_closed`` flag is set.  The FMU's C checks are written from these."""
+
+    lower: float = 0.0
+    lower_closed: bool = False
+    upper: float = math.inf
+    upper_closed: bool = False
+
+    def admits(self, value) -> bool:
+        if not (isinstance(value, (int, float)) and math.isfinite(value)):
+            return False
+        above = value >= self.lower if self.lower_closed else value > self.lower
+        below = value <= self.upper if self.upper_closed else value < self.upper
+        return above and below
+
+    def describe(self) -> str:
+        if self.upper == math.inf and self.lower == 0.0:
+            return f"a finite {'non-negative' if self.lower_closed else 'positive'} number"
+        return (f"a number in {'[' if self.lower_closed else '('}{self.lower:g}, {self.upper:g}"
+                f"{']' if self.upper_closed else ')'}")
+
+
+POSITIVE = Range()
+NON_NEGATIVE = Range(lower_closed=True)
+FRACTION = Range(upper=1.0, upper_closed=True)
+
+#: the admissible range of every parameter, by the last part of its name: the one statement of
+#: the rules, used by the dataclasses below and written into the FMU's C checks
+PARAMETER_RANGES = {"resistance": POSITIVE, "inductance": POSITIVE, "torque_constant": POSITIVE,
+                    "rotor_inertia": POSITIVE, "viscous_friction": NON_NEGATIVE, "coulomb_friction": NON_NEGATIVE,
+                    "gear_ratio": POSITIVE, "cable_ratio": POSITIVE, "efficiency": FRACTION,
+                    "gear_inertia": NON_NEGATIVE, "stiffness": POSITIVE, "damping": NON_NEGATIVE,
+                    "voltage": POSITIVE, "current_limit": POSITIVE}
+
+
+def _check_fields(owner, instance):
+    for f in fields(instance):
+        if f.name in PARAMETER_RANGES:
+            value = getattr(instance, f.name)
+            if not PARAMETER_RANGES[f.name].admits(value):
+                raise ValueError(f"{owner}.{f.name} must be {PARAMETER_RANGES[f.name].describe()}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -62,8 +101,7 @@ class MotorParameters:
     coulomb_friction: float = 0.137 * 30.2e-3
 
     def __post_init__(self):
-        for f in fields(self):
-            _positive("motor", f.name, getattr(self, f.name), allow_zero=f.name.endswith("friction"))
+        _check_fields("motor", self)
 
 
 @dataclass(frozen=True)
@@ -91,12 +129,7 @@ class DriveParameters:
     damping: float = 1.0
 
     def __post_init__(self):
-        for name in ("gear_ratio", "cable_ratio", "efficiency", "stiffness"):
-            _positive("drive", name, getattr(self, name))
-        for name in ("gear_inertia", "damping"):
-            _positive("drive", name, getattr(self, name), allow_zero=True)
-        if self.efficiency > 1:
-            raise ValueError(f"drive.efficiency must lie in (0, 1], got {self.efficiency!r}")
+        _check_fields("drive", self)
 
     @property
     def ratio(self) -> float:
@@ -137,8 +170,7 @@ class SupplyParameters:
     current_limit: float = 30.0
 
     def __post_init__(self):
-        _positive("supply", "voltage", self.voltage)
-        _positive("supply", "current_limit", self.current_limit)
+        _check_fields("supply", self)
 
 
 @dataclass(frozen=True)

@@ -59,19 +59,25 @@ void fmi2FreeInstance(fmi2Component c) {
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    Instance* inst = (Instance*)c;
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    ((Instance*)c)->core.time = startTime;
-    return fmi2OK;
+    return report(inst, core_set_start_time(&inst->core, "setupExperiment", startTime));
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    Instance* inst = (Instance*)c;
+    return report(inst, core_enter_initialization(&inst->core));
+}
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance* inst = (Instance*)c;
     return report(inst, core_exit_initialization(&inst->core));
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2Terminate(fmi2Component c) {
+    Instance* inst = (Instance*)c;
+    return report(inst, core_terminate(&inst->core));
+}
 
 fmi2Status fmi2Reset(fmi2Component c) { core_start_values(&((Instance*)c)->core); return fmi2OK; }
 

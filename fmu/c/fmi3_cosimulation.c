@@ -62,9 +62,11 @@ void fmi3FreeInstance(fmi3Instance instance) {
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
+    Instance* inst = (Instance*)instance;
+    const char* error;
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    ((Instance*)instance)->core.time = startTime;
-    return fmi3OK;
+    error = core_set_start_time(&inst->core, "enterInitializationMode", startTime);
+    return report(inst, error ? error : core_enter_initialization(&inst->core));
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
@@ -72,29 +74,43 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     return report(inst, core_exit_initialization(&inst->core));
 }
 
-fmi3Status fmi3EnterStepMode(fmi3Instance instance) { (void)instance; return fmi3OK; }
-fmi3Status fmi3Terminate(fmi3Instance instance) { (void)instance; return fmi3OK; }
+/* without event mode the FMU is in step mode from the end of initialization on: entering it
+ * again is a call out of sequence */
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    return report((Instance*)instance, "enterStepMode leaves event mode, which this FMU does not have: it is in "
+                                       "step mode from exitInitializationMode on");
+}
+
+fmi3Status fmi3Terminate(fmi3Instance instance) {
+    Instance* inst = (Instance*)instance;
+    return report(inst, core_terminate(&inst->core));
+}
 fmi3Status fmi3Reset(fmi3Instance instance) { core_start_values(&((Instance*)instance)->core); return fmi3OK; }
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           fmi3Float64 values[], size_t nValues) {
     Instance* inst = (Instance*)instance;
     size_t i;
+    const char* error = NULL;
     if (nValues != nValueReferences) return report(inst, "one value per value reference (no arrays here)");
-    for (i = 0; i < nValueReferences; i++) {
+    for (i = 0; i < nValueReferences && !error; i++) {
         if (valueReferences[i] == N_REALS) {
-            values[i] = inst->core.time;
-        } else if (core_get(&inst->core, &valueReferences[i], 1, &values[i])) {
-            return report(inst, core_get(&inst->core, &valueReferences[i], 1, &values[i]));
+            error = core_allowed(&inst->core, "get", CORE_GET_STATES);
+            if (!error) values[i] = inst->core.time;
+        } else {
+            error = core_get(&inst->core, &valueReferences[i], 1, &values[i]);
         }
     }
-    return fmi3OK;
+    return report(inst, error);
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           const fmi3Float64 values[], size_t nValues) {
     Instance* inst = (Instance*)instance;
+    size_t i;
     if (nValues != nValueReferences) return report(inst, "one value per value reference (no arrays here)");
+    for (i = 0; i < nValueReferences; i++)
+        if (valueReferences[i] == N_REALS) return report(inst, "time is the independent variable: it cannot be set");
     return report(inst, core_set(&inst->core, valueReferences, nValueReferences, values));
 }
 
