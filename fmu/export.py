@@ -125,7 +125,7 @@ def generation_time() -> datetime:
     reproducible-builds convention), else the last commit of the FMU's sources, else the
     newest modification of those files."""
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    if epoch is None:
+    if epoch is None and (PROJECT_ROOT / "pyproject.toml").exists():     # a source checkout, not an install
         try:
             done = subprocess.run(["git", "-C", str(PROJECT_ROOT), "log", "-1", "--format=%ct", "--", "fmu",
                                    "hardware", "pyproject.toml"], capture_output=True, text=True, timeout=30)

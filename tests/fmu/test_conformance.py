@@ -17,6 +17,7 @@ from xml.etree import ElementTree
 import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu, validate_model_description
 
 from fmu import export
 from fmu.export import base_unit, build_fmu, fmu_guid
@@ -219,6 +220,12 @@ def test_each_initial_unknowns_dependencies_are_its_knowns(fmu_path):
 
 # ---- metadata
 
+def test_fmpys_validator_finds_no_problem_even_in_the_names_and_the_structure(fmu_path):
+    assert validate_fmu(str(fmu_path)) == []
+    md = read_model_description(str(fmu_path))
+    assert validate_model_description(md, validate_variable_names=True, validate_model_structure=True) == []
+
+
 def _model_description_xml(fmu_path):
     return ElementTree.fromstring(zipfile.ZipFile(fmu_path).read("modelDescription.xml"))
 
@@ -297,7 +304,6 @@ def test_the_readme_counts_the_parameters():
 def test_libcosim_computes_what_fmpy_computes(tmp_path):
     """The same FMI 2.0 FMU, start values and 1 ms steps under libcosim and under fmpy: a locked
     ankle at 0.05 rad driven at 2 V for 0.3 s, torque (a direct output) and current."""
-    pytest.importorskip("libcosimpy")
     path = build_fmu(tmp_path, fmi_version="2.0")
     starts = {"ankle_1.voltage": 2.0, "ankle_1.joint_angle": 0.05}
     outputs = ["ankle_1.torque", "ankle_1.motor_current"]
