@@ -321,3 +321,14 @@ def test_libcosim_computes_what_fmpy_computes(tmp_path):
     # and the run is not trivially zero: the SEA winds up against the locked joint
     assert reference["ankle_1.torque"][-1] > 2.0 and not math.isclose(reference["ankle_1.torque"][1],
                                                                       reference["ankle_1.torque"][-1])
+
+
+def test_libcosim_reports_the_fmus_error_for_a_parameter_out_of_range(tmp_path):
+    """The FMU's logged error reaches the independent master, which stops (libcosim ends the
+    process: an error in initialization is not returned to Python)."""
+    path = build_fmu(tmp_path, fmi_version="2.0")
+    command = [sys.executable, str(HERE / "libcosim_master.py"), str(path), "0.01", "1e-3", "hip.gear_ratio=-103",
+               "--", "hip.torque"]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT)
+    assert done.returncode != 0
+    assert "parameter hip.gear_ratio must be a finite positive number, got -103" in done.stderr
