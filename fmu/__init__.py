@@ -1,4 +1,4 @@
-"""Meta's hardware exported as an FMI 2.0 or 3.0 co-simulation FMU (issue 5).
+"""Meta's hardware exported as an FMI 2.0 or 3.0 co-simulation FMU.
 
 ``python -m fmu.export --out DIR`` builds ``MetaHardware.fmu`` from the CasADi derivation in
 :mod:`hardware.dynamics` (see :mod:`fmu.export`); :mod:`fmu.cosimulation` is the fmpy master

@@ -1,4 +1,4 @@
-"""Meta's hardware: motors, gearboxes, cable drives and series elastic ankles (issue 5).
+"""Meta's hardware: motors, gearboxes, cable drives and series elastic ankles.
 
 :mod:`hardware.parameters` holds the drives as frozen dataclasses (data-sheet values,
 the paper's ratios and sensor figures, the derived SEA stiffness, and the stated

@@ -8,7 +8,8 @@
 """
 from .fixed_point import FixedPoint, FixedPointNotFound, fixed_point
 from .simple_walker import PassiveWalker, PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters
+from .version import __version__
 from .walker import Fall, FallKind, Step
 
 __all__ = ["FixedPoint", "FixedPointNotFound", "fixed_point", "PassiveWalker", "PassiveWalkerParameters",
-           "SimpleWalker", "SimpleWalkerParameters", "Fall", "FallKind", "Step"]
+           "SimpleWalker", "SimpleWalkerParameters", "Fall", "FallKind", "Step", "__version__"]

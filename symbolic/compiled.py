@@ -105,14 +105,14 @@ def _build(functions, name, compiler):
 class CompiledFunction:
     """A CasADi Function evaluated from compiled C.
 
+    Calling the object with one array per input returns a tuple with, per output,
+    a float (1x1), a 1-D array (a column) or a 2-D array; arrays are fresh copies.
+
     Parameters
     ----------
     function : casadi.Function
         Dense inputs and outputs only (every input is read as a flat column-major
         vector of ``numel`` doubles).
-
-    Calling the object with one array per input returns a tuple with, per output,
-    a float (1x1), a 1-D array (a column) or a 2-D array; arrays are fresh copies.
     """
 
     def __init__(self, function: ca.Function, _lib=None):

@@ -1,4 +1,4 @@
-"""Every derivation notebook runs top to bottom (issue 6); each asserts its own numbers."""
+"""Every derivation notebook runs top to bottom; each asserts its own numbers."""
 import os
 import subprocess
 import sys

@@ -8,7 +8,7 @@ simulated seconds per wall-clock second and the cost per communication step spli
 FMU (fmpy's setReal, doStep, getReal), the mechanics (one millisecond of the seven-link
 walker with its contact events) and the controller (sensors, logic, voltages).  The
 baseline in the same run is the ideal-actuator realistic walker over the same steps (the
-mechanics alone, with its torques evaluated in the compiled step).  Target (issue 5): at
+mechanics alone, with its torques evaluated in the compiled step).  Target: at
 least 10 times faster than real time on one core.
 """
 import time

@@ -7,13 +7,13 @@
     of 4 ms and at 2 ms, with the change of step time between them;
 (b) the baseline: the same 0.3 s of single support integrated with the same RK4,
     projection and release test per time step, but evaluated in numpy from the
-    compiled model terms (our first implementation), against the compiled step
+    compiled model terms (the numpy baseline), against the compiled step
     (one C call per time step); prints the ratio;
 (c) one nominal-gait design (push-off torque and phi*) and one fixed point with its
     finite-difference Jacobian;
 (d) with ``--sweep``: ``python -m linsys.gsn --model realistic --workers 2`` over
     its default 31 speeds (about two minutes).
-Targets (issue 4): (a) < 20 ms, (d) < 2 minutes on two cores.
+Targets: (a) < 20 ms, (d) < 2 minutes on two cores.
 """
 import subprocess
 import sys

@@ -1,4 +1,4 @@
-"""Design gradients and the optimizer (issue 7): second derivatives of the step map, the
+"""Design gradients and the optimizer: second derivatives of the step map, the
 GSN's gradient through its Lyapunov equation, the push-off policy and general disturbances."""
 import json
 import subprocess

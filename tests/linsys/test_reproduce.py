@@ -1,4 +1,4 @@
-"""The one-command reproduction (issue 6), in its quick form: every figure, and a report
+"""The one-command reproduction, in its quick form: every figure, and a report
 whose numbers lie within their stated tolerances of the paper's or say why not."""
 import json
 import subprocess

@@ -123,7 +123,7 @@ def test_the_walker_walks_random_floors_with_its_full_state(designed, gait):
 
 
 def test_a_push_off_policy_keeps_the_realistic_gait_and_changes_its_gsn():
-    """Issue 7 on the seven-link walker: the policy adds the nominal work on the nominal gait."""
+    """A push-off policy on the seven-link walker adds the nominal work on the nominal gait."""
     from linsys.gait_sensitivity import inverse_gsn_mm
 
     constant = designed_walker(RealisticSetup(retraction_speed=0.0))

@@ -1,4 +1,4 @@
-"""Passive swing-leg retraction by design: the simple walker with a sprung swing leg (issue 7)."""
+"""Passive swing-leg retraction by design: the simple walker with a sprung swing leg."""
 import json
 import subprocess
 import sys
