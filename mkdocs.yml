@@ -1,0 +1,62 @@
+site_name: swingleg
+site_description: Dynamics and disturbance rejection of limit cycle walkers (Hobbelen & Wisse 2008, made rerunnable)
+docs_dir: docs
+site_dir: site
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.indexes
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+
+markdown_extensions:
+  - tables
+  - toc:
+      permalink: true
+  - admonition
+  - pymdownx.superfences
+  - pymdownx.highlight
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            members_order: source
+            heading_level: 2
+            merge_init_into_class: true
+
+nav:
+  - Home: index.md
+  - Getting started: getting_started.md
+  - Conventions and units: conventions.md
+  - Walkers:
+      - walkers/index.md
+      - The simple walker and Garcia's model: walkers/simple.md
+      - The realistic walker: walkers/realistic.md
+  - The analyses: analyses.md
+  - Command reference: commands.md
+  - Meta's hardware and its FMU: hardware.md
+  - The co-simulation: cosimulation.md
+  - Reproduction:
+      - reproduction/index.md
+      - Report: reproduction/report.md
+  - Beyond the paper: beyond.md
+  - Benchmarks: benchmarks.md
+  - Architecture: architecture.md
+  - API:
+      - symbolic: api/symbolic.md
+      - linsys: api/linsys.md
+      - hardware: api/hardware.md
+      - fmu: api/fmu.md
