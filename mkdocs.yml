@@ -4,6 +4,13 @@ docs_dir: docs
 site_dir: site
 strict: true
 
+# every kind of broken link is a warning, so that `mkdocs build --strict` fails on it
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+
 theme:
   name: material
   features:
