@@ -296,7 +296,7 @@ def test_the_guid_changes_with_the_model_and_its_sources(tmp_path, monkeypatch):
 
 
 def test_the_readme_counts_the_parameters():
-    assert f"the {len(MetaHardware().flat())} parameters can be changed" in (ROOT / "README.md").read_text()
+    assert f"the {len(MetaHardware().flat())} parameters can be changed" in (ROOT / "docs" / "hardware.md").read_text()
 
 
 # ---- an independent master
