@@ -56,7 +56,7 @@ def test_an_unknown_name_is_refused_by_name():
     ("ankle.motor.viscous_friction", -1e-6, "motor.viscous_friction must be a finite non-negative number"),
     ("ankle.stiffness", math.inf, "drive.stiffness must be a finite positive number, got inf"),
     ("hip.damping", -1.0, "drive.damping must be a finite non-negative number, got -1.0"),
-    ("hip.efficiency", 1.5, r"drive.efficiency must lie in \(0, 1\], got 1.5"),
+    ("hip.efficiency", 1.5, r"drive.efficiency must be a number in \(0, 1\], got 1.5"),
 ])
 def test_a_bad_value_is_refused_naming_it(name, value, message):
     with pytest.raises(ValueError, match=message):
