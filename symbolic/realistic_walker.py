@@ -11,12 +11,35 @@ Each step starts at heel strike of the leading leg, which is relabelled leg 1
   torque until it has turned through a fixed range; the hip is free meanwhile;
 * then the swing phase starts (as on Meta, section II-C): the trailing knee's latch
   is released, its ankle is held at a fixed angle by a PD controller, and the hip
-  follows the desired interleg angle ``phi = theta_upper_2 - theta_upper_1`` (a
-  spline from the actual angle and rate at swing start, through the extra knot, to
-  the final line whose slope is set by the retraction speed) with a high-gain PD
-  controller;
-* the swing knee latches at full extension (knee impact); the step ends when the
-  swing foot touches the floor.
+  follows the desired interleg angle ``phi = theta_upper_2 - theta_upper_1`` with a
+  high-gain PD controller;
+* the swing knee latches at full extension (knee impact); it cannot flex beyond
+  its flexion stop (:data:`~symbolic.seven_link.KNEE_FLEXION_LIMIT`); the step ends
+  when the swing foot touches the floor.
+
+The desired interleg angle has the paper's three knot points: the actual angle and
+rate ``(phi_0, phidot_0)`` at the swing start ``s``, one extra knot, and the join
+with the final line ``phi* + phidot_r (t - T*)`` (slope ``phidot_r`` from the
+retraction speed, eq. (1)), C2 at the extra knot and C1 at the join.  Times count
+from heel strike.  The knots follow the swing start, so that the trajectory is well
+posed however long the push-off lasts:
+
+* join: ``t_j = max(0.8 T*, s + 0.2 T*)``: at 0.8 T* as in the paper while the
+  swing starts before 0.6 T*, and never less than 0.2 T* after the swing start
+  (``RealisticControl.knot_fraction`` and ``minimum_swing``);
+* extra knot: at ``t_1 = max(0.5 T*, s + 0.3 (t_j - s))``: at 0.5 T* while the swing
+  starts before 0.37 T*, and never closer to the swing start than 30 % of the
+  swing's time; its angle is ``phi_0 + 0.65 (phi* - phi_0)``, 65 % of the way from
+  the start angle to phi* (``RealisticControl.extra_knot`` and ``extra_knot_share``).
+
+On the nominal gait (``s = 0.254 T*``, ``phi_0 = -1.0 phi*``) the extra knot is the
+one at 0.5 T* with the angle 0.3 phi*; its time does not follow small changes of the
+swing start there (a knot that did would raise the second Floquet multiplier from
+0.03 to 0.11).  A late swing start compresses the trajectory into the time that is
+left, never less than 0.2 T*: for a swing leg that starts behind (``phi_0 <= 0``) at
+up to 1 rad/s its angle stays within 10 % of ``|phi_j - phi_0|`` of the interval
+between the start angle and the join's angle ``phi_j``, and its rate below
+``3.2 |phi_j - phi_0| / (t_j - s) + |phidot_0| + |phidot_r|``.
 """
 from __future__ import annotations
 
@@ -40,15 +63,26 @@ class RealisticControl:
     """Controller and gait parameters of the realistic walker (SI units).
 
     The defaults come from a grid search for a sustained gait; :func:`design_gait` then
-    solves ``push_off_torque`` and ``interleg_angle`` for the nominal gait.
+    solves ``push_off_torque`` and ``interleg_angle`` for the nominal gait.  The swing's
+    trajectory (module docstring) starts at the swing start ``s`` from the actual angle,
+    passes the extra knot at ``max(extra_knot[0] T*, s + extra_knot_share (t_j - s))`` with the angle
+    ``phi_0 + extra_knot[1] (phi* - phi_0)``, and joins the final line at
+    ``t_j = max(knot_fraction T*, s + minimum_swing T*)``: well posed for every swing start.
 
     Attributes
     ----------
     retraction_speed : float        normalized, eq. (1) [-]
     step_time : float               nominal T* [s]
     interleg_angle : float          nominal phi* at heel strike [rad]
-    knot_fraction : float           start of the final line [fraction of T*]
-    extra_knot : tuple              (time [fraction of T*], angle [fraction of phi*])
+    knot_fraction : float           start of the final line, the join [fraction of T* after
+                                    heel strike] (0.8, the paper's)
+    minimum_swing : float           the join lies at least this long after the swing start
+                                    [fraction of T*] (0.2)
+    extra_knot : tuple              (time [fraction of T* after heel strike], angle [fraction
+                                    of the way from the start angle to phi*]) (0.5, 0.65): on
+                                    the nominal gait the knot at 0.5 T* with 0.3 phi*
+    extra_knot_share : float        the extra knot lies at least this fraction of the swing's
+                                    time (from its start to the join) after the start [-] (0.3)
     hip_gains : tuple               (Kp [N m/rad], Kd [N m s/rad])
     ankle_gains : tuple             swing ankle (Kp, Kd)
     swing_ankle_angle : float       foot angle relative to the lower leg in swing [rad]
@@ -69,7 +103,9 @@ class RealisticControl:
     step_time: float = 0.85
     interleg_angle: float = 0.56
     knot_fraction: float = 0.8
-    extra_knot: tuple = (0.5, 0.3)
+    minimum_swing: float = 0.2
+    extra_knot: tuple = (0.5, 0.65)
+    extra_knot_share: float = 0.3
     hip_gains: tuple = (300.0, 15.0)
     ankle_gains: tuple = (0.5, 0.015)
     swing_ankle_angle: float = 0.3
@@ -81,6 +117,22 @@ class RealisticControl:
     hip_spring: float | None = None
     hip_spring_rest: float = 0.0
     hip_spring_damping: float = 0.0
+
+    def __post_init__(self):
+        if not 0.0 < self.knot_fraction < 1.0:
+            raise ValueError(f"knot_fraction must lie in (0, 1), got {self.knot_fraction!r}")
+        if not 0.0 < self.minimum_swing <= 1.0:
+            raise ValueError(f"minimum_swing must lie in (0, 1] (a fraction of T*), got {self.minimum_swing!r}")
+        if not (len(self.extra_knot) == 2 and all(0.0 < f < 1.0 for f in self.extra_knot)):
+            raise ValueError(f"extra_knot must be two fractions in (0, 1) (of T* and of the way to phi*), got "
+                             f"{self.extra_knot!r}")
+        if not 0.0 < self.extra_knot_share < 1.0:
+            raise ValueError(f"extra_knot_share must lie in (0, 1), got {self.extra_knot_share!r}")
+        if not self.extra_knot[0] < self.knot_fraction:
+            raise ValueError(f"the extra knot's time {self.extra_knot[0]!r} T* must come before the join at "
+                             f"knot_fraction = {self.knot_fraction!r} T*")
+        if not (math.isfinite(self.step_time) and self.step_time > 0):
+            raise ValueError(f"step_time must be positive [s], got {self.step_time!r}")
 
     @property
     def push_off(self) -> PushOffPolicy:
@@ -96,7 +148,8 @@ class RealisticControl:
         return work / self.push_off_range
 
 
-#: layout of the realistic torque law's parameter vector (times in seconds after heel strike)
+#: layout of the realistic torque law's parameter vector (times [s] on the swing's clock, from its start;
+#: ``swing_start`` itself after heel strike)
 LAW_PARAMETERS = ("push_off_torque", "hip_kp", "hip_kd", "ankle_kp", "ankle_kd", "ankle_angle",
                   "start_angle", "start_rate", "step_time", "interleg_angle", "rate", "knot_time",
                   "extra_knot_time", "extra_knot_angle", "swing_start")
@@ -122,22 +175,41 @@ def torque_law() -> ca.Function:
     return ca.Function("realistic_torque_law", [t, q, qd, p], [ca.vertcat(hip, 0, ankle)])
 
 
+def swing_knots(control: RealisticControl, start_angle: float, start_time: float) -> tuple:
+    """The swing trajectory's knots on its own clock (zero at the swing start ``start_time``
+    after heel strike): ``(join time [s], extra knot time [s], extra knot angle [rad])``.
+
+    The join is at ``max(knot_fraction T*, start_time + minimum_swing T*)`` after heel
+    strike; the extra knot at ``max(extra_knot[0] T*, start_time + extra_knot_share (join -
+    start_time))`` after heel strike, with the angle the fraction ``extra_knot[1]`` of the
+    way from ``start_angle`` to phi*."""
+    c = control
+    if not (math.isfinite(start_time) and start_time >= 0):
+        raise ValueError(f"the swing start must be a time >= 0 after heel strike [s], got {start_time!r}")
+    if not math.isfinite(start_angle):
+        raise ValueError(f"the swing's start angle must be finite [rad], got {start_angle!r}")
+    join = max(c.knot_fraction * c.step_time, start_time + c.minimum_swing * c.step_time) - start_time
+    knot_time, way = c.extra_knot
+    knot = max(knot_time * c.step_time - start_time, c.extra_knot_share * join)
+    return join, knot, start_angle + way * (c.interleg_angle - start_angle)
+
+
 def swing_parameters(control: RealisticControl, start_angle, start_rate, start_time: float) -> np.ndarray:
     """Torque-law parameters of the swing phase that starts ``start_time`` after heel strike.
 
-    The spline starts there from the actual interleg angle and rate; knot times are
-    fractions of T* after heel strike, as on Meta, given to the spline on its own clock."""
+    The spline starts there from the actual interleg angle and rate, through the knots of
+    :func:`swing_knots`, given to the spline on its own clock."""
     c, s = control, start_time
     if c.hip_spring is not None:
         # a spline through the rest angle alone is the rest angle: the PD is a spring and damper
         rest = c.hip_spring_rest
+        join, knot_time, _ = swing_knots(c, rest, s)
         return np.array([0.0, c.hip_spring, c.hip_spring_damping, *c.ankle_gains, c.swing_ankle_angle, rest, 0.0,
-                         c.step_time - s, rest, 0.0, c.knot_fraction * c.step_time - s,
-                         c.extra_knot[0] * c.step_time - s, rest, s])
+                         c.step_time - s, rest, 0.0, join, knot_time, rest, s])
     rate = interleg_rate(c.retraction_speed, c.step_time, c.interleg_angle)
+    join, knot_time, knot_angle = swing_knots(c, float(start_angle), s)
     return np.array([0.0, *c.hip_gains, *c.ankle_gains, c.swing_ankle_angle, start_angle, start_rate,
-                     c.step_time - s, c.interleg_angle, rate, c.knot_fraction * c.step_time - s,
-                     c.extra_knot[0] * c.step_time - s, c.extra_knot[1] * c.interleg_angle, s])
+                     c.step_time - s, c.interleg_angle, rate, join, knot_time, knot_angle, s])
 
 
 def push_off_parameters(control: RealisticControl) -> np.ndarray:
@@ -303,21 +375,29 @@ class RealisticWalker:
         left the old one and is above the new one.  The returned state is relabelled
         and shifted so that the new stance floor is at height 0.  ``record``: a list
         that receives ``(t, q, qd, active, anchors)`` after every time step.
+
+        A fall (the hip below 0.3 m, no heel strike in ``max_time``) is forward or
+        backward by the hip's motion when it happens, at that time; a simulation that
+        cannot go on (no admissible contact set, a singular one, a non-finite state) is
+        a ``FallKind.NUMERICAL`` result with its reason and time.
         """
         m, c = self.mechanics, self.control
         active, anchors = list(active), np.array(anchors, dtype=float)
         options = dict(dt=self.dt, hold=self.hold, event_tolerance=self.event_tolerance, record=record)
 
-        def fall_of(exc_or_reason, t, qd_):
-            kind = FallKind.FORWARD if qd_[0] > 0 else FallKind.BACKWARD
-            return Fall(kind, str(exc_or_reason), t)
+        def fall_of(reason, t, qd_):
+            # a genuine fall, its direction that of the hip's motion when it happens
+            return Fall(FallKind.FORWARD if qd_[0] > 0 else FallKind.BACKWARD, reason, t)
+
+        def failure(exc, t):
+            return Fall(FallKind.NUMERICAL, getattr(exc, "reason", str(exc)), getattr(exc, "time", t))
 
         events, loss = [], 0.0
         if pending:
             try:
                 qd, active, event = m.make_contacts(q, qd, active, list(pending), anchors)
-            except (RuntimeError, np.linalg.LinAlgError) as exc:
-                return fall_of(exc, 0.0, qd)
+            except (RuntimeError, np.linalg.LinAlgError) as exc:   # the heel strike has no admissible contact set
+                return failure(exc, 0.0)
             q, qd = m.project(q, qd, active, anchors)
             events.append(event)
             loss = event[3]
@@ -328,8 +408,8 @@ class RealisticWalker:
             q, qd, active, anchors, ev, t = m.simulate_until(
                 q, qd, active, anchors, max_time, law_parameters=push,
                 witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end, **options)
-        except (RuntimeError, np.linalg.LinAlgError) as exc:  # no admissible contacts, diverging: tumbling
-            return fall_of(exc, 0.0, qd)
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
+            return failure(exc, 0.0)
         events += ev
         if t >= max_time - 1e-12:
             return fall_of(f"push-off did not end within {max_time} s", t, qd)
@@ -380,7 +460,7 @@ class RealisticWalker:
                 if witness is not hip_low:
                     anchors[5] = landing_floor
         except (RuntimeError, np.linalg.LinAlgError) as exc:
-            return fall_of(exc, swing_start, qd)
+            return failure(exc, t)
         if hip_low(q, qd) <= 0:
             return fall_of("the hip dropped below 0.3 m", t, qd)
         if not (ev and ev[-1][1] == "pending"):
@@ -409,18 +489,23 @@ class RealisticWalker:
         return ankle_ahead_of_hip(6, 7) > ankle_ahead_of_hip(3, 4)
 
     # -- the Poincare section ----------------------------------------------------------
-    def section_state(self, v):
-        """The full state ``(q, qd, active, anchors, pending)`` on the section at ``v``.
-
-        Raises ValueError when no consistent configuration exists (legs too far apart
-        for both feet to reach their floors)."""
+    def _checked_state(self, v) -> np.ndarray:
+        """``v`` as an array; ValueError for a wrong shape or a non-finite entry (bad input,
+        not a fall)."""
         v = np.asarray(v, dtype=float)
         if v.shape != (len(self.state_names),):
             raise ValueError(f"a realistic-walker state has {len(self.state_names)} entries "
                              f"{self.state_names}, got shape {v.shape}")
         if not np.all(np.isfinite(v)):
             raise ValueError(f"a realistic-walker state must be finite, got {v.tolist()}")
-        theta, phi, thetadot, phidot, foot_rate, offset = v
+        return v
+
+    def section_state(self, v):
+        """The full state ``(q, qd, active, anchors, pending)`` on the section at ``v``.
+
+        Raises ValueError when no consistent configuration exists (legs too far apart
+        for both feet to reach their floors)."""
+        theta, phi, thetadot, phidot, foot_rate, offset = v = self._checked_state(v)
         m = self.mechanics
         q = np.zeros(9)
         q[3] = q[4] = theta
@@ -497,7 +582,16 @@ class RealisticWalker:
         return self._nominal_state.copy()
 
     def step(self, v, floor_height: float = 0.0, jacobian: bool = False):
-        """One step from section coordinates ``v`` over a floor ``floor_height`` lower [m]."""
+        """One step from section coordinates ``v`` over a floor ``floor_height`` lower [m].
+
+        Raises
+        ------
+        ValueError
+            For a state of the wrong shape or with a non-finite entry, or a non-finite
+            floor height (a state off the section is a typed ``OFF_SECTION`` result)."""
+        self._checked_state(v)
+        if not math.isfinite(floor_height):
+            raise ValueError(f"floor_height must be finite [m], got {floor_height!r}")
         result = self._step_values(v, floor_height)
         if isinstance(result, Fall) or not jacobian:
             return result
@@ -558,7 +652,12 @@ class RealisticWalker:
 
         The full state is carried from step to step, so a step that ends off the section
         (for example with the stance foot on its toe at heel strike) walks on as it
-        would on the floor, instead of counting as a fall."""
+        would on the floor, instead of counting as a fall.  A state or a floor that is not
+        finite raises ValueError."""
+        self._checked_state(v)
+        heights = np.asarray(heights, dtype=float)
+        if heights.ndim != 1 or not np.all(np.isfinite(heights)):
+            raise ValueError(f"heights must be a sequence of finite floor heights [m], got {heights!r}")
         try:
             q, qd, active, anchors, pending = self.section_state(v)
         except (ValueError, np.linalg.LinAlgError) as exc:

@@ -36,6 +36,16 @@ from .multibody import Body, PlanarMultibody
 from .roots import bracket_root
 
 
+class SimulationFailure(RuntimeError):
+    """The integration cannot go on: an impact with no admissible contact set, a singular
+    contact set, a non-finite state.  ``reason`` says why, ``time`` when [s, on the run's
+    clock]: a numerical failure, not a fall."""
+
+    def __init__(self, reason: str, time: float):
+        super().__init__(f"{reason} (at t = {time:.6g} s)")
+        self.reason, self.time = reason, float(time)
+
+
 @dataclass(frozen=True)
 class RealisticWalkerParameters:
     """Table I of the paper (SI units).
@@ -496,6 +506,12 @@ class SevenLinkMechanics:
         witness, and a floor contact that starts to pull or whose point would lift
         off on its own (the release test is part of each compiled step's end state),
         so the result does not depend on where the time grid falls.
+
+        Raises
+        ------
+        SimulationFailure
+            When the run cannot go on (an impact with no admissible contact set, a singular
+            contact set, a non-finite state), with the time it happened.
         """
         active, anchors = list(active), np.array(anchors, dtype=float)
         if anchors.shape != (N_ANCHORS,):
@@ -524,7 +540,7 @@ class SevenLinkMechanics:
 
         def checked(out):
             if not math.isfinite(out[:27].sum()):    # a NaN or an infinity anywhere makes the sum one
-                raise RuntimeError(f"the integration diverged at t = {t:.6g} s (a non-finite state)")
+                raise SimulationFailure("the integration diverged (a non-finite state)", t)
             return out
 
         def advance(end, h):
@@ -544,75 +560,80 @@ class SevenLinkMechanics:
             # (the same threshold on slightly different rounding) agrees there
             return min(out[-2], out[-1] + RELEASE_TOLERANCE)
 
-        now = fresh(q, qd)
-        while t < end_time - 1e-12:
-            q, qd = now[Q], now[QD]
-            with_release = now[-1] >= 0
-            if not with_release:
-                kept = self._release_at(now, active, anchors, masks)
-                if len(kept) != len(active):
-                    events.append((t, "release", tuple(c.name for c in active if c not in kept), 0.0))
-                    active = kept
-                    masks = self.masks(q, active, anchors)
+        try:
+            now = fresh(q, qd)
+            while t < end_time - 1e-12:
+                q, qd = now[Q], now[QD]
+                with_release = now[-1] >= 0
+                if not with_release:
+                    kept = self._release_at(now, active, anchors, masks)
+                    if len(kept) != len(active):
+                        events.append((t, "release", tuple(c.name for c in active if c not in kept), 0.0))
+                        active = kept
+                        masks = self.masks(q, active, anchors)
+                        mode = mode_vector()
+                        if stop is not None and stop(q, qd, active, events[-1]):
+                            return q, qd, active, anchors, events, t
+                        now = fresh(q, qd)
+                        continue
+                    # the quick test is stricter than the exact one here (redundant contacts
+                    # share a load): test again at the next step
+                h = min(dt, end_time - t)
+                out = advance(now, h)
+                value = event_value(out, with_release)
+                if value < 0:
+                    start = now
+                    h = _locate(lambda s: event_value(advance(start, s), with_release), h, event_tolerance,
+                                event_value(now, with_release), value)
+                    out = advance(now, h)
+                    hits = self._violations(out[GAPS], active)
+                    if not hits:           # a release: handled at the start of the next step
+                        now, t = out, t + h
+                        continue
+                    q1, qd1 = out[Q], out[QD]
+                    new = []
+                    rolled = self.terms(q1, qd1, np.zeros(3), anchors)[6]
+                    for c in hits:
+                        if c.name.startswith("knee"):
+                            new.append(KNEE_LATCH[c.name[-1]])
+                        else:
+                            new.append(c)
+                            k = CIRCLES.index(c.name)
+                            anchors[k] = rolled[k]
+                    if before_contact is not None and before_contact(q1, qd1, active, new):
+                        events.append((t + h, "pending", tuple(c.name for c in new), 0.0))
+                        return q1, qd1, active, anchors, events, t + h
+                    qd1, active, event = self.make_contacts(q1, qd1, active, new, anchors, t + h)
+                    events.append(event)
+                    masks = self.masks(q1, active, anchors)
                     mode = mode_vector()
-                    if stop is not None and stop(q, qd, active, events[-1]):
-                        return q, qd, active, anchors, events, t
-                    now = fresh(q, qd)
-                    continue
-                # the quick test is stricter than the exact one here (redundant contacts
-                # share a load): test again at the next step
-            h = min(dt, end_time - t)
-            out = advance(now, h)
-            value = event_value(out, with_release)
-            if value < 0:
-                start = now
-                h = _locate(lambda s: event_value(advance(start, s), with_release), h, event_tolerance,
-                            event_value(now, with_release), value)
-                out = advance(now, h)
-                hits = self._violations(out[GAPS], active)
-                if not hits:           # a release: handled at the start of the next step
+                    t += h
+                    # the compiled step of zero length projects onto the new contacts (the impact
+                    # left the velocities on them; the positions penetrate by the gap tolerance)
+                    now = fresh(q1, qd1)
+                    q1, qd1 = now[Q].copy(), now[QD].copy()
+                    if stop is not None and stop(q1, qd1, active, events[-1]):
+                        return q1, qd1, active, anchors, events, t
+                elif witness is not None and witness(out[Q], out[QD]) <= 0:
+                    start = now
+
+                    def witnessed(s):
+                        end = advance(start, s)
+                        return witness(end[Q], end[QD])
+
+                    h = _locate(witnessed, h, event_tolerance, witness(now[Q], now[QD]), witness(out[Q], out[QD]))
+                    out = advance(now, h)
+                    events.append((t + h, "witness", (), 0.0))
+                    return out[Q], out[QD], active, anchors, events, t + h
+                else:
                     now, t = out, t + h
-                    continue
-                q1, qd1 = out[Q], out[QD]
-                new = []
-                rolled = self.terms(q1, qd1, np.zeros(3), anchors)[6]
-                for c in hits:
-                    if c.name.startswith("knee"):
-                        new.append(KNEE_LATCH[c.name[-1]])
-                    else:
-                        new.append(c)
-                        k = CIRCLES.index(c.name)
-                        anchors[k] = rolled[k]
-                if before_contact is not None and before_contact(q1, qd1, active, new):
-                    events.append((t + h, "pending", tuple(c.name for c in new), 0.0))
-                    return q1, qd1, active, anchors, events, t + h
-                qd1, active, event = self.make_contacts(q1, qd1, active, new, anchors, t + h)
-                events.append(event)
-                masks = self.masks(q1, active, anchors)
-                mode = mode_vector()
-                t += h
-                # the compiled step of zero length projects onto the new contacts (the impact
-                # left the velocities on them; the positions penetrate by the gap tolerance)
-                now = fresh(q1, qd1)
-                q1, qd1 = now[Q].copy(), now[QD].copy()
-                if stop is not None and stop(q1, qd1, active, events[-1]):
-                    return q1, qd1, active, anchors, events, t
-            elif witness is not None and witness(out[Q], out[QD]) <= 0:
-                start = now
-
-                def witnessed(s):
-                    end = advance(start, s)
-                    return witness(end[Q], end[QD])
-
-                h = _locate(witnessed, h, event_tolerance, witness(now[Q], now[QD]), witness(out[Q], out[QD]))
-                out = advance(now, h)
-                events.append((t + h, "witness", (), 0.0))
-                return out[Q], out[QD], active, anchors, events, t + h
-            else:
-                now, t = out, t + h
-            if record is not None:
-                record.append((t, now[Q].copy(), now[QD].copy(), tuple(active), anchors.copy()))
-        return now[Q].copy(), now[QD].copy(), active, anchors, events, t
+                if record is not None:
+                    record.append((t, now[Q].copy(), now[QD].copy(), tuple(active), anchors.copy()))
+            return now[Q].copy(), now[QD].copy(), active, anchors, events, t
+        except SimulationFailure:
+            raise
+        except (RuntimeError, np.linalg.LinAlgError) as exc:   # an impact with no admissible set, a singular one
+            raise SimulationFailure(str(exc), t) from exc
 
     def _release_at(self, out, active, anchors, view):
         """:func:`~symbolic.contacts.release` at a compiled step's end state ``out``.

@@ -30,15 +30,19 @@ class FallKind(enum.Enum):
     #: the step ended in a state the step-to-step coordinates cannot describe (for the
     #: seven-link walker: a heel strike with other contacts than the section's)
     OFF_SECTION = "off_section"
+    #: not a fall: the simulation could not go on (a contact solver with no admissible set,
+    #: a singular contact set, a non-finite state); the reason says which, the time when
+    NUMERICAL = "numerical"
 
 
 @dataclass(frozen=True)
 class Fall:
-    """A step that ended in a fall (a typed result, never a NaN)."""
+    """A step that ended in a fall, or in a numerical failure (kind NUMERICAL): a typed result,
+    never a NaN."""
 
     kind: FallKind
     reason: str
-    time: float = float("nan")  #: time into the step when the fall was detected
+    time: float = float("nan")  #: time into the step when the fall or the failure happened [model time units]
     fell: bool = field(default=True, init=False)
 
 

@@ -134,3 +134,25 @@ def test_floor_readings():
     assert np.std(levels[:, 1:]) == pytest.approx(0.002 * np.sqrt(2), rel=0.03)
     with pytest.raises(ValueError, match="floor kind"):
         floor_heights(z, 0.002, "bumps")
+
+
+def test_numerical_failures_are_counted_apart_from_falls():
+    """A walker whose simulation fails on some floors: those trials count as NUMERICAL, not falls."""
+    import numpy as np
+
+    from linsys.rejection import evaluate_level
+    from symbolic.walker import Fall, FallKind, Step
+
+    class Failing:
+        length_unit = 1.0
+
+        def step(self, v, h):
+            if h > 0.004:
+                return Fall(FallKind.NUMERICAL, "no admissible set of contacts for this impact", 0.4)
+            if h < -0.004:
+                return Fall(FallKind.FORWARD, "the hip dropped below 0.3 m", 0.7)
+            return Step(np.zeros(1), 1.0, 0.0, np.zeros(1), {})
+
+    normals = np.array([[0.0, 3.0], [-3.0, 0.0], [0.0, 0.0], [3.0, 3.0]])
+    level = evaluate_level(Failing(), np.zeros(1), 4.0, normals)     # sigma 2 mm: heights of +-6 mm
+    assert level.falls == {"backward": 0, "forward": 1, "off_section": 0, "numerical": 2}

@@ -6,8 +6,9 @@ from linsys.floquet import floquet_analysis
 from linsys.gait_sensitivity import gait_sensitivity_norm, gsn_by_sum
 from linsys.step_to_step import step_to_step_system
 from symbolic.fixed_point import fixed_point
-from symbolic.realistic_walker import (NominalGait, RealisticSetup, RealisticWalker, RealisticWalkerParameters,
-                                       designed_walker)
+from symbolic.realistic_walker import (NominalGait, RealisticControl, RealisticSetup, RealisticWalker,
+                                       RealisticWalkerParameters, desired_interleg, designed_walker, swing_knots)
+from symbolic.swing_leg import interleg_rate
 from symbolic.walker import Fall, FallKind
 
 
@@ -159,3 +160,116 @@ def test_a_hip_impulse_on_the_realistic_walker_matches_a_perturbed_step():
     # the stance leg tips forward, and the bisecting hip (the heavy upper body hardly turns)
     # makes the leading leg mirror it: its foot swings further ahead
     assert G[0] == G[1] == G[5] == 0.0 and G[2] > 0
+
+
+@pytest.mark.parametrize("start_rate", [0.0, 0.35, -1.0])
+def test_the_hip_trajectory_is_well_posed_for_every_swing_start(start_rate):
+    """Swing starts from heel strike to 0.8 T* (push-offs that end late, as after a step-up,
+    among them 0.38, 0.42 and 0.44 s, where knots fixed at 0.5 T* made the reference peak at
+    1.0 and 8.4 rad or start at -0.70 rad): the reference starts at the actual angle and rate,
+    stays within its documented bounds and joins the final line with C1 continuity."""
+    c = RealisticControl(retraction_speed=-0.5, step_time=0.8485, interleg_angle=0.5554)
+    T, phi_star, a0 = c.step_time, c.interleg_angle, -0.45
+    line_rate = interleg_rate(c.retraction_speed, T, phi_star)
+
+    def line(t):
+        return phi_star + line_rate * (t - T)
+
+    for s in sorted([*np.linspace(0.0, 0.8 * T, 13), 0.216, 0.38, 0.42, 0.44]):
+        join = max(0.8 * T, s + 0.2 * T)
+        assert s + swing_knots(c, a0, s)[0] == pytest.approx(join, abs=1e-15)
+        assert desired_interleg(c, s, a0, start_rate, s) == pytest.approx((a0, start_rate), abs=1e-12)
+        ts = np.linspace(s, join, 300)
+        angle, rate = np.array([desired_interleg(c, t, a0, start_rate, s) for t in ts]).T
+        span = abs(line(join) - a0)
+        assert angle.min() >= min(a0, line(join)) - 0.1 * span
+        assert angle.max() <= max(a0, line(join)) + 0.1 * span
+        assert np.max(np.abs(rate)) <= 3.2 * span / (join - s) + abs(start_rate) + abs(line_rate)
+        # the rate is the angle's derivative
+        h = 1e-6
+        for t in ts[1:-1:37]:
+            up, down = desired_interleg(c, t + h, a0, start_rate, s), desired_interleg(c, t - h, a0, start_rate, s)
+            assert (up[0] - down[0]) / (2 * h) == pytest.approx(desired_interleg(c, t, a0, start_rate, s)[1],
+                                                               abs=1e-6)
+        # C1 into the line at the join, and on it from there
+        before = desired_interleg(c, join - 1e-7, a0, start_rate, s)
+        assert before[0] == pytest.approx(line(join - 1e-7), abs=1e-9)
+        assert before[1] == pytest.approx(line_rate, abs=1e-4)
+        for t in (join, join + 0.05, T):
+            assert desired_interleg(c, t, a0, start_rate, s) == pytest.approx((line(t), line_rate), abs=1e-12)
+
+
+def test_the_extra_knot_reproduces_the_nominal_knot_and_bad_knots_are_refused():
+    """On the nominal gait (swing start 0.2157 s, interleg angle -0.5573 rad) the knot at 0.5 T*,
+    65 % of the way to phi*, is the knot at 0.5 T* with 0.3 phi*; from a swing start of 0.37 T*
+    on it lies 30 % of the swing's time after the start."""
+    c = RealisticControl(step_time=0.8485, interleg_angle=0.5554)
+    T, a0 = c.step_time, -0.5573
+    _, knot_time, knot_angle = swing_knots(c, a0, 0.2157)
+    assert 0.2157 + knot_time == pytest.approx(0.5 * T, abs=1e-15)
+    assert knot_angle == pytest.approx(0.3 * c.interleg_angle, abs=1e-3)
+    for s in (0.38 * T, 0.5 * T, 0.7 * T):
+        join, knot_time, _ = swing_knots(c, a0, s)
+        assert knot_time == pytest.approx(0.3 * join, abs=1e-15)
+    with pytest.raises(ValueError, match="extra_knot"):
+        RealisticControl(extra_knot=(0.5, 1.3))
+    with pytest.raises(ValueError, match="minimum_swing"):
+        RealisticControl(minimum_swing=0.0)
+    with pytest.raises(ValueError, match="swing start"):
+        swing_knots(c, a0, float("nan"))
+
+
+def test_a_state_that_is_not_finite_is_an_error_not_a_fall(designed, gait):
+    for bad in ([np.nan] + [0.0] * 5, [0.3, -0.5, np.inf, 0.0, 0.0, 0.0]):
+        with pytest.raises(ValueError, match="finite"):
+            designed.step(bad)
+        with pytest.raises(ValueError, match="finite"):
+            designed.walk(bad, [0.0])
+    with pytest.raises(ValueError, match="floor_height"):
+        designed.step(gait.state, float("nan"))
+    with pytest.raises(ValueError, match="heights"):
+        designed.walk(gait.state, [0.0, np.nan])
+
+
+def test_a_numerical_failure_is_its_own_outcome_at_the_time_it_happens(designed, gait, monkeypatch):
+    """An impact with no admissible contact set, or a diverging integration, is a NUMERICAL
+    result with its reason and the time it happened, not a fall at the swing start."""
+    start = designed.section_state(gait.state)
+    events = designed.walk_step(*start).events
+    swing = next(e[0] for e in events if e[1] == "swing")
+    knee = next(e[0] for e in events if e[1] == "impact" and "knee_2" in e[2])
+    mechanics = designed.mechanics
+    real_impact = mechanics.impact
+
+    def no_admissible_knee_impact(q, qd, active, new, anchors):
+        if any(c.name.startswith("knee") for c in new):
+            raise RuntimeError("no admissible set of contacts for this impact")
+        return real_impact(q, qd, active, new, anchors)
+
+    monkeypatch.setattr(mechanics, "impact", no_admissible_knee_impact)
+    failed = designed.walk_step(*start)
+    assert isinstance(failed, Fall) and failed.kind is FallKind.NUMERICAL
+    assert "no admissible set" in failed.reason
+    assert failed.time == pytest.approx(knee, abs=designed.dt)       # where it happened
+    monkeypatch.undo()
+
+    from dataclasses import replace
+    diverging = designed.with_control(replace(designed.control, hip_gains=(np.nan, 15.0)))
+    failed = diverging.step(gait.state)
+    assert failed.kind is FallKind.NUMERICAL and "diverged" in failed.reason
+    assert failed.time == pytest.approx(swing, abs=1e-9)
+
+
+def test_a_fall_carries_the_kind_and_time_of_the_fall(designed, gait):
+    """A step-up throws the walker backwards: the hip reaches 0.3 m at the fall's time."""
+    q, qd, active, anchors, pending = designed.section_state(gait.state)
+    for h in (0.0, -0.01, 0.0, 0.0):
+        record = []
+        step = designed.walk_step(q, qd, active, anchors, pending, floor_height=h, record=record)
+        if isinstance(step, Fall):
+            break
+        q, qd, active, anchors, pending = step.q, step.qd, list(step.active), step.anchors, step.pending
+    assert step.kind is FallKind.BACKWARD and "hip dropped" in step.reason
+    t_last, q_last, qd_last = record[-1][:3]
+    assert step.time == pytest.approx(t_last, abs=designed.dt)
+    assert q_last[1] == pytest.approx(0.3, abs=0.02) and qd_last[0] < 0
