@@ -9,7 +9,8 @@ step's start):
    advances its drives;
 3. the mechanics advance with each joint driven by its coupling spring and damper to the
    drive's position at the step's start, extrapolated with the drive's rate, and handle
-   every contact event inside the step.
+   every contact event inside the step (the realistic walker's mechanics, with its knee
+   stops: hyperextension, latch and flexion).
 
 The couplings' springs sit in the mechanics, on the light side: the drives are heavy (the
 motor's inertia times the ratio squared), so holding their motion over a millisecond is
@@ -29,6 +30,7 @@ from hardware.controller import ControllerParameters, MetaController, joint_angl
 from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
 from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, shared_mechanics
+from symbolic.walker import FallKind
 
 
 def coupling_law() -> ca.Function:
@@ -46,12 +48,16 @@ def coupling_law() -> ca.Function:
 @dataclass(frozen=True)
 class CoSimulationResult:
     """Heel strikes [s] and the step times between them, the interleg angle at each heel strike
-    after the first [rad, magnitude]; ``fall`` is a reason or None."""
+    after the first [rad, magnitude]; ``fall`` is a reason or None, ``fall_kind`` its kind:
+    forward or backward by the hip's motion when the hip dropped below 0.3 m, NUMERICAL when
+    the mechanics could not go on (no admissible contact set, a non-finite state); ``time``
+    when the run ended [s]."""
 
     heel_strikes: np.ndarray
     interleg_angles: np.ndarray
     fall: str | None
     time: float
+    fall_kind: FallKind | None = None
 
     @property
     def step_times(self) -> np.ndarray:
@@ -156,7 +162,7 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     fmu.start(x0, [0.0, 0.0, 0.0, *angles, *rates])
     stiffness = np.array([d.stiffness for d in drives])
     damping = np.array([d.damping for d in drives])
-    strikes, interleg, t, fall = [0.0], [], 0.0, None
+    strikes, interleg, t, fall, kind = [0.0], [], 0.0, None, None
     level_set = False            # has this step's swing foot moved to its landing floor?
     horizon = max_time if max_time is not None else 2.0 * steps * walker.control.step_time
     try:
@@ -203,12 +209,12 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
             clock["controller"] += tick - start_of_sample
             t += step
             if q[1] < 0.3:
-                fall = "the hip dropped below 0.3 m"
+                fall, kind = "the hip dropped below 0.3 m", FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD
                 break
-    except (RuntimeError, np.linalg.LinAlgError) as exc:   # tumbling: no admissible contacts, a singular set
-        fall = str(exc)
+    except (RuntimeError, np.linalg.LinAlgError) as exc:   # no admissible contacts, a singular set, a NaN
+        fall, kind = str(exc), FallKind.NUMERICAL
     finally:
         fmu.close()
     if timings is not None:
         timings.update(clock)
-    return CoSimulationResult(np.array(strikes), np.array(interleg), fall, t)
+    return CoSimulationResult(np.array(strikes), np.array(interleg), fall, t, kind)

@@ -37,6 +37,7 @@ def effective_retraction_task(arguments: dict) -> dict:
     result = co_simulate(Path(arguments["fmu"]), walker, gait.state, steps, floor_heights=heights)
     times, angles = result.step_times, result.interleg_angles
     row = {"retraction_speed": speed, "steps_walked": int(len(times)), "fall": result.fall,
+           "fall_kind": result.fall_kind.value if result.fall_kind else None,
            "step_times": times.tolist(), "interleg_angles": angles.tolist(),
            "nominal_step_time": walker.control.step_time, "nominal_interleg_angle": walker.control.interleg_angle}
     # the first steps leave the ideal limit cycle for the prototype's own
@@ -109,6 +110,7 @@ def response_task(arguments: dict) -> dict:
     result = co_simulate(Path(arguments["fmu"]), walker, gait.state, warm + RECORDED_STEPS, floor_heights=heights)
     times, angles = result.step_times, result.interleg_angles
     row = {"retraction_speed": speed, "trial": trial, "fall": result.fall,
+           "fall_kind": result.fall_kind.value if result.fall_kind else None,
            "warmup_step_times": times[:warm].tolist(), "warmup_interleg_angles": angles[:warm].tolist(),
            "nominal_step_time": walker.control.step_time, "nominal_interleg_angle": walker.control.interleg_angle}
     if len(times) < warm + RECORDED_STEPS:
@@ -155,7 +157,10 @@ def disturbance_response(speeds, trials: int = 50, roughness_mm: float = 0.5, se
         inverse = [1000.0 / r["gsn"] for r in kept if r["gsn"]]
         summary.append({"retraction_speed": float(s), "trials": len(mine), "accepted": len(kept),
                         "prototype_step_time": nominal,
-                        "falls": sum(r["fall"] is not None for r in mine), "effective_retraction_speed": effective,
+                        # a run the mechanics could not go on with is not a fall
+                        "falls": sum(r["fall"] is not None and r.get("fall_kind") != "numerical" for r in mine),
+                        "numerical_failures": sum(r.get("fall_kind") == "numerical" for r in mine),
+                        "effective_retraction_speed": effective,
                         "median_inverse_gsn_mm": float(np.median(inverse)) if inverse else None})
     return {"trials": trials, "roughness_mm": roughness_mm, "seed": seed, "step_down_mm": STEP_DOWN_MM,
             "summary": summary, "rows": rows}

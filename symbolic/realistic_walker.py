@@ -52,7 +52,7 @@ import numpy as np
 
 from .contacts import accelerations
 from .push_off import PushOffPolicy
-from .seven_link import (HEEL, HIP, KNEE_LATCH, KNEE_STOP, N_ANCHORS, TOE, RealisticWalkerParameters,
+from .seven_link import (HEEL, HIP, KNEE_FLEXION, KNEE_LATCH, KNEE_STOP, N_ANCHORS, TOE, RealisticWalkerParameters,
                          shared_mechanics)
 from .swing_leg import interleg_rate, spline_interleg_angle
 from .walker import Fall, FallKind, Step
@@ -239,12 +239,12 @@ def _law() -> ca.Function:
 
 SWAP = np.array([0, 1, 2, 6, 7, 8, 3, 4, 5])
 RENAME = {"heel_1": "heel_2", "heel_2": "heel_1", "toe_1": "toe_2", "toe_2": "toe_1", "knee_1": "knee_2",
-          "knee_2": "knee_1", "hip": "hip"}
+          "knee_2": "knee_1", "flexion_1": "flexion_2", "flexion_2": "flexion_1", "hip": "hip"}
 
 
 def swap_legs(constraints) -> list:
     """The same constraints with legs 1 and 2 swapped."""
-    lookup = {c.name: c for c in (HIP, *HEEL.values(), *TOE.values())}
+    lookup = {c.name: c for c in (HIP, *HEEL.values(), *TOE.values(), *KNEE_FLEXION.values())}
     out = []
     for c in constraints:
         name = RENAME[c.name]

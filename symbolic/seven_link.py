@@ -1,8 +1,8 @@
 """The realistic seven-link walker of Table I (section II-B): its parameters and mechanics.
 
-The candidate constraints (bisecting hip, knee stops and latches, rolling heels and
-toes) and :class:`SevenLinkMechanics`, which integrates them with contact release,
-creation and impacts in one compiled C call per time step.
+The candidate constraints (bisecting hip, knee stops and latches, knee flexion stops,
+rolling heels and toes) and :class:`SevenLinkMechanics`, which integrates them with
+contact release, creation and impacts in one compiled C call per time step.
 
 Reading of Table I, stated once:
 
@@ -15,6 +15,16 @@ Reading of Table I, stated once:
   (``c = 0``), which is exactly midway between the two centres.  The ankle is thus
   ``r_f`` above a flat floor, and the leg length (hip to floor, knee straight) is
   0.3 + 0.3 + 0.02 = 0.62 m.
+
+Not in Table I: each knee also has a flexion stop at :data:`KNEE_FLEXION_LIMIT`
+(1.75 rad, 100 degrees), a rigid unilateral constraint that closes with an impact
+like the hyperextension stop.  The paper gives no angle, so this one is an
+assumption: the nominal swing flexes its knee to at most 1.13 rad (at retraction
+speeds from -1.2 to 0.3), so a walking step stays 0.6 rad clear of the stop, while
+without one a falling step spins the free knee through full turns (to 6 rad and
+more), which the links of a knee like Meta's, the lower leg folding behind the
+upper leg, cannot; 100 degrees is a stop well short of that fold and of a human
+knee's 140 degrees.
 
 Angles are absolute (see :mod:`symbolic.multibody`): a leg at angle 0 hangs straight
 down; positive angles turn counter-clockwise, with the walker walking towards +x.
@@ -46,6 +56,10 @@ class SimulationFailure(RuntimeError):
         self.reason, self.time = reason, float(time)
 
 
+#: the knees' flexion stop: the largest angle between the upper and lower leg [rad]
+KNEE_FLEXION_LIMIT = 1.75
+
+
 @dataclass(frozen=True)
 class RealisticWalkerParameters:
     """Table I of the paper (SI units).
@@ -64,6 +78,8 @@ class RealisticWalkerParameters:
     foot_radius : float                        heel and toe radius r_f [m]
     heel_ankle : float                         heel centre behind the ankle h_f [m]
     gravity : float                            [m/s^2]
+    knee_flexion_limit : float                 the knees' flexion stop [rad] (not in Table I;
+                                               :data:`KNEE_FLEXION_LIMIT`)
     """
 
     body_mass: float = 8.0
@@ -85,6 +101,11 @@ class RealisticWalkerParameters:
     foot_radius: float = 0.02
     heel_ankle: float = 0.025
     gravity: float = 9.81
+    knee_flexion_limit: float = KNEE_FLEXION_LIMIT
+
+    def __post_init__(self):
+        if not (math.isfinite(self.knee_flexion_limit) and 0.0 < self.knee_flexion_limit < math.pi):
+            raise ValueError(f"knee_flexion_limit must lie in (0, pi) rad, got {self.knee_flexion_limit!r}")
 
     @property
     def leg_length(self) -> float:
@@ -151,6 +172,9 @@ KNEE_STOP = {s: Constraint(f"knee_{s}", (r,), normal_row=r) for s, r in (("1", 1
 KNEE_LATCH = {s: Constraint(f"knee_{s}", (r,)) for s, r in (("1", 1), ("2", 2))}
 HEEL = {"1": Constraint("heel_1", (3, 4), normal_row=4), "2": Constraint("heel_2", (7, 8), normal_row=8)}
 TOE = {"1": Constraint("toe_1", (5, 6), normal_row=6), "2": Constraint("toe_2", (9, 10), normal_row=10)}
+#: a knee at its flexion stop: unilateral (the stop can only push the knee open), released
+#: by the release test when the knee extends again
+KNEE_FLEXION = {s: Constraint(f"flexion_{s}", (r,), normal_row=r) for s, r in (("1", 11), ("2", 12))}
 #: a gap counts as a violation below this [m or rad]: a contact released at rest must not be
 #: re-made by the rounding of the projection
 GAP_TOLERANCE = 1e-9
@@ -169,8 +193,10 @@ N_ANCHORS = 6
 
 
 def candidate_rows(mb: PlanarMultibody, p: RealisticWalkerParameters, anchors):
-    """All 11 candidate constraint functions for the contact constants ``anchors``
-    (see :data:`N_ANCHORS`).  A floor contact's second row is its gap."""
+    """All 13 candidate constraint functions for the contact constants ``anchors``
+    (see :data:`N_ANCHORS`): the hip, the knees' flexion (the hyperextension stops and
+    latches), the heels' and toes' rolling rows, then the knees' distance from their
+    flexion stops.  A floor contact's second row is its gap."""
     rows = [bisecting_hip(mb)]
     rows += [mb.angle(f"upper_leg_{s}") - mb.angle(f"lower_leg_{s}") for s in ("1", "2")]  # knee flexion >= 0
     k = 0
@@ -179,12 +205,13 @@ def candidate_rows(mb: PlanarMultibody, p: RealisticWalkerParameters, anchors):
             roll = rolling_contact(mb, p, centre, side, anchors[k], floor=anchors[4 + j])
             rows += [roll[0], roll[1]]
             k += 1
+    rows += [p.knee_flexion_limit - (mb.angle(f"upper_leg_{s}") - mb.angle(f"lower_leg_{s}")) for s in ("1", "2")]
     return ca.vertcat(*rows)
 
 
-#: at most this many floor contacts are active at once (heel and toe of two feet)
+#: at most this many unilateral constraints are active at once (heels, toes and knee stops)
 MAX_FLOOR_CONTACTS = 4
-N_ROWS = 11
+N_ROWS = 13
 
 
 class ModeView(NamedTuple):
@@ -220,9 +247,12 @@ def _pack(mask, release_masks, release_rows, closing, floor) -> np.ndarray:
 # the compiled step's flat output: the next start (q, qd, qdd), the gaps of every
 # candidate row, the release rates, the forces, the torques, the forces of each release
 # set, then the closing gap and the release margin
-_Q, _QD, _GAPS, _RATES, _FORCES, _U = (slice(0, 9), slice(9, 18), slice(27, 38), slice(38, 38 + MAX_FLOOR_CONTACTS),
-                                       slice(42, 53), slice(53, 56))
-_RELEASE_FORCES = slice(56, 56 + N_ROWS * MAX_FLOOR_CONTACTS)
+_Q, _QD = slice(0, 9), slice(9, 18)
+_GAPS = slice(27, 27 + N_ROWS)
+_RATES = slice(_GAPS.stop, _GAPS.stop + MAX_FLOOR_CONTACTS)
+_FORCES = slice(_RATES.stop, _RATES.stop + N_ROWS)
+_U = slice(_FORCES.stop, _FORCES.stop + 3)
+_RELEASE_FORCES = slice(_U.stop, _U.stop + N_ROWS * MAX_FLOOR_CONTACTS)
 
 
 def spd_solve(A, b):
@@ -249,7 +279,7 @@ class SevenLinkMechanics:
 
     One time step (RK4, the projection back onto the constraints, every gap after
     the step and the release test before it) is one compiled C call.  Active sets
-    enter it as masks over the 11 candidate rows: a mask keeps only independent
+    enter it as masks over the 13 candidate rows: a mask keeps only independent
     rows (the heel and toe of a flat foot share their horizontal row), which gives
     the same accelerations as the minimum-norm solution of all rows.
     """
@@ -453,6 +483,11 @@ class SevenLinkMechanics:
             out[kept] = 1.0
             return out
 
+        unilateral = [c for c in active if c.unilateral]
+        if len(unilateral) > MAX_FLOOR_CONTACTS:
+            listed = ", ".join(c.name for c in unilateral)
+            raise RuntimeError(f"{len(unilateral)} unilateral contacts at once ({listed}), more than the compiled "
+                               f"step's {MAX_FLOOR_CONTACTS}")
         mask = independent(active)
         release_masks = np.tile(mask[:, None], (1, MAX_FLOOR_CONTACTS))
         release_rows = np.zeros((N_ROWS, MAX_FLOOR_CONTACTS))
@@ -460,8 +495,8 @@ class SevenLinkMechanics:
             release_masks[:, i] = independent([o for o in active if o is not c])
             release_rows[c.normal_row, i] = 1.0
         names = {c.name for c in active}
-        closing = [c.normal_row for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
-                   if c.name not in names]
+        closing = [c.normal_row for side in ("1", "2")
+                   for c in (HEEL[side], TOE[side], KNEE_STOP[side], KNEE_FLEXION[side]) if c.name not in names]
         floor = [c.normal_row for c in active if c.unilateral]
         closing, floor = np.array(closing, dtype=int), np.array(floor, dtype=int)
         exact = (bool(np.all(mask[floor] == 1.0)),) + tuple(
@@ -482,7 +517,8 @@ class SevenLinkMechanics:
         lists ``(time, kind, names, dissipated energy [J])`` with kinds ``"release"``,
         ``"impact"``, ``"contact"`` (an impact's names: the contacts made, then ``-name``
         for those it released).  A floor contact is created where its circle touches the floor, a
-        knee latches where it reaches full extension.
+        knee latches where it reaches full extension and meets its flexion stop at
+        :data:`KNEE_FLEXION_LIMIT`, with an impact.
         """
         return self.simulate_until(q, qd, active, anchors, duration, dt, law_parameters, event_tolerance, hold)[:5]
 
@@ -594,12 +630,14 @@ class SevenLinkMechanics:
                     new = []
                     rolled = self.terms(q1, qd1, np.zeros(3), anchors)[6]
                     for c in hits:
-                        if c.name.startswith("knee"):
-                            new.append(KNEE_LATCH[c.name[-1]])
-                        else:
+                        if c.name in CIRCLES:
                             new.append(c)
                             k = CIRCLES.index(c.name)
                             anchors[k] = rolled[k]
+                        elif c is KNEE_STOP[c.name[-1]]:   # full extension: the knee latches
+                            new.append(KNEE_LATCH[c.name[-1]])
+                        else:                               # the flexion stop
+                            new.append(c)
                     if before_contact is not None and before_contact(q1, qd1, active, new):
                         events.append((t + h, "pending", tuple(c.name for c in new), 0.0))
                         return q1, qd1, active, anchors, events, t + h
@@ -669,9 +707,9 @@ class SevenLinkMechanics:
     @staticmethod
     def _violations(gaps, active):
         """Inactive candidates whose gap is negative (a floor contact below the floor,
-        an unlatched knee past full extension)."""
+        an unlatched knee past full extension or past its flexion stop)."""
         names = {c.name for c in active}
-        return [c for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
+        return [c for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side], KNEE_FLEXION[side])
                 if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE]
 
 

@@ -106,3 +106,41 @@ def test_release_decisions_from_the_compiled_step_match_the_kkt_solves(setup, mo
     co_simulate(path, walker, gait.state, steps=3)
     assert len(compared) > 50
     assert all(a == b for a, b in compared)
+
+
+def test_the_co_simulated_mechanics_stop_a_knee_at_its_flexion_limit():
+    """The co-simulation's mechanics (the coupling law) are the realistic walker's, with the
+    knees' flexion stops: a free knee flexing at 8 rad/s meets its stop with an impact."""
+    import math
+
+    from fmu.cosimulation import coupling_law
+    from symbolic.seven_link import (HEEL, HIP, KNEE_FLEXION, KNEE_FLEXION_LIMIT, KNEE_LATCH, TOE,
+                                     RealisticWalkerParameters, shared_mechanics)
+
+    p = RealisticWalkerParameters()
+    mech = shared_mechanics(p, coupling_law)
+    q = np.zeros(9)
+    q[0], q[1] = -0.6 * math.sin(0.05), p.foot_radius + 0.6 * math.cos(0.05)
+    q[3] = q[4] = 0.05
+    q[6] = -0.25
+    q[7] = q[8] = q[6] - 1.2
+    q[2] = 0.5 * (q[3] + q[6])
+    qd = np.zeros(9)
+    qd[7] = -8.0
+    anchors = np.array([-p.heel_ankle, p.foot_length - p.heel_ankle, 0.0, 0.0, 0.0, 0.0])
+    active = [HIP, KNEE_LATCH["1"], HEEL["1"], TOE["1"]]
+    record = []
+    *_, events, _ = mech.simulate_until(q, qd, active, anchors, 0.15, law_parameters=np.zeros(13), hold=False,
+                                        record=record)
+    assert events[0][1] == "impact" and events[0][2][0] == KNEE_FLEXION["2"].name and events[0][3] > 0
+    assert max(r[1][6] - r[1][7] for r in record) == pytest.approx(KNEE_FLEXION_LIMIT, abs=1e-8)
+
+
+def test_a_co_simulated_fall_has_its_kind(setup):
+    """A 3 cm step-down throws the virtual Meta forwards: a fall, not a numerical failure."""
+    from symbolic.walker import FallKind
+
+    path, walker, gait = setup
+    result = co_simulate(path, walker, gait.state, steps=4, floor_heights=[0.0, 0.03, 0.0, 0.0])
+    assert result.fall == "the hip dropped below 0.3 m" and result.fall_kind is FallKind.FORWARD
+    assert len(result.step_times) < 4

@@ -273,3 +273,30 @@ def test_a_fall_carries_the_kind_and_time_of_the_fall(designed, gait):
     t_last, q_last, qd_last = record[-1][:3]
     assert step.time == pytest.approx(t_last, abs=designed.dt)
     assert q_last[1] == pytest.approx(0.3, abs=0.02) and qd_last[0] < 0
+
+
+def test_the_nominal_gait_does_not_meet_the_knee_flexion_stop(gait):
+    """The fixed point at -0.5 stored before the flexion stop existed: the same to 1e-10."""
+    before = [0.3217090498262509, -0.5585447974556546, -1.0494050343883583, 0.32564197315093524, -1.08282558923066,
+              0.0]
+    assert gait.state == pytest.approx(before, abs=1e-10)
+    assert gait.step_time == pytest.approx(0.8484673175405721, abs=1e-10)
+
+
+def test_a_falling_step_stops_its_knee_at_the_flexion_stop(designed, gait):
+    """A 2 cm step-up: the walker falls backwards in the steps after it, its swing knee meets
+    the flexion stop (without one it flexed on, as falling knees did to 6 rad and more) and
+    never passes it."""
+    from symbolic.seven_link import KNEE_FLEXION_LIMIT
+
+    q, qd, active, anchors, pending = designed.section_state(gait.state)
+    flexion = []
+    for h in (0.0, -0.02, 0.0, 0.0):
+        record = []
+        step = designed.walk_step(q, qd, active, anchors, pending, floor_height=h, record=record)
+        flexion += [max(r[1][6] - r[1][7], r[1][3] - r[1][4]) for r in record]
+        if isinstance(step, Fall):
+            break
+        q, qd, active, anchors, pending = step.q, step.qd, list(step.active), step.anchors, step.pending
+    assert isinstance(step, Fall) and step.kind is FallKind.BACKWARD
+    assert max(flexion) == pytest.approx(KNEE_FLEXION_LIMIT, abs=1e-8)

@@ -124,3 +124,39 @@ def test_a_knee_stop_and_its_latch_get_their_own_mode_views(mechanics):
     stopped = mechanics.masks(q, [KNEE_STOP["2"] if c.name == "knee_2" else c for c in active], anchors)
     assert len(latched.floor) == 2 and len(stopped.floor) == 3
     assert KNEE_STOP["2"].normal_row in stopped.floor
+
+
+def test_a_knee_meets_its_flexion_stop_with_an_impact_and_never_passes_it(mechanics):
+    """A free swing knee flexing at 8 rad/s from 1.2 rad: energy is conserved until it meets
+    the stop at 1.75 rad, where an impact only dissipates; the knee never flexes further."""
+    from symbolic.seven_link import KNEE_FLEXION, KNEE_FLEXION_LIMIT
+
+    assert KNEE_FLEXION_LIMIT == mechanics.parameters.knee_flexion_limit == 1.75
+    q, qd, active, anchors = single_stance(mechanics)
+    active = [c for c in active if c is not KNEE_LATCH["2"]]
+    q[7] = q[8] = q[6] - 1.2
+    qd[7] = -8.0
+    e0 = mechanics.energy(q, qd)
+    record = []
+    q1, qd1, _, _, events, _ = mechanics.simulate_until(q, qd, active, anchors, 0.15, record=record)
+    t_stop, kind, names, loss = events[0]
+    assert kind == "impact" and names[0] == KNEE_FLEXION["2"].name and loss > 0
+    assert 0.1 < t_stop < 0.12
+    before = [mechanics.energy(r[1], r[2]) for r in record if r[0] < t_stop]
+    assert np.max(np.abs(np.array(before) - e0)) < 1e-6 * abs(e0)
+    flexion = np.array([r[1][6] - r[1][7] for r in record])
+    assert flexion.max() == pytest.approx(KNEE_FLEXION_LIMIT, abs=1e-8)   # reached, never passed
+    assert all(e[3] >= 0 for e in events) and mechanics.energy(q1, qd1) < e0
+    with pytest.raises(ValueError, match="knee_flexion_limit"):
+        type(mechanics.parameters)(knee_flexion_limit=4.0)
+
+
+def test_the_flexion_stops_are_closing_candidates_and_too_many_contacts_are_an_error(mechanics):
+    from symbolic.seven_link import KNEE_FLEXION, KNEE_STOP
+
+    q, _, active, anchors = single_stance(mechanics)
+    view = mechanics.masks(q, active, anchors)
+    assert {KNEE_FLEXION["1"].normal_row, KNEE_FLEXION["2"].normal_row} <= set(view.closing)
+    crowded = [HIP, KNEE_LATCH["1"], KNEE_STOP["2"], HEEL["1"], TOE["1"], HEEL["2"], TOE["2"]]
+    with pytest.raises(RuntimeError, match="5 unilateral contacts"):
+        mechanics.masks(q, crowded, anchors)
