@@ -370,9 +370,11 @@ def gsn_command(argv=None) -> int:
 
 
 DEFAULT_REJECTION_SPEEDS = {"simple": "-0.8:0.12:0.04", "realistic": "-1.3:0.3:0.1"}
-#: trials and steps per trial by default: a realistic step costs about 1000 times a simple one
+#: trials per size by default: a realistic step costs about 1000 times a simple one
 DEFAULT_TRIALS = {"simple": 200, "realistic": 50}
-DEFAULT_STEPS = {"simple": 80, "realistic": 40}
+#: steps per trial, the paper's 80 for every model (fewer on request, and reported as fewer)
+PAPER_STEPS = 80
+DEFAULT_STEPS = {"simple": PAPER_STEPS, "realistic": PAPER_STEPS}
 
 
 def rejection_parser() -> argparse.ArgumentParser:
@@ -388,7 +390,7 @@ def rejection_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=_whole("trials"), default=None,
                    help="trials per size (" + ", ".join(f"{m} {n}" for m, n in DEFAULT_TRIALS.items()) + ")")
     p.add_argument("--steps", type=_whole("steps"), default=None,
-                   help="steps per trial (" + ", ".join(f"{m} {n}" for m, n in DEFAULT_STEPS.items()) + ")")
+                   help=f"steps per trial (the paper's {PAPER_STEPS} for every model)")
     p.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the floor sequences (0)")
     p.add_argument("--tolerance-mm", type=_positive("tolerance"), default=0.01,
                    help="bisection resolution of the disturbance size [mm] (0.01)")
@@ -450,10 +452,11 @@ def run_rejection(args) -> dict:
 
 
 def _print_rejection(report, out=sys.stdout):
-    print(f"model: {report['model']}, {report['trials']} trials of {report['steps']} steps, seed {report['seed']}, "
-          f"Gaussian floor {report['floor']}", file=out)
-    print(f"{'speed':>8} {'1/GSN [mm]':>11} {'actual [mm]':>12} {'95 % CI [mm]':>18}  falls (backward/forward)",
-          file=out)
+    fewer = f" (fewer than the paper's {PAPER_STEPS})" if report["steps"] < PAPER_STEPS else ""
+    print(f"model: {report['model']}, {report['trials']} trials of {report['steps']} steps{fewer}, "
+          f"seed {report['seed']}, Gaussian floor {report['floor']}", file=out)
+    print(f"{'speed':>8} {'1/GSN [mm]':>11} {'actual [mm]':>12} {'95 % CI [mm]':>18}  falls (backward/forward), "
+          "numerical failures", file=out)
     for row in report["sweep"]:
         if not row["stable"]:
             print(f"{row['retraction_speed']:+8.3f} {'unstable':>11}", file=out)
@@ -461,7 +464,8 @@ def _print_rejection(report, out=sys.stdout):
         lo, hi = row["ci_mm"]
         falls = row.get("falls_at_estimate", {})
         print(f"{row['retraction_speed']:+8.3f} {row['inverse_gsn_mm']:11.3f} {row['actual_rejection_mm']:12.3f} "
-              f"{f'[{lo:.3f}, {hi:.3f}]':>18}  {falls.get('backward', 0)}/{falls.get('forward', 0)}", file=out)
+              f"{f'[{lo:.3f}, {hi:.3f}]':>18}  {falls.get('backward', 0)}/{falls.get('forward', 0)}, "
+              f"{falls.get('numerical', 0)}", file=out)
     r2 = report["r2"]
     print(f"R^2 of actual rejection against 1/GSN: {r2:.3f} (paper: 0.92)" if r2 is not None
           else "R^2: fewer than three stable speeds", file=out)
@@ -473,7 +477,8 @@ def rejection_command(argv=None) -> int:
     report = run_rejection(args)
     if args.json:
         slim = dict(report, sweep=[{k: r.get(k) for k in ("retraction_speed", "stable", "actual_rejection_mm",
-                                                         "ci_mm", "inverse_gsn_mm")} for r in report["sweep"]])
+                                                         "ci_mm", "inverse_gsn_mm", "falls_at_estimate")}
+                                   for r in report["sweep"]])
         json.dump(slim, sys.stdout)
         print()
     else:

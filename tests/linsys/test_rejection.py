@@ -90,7 +90,10 @@ def test_cli_json(tmp_path):
     report = json.loads(done.stdout)
     assert set(report) == {"model", "steps", "trials", "seed", "floor", "sweep", "r2"}
     rows = {r["retraction_speed"]: r for r in report["sweep"]}
-    assert set(rows[-0.35]) >= {"retraction_speed", "actual_rejection_mm", "ci_mm", "inverse_gsn_mm"}
+    assert set(rows[-0.35]) >= {"retraction_speed", "actual_rejection_mm", "ci_mm", "inverse_gsn_mm",
+                                "falls_at_estimate"}
+    # numerical failures are counted apart from the falls
+    assert set(rows[-0.35]["falls_at_estimate"]) == {"backward", "forward", "off_section", "numerical"}
     assert rows[-0.35]["actual_rejection_mm"] > 0 and rows[0.3]["stable"] is False
     assert (tmp_path / "fig19_rejection_simple.png").exists()
 
@@ -104,6 +107,16 @@ def test_cli_realistic_model(tmp_path):
     assert row["stable"] and 3.0 < row["inverse_gsn_mm"] < 4.5
     assert 1.0 < row["actual_rejection_mm"] < 10.0
     assert (tmp_path / "fig19_rejection_realistic.png").exists()
+
+
+def test_the_default_steps_are_the_papers_and_fewer_are_reported_as_fewer(tmp_path):
+    from linsys.commands import DEFAULT_STEPS
+
+    assert DEFAULT_STEPS == {"simple": 80, "realistic": 80}
+    done = run_cli("--speeds=-0.35", "--trials", "4", "--steps", "20", "--tolerance-mm", "0.2", "--bootstrap", "20",
+                   "--out", str(tmp_path), "--workers", "0", "--no-figures")
+    assert done.returncode == 0, done.stderr
+    assert "4 trials of 20 steps (fewer than the paper's 80)" in done.stdout
 
 
 @pytest.mark.parametrize("args, message", [
