@@ -80,8 +80,9 @@ show(r"M_{x, \theta_{u1}}", mb.mass_matrix[0, 3], {"q_3": r"\theta_{u1}"})
 # ## Contacts and modes
 #
 # Every candidate constraint row at once (`candidate_rows`): the hip, the two knees
-# (a latch or a hyperextension stop), and per foot a heel and a toe circle of radius
-# r_f, each with a horizontal (rolling) and a vertical row.  A mode is a set of active
+# (a latch or a hyperextension stop), per foot a heel and a toe circle of radius
+# r_f, each with a horizontal (rolling) and a vertical row, and the two knees' flexion
+# stops (at 1.75 rad, an assumption: the paper gives none).  A mode is a set of active
 # rows.  Contacts are released when a computation without them shows their point
 # accelerating away; they are created when their gap closes, with the impact
 # iteration below.

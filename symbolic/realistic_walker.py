@@ -64,10 +64,11 @@ class RealisticControl:
 
     The defaults come from a grid search for a sustained gait; :func:`design_gait` then
     solves ``push_off_torque`` and ``interleg_angle`` for the nominal gait.  The swing's
-    trajectory (module docstring) starts at the swing start ``s`` from the actual angle,
-    passes the extra knot at ``max(extra_knot[0] T*, s + extra_knot_share (t_j - s))`` with the angle
-    ``phi_0 + extra_knot[1] (phi* - phi_0)``, and joins the final line at
-    ``t_j = max(knot_fraction T*, s + minimum_swing T*)``: well posed for every swing start.
+    trajectory (module docstring) starts at the swing start ``s`` from the actual angle
+    ``phi_0``, passes the extra knot at ``max(extra_knot[0] T*, s + extra_knot_share
+    (t_j - s))`` with the angle ``phi_0 + extra_knot[1] (phi* - phi_0)``, and joins the
+    final line at ``t_j = max(knot_fraction T*, s + minimum_swing T*)``: well posed for
+    every swing start.
 
     Attributes
     ----------
