@@ -1,8 +1,8 @@
 """The realistic seven-link walker of Table I (section II-B): its parameters and mechanics.
 
-The candidate constraints (bisecting hip, knee stops and latches, rolling heels and
-toes) and :class:`SevenLinkMechanics`, which integrates them with contact release,
-creation and impacts in one compiled C call per time step.
+The candidate constraints (bisecting hip, knee stops and latches, knee flexion stops,
+rolling heels and toes) and :class:`SevenLinkMechanics`, which integrates them with
+contact release, creation and impacts in one compiled C call per time step.
 
 Reading of Table I, stated once:
 
@@ -15,6 +15,16 @@ Reading of Table I, stated once:
   (``c = 0``), which is exactly midway between the two centres.  The ankle is thus
   ``r_f`` above a flat floor, and the leg length (hip to floor, knee straight) is
   0.3 + 0.3 + 0.02 = 0.62 m.
+
+Not in Table I: each knee also has a flexion stop at :data:`KNEE_FLEXION_LIMIT`
+(1.75 rad, 100 degrees), a rigid unilateral constraint that closes with an impact
+like the hyperextension stop.  The paper gives no angle, so this one is an
+assumption: the nominal swing flexes its knee to at most 1.13 rad (at retraction
+speeds from -1.2 to 0.3), so a walking step stays 0.6 rad clear of the stop, while
+without one a falling step spins the free knee through full turns (to 6 rad and
+more), which the links of a knee like Meta's, the lower leg folding behind the
+upper leg, cannot; 100 degrees is a stop well short of that fold and of a human
+knee's 140 degrees.
 
 Angles are absolute (see :mod:`symbolic.multibody`): a leg at angle 0 hangs straight
 down; positive angles turn counter-clockwise, with the walker walking towards +x.
@@ -36,6 +46,20 @@ from .multibody import Body, PlanarMultibody
 from .roots import bracket_root
 
 
+class SimulationFailure(RuntimeError):
+    """The integration cannot go on: an impact with no admissible contact set, a singular
+    contact set, a non-finite state.  ``reason`` says why, ``time`` when [s, on the run's
+    clock]: a numerical failure, not a fall."""
+
+    def __init__(self, reason: str, time: float):
+        super().__init__(f"{reason} (at t = {time:.6g} s)")
+        self.reason, self.time = reason, float(time)
+
+
+#: the knees' flexion stop: the largest angle between the upper and lower leg [rad]
+KNEE_FLEXION_LIMIT = 1.75
+
+
 @dataclass(frozen=True)
 class RealisticWalkerParameters:
     """Table I of the paper (SI units).
@@ -54,6 +78,8 @@ class RealisticWalkerParameters:
     foot_radius : float                        heel and toe radius r_f [m]
     heel_ankle : float                         heel centre behind the ankle h_f [m]
     gravity : float                            [m/s^2]
+    knee_flexion_limit : float                 the knees' flexion stop [rad] (not in Table I;
+                                               :data:`KNEE_FLEXION_LIMIT`)
     """
 
     body_mass: float = 8.0
@@ -75,6 +101,11 @@ class RealisticWalkerParameters:
     foot_radius: float = 0.02
     heel_ankle: float = 0.025
     gravity: float = 9.81
+    knee_flexion_limit: float = KNEE_FLEXION_LIMIT
+
+    def __post_init__(self):
+        if not (math.isfinite(self.knee_flexion_limit) and 0.0 < self.knee_flexion_limit < math.pi):
+            raise ValueError(f"knee_flexion_limit must lie in (0, pi) rad, got {self.knee_flexion_limit!r}")
 
     @property
     def leg_length(self) -> float:
@@ -141,6 +172,9 @@ KNEE_STOP = {s: Constraint(f"knee_{s}", (r,), normal_row=r) for s, r in (("1", 1
 KNEE_LATCH = {s: Constraint(f"knee_{s}", (r,)) for s, r in (("1", 1), ("2", 2))}
 HEEL = {"1": Constraint("heel_1", (3, 4), normal_row=4), "2": Constraint("heel_2", (7, 8), normal_row=8)}
 TOE = {"1": Constraint("toe_1", (5, 6), normal_row=6), "2": Constraint("toe_2", (9, 10), normal_row=10)}
+#: a knee at its flexion stop: unilateral (the stop can only push the knee open), released
+#: by the release test when the knee extends again
+KNEE_FLEXION = {s: Constraint(f"flexion_{s}", (r,), normal_row=r) for s, r in (("1", 11), ("2", 12))}
 #: a gap counts as a violation below this [m or rad]: a contact released at rest must not be
 #: re-made by the rounding of the projection
 GAP_TOLERANCE = 1e-9
@@ -159,8 +193,10 @@ N_ANCHORS = 6
 
 
 def candidate_rows(mb: PlanarMultibody, p: RealisticWalkerParameters, anchors):
-    """All 11 candidate constraint functions for the contact constants ``anchors``
-    (see :data:`N_ANCHORS`).  A floor contact's second row is its gap."""
+    """All 13 candidate constraint functions for the contact constants ``anchors``
+    (see :data:`N_ANCHORS`): the hip, the knees' flexion (the hyperextension stops and
+    latches), the heels' and toes' rolling rows, then the knees' distance from their
+    flexion stops.  A floor contact's second row is its gap."""
     rows = [bisecting_hip(mb)]
     rows += [mb.angle(f"upper_leg_{s}") - mb.angle(f"lower_leg_{s}") for s in ("1", "2")]  # knee flexion >= 0
     k = 0
@@ -169,12 +205,13 @@ def candidate_rows(mb: PlanarMultibody, p: RealisticWalkerParameters, anchors):
             roll = rolling_contact(mb, p, centre, side, anchors[k], floor=anchors[4 + j])
             rows += [roll[0], roll[1]]
             k += 1
+    rows += [p.knee_flexion_limit - (mb.angle(f"upper_leg_{s}") - mb.angle(f"lower_leg_{s}")) for s in ("1", "2")]
     return ca.vertcat(*rows)
 
 
-#: at most this many floor contacts are active at once (heel and toe of two feet)
+#: at most this many unilateral constraints are active at once (heels, toes and knee stops)
 MAX_FLOOR_CONTACTS = 4
-N_ROWS = 11
+N_ROWS = 13
 
 
 class ModeView(NamedTuple):
@@ -210,9 +247,12 @@ def _pack(mask, release_masks, release_rows, closing, floor) -> np.ndarray:
 # the compiled step's flat output: the next start (q, qd, qdd), the gaps of every
 # candidate row, the release rates, the forces, the torques, the forces of each release
 # set, then the closing gap and the release margin
-_Q, _QD, _GAPS, _RATES, _FORCES, _U = (slice(0, 9), slice(9, 18), slice(27, 38), slice(38, 38 + MAX_FLOOR_CONTACTS),
-                                       slice(42, 53), slice(53, 56))
-_RELEASE_FORCES = slice(56, 56 + N_ROWS * MAX_FLOOR_CONTACTS)
+_Q, _QD = slice(0, 9), slice(9, 18)
+_GAPS = slice(27, 27 + N_ROWS)
+_RATES = slice(_GAPS.stop, _GAPS.stop + MAX_FLOOR_CONTACTS)
+_FORCES = slice(_RATES.stop, _RATES.stop + N_ROWS)
+_U = slice(_FORCES.stop, _FORCES.stop + 3)
+_RELEASE_FORCES = slice(_U.stop, _U.stop + N_ROWS * MAX_FLOOR_CONTACTS)
 
 
 def spd_solve(A, b):
@@ -239,7 +279,7 @@ class SevenLinkMechanics:
 
     One time step (RK4, the projection back onto the constraints, every gap after
     the step and the release test before it) is one compiled C call.  Active sets
-    enter it as masks over the 11 candidate rows: a mask keeps only independent
+    enter it as masks over the 13 candidate rows: a mask keeps only independent
     rows (the heel and toe of a flat foot share their horizontal row), which gives
     the same accelerations as the minimum-norm solution of all rows.
     """
@@ -443,6 +483,11 @@ class SevenLinkMechanics:
             out[kept] = 1.0
             return out
 
+        unilateral = [c for c in active if c.unilateral]
+        if len(unilateral) > MAX_FLOOR_CONTACTS:
+            listed = ", ".join(c.name for c in unilateral)
+            raise RuntimeError(f"{len(unilateral)} unilateral contacts at once ({listed}), more than the compiled "
+                               f"step's {MAX_FLOOR_CONTACTS}")
         mask = independent(active)
         release_masks = np.tile(mask[:, None], (1, MAX_FLOOR_CONTACTS))
         release_rows = np.zeros((N_ROWS, MAX_FLOOR_CONTACTS))
@@ -450,8 +495,8 @@ class SevenLinkMechanics:
             release_masks[:, i] = independent([o for o in active if o is not c])
             release_rows[c.normal_row, i] = 1.0
         names = {c.name for c in active}
-        closing = [c.normal_row for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
-                   if c.name not in names]
+        closing = [c.normal_row for side in ("1", "2")
+                   for c in (HEEL[side], TOE[side], KNEE_STOP[side], KNEE_FLEXION[side]) if c.name not in names]
         floor = [c.normal_row for c in active if c.unilateral]
         closing, floor = np.array(closing, dtype=int), np.array(floor, dtype=int)
         exact = (bool(np.all(mask[floor] == 1.0)),) + tuple(
@@ -472,7 +517,8 @@ class SevenLinkMechanics:
         lists ``(time, kind, names, dissipated energy [J])`` with kinds ``"release"``,
         ``"impact"``, ``"contact"`` (an impact's names: the contacts made, then ``-name``
         for those it released).  A floor contact is created where its circle touches the floor, a
-        knee latches where it reaches full extension.
+        knee latches where it reaches full extension and meets its flexion stop at
+        :data:`KNEE_FLEXION_LIMIT`, with an impact.
         """
         return self.simulate_until(q, qd, active, anchors, duration, dt, law_parameters, event_tolerance, hold)[:5]
 
@@ -496,6 +542,12 @@ class SevenLinkMechanics:
         witness, and a floor contact that starts to pull or whose point would lift
         off on its own (the release test is part of each compiled step's end state),
         so the result does not depend on where the time grid falls.
+
+        Raises
+        ------
+        SimulationFailure
+            When the run cannot go on (an impact with no admissible contact set, a singular
+            contact set, a non-finite state), with the time it happened.
         """
         active, anchors = list(active), np.array(anchors, dtype=float)
         if anchors.shape != (N_ANCHORS,):
@@ -524,7 +576,7 @@ class SevenLinkMechanics:
 
         def checked(out):
             if not math.isfinite(out[:27].sum()):    # a NaN or an infinity anywhere makes the sum one
-                raise RuntimeError(f"the integration diverged at t = {t:.6g} s (a non-finite state)")
+                raise SimulationFailure("the integration diverged (a non-finite state)", t)
             return out
 
         def advance(end, h):
@@ -544,75 +596,82 @@ class SevenLinkMechanics:
             # (the same threshold on slightly different rounding) agrees there
             return min(out[-2], out[-1] + RELEASE_TOLERANCE)
 
-        now = fresh(q, qd)
-        while t < end_time - 1e-12:
-            q, qd = now[Q], now[QD]
-            with_release = now[-1] >= 0
-            if not with_release:
-                kept = self._release_at(now, active, anchors, masks)
-                if len(kept) != len(active):
-                    events.append((t, "release", tuple(c.name for c in active if c not in kept), 0.0))
-                    active = kept
-                    masks = self.masks(q, active, anchors)
+        try:
+            now = fresh(q, qd)
+            while t < end_time - 1e-12:
+                q, qd = now[Q], now[QD]
+                with_release = now[-1] >= 0
+                if not with_release:
+                    kept = self._release_at(now, active, anchors, masks)
+                    if len(kept) != len(active):
+                        events.append((t, "release", tuple(c.name for c in active if c not in kept), 0.0))
+                        active = kept
+                        masks = self.masks(q, active, anchors)
+                        mode = mode_vector()
+                        if stop is not None and stop(q, qd, active, events[-1]):
+                            return q, qd, active, anchors, events, t
+                        now = fresh(q, qd)
+                        continue
+                    # the quick test is stricter than the exact one here (redundant contacts
+                    # share a load): test again at the next step
+                h = min(dt, end_time - t)
+                out = advance(now, h)
+                value = event_value(out, with_release)
+                if value < 0:
+                    start = now
+                    h = _locate(lambda s: event_value(advance(start, s), with_release), h, event_tolerance,
+                                event_value(now, with_release), value)
+                    out = advance(now, h)
+                    hits = self._violations(out[GAPS], active)
+                    if not hits:           # a release: handled at the start of the next step
+                        now, t = out, t + h
+                        continue
+                    q1, qd1 = out[Q], out[QD]
+                    new = []
+                    rolled = self.terms(q1, qd1, np.zeros(3), anchors)[6]
+                    for c in hits:
+                        if c.name in CIRCLES:
+                            new.append(c)
+                            k = CIRCLES.index(c.name)
+                            anchors[k] = rolled[k]
+                        elif c is KNEE_STOP[c.name[-1]]:   # full extension: the knee latches
+                            new.append(KNEE_LATCH[c.name[-1]])
+                        else:                               # the flexion stop
+                            new.append(c)
+                    if before_contact is not None and before_contact(q1, qd1, active, new):
+                        events.append((t + h, "pending", tuple(c.name for c in new), 0.0))
+                        return q1, qd1, active, anchors, events, t + h
+                    qd1, active, event = self.make_contacts(q1, qd1, active, new, anchors, t + h)
+                    events.append(event)
+                    masks = self.masks(q1, active, anchors)
                     mode = mode_vector()
-                    if stop is not None and stop(q, qd, active, events[-1]):
-                        return q, qd, active, anchors, events, t
-                    now = fresh(q, qd)
-                    continue
-                # the quick test is stricter than the exact one here (redundant contacts
-                # share a load): test again at the next step
-            h = min(dt, end_time - t)
-            out = advance(now, h)
-            value = event_value(out, with_release)
-            if value < 0:
-                start = now
-                h = _locate(lambda s: event_value(advance(start, s), with_release), h, event_tolerance,
-                            event_value(now, with_release), value)
-                out = advance(now, h)
-                hits = self._violations(out[GAPS], active)
-                if not hits:           # a release: handled at the start of the next step
+                    t += h
+                    # the compiled step of zero length projects onto the new contacts (the impact
+                    # left the velocities on them; the positions penetrate by the gap tolerance)
+                    now = fresh(q1, qd1)
+                    q1, qd1 = now[Q].copy(), now[QD].copy()
+                    if stop is not None and stop(q1, qd1, active, events[-1]):
+                        return q1, qd1, active, anchors, events, t
+                elif witness is not None and witness(out[Q], out[QD]) <= 0:
+                    start = now
+
+                    def witnessed(s):
+                        end = advance(start, s)
+                        return witness(end[Q], end[QD])
+
+                    h = _locate(witnessed, h, event_tolerance, witness(now[Q], now[QD]), witness(out[Q], out[QD]))
+                    out = advance(now, h)
+                    events.append((t + h, "witness", (), 0.0))
+                    return out[Q], out[QD], active, anchors, events, t + h
+                else:
                     now, t = out, t + h
-                    continue
-                q1, qd1 = out[Q], out[QD]
-                new = []
-                rolled = self.terms(q1, qd1, np.zeros(3), anchors)[6]
-                for c in hits:
-                    if c.name.startswith("knee"):
-                        new.append(KNEE_LATCH[c.name[-1]])
-                    else:
-                        new.append(c)
-                        k = CIRCLES.index(c.name)
-                        anchors[k] = rolled[k]
-                if before_contact is not None and before_contact(q1, qd1, active, new):
-                    events.append((t + h, "pending", tuple(c.name for c in new), 0.0))
-                    return q1, qd1, active, anchors, events, t + h
-                qd1, active, event = self.make_contacts(q1, qd1, active, new, anchors, t + h)
-                events.append(event)
-                masks = self.masks(q1, active, anchors)
-                mode = mode_vector()
-                t += h
-                # the compiled step of zero length projects onto the new contacts (the impact
-                # left the velocities on them; the positions penetrate by the gap tolerance)
-                now = fresh(q1, qd1)
-                q1, qd1 = now[Q].copy(), now[QD].copy()
-                if stop is not None and stop(q1, qd1, active, events[-1]):
-                    return q1, qd1, active, anchors, events, t
-            elif witness is not None and witness(out[Q], out[QD]) <= 0:
-                start = now
-
-                def witnessed(s):
-                    end = advance(start, s)
-                    return witness(end[Q], end[QD])
-
-                h = _locate(witnessed, h, event_tolerance, witness(now[Q], now[QD]), witness(out[Q], out[QD]))
-                out = advance(now, h)
-                events.append((t + h, "witness", (), 0.0))
-                return out[Q], out[QD], active, anchors, events, t + h
-            else:
-                now, t = out, t + h
-            if record is not None:
-                record.append((t, now[Q].copy(), now[QD].copy(), tuple(active), anchors.copy()))
-        return now[Q].copy(), now[QD].copy(), active, anchors, events, t
+                if record is not None:
+                    record.append((t, now[Q].copy(), now[QD].copy(), tuple(active), anchors.copy()))
+            return now[Q].copy(), now[QD].copy(), active, anchors, events, t
+        except SimulationFailure:
+            raise
+        except (RuntimeError, np.linalg.LinAlgError) as exc:   # an impact with no admissible set, a singular one
+            raise SimulationFailure(str(exc), t) from exc
 
     def _release_at(self, out, active, anchors, view):
         """:func:`~symbolic.contacts.release` at a compiled step's end state ``out``.
@@ -648,9 +707,9 @@ class SevenLinkMechanics:
     @staticmethod
     def _violations(gaps, active):
         """Inactive candidates whose gap is negative (a floor contact below the floor,
-        an unlatched knee past full extension)."""
+        an unlatched knee past full extension or past its flexion stop)."""
         names = {c.name for c in active}
-        return [c for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side])
+        return [c for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side], KNEE_FLEXION[side])
                 if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE]
 
 
