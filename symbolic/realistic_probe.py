@@ -1,0 +1,118 @@
+"""Looking inside one step of the realistic walker: controller variants and the swing-start state.
+
+Two tools for the mode-structure study (docs/realistic_modes.md), built on the walker as it
+is (nothing here changes :mod:`symbolic.realistic_walker`):
+
+* :class:`ControlVariant`: the walker with some :class:`~symbolic.realistic_walker.RealisticControl`
+  fields changed (extra knot, hip gains, push-off range, ...), its nominal gait solved by
+  :func:`~symbolic.realistic_walker.design_gait` at every retraction speed.  A frozen dataclass
+  with ``__call__(speed)``, so a sweep can send it to other processes.
+* :func:`swing_start`: the state where the swing phase starts (the push-off has turned the
+  trailing ankle through its range), reached from a section state by the walker's own heel
+  strike and push-off.  Its time, energy and stance-leg angle are three numbers that carry
+  everything the double support passes on to the swing (the step map has rank 3), so the
+  step-to-step map can be read in them (:func:`swing_start_jacobian`).
+
+The push-off part of :meth:`RealisticWalker.walk_step` is repeated here (heel strike,
+projection, constant-torque push-off to the ankle witness); :func:`swing_start` checks that it
+reaches the swing phase at the time the walker's own step reports.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .realistic_walker import (NominalGait, RealisticControl, RealisticWalker, design_gait,
+                               push_off_parameters)
+
+#: the swing-start quantities :func:`swing_start` returns, in order, and their units
+SWING_START_NAMES = ("swing_start_time", "energy", "kinetic_energy", "stance_angle", "stance_rate",
+                     "interleg_angle", "interleg_rate")
+SWING_START_UNITS = ("s", "J", "J", "rad", "rad/s", "rad", "rad/s")
+#: the three the study reads the step map in (time, energy, stance-leg angle at swing start)
+REDUCED = ("swing_start_time", "energy", "stance_angle")
+
+
+def _control_value(value):
+    return tuple(value) if isinstance(value, (list, tuple)) else value
+
+
+@dataclass(frozen=True)
+class ControlVariant:
+    """The realistic walker with ``changes`` to its controller, designed at each speed.
+
+    ``changes`` is a tuple of ``(RealisticControl field, value)`` pairs (a tuple, so the
+    variant is hashable and picklable), e.g. ``(("extra_knot", (0.45, 0.5)),)``.  Calling it
+    with a normalized retraction speed returns the walker with the nominal gait of
+    :class:`~symbolic.realistic_walker.NominalGait` (step length 0.54 l, Froude 0.16) solved
+    and its fixed point as the nominal state.
+
+    Raises (on call) :class:`~symbolic.realistic_walker.GaitDesignFailed` where no gait exists.
+    """
+
+    changes: tuple = ()
+    step_length: float = 0.54
+    froude: float = 0.16
+    dt: float = 4e-3
+
+    def __post_init__(self):
+        fields = RealisticControl.__dataclass_fields__
+        for name, _ in self.changes:
+            if name not in fields or name == "retraction_speed":
+                raise ValueError(f"{name!r} is not a RealisticControl field a variant can change "
+                                 f"(choose from {', '.join(f for f in fields if f != 'retraction_speed')})")
+
+    @classmethod
+    def of(cls, **changes) -> "ControlVariant":
+        return cls(tuple(sorted((k, _control_value(v)) for k, v in changes.items())))
+
+    @property
+    def label(self) -> str:
+        return ", ".join(f"{k}={v}" for k, v in self.changes) or "default controller"
+
+    def control(self, speed: float) -> RealisticControl:
+        return replace(RealisticControl(retraction_speed=float(speed)), **dict(self.changes))
+
+    def __call__(self, speed: float) -> RealisticWalker:
+        walker = RealisticWalker(control=self.control(speed), dt=self.dt)
+        designed, state = design_gait(walker, NominalGait(self.step_length, self.froude))
+        designed._nominal_state = state
+        return designed
+
+
+def swing_start(walker: RealisticWalker, v) -> np.ndarray:
+    """The swing-start quantities (:data:`SWING_START_NAMES`) of the step from section state ``v``.
+
+    Heel strike, then the push-off with the walker's constant ankle torque until the
+    trailing ankle has turned through ``push_off_range``: the time since heel strike [s],
+    the mechanical and kinetic energy [J], the stance (leading) leg's angle and rate and the
+    interleg angle and rate (trailing minus stance upper leg) there."""
+    m, c = walker.mechanics, walker.control
+    q, qd, active, anchors, pending = walker.section_state(v)
+    anchors = np.array(anchors, dtype=float)
+    qd, active, _ = m.make_contacts(q, qd, list(active), list(pending), anchors)
+    q, qd = m.project(q, qd, active, anchors)
+    ankle_end = q[8] - q[7] - c.push_off_range
+    push = push_off_parameters(c)
+    push[0] = c.push_off_torque_for(walker.kinetic_energy(q, qd))
+    q, qd, _, _, _, t = m.simulate_until(q, qd, active, anchors, 2.0, law_parameters=push,
+                                         witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end, dt=walker.dt,
+                                         hold=walker.hold, event_tolerance=walker.event_tolerance)
+    return np.array([t, float(m.energy(q, qd)), walker.kinetic_energy(q, qd), q[3], qd[3], q[6] - q[3],
+                     qd[6] - qd[3]])
+
+
+def swing_start_jacobian(walker: RealisticWalker, v, steps=None) -> np.ndarray:
+    """``d swing_start / d v`` over the walker's dynamic section states (all but the floor
+    offset) by central differences with the walker's own difference steps; shape (7, 5)."""
+    v = np.asarray(v, dtype=float)
+    names = walker.state_names
+    keep = [i for i, n in enumerate(names) if n not in walker.disturbance_states]
+    steps = walker.difference_steps if steps is None else steps
+    cols = []
+    for i in keep:
+        d = np.zeros(len(v))
+        d[i] = steps[i]
+        cols.append((swing_start(walker, v + d) - swing_start(walker, v - d)) / (2 * steps[i]))
+    return np.column_stack(cols)
