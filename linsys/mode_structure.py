@@ -171,10 +171,23 @@ class ReducedMap:
     names: tuple
     residual: float
 
+    def pair_minors(self) -> dict:
+        """``{"a,b": (minor, loop gain)}`` for every pair of coordinates: the principal 2x2
+        minor ``M_aa M_bb - M_ab M_ba`` (they add up to ``c2``) and the loop gain
+        ``M_ab M_ba`` (a changes b one step later, b changes a: a loop of positive gain
+        adds ``-M_ab M_ba`` to ``c2``)."""
+        out = {}
+        for i, j in itertools.combinations(range(len(self.names)), 2):
+            M = self.M
+            out[f"{self.names[i]},{self.names[j]}"] = (float(M[i, i] * M[j, j] - M[i, j] * M[j, i]),
+                                                        float(M[i, j] * M[j, i]))
+        return out
+
     def as_dict(self) -> dict:
         return {"names": list(self.names), "M": self.M.tolist(), "residual": self.residual,
                 "eigenvalues": [[z.real, z.imag] for z in np.linalg.eigvals(self.M)],
-                "invariants": characteristic_invariants(self.M).tolist()}
+                "invariants": characteristic_invariants(self.M).tolist(),
+                "pair_minors": {k: {"minor": m, "loop_gain": g} for k, (m, g) in self.pair_minors().items()}}
 
 
 def in_coordinates(A, F, names) -> ReducedMap:
@@ -202,39 +215,58 @@ def _parse_control(items) -> dict:
 
 
 def analyse_speed(model: str, speed: float, control: dict | None = None, swing_start: bool = False,
-                  near_zero: float = NEAR_ZERO) -> dict:
+                  near_zero: float = NEAR_ZERO, nominal_start: bool = False) -> dict:
     """The mode structure of ``model`` at one retraction speed, as a JSON-ready dict
     (``control``: realistic controller changes; ``swing_start``: add the realistic map in
-    swing-start time, energy and stance angle)."""
+    swing-start energy, stance angle and time; ``nominal_start``: the realistic hip reference
+    starts from the nominal swing start, :func:`symbolic.realistic_probe.fixed_swing_reference`)."""
+    import contextlib
+
     from symbolic.fixed_point import FixedPointNotFound, fixed_point
     from symbolic.realistic_walker import GaitDesignFailed
     from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 
+    context = contextlib.nullcontext()
     try:
         if model == "simple":
-            if control:
-                raise ValueError("--control changes the realistic controller only")
+            if control or nominal_start:
+                raise ValueError("--control and --nominal-start change the realistic controller only")
             walker = SimpleWalker(SimpleWalkerParameters(retraction_speed=speed))
         elif model == "realistic":
-            from symbolic.realistic_probe import ControlVariant
+            from symbolic.realistic_probe import (
+                ControlVariant,
+                fixed_swing_reference,
+                nominal_start_walker,
+            )
 
-            walker = ControlVariant.of(**(control or {}))(speed)
+            variant = ControlVariant.of(**(control or {}))
+            if nominal_start:
+                walker, reference = nominal_start_walker(variant, speed)
+                context = fixed_swing_reference(*reference)
+            else:
+                walker = variant(speed)
         else:
             raise ValueError(f"unknown model {model!r}; choose simple or realistic")
-        fp = fixed_point(walker)
+        with context:
+            fp = fixed_point(walker)
     except (GaitDesignFailed, FixedPointNotFound) as exc:
         return {"speed": speed, "failure": exc.reason}
     structure = mode_structure(walker, fp, near_zero)
     out = {"speed": speed, "fixed_point": dict(zip(walker.state_names, fp.state.tolist())),
            **structure.as_dict()}
     if swing_start and model == "realistic":
-        from symbolic.realistic_probe import REDUCED, SWING_START_NAMES, swing_start_jacobian
+        from symbolic.realistic_probe import (
+            REDUCED,
+            REDUCED_LABELS,
+            SWING_START_NAMES,
+            swing_start_jacobian,
+        )
 
         rows = [SWING_START_NAMES.index(n) for n in REDUCED]
-        F = swing_start_jacobian(walker, fp.state)[rows]
-        F[0] /= walker.nominal_step_time            # the time in T*
-        out["swing_start_map"] = in_coordinates(structure.A, F, ("swing_start_time/T*", "energy [J]",
-                                                                 "stance_angle [rad]")).as_dict()
+        with context:
+            F = swing_start_jacobian(walker, fp.state)[rows]
+        F[REDUCED.index("swing_start_time")] /= walker.nominal_step_time            # the time in T*
+        out["swing_start_map"] = in_coordinates(structure.A, F, REDUCED_LABELS).as_dict()
     return out
 
 
@@ -263,6 +295,8 @@ def _print_text(result: dict, out=sys.stdout):
         print(f"   map in {', '.join(red['names'])} (residual {red['residual']:.1e}):", file=out)
         for row in red["M"]:
             print("      " + " ".join(f"{x:+8.4f}" for x in row), file=out)
+        print("   pair minors (sum c2) and loop gains: " + "; ".join(
+            f"{k}: {v['minor']:+.4f} (loop {v['loop_gain']:+.4f})" for k, v in red["pair_minors"].items()), file=out)
 
 
 def main(argv=None) -> int:
@@ -276,6 +310,8 @@ def main(argv=None) -> int:
                    help="realistic controller changes, e.g. extra_knot=0.45,0.5 hip_gains=150,8")
     p.add_argument("--swing-start", action="store_true",
                    help="realistic: also the map in swing-start time, energy and stance angle")
+    p.add_argument("--nominal-start", action="store_true",
+                   help="realistic: the hip reference starts from the nominal, not the actual, swing start")
     p.add_argument("--near-zero", type=float, default=NEAR_ZERO, help="|multiplier| below which a mode is near-zero")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     args = p.parse_args(argv)
@@ -283,9 +319,10 @@ def main(argv=None) -> int:
         control = _parse_control(args.control)
     except (argparse.ArgumentTypeError, ValueError) as exc:
         p.error(str(exc))
-    results = [analyse_speed(args.model, float(s), control, args.swing_start, args.near_zero) for s in args.speeds]
+    results = [analyse_speed(args.model, float(s), control, args.swing_start, args.near_zero, args.nominal_start)
+               for s in args.speeds]
     if args.json:
-        json.dump({"model": args.model, "control": {k: v for k, v in control.items()}, "speeds": results},
+        json.dump({"model": args.model, "control": control, "nominal_start": args.nominal_start, "speeds": results},
                   sys.stdout, indent=1)
         print()
     else:

@@ -8,9 +8,20 @@ import sys
 import numpy as np
 import pytest
 
-from linsys.mode_structure import (characteristic_invariants, in_coordinates, mode_structure, structure_of)
+from linsys.mode_structure import (
+    characteristic_invariants,
+    in_coordinates,
+    mode_structure,
+    structure_of,
+)
 from symbolic.fixed_point import fixed_point
-from symbolic.realistic_probe import REDUCED, SWING_START_NAMES, ControlVariant, swing_start, swing_start_jacobian
+from symbolic.realistic_probe import (
+    REDUCED,
+    SWING_START_NAMES,
+    ControlVariant,
+    swing_start,
+    swing_start_jacobian,
+)
 from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 
 
@@ -97,12 +108,18 @@ def test_the_swing_start_state_carries_the_map(default_realistic):
     assert swing_start(walker, fp.state)[0] == pytest.approx(swing_time, abs=1e-9)
     rows = [SWING_START_NAMES.index(n) for n in REDUCED]
     F = swing_start_jacobian(walker, fp.state)[rows]
-    F[0] /= walker.nominal_step_time
+    F[2] /= walker.nominal_step_time
     reduced = in_coordinates(s.A, F, REDUCED)
     assert reduced.residual < 1e-4
     assert np.allclose(sorted(np.linalg.eigvals(reduced.M).real), sorted(s.multipliers.real[:3]), atol=1e-3)
+    # c2 is the sum of the pair minors: the energy - stance angle loop (the simple walker's,
+    # through the step length) and the energy - swing-start time loop cancel
+    minors = reduced.pair_minors()
+    assert sum(m for m, _ in minors.values()) == pytest.approx(s.invariants[1], abs=2e-4)
+    assert minors["energy,stance_angle"][0] == pytest.approx(-0.211, abs=0.01)
+    assert minors["energy,swing_start_time"][0] == pytest.approx(0.211, abs=0.01)
     # a later swing start gives the next swing start more energy: 1.59 J per T*
-    assert reduced.M[1, 0] == pytest.approx(1.59, abs=0.05)
+    assert reduced.M[0, 2] == pytest.approx(1.59, abs=0.05)
 
 
 def test_another_extra_knot_gives_the_realistic_walker_both_modes():
