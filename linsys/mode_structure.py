@@ -17,8 +17,9 @@ For a fixed point with Jacobian ``A`` (over the walker's dynamic states, as in
   ``c1^2``; with ``c2`` near zero one multiplier follows the trace and the other stays near 0.
 
 :func:`in_coordinates` writes the same map in other coordinates ``z = F v`` (for the realistic
-walker: time, energy and stance angle at swing start, :mod:`symbolic.realistic_probe`), where
-``A = P F`` and the map on ``z`` is ``F P``.
+walker: energy, stance angle and time at swing start, :mod:`symbolic.realistic_probe`), where
+``A = P F`` and the map on ``z`` is ``F P``; :func:`image_plane` restricts it to the plane its
+image lies on.
 
 ``python -m linsys.mode_structure --model realistic --speeds -1.2,-0.6,0 --json`` prints it
 per speed; ``--control extra_knot=0.45,0.5`` changes the realistic controller.
@@ -190,6 +191,46 @@ class ReducedMap:
                 "pair_minors": {k: {"minor": m, "loop_gain": g} for k, (m, g) in self.pair_minors().items()}}
 
 
+@dataclass(frozen=True)
+class ImagePlane:
+    """The map's image as a plane ``z_k = sum_j coefficients[j] z_j`` (k = ``dependent``) and
+    the map on the other coordinates there (``reduced``): when a step can only reach states on
+    that plane, its nonzero multipliers are those of ``reduced``.  ``residual`` is the largest
+    miss of the plane over the rows of ``M`` (zero when ``M`` has rank ``k - 1``)."""
+
+    dependent: str
+    coefficients: dict
+    residual: float
+    reduced: ReducedMap
+
+    def row_ratios(self) -> np.ndarray:
+        """For a 2-coordinate ``reduced`` map: ``M[i, 1] / M[i, 0]`` per row.  Equal ratios
+        mean that the next state reads the current one through one combination only, and the
+        map has one nonzero multiplier."""
+        M = self.reduced.M
+        return M[:, 1] / M[:, 0]
+
+    def as_dict(self) -> dict:
+        return {"dependent": self.dependent, "coefficients": self.coefficients, "residual": self.residual,
+                "reduced": self.reduced.as_dict(), "row_ratios": self.row_ratios().tolist()
+                if self.reduced.M.shape == (2, 2) else None}
+
+
+def image_plane(reduced: ReducedMap, dependent: int = 0) -> ImagePlane:
+    """Write coordinate ``dependent`` of a reduced map's image as a linear function of the
+    others (least squares over the rows of ``M``) and restrict the map to that plane."""
+    M = reduced.M
+    others = [j for j in range(len(M)) if j != dependent]
+    X = M[others].T
+    coefficients = np.linalg.lstsq(X, M[dependent], rcond=None)[0]
+    residual = float(np.max(np.abs(X @ coefficients - M[dependent])))
+    # z_dep = c . z_others on the plane: the map on z_others
+    R = M[np.ix_(others, others)] + np.outer(M[others, dependent], coefficients)
+    names = tuple(reduced.names[j] for j in others)
+    return ImagePlane(reduced.names[dependent], {n: float(c) for n, c in zip(names, coefficients)}, residual,
+                      ReducedMap(R, names, residual))
+
+
 def in_coordinates(A, F, names) -> ReducedMap:
     """The map ``A`` written in the coordinates ``z = F v`` (``F``: k x n, rank k = rank A).
 
@@ -266,7 +307,9 @@ def analyse_speed(model: str, speed: float, control: dict | None = None, swing_s
         with context:
             F = swing_start_jacobian(walker, fp.state)[rows]
         F[REDUCED.index("swing_start_time")] /= walker.nominal_step_time            # the time in T*
-        out["swing_start_map"] = in_coordinates(structure.A, F, REDUCED_LABELS).as_dict()
+        reduced = in_coordinates(structure.A, F, REDUCED_LABELS)
+        out["swing_start_map"] = reduced.as_dict()
+        out["swing_start_plane"] = image_plane(reduced, 0).as_dict()
     return out
 
 
@@ -297,6 +340,14 @@ def _print_text(result: dict, out=sys.stdout):
             print("      " + " ".join(f"{x:+8.4f}" for x in row), file=out)
         print("   pair minors (sum c2) and loop gains: " + "; ".join(
             f"{k}: {v['minor']:+.4f} (loop {v['loop_gain']:+.4f})" for k, v in red["pair_minors"].items()), file=out)
+        plane = result["swing_start_plane"]
+        terms = " + ".join(f"{c:+.3f} {n}" for n, c in plane["coefficients"].items())
+        print(f"   image plane: {plane['dependent']} = {terms} (miss {plane['residual']:.1e}); the map on it:", file=out)
+        for row in plane["reduced"]["M"]:
+            print("      " + " ".join(f"{x:+8.4f}" for x in row), file=out)
+        if plane["row_ratios"] is not None:
+            print("   row ratios (equal: one combination read) " + " ".join(f"{x:+.4f}" for x in plane["row_ratios"]),
+                  file=out)
 
 
 def main(argv=None) -> int:

@@ -10,6 +10,7 @@ import pytest
 
 from linsys.mode_structure import (
     characteristic_invariants,
+    image_plane,
     in_coordinates,
     mode_structure,
     structure_of,
@@ -120,16 +121,32 @@ def test_the_swing_start_state_carries_the_map(default_realistic):
     assert minors["energy,swing_start_time"][0] == pytest.approx(0.211, abs=0.01)
     # a later swing start gives the next swing start more energy: 1.59 J per T*
     assert reduced.M[0, 2] == pytest.approx(1.59, abs=0.05)
+    # the step reaches a plane, E_s = -17.5 theta_s - 10.8 t_s (J, rad, T*), and the step after
+    # reads that plane through one combination, theta_s + 0.63 t_s, to 0.2 %
+    plane = image_plane(reduced, 0)
+    assert plane.residual < 0.02
+    assert list(plane.coefficients.values()) == pytest.approx([-17.48, -10.80], abs=0.1)
+    ratios = plane.row_ratios()
+    assert ratios == pytest.approx([0.629, 0.630], abs=0.003)
+    assert abs(ratios[0] - ratios[1]) < 0.003
 
 
 def test_another_extra_knot_gives_the_realistic_walker_both_modes():
     walker = ControlVariant.of(extra_knot=(0.45, 0.5))(-0.3)
-    s = mode_structure(walker, fixed_point(walker))
+    fp = fixed_point(walker)
+    s = mode_structure(walker, fp)
     assert s.kinds()[:2] == ("speed", "totter")
     assert s.modes[0].multiplier.real == pytest.approx(0.255, abs=0.005)
     assert s.modes[1].multiplier.real == pytest.approx(-0.224, abs=0.005)
     assert s.invariants[1] == pytest.approx(-0.057, abs=0.003)     # the simple walker's -0.056 at -0.3
     assert s.rank == 3
+    # the same plane; the step after reads it through two combinations (ratios 4 % apart)
+    F = swing_start_jacobian(walker, fp.state)[[SWING_START_NAMES.index(n) for n in REDUCED]]
+    F[2] /= walker.nominal_step_time
+    plane = image_plane(in_coordinates(s.A, F, REDUCED), 0)
+    assert list(plane.coefficients.values()) == pytest.approx([-17.5, -10.9], abs=0.15)
+    ratios = plane.row_ratios()
+    assert ratios[1] - ratios[0] > 0.015
 
 
 def test_a_variant_names_only_controller_fields():
