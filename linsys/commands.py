@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import sys
 from pathlib import Path
@@ -14,6 +13,8 @@ from symbolic.models import MODELS as WALKER_MODELS
 from symbolic.realistic_walker import NominalGait, RealisticSetup, RealisticWalkerParameters, designed_walker
 from symbolic.simple_walker import PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters, passive_gaits
 
+from .cli import BadInput, Parser, bad_input, check_out_folder, dump_json, run
+from .cli import join_negative_values as _join_negative_values
 from .step_to_step import PAPER_DISTURBANCES, PAPER_INDICATORS, parse_disturbances, parse_indicators
 from .sweep import analyse_gait, retraction_sweep
 
@@ -25,6 +26,11 @@ DEFAULT_TOLERANCE = {"simple": 1e-4, "realistic": 2e-3}
 #: the paper's numbers, printed beside ours
 PAPER = {"simple": {"stable_range": "-0.80 to 0.12", "optimum": "-0.35"},
          "realistic": {"stable_range": "-1.1 to 0.4", "optimum": "-0.50"}}
+#: most speeds one sweep takes: more would take days (a realistic speed costs about a second)
+MAX_SPEEDS = 10_000
+#: the largest normalized retraction speed a sweep takes: eq. (1)'s speeds of real gaits lie within
+#: +-1.5; far beyond, the swing-leg line leaves any reach of the leg
+MAX_ABS_SPEED = 1e3
 
 
 def parse_speeds(text: str) -> np.ndarray:
@@ -38,16 +44,26 @@ def parse_speeds(text: str) -> np.ndarray:
             if step <= 0 or stop < start:
                 raise argparse.ArgumentTypeError(
                     f"speeds {text!r}: need START <= STOP and STEP > 0 in START:STOP:STEP")
-            n = int(math.floor((stop - start) / step + 1e-9)) + 1
-            values = start + step * np.arange(n)
+            count = math.floor((stop - start) / step + 1e-9) + 1 if math.isfinite((stop - start) / step) else math.inf
+            if not count <= MAX_SPEEDS:
+                raise argparse.ArgumentTypeError(
+                    f"speeds {text!r} give {count:.3g} speeds; at most {MAX_SPEEDS} are allowed")
+            values = start + step * np.arange(int(count))
         else:
             values = np.array([float(p) for p in text.split(",") if p.strip()])
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"cannot read speeds {text!r}: give START:STOP:STEP (e.g. -1:0.3:0.02) or a comma list") from None
     if values.size == 0 or not np.all(np.isfinite(values)):
-        raise argparse.ArgumentTypeError(f"speeds {text!r} holds no finite number")
-    return np.round(values, 12)
+        raise argparse.ArgumentTypeError(f"speeds {text!r} must be finite numbers")
+    if np.max(np.abs(values)) > MAX_ABS_SPEED:
+        raise argparse.ArgumentTypeError(f"speeds {text!r}: a normalized retraction speed must lie within "
+                                         f"+-{MAX_ABS_SPEED:g} (the paper's lie within +-1.5)")
+    if values.size > MAX_SPEEDS:
+        raise argparse.ArgumentTypeError(f"speeds {text!r} give {values.size} speeds; at most {MAX_SPEEDS} are allowed")
+    # rounding strips the grid's float noise; it would overflow a speed near the float limit
+    rounded = np.round(values, 12)
+    return np.where(np.isfinite(rounded), rounded, values)
 
 
 def _finite(name, positive=False):
@@ -86,7 +102,7 @@ def _slope(text):
     return value
 
 
-def _whole(name, minimum=1):
+def _whole(name, minimum=1, maximum=None):
     def check(text):
         try:
             value = int(text)
@@ -94,6 +110,8 @@ def _whole(name, minimum=1):
             raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
         if value < minimum:
             raise argparse.ArgumentTypeError(f"{name} must be at least {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"{name} must be at most {maximum}, got {value}")
         return value
     return check
 
@@ -121,7 +139,7 @@ def make_runner(args, progress: bool, auto_workers: int | None = None):
 
 
 def gsn_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="python -m linsys.gsn",
         description="Sweep a walker over swing-leg retraction speeds: fixed points, Floquet multipliers, "
                     "the step-to-step system and the Gait Sensitivity Norm (Hobbelen & Wisse 2008).")
@@ -241,22 +259,28 @@ class RealisticAtSpeed:
                             self.disturbances, self.indicators)
 
 
-def _realistic_factory(args, prog):
+def _realistic_factory(args):
     if args.slope is not None:
-        raise SystemExit(f"{prog}: error: --slope applies to the simple and passive models only")
+        raise BadInput("--slope applies to the simple and passive models only")
     try:
         return RealisticAtSpeed(RealisticSetup(step_length=args.step_length, froude=args.froude, dt=args.dt,
                                                push_off_gain=getattr(args, "push_off_gain", 0.0),
                                                push_off_maximum=getattr(args, "push_off_maximum", None)),
                                 *_gsn_choice(args))
     except ValueError as exc:
-        raise SystemExit(f"{prog}: error: {exc}") from None
+        raise bad_input(exc) from None
 
 
 def run_gsn(args) -> dict:
     """The whole ``linsys.gsn`` job as a JSON-ready dict (figures written if asked)."""
+    if not args.no_figures:
+        check_out_folder(args.out)
     if args.model == "passive":
-        params = PassiveWalkerParameters(slope=0.009 if args.slope is None else args.slope, leg_length=args.leg_length)
+        try:
+            params = PassiveWalkerParameters(slope=0.009 if args.slope is None else args.slope,
+                                             leg_length=args.leg_length)
+        except ValueError as exc:
+            raise bad_input(exc) from None
         gaits = [analyse_gait(w, fp.state) for w, fp in passive_gaits(params)]
         names = ["long-period", "short-period"] + [f"gait {k}" for k in range(3, len(gaits) + 1)]
         sweep = [_gait_record(g, gait=n, step_time=g.fixed_point.step_time, fixed_point=g.fixed_point.state.tolist())
@@ -273,18 +297,18 @@ def run_gsn(args) -> dict:
     speeds = args.speeds if args.speeds is not None else parse_speeds(DEFAULT_SPEEDS[args.model])
     tol = args.tolerance if args.tolerance is not None else DEFAULT_TOLERANCE[args.model]
     if args.model == "realistic":
-        make = _realistic_factory(args, "python -m linsys.gsn")
+        make = _realistic_factory(args)
         gait = NominalGait(args.step_length, args.froude)
         table = RealisticWalkerParameters()
         nominal = {"step_time": gait.step_time(table), "step_length": gait.step_length * table.leg_length,
                    "fixed_point": None}
         figures = {"floquet": "fig11_floquet_realistic.png", "gsn": "fig18_inverse_gsn_realistic.png"}
     else:
-        make = _simple_walker_factory(args)
         try:
+            make = _simple_walker_factory(args)
             gait = make(0.0).nominal
         except ValueError as exc:
-            raise SystemExit(f"python -m linsys.gsn: error: {exc}") from None
+            raise bad_input(exc) from None
         nominal = {"step_time": gait.step_time, "step_length": gait.step_length,
                    "fixed_point": gait.fixed_point.tolist()}
         figures = {"floquet": "fig07_floquet_multipliers.png", "gsn": "fig16_inverse_gsn.png"}
@@ -296,7 +320,6 @@ def run_gsn(args) -> dict:
         nominal["fixed_point"] = near.fixed_point.state.tolist() if near else None
     if not args.no_figures:
         from .figures import floquet_figure, gsn_figure
-        args.out.mkdir(parents=True, exist_ok=True)
         floquet_figure(result, args.out / figures["floquet"], model=args.model)
         gsn_figure(result, args.out / figures["gsn"], model=args.model)
     return {
@@ -318,13 +341,17 @@ def _share_range(result):
 def _print_table(report, out=sys.stdout):
     nom = report["nominal"]
     point = np.round(nom["fixed_point"], 6).tolist() if nom["fixed_point"] is not None else None
-    print(f"model: {report['model']}   nominal step time {nom['step_time']:.4f}, step length "
-          f"{nom['step_length']:.4f}, fixed point {point}", file=out)
+    if nom["step_time"] is None:
+        print(f"model: {report['model']}   no gait found", file=out)
+    else:
+        print(f"model: {report['model']}   nominal step time {nom['step_time']:.4f}, step length "
+              f"{nom['step_length']:.4f}, fixed point {point}", file=out)
     key = "retraction_speed" if report["model"] != "passive" else "gait"
     print(f"{key:>16}  {'Floquet multipliers':<42} {'dominant':<12} {'1/GSN [mm]':>10}", file=out)
     for row in report["sweep"]:
         lam = row["floquet_multipliers"] or []
-        text = ", ".join(f"{re:+.4f}" + (f"{im:+.4f}j" if abs(im) > 0 else "") for re, im in lam) or "no fixed point"
+        text = (", ".join(f"{re:+.4f}" + (f"{im:+.4f}j" if abs(im) > 0 else "") for re, im in lam)
+                or f"no gait: {row.get('failure') or 'no fixed point'}"[:42])
         inv = f"{row['inverse_gsn_mm']:.3f}" if row["inverse_gsn_mm"] is not None else "unstable"
         label = f"{row[key]:+.3f}" if key == "retraction_speed" else row[key]
         print(f"{label:>16}  {text:<42} {str(row['dominant_mode']):<12} {inv:>10}", file=out)
@@ -343,25 +370,21 @@ def _print_table(report, out=sys.stdout):
         print("no retraction speed in the sweep gives a stable gait", file=out)
 
 
-def join_negative_values(argv, options=("--speeds",)):
-    """``--speeds -1:0.3:0.1`` -> ``--speeds=-1:0.3:0.1`` (argparse reads a leading '-' as an option)."""
-    out, it = [], iter(argv)
-    for arg in it:
-        if arg in options:
-            value = next(it, None)
-            out.append(arg if value is None else f"{arg}={value}")
-        else:
-            out.append(arg)
-    return out
+def join_negative_values(argv):
+    """``--speeds -1:0.3:0.1`` -> ``--speeds=-1:0.3:0.1`` for every option (see :mod:`linsys.cli`)."""
+    return _join_negative_values(argv)
 
 
 def gsn_command(argv=None) -> int:
+    return run("python -m linsys.gsn", _gsn_command, argv)
+
+
+def _gsn_command(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = gsn_parser().parse_args(join_negative_values(argv))
     report = run_gsn(args)
     if args.json:
-        json.dump(report, sys.stdout)
-        print()
+        dump_json(report)
     else:
         _print_table(report)
         if not args.no_figures and args.model != "passive":
@@ -376,10 +399,10 @@ DEFAULT_STEPS = {"simple": 80, "realistic": 40}
 
 
 def rejection_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="python -m linsys.rejection",
         description="Actual disturbance rejection on random floors against 1/GSN (Fig. 19 left): the largest "
-                    "floor disturbance (2 sigma) at which the walker completes 97.5 %% of its steps.")
+                    "floor disturbance (2 sigma) at which the walker completes 97.5 % of its steps.")
     p.add_argument("--model", choices=("simple", "realistic"), default="simple",
                    help="walker model (default: simple)")
     p.add_argument("--speeds", type=parse_speeds, default=None,
@@ -409,15 +432,30 @@ def rejection_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: the largest working set one speed's estimate may take: its floors (trials x steps normals)
+#: and its bootstrap picks (bootstrap x trials indices), 8 bytes each
+MEMORY_LIMIT_BYTES = 2 ** 30
+
+
+def _check_rejection_size(trials, steps, bootstrap):
+    need = 8 * (trials * steps + bootstrap * trials)
+    if need > MEMORY_LIMIT_BYTES:
+        raise BadInput(f"--trials {trials} with --steps {steps} and --bootstrap {bootstrap} need about "
+                       f"{need / 2 ** 30:.3g} GiB per speed; the limit is {MEMORY_LIMIT_BYTES / 2 ** 30:g} GiB "
+                       "(8 bytes x (trials x steps + bootstrap x trials))")
+
+
 def run_rejection(args) -> dict:
     import os
 
-    from .execution import ResultStore, SchedulerUnreachable
+    from .execution import ResultStore
     from .rejection import rejection_sweep
 
     speeds = args.speeds if args.speeds is not None else parse_speeds(DEFAULT_REJECTION_SPEEDS[args.model])
     trials = args.trials if args.trials is not None else DEFAULT_TRIALS[args.model]
     steps = args.steps if args.steps is not None else DEFAULT_STEPS[args.model]
+    _check_rejection_size(trials, steps, args.bootstrap)
+    check_out_folder(args.out)
     try:
         if args.model == "realistic":
             parameters = {"step_length": args.step_length, "froude": args.froude, "dt": args.dt}
@@ -433,16 +471,13 @@ def run_rejection(args) -> dict:
         else:
             SimpleWalker(SimpleWalkerParameters(**parameters))
     except ValueError as exc:
-        raise SystemExit(f"python -m linsys.rejection: error: {exc}") from None
+        raise bad_input(exc) from None
     store = ResultStore(args.out / "tasks")
     auto = min(os.cpu_count() or 1, len(speeds)) if len(speeds) > 1 else None
-    try:
-        with make_runner(args, progress=not args.json, auto_workers=auto) as runner:
-            report = rejection_sweep(args.model, parameters, speeds, steps=steps, trials=trials,
-                                     seed=args.seed, tolerance_mm=args.tolerance_mm, bootstrap=args.bootstrap,
-                                     floor=args.floor, runner=runner, store=store)
-    except SchedulerUnreachable as exc:
-        raise SystemExit(f"python -m linsys.rejection: error: {exc}") from None
+    with make_runner(args, progress=not args.json, auto_workers=auto) as runner:
+        report = rejection_sweep(args.model, parameters, speeds, steps=steps, trials=trials,
+                                 seed=args.seed, tolerance_mm=args.tolerance_mm, bootstrap=args.bootstrap,
+                                 floor=args.floor, runner=runner, store=store)
     if not args.no_figures:
         from .figures import rejection_figure
         rejection_figure(report, args.out / f"fig19_rejection_{args.model}.png")
@@ -456,7 +491,7 @@ def _print_rejection(report, out=sys.stdout):
           file=out)
     for row in report["sweep"]:
         if not row["stable"]:
-            print(f"{row['retraction_speed']:+8.3f} {'unstable':>11}", file=out)
+            print(f"{row['retraction_speed']:+8.3f} {'unstable':>11}  {row.get('failure') or ''}", file=out)
             continue
         lo, hi = row["ci_mm"]
         falls = row.get("falls_at_estimate", {})
@@ -468,14 +503,18 @@ def _print_rejection(report, out=sys.stdout):
 
 
 def rejection_command(argv=None) -> int:
+    return run("python -m linsys.rejection", _rejection_command, argv)
+
+
+def _rejection_command(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = rejection_parser().parse_args(join_negative_values(argv))
     report = run_rejection(args)
     if args.json:
         slim = dict(report, sweep=[{k: r.get(k) for k in ("retraction_speed", "stable", "actual_rejection_mm",
-                                                         "ci_mm", "inverse_gsn_mm")} for r in report["sweep"]])
-        json.dump(slim, sys.stdout)
-        print()
+                                                         "ci_mm", "inverse_gsn_mm", "failure") if k in r}
+                                   for r in report["sweep"]])
+        dump_json(slim)
     else:
         _print_rejection(report)
     return 0

@@ -13,11 +13,18 @@ arguments (random numbers come from seeds inside the arguments), so a sweep give
 the same numbers, bit for bit, serially or on any number of workers.
 
 With a ``store`` folder, each finished task's JSON result is written there at
-once (atomically), and a rerun with the same arguments reads it instead of
-computing it again.  Dask retries a task whose worker died (``retries``).
+once (atomically), and a rerun with the same arguments and the same code reads it
+instead of computing it again: a task's key covers its arguments and a fingerprint
+of the code that computes it (:func:`code_fingerprint`), and each file holds its
+key and a checksum, so that a file from other code, a damaged or an edited one is
+recomputed (with a warning) rather than trusted.  Dask retries a task whose worker
+died (``retries``).
 """
 from __future__ import annotations
 
+import asyncio
+import concurrent.futures
+import functools
 import hashlib
 import json
 import os
@@ -25,19 +32,67 @@ import sys
 import time
 from pathlib import Path
 
+#: seconds to connect to a scheduler and complete the Dask handshake
+CONNECT_TIMEOUT = 5.0
+#: the packages whose sources compute every task (the compiled models are generated from them)
+_PACKAGES = ("symbolic", "linsys", "hardware", "fmu")
+_SOURCE_SUFFIXES = (".py", ".c", ".h")
+
 
 class SchedulerUnreachable(RuntimeError):
     """No Dask scheduler answered at the given address."""
 
 
+class SchedulerLost(RuntimeError):
+    """The scheduler or its workers went away during a run; the message says what was saved."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run; the message says what was saved."""
+
+
+@functools.lru_cache(maxsize=None)
+def code_fingerprint() -> str:
+    """A hash of everything that computes a task's result.
+
+    The sources of the project's packages (Python, and the C of the FMU) and the versions
+    of the numerical libraries that evaluate them: the compiled step maps are generated
+    from these sources by CasADi, so an edit to a model, a controller or an estimator, or
+    another CasADi, gives other keys and the old results are not reused."""
+    import casadi
+    import numpy
+    import scipy
+
+    digest = hashlib.sha256()
+    root = Path(__file__).resolve().parent.parent
+    for package in _PACKAGES:
+        for path in sorted((root / package).rglob("*")):
+            if path.suffix in _SOURCE_SUFFIXES and path.is_file() and "__pycache__" not in path.parts:
+                digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    digest.update(f"casadi {casadi.__version__} numpy {numpy.__version__} scipy {scipy.__version__}".encode())
+    return digest.hexdigest()[:16]
+
+
 def task_key(name: str, arguments) -> str:
-    """A stable file name for one task: its name and a hash of its JSON arguments."""
-    text = json.dumps(arguments, sort_keys=True, default=repr)
+    """A stable file name for one task: its name and a hash of its JSON arguments and of the code."""
+    text = json.dumps({"arguments": arguments, "code": code_fingerprint()}, sort_keys=True, default=repr)
     return f"{name}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
+def _checksum(result) -> str:
+    return hashlib.sha256(json.dumps(result, sort_keys=True).encode()).hexdigest()
+
+
+def _warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr)
+
+
 class ResultStore:
-    """A folder of finished task results, one JSON file per task key."""
+    """A folder of finished task results, one JSON file per task key.
+
+    A file holds ``{"key", "sha256", "result"}``; :meth:`load` returns the result only
+    when the file is whole JSON of that form, names its own key and its checksum
+    matches, and warns otherwise (the task is then computed again)."""
 
     def __init__(self, folder):
         self.folder = Path(folder)
@@ -47,15 +102,63 @@ class ResultStore:
         return self.folder / f"{key}.json"
 
     def load(self, key: str):
+        path = self.path(key)
         try:
-            return json.loads(self.path(key).read_text())
-        except (FileNotFoundError, json.JSONDecodeError):
+            record = json.loads(path.read_bytes().decode("utf-8"))
+        except FileNotFoundError:
             return None
+        except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+            _warn(f"{path} is not a readable result ({type(exc).__name__}); computing it again")
+            return None
+        if not (isinstance(record, dict) and set(record) == {"key", "sha256", "result"}
+                and record["key"] == key and record["result"] is not None):
+            _warn(f"{path} is not a stored result of task {key}; computing it again")
+            return None
+        if record["sha256"] != _checksum(record["result"]):
+            _warn(f"{path} fails its checksum (changed since it was written); computing it again")
+            return None
+        return record["result"]
 
     def save(self, key: str, result) -> None:
         partial = self.path(key).with_suffix(f".{os.getpid()}.tmp")
-        partial.write_text(json.dumps(result))
+        partial.write_text(json.dumps({"key": key, "sha256": _checksum(result), "result": result}))
         os.replace(partial, self.path(key))
+
+
+async def _handshake(address: str, timeout: float) -> None:
+    from distributed.comm import connect
+
+    # connect() gives up on the connection itself after ``timeout``; the margin lets its
+    # clearer error win over the overall deadline that bounds the handshake too
+    comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout + 0.5)
+    await comm.close()
+
+
+def check_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
+    """Connect to ``address`` and complete the Dask handshake within ``timeout`` seconds.
+
+    Dask's own client bounds the connection but waits for the handshake's answer without
+    a limit, and reads whatever a non-Dask server sends as a frame length: a listener that
+    never answers would hang it, an HTTP server make it allocate exabytes.
+
+    Raises
+    ------
+    SchedulerUnreachable
+        Nothing listens there, it does not answer in time, or it does not speak Dask.
+    """
+    # a thread of its own: asyncio.run needs a thread with no running event loop
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        future = pool.submit(asyncio.run, _handshake(address, timeout))
+        try:
+            future.result(timeout=timeout + 1.5)
+        except (asyncio.TimeoutError, concurrent.futures.TimeoutError, TimeoutError):
+            raise SchedulerUnreachable(f"no Dask scheduler answers at {address!r}: no handshake within "
+                                       f"{timeout:g} s") from None
+        except (OSError, ValueError, TypeError) as exc:
+            raise SchedulerUnreachable(f"no Dask scheduler answers at {address!r}: {exc}") from None
+        except (MemoryError, Exception) as exc:    # a server that speaks another protocol
+            raise SchedulerUnreachable(f"no Dask scheduler answers at {address!r}: it does not speak the Dask "
+                                       f"protocol ({type(exc).__name__})") from None
 
 
 class _Progress:
@@ -103,6 +206,7 @@ class Runner:
         self.scheduler, self.workers, self.progress, self.retries = scheduler, workers, progress, retries
         self._client = None
         self._cluster = None
+        self.reused = 0     #: stored results read back instead of computed, over every map
 
     @property
     def kind(self) -> str:
@@ -116,9 +220,10 @@ class Runner:
         from dask.distributed import Client, LocalCluster
 
         if self.scheduler:
+            check_scheduler(self.scheduler)
             try:
-                self._client = Client(self.scheduler, timeout="5s")
-            except (OSError, TimeoutError) as exc:
+                self._client = Client(self.scheduler, timeout=f"{CONNECT_TIMEOUT:g}s")
+            except (OSError, TimeoutError, ValueError) as exc:
                 raise SchedulerUnreachable(f"no Dask scheduler answers at {self.scheduler!r}: {exc}") from None
         else:
             self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
@@ -144,7 +249,17 @@ class Runner:
 
         With ``store`` (and one key per item), finished results are read back
         instead of recomputed and new ones are saved the moment they complete; the
-        results must then be JSON-serializable.
+        results must then be JSON-serializable.  How many were reused is told on
+        stderr and kept in ``reused`` (with ``stored``, the store's folder).
+
+        Raises
+        ------
+        SchedulerUnreachable
+            The scheduler does not answer.
+        SchedulerLost
+            The scheduler or its workers went away mid-run (what was saved is told).
+        RunInterrupted
+            Ctrl-C (what was saved is told).
         """
         items = list(items)
         results = [None] * len(items)
@@ -159,24 +274,54 @@ class Runner:
                     todo.append(i)
                 else:
                     results[i] = cached
+            self.reused += len(items) - len(todo)
+            print(f"{label}: reused {len(items) - len(todo)} of {len(items)} stored results in {store.folder}",
+                  file=sys.stderr)
         bar = _Progress(len(items), label, self.progress)
         bar.advance(len(items) - len(todo))
+        saved = []
 
         def finish(i, result):
             if store is not None:
                 store.save(keys[i], result)
+                saved.append(i)
             results[i] = result
             bar.advance()
 
-        client = self._connect() if todo else None
-        if client is None:
-            for i in todo:
-                finish(i, fn(items[i]))
-            return results
-        from dask.distributed import as_completed
+        def what_was_saved():
+            if store is None:
+                return f"{bar.done} of {len(items)} {label} finished, none kept (no result folder)"
+            return (f"{len(saved)} new and {len(items) - len(todo)} reused of {len(items)} {label} are saved in "
+                    f"{store.folder}; a rerun with the same options continues from there")
 
-        futures = client.map(fn, [items[i] for i in todo], pure=False, retries=self.retries)
-        index = {f.key: i for f, i in zip(futures, todo)}
-        for future in as_completed(futures):
-            finish(index[future.key], future.result())
-        return results
+        try:
+            client = self._connect() if todo else None
+            if client is None:
+                for i in todo:
+                    finish(i, fn(items[i]))
+                return results
+            from dask.distributed import as_completed
+
+            futures = client.map(fn, [items[i] for i in todo], pure=False, retries=self.retries)
+            index = {f.key: i for f, i in zip(futures, todo)}
+            try:
+                for future in as_completed(futures):
+                    finish(index[future.key], future.result())
+            except Exception as exc:
+                if not _lost_scheduler(exc):
+                    raise
+                raise SchedulerLost(f"the Dask scheduler at {self.kind} went away "
+                                    f"({type(exc).__name__}): {what_was_saved()}") from None
+            return results
+        except KeyboardInterrupt:
+            raise RunInterrupted(f"interrupted: {what_was_saved()}") from None
+
+
+def _lost_scheduler(exc) -> bool:
+    """Whether ``exc`` from a future says the cluster went away (not that the task failed)."""
+    from distributed import KilledWorker
+    from distributed.client import FutureCancelledError
+    from distributed.comm.core import CommClosedError
+
+    return isinstance(exc, (FutureCancelledError, CommClosedError, KilledWorker, asyncio.CancelledError,
+                            concurrent.futures.CancelledError))

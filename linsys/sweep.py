@@ -17,6 +17,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from symbolic.fixed_point import FixedPoint, FixedPointNotFound, fixed_point
+from symbolic.models import NO_GAIT
 
 from .floquet import FloquetAnalysis, floquet_analysis
 from .gait_sensitivity import UnstableGait, inverse_gsn_mm
@@ -79,8 +80,13 @@ class RetractionSweep:
 
 
 def _analyse_made(make_walker, arguments):
-    """Module-level (so picklable for Dask): analyse ``make_walker(*arguments)``."""
-    return analyse_gait(make_walker(*np.atleast_1d(arguments)))
+    """Module-level (so picklable for Dask): analyse ``make_walker(*arguments)``; a walker
+    whose gait cannot be designed there gives an analysis without a gait and the reason."""
+    try:
+        walker = make_walker(*np.atleast_1d(arguments))
+    except NO_GAIT as exc:
+        return GaitAnalysis(None, None, None, None, None, None, getattr(exc, "reason", None) or str(exc))
+    return analyse_gait(walker)
 
 
 def _inverse_gsn_or_zero(make_walker, arguments):
@@ -88,7 +94,7 @@ def _inverse_gsn_or_zero(make_walker, arguments):
 
 
 def _radius(make_walker, speed):
-    a = analyse_gait(make_walker(speed))
+    a = _analyse_made(make_walker, speed)
     return a.floquet.spectral_radius if a.floquet is not None else math.inf
 
 
@@ -141,7 +147,7 @@ def retraction_sweep(make_walker: Callable[[float], object], speeds, tol: float 
     hi = next(refined) if j < len(speeds) - 1 else speeds[j]
     a, b = speeds[max(best - 1, i)], speeds[min(best + 1, j)]
     if b > a:
-        res = minimize_scalar(lambda s: -(analyse_gait(make_walker(s)).inverse_gsn_mm or 0.0),
+        res = minimize_scalar(lambda s: -(_analyse_made(make_walker, s).inverse_gsn_mm or 0.0),
                               bounds=(a, b), method="bounded", options={"xatol": tol})
         optimum, peak = float(res.x), float(-res.fun)
         if peak < values[best]:

@@ -7,14 +7,21 @@ from __future__ import annotations
 
 import dataclasses
 
-from .realistic_walker import RealisticSetup, designed_walker
+from .fixed_point import FixedPointNotFound
+from .realistic_walker import GaitDesignFailed, RealisticSetup, designed_walker
 from .simple_walker import PassiveWalker, PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters
+from .spring_swing_walker import NoSpringDesign
 
 MODELS = {
     "simple": (SimpleWalkerParameters, SimpleWalker),
     "passive": (PassiveWalkerParameters, PassiveWalker),
     "realistic": (RealisticSetup, designed_walker),
 }
+
+
+#: what a walker's constructor raises when no gait of the asked kind exists at these parameters
+#: (the parameters themselves are valid: a sweep records the reason and goes on)
+NO_GAIT = (GaitDesignFailed, NoSpringDesign, FixedPointNotFound)
 
 
 def build_walker(model: str, parameters: dict | None = None):

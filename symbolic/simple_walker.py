@@ -38,6 +38,10 @@ INTEGRATION_STEPS = 120
 #: A straight-legged point-foot walker brushes the floor as its legs pass each other at
 #: mid-stance; like Garcia et al. we ignore that scuffing, here within this band.
 SCUFFING_BAND = 0.1
+#: leg lengths [m] a point-mass walker may have: from an insect's to a giraffe's; the
+#: dimensionless model is the same, but floor heights in metres scale with it, and far
+#: beyond these the GSN's weights leave the range of double precision
+LEG_LENGTHS = (1e-3, 1e3)
 
 
 # --------------------------------------------------------------------------- derivation
@@ -308,7 +312,7 @@ class SimpleWalkerParameters:
     def __post_init__(self):
         _check_range("step_length", self.step_length, 0.0, 2.0)
         _check_range("froude", self.froude, 0.0, math.inf)
-        _check_range("leg_length", self.leg_length, 0.0, math.inf)
+        _check_range("leg_length", self.leg_length, *LEG_LENGTHS, low_open=False, high_open=False)
         _check_range("slope", self.slope, -0.5, 0.5)
         _check_range("knot_fraction", self.knot_fraction, 0.0, 1.0)
         _check_range("retraction_speed", self.retraction_speed, -math.inf, math.inf)
@@ -451,13 +455,33 @@ class SimpleWalker(_PointMassWalker):
         except ValueError:
             raise ValueError(f"no stance motion covers step length {par.step_length} in step time {T:.4g}; "
                              "choose a larger Froude number") from None
-        raw = self._map.evaluate(np.array([theta, rate]), 0.0, p0, T, jacobian=False)
+        _check_compressive_stance(par, theta, rate)
+        try:
+            raw = self._map.evaluate(np.array([theta, rate]), 0.0, p0, T, jacobian=False)
+        except NoHeelStrike as exc:
+            raise ValueError(f"no nominal gait of step length {par.step_length} in step time {T:.4g}: "
+                             f"{exc.reason}") from None
         at_strike = raw.outputs[self._map.output_slice("stance_rate")][0]
         after = heel_strike_and_push_off()(-theta, at_strike, phi_star, 0.0)
         energy = 0.5 * (rate**2 - float(after[1]) ** 2)
         if energy < 0:
             raise ValueError(f"slope {gamma} gives more energy than this gait loses; push-off would be negative")
         return NominalGait(T, par.step_length, np.array([theta, rate]), phi_star, energy, 0.5 * float(after[1]) ** 2)
+
+
+def _check_compressive_stance(par, theta, rate):
+    """Refuse a nominal stance in which the rigid stance leg would have to pull the hip down.
+
+    The leg's force along itself is ``M (g cos(theta - gamma) - l thetadot^2)``: a point
+    foot on the floor can only push, so ``thetadot^2 <= cos(theta - gamma)`` (model units)
+    must hold over the whole step.  The stance conserves ``thetadot^2 / 2 + cos(theta - gamma)``,
+    so the margin is smallest where ``cos`` is: at the step's start or its end, ``+-theta``."""
+    energy = 0.5 * rate ** 2 + math.cos(theta - par.slope)
+    lowest = min(math.cos(theta - par.slope), math.cos(-theta - par.slope))
+    if 2 * (energy - lowest) > lowest:
+        raise ValueError(f"froude {par.froude:g} with step length {par.step_length:g} has no walking gait: the "
+                         f"stance leg would have to pull on the floor (thetadot^2 = {2 * (energy - lowest):.3g} "
+                         f"> cos theta = {lowest:.3g}); choose a smaller Froude number")
 
 
 @dataclass(frozen=True)
@@ -477,7 +501,7 @@ class PassiveWalkerParameters:
 
     def __post_init__(self):
         _check_range("slope", self.slope, 0.0, 0.5)
-        _check_range("leg_length", self.leg_length, 0.0, math.inf)
+        _check_range("leg_length", self.leg_length, *LEG_LENGTHS, low_open=False, high_open=False)
 
 
 class PassiveWalker(_PointMassWalker):
