@@ -10,8 +10,6 @@ every other sweep (:class:`linsys.execution.Runner`); each finished task is kept
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -25,18 +23,25 @@ def effective_retraction_task(arguments: dict) -> dict:
     """One desired retraction speed on the virtual prototype, as a JSON-ready dict."""
     from symbolic.fixed_point import fixed_point
     from symbolic.floor import floor_heights, floor_normals
+    from symbolic.models import NO_GAIT
     from symbolic.realistic_walker import RealisticSetup, designed_walker
 
     from .cosimulation import co_simulate
 
     speed, steps = float(arguments["retraction_speed"]), int(arguments["steps"])
-    walker = designed_walker(RealisticSetup(retraction_speed=speed))
-    gait = fixed_point(walker)
+    try:
+        walker = designed_walker(RealisticSetup(retraction_speed=speed))
+        gait = fixed_point(walker)
+    except NO_GAIT as exc:        # no gait at this speed: a row that says why, the others go on
+        return {"retraction_speed": speed, "stable": False, "failure": getattr(exc, "reason", None) or str(exc),
+                "steps_walked": 0, "fall": None, "step_times": [], "interleg_angles": [],
+                "nominal_step_time": None, "nominal_interleg_angle": None, "fit_slope": None, "fit_offset": None,
+                "effective_retraction_speed": None}
     sigma = arguments["roughness_mm"] / 2 / 1000
     heights = next(iter(floor_heights(floor_normals(arguments["seed"], 1, steps), sigma, "differences")))
     result = co_simulate(Path(arguments["fmu"]), walker, gait.state, steps, floor_heights=heights)
     times, angles = result.step_times, result.interleg_angles
-    row = {"retraction_speed": speed, "steps_walked": int(len(times)), "fall": result.fall,
+    row = {"retraction_speed": speed, "stable": True, "steps_walked": int(len(times)), "fall": result.fall,
            "step_times": times.tolist(), "interleg_angles": angles.tolist(),
            "nominal_step_time": walker.control.step_time, "nominal_interleg_angle": walker.control.interleg_angle}
     # the first steps leave the ideal limit cycle for the prototype's own
@@ -98,9 +103,17 @@ def response_task(arguments: dict) -> dict:
 
     from .cosimulation import co_simulate
 
+    from symbolic.models import NO_GAIT
+
     speed, trial = float(arguments["retraction_speed"]), int(arguments["trial"])
-    walker = designed_walker(RealisticSetup(retraction_speed=speed))
-    gait = fixed_point(walker)
+    try:
+        walker = designed_walker(RealisticSetup(retraction_speed=speed))
+        gait = fixed_point(walker)
+    except NO_GAIT as exc:        # no gait at this speed: a trial that says why
+        return {"retraction_speed": speed, "trial": trial, "stable": False,
+                "failure": getattr(exc, "reason", None) or str(exc), "fall": None, "warmup_step_times": [],
+                "warmup_interleg_angles": [], "nominal_step_time": None, "nominal_interleg_angle": None,
+                "accepted": False, "deviations": None, "gsn": None}
     warm = int(arguments["warmup"])
     sigma = arguments["roughness_mm"] / 2 / 1000
     rough = next(iter(floor_heights(floor_normals(arguments["seed"] * 100_003 + trial, 1, warm), sigma,
@@ -140,6 +153,12 @@ def disturbance_response(speeds, trials: int = 50, roughness_mm: float = 0.5, se
     summary = []
     for s in speeds:
         mine = [r for r in rows if r["retraction_speed"] == float(s)]
+        gaitless = [r for r in mine if r.get("stable") is False]
+        if gaitless:
+            summary.append({"retraction_speed": float(s), "stable": False, "failure": gaitless[0]["failure"],
+                            "trials": len(mine), "accepted": 0, "prototype_step_time": None, "falls": 0,
+                            "effective_retraction_speed": None, "median_inverse_gsn_mm": None})
+            continue
         nominal = prototype_step_time(mine)
         for r in mine:      # against the prototype's own nominal, as a robot knows only its own
             r["prototype_step_time"] = nominal
@@ -153,7 +172,7 @@ def disturbance_response(speeds, trials: int = 50, roughness_mm: float = 0.5, se
             effective = fitted_retraction_speed(T, A, mine[0]["nominal_step_time"],
                                                 mine[0]["nominal_interleg_angle"])[0]
         inverse = [1000.0 / r["gsn"] for r in kept if r["gsn"]]
-        summary.append({"retraction_speed": float(s), "trials": len(mine), "accepted": len(kept),
+        summary.append({"retraction_speed": float(s), "stable": True, "trials": len(mine), "accepted": len(kept),
                         "prototype_step_time": nominal,
                         "falls": sum(r["fall"] is not None for r in mine), "effective_retraction_speed": effective,
                         "median_inverse_gsn_mm": float(np.median(inverse)) if inverse else None})
@@ -174,7 +193,9 @@ def response_figures(report: dict, out: Path) -> list:
     from symbolic.realistic_walker import RealisticSetup, designed_walker
 
     out = Path(out)
-    summary = report["summary"]
+    summary = [row for row in report["summary"] if row.get("stable", True)]
+    if not summary:
+        return []
     fig, axes = plt.subplots(1, len(summary), figsize=(3.6 * len(summary), 3.4), sharey=True, squeeze=False)
     models = {}
     for ax, row in zip(axes[0], summary):
@@ -230,7 +251,9 @@ def retraction_figure(report: dict, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = report["sweep"]
+    rows = [r for r in report["sweep"] if r.get("stable", True)]
+    if not rows:
+        return None
     fig, axes = plt.subplots(1, len(rows), figsize=(4 * len(rows), 3.6), squeeze=False)
     for ax, row in zip(axes[0], rows):
         T, phi = np.array(row["step_times"]), np.array(row["interleg_angles"])
@@ -254,10 +277,17 @@ def retraction_figure(report: dict, path: Path) -> Path:
 
 
 def main(argv=None) -> int:
+    from linsys.cli import run
+
+    return run("python -m fmu.experiments", _main, argv)
+
+
+def _main(argv=None) -> int:
+    from linsys.cli import Parser, check_out_folder, dump_json
     from linsys.commands import _positive, _whole, add_execution_options, join_negative_values, make_runner, \
         parse_speeds
 
-    p = argparse.ArgumentParser(prog="python -m fmu.experiments",
+    p = Parser(prog="python -m fmu.experiments",
                                 description="Experiments on the virtual prototype (Meta's drives co-simulated with "
                                             "the seven-link mechanics).")
     sub = p.add_subparsers(dest="experiment", required=True)
@@ -266,7 +296,8 @@ def main(argv=None) -> int:
         e = sub.add_parser(name, help=help_text)
         e.add_argument("--speeds", type=parse_speeds, default=parse_speeds(speeds),
                        help=f"desired normalized retraction speeds (default {speeds})")
-        e.add_argument(f"--{count[0]}", type=_whole(count[0]), default=count[1], help=f"{count[2]} ({count[1]})")
+        e.add_argument(f"--{count[0]}", type=_whole(count[0], 1, count[3]), default=count[1],
+                       help=f"{count[2]} ({count[1]}; at most {count[3]})")
         e.add_argument("--roughness-mm", type=_positive("roughness"), default=0.5,
                        help=f"floor roughness 2 sigma [mm]{roughness_help} (0.5)")
         e.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the floors (0)")
@@ -275,20 +306,23 @@ def main(argv=None) -> int:
         add_execution_options(e, "default: in this process")
 
     experiment("retraction", "Fig. 6: the effective retraction speed of desired trajectories", "-0.5",
-               ("steps", 300, "steps per speed"), "")
+               ("steps", 300, "steps per speed", 100_000), "")
     experiment("response", "Figs. 15 and 18: trials with a 4 mm step-down and eq. (8)'s GSN estimate",
-               "-1.0,-0.5,0", ("trials", 50, "trials per speed"), " during the warm-up steps")
+               "-1.0,-0.5,0", ("trials", 50, "trials per speed", 10_000), " during the warm-up steps")
     args = p.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    check_out_folder(args.out)
     if args.experiment == "response":
         with make_runner(args, progress=not args.json) as runner:
             report = disturbance_response(args.speeds, args.trials, args.roughness_mm, args.seed, args.out, runner)
         figures = response_figures(report, args.out)
         if args.json:
-            json.dump({k: v for k, v in report.items() if k != "rows"}, sys.stdout)
-            print()
+            dump_json({k: v for k, v in report.items() if k != "rows"})
         else:
             print(f"{'desired':>8} {'effective':>10} {'accepted':>9} {'falls':>6} {'1/GSN [mm]':>11}")
             for row in report["summary"]:
+                if not row["stable"]:
+                    print(f"{row['retraction_speed']:+8.3f} no gait: {row['failure']}")
+                    continue
                 eff, inv = row["effective_retraction_speed"], row["median_inverse_gsn_mm"]
                 print(f"{row['retraction_speed']:+8.3f} {eff if eff is None else f'{eff:+.3f}':>10} "
                       f"{row['accepted']:>4}/{row['trials']:<4} {row['falls']:>6} "
@@ -299,15 +333,18 @@ def main(argv=None) -> int:
         report = effective_retraction(args.speeds, args.steps, args.roughness_mm, args.seed, args.out, runner)
     figure = retraction_figure(report, args.out / "fig06_effective_retraction.png")
     if args.json:
-        json.dump(report, sys.stdout)
-        print()
+        dump_json(report)
     else:
         print(f"{'desired':>8} {'effective':>10} {'steps':>6}  fall")
         for row in report["sweep"]:
+            if not row.get("stable", True):
+                print(f"{row['retraction_speed']:+8.3f} {'-':>10} {0:6d}  no gait: {row['failure']}")
+                continue
             eff = row["effective_retraction_speed"]
             print(f"{row['retraction_speed']:+8.3f} {eff:+10.3f} {row['steps_walked']:6d}  {row['fall'] or ''}"
                   if eff is not None else f"{row['retraction_speed']:+8.3f} {'-':>10} {row['steps_walked']:6d}")
-        print(f"figure written to {figure}")
+        if figure:
+            print(f"figure written to {figure}")
     return 0
 
 

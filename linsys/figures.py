@@ -4,7 +4,6 @@ Every function takes results computed elsewhere and only draws them.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -300,7 +299,15 @@ def _realistic_figures(out, quick, runner, with_rejection, results):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m linsys.figures",
+    from .cli import run
+
+    return run("python -m linsys.figures", _main, argv)
+
+
+def _main(argv=None) -> int:
+    from .cli import Parser, check_out_folder
+
+    p = Parser(prog="python -m linsys.figures",
                                 description="Reproduce the paper's figures of the simulation models: Figs. 7 to 11 "
                                             "and 14 to 19.")
     p.add_argument("--out", type=Path, default=Path("figures"), help="output folder (figures/)")
@@ -313,6 +320,7 @@ def main(argv=None) -> int:
 
     add_execution_options(p, "default: a local cluster with one worker per CPU")
     args = p.parse_args(argv)
+    check_out_folder(args.out)
     import os
 
     with make_runner(args, progress=True, auto_workers=os.cpu_count()) as runner:

@@ -28,8 +28,6 @@ tests check them against central differences of the whole chain.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 import time
@@ -380,19 +378,27 @@ def optimize_design(parameters=None, names=("retraction_speed",), start=None, bo
     """
     if not 0.0 <= margin < 1.0:
         raise DesignError(f"margin must lie in [0, 1), got {margin!r}")
+    if not (isinstance(max_iterations, int) and max_iterations >= 1):
+        raise DesignError(f"max_iterations must be a whole number of at least 1, got {max_iterations!r}")
     problem = DesignProblem(parameters, names, disturbances, indicators, model)
     x0 = problem.start()
     for k, v in (start or {}).items():
         if k not in problem.names:
             raise DesignError(f"start value for {k!r}, which is not among the design parameters {problem.names}")
+        if not math.isfinite(float(v)):
+            raise DesignError(f"the start value of {k!r} must be a finite number, got {v!r}")
         x0[problem.names.index(k)] = float(v)
     box = {n: DESIGN_PARAMETERS[n][0] for n in problem.names}
     for k, b in (bounds or {}).items():
         if k not in box:
             raise DesignError(f"bounds for {k!r}, which is not among the design parameters {problem.names}")
-        if not (len(b) == 2 and b[0] < b[1]):
-            raise DesignError(f"bounds for {k!r} must be (low, high) with low < high, got {b!r}")
+        if not (len(b) == 2 and math.isfinite(b[0]) and math.isfinite(b[1]) and b[0] < b[1]):
+            raise DesignError(f"bounds for {k!r} must be finite (low, high) with low < high, got {b!r}")
         box[k] = tuple(map(float, b))
+    for n, x in zip(problem.names, x0):
+        low, high = box[n]
+        if not low <= x <= high:
+            raise DesignError(f"the start value of {n!r}, {x:g}, lies outside its bounds [{low:g}, {high:g}]")
     history = []
     t0 = time.perf_counter()
 
@@ -445,7 +451,16 @@ def _parse_values(text: str) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m linsys.optimize", description=__doc__.split("\n\n")[0])
+    from .cli import run
+
+    return run("python -m linsys.optimize", _main, argv)
+
+
+def _main(argv=None) -> int:
+    from .cli import Parser, check_out_file, dump_json, join_negative_values
+    from .commands import _finite, _whole
+
+    parser = Parser(prog="python -m linsys.optimize", description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", choices=tuple(DESIGNS), default="simple",
                         help="simple (prescribed swing leg) or spring (a sprung swing leg) (simple)")
     parser.add_argument("--parameters", default=None,
@@ -453,26 +468,33 @@ def main(argv=None) -> int:
                              "hip_stiffness, push_off_gain (spring) (default: the first)")
     parser.add_argument("--start", default="", help="start values NAME=VALUE,... (default: the walker's)")
     parser.add_argument("--bounds", default="", help="bounds NAME=LOW:HIGH,... (defaults per parameter)")
-    parser.add_argument("--margin", type=float, default=0.05, help="stability margin on the multipliers (0.05)")
+    parser.add_argument("--margin", type=_finite("margin"), default=0.05, help="stability margin on the multipliers (0.05)")
     parser.add_argument("--disturbances", default="floor_height", help="NAME[:SCALE],... (floor_height, hip_impulse)")
     parser.add_argument("--indicators", default="step_time", help="NAME[:FAILURE],... (step_time, step_length)")
     parser.add_argument("--set", default="",
                         help="walker parameters NAME=VALUE,... (for example push_off_maximum=0.02)")
-    parser.add_argument("--compare-sweep", type=int, default=0, metavar="N",
+    parser.add_argument("--compare-sweep", type=_whole("compare-sweep", 0, 100_000), default=0, metavar="N",
                         help="also sweep the first parameter over N values between its bounds (the others at "
                              "the optimum) and report the sweep's best")
     parser.add_argument("--figure", type=Path, default=None, metavar="PNG",
                         help="two design parameters: draw 1/GSN over their bounds with the optimizer's path")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    if args.figure is not None:
+        check_out_file(args.figure, "--figure")
     try:
         names = tuple(n.strip() for n in (args.parameters or MODEL_PARAMETERS[args.model][0]).split(",")
                       if n.strip())
+        if args.figure is not None and len(names) != 2:
+            raise DesignError(f"--figure draws two design parameters, got {len(names)}: {', '.join(names)}")
         bounds = {}
         for item in filter(None, (s.strip() for s in args.bounds.split(","))):
             name, _, rng = item.partition("=")
             low, _, high = rng.partition(":")
-            bounds[name.strip()] = (float(low), float(high))
+            try:
+                bounds[name.strip()] = (float(low), float(high))
+            except ValueError:
+                raise DesignError(f"expected NAME=LOW:HIGH with numbers, got {item!r}") from None
         walker_parameters = (SimpleWalkerParameters if args.model == "simple" else SpringSwingParameters)(
             **_parse_values(args.set))
         optimum = optimize_design(walker_parameters, names, _parse_values(args.start), bounds, args.margin,
@@ -482,8 +504,6 @@ def main(argv=None) -> int:
         parser.error(str(exc))
     report = asdict(optimum)
     if args.figure is not None:
-        if len(names) != 2:
-            parser.error(f"--figure draws two design parameters, got {len(names)}: {', '.join(names)}")
         report["figure"] = str(design_figure(walker_parameters, optimum, names, args.figure,
                                              parse_disturbances(args.disturbances), parse_indicators(args.indicators),
                                              args.model))
@@ -492,8 +512,7 @@ def main(argv=None) -> int:
                                         parse_disturbances(args.disturbances), parse_indicators(args.indicators),
                                         args.model)
     if args.json:
-        json.dump(report, sys.stdout, indent=2)
-        print()
+        dump_json(report, indent=2)
         return 0
     print(f"optimum of 1/GSN over {', '.join(names)} (SLSQP with exact gradients, margin {args.margin}):")
     for n, v in optimum.parameters.items():

@@ -18,7 +18,6 @@ effective speed (its 1/GSN), and a figure of both against the prescribed sweep.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from dataclasses import dataclass
@@ -45,7 +44,7 @@ class PassiveRetraction:
     unstable, then ``multipliers`` still holds its multipliers)."""
 
     hip_stiffness: float
-    natural_frequency: float          #: sqrt(1 + kappa) [rad per sqrt(l/g)]
+    natural_frequency: float | None   #: sqrt(1 + kappa) [rad per sqrt(l/g)]; None for the realistic walker
     rest_angle: float | None          #: [rad]
     multipliers: tuple                #: moduli
     inverse_gsn_mm: float | None
@@ -84,7 +83,8 @@ def _spring_walker(model, stiffness, damping, leg_length):
 def analyse_stiffness(stiffness: float, steps: int = 300, roughness_mm: float = 0.5, seed: int = 0,
                       leg_length: float = 1.0, model: str = "simple", damping: float = 0.0) -> PassiveRetraction:
     """Design, analyse and walk the spring walker of one stiffness (see the module docstring)."""
-    frequency = math.sqrt(1.0 + stiffness) if model == "simple" else math.nan
+    # the realistic leg's frequency depends on its pose: none is given rather than a NaN
+    frequency = math.sqrt(1.0 + stiffness) if model == "simple" else None
     try:
         walker, gait, T_star, phi_star, rest, swing = _spring_walker(model, stiffness, damping, leg_length)
     except (NoSpringDesign, FixedPointNotFound, GaitDesignFailed) as exc:
@@ -138,49 +138,81 @@ def figure(rows, out: Path, model: str = "simple") -> Path:
     return save_figure(fig, Path(out) / f"passive_retraction_{model}.png", dpi=130)
 
 
+#: most stiffnesses one run takes (each designs and walks a gait)
+MAX_STIFFNESSES = 1000
+
+
 def _grid(text: str) -> np.ndarray:
     parts = text.split(":")
     try:
         if len(parts) == 3:
             a, b, c = map(float, parts)
-            if not c > 0 or b < a:
+            if not (c > 0 and b >= a and math.isfinite(a) and math.isfinite(b)):
                 raise ValueError
-            return np.round(np.arange(a, b + 0.5 * c, c), 10)
-        return np.array([float(x) for x in text.split(",")])
+            if (b - a) / c + 1 > MAX_STIFFNESSES:
+                raise argparse.ArgumentTypeError(f"stiffnesses {text!r} give more than {MAX_STIFFNESSES} values")
+            values = np.round(np.arange(a, b + 0.5 * c, c), 10)
+        else:
+            values = np.array([float(x) for x in text.split(",")])
     except ValueError:
         raise argparse.ArgumentTypeError(f"stiffnesses must be START:STOP:STEP (STEP > 0, STOP >= START) or a "
                                          f"comma list of numbers, got {text!r}") from None
+    if not 0 < values.size <= MAX_STIFFNESSES:
+        raise argparse.ArgumentTypeError(f"stiffnesses {text!r}: give 1 to {MAX_STIFFNESSES} values")
+    return values
+
+
+def _check_stiffnesses(model, stiffnesses, damping):
+    """Each stiffness (and the damping) as its walker's parameters accept it, before any work."""
+    from .cli import bad_input
+
+    for k in stiffnesses:
+        try:
+            if model == "simple":
+                SpringSwingParameters(hip_stiffness=float(k))
+            else:
+                RealisticSetup(hip_stiffness=float(k), hip_damping=damping)
+        except ValueError as exc:
+            raise bad_input(exc) from None
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m linsys.passive_retraction", description=__doc__.split("\n\n")[0])
+    from .cli import run
+
+    return run("python -m linsys.passive_retraction", _main, argv)
+
+
+def _main(argv=None) -> int:
+    from .cli import Parser, check_out_folder, dump_json, join_negative_values
+    from .commands import _finite, _positive, _whole
+
+    parser = Parser(prog="python -m linsys.passive_retraction", description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", choices=("simple", "realistic"), default="simple", help="walker (simple)")
     parser.add_argument("--stiffness", type=_grid, default=None,
                         help="hip stiffnesses: START:STOP:STEP or a comma list; simple: kappa = k/(m g l) "
                              "(0.05:0.5:0.05), realistic: N m/rad (8:16:1)")
-    parser.add_argument("--damping", type=float, default=1.0,
+    parser.add_argument("--damping", type=_finite("damping"), default=1.0,
                         help="realistic: the hip spring's damping [N m s/rad] (1.0)")
-    parser.add_argument("--steps", type=int, default=None,
+    parser.add_argument("--steps", type=_whole("steps", 3, 100_000), default=None,
                         help="rough-floor steps for the Fig. 6 fit (simple 300, realistic 100)")
-    parser.add_argument("--roughness-mm", type=float, default=0.5, help="2 sigma of the floor differences [mm] (0.5)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the floor (0)")
+    parser.add_argument("--roughness-mm", type=_positive("roughness"), default=0.5, help="2 sigma of the floor differences [mm] (0.5)")
+    parser.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the floor (0)")
     parser.add_argument("--out", type=Path, default=Path("figures"), help="folder for the figure (figures/)")
     parser.add_argument("--no-figures", action="store_true")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     if args.stiffness is None:
         args.stiffness = _grid("0.05:0.5:0.05" if args.model == "simple" else "8:16:1")
     if args.steps is None:
         args.steps = 300 if args.model == "simple" else 100
-    if args.steps < 3 or not args.roughness_mm > 0 or args.damping < 0:
-        parser.error(f"--steps must be at least 3, --roughness-mm positive and --damping >= 0, got {args.steps}, "
-                     f"{args.roughness_mm} and {args.damping}")
+    _check_stiffnesses(args.model, args.stiffness, args.damping)
+    if not args.no_figures:
+        check_out_folder(args.out)
     rows = [analyse_stiffness(float(k), args.steps, args.roughness_mm, args.seed, model=args.model,
                               damping=args.damping) for k in args.stiffness]
     path = None if args.no_figures else figure(rows, args.out, args.model)
     if args.json:
-        json.dump({"rows": [r.__dict__ for r in rows], "figure": str(path) if path else None}, sys.stdout, indent=2)
-        print()
+        dump_json({"rows": [r.__dict__ for r in rows], "figure": str(path) if path else None}, indent=2)
         return 0
     print(f"{'kappa':>6} {'omega':>6} {'rest':>8} {'|multipliers|':>15} {'swing':>7} {'effective':>9} "
           f"{'1/GSN':>7} {'prescribed':>10}")
@@ -188,7 +220,7 @@ def main(argv=None) -> int:
         def f(x, fmt):
             return format(x, fmt) if x is not None else "-"
         mult = " ".join(f"{m:.3f}" for m in r.multipliers[:2]) if r.multipliers else "-"
-        print(f"{r.hip_stiffness:6.3f} {r.natural_frequency:6.3f} {f(r.rest_angle, '+8.4f')} {mult:>15} "
+        print(f"{r.hip_stiffness:6.3f} {f(r.natural_frequency, '6.3f'):>6} {f(r.rest_angle, '+8.4f')} {mult:>15} "
               f"{f(r.swing_speed, '+7.3f')} {f(r.effective_speed, '+9.3f')} {f(r.inverse_gsn_mm, '7.3f')} "
               f"{f(r.prescribed_inverse_gsn_mm, '10.3f')}" + (f"   ({r.reason[:60]})" if r.reason else ""))
     if path:

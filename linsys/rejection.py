@@ -30,7 +30,7 @@ import numpy as np
 
 from symbolic.fixed_point import FixedPointNotFound, fixed_point
 from symbolic.floor import check_floor_kind, floor_heights, floor_normals  # noqa: F401  (floor_normals: API)
-from symbolic.models import build_walker
+from symbolic.models import NO_GAIT, build_walker
 from symbolic.roots import bracket_root
 from symbolic.walker import FallKind
 
@@ -182,9 +182,13 @@ def rejection_task(arguments: dict) -> dict:
     ``steps``, ``trials``, ``seed``, ``tolerance_mm``, ``bootstrap`` and ``floor``.
     """
     floor = arguments.get("floor", "differences")
-    walker = build_walker(arguments["model"], arguments["parameters"])
     row = {"retraction_speed": arguments["parameters"].get("retraction_speed"), "stable": False,
            "inverse_gsn_mm": None, "actual_rejection_mm": None, "ci_mm": None}
+    try:
+        walker = build_walker(arguments["model"], arguments["parameters"])
+    except NO_GAIT as exc:        # no gait designed at this speed: a row that says why
+        row["failure"] = getattr(exc, "reason", None) or str(exc)
+        return row
     try:
         fp = fixed_point(walker)
     except FixedPointNotFound as exc:

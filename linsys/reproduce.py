@@ -15,7 +15,6 @@ rough, and the rows it leaves out say so.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -25,6 +24,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+
+from .cli import strict
 
 #: why a number differs from the paper's (the README's account, in one sentence each)
 EXPLANATIONS = {
@@ -193,8 +194,9 @@ def write_report(rows, out: Path, seconds: float, quick: bool, figures) -> tuple
     md = out / "report.md"
     md.write_text("\n".join(lines) + "\n")
     js = out / "report.json"
-    js.write_text(json.dumps({"quick": quick, "seconds": seconds, "figures": [str(f) for f in figures],
-                              "rows": [{**asdict(r), "difference": r.difference} for r in rows]}, indent=2))
+    js.write_text(json.dumps(strict({"quick": quick, "seconds": seconds, "figures": [str(f) for f in figures],
+                                     "rows": [{**asdict(r), "difference": r.difference} for r in rows]}),
+                             indent=2, allow_nan=False))
     return md, js
 
 
@@ -223,13 +225,22 @@ def reproduce(out: Path, quick: bool = False, runner=None) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m linsys.reproduce", description=__doc__.split("\n\n")[0])
+    from .cli import run
+
+    return run("python -m linsys.reproduce", _main, argv)
+
+
+def _main(argv=None) -> int:
+    from .cli import Parser, check_out_folder
+
+    parser = Parser(prog="python -m linsys.reproduce", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("reproduction"), help="folder for everything (reproduction/)")
     parser.add_argument("--quick", action="store_true", help="coarse grids and few trials (about three minutes)")
     from .commands import add_execution_options, make_runner
 
     add_execution_options(parser, "default: a local cluster with one worker per CPU")
     args = parser.parse_args(argv)
+    check_out_folder(args.out)
     with make_runner(args, progress=True, auto_workers=os.cpu_count()) as runner:
         report = reproduce(args.out, args.quick, runner)
     print((args.out / "report.md").read_text())
