@@ -282,14 +282,14 @@ def main(argv=None) -> int:
     return run("python -m fmu.experiments", _main, argv)
 
 
-def _main(argv=None) -> int:
-    from linsys.cli import Parser, check_out_folder, dump_json
-    from linsys.commands import _positive, _whole, add_execution_options, join_negative_values, make_runner, \
-        parse_speeds
+def build_parser():
+    """The command line's parser (no work done)."""
+    from linsys.cli import Parser
+    from linsys.commands import _positive, _whole, add_execution_options, parse_speeds
 
     p = Parser(prog="python -m fmu.experiments",
-                                description="Experiments on the virtual prototype (Meta's drives co-simulated with "
-                                            "the seven-link mechanics).")
+               description="Experiments on the virtual prototype (Meta's drives co-simulated with "
+                           "the seven-link mechanics).")
     sub = p.add_subparsers(dest="experiment", required=True)
 
     def experiment(name, help_text, speeds, count, roughness_help):
@@ -309,6 +309,14 @@ def _main(argv=None) -> int:
                ("steps", 300, "steps per speed", 100_000), "")
     experiment("response", "Figs. 15 and 18: trials with a 4 mm step-down and eq. (8)'s GSN estimate",
                "-1.0,-0.5,0", ("trials", 50, "trials per speed", 10_000), " during the warm-up steps")
+    return p
+
+
+def _main(argv=None) -> int:
+    from linsys.cli import check_out_folder, dump_json
+    from linsys.commands import join_negative_values, make_runner
+
+    p = build_parser()
     args = p.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     check_out_folder(args.out)
     if args.experiment == "response":

@@ -135,7 +135,9 @@ def make_runner(args, progress: bool, auto_workers: int | None = None):
     from .execution import Runner
 
     workers = args.workers if args.workers is not None else auto_workers
-    return Runner(scheduler=args.scheduler, workers=workers or None, progress=progress)
+    runner = Runner(scheduler=args.scheduler, workers=workers or None, progress=progress)
+    # an address that does not answer is told at once, not after the work before the first map
+    return runner.connect() if args.scheduler else runner
 
 
 def gsn_parser() -> argparse.ArgumentParser:

@@ -134,7 +134,7 @@ async def _handshake(address: str, timeout: float) -> None:
     await comm.close()
 
 
-def check_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
+def check_scheduler(address: str, timeout: float | None = None) -> None:
     """Connect to ``address`` and complete the Dask handshake within ``timeout`` seconds.
 
     Dask's own client bounds the connection but waits for the handshake's answer without
@@ -146,6 +146,7 @@ def check_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
     SchedulerUnreachable
         Nothing listens there, it does not answer in time, or it does not speak Dask.
     """
+    timeout = CONNECT_TIMEOUT if timeout is None else timeout
     # a thread of its own: asyncio.run needs a thread with no running event loop
     with concurrent.futures.ThreadPoolExecutor(1) as pool:
         future = pool.submit(asyncio.run, _handshake(address, timeout))
@@ -230,6 +231,11 @@ class Runner:
                                          dashboard_address=None)
             self._client = Client(self._cluster)
         return self._client
+
+    def connect(self) -> "Runner":
+        """Connect now (a scheduler's address is checked before any work); else at the first map."""
+        self._connect()
+        return self
 
     def close(self):
         if self._client is not None:

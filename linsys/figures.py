@@ -304,21 +304,30 @@ def main(argv=None) -> int:
     return run("python -m linsys.figures", _main, argv)
 
 
-def _main(argv=None) -> int:
-    from .cli import Parser, check_out_folder
+def build_parser():
+    """The command line's parser (no work done)."""
+    from .cli import Parser
 
     p = Parser(prog="python -m linsys.figures",
-                                description="Reproduce the paper's figures of the simulation models: Figs. 7 to 11 "
-                                            "and 14 to 19.")
+               description="Reproduce the paper's figures of the simulation models: Figs. 7 to 11 "
+                           "and 14 to 19.")
     p.add_argument("--out", type=Path, default=Path("figures"), help="output folder (figures/)")
     p.add_argument("--quick", action="store_true", help="coarser speed grids, 50 trials for Fig. 19 (left)")
     p.add_argument("--model", choices=("simple", "realistic", "all"), default="all",
                    help="which walker's figures (default all)")
     p.add_argument("--realistic-rejection", action="store_true",
                    help="also Fig. 19 (right): the realistic walker on random floors (about two hours on 2 cores)")
-    from .commands import add_execution_options, make_runner
+    from .commands import add_execution_options
 
     add_execution_options(p, "default: a local cluster with one worker per CPU")
+    return p
+
+
+def _main(argv=None) -> int:
+    from .cli import check_out_folder
+    from .commands import make_runner
+
+    p = build_parser()
     args = p.parse_args(argv)
     check_out_folder(args.out)
     import os

@@ -456,8 +456,9 @@ def main(argv=None) -> int:
     return run("python -m linsys.optimize", _main, argv)
 
 
-def _main(argv=None) -> int:
-    from .cli import Parser, check_out_file, dump_json, join_negative_values
+def build_parser():
+    """The command line's parser (no work done)."""
+    from .cli import Parser
     from .commands import _finite, _whole
 
     parser = Parser(prog="python -m linsys.optimize", description=__doc__.split("\n\n")[0])
@@ -479,6 +480,13 @@ def _main(argv=None) -> int:
     parser.add_argument("--figure", type=Path, default=None, metavar="PNG",
                         help="two design parameters: draw 1/GSN over their bounds with the optimizer's path")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    return parser
+
+
+def _main(argv=None) -> int:
+    from .cli import check_out_file, dump_json, join_negative_values
+
+    parser = build_parser()
     args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     if args.figure is not None:
         check_out_file(args.figure, "--figure")

@@ -182,8 +182,9 @@ def main(argv=None) -> int:
     return run("python -m linsys.passive_retraction", _main, argv)
 
 
-def _main(argv=None) -> int:
-    from .cli import Parser, check_out_folder, dump_json, join_negative_values
+def build_parser():
+    """The command line's parser (no work done)."""
+    from .cli import Parser
     from .commands import _finite, _positive, _whole
 
     parser = Parser(prog="python -m linsys.passive_retraction", description=__doc__.split("\n\n")[0])
@@ -200,6 +201,13 @@ def _main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("figures"), help="folder for the figure (figures/)")
     parser.add_argument("--no-figures", action="store_true")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    return parser
+
+
+def _main(argv=None) -> int:
+    from .cli import check_out_folder, dump_json, join_negative_values
+
+    parser = build_parser()
     args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     if args.stiffness is None:
         args.stiffness = _grid("0.05:0.5:0.05" if args.model == "simple" else "8:16:1")

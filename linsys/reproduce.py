@@ -230,15 +230,24 @@ def main(argv=None) -> int:
     return run("python -m linsys.reproduce", _main, argv)
 
 
-def _main(argv=None) -> int:
-    from .cli import Parser, check_out_folder
+def build_parser():
+    """The command line's parser (no work done)."""
+    from .cli import Parser
 
     parser = Parser(prog="python -m linsys.reproduce", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("reproduction"), help="folder for everything (reproduction/)")
     parser.add_argument("--quick", action="store_true", help="coarse grids and few trials (about three minutes)")
-    from .commands import add_execution_options, make_runner
+    from .commands import add_execution_options
 
     add_execution_options(parser, "default: a local cluster with one worker per CPU")
+    return parser
+
+
+def _main(argv=None) -> int:
+    from .cli import check_out_folder
+    from .commands import make_runner
+
+    parser = build_parser()
     args = parser.parse_args(argv)
     check_out_folder(args.out)
     with make_runner(args, progress=True, auto_workers=os.cpu_count()) as runner:

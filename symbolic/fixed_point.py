@@ -8,6 +8,7 @@ diverging iteration raises :class:`FixedPointNotFound` with the reason.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,9 +75,15 @@ def fixed_point(walker, guess=None, tol: float | None = None, max_iterations: in
         With the reason: a fall from the current iterate, a singular ``A - I``,
         or no convergence within ``max_iterations``.
     """
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 0:
+        raise ValueError(f"max_iterations must be a whole number >= 0, got {max_iterations!r}")
     v = np.array(walker.nominal_state if guess is None else guess, dtype=float)
+    if v.shape != (len(walker.state_names),) or not np.all(np.isfinite(v)):
+        raise ValueError(f"guess must be {len(walker.state_names)} finite numbers, got {guess!r}")
     if tol is None:
         tol = getattr(walker, "fixed_point_tolerance", 1e-10)
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a positive finite number, got {tol!r}")
 
     def evaluate(state, jacobian=True):
         step = walker.step(state, 0.0, jacobian=jacobian)

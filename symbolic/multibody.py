@@ -28,6 +28,8 @@ from these pieces, and later models can reuse them.
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import casadi as ca
@@ -104,6 +106,9 @@ class PlanarMultibody:
         for b in self.bodies[1:]:
             if b.parent not in self.index or self.index[b.parent] >= self.index[b.name]:
                 raise ValueError(f"body {b.name!r}: parent {b.parent!r} must be listed before it")
+        if not (isinstance(gravity, (int, float)) and math.isfinite(gravity) and gravity > 0):
+            # without gravity nothing brings a walker's foot back to the floor
+            raise ValueError(f"gravity must be a positive finite number [m/s^2], got {gravity!r}")
         self.gravity = gravity
         n = 2 + len(self.bodies)
         self.q = ca.SX.sym("q", n)
