@@ -63,13 +63,18 @@ def code_fingerprint() -> str:
     import numpy
     import scipy
 
+    versions = f"casadi {casadi.__version__} numpy {numpy.__version__} scipy {scipy.__version__}"
+    return _fingerprint_of(Path(__file__).resolve().parent.parent, versions)
+
+
+def _fingerprint_of(root: Path, versions: str = "") -> str:
+    """A hash of the source files of the packages under ``root`` (names and contents) and ``versions``."""
     digest = hashlib.sha256()
-    root = Path(__file__).resolve().parent.parent
     for package in _PACKAGES:
         for path in sorted((root / package).rglob("*")):
             if path.suffix in _SOURCE_SUFFIXES and path.is_file() and "__pycache__" not in path.parts:
                 digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
-    digest.update(f"casadi {casadi.__version__} numpy {numpy.__version__} scipy {scipy.__version__}".encode())
+    digest.update(versions.encode())
     return digest.hexdigest()[:16]
 
 

@@ -1,0 +1,208 @@
+"""The execution layer: keys that cover the code, checked task files, bounded scheduler handshakes,
+and what a run says when its scheduler goes away or it is interrupted."""
+import json
+import socket
+import threading
+import time
+
+import pytest
+
+from linsys import execution
+from linsys.execution import (ResultStore, RunInterrupted, Runner, SchedulerLost, SchedulerUnreachable,
+                              check_scheduler, task_key)
+
+
+# --------------------------------------------------------------------------- keys cover the code
+def test_a_key_changes_with_the_code_that_computes_the_result(monkeypatch):
+    before = task_key("rejection", {"speed": -0.3})
+    assert task_key("rejection", {"speed": -0.3}) == before
+    assert task_key("rejection", {"speed": -0.2}) != before
+    monkeypatch.setattr(execution, "code_fingerprint", lambda: "an-edited-model")
+    assert task_key("rejection", {"speed": -0.3}) != before
+
+
+def test_the_fingerprint_covers_every_source_file(tmp_path, monkeypatch):
+    for package in execution._PACKAGES:
+        (tmp_path / package).mkdir()
+        (tmp_path / package / "model.py").write_text("K = 1\n")
+    (tmp_path / "fmu" / "c").mkdir()
+    (tmp_path / "fmu" / "c" / "drive.c").write_text("int k = 1;\n")
+    first = execution._fingerprint_of(tmp_path)
+    assert execution._fingerprint_of(tmp_path) == first
+    (tmp_path / "symbolic" / "model.py").write_text("K = 2\n")
+    second = execution._fingerprint_of(tmp_path)
+    (tmp_path / "fmu" / "c" / "drive.c").write_text("int k = 2;\n")
+    third = execution._fingerprint_of(tmp_path)
+    (tmp_path / "README.md").write_text("not code")
+    assert len({first, second, third}) == 3 and execution._fingerprint_of(tmp_path) == third
+
+
+def _fail(_):
+    raise AssertionError("a finished task was computed again")
+
+
+def test_a_rerun_says_how_many_results_it_reused(tmp_path, capsys):
+    store = ResultStore(tmp_path)
+    keys = [task_key("square", x) for x in range(4)]
+    runner = Runner()
+    runner.map(lambda x: x * x, range(2), store=store, keys=keys[:2], label="squares")
+    assert "squares: reused 0 of 2 stored results" in capsys.readouterr().err
+    again = runner.map(lambda x: x * x, range(4), store=store, keys=keys, label="squares")
+    assert again == [0, 1, 4, 9] and runner.reused == 2
+    assert "squares: reused 2 of 4 stored results" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- checked task files
+@pytest.mark.parametrize("content", [b"[]", b"{}", b"NaN", b"null", b"\x00\xff\xfe binary", b"",
+                                     b'{"value": 9', b"[" * 100000])
+def test_a_damaged_task_file_is_computed_again_with_a_warning(tmp_path, capsys, content):
+    store = ResultStore(tmp_path)
+    key = task_key("square", 3)
+    store.path(key).write_bytes(content)
+    assert Runner().map(lambda x: {"value": x * x}, [3], store=store, keys=[key]) == [{"value": 9}]
+    assert "warning:" in capsys.readouterr().err
+    assert ResultStore(tmp_path).load(key) == {"value": 9}
+
+
+def test_an_edited_value_fails_the_checksum(tmp_path, capsys):
+    store = ResultStore(tmp_path)
+    key = task_key("square", 3)
+    store.save(key, {"value": 9, "ci": [8.5, 9.5]})
+    record = json.loads(store.path(key).read_text())
+    record["result"]["value"] = 10
+    store.path(key).write_text(json.dumps(record))
+    assert store.load(key) is None
+    assert "fails its checksum" in capsys.readouterr().err
+    assert Runner().map(lambda x: {"value": x * x, "ci": [8.5, 9.5]}, [3], store=store, keys=[key])[0]["value"] == 9
+
+
+def test_a_file_of_another_task_is_not_taken(tmp_path, capsys):
+    store = ResultStore(tmp_path)
+    store.save(task_key("square", 2), {"value": 4})
+    key = task_key("square", 3)
+    store.path(key).write_bytes(store.path(task_key("square", 2)).read_bytes())
+    assert store.load(key) is None and "not a stored result of task" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- bounded handshakes
+class _Listener:
+    """A TCP listener on 127.0.0.1 that accepts connections and then stays silent, answers
+    as an HTTP server would, or closes them."""
+
+    def __init__(self, kind):
+        self.kind = kind
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.address = f"tcp://127.0.0.1:{self.sock.getsockname()[1]}"
+        self.open = []
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self):
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            self.open.append(conn)
+            if self.kind == "http":
+                try:
+                    conn.recv(65536)
+                    conn.sendall(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 11\r\n\r\nbad request")
+                except OSError:
+                    pass
+            elif self.kind == "close":
+                conn.close()
+
+    def close(self):
+        self.sock.close()
+        for conn in self.open:
+            conn.close()
+
+
+@pytest.fixture
+def listener(request):
+    server = _Listener(request.param)
+    yield server
+    server.close()
+
+
+@pytest.mark.parametrize("listener, message", [("silent", "no handshake within 1 s"),
+                                               ("http", "does not speak the Dask protocol"),
+                                               ("close", "no Dask scheduler answers")],
+                         indirect=["listener"])
+def test_a_listener_that_is_not_a_scheduler_fails_within_the_limit(listener, message, monkeypatch):
+    monkeypatch.setattr(execution, "CONNECT_TIMEOUT", 1.0)
+    start = time.perf_counter()
+    with pytest.raises(SchedulerUnreachable, match=message):
+        Runner(scheduler=listener.address).map(abs, [1])
+    assert time.perf_counter() - start < 4.0
+
+
+@pytest.mark.parametrize("listener", ["silent", "http"], indirect=True)
+def test_the_command_line_says_so_in_one_line(listener, monkeypatch, capsys, tmp_path):
+    from linsys.gsn import main
+
+    monkeypatch.setattr(execution, "CONNECT_TIMEOUT", 1.0)
+    assert main(["--speeds=-0.3", "--no-figures", "--scheduler", listener.address]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no Dask scheduler answers" in err[0] and listener.address in err[0]
+
+
+def test_check_scheduler_accepts_a_real_scheduler():
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+        check_scheduler(cluster.scheduler_address, timeout=5.0)
+
+
+# --------------------------------------------------------------------------- lost schedulers, Ctrl-C
+def test_ctrl_c_says_what_was_saved(tmp_path):
+    store = ResultStore(tmp_path)
+    keys = [task_key("square", x) for x in range(4)]
+
+    def square_until_two(x):
+        if x == 2:
+            raise KeyboardInterrupt
+        return x * x
+
+    with pytest.raises(RunInterrupted, match=f"2 new and 0 reused of 4 tasks are saved in {tmp_path}"):
+        Runner().map(square_until_two, range(4), store=store, keys=keys)
+    assert [store.load(k) for k in keys] == [0, 1, None, None]
+
+
+def _slow(x):
+    time.sleep(0.3)
+    return x
+
+
+def test_a_scheduler_that_goes_away_mid_run_says_what_was_saved(tmp_path):
+    from dask.distributed import LocalCluster
+
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None)
+    store = ResultStore(tmp_path)
+    keys = [task_key("slow", x) for x in range(20)]
+    # the cluster closes while the tasks run: the futures are cancelled
+    threading.Timer(1.0, cluster.close).start()
+    with pytest.raises(SchedulerLost, match="saved in"):
+        Runner(scheduler=cluster.scheduler_address).map(_slow, range(20), store=store, keys=keys)
+    saved = [k for k in keys if store.load(k) is not None]
+    assert 0 < len(saved) < 20
+
+
+def test_the_command_line_turns_them_into_one_line(capsys):
+    from linsys.cli import run
+
+    def interrupted(argv):
+        raise RunInterrupted("interrupted: 3 new and 1 reused of 9 rejection are saved in out/tasks")
+
+    def lost(argv):
+        raise SchedulerLost("the Dask scheduler went away (FutureCancelledError): 2 of 9 saved")
+
+    def bare_ctrl_c(argv):
+        raise KeyboardInterrupt
+
+    for body, text in ((interrupted, "3 new and 1 reused"), (lost, "went away"), (bare_ctrl_c, "interrupted")):
+        assert run("prog", body, []) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("prog: error: ") and text in err[0]
