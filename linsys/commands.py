@@ -124,7 +124,7 @@ def add_time_step_option(p: argparse.ArgumentParser):
 
 def add_execution_options(p: argparse.ArgumentParser, default_workers: str):
     g = p.add_argument_group("where the work runs (results are identical everywhere)")
-    g.add_argument("--workers", type=_whole("workers", 0), default=None,
+    g.add_argument("--workers", type=_whole("workers", 0, 1024), default=None,
                    help=f"local Dask cluster of N worker processes; 0 runs in this process ({default_workers})")
     g.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="address of an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
@@ -340,7 +340,8 @@ def _share_range(result):
     return [min(shares), max(shares)] if shares else None
 
 
-def _print_table(report, out=sys.stdout):
+def _print_table(report, out=None):
+    out = sys.stdout if out is None else out
     nom = report["nominal"]
     point = np.round(nom["fixed_point"], 6).tolist() if nom["fixed_point"] is not None else None
     if nom["step_time"] is None:
@@ -486,7 +487,8 @@ def run_rejection(args) -> dict:
     return report
 
 
-def _print_rejection(report, out=sys.stdout):
+def _print_rejection(report, out=None):
+    out = sys.stdout if out is None else out
     print(f"model: {report['model']}, {report['trials']} trials of {report['steps']} steps, seed {report['seed']}, "
           f"Gaussian floor {report['floor']}", file=out)
     print(f"{'speed':>8} {'1/GSN [mm]':>11} {'actual [mm]':>12} {'95 % CI [mm]':>18}  falls (backward/forward)",
