@@ -287,6 +287,12 @@ def test_api_arguments_are_checked():
         optimize_design(max_iterations=-1)
     with pytest.raises(ValueError, match="gravity"):
         PlanarMultibody([Body("body", 1.0, 0.1, 0.5, 0.25)], gravity=0.0)
+    from symbolic.realistic_walker import RealisticWalker
+    from symbolic.seven_link import RealisticWalkerParameters
+
+    for gravity in (0.0, -9.81, math.nan):
+        with pytest.raises(ValueError, match="gravity must be a positive finite number"):
+            RealisticWalker(RealisticWalkerParameters(gravity=gravity))
 
 
 def test_end_to_end_exit_codes_without_a_traceback():
@@ -478,3 +484,18 @@ def test_optimize_values_parse_or_give_a_design_error(text):
         assert "\n" not in str(exc)
         return
     assert all(isinstance(v, float) for v in values.values())
+
+
+@pytest.mark.parametrize("name", ["gsn", "rejection", "figures", "reproduce", "passive_retraction", "experiments"])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                 HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_any_command_line_with_an_unwritable_out_is_refused_in_one_line(name, data, tmp_path):
+    """The whole command, in-process: with ``--out`` a file, every command refuses before any work,
+    whatever else the command line holds (the checks after parsing included)."""
+    a_file = tmp_path / "a-file"
+    a_file.write_text("")
+    argv = [a for a in data.draw(command_lines(name)) if a not in ("--no-figures", "--out")]
+    code, _, err = call(MAINS[name], [*cli.join_negative_values(argv), "--out", str(a_file)])
+    lines = [ln for ln in err.splitlines() if not ln.startswith("warning:")]
+    assert code == 2 and len(lines) == 1 and ": error: " in lines[0], (argv, err)
