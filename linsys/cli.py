@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import math
 import os
 import re
@@ -52,7 +51,9 @@ def run(prog: str, body, argv=None) -> int:
     if os.environ.get("SWINGLEG_TRACEBACK"):
         return body(argv)
     # the Dask client logs its own tracebacks when a scheduler goes away; the one line says it
-    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    from . import execution
+
+    execution.QUIET_DASK = True
     try:
         return body(argv)
     except BadInput as exc:

@@ -34,6 +34,8 @@ from pathlib import Path
 
 #: seconds to connect to a scheduler and complete the Dask handshake
 CONNECT_TIMEOUT = 5.0
+#: silence the Dask client's own logging in this process (the command lines tell failures in one line)
+QUIET_DASK = False
 #: the packages whose sources compute every task (the compiled models are generated from them)
 _PACKAGES = ("symbolic", "linsys", "hardware", "fmu")
 _SOURCE_SUFFIXES = (".py", ".c", ".h")
@@ -225,6 +227,9 @@ class Runner:
             return self._client
         from dask.distributed import Client, LocalCluster
 
+        if QUIET_DASK:
+            _silence_dask()
+
         if self.scheduler:
             check_scheduler(self.scheduler)
             try:
@@ -233,7 +238,7 @@ class Runner:
                 raise SchedulerUnreachable(f"no Dask scheduler answers at {self.scheduler!r}: {exc}") from None
         else:
             self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                         dashboard_address=None)
+                                         dashboard_address=":0")   # any free port: 8787 may be taken
             self._client = Client(self._cluster)
         return self._client
 
@@ -261,7 +266,7 @@ class Runner:
         With ``store`` (and one key per item), finished results are read back
         instead of recomputed and new ones are saved the moment they complete; the
         results must then be JSON-serializable.  How many were reused is told on
-        stderr and kept in ``reused`` (with ``stored``, the store's folder).
+        stderr and added up in ``reused``.
 
         Raises
         ------
@@ -301,9 +306,9 @@ class Runner:
 
         def what_was_saved():
             if store is None:
-                return f"{bar.done} of {len(items)} {label} finished, none kept (no result folder)"
-            return (f"{len(saved)} new and {len(items) - len(todo)} reused of {len(items)} {label} are saved in "
-                    f"{store.folder}; a rerun with the same options continues from there")
+                return f"{bar.done} of {len(items)} results ({label}) finished, none kept (no result folder)"
+            return (f"{len(saved)} new and {len(items) - len(todo)} reused of {len(items)} results ({label}) are "
+                    f"saved in {store.folder}; a rerun with the same options continues from there")
 
         try:
             client = self._connect() if todo else None
@@ -321,11 +326,20 @@ class Runner:
             except Exception as exc:
                 if not _lost_scheduler(exc):
                     raise
-                raise SchedulerLost(f"the Dask scheduler at {self.kind} went away "
+                raise SchedulerLost(f"the Dask cluster ({self.kind}) went away "
                                     f"({type(exc).__name__}): {what_was_saved()}") from None
             return results
         except KeyboardInterrupt:
             raise RunInterrupted(f"interrupted: {what_was_saved()}") from None
+
+
+def _silence_dask():
+    import logging
+
+    # distributed gives some of its loggers their own handlers and levels: each is set
+    for name in list(logging.root.manager.loggerDict):
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def _lost_scheduler(exc) -> bool:

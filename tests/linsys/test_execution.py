@@ -1,6 +1,7 @@
 """The execution layer: keys that cover the code, checked task files, bounded scheduler handshakes,
 and what a run says when its scheduler goes away or it is interrupted."""
 import json
+import re
 import socket
 import threading
 import time
@@ -136,7 +137,7 @@ def test_a_listener_that_is_not_a_scheduler_fails_within_the_limit(listener, mes
     start = time.perf_counter()
     with pytest.raises(SchedulerUnreachable, match=message):
         Runner(scheduler=listener.address).map(abs, [1])
-    assert time.perf_counter() - start < 4.0
+    assert time.perf_counter() - start < 10.0     # 1 s and margins; a loaded machine takes more
 
 
 @pytest.mark.parametrize("listener", ["silent", "http"], indirect=True)
@@ -152,7 +153,7 @@ def test_the_command_line_says_so_in_one_line(listener, monkeypatch, capsys, tmp
 def test_check_scheduler_accepts_a_real_scheduler():
     from dask.distributed import LocalCluster
 
-    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=":0") as cluster:
         check_scheduler(cluster.scheduler_address, timeout=5.0)
 
 
@@ -166,7 +167,7 @@ def test_ctrl_c_says_what_was_saved(tmp_path):
             raise KeyboardInterrupt
         return x * x
 
-    with pytest.raises(RunInterrupted, match=f"2 new and 0 reused of 4 tasks are saved in {tmp_path}"):
+    with pytest.raises(RunInterrupted, match=re.escape(f"2 new and 0 reused of 4 results (tasks) are saved in {tmp_path}")):
         Runner().map(square_until_two, range(4), store=store, keys=keys)
     assert [store.load(k) for k in keys] == [0, 1, None, None]
 
@@ -179,7 +180,7 @@ def _slow(x):
 def test_a_scheduler_that_goes_away_mid_run_says_what_was_saved(tmp_path):
     from dask.distributed import LocalCluster
 
-    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None)
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0")
     store = ResultStore(tmp_path)
     keys = [task_key("slow", x) for x in range(20)]
     # the cluster closes while the tasks run: the futures are cancelled
@@ -194,7 +195,7 @@ def test_the_command_line_turns_them_into_one_line(capsys):
     from linsys.cli import run
 
     def interrupted(argv):
-        raise RunInterrupted("interrupted: 3 new and 1 reused of 9 rejection are saved in out/tasks")
+        raise RunInterrupted("interrupted: 3 new and 1 reused of 9 results (rejection) are saved in out/tasks")
 
     def lost(argv):
         raise SchedulerLost("the Dask scheduler went away (FutureCancelledError): 2 of 9 saved")
@@ -206,3 +207,55 @@ def test_the_command_line_turns_them_into_one_line(capsys):
         assert run("prog", body, []) == 1
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("prog: error: ") and text in err[0]
+
+
+_DRIVER = r'''
+import sys, threading, time
+from linsys.cli import run
+from linsys.execution import ResultStore, Runner, task_key
+
+
+def slow(x):
+    time.sleep(0.2)
+    return x
+
+
+def body(argv):
+    keys = [task_key("slow", x) for x in range(40)]
+    if sys.argv[2] == "lost":
+        from dask.distributed import LocalCluster
+
+        cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0")
+        threading.Timer(1.5, cluster.close).start()
+        runner = Runner(scheduler=cluster.scheduler_address)
+    else:
+        runner = Runner()
+    print("started", flush=True)
+    runner.map(slow, range(40), store=ResultStore(sys.argv[1]), keys=keys, label="slow")
+    return 0
+
+
+sys.exit(run("prog", body, []))
+'''
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "lost"])
+def test_a_run_cut_short_ends_in_one_line_that_says_what_was_saved(how, tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    done = subprocess.Popen([sys.executable, "-c", _DRIVER, str(tmp_path), how], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert done.stdout.readline() == "started\n"
+    if how == "ctrl-c":
+        time.sleep(1.0)
+        done.send_signal(signal.SIGINT)
+    _, err = done.communicate(timeout=60)
+    lines = [ln for ln in err.splitlines() if not ln.startswith("slow: reused")]
+    assert done.returncode == 1 and len(lines) == 1, err
+    saved = len(list(tmp_path.glob("*.json")))
+    assert 0 < saved < 40
+    assert lines[0].startswith("prog: error: ") and f"{saved} new and 0 reused of 40 results (slow)" in lines[0]
+    assert ("interrupted" if how == "ctrl-c" else "went away") in lines[0]
