@@ -469,7 +469,8 @@ def build_parser():
                              "hip_stiffness, push_off_gain (spring) (default: the first)")
     parser.add_argument("--start", default="", help="start values NAME=VALUE,... (default: the walker's)")
     parser.add_argument("--bounds", default="", help="bounds NAME=LOW:HIGH,... (defaults per parameter)")
-    parser.add_argument("--margin", type=_finite("margin"), default=0.05, help="stability margin on the multipliers (0.05)")
+    parser.add_argument("--margin", type=_finite("margin"), default=0.05,
+                        help="stability margin on the multipliers (0.05)")
     parser.add_argument("--disturbances", default="floor_height", help="NAME[:SCALE],... (floor_height, hip_impulse)")
     parser.add_argument("--indicators", default="step_time", help="NAME[:FAILURE],... (step_time, step_length)")
     parser.add_argument("--set", default="",

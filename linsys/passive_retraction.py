@@ -196,7 +196,8 @@ def build_parser():
                         help="realistic: the hip spring's damping [N m s/rad] (1.0)")
     parser.add_argument("--steps", type=_whole("steps", 3, 100_000), default=None,
                         help="rough-floor steps for the Fig. 6 fit (simple 300, realistic 100)")
-    parser.add_argument("--roughness-mm", type=_positive("roughness"), default=0.5, help="2 sigma of the floor differences [mm] (0.5)")
+    parser.add_argument("--roughness-mm", type=_positive("roughness"), default=0.5,
+                        help="2 sigma of the floor differences [mm] (0.5)")
     parser.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the floor (0)")
     parser.add_argument("--out", type=Path, default=Path("figures"), help="folder for the figure (figures/)")
     parser.add_argument("--no-figures", action="store_true")

@@ -411,22 +411,24 @@ def test_other_parameter_types_check_their_ranges(slope, leg_length, stiffness, 
             assert str(exc)
 
 
-_WALKER = {}
+_WALKERS = {}
 
 
-def _simple_walker():
-    from symbolic.simple_walker import SimpleWalker
+def _walker(name="simple"):
+    from symbolic.simple_walker import PassiveWalker, SimpleWalker
 
-    return _WALKER.setdefault("simple", SimpleWalker())
+    if name not in _WALKERS:
+        _WALKERS[name] = SimpleWalker() if name == "simple" else PassiveWalker()
+    return _WALKERS[name]
 
 
 @settings(max_examples=60, deadline=None)
-@given(theta=NUMBERS, rate=NUMBERS, height=NUMBERS)
-def test_a_step_from_any_state_is_a_step_a_fall_or_a_value_error(theta, rate, height):
+@given(name=st.sampled_from(["simple", "passive"]), theta=NUMBERS, rate=NUMBERS, height=NUMBERS)
+def test_a_step_from_any_state_is_a_step_a_fall_or_a_value_error(name, theta, rate, height):
     from symbolic.walker import Fall, Step
 
     try:
-        result = _simple_walker().step([theta, rate], floor_height=height)
+        result = _walker(name).step([theta, rate], floor_height=height)
     except ValueError as exc:
         assert not (math.isfinite(theta) and math.isfinite(rate) and math.isfinite(height)), exc
         return
@@ -441,7 +443,7 @@ def test_a_fixed_point_search_gives_a_gait_or_a_typed_error(theta, rate, iterati
     from symbolic.fixed_point import FixedPoint, FixedPointNotFound, fixed_point
 
     try:
-        fp = fixed_point(_simple_walker(), [theta, rate], max_iterations=iterations)
+        fp = fixed_point(_walker(), [theta, rate], max_iterations=iterations)
     except FixedPointNotFound as exc:
         assert exc.reason
         return

@@ -167,7 +167,8 @@ def test_ctrl_c_says_what_was_saved(tmp_path):
             raise KeyboardInterrupt
         return x * x
 
-    with pytest.raises(RunInterrupted, match=re.escape(f"2 new and 0 reused of 4 results (tasks) are saved in {tmp_path}")):
+    saved = re.escape(f"2 new and 0 reused of 4 results (tasks) are saved in {tmp_path}")
+    with pytest.raises(RunInterrupted, match=saved):
         Runner().map(square_until_two, range(4), store=store, keys=keys)
     assert [store.load(k) for k in keys] == [0, 1, None, None]
 
