@@ -131,15 +131,13 @@ _NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
 def join_negative_values(argv):
     """``--speeds -1:0.3:0.1`` -> ``--speeds=-1:0.3:0.1``, for every ``--option``: argparse
     reads a leading '-' as an option unless the value looks like a plain integer or decimal."""
-    out, it = [], iter(argv)
-    for arg in it:
-        out.append(arg)
-        if arg.startswith("--") and "=" not in arg:
-            value = next(it, None)
-            if value is None:
-                break
-            if _NEGATIVE.match(value):
-                out[-1] = f"{arg}={value}"
-            else:
-                out.append(value)
+    argv, out, i = list(argv), [], 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg.startswith("--") and "=" not in arg and i + 1 < len(argv) and _NEGATIVE.match(argv[i + 1]):
+            out.append(f"{arg}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(arg)
+            i += 1
     return out

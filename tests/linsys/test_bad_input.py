@@ -255,6 +255,8 @@ def test_negative_values_in_exponent_form_are_values():
     assert args.push_off_gain == -0.5 and args.speeds[0] == -1.0
     args = optimize.build_parser().parse_args(cli.join_negative_values(["--margin", "-.5"]))
     assert args.margin == -0.5
+    assert cli.join_negative_values(["--json", "--speeds", "-0.5,0", "--no-figures", "--x", "-inf", "-1"]) == \
+        ["--json", "--speeds=-0.5,0", "--no-figures", "--x=-inf", "-1"]
 
 
 def test_help_shows_a_plain_percent_sign():
