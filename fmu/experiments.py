@@ -335,7 +335,8 @@ def _main(argv=None) -> int:
                 print(f"{row['retraction_speed']:+8.3f} {eff if eff is None else f'{eff:+.3f}':>10} "
                       f"{row['accepted']:>4}/{row['trials']:<4} {row['falls']:>6} "
                       f"{inv if inv is None else f'{inv:.3f}':>11}")
-            print("figures written to " + ", ".join(str(f) for f in figures))
+            if figures:
+                print("figures written to " + ", ".join(str(f) for f in figures))
         return 0
     with make_runner(args, progress=not args.json) as runner:
         report = effective_retraction(args.speeds, args.steps, args.roughness_mm, args.seed, args.out, runner)

@@ -214,7 +214,8 @@ def reproduce(out: Path, quick: bool = False, runner=None) -> dict:
     proto = out / "prototype"
     effective = effective_retraction([-0.5] if quick else [-1.0, -0.5, 0.0], steps=40 if quick else 300,
                                      out=proto, runner=runner)
-    figures.append(retraction_figure(effective, out / "fig06_effective_retraction.png"))
+    fig06 = retraction_figure(effective, out / "fig06_effective_retraction.png")
+    figures += [fig06] if fig06 else []     # none when no desired speed has a gait
     response = disturbance_response([-0.5, 0.0] if quick else [-1.0, -0.8, -0.6, -0.5, -0.4, -0.2, 0.0],
                                     trials=3 if quick else 50, out=proto, runner=runner)
     figures += response_figures(response, out)
