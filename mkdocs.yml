@@ -52,8 +52,10 @@ nav:
       - walkers/index.md
       - The simple walker and Garcia's model: walkers/simple.md
       - The realistic walker: walkers/realistic.md
+      - "The realistic walker's Floquet modes": realistic_modes.md
   - The analyses: analyses.md
   - Command reference: commands.md
+  - Bad input and failures: bad_input.md
   - Meta's hardware and its FMU: hardware.md
   - The co-simulation: cosimulation.md
   - Reproduction:

@@ -15,7 +15,6 @@ rough, and the rows it leaves out say so.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -25,6 +24,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+
+from .cli import strict
 
 #: why a number differs from the paper's (the README's account, in one sentence each)
 EXPLANATIONS = {
@@ -193,8 +194,9 @@ def write_report(rows, out: Path, seconds: float, quick: bool, figures) -> tuple
     md = out / "report.md"
     md.write_text("\n".join(lines) + "\n")
     js = out / "report.json"
-    js.write_text(json.dumps({"quick": quick, "seconds": seconds, "figures": [str(f) for f in figures],
-                              "rows": [{**asdict(r), "difference": r.difference} for r in rows]}, indent=2))
+    js.write_text(json.dumps(strict({"quick": quick, "seconds": seconds, "figures": [str(f) for f in figures],
+                                     "rows": [{**asdict(r), "difference": r.difference} for r in rows]}),
+                             indent=2, allow_nan=False))
     return md, js
 
 
@@ -212,7 +214,8 @@ def reproduce(out: Path, quick: bool = False, runner=None) -> dict:
     proto = out / "prototype"
     effective = effective_retraction([-0.5] if quick else [-1.0, -0.5, 0.0], steps=40 if quick else 300,
                                      out=proto, runner=runner)
-    figures.append(retraction_figure(effective, out / "fig06_effective_retraction.png"))
+    fig06 = retraction_figure(effective, out / "fig06_effective_retraction.png")
+    figures += [fig06] if fig06 else []     # none when no desired speed has a gait
     response = disturbance_response([-0.5, 0.0] if quick else [-1.0, -0.8, -0.6, -0.5, -0.4, -0.2, 0.0],
                                     trials=3 if quick else 50, out=proto, runner=runner)
     figures += response_figures(response, out)
@@ -223,13 +226,31 @@ def reproduce(out: Path, quick: bool = False, runner=None) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m linsys.reproduce", description=__doc__.split("\n\n")[0])
+    from .cli import run
+
+    return run("python -m linsys.reproduce", _main, argv)
+
+
+def build_parser():
+    """The command line's parser (no work done)."""
+    from .cli import Parser
+
+    parser = Parser(prog="python -m linsys.reproduce", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("reproduction"), help="folder for everything (reproduction/)")
     parser.add_argument("--quick", action="store_true", help="coarse grids and few trials (about three minutes)")
-    from .commands import add_execution_options, make_runner
+    from .commands import add_execution_options
 
     add_execution_options(parser, "default: a local cluster with one worker per CPU")
+    return parser
+
+
+def _main(argv=None) -> int:
+    from .cli import check_out_folder
+    from .commands import make_runner
+
+    parser = build_parser()
     args = parser.parse_args(argv)
+    check_out_folder(args.out)
     with make_runner(args, progress=True, auto_workers=os.cpu_count()) as runner:
         report = reproduce(args.out, args.quick, runner)
     print((args.out / "report.md").read_text())
