@@ -227,6 +227,9 @@ class DesignOptimum:
     bounds: dict = field(default_factory=dict)
     margin: float = 0.05
     history: list = field(default_factory=list)
+    #: what ``inverse_gsn_mm`` holds: ``"gsn"`` (1/GSN) or ``"calibrated"`` (the calibrated
+    #: prediction 1000/Gamma of :mod:`linsys.calibrated_gsn`)
+    objective: str = "gsn"
 
 
 class DesignProblem:
@@ -259,10 +262,10 @@ class DesignProblem:
         """The walker of a design (the same nominal gait, the design's own swing leg and policy)."""
         return self.design.walker(dict(zip(self.names, map(float, values))))
 
-    def evaluate(self, values) -> Evaluation:
-        key = tuple(np.round(np.asarray(values, float), 15))
-        if key in self._cache:
-            return self._cache[key]
+    def linearization(self, values):
+        """The design's fixed point and step derivatives: ``(v*, T*, y, J, H, dp, residual)``, with
+        ``y, J, H`` the outputs, their Jacobian and its derivative (:mod:`symbolic.sensitivity`)
+        at ``v*`` and ``dp`` the step map's parameters' derivatives (n_p x n_design)."""
         walker, p, p_jacobian, designing = self.design.p_vector(dict(zip(self.names, map(float, values))))
         self.step_map_evaluations += designing
         v, T = walker.nominal_state, walker.nominal_step_time
@@ -280,8 +283,16 @@ class DesignProblem:
             if residual < 1e-12:
                 break
             v = v - np.linalg.solve(J[nxt, :n_v] - np.eye(n_v), r)
+        return v, T, y, J, H, p_jacobian(J, S.index, y), residual
+
+    def evaluate(self, values) -> Evaluation:
+        key = tuple(np.round(np.asarray(values, float), 15))
+        if key in self._cache:
+            return self._cache[key]
+        v, T, y, J, H, dp, residual = self.linearization(values)
+        S = self.sensitivity
+        n_v, nxt = S.n_v, S.index["next_state"]
         A = J[nxt, :n_v]
-        dp = p_jacobian(J, S.index, y)            # (n_p, n_design)
         system = self._system(v, y, J, T)
         nominal = np.array(system.nominal)
         derivatives = []
@@ -357,7 +368,7 @@ class DesignProblem:
 
 def optimize_design(parameters=None, names=("retraction_speed",), start=None, bounds=None, margin: float = 0.05,
                     disturbances=PAPER_DISTURBANCES, indicators=PAPER_INDICATORS, max_iterations: int = 40,
-                    model: str = "simple") -> DesignOptimum:
+                    model: str = "simple", objective: str = "gsn", calibration=None) -> DesignOptimum:
     """Maximize 1/GSN of a walker over the design parameters ``names``.
 
     Parameters
@@ -377,10 +388,23 @@ def optimize_design(parameters=None, names=("retraction_speed",), start=None, bo
     model : str
         ``"simple"`` (prescribed swing leg) or ``"spring"`` (the sprung swing leg of
         :mod:`symbolic.spring_swing_walker`).
+    objective : str
+        ``"gsn"``: maximize 1/GSN; ``"calibrated"``: maximize the calibrated prediction
+        1000/Gamma [mm] of :mod:`linsys.calibrated_gsn` at the thresholds of ``calibration``
+        (its :class:`~linsys.calibrated_gsn.Calibration`, held fixed; the disturbances and
+        indicators are then the calibration's).
     """
     if not 0.0 <= margin < 1.0:
         raise DesignError(f"margin must lie in [0, 1), got {margin!r}")
-    problem = DesignProblem(parameters, names, disturbances, indicators, model)
+    kind = objective        # (the name is taken below by SLSQP's objective function)
+    if objective == "gsn":
+        problem = DesignProblem(parameters, names, disturbances, indicators, model)
+    elif objective == "calibrated":
+        from .calibrated_gsn import calibrated_design_problem
+
+        problem = calibrated_design_problem(parameters, names, calibration, model)
+    else:
+        raise DesignError(f"unknown objective {objective!r}; choose gsn or calibrated")
     x0 = problem.start()
     for k, v in (start or {}).items():
         if k not in problem.names:
@@ -428,7 +452,7 @@ def optimize_design(parameters=None, names=("retraction_speed",), start=None, bo
         multipliers=[[float(z.real), float(z.imag)] for z in best.multipliers],
         jacobian_evaluations=problem.jacobian_evaluations, step_map_evaluations=problem.step_map_evaluations,
         success=bool(result.success), message=str(result.message), seconds=time.perf_counter() - t0,
-        bounds=box, margin=margin, history=history)
+        bounds=box, margin=margin, history=history, objective=kind)
 
 
 def _parse_values(text: str) -> dict:
@@ -463,8 +487,13 @@ def main(argv=None) -> int:
                              "the optimum) and report the sweep's best")
     parser.add_argument("--figure", type=Path, default=None, metavar="PNG",
                         help="two design parameters: draw 1/GSN over their bounds with the optimizer's path")
+    parser.add_argument("--objective", choices=("gsn", "calibrated"), default="gsn",
+                        help="gsn: maximize 1/GSN; calibrated: the calibrated prediction of linsys.calibrated_gsn, "
+                             "its thresholds calibrated at the start design and recalibrated at each optimum (gsn)")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args(argv)
+    if args.objective == "calibrated":
+        return _calibrated_main(parser, args)
     try:
         names = tuple(n.strip() for n in (args.parameters or MODEL_PARAMETERS[args.model][0]).split(",")
                       if n.strip())
@@ -508,6 +537,38 @@ def main(argv=None) -> int:
         s = report["sweep"]
         print(f"the sweep it replaces: {s['points']} values of {names[0]}, best {s['best_value']:+.5f} with "
               f"1/GSN {s['best_inverse_gsn_mm']:.4f} mm, {s['jacobian_evaluations']} Jacobians")
+    return 0
+
+
+def _calibrated_main(parser, args) -> int:
+    """``--objective calibrated``: rounds of calibration and SLSQP (linsys.calibrated_gsn)."""
+    from .calibrated_gsn import optimize_calibrated
+
+    if args.model != "simple" or (args.parameters and set(n.strip() for n in args.parameters.split(","))
+                                  != {"retraction_speed", "push_off_gain"}):
+        parser.error("--objective calibrated optimizes the simple walker over retraction_speed,push_off_gain")
+    try:
+        bounds = {}
+        for item in filter(None, (s.strip() for s in args.bounds.split(","))):
+            name, _, rng = item.partition("=")
+            low, _, high = rng.partition(":")
+            bounds[name.strip()] = (float(low), float(high))
+        result = optimize_calibrated(start=_parse_values(args.start) or None, bounds=bounds or None,
+                                     margin=args.margin, parameters=_parse_values(args.set) or None)
+    except (ValueError, TypeError) as exc:
+        parser.error(str(exc))
+    if args.json:
+        json.dump(asdict(result), sys.stdout, indent=2)
+        print()
+        return 0
+    print(f"optimum of the calibrated prediction over retraction_speed, push_off_gain "
+          f"({len(result.rounds)} calibration rounds, {result.seconds:.1f} s):")
+    for n, v in result.parameters.items():
+        print(f"  {n:<18} {v:+.5f}")
+    print(f"  predicted          {result.predicted_mm:.4f} mm")
+    for mode, t, r in zip(result.calibration["modes"], result.calibration["thresholds"],
+                          result.calibration["relative"]):
+        print(f"  threshold {mode['name']:<9}{mode['indicator']:>18} {t:.5g} ({r:.3f} of nominal)")
     return 0
 
 

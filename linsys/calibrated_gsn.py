@@ -1,0 +1,617 @@
+"""A calibrated Gait Sensitivity Norm: every failure mode, thresholds from the nonlinear walker.
+
+The paper's GSN (section V) weights one indicator, the step time, by an assumed failure
+deviation (0.2 T*), and combines indicators as a root sum of squares.  Once the push-off
+depends on the state (:mod:`symbolic.push_off`) that stops predicting the actual
+rejection: the falls that limit such designs are energy-deficit falls after step-ups and
+energy-surplus falls after the push-off has hit its lower bound (it cannot take energy
+out), and the linear step time hardly moves for either (docs/calibrated_gsn.md).
+
+**Failure modes.**  A :class:`FailureMode` is a gait indicator ``g`` (a scalar output
+of the step, linear in the step-to-step system), the side on which it fails (``side =
++1``: a fall when ``g`` rises above ``+tau``; ``-1``: below ``-tau``) and the single
+floor step that drives it there (``disturbance = +1`` a step-down, ``-1`` a step-up).
+The indicators (:data:`INDICATORS`) are functions of the named outputs of the step map:
+
+* ``step_time`` [sqrt(l/g)]: the step's duration;
+* ``kinetic_energy`` [M g l]: the kinetic energy just after heel strike, before the
+  push-off, ``K = thetadot-^2/2 - impact loss``; the push-off policy's input, so a
+  surplus ``dK > E0 / gain`` is a push-off at its lower bound;
+* ``push_off_energy`` [M g l]: the push-off itself;
+* ``mid_stance_margin`` [M g l]: the next step's energy above what the stance leg needs
+  to pass vertical, ``thetadot+^2/2 + cos(theta+ - gamma) - 1`` (0: a backward fall).
+
+The default modes (:data:`DEFAULT_MODES`) are those the validation kept: **forward**,
+an energy surplus after heel strike (``kinetic_energy``, above), calibrated on
+step-downs; and **backward**, a long step (``step_time``, above), calibrated on step-ups.
+
+**Calibration** (:func:`calibrate`).  From the fixed point the nonlinear walker takes one
+floor step ``h`` and then walks ``steps`` (40) steps on flat floor.  Bisection finds the
+smallest ``|h|`` of each sign at which it falls (to ``resolution`` = 1 um).  A mode's
+threshold is the largest deviation, on its failing side, that the linear step-to-step
+system predicts for its indicator in that critical trial:
+
+    tau = |h_crit| * max_k ( side * disturbance * r_k ),   r_0 = D, r_k = C A^(k-1) B
+
+(``r`` is the indicator's impulse response per metre of floor).  So tau is the smallest
+deviation of the indicator, as the linear system sees it, at which a single-disturbance
+trial falls: the nonlinear walker's own failure threshold, in the units the norm uses.
+A mode whose indicator never moves to its failing side, or whose walker survives
+``largest`` (0.1 m), gets ``tau = inf`` (it cannot fail).
+
+**The norm** (:func:`calibrated_norm`).  With the thresholds as output weights, channel
+``i`` of the weighted system ``(A, B, C_i / tau_i, D_i / tau_i)`` has the H2 norm
+``n_i`` [1/m] (python-control: the stationary standard deviation of ``g_i / tau_i`` per
+metre of white floor noise, from the Lyapunov solution ``P = A P A^T + B B^T``).  On a
+floor of standard deviation ``sigma`` each mode fails in a step with probability
+``Phi(-1 / (sigma n_i))`` (one-sided, Gaussian; exact for the linear system's stationary
+distribution).  Modes are disjoint events at the small probabilities that matter, so a
+step fails with probability ``p(sigma) = sum_i Phi(-1 / (sigma n_i))``.  A constant
+per-step failure probability ``p`` leaves a mean completed fraction
+``F(p) = (1 - p)(1 - (1 - p)^N) / (N p)`` of ``N`` steps; the actual rejection is the
+size where ``F = 0.975`` (:mod:`linsys.rejection`), i.e. ``p = p*`` (6.28e-4 for
+N = 80, ``z* = Phi^-1(1 - p*) = 3.226``).  The predicted rejection is the size ``2 sigma``
+at which ``p(sigma) = p*``, and the **calibrated norm** is its reciprocal
+``Gamma = 1 / (2 sigma)`` [1/m]: ``1000 / Gamma`` is the prediction in mm, as ``1/GSN``
+is the paper's.  With one mode, ``Gamma = z* n / 2``: a weighted H2 norm, exact; with
+several it is a soft maximum over the modes (not their root sum of squares, which
+would count one fall several times), dominated by the mode closest to failing.
+
+**Gradient** (:func:`calibrated_norm_gradient`).  ``p(sigma; n) = p*`` defines sigma; with
+``u_i = 1 / (sigma n_i)``, ``dsigma = -sum_i phi(u_i) u_i dn_i / n_i / (sum_i phi(u_i) u_i / sigma)``,
+and ``dn_i`` from the derivative of the Lyapunov equation with the adjoint
+``Q_i = A^T Q_i A + c_i^T c_i`` (as :func:`linsys.gait_sensitivity.gsn_gradient`).  The
+thresholds are held at their calibration; :func:`optimize_calibrated` recalibrates at
+each optimum and optimizes again until the thresholds settle.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import control
+import numpy as np
+from scipy.optimize import brentq
+from scipy.stats import norm as gaussian
+
+from .gait_sensitivity import UnstableGait
+from .rejection import TARGET_FRACTION
+
+#: steps of a random-floor trial, as in the paper's actual rejection
+TRIAL_STEPS = 80
+#: steps a single-disturbance calibration trial walks after its floor step
+CALIBRATION_STEPS = 40
+#: the largest single floor step tried [m]; no fall up to it: the mode cannot fail
+LARGEST_STEP = 0.1
+#: the critical floor step is located to this [m]
+RESOLUTION = 1e-6
+
+
+class NotCalibrated(ValueError):
+    """A walker whose failure modes are not calibrated (the realistic walker, for now)."""
+
+
+# --------------------------------------------------------------------------- indicators
+def _scalar(name):
+    """An indicator that is one named output of the step."""
+    def f(y, index, gamma):
+        i = index[name].start
+        grad = np.zeros(len(y))
+        grad[i] = 1.0
+        return float(y[i]), grad, np.zeros((len(y), len(y)))
+    return f
+
+
+def _kinetic_energy(y, index, gamma):
+    """``K = thetadot-^2 / 2 - impact loss`` (M = l = 1)."""
+    r, loss = index["stance_rate"].start, index["impact_energy_loss"].start
+    grad = np.zeros(len(y))
+    hess = np.zeros((len(y), len(y)))
+    grad[r], grad[loss], hess[r, r] = y[r], -1.0, 1.0
+    return float(0.5 * y[r] ** 2 - y[loss]), grad, hess
+
+
+def _mid_stance_margin(y, index, gamma):
+    """The next state's energy above the stance leg's at vertical, at rest (M g l)."""
+    th, thd = index["next_state"].start, index["next_state"].start + 1
+    grad = np.zeros(len(y))
+    hess = np.zeros((len(y), len(y)))
+    grad[th], grad[thd] = -math.sin(y[th] - gamma), y[thd]
+    hess[th, th], hess[thd, thd] = -math.cos(y[th] - gamma), 1.0
+    return float(0.5 * y[thd] ** 2 + math.cos(y[th] - gamma) - 1.0), grad, hess
+
+
+#: name -> (function of the step's outputs: value, gradient and Hessian over them; unit)
+INDICATORS = {
+    "step_time": (_scalar("step_time"), "sqrt(l/g)"),
+    "kinetic_energy": (_kinetic_energy, "M g l"),
+    "push_off_energy": (_scalar("push_off_energy"), "M g l"),
+    "mid_stance_margin": (_mid_stance_margin, "M g l"),
+}
+#: the outputs every indicator needs from a step map
+REQUIRED_OUTPUTS = ("next_state", "step_time", "stance_rate", "impact_energy_loss", "push_off_energy")
+
+
+@dataclass(frozen=True)
+class FailureMode:
+    """A way to fall: an indicator, its failing side and the floor step that provokes it.
+
+    Attributes
+    ----------
+    name : str
+        ``"forward"``, ``"backward"``, ...
+    indicator : str
+        One of :data:`INDICATORS`.
+    side : int
+        +1: a fall when the indicator rises above ``+threshold``; -1: below ``-threshold``.
+    disturbance : int
+        +1: calibrated on step-downs; -1: on step-ups.
+    rule : str
+        ``"floor_step"``: the threshold from the critical single floor step (the module
+        docstring); ``"zero"``: the indicator's own zero, ``tau = |nominal|`` (the
+        mid-stance margin: the step map's backward-fall test is the margin reaching 0);
+        ``"weaker_side"``: the floor-step threshold if this mode's side is the walker's
+        weaker one (its critical floor step is no larger than the other sign's), else the
+        larger of the floor-step threshold and the indicator's zero (module docstring).
+    """
+
+    name: str
+    indicator: str
+    side: int
+    disturbance: int
+    rule: str = "floor_step"
+
+    def __post_init__(self):
+        if self.indicator not in INDICATORS:
+            raise ValueError(f"unknown indicator {self.indicator!r}; choose from {', '.join(INDICATORS)}")
+        if self.side not in (-1, 1) or self.disturbance not in (-1, 1):
+            raise ValueError(f"side and disturbance of mode {self.name!r} must be +1 or -1")
+        if self.rule not in RULES:
+            raise ValueError(f"threshold rule of mode {self.name!r} must be one of {', '.join(RULES)}, "
+                             f"got {self.rule!r}")
+
+
+RULES = ("floor_step", "zero", "weaker_side")
+DEFAULT_MODES = (
+    FailureMode("forward", "kinetic_energy", +1, +1),                      # a surplus the push-off cannot remove
+    FailureMode("backward", "mid_stance_margin", -1, -1, "weaker_side"),   # too little energy to pass vertical
+)
+#: the other candidates the validation compared (docs/calibrated_gsn.md)
+CANDIDATE_MODES = DEFAULT_MODES + (
+    FailureMode("forward_step_time", "step_time", -1, +1),
+    FailureMode("push_off_bound", "push_off_energy", -1, +1),
+    FailureMode("backward_margin_floor_step", "mid_stance_margin", -1, -1),
+    FailureMode("backward_margin_zero", "mid_stance_margin", -1, -1, "zero"),
+    FailureMode("backward_step_time", "step_time", +1, -1),
+)
+MODES_BY_NAME = {m.name: m for m in CANDIDATE_MODES}
+
+
+def parse_modes(text: str) -> tuple:
+    """``"forward,backward_margin"`` -> FailureModes by name (:data:`CANDIDATE_MODES`)."""
+    out = []
+    for name in filter(None, (s.strip() for s in text.split(","))):
+        if name not in MODES_BY_NAME:
+            raise ValueError(f"unknown failure mode {name!r}; choose from {', '.join(MODES_BY_NAME)}")
+        out.append(MODES_BY_NAME[name])
+    if not out:
+        raise ValueError(f"no failure mode in {text!r}")
+    return tuple(out)
+
+
+def _check_walker(walker):
+    index = getattr(getattr(walker, "_map", None), "output_index", None)
+    if index is None or any(name not in index for name in REQUIRED_OUTPUTS) or len(walker.state_names) != 2:
+        raise NotCalibrated(f"the failure modes of the {getattr(walker, 'name', type(walker).__name__)} walker are "
+                            "not yet calibrated: the calibrated GSN needs the simple walker's step outputs "
+                            f"({', '.join(REQUIRED_OUTPUTS)})")
+    return index
+
+
+def indicator_rows(y, J, index, gamma, names) -> np.ndarray:
+    """Each indicator's Jacobian row ``grad f(y) . J`` (rows of ``J``: the step's outputs)."""
+    return np.vstack([INDICATORS[n][0](y, index, gamma)[1] @ J for n in names])
+
+
+def indicator_values(y, index, gamma, names) -> np.ndarray:
+    return np.array([INDICATORS[n][0](y, index, gamma)[0] for n in names])
+
+
+@dataclass(frozen=True)
+class ModeSystem:
+    """The step-to-step system with one output per mode (unweighted): floor height in metres.
+
+    ``A (2, 2)``, ``B (2, 1)`` per metre, ``C (m, 2)``, ``D (m, 1)`` per metre, each row
+    the mode's indicator in its own unit; ``nominal``: the indicators' nominal values."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    modes: tuple
+    nominal: np.ndarray
+
+    def impulse_response(self, steps: int = CALIBRATION_STEPS) -> np.ndarray:
+        """``(m, steps + 1)``: each indicator's response to 1 m of floor step (eq. 6)."""
+        out = [self.D[:, 0]]
+        x = self.B[:, 0].copy()
+        for _ in range(steps):
+            out.append(self.C @ x)
+            x = self.A @ x
+        return np.array(out).T
+
+    def weighted(self, thresholds) -> tuple:
+        w = 1.0 / np.asarray(thresholds, dtype=float)
+        return self.A, self.B, self.C * w[:, None], self.D * w[:, None]
+
+    def statespace(self, thresholds) -> control.StateSpace:
+        """python-control system whose outputs are each indicator over its threshold."""
+        return control.ss(*self.weighted(thresholds), dt=True)
+
+
+def mode_system(walker, fixed_point, modes=DEFAULT_MODES) -> ModeSystem:
+    """:class:`ModeSystem` of ``walker`` at ``fixed_point`` (the simple walker's outputs)."""
+    index = _check_walker(walker)
+    step = fixed_point.step
+    names = [m.indicator for m in modes]
+    gamma = walker.parameters.slope
+    rows = indicator_rows(step.values, step.jacobian, index, gamma, names)
+    nxt = step.jacobian[index["next_state"]]
+    L = walker.length_unit
+    return ModeSystem(A=nxt[:, :-1].copy(), B=nxt[:, -1:] / L, C=rows[:, :-1], D=rows[:, -1:] / L,
+                      modes=tuple(modes), nominal=indicator_values(step.values, index, gamma, names))
+
+
+# --------------------------------------------------------------------------- calibration
+def single_disturbance_trial(walker, start, floor_step: float, steps: int = CALIBRATION_STEPS):
+    """One floor step ``floor_step`` [model length] from ``start``, then flat floor: the Fall or None."""
+    v = start
+    for k in range(steps):
+        result = walker.step(v, floor_step if k == 0 else 0.0)
+        if result.fell:
+            return k, result
+        v = result.next_state
+    return steps, None
+
+
+def critical_floor_step(walker, start, sign: int, steps: int = CALIBRATION_STEPS, largest: float = LARGEST_STEP,
+                        resolution: float = RESOLUTION) -> dict:
+    """The smallest single floor step of ``sign`` [m] (+1 down, -1 up) that makes the walker fall.
+
+    Returns ``{"floor_step_m", "fall_kind", "fall_step"}`` (``floor_step_m`` None when it
+    survives ``largest``)."""
+    L = walker.length_unit
+    hi = sign * largest
+    done, fall = single_disturbance_trial(walker, start, hi / L, steps)
+    if fall is None:
+        return {"floor_step_m": None, "fall_kind": None, "fall_step": None}
+    lo = 0.0
+    while abs(hi - lo) > resolution:      # the walker copes at lo and falls at hi
+        mid = 0.5 * (lo + hi)
+        if single_disturbance_trial(walker, start, mid / L, steps)[1] is None:
+            lo = mid
+        else:
+            hi = mid
+    done, fall = single_disturbance_trial(walker, start, hi / L, steps)
+    return {"floor_step_m": float(hi), "fall_kind": fall.kind.value, "fall_step": int(done)}
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Thresholds of the failure modes of one design, and how each was found.
+
+    Attributes
+    ----------
+    modes : tuple of FailureMode
+    thresholds : ndarray
+        Per mode, the indicator deviation at which the walker falls [the indicator's unit].
+    relative : ndarray
+        The thresholds over the indicators' nominal values.
+    critical : dict
+        Per disturbance sign (``"down"``, ``"up"``): the critical floor step [m], the fall's
+        kind and the step it happened in.
+    peaks : ndarray
+        Per mode, the largest failing-side impulse response per metre of floor step.
+    steps : int
+        Steps of a calibration trial.
+    """
+
+    modes: tuple
+    thresholds: np.ndarray
+    relative: np.ndarray
+    critical: dict
+    peaks: np.ndarray
+    steps: int = CALIBRATION_STEPS
+
+    def as_dict(self) -> dict:
+        return {"modes": [asdict(m) for m in self.modes], "thresholds": [float(t) for t in self.thresholds],
+                "relative": [float(t) for t in self.relative], "critical": self.critical,
+                "peaks": [float(p) for p in self.peaks], "steps": self.steps}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Calibration":
+        return cls(modes=tuple(FailureMode(**m) for m in d["modes"]), thresholds=np.array(d["thresholds"], float),
+                   relative=np.array(d["relative"], float), critical=d["critical"],
+                   peaks=np.array(d["peaks"], float), steps=d.get("steps", CALIBRATION_STEPS))
+
+
+def calibrate(walker, fixed_point, modes=DEFAULT_MODES, steps: int = CALIBRATION_STEPS,
+              largest: float = LARGEST_STEP, resolution: float = RESOLUTION) -> Calibration:
+    """Each mode's threshold from single-disturbance trials of the nonlinear walker (module docstring)."""
+    system = mode_system(walker, fixed_point, modes)
+    response = system.impulse_response(steps)
+    critical = {}
+    both = any(m.rule == "weaker_side" for m in modes)
+    for sign, label in ((1, "down"), (-1, "up")):
+        if both or any(m.disturbance == sign for m in modes):
+            critical[label] = critical_floor_step(walker, fixed_point.state, sign, steps, largest, resolution)
+    thresholds, peaks = [], []
+    for k, mode in enumerate(modes):
+        crit = critical["down" if mode.disturbance > 0 else "up"]
+        peak = float(np.max(mode.side * mode.disturbance * response[k]))
+        peaks.append(peak)
+        h = crit["floor_step_m"]
+        floor_step = abs(h) * peak if (h is not None and peak > 0) else math.inf
+        zero = abs(float(system.nominal[k]))
+        if mode.rule == "zero":
+            thresholds.append(zero)
+        elif mode.rule == "floor_step":
+            thresholds.append(floor_step)
+        else:
+            other = critical["up" if mode.disturbance > 0 else "down"]["floor_step_m"]
+            weaker = h is not None and (other is None or abs(h) <= abs(other))
+            thresholds.append(zero if not math.isfinite(floor_step) else
+                              floor_step if weaker else max(zero, floor_step))
+    thresholds = np.array(thresholds)
+    return Calibration(tuple(modes), thresholds, thresholds / np.abs(system.nominal), critical, np.array(peaks),
+                       steps)
+
+
+# --------------------------------------------------------------------------- the norm
+def failure_probability(steps: int = TRIAL_STEPS, target: float = TARGET_FRACTION) -> float:
+    """``p*``: the constant per-step failure probability at which ``steps``-step trials complete
+    a mean fraction ``target`` of their steps (``F(p) = (1-p)(1-(1-p)^N)/(N p)``)."""
+    def fraction(p):
+        return (1 - p) * (1 - (1 - p) ** steps) / (steps * p) - target
+    return float(brentq(fraction, 1e-12, 1 - 1e-12, xtol=1e-16, rtol=1e-14))
+
+
+def _lyapunov(A, B):
+    if float(np.max(np.abs(np.linalg.eigvals(A)))) >= 1.0:
+        raise UnstableGait("spectral radius >= 1: the H2 norms are infinite")
+    P = control.dlyap(A, B @ B.T)
+    return 0.5 * (P + P.T)
+
+
+def channel_norms(A, B, C, D) -> np.ndarray:
+    """The H2 norm of every output channel of ``(A, B, C, D)`` (the stationary standard
+    deviation of each output per unit white input)."""
+    P = _lyapunov(A, B)
+    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", C, P, C) + np.sum(D * D, axis=1), 0.0))
+
+
+@dataclass(frozen=True)
+class CalibratedNorm:
+    """The calibrated norm of one design.
+
+    Attributes
+    ----------
+    value : float            Gamma [1/m]
+    predicted_mm : float     1000 / Gamma: the predicted rejection (2 sigma) [mm]
+    channel_norms : ndarray  per mode, the H2 norm of indicator / threshold [1/m]
+    shares : ndarray         per mode, its part of the failure probability at the prediction
+    p_star : float
+    """
+
+    value: float
+    predicted_mm: float
+    channel_norms: np.ndarray
+    shares: np.ndarray
+    p_star: float
+
+    @property
+    def limiting(self) -> int:
+        """Index of the mode that fails most often at the predicted size."""
+        return int(np.argmax(self.shares))
+
+
+def _solve_sigma(n, p_star):
+    """The sigma [m] with ``sum_i Phi(-1/(sigma n_i)) = p*``."""
+    n = np.asarray(n, dtype=float)
+    active = n[n > 0]
+    if active.size == 0:
+        return math.inf
+    z_star = gaussian.isf(p_star)
+    hi = 1.0 / (z_star * active.max())                        # the largest mode alone reaches p*
+    lo = 1.0 / (gaussian.isf(p_star / active.size) * active.max())
+
+    def excess(log_sigma):
+        return float(np.sum(gaussian.sf(1.0 / (math.exp(log_sigma) * active)))) - p_star
+
+    if active.size == 1 or excess(math.log(hi)) <= 0:
+        return hi                                             # one mode: sigma = 1 / (z* n), exactly
+    if excess(math.log(lo)) >= 0:
+        return lo
+    return math.exp(brentq(excess, math.log(lo), math.log(hi), xtol=1e-14, rtol=1e-14))
+
+
+def norm_from_channels(n, p_star) -> CalibratedNorm:
+    sigma = _solve_sigma(n, p_star)
+    n = np.asarray(n, dtype=float)
+    with np.errstate(divide="ignore"):
+        terms = np.where(n > 0, gaussian.sf(1.0 / (sigma * np.where(n > 0, n, 1.0))), 0.0)
+    value = 1.0 / (2.0 * sigma)
+    return CalibratedNorm(value, 1000.0 / value, n, terms / max(terms.sum(), 1e-300), p_star)
+
+
+def calibrated_norm(system: ModeSystem, thresholds, steps: int = TRIAL_STEPS) -> CalibratedNorm:
+    """Gamma of ``system`` with the given thresholds (module docstring); python-control
+    gives each weighted channel's H2 norm."""
+    ss = system.statespace(thresholds)
+    A, B, C, D = (np.asarray(m) for m in (ss.A, ss.B, ss.C, ss.D))
+    return norm_from_channels(channel_norms(A, B, C, D), failure_probability(steps))
+
+
+def calibrated_norm_gradient(A, B, C, D, derivatives, p_star) -> tuple:
+    """Gamma of the weighted system ``(A, B, C, D)`` (rows already over their thresholds) and its
+    derivatives; ``derivatives``: per parameter ``(dA, dB, dC, dD)`` of the same weighted matrices.
+
+    Returns ``(CalibratedNorm, dGamma / dparameter [1/m per unit])``."""
+    P = _lyapunov(A, B)
+    n = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", C, P, C) + np.sum(D * D, axis=1), 0.0))
+    result = norm_from_channels(n, p_star)
+    sigma = 1.0 / (2.0 * result.value)
+    active = n > 0
+    u = np.where(active, 1.0 / (sigma * np.where(active, n, 1.0)), 0.0)
+    weight = np.where(active, gaussian.pdf(u) * u, 0.0)
+    d_sigma_denominator = float(np.sum(weight)) / sigma
+    adjoints = [0.5 * (Q + Q.T) for Q in (control.dlyap(A.T, np.outer(C[i], C[i])) for i in range(len(n)))]
+    grads = []
+    for dA, dB, dC, dD in derivatives:
+        forcing = dA @ P @ A.T + A @ P @ dA.T + dB @ B.T + B @ dB.T
+        dn = np.zeros(len(n))
+        for i in range(len(n)):
+            if active[i]:
+                d_sq = np.trace(adjoints[i] @ forcing) + 2 * dC[i] @ P @ C[i] + 2 * dD[i] @ D[i]
+                dn[i] = 0.5 * d_sq / n[i]
+        d_sigma = -float(np.sum(np.where(active, weight * dn / np.where(active, n, 1.0), 0.0))) / d_sigma_denominator
+        grads.append(-d_sigma / (2 * sigma ** 2))
+    return result, np.array(grads)
+
+
+# --------------------------------------------------------------------------- one design
+def design_walker(retraction_speed: float, push_off_gain: float, parameters: dict | None = None):
+    from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
+
+    return SimpleWalker(SimpleWalkerParameters(**{**(parameters or {}), "retraction_speed": float(retraction_speed),
+                                                  "push_off_gain": float(push_off_gain)}))
+
+
+def predict(walker, fixed_point, modes=DEFAULT_MODES, calibration: Calibration | None = None,
+            steps: int = TRIAL_STEPS) -> tuple:
+    """``(Calibration, CalibratedNorm)`` of a walker at its fixed point (calibrating if not given)."""
+    calibration = calibration or calibrate(walker, fixed_point, modes)
+    return calibration, calibrated_norm(mode_system(walker, fixed_point, calibration.modes),
+                                        calibration.thresholds, steps)
+
+
+# --------------------------------------------------------------------------- design optimization
+def calibrated_design_problem(parameters=None, names=("retraction_speed", "push_off_gain"), calibration=None,
+                              model: str = "simple", steps: int = TRIAL_STEPS):
+    """A :class:`linsys.optimize.DesignProblem` whose objective is the calibrated prediction
+    ``1000 / Gamma`` [mm] (in its ``inverse_gsn_mm`` slot) with the exact gradient, at the
+    thresholds of ``calibration`` (held fixed)."""
+    from .optimize import DesignError, DesignProblem, Evaluation
+
+    if model != "simple":
+        raise DesignError(f"the calibrated norm is calibrated for the simple walker only, not {model!r}")
+    if calibration is None:
+        raise DesignError("the calibrated objective needs a calibration (linsys.calibrated_gsn.calibrate)")
+
+    class CalibratedDesignProblem(DesignProblem):
+        objective = "calibrated"
+
+        def __init__(self):
+            super().__init__(parameters, names, model=model)
+            self.calibration = calibration
+            self.p_star = failure_probability(steps)
+            self.weights = 1.0 / np.asarray(calibration.thresholds, dtype=float)
+
+        def evaluate(self, values) -> Evaluation:
+            key = ("calibrated",) + tuple(np.round(np.asarray(values, float), 15))
+            if key in self._cache:
+                return self._cache[key]
+            v, T, y, J, H, dp, residual = self.linearization(values)
+            S = self.sensitivity
+            n_v, nxt = S.n_v, S.index["next_state"]
+            index, gamma = S.index, self.base.parameters.slope
+            L = self.base.length_unit
+            names_ = [m.indicator for m in calibration.modes]
+            w = self.weights[:, None]
+            A = J[nxt, :n_v]
+            B = J[nxt, n_v:n_v + 1] / L
+            rows = indicator_rows(y, J[:, :n_v + 1], index, gamma, names_)
+            C, D = rows[:, :n_v] * w, rows[:, n_v:] / L * w
+            derivatives = []
+            for k in range(len(self.names)):
+                dv = np.linalg.solve(np.eye(n_v) - A, J[nxt, n_v + 1:] @ dp[:, k])
+                dJ = H[:, :, :n_v] @ dv + H[:, :, n_v:] @ dp[:, k]          # (n_y, n_z)
+                dy = J[:, :n_v] @ dv + J[:, n_v + 1:] @ dp[:, k]
+                d_rows = []
+                for name in names_:
+                    _, grad, hess = INDICATORS[name][0](y, index, gamma)
+                    d_rows.append(grad @ dJ[:, :n_v + 1] + (hess @ dy) @ J[:, :n_v + 1])
+                d_rows = np.vstack(d_rows)
+                derivatives.append((dJ[nxt, :n_v], dJ[nxt, n_v:n_v + 1] / L, d_rows[:, :n_v] * w,
+                                    d_rows[:, n_v:] / L * w))
+            multipliers = np.linalg.eigvals(A)
+            radius = float(np.max(np.abs(multipliers)))
+            radius_gradient = self._radius_gradient(A, [d[0] for d in derivatives])
+            try:
+                result, d_gamma = calibrated_norm_gradient(A, B, C, D, derivatives, self.p_star)
+                value, gradient = result.predicted_mm, -1000.0 * d_gamma / result.value ** 2
+            except UnstableGait:
+                value, gradient = 0.0, np.zeros(len(self.names))
+            out = Evaluation(np.asarray(values, float).copy(), value, gradient, multipliers, radius, radius_gradient,
+                             residual)
+            self._cache[key] = out
+            return out
+
+    return CalibratedDesignProblem()
+
+
+@dataclass
+class CalibratedOptimum:
+    """What :func:`optimize_calibrated` found."""
+
+    parameters: dict
+    predicted_mm: float
+    calibration: dict
+    rounds: list = field(default_factory=list)     #: per round: start, optimum, prediction, thresholds
+    seconds: float = 0.0
+
+
+def optimize_calibrated(start: dict | None = None, bounds: dict | None = None, margin: float = 0.05,
+                        modes=DEFAULT_MODES, rounds: int = 4, tolerance: float = 0.02, parameters=None,
+                        max_iterations: int = 40) -> CalibratedOptimum:
+    """Maximize the calibrated prediction over (retraction speed, push-off gain).
+
+    Each round calibrates the thresholds at the current design, maximizes ``1000/Gamma``
+    with them held (SLSQP with the exact gradient, :func:`linsys.optimize.optimize_design`),
+    and moves to that optimum; it stops when the thresholds change by less than
+    ``tolerance`` (relative) or after ``rounds``."""
+    import time
+
+    from symbolic.fixed_point import fixed_point
+
+    from .optimize import optimize_design
+
+    t0 = time.perf_counter()
+    names = ("retraction_speed", "push_off_gain")
+    x = {"retraction_speed": 0.0, "push_off_gain": 1.5, **(start or {})}
+    history, previous, optimum = [], None, None
+    for _ in range(rounds):
+        walker = design_walker(x["retraction_speed"], x["push_off_gain"], parameters)
+        calibration = calibrate(walker, fixed_point(walker), modes)
+        if previous is not None:
+            change = float(np.max(np.abs(calibration.thresholds / previous - 1)))
+            history[-1]["threshold_change"] = change
+            if change < tolerance:
+                break
+        optimum = optimize_design(None, names, start=x, bounds=bounds, margin=margin, objective="calibrated",
+                                  calibration=calibration, max_iterations=max_iterations)
+        history.append({"start": dict(x), "calibration": calibration.as_dict(), "optimum": optimum.parameters,
+                        "predicted_mm": optimum.inverse_gsn_mm, "success": optimum.success})
+        previous = calibration.thresholds
+        x = dict(optimum.parameters)
+    walker = design_walker(x["retraction_speed"], x["push_off_gain"], parameters)
+    fp = fixed_point(walker)
+    calibration, result = predict(walker, fp, modes)
+    return CalibratedOptimum(parameters=x, predicted_mm=result.predicted_mm, calibration=calibration.as_dict(),
+                             rounds=history, seconds=time.perf_counter() - t0)
+
+
+__all__ = ["FailureMode", "DEFAULT_MODES", "CANDIDATE_MODES", "INDICATORS", "Calibration", "CalibratedNorm",
+           "ModeSystem", "NotCalibrated", "calibrate", "calibrated_norm", "calibrated_norm_gradient",
+           "channel_norms", "critical_floor_step", "failure_probability", "mode_system", "optimize_calibrated",
+           "parse_modes", "predict", "calibrated_design_problem"]

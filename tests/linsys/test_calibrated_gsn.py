@@ -1,0 +1,157 @@
+"""The calibrated GSN (issue 17): failure modes with thresholds from the nonlinear walker, a
+norm that predicts the actual rejection once the push-off depends on the state, its exact
+gradient and the validation command."""
+import json
+import math
+import subprocess
+import sys
+
+import control
+import numpy as np
+import pytest
+from scipy.stats import norm as gaussian
+
+from linsys.calibrated_gsn import (DEFAULT_MODES, NotCalibrated, calibrate, calibrated_design_problem,
+                                   calibrated_norm, critical_floor_step, design_walker, failure_probability,
+                                   mode_system, norm_from_channels, predict, single_disturbance_trial)
+from linsys.optimize import optimize_design
+from linsys.validate_gsn import parse_designs, validate
+from symbolic.fixed_point import fixed_point
+
+
+@pytest.fixture(scope="module")
+def high_gain():
+    """The design the paper's norm gets most wrong (1/GSN 74.8 mm, actual 14.8 mm)."""
+    walker = design_walker(0.05, 2.37)
+    return walker, fixed_point(walker)
+
+
+def test_the_failure_probability_matches_the_rejections_completed_fraction():
+    p = failure_probability(80)
+    assert p == pytest.approx(6.2753e-4, rel=1e-4)
+    assert (1 - p) * (1 - (1 - p) ** 80) / (80 * p) == pytest.approx(0.975, abs=1e-12)
+
+
+def test_one_mode_is_a_weighted_h2_norm_and_several_a_soft_maximum():
+    p = failure_probability(80)
+    z = gaussian.isf(p)
+    assert norm_from_channels([200.0], p).value == pytest.approx(z * 200.0 / 2, rel=1e-10)
+    both = norm_from_channels([200.0, 150.0], p).value
+    # above the largest mode alone, below twice the failure probability's worth (not an RSS)
+    assert z * 200 / 2 < both < gaussian.isf(p / 2) * 200 / 2
+    assert both < math.hypot(200.0, 150.0) * z / 2
+    assert norm_from_channels([200.0, 1e-3], p).value == pytest.approx(z * 200 / 2, rel=1e-9)
+
+
+def test_channel_norms_are_python_controls(high_gain):
+    walker, fp = high_gain
+    cal = calibrate(walker, fp)
+    system = mode_system(walker, fp, cal.modes)
+    ss = system.statespace(cal.thresholds)
+    result = calibrated_norm(system, cal.thresholds)
+    for i in range(len(cal.modes)):
+        assert result.channel_norms[i] == pytest.approx(float(control.norm(ss[i, 0], p=2)), rel=1e-9)
+
+
+def test_calibration_is_reproducible_and_brackets_the_fall(high_gain):
+    walker, fp = high_gain
+    first, second = calibrate(walker, fp), calibrate(walker, fp)
+    assert np.array_equal(first.thresholds, second.thresholds)
+    assert first.critical == second.critical
+    down = first.critical["down"]["floor_step_m"]
+    # the walker falls at the critical step-down and copes 2 um below it
+    assert single_disturbance_trial(walker, fp.state, down)[1] is not None
+    assert single_disturbance_trial(walker, fp.state, down - 2e-6)[1] is None
+    # the threshold is the critical step times the indicator's peak linear response
+    assert first.thresholds[0] == pytest.approx(abs(down) * first.peaks[0], rel=1e-12)
+    # the forward (energy surplus) threshold: the push-off has long hit its lower bound
+    # (E0 / gain = 0.42 E0 of kinetic-energy surplus) when the walker falls
+    E0 = fp.step.output("push_off_energy")
+    assert first.thresholds[0] > E0 / 2.37
+
+
+def test_the_backward_threshold_is_the_margin_unless_step_ups_are_the_weaker_side(high_gain):
+    walker, fp = high_gain
+    cal = calibrate(walker, fp)
+    margin = walker.energy(fp.state) - 1.0
+    assert abs(cal.critical["up"]["floor_step_m"]) > cal.critical["down"]["floor_step_m"]
+    assert cal.thresholds[1] >= margin - 1e-15              # the walker's own backward-fall test
+    slow = design_walker(0.2, 2.0)                           # falls from smaller step-ups than step-downs
+    gait = fixed_point(slow)
+    weak = calibrate(slow, gait)
+    assert abs(weak.critical["up"]["floor_step_m"]) < weak.critical["down"]["floor_step_m"]
+    assert weak.thresholds[1] == pytest.approx(abs(weak.critical["up"]["floor_step_m"]) * weak.peaks[1], rel=1e-12)
+    assert weak.thresholds[1] < slow.energy(gait.state) - 1.0
+
+
+def test_a_walker_that_never_falls_gets_an_infinite_threshold(high_gain):
+    walker, fp = high_gain
+    assert critical_floor_step(walker, fp.state, +1, largest=0.005)["floor_step_m"] is None
+
+
+def test_the_realistic_walker_is_not_calibrated():
+    class Other:
+        name = "realistic"
+        state_names = tuple("abcdefgh")
+    with pytest.raises(NotCalibrated):
+        mode_system(Other(), None)
+
+
+def test_the_calibrated_gradient_matches_central_differences(high_gain):
+    walker, fp = high_gain
+    cal = calibrate(walker, fp)
+    problem = calibrated_design_problem(calibration=cal)
+    h = 1e-5
+    for x in (np.array([0.05, 2.0]), np.array([-0.2, 0.5])):
+        e = problem.evaluate(x)
+        fd = np.array([(problem.evaluate(x + h * d).inverse_gsn_mm - problem.evaluate(x - h * d).inverse_gsn_mm)
+                       / (2 * h) for d in np.eye(2)])
+        assert e.gradient == pytest.approx(fd, rel=1e-5, abs=1e-6)
+    # and the value is the analysis chain's own
+    assert problem.evaluate([0.05, 2.37]).inverse_gsn_mm == pytest.approx(predict(walker, fp, calibration=cal)[1]
+                                                                        .predicted_mm, rel=1e-5)
+
+
+def test_the_optimizer_takes_the_calibrated_objective(high_gain):
+    walker, fp = high_gain
+    cal = calibrate(walker, fp)
+    opt = optimize_design(None, ("retraction_speed", "push_off_gain"), start={"retraction_speed": 0.05,
+                                                                               "push_off_gain": 2.37},
+                          objective="calibrated", calibration=cal, max_iterations=15)
+    assert opt.objective == "calibrated"
+    assert opt.inverse_gsn_mm >= predict(walker, fp, calibration=cal)[1].predicted_mm - 1e-9
+
+
+def test_the_calibrated_norm_predicts_where_the_papers_fails():
+    """A small design set: retraction alone and state-dependent push-offs up to the GSN's optimum."""
+    designs = ((-0.35, 0.0), (-0.2, -0.5), (0.05, 0.0), (0.0, 1.0), (0.05, 2.37), (0.1, 2.3))
+    result = validate(designs, trials=60, bootstrap=50, tolerance_mm=0.05)
+    assert result["designs_stable"] == len(designs)
+    assert result["r2_calibrated"] >= 0.9
+    assert result["r2_calibrated"] > result["r2_paper"]
+    lo, hi = result["ratio_calibrated"]
+    assert 0.7 <= lo and hi <= 1.4
+    assert result["ratio_paper"][1] > 3       # 1/GSN at the high-gain designs
+    assert {"model", "criterion", "designs", "r2_paper", "r2_calibrated"} <= set(result)
+    assert set(result["designs"][0]) >= {"retraction_speed", "push_off_gain", "inverse_gsn_mm", "predicted_mm",
+                                         "actual_rejection_mm", "ci_mm"}
+
+
+def test_the_command(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "linsys.validate_gsn", "--model", "realistic"],
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and "not yet calibrated" in out.stderr
+    out = subprocess.run([sys.executable, "-m", "linsys.validate_gsn", "--designs=-0.35:0,-0.35:1", "--trials",
+                          "20", "--bootstrap", "20", "--tolerance", "0.1", "--json", "--figure",
+                          str(tmp_path / "v.png")], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert [d["retraction_speed"] for d in result["designs"]] == [-0.35]     # -0.35:1 is unstable
+    assert result["unstable"][0]["push_off_gain"] == 1.0
+    assert (tmp_path / "v.png").exists()
+    with pytest.raises(Exception):
+        parse_designs("0.1")
+
+
+def test_default_modes_are_forward_and_backward():
+    assert [m.name for m in DEFAULT_MODES] == ["forward", "backward"]
