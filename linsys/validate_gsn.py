@@ -262,6 +262,51 @@ def figure(result: dict, path: Path) -> Path:
     return save_figure(fig, path, dpi=130)
 
 
+def design_plane(points: int = 21, margin: float = 0.05, modes=("forward", "backward")) -> dict:
+    """1/GSN and the calibrated prediction (each design calibrated) over :data:`SPACE`, on a
+    ``points`` x ``points`` grid; None where a multiplier lies outside ``1 - margin``."""
+    from .optimize import DesignProblem
+
+    problem = DesignProblem(None, tuple(SPACE))
+    speeds = np.linspace(*SPACE["retraction_speed"], points)
+    gains = np.linspace(*SPACE["push_off_gain"], points)
+    paper = np.full((points, points), np.nan)
+    calibrated = np.full((points, points), np.nan)
+    for i, g in enumerate(gains):
+        for j, v in enumerate(speeds):
+            e = problem.evaluate([v, g])
+            if e.radius < 1 - margin:
+                paper[i, j] = e.inverse_gsn_mm
+                calibrated[i, j] = prediction(float(v), float(g), modes)["predicted_mm"]
+    return {"speeds": speeds.tolist(), "gains": gains.tolist(), "inverse_gsn_mm": paper.tolist(),
+            "predicted_mm": calibrated.tolist(), "margin": margin}
+
+
+def plane_figure(plane: dict, path: Path, marks: dict | None = None) -> Path:
+    """Both norms over the design plane side by side; ``marks``: {label: (speed, gain)}."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .figures import save_figure
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    for ax, key, label in ((axes[0], "inverse_gsn_mm", "paper: 1/GSN [mm]"),
+                           (axes[1], "predicted_mm", "calibrated: 1000/Gamma [mm]")):
+        Z = np.array(plane[key], dtype=float)
+        mesh = ax.contourf(plane["speeds"], plane["gains"], np.minimum(Z, 40), levels=24, cmap="viridis")
+        fig.colorbar(mesh, ax=ax, label=label + " (clipped at 40)")
+        for name, (v, g) in (marks or {}).items():
+            ax.plot([v], [g], "*" if "optimum" in name else "o", ms=9, mec="w", label=name)
+        ax.set_xlabel("normalized retraction speed")
+        ax.set_ylabel("push-off gain")
+        ax.set_title(label.split(":")[0] + f" (multipliers inside {1 - plane['margin']:g})", fontsize=9)
+        if marks:
+            ax.legend(fontsize=7, loc="lower right")
+    return save_figure(fig, path, dpi=130)
+
+
 def print_table(result: dict) -> None:
     print(f"simple walker, {result['trials']} trials of {result['steps']} steps, seed {result['seed']}, "
           f"criterion {result['criterion']}, modes {', '.join(result['modes'])}")
@@ -309,6 +354,8 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=None, help="local Dask workers (in this process)")
     parser.add_argument("--out", type=Path, default=None, help="result store folder (finished designs are kept)")
     parser.add_argument("--figure", type=Path, default=None, help="figure of predicted against actual (PNG)")
+    parser.add_argument("--plane", type=Path, default=None, metavar="PNG",
+                        help="instead: draw both norms over the design plane (each design calibrated)")
     parser.add_argument("--compare-modes", action="store_true",
                         help="also compare the prediction of other failure-mode sets on the same actual rejections")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -318,6 +365,23 @@ def main(argv=None) -> int:
               "lacks the simple walker's outputs and one calibration costs hours of seven-link steps); "
               "use --model simple", file=sys.stderr)
         return 2
+    if args.plane is not None:
+        from .calibrated_gsn import optimize_calibrated
+        from .optimize import optimize_design
+
+        plane = design_plane(modes=tuple(m.name for m in parse_modes(args.modes)))
+        gsn = optimize_design(None, tuple(SPACE), start={"retraction_speed": 0.0, "push_off_gain": 1.5},
+                              bounds=SPACE)
+        cal = optimize_calibrated(bounds=SPACE, modes=parse_modes(args.modes))
+        plane["optima"] = {"1/GSN optimum": [gsn.parameters[n] for n in SPACE],
+                           "calibrated optimum": [cal.parameters[n] for n in SPACE]}
+        plane["figure"] = str(plane_figure(plane, args.plane, plane["optima"]))
+        if args.json:
+            json.dump(plane, sys.stdout)
+            print()
+        else:
+            print(f"figure: {plane['figure']}")
+        return 0
     try:
         modes = tuple(m.name for m in parse_modes(args.modes))
         designs = args.designs or (search_designs(args.search) if args.search else DEFAULT_DESIGNS)
