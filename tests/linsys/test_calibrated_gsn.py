@@ -155,3 +155,15 @@ def test_the_command(tmp_path):
 
 def test_default_modes_are_forward_and_backward():
     assert [m.name for m in DEFAULT_MODES] == ["forward", "backward"]
+
+
+def test_the_optimize_command_maximizes_the_calibrated_prediction():
+    out = subprocess.run([sys.executable, "-m", "linsys.optimize", "--objective", "calibrated", "--parameters",
+                          "retraction_speed,push_off_gain", "--start", "retraction_speed=0.05,push_off_gain=2.3",
+                          "--json"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    # on the ridge where the push-off cancels the first step, and an honest number there (actual 14.8 mm)
+    assert 2.2 < result["parameters"]["push_off_gain"] < 2.5
+    assert 13.5 < result["predicted_mm"] < 16.5
+    assert result["rounds"] and result["calibration"]["modes"][0]["name"] == "forward"
