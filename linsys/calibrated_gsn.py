@@ -23,7 +23,8 @@ The indicators (:data:`INDICATORS`) are functions of the named outputs of the st
 
 The default modes (:data:`DEFAULT_MODES`) are those the validation kept: **forward**,
 an energy surplus after heel strike (``kinetic_energy``, above), calibrated on
-step-downs; and **backward**, a long step (``step_time``, above), calibrated on step-ups.
+step-downs; and **backward**, the mid-stance margin (below), calibrated on step-ups with
+the ``weaker_side`` rule (next paragraph).
 
 **Calibration** (:func:`calibrate`).  From the fixed point the nonlinear walker takes one
 floor step ``h`` and then walks ``steps`` (40) steps on flat floor.  Bisection finds the
@@ -37,7 +38,13 @@ system predicts for its indicator in that critical trial:
 deviation of the indicator, as the linear system sees it, at which a single-disturbance
 trial falls: the nonlinear walker's own failure threshold, in the units the norm uses.
 A mode whose indicator never moves to its failing side, or whose walker survives
-``largest`` (0.1 m), gets ``tau = inf`` (it cannot fail).
+``largest`` (0.1 m), gets ``tau = inf`` (it cannot fail).  The ``weaker_side`` rule
+(the backward mode) takes that threshold only where the walker's critical step-up is no
+larger than its critical step-down.  Elsewhere the critical step-up is far beyond what a
+floor of that rejection produces, and its fall takes a route the linear margin does not
+see (the push-off's rebound).  There the threshold is the margin's own zero, ``m*``,
+the step map's backward-fall test, or the floor-step value if the walker shows it
+survives more.
 
 **The norm** (:func:`calibrated_norm`).  With the thresholds as output weights, channel
 ``i`` of the weighted system ``(A, B, C_i / tau_i, D_i / tau_i)`` has the H2 norm
@@ -188,7 +195,7 @@ MODES_BY_NAME = {m.name: m for m in CANDIDATE_MODES}
 
 
 def parse_modes(text: str) -> tuple:
-    """``"forward,backward_margin"`` -> FailureModes by name (:data:`CANDIDATE_MODES`)."""
+    """``"forward,backward_margin_zero"`` -> FailureModes by name (:data:`CANDIDATE_MODES`)."""
     out = []
     for name in filter(None, (s.strip() for s in text.split(","))):
         if name not in MODES_BY_NAME:
@@ -583,10 +590,12 @@ def optimize_calibrated(start: dict | None = None, bounds: dict | None = None, m
     import time
 
     from symbolic.fixed_point import fixed_point
+    from symbolic.simple_walker import SimpleWalkerParameters
 
     from .optimize import optimize_design
 
     t0 = time.perf_counter()
+    walker_parameters = SimpleWalkerParameters(**(parameters or {}))
     names = ("retraction_speed", "push_off_gain")
     x = {"retraction_speed": 0.0, "push_off_gain": 1.5, **(start or {})}
     history, previous, optimum = [], None, None
@@ -598,8 +607,8 @@ def optimize_calibrated(start: dict | None = None, bounds: dict | None = None, m
             history[-1]["threshold_change"] = change
             if change < tolerance:
                 break
-        optimum = optimize_design(None, names, start=x, bounds=bounds, margin=margin, objective="calibrated",
-                                  calibration=calibration, max_iterations=max_iterations)
+        optimum = optimize_design(walker_parameters, names, start=x, bounds=bounds, margin=margin,
+                                  objective="calibrated", calibration=calibration, max_iterations=max_iterations)
         history.append({"start": dict(x), "calibration": calibration.as_dict(), "optimum": optimum.parameters,
                         "predicted_mm": optimum.inverse_gsn_mm, "success": optimum.success})
         previous = calibration.thresholds
