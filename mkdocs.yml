@@ -61,7 +61,9 @@ nav:
   - Reproduction:
       - reproduction/index.md
       - Report: reproduction/report.md
-  - Beyond the paper: beyond.md
+  - Beyond the paper:
+      - beyond.md
+      - A calibrated GSN: calibrated_gsn.md
   - Benchmarks: benchmarks.md
   - Architecture: architecture.md
   - API:
