@@ -1,4 +1,4 @@
-"""Validation of the paper's GSN and the calibrated norm against the actual rejection (issue 17).
+"""Validation of the paper's GSN and the calibrated norm against the actual rejection.
 
     python -m linsys.validate_gsn [--model simple|realistic] [--designs SPEED:GAIN,...] [--json]
                                   [--trials 100] [--seed 5] [--workers N] [--out DIR] [--figure PNG]

@@ -1,4 +1,4 @@
-"""The calibrated GSN (issue 17): failure modes with thresholds from the nonlinear walker, a
+"""The calibrated GSN: failure modes with thresholds from the nonlinear walker, a
 norm that predicts the actual rejection once the push-off depends on the state, its exact
 gradient and the validation command."""
 import json
