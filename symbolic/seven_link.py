@@ -34,7 +34,7 @@ from __future__ import annotations
 import functools
 import math
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import casadi as ca
@@ -58,6 +58,10 @@ class SimulationFailure(RuntimeError):
 
 #: the knees' flexion stop: the largest angle between the upper and lower leg [rad]
 KNEE_FLEXION_LIMIT = 1.75
+#: Table I's parameters that may be negative or zero (centre-of-mass offsets)
+SIGNED_PARAMETERS = ("body_com_offset", "foot_com_offset")
+#: distances of a centre of mass from its joint along the body (zero allowed)
+COM_DISTANCES = ("body_com_height", "upper_leg_com", "lower_leg_com")
 
 
 @dataclass(frozen=True)
@@ -104,7 +108,20 @@ class RealisticWalkerParameters:
     knee_flexion_limit: float = KNEE_FLEXION_LIMIT
 
     def __post_init__(self):
-        if not (math.isfinite(self.knee_flexion_limit) and 0.0 < self.knee_flexion_limit < math.pi):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            finite = isinstance(value, (int, float)) and math.isfinite(value)
+            # offsets may take either sign, a centre of mass may sit at its joint; every mass,
+            # inertia, length, radius and gravity is positive
+            if f.name in SIGNED_PARAMETERS:
+                ok, need = finite, "a finite number"
+            elif f.name in COM_DISTANCES:
+                ok, need = finite and value >= 0, "a non-negative finite number [m]"
+            else:
+                ok, need = finite and value > 0, "a positive finite number"
+            if not ok:
+                raise ValueError(f"{f.name} must be {need}, got {value!r}")
+        if not 0.0 < self.knee_flexion_limit < math.pi:
             raise ValueError(f"knee_flexion_limit must lie in (0, pi) rad, got {self.knee_flexion_limit!r}")
 
     @property

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from symbolic.seven_link import HEEL, HIP, KNEE_LATCH, TOE, SevenLinkMechanics
+from symbolic.seven_link import HEEL, HIP, KNEE_LATCH, TOE, RealisticWalkerParameters, SevenLinkMechanics
 
 
 @pytest.fixture(scope="module")
@@ -160,3 +160,17 @@ def test_the_flexion_stops_are_closing_candidates_and_too_many_contacts_are_an_e
     crowded = [HIP, KNEE_LATCH["1"], KNEE_STOP["2"], HEEL["1"], TOE["1"], HEEL["2"], TOE["2"]]
     with pytest.raises(RuntimeError, match="5 unilateral contacts"):
         mechanics.masks(q, crowded, anchors)
+
+
+@pytest.mark.parametrize("name, value, message", [
+    ("gravity", 0.0, "gravity must be a positive finite number"),
+    ("body_mass", -8.0, "body_mass must be a positive finite number"),
+    ("foot_radius", float("nan"), "foot_radius must be a positive finite number"),
+    ("upper_leg_com", -0.1, "upper_leg_com must be a non-negative finite number"),
+    ("body_com_offset", float("inf"), "body_com_offset must be a finite number"),
+])
+def test_table_one_parameters_are_checked_by_name(name, value, message):
+    with pytest.raises(ValueError, match=message):
+        RealisticWalkerParameters(**{name: value})
+    # a centre of mass at its joint and an offset of either sign are physical
+    RealisticWalkerParameters(upper_leg_com=0.0, body_com_offset=0.02, foot_com_offset=-0.01)
