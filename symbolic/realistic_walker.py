@@ -773,6 +773,10 @@ def design_gait(walker: RealisticWalker, gait: NominalGait = NominalGait(), tol:
     GaitDesignFailed
         With the reason: a fall, or no convergence.
     """
+    if not (isinstance(max_iterations, int) and max_iterations >= 1):
+        raise ValueError(f"max_iterations must be a whole number of at least 1, got {max_iterations!r}")
+    if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a positive finite number, got {tol!r}")
     p = walker.parameters
     T_star = gait.step_time(p)
     L_star = gait.step_length * p.leg_length

@@ -7,7 +7,8 @@ from linsys.gait_sensitivity import gait_sensitivity_norm, gsn_by_sum
 from linsys.step_to_step import step_to_step_system
 from symbolic.fixed_point import fixed_point
 from symbolic.realistic_walker import (NominalGait, RealisticControl, RealisticSetup, RealisticWalker,
-                                       RealisticWalkerParameters, desired_interleg, designed_walker, swing_knots)
+                                       RealisticWalkerParameters, design_gait, desired_interleg, designed_walker,
+                                       swing_knots)
 from symbolic.swing_leg import interleg_rate
 from symbolic.walker import Fall, FallKind
 
@@ -300,3 +301,11 @@ def test_a_falling_step_stops_its_knee_at_the_flexion_stop(designed, gait):
         q, qd, active, anchors, pending = step.q, step.qd, list(step.active), step.anchors, step.pending
     assert isinstance(step, Fall) and step.kind is FallKind.BACKWARD
     assert max(flexion) == pytest.approx(KNEE_FLEXION_LIMIT, abs=1e-8)
+
+
+@pytest.mark.parametrize("options, message", [({"max_iterations": -1}, "max_iterations"),
+                                              ({"max_iterations": 2.5}, "max_iterations"),
+                                              ({"tol": 0.0}, "tol"), ({"tol": float("nan")}, "tol")])
+def test_the_gait_design_refuses_bad_options(options, message):
+    with pytest.raises(ValueError, match=message):
+        design_gait(RealisticWalker(), **options)
