@@ -19,6 +19,7 @@ would not survive a torque held for a millisecond.
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +27,15 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from hardware.controller import ControllerParameters, MetaController, joint_angles
+from hardware.controller import (
+    SAMPLE_INPUTS,
+    SAMPLE_READ_Q,
+    SAMPLE_READ_QD,
+    SAMPLE_TRAILING_ANKLE,
+    ControllerParameters,
+    MetaController,
+    joint_angles,
+)
 from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
 from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, shared_mechanics
@@ -64,6 +73,16 @@ class CoSimulationResult:
         return np.diff(self.heel_strikes)
 
 
+@functools.lru_cache(maxsize=None)
+def _unpacked(path: str, modified: int, size: int):
+    """The FMU at ``path`` unpacked once per process and its model description (keyed by the
+    file's modification time and size, so that a rebuilt FMU is unpacked again): a trial
+    then only loads the drives' library."""
+    from fmpy import extract, read_model_description
+
+    return read_model_description(path), extract(path)
+
+
 class DriveFMU:
     """The FMU's drives through fmpy's FMI 2.0 interface.
 
@@ -73,11 +92,11 @@ class DriveFMU:
     own step."""
 
     def __init__(self, path: Path, hardware: MetaHardware):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 
-        md = read_model_description(str(path))
-        self._dir = extract(str(path))
+        path = Path(path).resolve()
+        stat = path.stat()
+        md, self._dir = _unpacked(str(path), stat.st_mtime_ns, stat.st_size)
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir, modelIdentifier=md.coSimulation.modelIdentifier,
                              instanceName="meta")
         vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -86,16 +105,16 @@ class DriveFMU:
         self.outputs = [vr[n] for n in OUTPUT_NAMES]
         self.states = [vr[n] for n in STATE_NAMES]
         self.fmu.instantiate()
-        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
-
         functions = self.fmu._functions
         self._set, self._get, self._do = functions["fmi2SetReal"], functions["fmi2GetReal"], functions["fmi2DoStep"]
+        self._component = self.fmu.component
         self._in_vr = (fmi2ValueReference * len(self.inputs))(*self.inputs)
         self._in_values = (fmi2Real * len(self.inputs))()
         self._out_vr = (fmi2ValueReference * len(self.outputs))(*self.outputs)
         self._out_values = (fmi2Real * len(self.outputs))()
         self._in_view = np.frombuffer(self._in_values, dtype=np.float64)
         self._out_view = np.frombuffer(self._out_values, dtype=np.float64)
+        self._n_in, self._n_out = len(self.inputs), len(self.outputs)
 
     def start(self, states, inputs):
         self.fmu.setupExperiment(startTime=0.0)
@@ -111,13 +130,21 @@ class DriveFMU:
             raise RuntimeError(f"the drives' FMU: {name} returned status {status}")
 
     def outputs_now(self) -> np.ndarray:
-        self._check("fmi2GetReal", self._get(self.fmu.component, self._out_vr, len(self.outputs), self._out_values))
-        return self._out_view.copy()
+        """The twelve outputs (:data:`~hardware.dynamics.OUTPUT_NAMES`) in a buffer that the
+        next call overwrites."""
+        status = self._get(self._component, self._out_vr, self._n_out, self._out_values)
+        if status > 1:
+            self._check("fmi2GetReal", status)
+        return self._out_view
 
     def step(self, t, h, inputs):
         self._in_view[:] = inputs
-        self._check("fmi2SetReal", self._set(self.fmu.component, self._in_vr, len(self.inputs), self._in_values))
-        self._check("fmi2DoStep", self._do(self.fmu.component, t, h, 1))
+        status = self._set(self._component, self._in_vr, self._n_in, self._in_values)
+        if status > 1:
+            self._check("fmi2SetReal", status)
+        status = self._do(self._component, t, h, 1)
+        if status > 1:
+            self._check("fmi2DoStep", status)
 
     def close(self):
         self.fmu.terminate()
@@ -136,8 +163,14 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     the floor under each step's landing foot, below the stance foot's; the swing foot moves
     to it once it is clear of both floors.  The result holds the heel strikes as the
     controller detected them, and the reason of a fall (None if it walked ``steps``
-    steps).  ``timings``: a dict that receives the wall time spent in the FMU, the
-    mechanics and the controller [s], for the benchmark."""
+    steps).  ``timings``: a dict that receives the wall time spent in the FMU (its three
+    calls), the mechanics and the controller [s], for the benchmark.
+
+    Per sample, the controller's arithmetic (sensors, torque law, voltages) is one compiled
+    call (:meth:`~hardware.controller.MetaController.sample`) and its phase decisions a few
+    comparisons; a millisecond of the mechanics without an event is the mechanics' two
+    compiled calls (:meth:`~symbolic.seven_link.SevenLinkMechanics.quiet_step`), one with
+    an event the general :meth:`~symbolic.seven_link.SevenLinkMechanics.simulate_until`."""
     clock = {"fmu": 0.0, "mechanics": 0.0, "controller": 0.0}
     heights = np.zeros(steps) if floor_heights is None else np.asarray(floor_heights, dtype=float)
     if heights.shape != (steps,) or not np.all(np.isfinite(heights)):
@@ -160,53 +193,63 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
                d.ratio * r]
     fmu = DriveFMU(Path(fmu_path), hardware)
     fmu.start(x0, [0.0, 0.0, 0.0, *angles, *rates])
-    stiffness = np.array([d.stiffness for d in drives])
-    damping = np.array([d.damping for d in drives])
+    # the coupling law's parameters: the drives' angles and rates and the step's start are
+    # refilled every step, the springs and dampers stay
+    law = np.zeros(13)
+    law[6:9] = [d.stiffness for d in drives]
+    law[9:12] = [d.damping for d in drives]
     strikes, interleg, t, fall, kind = [0.0], [], 0.0, None, None
     level_set = False            # has this step's swing foot moved to its landing floor?
     horizon = max_time if max_time is not None else 2.0 * steps * walker.control.step_time
+    early = 0.3 * walker.control.step_time     # no heel strike this soon after the last one
+    names_of, names = None, set()
+    perf_counter = time.perf_counter
     try:
         while len(strikes) <= steps and t < horizon:
-            start_of_sample = time.perf_counter()
+            start_of_sample = perf_counter()
             y = fmu.outputs_now()
-            drive_angle, drive_rate = y[6:9], y[9:12]
-            q_read, qd_read = ctrl.read(q, qd)
-            swing = "B" if ctrl.stance == "A" else "A"
-            swing_side = "2" if swing == "B" else "1"
-            names = {c.name for c in active}
-            if ctrl.push_off_done(q_read):
-                ctrl.start_swing(t, q_read, qd_read)
+            got = perf_counter()
+            sample = ctrl.sample(t, q, qd, y)
+            if active is not names_of:
+                names_of, names = active, {c.name for c in active}
+            swing_side = "1" if ctrl.stance == "B" else "2"
+            if ctrl.push_off_over(sample[SAMPLE_TRAILING_ANKLE]):
+                ctrl.start_swing(t, sample[SAMPLE_READ_Q], sample[SAMPLE_READ_QD])
                 active = [KNEE_STOP[swing_side] if c.name == f"knee_{swing_side}" else c for c in active]
                 level_set = False
-            elif (ctrl.phase == "swing" and f"heel_{swing_side}" in names
-                  and KNEE_LATCH[swing_side] in active and t - ctrl.heel_strike_time > 0.3 * walker.control.step_time):
-                ctrl.heel_strike(t, q_read)
-                strikes.append(t)
-                interleg.append(abs(q[6] - q[3]))
-            elif ctrl.phase == "swing" and not level_set and not {f"heel_{swing_side}", f"toe_{swing_side}"} & names:
-                # the floor levels are anchors 4 (foot 1) and 5 (foot 2)
-                own, other = (4, 5) if swing_side == "1" else (5, 4)
-                landing = anchors[other] - heights[len(strikes) - 1]
-                gaps = mech.terms(q, qd, np.zeros(3), anchors)[4]
-                lowest = min(gaps[HEEL[swing_side].normal_row], gaps[TOE[swing_side].normal_row]) + anchors[own]
-                if lowest > max(landing, anchors[own]):
-                    anchors = anchors.copy()
-                    anchors[own] = landing
-                    level_set = True
-            angles_read, rates_read = joint_angles(q_read, qd_read)
-            torque = ctrl.desired_torques(t, q_read, qd_read)
-            volts = ctrl.voltages(torque, angles_read, rates_read, ctrl.read_drives(drive_angle), drive_rate)
-            angles, rates = joint_angles(q, qd)
-            tick = time.perf_counter()
-            fmu.step(t, step, [*volts, *angles, *rates])
-            tock = time.perf_counter()
-            law = np.concatenate([drive_angle, drive_rate, stiffness, damping, [t]])
-            q, qd, active, anchors, _ = mech.simulate_until(q, qd, active, anchors, step, dt=step,
-                                                            law_parameters=law, hold=False, start_time=t,
-                                                            consistent=True)[:5]
-            clock["fmu"] += tock - tick
-            clock["mechanics"] += time.perf_counter() - tock
-            clock["controller"] += tick - start_of_sample
+                sample = ctrl.sample(t, q, qd, y)        # the swing's law
+            elif ctrl.phase == "swing":
+                if (f"heel_{swing_side}" in names and KNEE_LATCH[swing_side] in active
+                        and t - ctrl.heel_strike_time > early):
+                    ctrl.heel_strike(t, sample[SAMPLE_READ_Q])
+                    strikes.append(t)
+                    interleg.append(abs(q[6] - q[3]))
+                    sample = ctrl.sample(t, q, qd, y)    # the new stance's push-off
+                elif not level_set and f"heel_{swing_side}" not in names and f"toe_{swing_side}" not in names:
+                    # the floor levels are anchors 4 (foot 1) and 5 (foot 2)
+                    own, other = (4, 5) if swing_side == "1" else (5, 4)
+                    landing = anchors[other] - heights[len(strikes) - 1]
+                    gaps = mech.terms(q, qd, np.zeros(3), anchors)[4]
+                    lowest = min(gaps[HEEL[swing_side].normal_row], gaps[TOE[swing_side].normal_row]) + anchors[own]
+                    if lowest > max(landing, anchors[own]):
+                        anchors = anchors.copy()
+                        anchors[own] = landing
+                        level_set = True
+            tick = perf_counter()
+            fmu.step(t, step, sample[SAMPLE_INPUTS])
+            tock = perf_counter()
+            law[0:6] = y[6:12]
+            law[12] = t
+            quiet = mech.quiet_step(q, qd, active, anchors, step, law, start_time=t, hold=False)
+            if quiet is None:    # an event in this millisecond
+                q, qd, active, anchors, _ = mech.simulate_until(q, qd, active, anchors, step, dt=step,
+                                                                law_parameters=law, hold=False, start_time=t,
+                                                                consistent=True)[:5]
+            else:
+                q, qd = quiet
+            clock["fmu"] += tock - tick + got - start_of_sample
+            clock["mechanics"] += perf_counter() - tock
+            clock["controller"] += tick - got
             t += step
             if q[1] < 0.3:
                 fall, kind = "the hip dropped below 0.3 m", FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD

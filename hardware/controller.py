@@ -24,11 +24,24 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
-from symbolic.realistic_walker import SWAP, RealisticControl, push_off_parameters, swing_parameters, torque_law
+from symbolic.realistic_walker import (
+    LAW_PARAMETERS,
+    SWAP,
+    RealisticControl,
+    push_off_parameters,
+    swing_parameters,
+    torque_law,
+)
 
-from .parameters import ENCODER_RESOLUTION, KNEE_ENCODER_RESOLUTION, SEA_TORQUE_RESOLUTION, MetaHardware
+from .parameters import (
+    ENCODER_RESOLUTION,
+    KNEE_ENCODER_RESOLUTION,
+    SEA_TORQUE_RESOLUTION,
+    MetaHardware,
+)
 
 
 @dataclass(frozen=True)
@@ -70,6 +83,80 @@ def _quantized(value, resolution, on):
     return resolution * np.rint(np.asarray(value) / resolution) if on else np.asarray(value, dtype=float)
 
 
+# the compiled sample's flat input: the time since heel strike, the mechanics' (q, qd), the
+# drives' FMU outputs, the torque law's parameters, then the constants of SAMPLE_CONSTANTS
+_S, _STATE, _DRIVES = 0, slice(1, 19), slice(19, 31)
+_LAW = slice(31, 31 + len(LAW_PARAMETERS))
+#: the constants of a compiled sample, in its input after the law's parameters: the drives'
+#: compliances, holding-voltage and back-emf factors and gains (hip, ankle A, ankle B), the
+#: rate gain, the supply voltage, the seven joint-angle resolutions of q[2:], the drives'
+#: encoder resolution, and the rate resolution and its inverse
+SAMPLE_CONSTANTS = (("compliance", 3), ("hold", 3), ("follow", 3), ("gain", 3), ("damping", 1), ("supply", 1),
+                    ("resolution", 7), ("encoder", 1), ("rate_resolution", 1), ("rate_inverse", 1))
+_CONSTANTS = slice(_LAW.stop, _LAW.stop + sum(n for _, n in SAMPLE_CONSTANTS))
+#: the compiled sample's flat output: the FMU's inputs (voltages, joint angles, joint rates),
+#: the readings (q, qd), and the trailing ankle's reading (the push-off's progress)
+SAMPLE_INPUTS, SAMPLE_READ_Q, SAMPLE_READ_QD, SAMPLE_TRAILING_ANKLE = slice(0, 9), slice(9, 18), slice(18, 27), 27
+
+
+def _rint(x):
+    """numpy's ``rint`` (to the nearest integer, halves to even, the sign kept, also of a
+    zero) in exact operations, which CasADi has no operator for: ``a - floor(a)`` of
+    ``a = |x|`` is exact, so the comparisons with one half decide as rint does."""
+    a = ca.fabs(x)
+    whole = ca.floor(a)
+    part = a - whole
+    return ca.copysign(whole + (part > 0.5) + (part == 0.5) * ca.fmod(whole, 2), x)
+
+
+def sample_function(stance: str, quantize: bool) -> ca.Function:
+    """One sample of the controller, for one stance leg: ``x -> out`` (flat vectors).
+
+    The same arithmetic as :meth:`MetaController.read`, :meth:`~MetaController.read_drives`,
+    :meth:`~MetaController.desired_torques` and :meth:`~MetaController.voltages`, operation
+    for operation, so that the numbers are bit for bit theirs: the readings of the state,
+    the torque law on them, the voltages; besides the voltages it gives the drives' joint
+    angles and rates of the true state (the FMU's other inputs).  Constants are inputs, so
+    one library serves every hardware and sensor setting."""
+    x = ca.SX.sym("x", _CONSTANTS.stop)
+    s, q, qd, y, law = x[_S], x[1:10], x[10:19], x[_DRIVES], x[_LAW]
+    c, k = {}, _CONSTANTS.start
+    for name, n in SAMPLE_CONSTANTS:
+        c[name], k = x[k:k + n], k + n
+    if quantize:
+        q_read = ca.vertcat(q[0:2], c["resolution"] * _rint(q[2:] / c["resolution"]))
+        qd_read = c["rate_resolution"] * _rint(qd * c["rate_inverse"])
+        drive_read = c["encoder"] * _rint(y[6:9] / c["encoder"])
+    else:
+        q_read, qd_read, drive_read = q, qd, y[6:9]
+    drive_rate = y[9:12]
+    swap = [int(i) for i in SWAP]
+
+    def labelled(v):
+        return v[swap] if stance == "B" else v
+
+    u = torque_law()(s, labelled(q_read), labelled(qd_read), law)
+    torque = u if stance == "A" else ca.vertcat(-u[0], u[2], u[1])
+    distal, proximal = [int(i) for i in _DISTAL], [int(i) for i in _PROXIMAL]
+    angles_read, rates_read = q_read[distal] - q_read[proximal], qd_read[distal] - qd_read[proximal]
+    target = angles_read + torque * c["compliance"]
+    out = (c["gain"] * (target - drive_read) + c["damping"] * (rates_read - drive_rate)
+           + c["follow"] * rates_read + c["hold"] * torque)
+    volts = ca.fmin(ca.fmax(out, -c["supply"]), c["supply"])
+    lab = labelled(q_read)
+    name = f"meta_sample_{stance}_{'quantized' if quantize else 'exact'}"
+    return ca.Function(name, [x], [ca.vertcat(volts, q[distal] - q[proximal], qd[distal] - qd[proximal], q_read,
+                                              qd_read, lab[8] - lab[7])], {"cse": True})
+
+
+@functools.lru_cache(maxsize=None)
+def _sample_library() -> dict:
+    from symbolic.compiled import compile_library
+
+    functions = [sample_function(stance, quantize) for stance in ("A", "B") for quantize in (True, False)]
+    return compile_library(functions, "meta_controller_sample")
+
+
 class MetaController:
     """The discrete controller; :meth:`voltages` is called once per sample.
 
@@ -97,6 +184,7 @@ class MetaController:
         # joint-angle resolutions of q[2:] (body, legs, feet; the knees' lower legs coarser)
         self._resolution = np.full(7, s.encoder)
         self._resolution[[2, 5]] = s.knee_encoder
+        self._sample_in, self._sample_out, self._samples = None, None, None
 
     # -- the sensor readings -------------------------------------------------------
     def read(self, q, qd):
@@ -115,6 +203,47 @@ class MetaController:
         """The drives' encoders (motor angle over the ratio) [rad at the joint]."""
         s = self.parameters.sensors
         return _quantized(drive_angles, s.encoder, s.quantize)
+
+    # -- the compiled sample -----------------------------------------------------------
+    def sample(self, t, q, qd, drive_outputs) -> np.ndarray:
+        """One sample, compiled: the readings of ``(q, qd)`` and of the drives' FMU outputs
+        ``drive_outputs`` (12), the torque law on them and the voltages, in one call.
+
+        Returns the compiled sample's output buffer (overwritten by the next call): at
+        :data:`SAMPLE_INPUTS` the FMU's nine inputs (the voltages of :meth:`voltages` for
+        the torques of :meth:`desired_torques` on the readings, then the joint angles and
+        rates of the true state), at :data:`SAMPLE_READ_Q` and :data:`SAMPLE_READ_QD` the
+        readings of :meth:`read`, at :data:`SAMPLE_TRAILING_ANKLE` the stance-labelled
+        trailing ankle's reading.  The numbers are bit for bit those of the methods."""
+        if self._samples is None:
+            self._prepare_samples()
+        x = self._sample_in
+        x[_S] = t - self.heel_strike_time
+        x[1:10], x[10:19], x[_DRIVES], x[_LAW] = q, qd, drive_outputs, self.law
+        self._samples[self.stance]()
+        return self._sample_out
+
+    def _prepare_samples(self):
+        library = _sample_library()
+        s = self.parameters.sensors
+        mode = "quantized" if s.quantize else "exact"
+        dt = self.parameters.sample_time
+        # the same doubles as read() and read_drives() use
+        constants = {"compliance": self._compliance, "hold": self._hold, "follow": self._follow, "gain": self._gain,
+                     "damping": self.parameters.gains.damping, "supply": self.hardware.supply.voltage,
+                     "resolution": self._resolution, "encoder": s.encoder, "rate_resolution": s.encoder / dt,
+                     "rate_inverse": dt / s.encoder}
+        self._sample_in = np.zeros(_CONSTANTS.stop)
+        self._sample_in[_CONSTANTS] = np.concatenate([np.atleast_1d(np.asarray(constants[n], dtype=float))
+                                                      for n, _ in SAMPLE_CONSTANTS])
+        self._sample_out = np.zeros(SAMPLE_TRAILING_ANKLE + 1)
+        self._samples = {stance: library[f"meta_sample_{stance}_{mode}"].bind([self._sample_in], [self._sample_out])
+                         for stance in ("A", "B")}
+
+    def push_off_over(self, trailing_ankle) -> bool:
+        """:meth:`push_off_done` on the trailing ankle's reading (the sample's
+        :data:`SAMPLE_TRAILING_ANKLE`), two float comparisons."""
+        return self.phase == "push_off" and trailing_ankle - self.push_off_start <= -self.control.push_off_range
 
     # -- the phase logic ---------------------------------------------------------------
     def heel_strike(self, t, q):
@@ -170,4 +299,5 @@ def joint_angles(q, qd):
     return q[_DISTAL] - q[_PROXIMAL], qd[_DISTAL] - qd[_PROXIMAL]
 
 
-__all__ = ["ControllerParameters", "DriveGains", "MetaController", "SensorParameters", "joint_angles"]
+__all__ = ["ControllerParameters", "DriveGains", "MetaController", "SensorParameters", "joint_angles",
+           "sample_function", "SAMPLE_INPUTS", "SAMPLE_READ_Q", "SAMPLE_READ_QD", "SAMPLE_TRAILING_ANKLE"]

@@ -176,6 +176,41 @@ class CompiledFunction:
             raise RuntimeError(f"{self.name} returned an error code")
         return self._out_bufs[0].copy()
 
+    def bind(self, inputs, outputs):
+        """A call without arguments that evaluates the Function on the arrays ``inputs`` (one
+        flat float64 array per input) into ``outputs`` (one per output), in place.
+
+        The pointers are taken once, so a call copies nothing in or out (for a loop that
+        refills its inputs in place every millisecond).  The arrays must stay alive and
+        contiguous as long as the call is used."""
+        inputs, outputs = list(inputs), list(outputs)
+        for arrays, sizes, kind in ((inputs, self._in_sizes, "input"), (outputs, self._out_sizes, "output")):
+            if len(arrays) != len(sizes):
+                raise TypeError(f"{self.name} has {len(sizes)} {kind}s, got {len(arrays)} arrays")
+            for a, (r, c) in zip(arrays, sizes):
+                if a.dtype != np.float64 or not a.flags.c_contiguous or a.size != r * c:
+                    raise ValueError(f"{self.name}: each {kind} must be a contiguous float64 array of its size")
+        if self._lib is None:
+            def evaluate():
+                for o, value in zip(outputs, self(*inputs)):
+                    o[:] = np.ravel(value, order="F")
+            return evaluate
+        lib = self._lib
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        getattr(lib, f"{self.name}_work")(*[ctypes.byref(s) for s in sizes])
+        n_arg, n_res, n_iw, n_w = (s.value for s in sizes)
+        arg = (_DOUBLE_P * n_arg)(*[a.ctypes.data_as(_DOUBLE_P) for a in inputs])
+        res = (_DOUBLE_P * n_res)(*[a.ctypes.data_as(_DOUBLE_P) for a in outputs])
+        iw, w = (ctypes.c_longlong * max(n_iw, 1))(), (ctypes.c_double * max(n_w, 1))()
+        call, name = self._call, self.name
+
+        def evaluate():
+            if call(arg, res, iw, w, 0) != 0:
+                raise RuntimeError(f"{name} returned an error code")
+        # the arrays must outlive the pointers taken to them
+        evaluate.arrays = (inputs, outputs, arg, res, iw, w)
+        return evaluate
+
     @staticmethod
     def _shape(flat, size):
         """1x1 -> float, column -> 1-D copy, matrix -> 2-D copy."""

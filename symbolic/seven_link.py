@@ -314,6 +314,7 @@ class SevenLinkMechanics:
         self.n = mb.n
         self.n_law_parameters = self.torque_law.size1_in(3)
         self._mask_cache = {}
+        self._quiet = None      # the buffers of :meth:`quiet_step`, made at its first call
 
     def _step_function(self, terms: ca.Function) -> tuple:
         """The compiled step and start: ``(start, mode) -> end``, flat vectors.
@@ -672,6 +673,62 @@ class SevenLinkMechanics:
             raise
         except (RuntimeError, np.linalg.LinAlgError) as exc:   # an impact with no admissible set, a singular one
             raise SimulationFailure(str(exc), t) from exc
+
+    def quiet_step(self, q, qd, active, anchors, duration, law_parameters, start_time=0.0, hold=True):
+        """One time step in which nothing happens: the end ``(q, qd)``, or None.
+
+        For a consistent start (a state this class returned), the result is what
+        ``simulate_until(q, qd, active, anchors, duration, dt=duration, law_parameters=...,
+        hold=..., start_time=..., consistent=True)`` returns, by the same two compiled calls
+        (the start, then one step of ``duration``), whenever they show no event: no floor
+        contact to release at the start, no gap closing and no release due at the end,
+        a finite state.  Active set and anchors stay as they are.  Anything else gives None,
+        and the caller runs :meth:`simulate_until`, which repeats those calls and handles
+        the event.  The compiled calls read and write buffers of this object, so a loop of
+        one-millisecond steps copies only the state in and out."""
+        buffers = self._quiet or self._quiet_buffers()
+        try:
+            view = self.masks(q, active, anchors)
+        except (RuntimeError, np.linalg.LinAlgError):   # simulate_until tells the failure
+            return None
+        mode, (head, law, hold_at) = buffers["mode"], buffers["layout"]
+        if buffers["view"] is not view:        # a mode view never changes once made
+            mode[:head] = view.packed[:head]
+            mode[hold_at + 1:] = view.packed[head:]
+            buffers["view"] = view
+        mode[head:law] = anchors
+        mode[law:hold_at] = law_parameters
+        mode[hold_at] = 1.0 if hold else 0.0
+        t = float(start_time)
+        start, now = buffers["start_in"], buffers["start_out"]
+        start[:9], start[9:18], start[28] = q, qd, t      # qdd and h stay zero
+        buffers["start"]()
+        if not (now[-1] >= 0 and math.isfinite(now[:27].sum())):
+            return None
+        end_time = t + duration
+        h = min(duration, end_time - t)
+        if not t + h >= end_time - 1e-12:
+            return None
+        step, out = buffers["step_in"], buffers["step_out"]
+        step[:27] = now[:27]
+        step[27], step[28] = h, t
+        buffers["step"]()
+        if not (math.isfinite(out[:27].sum()) and min(out[-2], out[-1] + RELEASE_TOLERANCE) >= 0):
+            return None
+        return out[_Q].copy(), out[_QD].copy()
+
+    def _quiet_buffers(self) -> dict:
+        n_mode = self._step.function.size1_in(1)
+        head = 2 * N_ROWS * MAX_FLOOR_CONTACTS + N_ROWS
+        law = head + N_ANCHORS
+        n_out = self._step.function.size1_out(0)
+        buffers = {"mode": np.zeros(n_mode), "view": None, "layout": (head, law, law + self.n_law_parameters),
+                   "start_in": np.zeros(29), "start_out": np.zeros(n_out), "step_in": np.zeros(29),
+                   "step_out": np.zeros(n_out)}
+        buffers["start"] = self._start.bind([buffers["start_in"], buffers["mode"]], [buffers["start_out"]])
+        buffers["step"] = self._step.bind([buffers["step_in"], buffers["mode"]], [buffers["step_out"]])
+        self._quiet = buffers
+        return buffers
 
     def _release_at(self, out, active, anchors, view):
         """:func:`~symbolic.contacts.release` at a compiled step's end state ``out``.

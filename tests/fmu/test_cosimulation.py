@@ -114,8 +114,16 @@ def test_the_co_simulated_mechanics_stop_a_knee_at_its_flexion_limit():
     import math
 
     from fmu.cosimulation import coupling_law
-    from symbolic.seven_link import (HEEL, HIP, KNEE_FLEXION, KNEE_FLEXION_LIMIT, KNEE_LATCH, TOE,
-                                     RealisticWalkerParameters, shared_mechanics)
+    from symbolic.seven_link import (
+        HEEL,
+        HIP,
+        KNEE_FLEXION,
+        KNEE_FLEXION_LIMIT,
+        KNEE_LATCH,
+        TOE,
+        RealisticWalkerParameters,
+        shared_mechanics,
+    )
 
     p = RealisticWalkerParameters()
     mech = shared_mechanics(p, coupling_law)
@@ -144,3 +152,131 @@ def test_a_co_simulated_fall_has_its_kind(setup):
     result = co_simulate(path, walker, gait.state, steps=4, floor_heights=[0.0, 0.03, 0.0, 0.0])
     assert result.fall == "the hip dropped below 0.3 m" and result.fall_kind is FallKind.FORWARD
     assert len(result.step_times) < 4
+
+
+#: heel strikes and interleg angles (float.hex) of ten-step walks as the master loop gave them
+#: before its controller was compiled and its quiet milliseconds took the mechanics' quiet
+#: step: ``co_simulate`` at commit 5387838 on the cases of :func:`_same_numbers_case`, each
+#: ``result.heel_strikes`` and ``result.interleg_angles`` written out with ``float.hex``
+PREVIOUS_LOOP = {
+    "default": (
+        # heel strikes [s]
+        (
+            "0x0.0p+0", "0x1.8ac083126e97ep-1", "0x1.94fdf3b6458ffp+0", "0x1.2ed916872aed0p+1",
+            "0x1.970a3d70a3b56p+1", "0x1.fb22d0e56013cp+1", "0x1.319999999994ap+2", "0x1.64ccccccccdaap+2",
+            "0x1.975c28f5c2afcp+2", "0x1.cb22d0e56074fp+2", "0x1.fe24dd2f1ae5ep+2",
+        ),
+        # interleg angles at the heel strikes after the first [rad]
+        (
+            "0x1.2b82485eb41dap-1", "0x1.246551f37148ap-1", "0x1.291c70557ce8bp-1", "0x1.23ced0ead7850p-1",
+            "0x1.296ae57dfcea6p-1", "0x1.2435b6e170ad4p-1", "0x1.262253250d4fep-1", "0x1.27fa0c884c6ecp-1",
+            "0x1.24ef87e6297a2p-1", "0x1.26f1a74748a0dp-1",
+        ),
+    ),
+    "floors": (
+        # heel strikes [s]
+        (
+            "0x0.0p+0", "0x1.8ac083126e97ep-1", "0x1.96c8b43957fe5p+0", "0x1.2851eb851ea41p+1",
+            "0x1.af3b645a1c877p+1", "0x1.07ffffffffebcp+2", "0x1.3e45a1cac082cp+2", "0x1.6bc6a7ef9dc29p+2",
+            "0x1.a75c28f5c2b5ap+2", "0x1.dba5e353f8085p+2", "0x1.073b645a1ccb0p+3",
+        ),
+        # interleg angles at the heel strikes after the first [rad]
+        (
+            "0x1.2b82485eb41dap-1", "0x1.233cf4fb86b33p-1", "0x1.379f0f1dbad0ep-1", "0x1.fefdcd8785752p-2",
+            "0x1.30b94db1686acp-1", "0x1.1eca9b75ba590p-1", "0x1.3e63c246ca8dap-1", "0x1.11f06eaf183a5p-1",
+            "0x1.238c275e807edp-1", "0x1.27746e80e6736p-1",
+        ),
+    ),
+    "unquantized": (
+        # heel strikes [s]
+        (
+            "0x0.0p+0", "0x1.95810624dd2f7p-1", "0x1.9ae147ae14685p+0", "0x1.347ae147adfecp+1",
+            "0x1.9d4fdf3b6437bp+1", "0x1.01cac08312581p+2", "0x1.35a1cac0830efp+2", "0x1.69eb851eb861ap+2",
+            "0x1.9d70a3d70a601p+2", "0x1.d1a9fbe76cc11p+2", "0x1.03020c49ba7fcp+3",
+        ),
+        # interleg angles at the heel strikes after the first [rad]
+        (
+            "0x1.278a540b9e4cdp-1", "0x1.23fe7ed7e3e20p-1", "0x1.25a9c4b070060p-1", "0x1.23082ee8fcd7fp-1",
+            "0x1.264eb2afb75d0p-1", "0x1.24d914d215796p-1", "0x1.2375596efbfbfp-1", "0x1.2578e7dc29286p-1",
+            "0x1.23dff53475ce0p-1", "0x1.23866a10efcf9p-1",
+        ),
+    ),
+}
+
+
+def _same_numbers_case(name):
+    if name == "floors":
+        return {"floor_heights": [0.0, 0.002, -0.003, 0.001, 0.0, 0.004, 0.0, -0.001, 0.0, 0.0]}
+    if name == "unquantized":
+        return {"controller": ControllerParameters(sensors=SensorParameters(quantize=False))}
+    return {}
+
+
+@pytest.mark.parametrize("name", sorted(PREVIOUS_LOOP))
+def test_the_compiled_loop_walks_bit_for_bit_as_the_previous_one(setup, name):
+    """Ten steps (Meta's default hardware; a rough floor; unquantized sensors): the same heel
+    strikes and interleg angles to the last bit as the loop with the Python controller and
+    every millisecond through simulate_until."""
+    path, walker, gait = setup
+    result = co_simulate(path, walker, gait.state, steps=10, **_same_numbers_case(name))
+    strikes, angles = PREVIOUS_LOOP[name]
+    assert result.fall is None
+    assert [float(v).hex() for v in result.heel_strikes] == list(strikes)
+    assert [float(v).hex() for v in result.interleg_angles] == list(angles)
+
+
+def test_the_compiled_sample_is_the_controller_methods_bit_for_bit():
+    """The controller's compiled sample gives the numbers of read, read_drives,
+    desired_torques and voltages exactly, for both stances, quantized or not, in the
+    push-off and the swing, with voltages inside and at the supply's limits."""
+    from hardware.controller import (
+        SAMPLE_INPUTS,
+        SAMPLE_READ_Q,
+        SAMPLE_READ_QD,
+        SAMPLE_TRAILING_ANKLE,
+        MetaController,
+        joint_angles,
+    )
+    from symbolic.realistic_walker import swing_parameters
+
+    walker = designed_walker(RealisticSetup(retraction_speed=-0.45))
+    rng = np.random.default_rng(3)
+    for quantize in (True, False):
+        ctrl = MetaController(walker.control, MetaHardware(),
+                              ControllerParameters(sensors=SensorParameters(quantize=quantize)))
+        for trial in range(400):
+            ctrl.stance = "AB"[trial % 2]
+            ctrl.heel_strike_time = rng.uniform(0.0, 5.0)
+            if trial % 3 == 0:
+                ctrl.law = swing_parameters(walker.control, 0.3 * rng.normal(), rng.normal(), rng.uniform(0.1, 0.4))
+            scale = 0.05 if trial % 4 else 1.0          # small errors (unclipped voltages) and large ones
+            q, qd, y = scale * rng.normal(size=9), scale * rng.normal(size=9), scale * rng.normal(size=12)
+            if trial % 5 == 0:                           # a hip at zero, readings at zero
+                q[3], q[4], qd[2] = q[6], 0.0, 0.0
+            t = ctrl.heel_strike_time + rng.uniform(0.0, 0.8)
+            out = ctrl.sample(t, q, qd, y).copy()
+            q_read, qd_read = ctrl.read(q, qd)
+            angles_read, rates_read = joint_angles(q_read, qd_read)
+            volts = ctrl.voltages(ctrl.desired_torques(t, q_read, qd_read), angles_read, rates_read,
+                                  ctrl.read_drives(y[6:9]), y[9:12])
+            labelled = ctrl._labelled(q_read)
+            expected = np.concatenate([volts, *joint_angles(q, qd)])
+            for got, want in ((out[SAMPLE_INPUTS], expected), (out[SAMPLE_READ_Q], q_read),
+                              (out[SAMPLE_READ_QD], qd_read),
+                              (out[[SAMPLE_TRAILING_ANKLE]], [labelled[8] - labelled[7]])):
+                assert np.array_equal(np.asarray(got).view(np.int64), np.asarray(want, dtype=float).view(np.int64))
+
+
+def test_the_compiled_rounding_is_numpys_rint():
+    """Halves to even, the sign kept (also of a zero), integers and large values unchanged."""
+    import casadi as ca
+
+    from hardware.controller import _rint
+    from symbolic.compiled import CompiledFunction
+
+    x = ca.SX.sym("x")
+    rounded = CompiledFunction(ca.Function("rint_check", [x], [_rint(x)]))
+    values = np.concatenate([np.arange(-6, 6) + 0.5, np.arange(-3.0, 4.0), np.random.default_rng(0).normal(size=200) * 50,
+                             [-0.0, -0.3, 0.49999999999999994, -0.49999999999999994, 2.0 ** 52 + 1, 1e300]])
+    got = np.array([rounded(v)[0] for v in values])
+    assert np.array_equal(got.view(np.int64), np.rint(values).view(np.int64))
