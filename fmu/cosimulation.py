@@ -171,7 +171,7 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     comparisons; a millisecond of the mechanics without an event is the mechanics' two
     compiled calls (:meth:`~symbolic.seven_link.SevenLinkMechanics.quiet_step`), one with
     an event the general :meth:`~symbolic.seven_link.SevenLinkMechanics.simulate_until`."""
-    clock = {"fmu": 0.0, "mechanics": 0.0, "controller": 0.0}
+    in_fmu = in_mechanics = in_controller = 0.0
     heights = np.zeros(steps) if floor_heights is None else np.asarray(floor_heights, dtype=float)
     if heights.shape != (steps,) or not np.all(np.isfinite(heights)):
         raise ValueError(f"floor_heights must hold {steps} finite heights, got shape {heights.shape}")
@@ -247,9 +247,9 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
                                                                 consistent=True)[:5]
             else:
                 q, qd = quiet
-            clock["fmu"] += tock - tick + got - start_of_sample
-            clock["mechanics"] += perf_counter() - tock
-            clock["controller"] += tick - got
+            in_fmu += tock - tick + got - start_of_sample
+            in_mechanics += perf_counter() - tock
+            in_controller += tick - got
             t += step
             if q[1] < 0.3:
                 fall, kind = "the hip dropped below 0.3 m", FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD
@@ -259,5 +259,5 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     finally:
         fmu.close()
     if timings is not None:
-        timings.update(clock)
+        timings.update(fmu=in_fmu, mechanics=in_mechanics, controller=in_controller)
     return CoSimulationResult(np.array(strikes), np.array(interleg), fall, t, kind)

@@ -315,6 +315,7 @@ class SevenLinkMechanics:
         self.n_law_parameters = self.torque_law.size1_in(3)
         self._mask_cache = {}
         self._quiet = None      # the buffers of :meth:`quiet_step`, made at its first call
+        self._quiet_view = None
 
     def _step_function(self, terms: ca.Function) -> tuple:
         """The compiled step and start: ``(start, mode) -> end``, flat vectors.
@@ -686,49 +687,48 @@ class SevenLinkMechanics:
         and the caller runs :meth:`simulate_until`, which repeats those calls and handles
         the event.  The compiled calls read and write buffers of this object, so a loop of
         one-millisecond steps copies only the state in and out."""
-        buffers = self._quiet or self._quiet_buffers()
+        mode, layout, start, now, step, out, both, call_start, call_step = self._quiet or self._quiet_buffers()
         try:
             view = self.masks(q, active, anchors)
         except (RuntimeError, np.linalg.LinAlgError):   # simulate_until tells the failure
             return None
-        mode, (head, law, hold_at) = buffers["mode"], buffers["layout"]
-        if buffers["view"] is not view:        # a mode view never changes once made
+        head, law, hold_at = layout
+        if self._quiet_view is not view:        # a mode view never changes once made
             mode[:head] = view.packed[:head]
             mode[hold_at + 1:] = view.packed[head:]
-            buffers["view"] = view
+            self._quiet_view = view
         mode[head:law] = anchors
         mode[law:hold_at] = law_parameters
         mode[hold_at] = 1.0 if hold else 0.0
         t = float(start_time)
-        start, now = buffers["start_in"], buffers["start_out"]
         start[:9], start[9:18], start[28] = q, qd, t      # qdd and h stay zero
-        buffers["start"]()
-        if not (now[-1] >= 0 and math.isfinite(now[:27].sum())):
+        call_start()
+        if not now[-1] >= 0:
             return None
         end_time = t + duration
         h = min(duration, end_time - t)
         if not t + h >= end_time - 1e-12:
             return None
-        step, out = buffers["step_in"], buffers["step_out"]
         step[:27] = now[:27]
         step[27], step[28] = h, t
-        buffers["step"]()
-        if not (math.isfinite(out[:27].sum()) and min(out[-2], out[-1] + RELEASE_TOLERANCE) >= 0):
+        call_step()
+        # both outputs at once: a non-finite value anywhere in them (the states among them)
+        # leaves the step to simulate_until, which stops there as it should
+        if not (min(out[-2], out[-1] + RELEASE_TOLERANCE) >= 0 and math.isfinite(both.sum())):
             return None
         return out[_Q].copy(), out[_QD].copy()
 
-    def _quiet_buffers(self) -> dict:
+    def _quiet_buffers(self) -> tuple:
         n_mode = self._step.function.size1_in(1)
         head = 2 * N_ROWS * MAX_FLOOR_CONTACTS + N_ROWS
         law = head + N_ANCHORS
         n_out = self._step.function.size1_out(0)
-        buffers = {"mode": np.zeros(n_mode), "view": None, "layout": (head, law, law + self.n_law_parameters),
-                   "start_in": np.zeros(29), "start_out": np.zeros(n_out), "step_in": np.zeros(29),
-                   "step_out": np.zeros(n_out)}
-        buffers["start"] = self._start.bind([buffers["start_in"], buffers["mode"]], [buffers["start_out"]])
-        buffers["step"] = self._step.bind([buffers["step_in"], buffers["mode"]], [buffers["step_out"]])
-        self._quiet = buffers
-        return buffers
+        mode, start, step, both = np.zeros(n_mode), np.zeros(29), np.zeros(29), np.zeros(2 * n_out)
+        now, out = both[:n_out], both[n_out:]
+        self._quiet = (mode, (head, law, law + self.n_law_parameters), start, now, step, out, both,
+                       self._start.bind([start, mode], [now]), self._step.bind([step, mode], [out]))
+        self._quiet_view = None
+        return self._quiet
 
     def _release_at(self, out, active, anchors, view):
         """:func:`~symbolic.contacts.release` at a compiled step's end state ``out``.
