@@ -19,6 +19,7 @@ would not survive a torque held for a millisecond.
 """
 from __future__ import annotations
 
+import ctypes
 import functools
 import time
 from dataclasses import dataclass
@@ -28,17 +29,30 @@ import casadi as ca
 import numpy as np
 
 from hardware.controller import (
+    SAMPLE_DRIVES,
     SAMPLE_INPUTS,
+    SAMPLE_LAW,
     SAMPLE_READ_Q,
     SAMPLE_READ_QD,
+    SAMPLE_STATE,
+    SAMPLE_TIME,
     SAMPLE_TRAILING_ANKLE,
     ControllerParameters,
     MetaController,
     joint_angles,
+    sample_function,
 )
 from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
-from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, shared_mechanics
+from symbolic.compiled import compile_library
+from symbolic.seven_link import (
+    HEEL,
+    KNEE_LATCH,
+    KNEE_STOP,
+    TOE,
+    quiet_end,
+    shared_mechanics,
+)
 from symbolic.walker import FallKind
 
 
@@ -71,6 +85,41 @@ class CoSimulationResult:
     @property
     def step_times(self) -> np.ndarray:
         return np.diff(self.heel_strikes)
+
+
+@functools.lru_cache(maxsize=None)
+def _millisecond_library(mechanics) -> dict:
+    """:func:`millisecond_function` for each stance and sensor setting, in one library per
+    mechanics (compiled once; the library cache keeps it)."""
+    functions = [millisecond_function(mechanics, sample_function(stance, quantize))
+                 for stance in ("A", "B") for quantize in (True, False)]
+    return compile_library(functions, f"meta_millisecond_{len(functions)}")
+
+
+def millisecond_function(mechanics, sample: ca.Function) -> ca.Function:
+    """A quiet millisecond of the co-simulation as one Function ``(x, mode, clock) ->
+    (sample out, start end, step end)``: the controller's compiled sample ``sample`` on its
+    input ``x`` (:func:`hardware.controller.sample_function`), and the mechanics' start and
+    step (:attr:`~symbolic.seven_link.SevenLinkMechanics.step_functions`) with the coupling
+    law's parameters taken from the drives' outputs in ``x`` and ``clock = (t, h)``.
+
+    The three are called, not inlined, so that the numbers are those of the separate calls:
+    the same generated code on the same inputs."""
+    start, step = mechanics.step_functions
+    x = ca.MX.sym("x", sample.size1_in(0))
+    mode = ca.MX.sym("mode", start.size1_in(1))
+    clock = ca.MX.sym("clock", 2)
+    t, h = clock[0], clock[1]
+    _, law, hold_at = mechanics.mode_layout()
+    drives = x[SAMPLE_DRIVES]
+    # the coupling law's parameters: the drives' angles and rates at the step's start, the
+    # springs and dampers (kept in the mode vector), the start time
+    mode_now = ca.vertcat(mode[:law], drives[6:12], mode[law + 6:hold_at - 1], t, mode[hold_at:])
+    q, qd = x[SAMPLE_STATE][:9], x[SAMPLE_STATE][9:]
+    begun = start(ca.vertcat(q, qd, ca.MX.zeros(10), t), mode_now)
+    ended = step(ca.vertcat(begun[:27], h, t), mode_now)
+    name = sample.name().replace("meta_sample", "meta_millisecond")
+    return ca.Function(name, [x, mode, clock], [sample(x), begun, ended])
 
 
 @functools.lru_cache(maxsize=None)
@@ -146,6 +195,36 @@ class DriveFMU:
         if status > 1:
             self._check("fmi2DoStep", status)
 
+    def bind(self, outputs: np.ndarray, inputs: np.ndarray):
+        """``(get, advance)`` on pointers taken once: ``get()`` writes the twelve outputs into
+        ``outputs``, ``advance(t, h)`` sets the nine inputs from ``inputs`` and steps the drives
+        from ``t`` by ``h`` (views of a caller's buffers, which must outlive the calls)."""
+        from fmpy.fmi2 import fmi2Real
+
+        for a, n in ((outputs, self._n_out), (inputs, self._n_in)):
+            if a.dtype != np.float64 or not a.flags.c_contiguous or a.size != n:
+                raise ValueError(f"the drives' FMU: a buffer of {n} contiguous doubles expected")
+        out_ptr = ctypes.cast(outputs.ctypes.data, ctypes.POINTER(fmi2Real))
+        in_ptr = ctypes.cast(inputs.ctypes.data, ctypes.POINTER(fmi2Real))
+        get_real, set_real, do_step, component = self._get, self._set, self._do, self._component
+        out_vr, in_vr, n_out, n_in, check = self._out_vr, self._in_vr, self._n_out, self._n_in, self._check
+
+        def get():
+            status = get_real(component, out_vr, n_out, out_ptr)
+            if status > 1:
+                check("fmi2GetReal", status)
+
+        def advance(t, h):
+            status = set_real(component, in_vr, n_in, in_ptr)
+            if status > 1:
+                check("fmi2SetReal", status)
+            status = do_step(component, t, h, 1)
+            if status > 1:
+                check("fmi2DoStep", status)
+
+        get.buffers = advance.buffers = (outputs, inputs)
+        return get, advance
+
     def close(self):
         self.fmu.terminate()
         self.fmu.freeInstance()
@@ -163,15 +242,20 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     the floor under each step's landing foot, below the stance foot's; the swing foot moves
     to it once it is clear of both floors.  The result holds the heel strikes as the
     controller detected them, and the reason of a fall (None if it walked ``steps``
-    steps).  ``timings``: a dict that receives the wall time spent in the FMU (its three
-    calls), the mechanics and the controller [s], for the benchmark.
+    steps).  ``timings``: a dict that receives the wall time [s] spent in the FMU (its three
+    calls), in the compiled millisecond, in the rest of the mechanics (the test of the
+    compiled ends, the milliseconds with an event) and in the rest of the controller (its
+    phase logic), for the benchmark.
 
-    Per sample, the controller's arithmetic (sensors, torque law, voltages) is one compiled
-    call (:meth:`~hardware.controller.MetaController.sample`) and its phase decisions a few
-    comparisons; a millisecond of the mechanics without an event is the mechanics' two
-    compiled calls (:meth:`~symbolic.seven_link.SevenLinkMechanics.quiet_step`), one with
-    an event the general :meth:`~symbolic.seven_link.SevenLinkMechanics.simulate_until`."""
-    in_fmu = in_mechanics = in_controller = 0.0
+    Every millisecond is first one compiled call (:func:`millisecond_function`): the
+    controller's sample (sensors, torque law, voltages) and the mechanics' start and step
+    over the millisecond.  The controller's phase decisions are a few comparisons on its
+    readings; one that changes the law, the stance, the contacts or the floor calls it
+    again.  When the mechanics' ends show no event (:func:`~symbolic.seven_link.quiet_end`)
+    the step's end is the next state, as
+    :meth:`~symbolic.seven_link.SevenLinkMechanics.simulate_until` would give it; otherwise
+    that general integration runs the millisecond from the same start."""
+    in_fmu = in_mechanics = in_controller = in_compiled = 0.0
     heights = np.zeros(steps) if floor_heights is None else np.asarray(floor_heights, dtype=float)
     if heights.shape != (steps,) or not np.all(np.isfinite(heights)):
         raise ValueError(f"floor_heights must hold {steps} finite heights, got shape {heights.shape}")
@@ -191,40 +275,81 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     for d, a, r, tau in zip(drives, angles, rates, torques):
         x0 += [tau / (d.efficiency * d.ratio * d.motor.torque_constant), d.ratio * (a + tau / d.stiffness),
                d.ratio * r]
-    fmu = DriveFMU(Path(fmu_path), hardware)
-    fmu.start(x0, [0.0, 0.0, 0.0, *angles, *rates])
-    # the coupling law's parameters: the drives' angles and rates and the step's start are
-    # refilled every step, the springs and dampers stay
-    law = np.zeros(13)
-    law[6:9] = [d.stiffness for d in drives]
-    law[9:12] = [d.damping for d in drives]
+    # the buffers of the compiled millisecond: the sample's input x (with the state (q, qd),
+    # the drives' outputs and the law's parameters in it), the mechanics' mode and clock
+    # (t, h); its outputs, the sample's (with the FMU's inputs in it) and the mechanics' ends
+    variant = "quantized" if controller.sensors.quantize else "exact"
+    functions = _millisecond_library(mech)
+    x, clock = ctrl.sample_input(), np.zeros(2)
+    mode = np.zeros(functions[f"meta_millisecond_A_{variant}"].function.size1_in(1))
+    sampled = np.zeros(SAMPLE_TRAILING_ANKLE + 1)
+    n_end = mech.step_functions[1].size1_out(0)
+    ends = np.zeros(2 * n_end)
+    begun, ended = ends[:n_end], ends[n_end:]
+    calls = {stance: functions[f"meta_millisecond_{stance}_{variant}"].bind([x, mode, clock], [sampled, begun, ended])
+             for stance in ("A", "B")}
+    q_now, qd_now = x[SAMPLE_STATE][:9], x[SAMPLE_STATE][9:]      # the state, in place
+    q_now[:], qd_now[:] = q, qd
+    q, qd = q_now, qd_now
+    # the coupling law's parameters: the springs and dampers stay, the drives' angles and rates
+    # and the step's start the compiled millisecond takes from x and the clock
+    coupling = np.zeros(13)
+    coupling[6:9] = [d.stiffness for d in drives]
+    coupling[9:12] = [d.damping for d in drives]
     strikes, interleg, t, fall, kind = [0.0], [], 0.0, None, None
     level_set = False            # has this step's swing foot moved to its landing floor?
     horizon = max_time if max_time is not None else 2.0 * steps * walker.control.step_time
     early = 0.3 * walker.control.step_time     # no heel strike this soon after the last one
     names_of, names = None, set()
+    mode_of, view = (None, None), None            # the active set and anchors the mode holds
+    law_of = None                                  # the law's parameters x holds
     perf_counter = time.perf_counter
+
+    def refresh():
+        nonlocal mode_of, view, law_of, in_compiled
+        if mode_of[0] is not active or mode_of[1] is not anchors:
+            try:
+                view = mech.masks(q, active, anchors)
+            except (RuntimeError, np.linalg.LinAlgError):   # simulate_until tells the failure
+                view = None
+            else:
+                mech.fill_mode(mode, view, anchors, coupling, hold=False)
+            mode_of = (active, anchors)
+        if law_of is not ctrl.law:
+            x[SAMPLE_LAW], law_of = ctrl.law, ctrl.law
+        begin = perf_counter()
+        calls[ctrl.stance]()
+        in_compiled += perf_counter() - begin
+
+    fmu = DriveFMU(Path(fmu_path), hardware)
+    fmu.start(x0, [0.0, 0.0, 0.0, *angles, *rates])
+    get_drives, advance_drives = fmu.bind(x[SAMPLE_DRIVES], sampled[SAMPLE_INPUTS])
     try:
         while len(strikes) <= steps and t < horizon:
             start_of_sample = perf_counter()
-            y = fmu.outputs_now()
+            get_drives()
             got = perf_counter()
-            sample = ctrl.sample(t, q, qd, y)
+            x[SAMPLE_TIME] = t - ctrl.heel_strike_time
+            end_time = t + step
+            h = min(step, end_time - t)
+            clock[0], clock[1] = t, h
+            refresh()
             if active is not names_of:
                 names_of, names = active, {c.name for c in active}
             swing_side = "1" if ctrl.stance == "B" else "2"
-            if ctrl.push_off_over(sample[SAMPLE_TRAILING_ANKLE]):
-                ctrl.start_swing(t, sample[SAMPLE_READ_Q], sample[SAMPLE_READ_QD])
+            if ctrl.push_off_over(sampled[SAMPLE_TRAILING_ANKLE]):
+                ctrl.start_swing(t, sampled[SAMPLE_READ_Q], sampled[SAMPLE_READ_QD])
                 active = [KNEE_STOP[swing_side] if c.name == f"knee_{swing_side}" else c for c in active]
                 level_set = False
-                sample = ctrl.sample(t, q, qd, y)        # the swing's law
+                refresh()                                    # the swing's law, the unlatched knee
             elif ctrl.phase == "swing":
                 if (f"heel_{swing_side}" in names and KNEE_LATCH[swing_side] in active
                         and t - ctrl.heel_strike_time > early):
-                    ctrl.heel_strike(t, sample[SAMPLE_READ_Q])
+                    ctrl.heel_strike(t, sampled[SAMPLE_READ_Q])
                     strikes.append(t)
                     interleg.append(abs(q[6] - q[3]))
-                    sample = ctrl.sample(t, q, qd, y)    # the new stance's push-off
+                    x[SAMPLE_TIME] = t - ctrl.heel_strike_time
+                    refresh()                                # the new stance's push-off
                 elif not level_set and f"heel_{swing_side}" not in names and f"toe_{swing_side}" not in names:
                     # the floor levels are anchors 4 (foot 1) and 5 (foot 2)
                     own, other = (4, 5) if swing_side == "1" else (5, 4)
@@ -235,18 +360,19 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
                         anchors = anchors.copy()
                         anchors[own] = landing
                         level_set = True
+                        refresh()                            # the landing floor
             tick = perf_counter()
-            fmu.step(t, step, sample[SAMPLE_INPUTS])
+            advance_drives(t, step)
             tock = perf_counter()
-            law[0:6] = y[6:12]
-            law[12] = t
-            quiet = mech.quiet_step(q, qd, active, anchors, step, law, start_time=t, hold=False)
-            if quiet is None:    # an event in this millisecond
-                q, qd, active, anchors, _ = mech.simulate_until(q, qd, active, anchors, step, dt=step,
-                                                                law_parameters=law, hold=False, start_time=t,
-                                                                consistent=True)[:5]
-            else:
-                q, qd = quiet
+            if view is not None and quiet_end(begun, ended) and t + h >= end_time - 1e-12:
+                q[:], qd[:] = ended[0:9], ended[9:18]
+            else:    # an event in this millisecond: the general integration, from the same start
+                law = coupling.copy()
+                law[0:6], law[12] = x[SAMPLE_DRIVES][6:12], t
+                q_end, qd_end, active, anchors, _ = mech.simulate_until(q.copy(), qd.copy(), active, anchors, step,
+                                                                        dt=step, law_parameters=law, hold=False,
+                                                                        start_time=t, consistent=True)[:5]
+                q[:], qd[:] = q_end, qd_end
             in_fmu += tock - tick + got - start_of_sample
             in_mechanics += perf_counter() - tock
             in_controller += tick - got
@@ -259,5 +385,7 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     finally:
         fmu.close()
     if timings is not None:
-        timings.update(fmu=in_fmu, mechanics=in_mechanics, controller=in_controller)
+        # the compiled millisecond ran inside the controller's part of the clock
+        timings.update(fmu=in_fmu, compiled=in_compiled, mechanics=in_mechanics,
+                       controller=in_controller - in_compiled)
     return CoSimulationResult(np.array(strikes), np.array(interleg), fall, t, kind)

@@ -83,17 +83,18 @@ def _quantized(value, resolution, on):
     return resolution * np.rint(np.asarray(value) / resolution) if on else np.asarray(value, dtype=float)
 
 
-# the compiled sample's flat input: the time since heel strike, the mechanics' (q, qd), the
-# drives' FMU outputs, the torque law's parameters, then the constants of SAMPLE_CONSTANTS
-_S, _STATE, _DRIVES = 0, slice(1, 19), slice(19, 31)
-_LAW = slice(31, 31 + len(LAW_PARAMETERS))
+#: the compiled sample's flat input: the time since heel strike, the mechanics' (q, qd), the
+#: drives' twelve FMU outputs, the torque law's parameters, then the constants of
+#: SAMPLE_CONSTANTS
+SAMPLE_TIME, SAMPLE_STATE, SAMPLE_DRIVES = 0, slice(1, 19), slice(19, 31)
+SAMPLE_LAW = slice(31, 31 + len(LAW_PARAMETERS))
 #: the constants of a compiled sample, in its input after the law's parameters: the drives'
 #: compliances, holding-voltage and back-emf factors and gains (hip, ankle A, ankle B), the
 #: rate gain, the supply voltage, the seven joint-angle resolutions of q[2:], the drives'
 #: encoder resolution, and the rate resolution and its inverse
 SAMPLE_CONSTANTS = (("compliance", 3), ("hold", 3), ("follow", 3), ("gain", 3), ("damping", 1), ("supply", 1),
                     ("resolution", 7), ("encoder", 1), ("rate_resolution", 1), ("rate_inverse", 1))
-_CONSTANTS = slice(_LAW.stop, _LAW.stop + sum(n for _, n in SAMPLE_CONSTANTS))
+_CONSTANTS = slice(SAMPLE_LAW.stop, SAMPLE_LAW.stop + sum(n for _, n in SAMPLE_CONSTANTS))
 #: the compiled sample's flat output: the FMU's inputs (voltages, joint angles, joint rates),
 #: the readings (q, qd), and the trailing ankle's reading (the push-off's progress)
 SAMPLE_INPUTS, SAMPLE_READ_Q, SAMPLE_READ_QD, SAMPLE_TRAILING_ANKLE = slice(0, 9), slice(9, 18), slice(18, 27), 27
@@ -119,7 +120,7 @@ def sample_function(stance: str, quantize: bool) -> ca.Function:
     angles and rates of the true state (the FMU's other inputs).  Constants are inputs, so
     one library serves every hardware and sensor setting."""
     x = ca.SX.sym("x", _CONSTANTS.stop)
-    s, q, qd, y, law = x[_S], x[1:10], x[10:19], x[_DRIVES], x[_LAW]
+    s, q, qd, y, law = x[SAMPLE_TIME], x[1:10], x[10:19], x[SAMPLE_DRIVES], x[SAMPLE_LAW]
     c, k = {}, _CONSTANTS.start
     for name, n in SAMPLE_CONSTANTS:
         c[name], k = x[k:k + n], k + n
@@ -218,24 +219,36 @@ class MetaController:
         if self._samples is None:
             self._prepare_samples()
         x = self._sample_in
-        x[_S] = t - self.heel_strike_time
-        x[1:10], x[10:19], x[_DRIVES], x[_LAW] = q, qd, drive_outputs, self.law
+        x[SAMPLE_TIME] = t - self.heel_strike_time
+        x[1:10], x[10:19], x[SAMPLE_DRIVES], x[SAMPLE_LAW] = q, qd, drive_outputs, self.law
         self._samples[self.stance]()
         return self._sample_out
 
-    def _prepare_samples(self):
-        library = _sample_library()
+    def sample_input(self) -> np.ndarray:
+        """A compiled sample's flat input (see :data:`SAMPLE_TIME` and the slices after it)
+        with this controller's constants in place, the rest zero."""
         s = self.parameters.sensors
-        mode = "quantized" if s.quantize else "exact"
         dt = self.parameters.sample_time
         # the same doubles as read() and read_drives() use
         constants = {"compliance": self._compliance, "hold": self._hold, "follow": self._follow, "gain": self._gain,
                      "damping": self.parameters.gains.damping, "supply": self.hardware.supply.voltage,
                      "resolution": self._resolution, "encoder": s.encoder, "rate_resolution": s.encoder / dt,
                      "rate_inverse": dt / s.encoder}
-        self._sample_in = np.zeros(_CONSTANTS.stop)
-        self._sample_in[_CONSTANTS] = np.concatenate([np.atleast_1d(np.asarray(constants[n], dtype=float))
-                                                      for n, _ in SAMPLE_CONSTANTS])
+        x = np.zeros(_CONSTANTS.stop)
+        x[_CONSTANTS] = np.concatenate([np.atleast_1d(np.asarray(constants[n], dtype=float))
+                                        for n, _ in SAMPLE_CONSTANTS])
+        return x
+
+    def sample_functions(self) -> dict:
+        """The compiled samples of this controller's sensors, by stance (``"A"``, ``"B"``):
+        CasADi Functions of :func:`sample_function`."""
+        mode = "quantized" if self.parameters.sensors.quantize else "exact"
+        return {stance: _sample_library()[f"meta_sample_{stance}_{mode}"].function for stance in ("A", "B")}
+
+    def _prepare_samples(self):
+        library = _sample_library()
+        mode = "quantized" if self.parameters.sensors.quantize else "exact"
+        self._sample_in = self.sample_input()
         self._sample_out = np.zeros(SAMPLE_TRAILING_ANKLE + 1)
         self._samples = {stance: library[f"meta_sample_{stance}_{mode}"].bind([self._sample_in], [self._sample_out])
                          for stance in ("A", "B")}
@@ -299,5 +312,19 @@ def joint_angles(q, qd):
     return q[_DISTAL] - q[_PROXIMAL], qd[_DISTAL] - qd[_PROXIMAL]
 
 
-__all__ = ["ControllerParameters", "DriveGains", "MetaController", "SensorParameters", "joint_angles",
-           "sample_function", "SAMPLE_INPUTS", "SAMPLE_READ_Q", "SAMPLE_READ_QD", "SAMPLE_TRAILING_ANKLE"]
+__all__ = [
+    "SAMPLE_DRIVES",
+    "SAMPLE_INPUTS",
+    "SAMPLE_LAW",
+    "SAMPLE_READ_Q",
+    "SAMPLE_READ_QD",
+    "SAMPLE_STATE",
+    "SAMPLE_TIME",
+    "SAMPLE_TRAILING_ANKLE",
+    "ControllerParameters",
+    "DriveGains",
+    "MetaController",
+    "SensorParameters",
+    "joint_angles",
+    "sample_function",
+]

@@ -314,8 +314,6 @@ class SevenLinkMechanics:
         self.n = mb.n
         self.n_law_parameters = self.torque_law.size1_in(3)
         self._mask_cache = {}
-        self._quiet = None      # the buffers of :meth:`quiet_step`, made at its first call
-        self._quiet_view = None
 
     def _step_function(self, terms: ca.Function) -> tuple:
         """The compiled step and start: ``(start, mode) -> end``, flat vectors.
@@ -675,60 +673,30 @@ class SevenLinkMechanics:
         except (RuntimeError, np.linalg.LinAlgError) as exc:   # an impact with no admissible set, a singular one
             raise SimulationFailure(str(exc), t) from exc
 
-    def quiet_step(self, q, qd, active, anchors, duration, law_parameters, start_time=0.0, hold=True):
-        """One time step in which nothing happens: the end ``(q, qd)``, or None.
+    @property
+    def step_functions(self) -> tuple:
+        """The compiled start and step as CasADi Functions ``(start, mode) -> end`` (flat
+        vectors, see :meth:`_step_function`), for a caller that composes them into a compiled
+        call of its own; :meth:`fill_mode` writes their ``mode``, :func:`quiet_end` reads
+        their ends."""
+        return self._start.function, self._step.function
 
-        For a consistent start (a state this class returned), the result is what
-        ``simulate_until(q, qd, active, anchors, duration, dt=duration, law_parameters=...,
-        hold=..., start_time=..., consistent=True)`` returns, by the same two compiled calls
-        (the start, then one step of ``duration``), whenever they show no event: no floor
-        contact to release at the start, no gap closing and no release due at the end,
-        a finite state.  Active set and anchors stay as they are.  Anything else gives None,
-        and the caller runs :meth:`simulate_until`, which repeats those calls and handles
-        the event.  The compiled calls read and write buffers of this object, so a loop of
-        one-millisecond steps copies only the state in and out."""
-        mode, layout, start, now, step, out, both, call_start, call_step = self._quiet or self._quiet_buffers()
-        try:
-            view = self.masks(q, active, anchors)
-        except (RuntimeError, np.linalg.LinAlgError):   # simulate_until tells the failure
-            return None
-        head, law, hold_at = layout
-        if self._quiet_view is not view:        # a mode view never changes once made
-            mode[:head] = view.packed[:head]
-            mode[hold_at + 1:] = view.packed[head:]
-            self._quiet_view = view
+    def mode_layout(self) -> tuple:
+        """Where the ``mode`` vector of :attr:`step_functions` holds the anchors, the torque
+        law's parameters and the hold flag: ``(anchors start, parameters start, hold flag)``."""
+        head = 2 * N_ROWS * MAX_FLOOR_CONTACTS + N_ROWS
+        return head, head + N_ANCHORS, head + N_ANCHORS + self.n_law_parameters
+
+    def fill_mode(self, mode, view: ModeView, anchors, law_parameters, hold: bool):
+        """Write the ``mode`` vector of :attr:`step_functions` in place: the active set's
+        view (:meth:`masks`), the anchors, the law's parameters and the hold flag, as
+        :meth:`simulate_until` lays them out."""
+        head, law, hold_at = self.mode_layout()
+        mode[:head] = view.packed[:head]
+        mode[hold_at + 1:] = view.packed[head:]
         mode[head:law] = anchors
         mode[law:hold_at] = law_parameters
         mode[hold_at] = 1.0 if hold else 0.0
-        t = float(start_time)
-        start[:9], start[9:18], start[28] = q, qd, t      # qdd and h stay zero
-        call_start()
-        if not now[-1] >= 0:
-            return None
-        end_time = t + duration
-        h = min(duration, end_time - t)
-        if not t + h >= end_time - 1e-12:
-            return None
-        step[:27] = now[:27]
-        step[27], step[28] = h, t
-        call_step()
-        # both outputs at once: a non-finite value anywhere in them (the states among them)
-        # leaves the step to simulate_until, which stops there as it should
-        if not (min(out[-2], out[-1] + RELEASE_TOLERANCE) >= 0 and math.isfinite(both.sum())):
-            return None
-        return out[_Q].copy(), out[_QD].copy()
-
-    def _quiet_buffers(self) -> tuple:
-        n_mode = self._step.function.size1_in(1)
-        head = 2 * N_ROWS * MAX_FLOOR_CONTACTS + N_ROWS
-        law = head + N_ANCHORS
-        n_out = self._step.function.size1_out(0)
-        mode, start, step, both = np.zeros(n_mode), np.zeros(29), np.zeros(29), np.zeros(2 * n_out)
-        now, out = both[:n_out], both[n_out:]
-        self._quiet = (mode, (head, law, law + self.n_law_parameters), start, now, step, out, both,
-                       self._start.bind([start, mode], [now]), self._step.bind([step, mode], [out]))
-        self._quiet_view = None
-        return self._quiet
 
     def _release_at(self, out, active, anchors, view):
         """:func:`~symbolic.contacts.release` at a compiled step's end state ``out``.
@@ -768,6 +736,16 @@ class SevenLinkMechanics:
         names = {c.name for c in active}
         return [c for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side], KNEE_FLEXION[side])
                 if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE]
+
+
+def quiet_end(start, end) -> bool:
+    """Whether a time step shows no event, from the compiled start at its beginning and the
+    compiled step over it (flat ends of :attr:`SevenLinkMechanics.step_functions`): no floor
+    contact to release at the start, no gap closing and no release due at the end, finite
+    numbers.  Then :meth:`SevenLinkMechanics.simulate_until` over that one step would take
+    the step's end as it is."""
+    return (start[-1] >= 0 and min(end[-2], end[-1] + RELEASE_TOLERANCE) >= 0
+            and math.isfinite(start.sum() + end.sum()))
 
 
 @functools.lru_cache(maxsize=None)

@@ -11,9 +11,12 @@ through ``simulate_until``, the FMU unpacked per trial), alternating the two ``r
 times in this process, and checks that both walk bit for bit alike.  It prints, per loop,
 simulated seconds per wall-clock second and per process CPU second (the CPU time is what
 a machine shared with other work still measures faithfully), the ratio of the two loops,
-and the cost per communication step split into the FMU (fmi2GetReal, fmi2SetReal,
-fmi2DoStep), the mechanics (one millisecond of the seven-link walker with its contact
-events) and the controller (sensors, logic, voltages), from the fastest run of each.  The
+and the cost per communication step from the fastest run of each, split into the FMU
+(fmi2GetReal, fmi2SetReal, fmi2DoStep), the mechanics (one millisecond of the seven-link
+walker with its contact events) and the controller (sensors, logic, voltages); the new
+loop's compiled millisecond (the controller's sample and the mechanics' start and step in
+one call) has a line of its own, the mechanics' and controller's lines then hold the rest
+(the test of the compiled ends and the milliseconds with an event; the phase logic).  The
 ideal-actuator realistic walker over the same steps (the mechanics alone, with its torques
 evaluated in the compiled step) is printed for scale.  Target (issue 13): at least 30 times
 faster than real time on one core.
@@ -28,12 +31,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from baseline_cosimulation import baseline_co_simulate  # noqa: E402
+from baseline_cosimulation import baseline_co_simulate
 
-from fmu.cosimulation import co_simulate  # noqa: E402
-from fmu.export import build_fmu  # noqa: E402
-from symbolic.fixed_point import fixed_point  # noqa: E402
-from symbolic.realistic_walker import RealisticSetup, designed_walker  # noqa: E402
+from fmu.cosimulation import co_simulate
+from fmu.export import build_fmu
+from symbolic.fixed_point import fixed_point
+from symbolic.realistic_walker import RealisticSetup, designed_walker
 
 
 def timed(loop, path, walker, state, steps):
@@ -83,8 +86,11 @@ def main():
     print(f"compiled loop: {simulated / min(r[2] for r in runs['compiled']):.1f} times real time on one CPU "
           "(target >= 30)")
     print(f"{'us per communication step':<28}{'baseline':>10}{'compiled':>10}   (fastest wall run of each)")
-    for part in ("fmu", "mechanics", "controller"):
-        print(f"  {part:<26}" + "".join(f"{1e6 * best[n][3][part] / samples:10.1f}" for n in loops))
+    parts = {"fmu": "fmu", "compiled": "compiled millisecond", "mechanics": "mechanics (Python, events)",
+             "controller": "controller (Python)"}
+    for part, label in parts.items():
+        print(f"  {label:<26}" + "".join(f"{1e6 * best[n][3][part] / samples:10.1f}" if part in best[n][3]
+                                          else f"{'-':>10}" for n in loops))
     print(f"  {'rest (master loop)':<26}" + "".join(
         f"{1e6 * (best[n][1] - sum(best[n][3].values())) / samples:10.1f}" for n in loops))
     print(f"  {'total':<26}" + "".join(f"{1e6 * best[n][1] / samples:10.1f}" for n in loops))
