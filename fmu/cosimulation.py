@@ -93,15 +93,16 @@ def _millisecond_library(mechanics) -> dict:
     mechanics (compiled once; the library cache keeps it)."""
     functions = [millisecond_function(mechanics, sample_function(stance, quantize))
                  for stance in ("A", "B") for quantize in (True, False)]
-    return compile_library(functions, f"meta_millisecond_{len(functions)}")
+    return compile_library(functions, "meta_millisecond")
 
 
 def millisecond_function(mechanics, sample: ca.Function) -> ca.Function:
     """A quiet millisecond of the co-simulation as one Function ``(x, mode, clock) ->
-    (sample out, start end, step end)``: the controller's compiled sample ``sample`` on its
+    (sample out, start end, step end, quiet)``: the controller's compiled sample ``sample`` on its
     input ``x`` (:func:`hardware.controller.sample_function`), and the mechanics' start and
     step (:attr:`~symbolic.seven_link.SevenLinkMechanics.step_functions`) with the coupling
-    law's parameters taken from the drives' outputs in ``x`` and ``clock = (t, h)``.
+    law's parameters taken from the drives' outputs in ``x`` and ``clock = (t, h)``, and
+    whether the two ends show no event (:func:`~symbolic.seven_link.quiet_end`).
 
     The three are called, not inlined, so that the numbers are those of the separate calls:
     the same generated code on the same inputs."""
@@ -119,7 +120,7 @@ def millisecond_function(mechanics, sample: ca.Function) -> ca.Function:
     begun = start(ca.vertcat(q, qd, ca.MX.zeros(10), t), mode_now)
     ended = step(ca.vertcat(begun[:27], h, t), mode_now)
     name = sample.name().replace("meta_sample", "meta_millisecond")
-    return ca.Function(name, [x, mode, clock], [sample(x), begun, ended])
+    return ca.Function(name, [x, mode, clock], [sample(x), begun, ended, quiet_end(begun, ended)])
 
 
 @functools.lru_cache(maxsize=None)
@@ -284,13 +285,13 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     mode = np.zeros(functions[f"meta_millisecond_A_{variant}"].function.size1_in(1))
     sampled = np.zeros(SAMPLE_TRAILING_ANKLE + 1)
     n_end = mech.step_functions[1].size1_out(0)
-    ends = np.zeros(2 * n_end)
-    begun, ended = ends[:n_end], ends[n_end:]
-    calls = {stance: functions[f"meta_millisecond_{stance}_{variant}"].bind([x, mode, clock], [sampled, begun, ended])
+    begun, ended, quiet = np.zeros(n_end), np.zeros(n_end), np.zeros(1)
+    calls = {stance: functions[f"meta_millisecond_{stance}_{variant}"].bind([x, mode, clock],
+                                                                             [sampled, begun, ended, quiet])
              for stance in ("A", "B")}
-    q_now, qd_now = x[SAMPLE_STATE][:9], x[SAMPLE_STATE][9:]      # the state, in place
-    q_now[:], qd_now[:] = q, qd
-    q, qd = q_now, qd_now
+    state = x[SAMPLE_STATE]                       # (q, qd), in place
+    state[:9], state[9:] = q, qd
+    q, qd = state[:9], state[9:]
     # the coupling law's parameters: the springs and dampers stay, the drives' angles and rates
     # and the step's start the compiled millisecond takes from x and the clock
     coupling = np.zeros(13)
@@ -364,8 +365,8 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
             tick = perf_counter()
             advance_drives(t, step)
             tock = perf_counter()
-            if view is not None and quiet_end(begun, ended) and t + h >= end_time - 1e-12:
-                q[:], qd[:] = ended[0:9], ended[9:18]
+            if quiet[0] and view is not None and t + h >= end_time - 1e-12:
+                state[:] = ended[:18]
             else:    # an event in this millisecond: the general integration, from the same start
                 law = coupling.copy()
                 law[0:6], law[12] = x[SAMPLE_DRIVES][6:12], t

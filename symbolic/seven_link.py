@@ -738,14 +738,17 @@ class SevenLinkMechanics:
                 if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE]
 
 
-def quiet_end(start, end) -> bool:
-    """Whether a time step shows no event, from the compiled start at its beginning and the
-    compiled step over it (flat ends of :attr:`SevenLinkMechanics.step_functions`): no floor
-    contact to release at the start, no gap closing and no release due at the end, finite
-    numbers.  Then :meth:`SevenLinkMechanics.simulate_until` over that one step would take
-    the step's end as it is."""
-    return (start[-1] >= 0 and min(end[-2], end[-1] + RELEASE_TOLERANCE) >= 0
-            and math.isfinite(start.sum() + end.sum()))
+def quiet_end(start, end):
+    """Whether a time step shows no event, as a CasADi expression (1 or 0) of the compiled
+    start at its beginning and the compiled step over it (the flat ends of
+    :attr:`SevenLinkMechanics.step_functions`, SX or MX): no floor contact to release at the
+    start, no gap closing and no release due at the end, every number finite.  Then
+    :meth:`SevenLinkMechanics.simulate_until` over that one step would take the step's end as
+    it is.  A NaN fails every comparison, so it, or an infinity, anywhere in the two ends
+    gives 0."""
+    total = ca.sum1(start) + ca.sum1(end)
+    finite = (total < ca.inf) * (total > -ca.inf)
+    return finite * (start[-1] >= 0) * (ca.fmin(end[-2], end[-1] + RELEASE_TOLERANCE) >= 0)
 
 
 @functools.lru_cache(maxsize=None)
