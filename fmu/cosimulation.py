@@ -28,31 +28,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from hardware.controller import (
-    SAMPLE_DRIVES,
-    SAMPLE_INPUTS,
-    SAMPLE_LAW,
-    SAMPLE_READ_Q,
-    SAMPLE_READ_QD,
-    SAMPLE_STATE,
-    SAMPLE_TIME,
-    SAMPLE_TRAILING_ANKLE,
-    ControllerParameters,
-    MetaController,
-    joint_angles,
-    sample_function,
-)
+from hardware.controller import (SAMPLE_DRIVES, SAMPLE_INPUTS, SAMPLE_LAW, SAMPLE_READ_Q, SAMPLE_READ_QD,
+                                 SAMPLE_STATE, SAMPLE_TIME, SAMPLE_TRAILING_ANKLE, ControllerParameters,
+                                 MetaController, joint_angles, sample_function)
 from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
 from symbolic.compiled import compile_library
-from symbolic.seven_link import (
-    HEEL,
-    KNEE_LATCH,
-    KNEE_STOP,
-    TOE,
-    quiet_end,
-    shared_mechanics,
-)
+from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, quiet_end, shared_mechanics
 from symbolic.walker import FallKind
 
 

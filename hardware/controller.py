@@ -27,21 +27,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from symbolic.realistic_walker import (
-    LAW_PARAMETERS,
-    SWAP,
-    RealisticControl,
-    push_off_parameters,
-    swing_parameters,
-    torque_law,
-)
+from symbolic.realistic_walker import (LAW_PARAMETERS, SWAP, RealisticControl, push_off_parameters, swing_parameters,
+                                       torque_law)
 
-from .parameters import (
-    ENCODER_RESOLUTION,
-    KNEE_ENCODER_RESOLUTION,
-    SEA_TORQUE_RESOLUTION,
-    MetaHardware,
-)
+from .parameters import ENCODER_RESOLUTION, KNEE_ENCODER_RESOLUTION, SEA_TORQUE_RESOLUTION, MetaHardware
 
 
 @dataclass(frozen=True)
@@ -239,12 +228,6 @@ class MetaController:
                                         for n, _ in SAMPLE_CONSTANTS])
         return x
 
-    def sample_functions(self) -> dict:
-        """The compiled samples of this controller's sensors, by stance (``"A"``, ``"B"``):
-        CasADi Functions of :func:`sample_function`."""
-        mode = "quantized" if self.parameters.sensors.quantize else "exact"
-        return {stance: _sample_library()[f"meta_sample_{stance}_{mode}"].function for stance in ("A", "B")}
-
     def _prepare_samples(self):
         library = _sample_library()
         mode = "quantized" if self.parameters.sensors.quantize else "exact"
@@ -312,19 +295,6 @@ def joint_angles(q, qd):
     return q[_DISTAL] - q[_PROXIMAL], qd[_DISTAL] - qd[_PROXIMAL]
 
 
-__all__ = [
-    "SAMPLE_DRIVES",
-    "SAMPLE_INPUTS",
-    "SAMPLE_LAW",
-    "SAMPLE_READ_Q",
-    "SAMPLE_READ_QD",
-    "SAMPLE_STATE",
-    "SAMPLE_TIME",
-    "SAMPLE_TRAILING_ANKLE",
-    "ControllerParameters",
-    "DriveGains",
-    "MetaController",
-    "SensorParameters",
-    "joint_angles",
-    "sample_function",
-]
+__all__ = ["SAMPLE_DRIVES", "SAMPLE_INPUTS", "SAMPLE_LAW", "SAMPLE_READ_Q", "SAMPLE_READ_QD", "SAMPLE_STATE",
+           "SAMPLE_TIME", "SAMPLE_TRAILING_ANKLE", "ControllerParameters", "DriveGains", "MetaController",
+           "SensorParameters", "joint_angles", "sample_function"]

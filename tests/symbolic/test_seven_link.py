@@ -160,3 +160,38 @@ def test_the_flexion_stops_are_closing_candidates_and_too_many_contacts_are_an_e
     crowded = [HIP, KNEE_LATCH["1"], KNEE_STOP["2"], HEEL["1"], TOE["1"], HEEL["2"], TOE["2"]]
     with pytest.raises(RuntimeError, match="5 unilateral contacts"):
         mechanics.masks(q, crowded, anchors)
+
+
+def test_the_quiet_end_flag_decides_as_simulate_until():
+    """The compiled quiet test (one flag from the start's and the step's ends) against
+    simulate_until's own rules: the start's release margin, the end's closing gap and release
+    margin (a tolerance past the threshold), and finite numbers; NaNs and infinities anywhere
+    give no quiet end."""
+    import math
+
+    import casadi as ca
+
+    from symbolic.compiled import CompiledFunction
+    from symbolic.contacts import RELEASE_TOLERANCE
+    from symbolic.seven_link import quiet_end
+
+    start, end = ca.MX.sym("start", 5), ca.MX.sym("end", 5)
+    flag = CompiledFunction(ca.Function("quiet_end_check", [start, end], [quiet_end(start, end)]))
+
+    def rules(s, e):
+        with np.errstate(invalid="ignore"):
+            finite = math.isfinite(s.sum() + e.sum())
+        return bool(s[-1] >= 0 and min(e[-2], e[-1] + RELEASE_TOLERANCE) >= 0 and finite)
+
+    rng = np.random.default_rng(0)
+    for k in range(600):
+        s, e = rng.normal(size=5), rng.normal(size=5)
+        if k % 5 == 0:
+            s[rng.integers(5)] = rng.choice([np.nan, np.inf, -np.inf])
+        if k % 7 == 0:
+            e[rng.integers(5)] = rng.choice([np.nan, np.inf, -np.inf])
+        if k % 11 == 0:
+            e[-1] = -RELEASE_TOLERANCE
+        if k % 13 == 0:
+            s[-1] = 0.0
+        assert bool(flag(s, e)[0]) == rules(s, e)
