@@ -75,11 +75,54 @@ def _solve_kkt(M, Ja, top, bottom):
     direction; two flat feet close a loop) the forces are not unique; the
     minimum-norm forces are taken, which share a load evenly between contacts.
     """
-    Minv_top = np.linalg.solve(M, top)
-    Minv_JT = np.linalg.solve(M, Ja.T)
+    if _lapack is None:
+        Minv_top = np.linalg.solve(M, top)
+        Minv_JT = np.linalg.solve(M, Ja.T)
+        schur = Ja @ Minv_JT
+        force = np.linalg.pinv(schur, rcond=1e-10, hermitian=True) @ (bottom - Ja @ Minv_top)
+        return Minv_top + Minv_JT @ force, force
+    with np.errstate(call=_singular, invalid="call", over="ignore", divide="ignore", under="ignore"):
+        Minv_top = _lapack.solve1(M, top, signature="dd->d")
+        Minv_JT = _lapack.solve(M, Ja.T, signature="dd->d")
     schur = Ja @ Minv_JT
-    force = np.linalg.pinv(schur, rcond=1e-10, hermitian=True) @ (bottom - Ja @ Minv_top)
+    force = _hermitian_pinv(schur, 1e-10) @ (bottom - Ja @ Minv_top)
     return Minv_top + Minv_JT @ force, force
+
+
+# numpy.linalg's own LAPACK gufuncs: solve, solve1 and eigh_lo are what np.linalg.solve and
+# np.linalg.pinv(hermitian=True) call for real 2-D arrays, under about 25 us of checks and
+# dispatch per call, three times per KKT solve (the impacts and release tests of a walk)
+try:
+    from numpy.linalg import _umath_linalg as _lapack
+except ImportError:     # another numpy: its public functions
+    _lapack = None
+
+
+def _singular(*_):
+    raise np.linalg.LinAlgError("Singular matrix")
+
+
+def _not_converged(*_):
+    raise np.linalg.LinAlgError("Eigenvalues did not converge")
+
+
+def _hermitian_pinv(a, rcond):
+    """``np.linalg.pinv(a, rcond, hermitian=True)`` for a real symmetric matrix, operation
+    for operation (the eigendecomposition, the singular values sorted descending with their
+    signs moved into the right vectors, the cut below ``rcond`` times the largest, the same
+    array layouts into the product), so that the numbers are numpy's bit for bit."""
+    a = a.conjugate()
+    with np.errstate(call=_not_converged, invalid="call", over="ignore", divide="ignore", under="ignore"):
+        s, u = _lapack.eigh_lo(a, signature="d->dd")
+    sign = np.copysign(1.0, s)
+    s = abs(s)
+    order = np.argsort(s)[::-1]
+    sign, s, u = sign[order], s[order], u[:, order]
+    vt = np.transpose(u * sign[None, :]).conjugate()
+    large = s > rcond * np.amax(s, axis=-1, keepdims=True)
+    s = np.divide(1, s, where=large, out=s)
+    s[~large] = 0
+    return np.matmul(np.transpose(vt), np.multiply(s[:, None], np.transpose(u)))
 
 
 def accelerations(M, f, J, Jdqd, active):

@@ -73,3 +73,30 @@ def test_impact_releases_a_pulling_contact_and_solves_again():
     after = (inertia + m * c**2) * out.qd[2]
     assert after == pytest.approx(before)
     assert out.impulses["right"][1] > 0
+
+
+def test_the_kkt_solve_is_numpys_to_the_bit():
+    """The KKT solve on numpy's LAPACK gufuncs gives np.linalg.solve's and
+    np.linalg.pinv(hermitian=True)'s numbers exactly, redundant rows included, and their
+    error on a singular mass matrix."""
+    from symbolic.contacts import _solve_kkt
+
+    def public(M, Ja, top, bottom):
+        Minv_top, Minv_JT = np.linalg.solve(M, top), np.linalg.solve(M, Ja.T)
+        force = np.linalg.pinv(Ja @ Minv_JT, rcond=1e-10, hermitian=True) @ (bottom - Ja @ Minv_top)
+        return Minv_top + Minv_JT @ force, force
+
+    rng = np.random.default_rng(0)
+    for k in range(2000):
+        A = rng.normal(size=(9, 9))
+        M = A @ A.T + rng.uniform(0.01, 9.0) * np.eye(9)
+        Ja = rng.normal(size=(int(rng.integers(1, 10)), 9))
+        if k % 3 == 0 and len(Ja) > 1:       # a redundant row (a flat foot's shared direction)
+            Ja[-1] = Ja[0] * rng.choice([1.0, 2.0, -0.5])
+        if k % 5 == 0 and len(Ja) > 2:
+            Ja[1] = 0.0
+        top, bottom = rng.normal(size=9), rng.normal(size=len(Ja))
+        for got, want in zip(_solve_kkt(M, Ja, top, bottom), public(M, Ja, top, bottom)):
+            assert np.array_equal(got, want)
+    with pytest.raises(np.linalg.LinAlgError, match="Singular matrix"):
+        _solve_kkt(np.zeros((9, 9)), np.ones((2, 9)), np.ones(9), np.ones(2))
