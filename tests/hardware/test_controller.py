@@ -13,16 +13,6 @@ def test_the_compiled_sample_is_the_controller_methods_bit_for_bit():
     """The controller's compiled sample gives the numbers of read, read_drives,
     desired_torques and voltages exactly, for both stances, quantized or not, in the
     push-off and the swing, with voltages inside and at the supply's limits."""
-    from hardware.controller import (
-        SAMPLE_INPUTS,
-        SAMPLE_READ_Q,
-        SAMPLE_READ_QD,
-        SAMPLE_TRAILING_ANKLE,
-        MetaController,
-        joint_angles,
-    )
-    from symbolic.realistic_walker import swing_parameters
-
     walker = designed_walker(RealisticSetup(retraction_speed=-0.45))
     rng = np.random.default_rng(3)
     for quantize in (True, False):
