@@ -690,6 +690,31 @@ class SevenLinkMechanics:
         except (RuntimeError, np.linalg.LinAlgError) as exc:   # an impact with no admissible set, a singular one
             raise SimulationFailure(str(exc), t) from exc
 
+    @property
+    def step_functions(self) -> tuple:
+        """The compiled start and step as CasADi Functions ``(start, mode) -> end`` (flat
+        vectors, see :meth:`_step_function`), for a caller that composes them into a compiled
+        call of its own; :meth:`fill_mode` writes their ``mode``, :func:`quiet_end` reads
+        their ends."""
+        return self._start.function, self._step.function
+
+    def mode_layout(self) -> tuple:
+        """Where the ``mode`` vector of :attr:`step_functions` holds the anchors, the torque
+        law's parameters and the hold flag: ``(anchors start, parameters start, hold flag)``."""
+        head = 2 * N_ROWS * MAX_FLOOR_CONTACTS + N_ROWS
+        return head, head + N_ANCHORS, head + N_ANCHORS + self.n_law_parameters
+
+    def fill_mode(self, mode, view: ModeView, anchors, law_parameters, hold: bool):
+        """Write the ``mode`` vector of :attr:`step_functions` in place: the active set's
+        view (:meth:`masks`), the anchors, the law's parameters and the hold flag, as
+        :meth:`simulate_until` lays them out."""
+        head, law, hold_at = self.mode_layout()
+        mode[:head] = view.packed[:head]
+        mode[hold_at + 1:] = view.packed[head:]
+        mode[head:law] = anchors
+        mode[law:hold_at] = law_parameters
+        mode[hold_at] = 1.0 if hold else 0.0
+
     def _release_at(self, out, active, anchors, view):
         """:func:`~symbolic.contacts.release` at a compiled step's end state ``out``.
 
@@ -728,6 +753,19 @@ class SevenLinkMechanics:
         names = {c.name for c in active}
         return [c for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side], KNEE_FLEXION[side])
                 if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE]
+
+
+def quiet_end(start, end):
+    """Whether a time step shows no event, as a CasADi expression (1 or 0) of the compiled
+    start at its beginning and the compiled step over it (the flat ends of
+    :attr:`SevenLinkMechanics.step_functions`, SX or MX): no floor contact to release at the
+    start, no gap closing and no release due at the end, every number finite.  Then
+    :meth:`SevenLinkMechanics.simulate_until` over that one step would take the step's end as
+    it is.  A NaN fails every comparison, so it, or an infinity, anywhere in the two ends
+    gives 0."""
+    total = ca.sum1(start) + ca.sum1(end)
+    finite = (total < ca.inf) * (total > -ca.inf)
+    return finite * (start[-1] >= 0) * (ca.fmin(end[-2], end[-1] + RELEASE_TOLERANCE) >= 0)
 
 
 @functools.lru_cache(maxsize=None)
