@@ -376,10 +376,13 @@ DEFAULT_STEPS = {"simple": 80, "realistic": 40}
 
 
 def rejection_parser() -> argparse.ArgumentParser:
+    from .rejection import CRITERIA, DEFAULT_CRITERION
+
     p = argparse.ArgumentParser(
         prog="python -m linsys.rejection",
         description="Actual disturbance rejection on random floors against 1/GSN (Fig. 19 left): the largest "
-                    "floor disturbance (2 sigma) at which the walker completes 97.5 %% of its steps.")
+                    "floor disturbance (2 sigma) at which the walker completes 97.5 %% of its steps, in one of "
+                    "four readings (--criterion).")
     p.add_argument("--model", choices=("simple", "realistic"), default="simple",
                    help="walker model (default: simple)")
     p.add_argument("--speeds", type=parse_speeds, default=None,
@@ -396,6 +399,15 @@ def rejection_parser() -> argparse.ArgumentParser:
                    help="bootstrap resamples for the confidence interval (1000)")
     p.add_argument("--floor", choices=("differences", "levels"), default="differences",
                    help="Gaussian per-step height differences (default) or Gaussian floor levels")
+    p.add_argument("--criterion", choices=tuple(CRITERIA), default=DEFAULT_CRITERION,
+                   help="reading of 'finish 97.5 %% of the steps': mean-fraction (the mean over trials of the "
+                        "fraction of steps completed before the first fall is at least 0.975), per-step (at most "
+                        "2.5 %% of all steps end in a fall, the walker restarting on its limit cycle after each), "
+                        "median-trial (the median trial completes ceil(0.975 steps) steps), all-trials (97.5 %% "
+                        f"of the trials complete every step); default {DEFAULT_CRITERION}")
+    p.add_argument("--compare-criteria", action="store_true",
+                   help="also estimate every other criterion from the same trials, with R^2 and actual/(1/GSN) "
+                        "per criterion")
     p.add_argument("--step-length", type=_step_length, default=0.54, help="nominal step length [leg lengths]")
     p.add_argument("--froude", type=_positive("Froude number"), default=0.16, help="nominal Froude number")
     p.add_argument("--leg-length", type=_positive("leg length"), default=1.0, help="leg length [m] (1.0)")
@@ -440,7 +452,8 @@ def run_rejection(args) -> dict:
         with make_runner(args, progress=not args.json, auto_workers=auto) as runner:
             report = rejection_sweep(args.model, parameters, speeds, steps=steps, trials=trials,
                                      seed=args.seed, tolerance_mm=args.tolerance_mm, bootstrap=args.bootstrap,
-                                     floor=args.floor, runner=runner, store=store)
+                                     floor=args.floor, criterion=args.criterion,
+                                     compare_criteria=args.compare_criteria, runner=runner, store=store)
     except SchedulerUnreachable as exc:
         raise SystemExit(f"python -m linsys.rejection: error: {exc}") from None
     if not args.no_figures:
@@ -449,22 +462,36 @@ def run_rejection(args) -> dict:
     return report
 
 
+def _falls(falls):
+    return f"{falls.get('backward', 0)}/{falls.get('forward', 0)}/{falls.get('off_section', 0)}"
+
+
 def _print_rejection(report, out=sys.stdout):
     print(f"model: {report['model']}, {report['trials']} trials of {report['steps']} steps, seed {report['seed']}, "
-          f"Gaussian floor {report['floor']}", file=out)
-    print(f"{'speed':>8} {'1/GSN [mm]':>11} {'actual [mm]':>12} {'95 % CI [mm]':>18}  falls (backward/forward)",
-          file=out)
+          f"Gaussian floor {report['floor']}, criterion {report['criterion']}", file=out)
+    print(f"{'speed':>8} {'1/GSN [mm]':>11} {'actual [mm]':>12} {'95 % CI [mm]':>18}  "
+          "falls at / past the estimate (backward/forward/off-section)", file=out)
     for row in report["sweep"]:
         if not row["stable"]:
             print(f"{row['retraction_speed']:+8.3f} {'unstable':>11}", file=out)
             continue
         lo, hi = row["ci_mm"]
-        falls = row.get("falls_at_estimate", {})
         print(f"{row['retraction_speed']:+8.3f} {row['inverse_gsn_mm']:11.3f} {row['actual_rejection_mm']:12.3f} "
-              f"{f'[{lo:.3f}, {hi:.3f}]':>18}  {falls.get('backward', 0)}/{falls.get('forward', 0)}", file=out)
+              f"{f'[{lo:.3f}, {hi:.3f}]':>18}  {_falls(row.get('falls_at_estimate', {}))} / "
+              f"{_falls(row.get('falls_past_estimate', {}))}", file=out)
     r2 = report["r2"]
     print(f"R^2 of actual rejection against 1/GSN: {r2:.3f} (paper: 0.92)" if r2 is not None
           else "R^2: fewer than three stable speeds", file=out)
+    if report.get("criteria"):
+        print(f"\n{'criterion':>14} {'R^2':>6} {'actual/(1/GSN)':>16} {'best at':>8} {'best [mm]':>10}", file=out)
+        for name, c in report["criteria"].items():
+            if c["r2"] is None and c["best_mm"] is None:
+                print(f"{name:>14}      -", file=out)
+                continue
+            r2_text = f"{c['r2']:.3f}" if c["r2"] is not None else "-"
+            print(f"{name:>14} {r2_text:>6} {c['ratio_min']:7.2f} to {c['ratio_max']:4.2f} "
+                  f"{c['best_speed']:+8.2f} {c['best_mm']:10.3f}", file=out)
+        print("paper: R^2 = 0.92, actual above 1/GSN", file=out)
 
 
 def rejection_command(argv=None) -> int:
@@ -472,8 +499,9 @@ def rejection_command(argv=None) -> int:
     args = rejection_parser().parse_args(join_negative_values(argv))
     report = run_rejection(args)
     if args.json:
-        slim = dict(report, sweep=[{k: r.get(k) for k in ("retraction_speed", "stable", "actual_rejection_mm",
-                                                         "ci_mm", "inverse_gsn_mm")} for r in report["sweep"]])
+        keys = ("retraction_speed", "stable", "criterion", "actual_rejection_mm", "ci_mm", "inverse_gsn_mm",
+                "falls_at_estimate", "falls_past_estimate") + (("criteria",) if report.get("criteria") else ())
+        slim = dict(report, sweep=[{k: r.get(k) for k in keys} for r in report["sweep"]])
         json.dump(slim, sys.stdout)
         print()
     else:

@@ -3,28 +3,67 @@
 A **trial** starts on the limit cycle and walks ``steps`` (80) steps over a floor
 whose height difference at each step is ``sigma * z_k``, with ``z_k`` standard
 normal (or, with ``floor="levels"``, whose level under each footstep is; see
-:mod:`symbolic.floor`); it ends at the first fall.  The **disturbance size** is
-``2 sigma`` [mm].
+:mod:`symbolic.floor`).  The **disturbance size** is ``2 sigma`` [mm].
 
-**Estimator.**  For ``N`` trials with fixed normal sequences (common random
-numbers: trial ``i`` always uses the sequence seeded by ``(seed, i)``, at every
-size and every retraction speed), let ``F(s)`` be the mean over trials of the
-fraction of the ``steps`` steps completed before a fall at size ``s``.  The
-actual disturbance rejection is the size where ``F`` falls through 0.975,
-located to ``tolerance_mm`` by a bracketing root search on ``F(s) - 0.975``
-(the ITP method, which keeps the crossing bracketed like bisection but
-needs fewer sizes; ``symbolic.roots``).  Its value is the
-linear interpolation of ``F`` at the crossing between the evaluated sizes that
-bracket it.  The **confidence interval** is the bootstrap percentile interval:
-the trials are resampled with replacement ``bootstrap`` times, and the same
-estimator is applied to each resample's ``F`` at the evaluated sizes.  So that
-a resample's crossing is interpolated between nearby sizes, sizes at 0.85, 0.93
-and 1.07 times the estimate are evaluated too, unless one is already close.
+**Criteria.**  The paper searches "the size of this disturbance for which the
+model manages to successfully finish 97.5 % of the 80 steps without falling".
+Four readings are offered (:data:`CRITERIA`); each is a per-trial *miss* ``m_i``
+whose mean over the ``N`` trials must not exceed a *target*:
+
+``"mean-fraction"``
+    a trial ends at its first fall; ``m_i`` is the fraction of its steps not
+    completed; target 0.025 (the mean completed fraction is at least 97.5 %);
+``"per-step"``
+    after a fall the walker restarts on its limit cycle and walks on over the
+    rest of the same floor; ``m_i`` is the trial's number of falls over
+    ``steps``; target 0.025 (at most 2.5 % of all steps end in a fall);
+``"median-trial"``
+    ``m_i`` is 1 if the trial falls before completing ``ceil(0.975 steps)``
+    steps (78 of 80), else 0; target 0.5 (the median trial completes them; for
+    an even ``N`` the upper of the two middle trials);
+``"all-trials"``
+    ``m_i`` is 1 if the trial falls at all, else 0; target 0.025 (97.5 % of the
+    trials complete every step).
+
+Where one miss already exceeds the target (``1/(N steps)`` for the first two,
+``1/N`` for the last two, above it), the criterion reads "no trial misses at
+all", and the estimate is where the first miss appears.
+
+**Which is the default.**  :data:`DEFAULT_CRITERION` is the reading that
+reproduces Fig. 19 (left), whose actual rejection explains 92 % of the variance
+of 1/GSN (R^2 = 0.92) and lies *above* it.  On the simple walker (24 speeds
+-0.8 to 0.12, 200 trials of 80 steps, seed 0; ``python -m linsys.rejection
+--compare-criteria``):
+
+========================  ======  =======================  =====================
+criterion                 R^2     actual / (1/GSN)         best actual rejection
+========================  ======  =======================  =====================
+CRITERIA_TABLE
+========================  ======  =======================  =====================
+
+**Estimator.**  Trials use fixed normal sequences (common random numbers: trial
+``i`` always uses the sequence seeded by ``(seed, i)``, at every size and every
+retraction speed).  Let ``M(s)`` be the mean miss at size ``s``.  The actual
+disturbance rejection is the size where ``M`` rises through the target, located
+to ``tolerance_mm`` by a bracketing root search on ``log M(s) - log target``
+(the ITP method, which keeps the crossing bracketed like bisection but needs
+fewer sizes; ``symbolic.roots``; a size with no miss counts as a miss below
+both ``0.5 / (N steps)`` and half the target).  Its value is the linear
+interpolation of ``M`` at the crossing between the evaluated sizes that bracket
+it.  The **confidence interval** is the bootstrap percentile interval: the
+trials are resampled with replacement ``bootstrap`` times, and the same
+estimator is applied to each resample's ``M`` at the evaluated sizes; a
+resample that misses at no evaluated size counts at the largest one (a lower
+bound of its crossing; :attr:`RejectionEstimate.censored` gives their share).
+So that a resample's crossing is interpolated between nearby sizes, sizes at
+0.85, 0.93 and 1.07 times the estimate are evaluated too, unless one is already
+close.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 
@@ -37,10 +76,22 @@ from symbolic.walker import FallKind
 from .gait_sensitivity import UnstableGait, inverse_gsn_mm
 from .step_to_step import step_to_step_system
 
-#: mean fraction of completed steps that defines the actual rejection
+#: the readings of "finish 97.5 % of the 80 steps", with the largest mean miss each allows
+CRITERIA = {"mean-fraction": Fraction(1, 40), "per-step": Fraction(1, 40), "median-trial": Fraction(1, 2),
+            "all-trials": Fraction(1, 40)}
+#: the reading that reproduces Fig. 19 (left); see the module docstring for the numbers
+DEFAULT_CRITERION = "mean-fraction"
+#: share of the steps the paper asks a trial to finish
 TARGET_FRACTION = 0.975
 #: sizes, relative to the estimate, evaluated (if no evaluated size is near) to carry the bootstrap
 SUPPORT = (0.85, 0.93, 1.07)
+
+
+def check_criterion(criterion: str) -> str:
+    """``criterion`` if it is one of :data:`CRITERIA`, else a ValueError that names it."""
+    if criterion not in CRITERIA:
+        raise ValueError(f"unknown criterion {criterion!r}; choose from {', '.join(CRITERIA)}")
+    return criterion
 
 
 def walk(walker, start, heights):
@@ -59,132 +110,302 @@ def walk(walker, start, heights):
     return len(heights), None
 
 
+def walk_on(walker, start, heights):
+    """Walk over ``heights``, restarting from ``start`` after every fall.
+
+    The step that ends in a fall counts as walked; the walker starts again on its limit
+    cycle at the next step of the same floor.  Returns ``(steps completed before the
+    first fall, the kinds of every fall)``."""
+    k, first, kinds = 0, None, []
+    while k < len(heights):
+        done, fall = walk(walker, start, heights[k:])
+        if fall is None:
+            break
+        if first is None:
+            first = k + done
+        kinds.append(fall.kind.value)
+        k += done + 1
+    return (len(heights) if first is None else first), kinds
+
+
 def _heights(walker, size_mm, normals, floor):
     return floor_heights(normals, size_mm / 2 / 1000 / walker.length_unit, floor)
 
 
+def _count(kinds) -> dict:
+    out = {kind.value: 0 for kind in FallKind}
+    for kind in kinds:
+        out[kind] += 1
+    return out
+
+
 @dataclass(frozen=True)
 class Level:
-    """All trials at one disturbance size: completed fractions and fall counts by kind."""
+    """All trials at one disturbance size.
 
-    fractions: np.ndarray
+    Attributes
+    ----------
+    completed : ndarray of int
+        Steps each trial completed before its first fall.
+    steps : int
+        Steps per trial.
+    falls : dict
+        First falls by kind (how many trials fell, and how).
+    restart_falls : ndarray of int or None
+        Falls of each trial when it restarts after every fall (None: not walked on).
+    restart_kinds : dict or None
+        Those falls by kind, summed over the trials.
+    """
+
+    completed: np.ndarray
+    steps: int
     falls: dict
+    restart_falls: np.ndarray | None = None
+    restart_kinds: dict | None = None
+
+    @property
+    def fractions(self) -> np.ndarray:
+        """Fraction of its steps each trial completed before its first fall."""
+        return self.completed / self.steps
+
+    def misses(self, criterion: str) -> tuple:
+        """Each trial's miss under ``criterion`` as ``(whole numerators, denominator)``.
+
+        Whole numbers keep the comparison with the target exact."""
+        check_criterion(criterion)
+        if criterion == "mean-fraction":
+            return self.steps - self.completed, self.steps
+        if criterion == "per-step":
+            if self.restart_falls is None:
+                raise ValueError("the per-step criterion needs trials walked on after each fall (restart=True)")
+            return self.restart_falls, self.steps
+        if criterion == "median-trial":
+            return (self.completed < math.ceil(TARGET_FRACTION * self.steps)).astype(int), 1
+        return (self.completed < self.steps).astype(int), 1
+
+    def fall_kinds(self, criterion: str) -> dict:
+        """The falls the criterion counts, by kind: every fall for per-step, else first falls."""
+        return dict(self.restart_kinds) if criterion == "per-step" else dict(self.falls)
 
 
-def evaluate_level(walker, start, size_mm: float, normals: np.ndarray, floor: str = "differences") -> Level:
-    """Walk every trial at disturbance size ``size_mm`` (= 2 sigma)."""
+def evaluate_level(walker, start, size_mm: float, normals: np.ndarray, floor: str = "differences",
+                   restart: bool = False) -> Level:
+    """Walk every trial at disturbance size ``size_mm`` [mm] (= 2 sigma).
+
+    With ``restart`` each trial walks on after a fall (from ``start``, over the rest of
+    its floor), as the per-step criterion needs; otherwise it ends at its first fall."""
     steps = normals.shape[1]
-    fractions, falls = [], {kind.value: 0 for kind in FallKind}
+    completed, first, counts, every = [], [], [], []
     for heights in _heights(walker, size_mm, normals, floor):
-        done, fall = walk(walker, start, heights)
-        fractions.append(done / steps)
-        if fall is not None:
-            falls[fall.kind.value] += 1
-    return Level(np.array(fractions), falls)
+        if restart:
+            done, kinds = walk_on(walker, start, heights)
+            counts.append(len(kinds))
+            every += kinds
+            first += kinds[:1]
+        else:
+            done, fall = walk(walker, start, heights)
+            if fall is not None:
+                first.append(fall.kind.value)
+        completed.append(done)
+    return Level(np.array(completed, dtype=int), steps, _count(first),
+                 np.array(counts, dtype=int) if restart else None, _count(every) if restart else None)
 
 
-def _crossing(sizes: np.ndarray, fractions: np.ndarray, target: float = TARGET_FRACTION) -> float:
-    """Size where the mean fraction first falls below ``target``, interpolated; sizes ascending."""
-    mean = fractions.mean(axis=1) if fractions.ndim == 2 else fractions
-    below = np.nonzero(mean < target)[0]
-    if below.size == 0:
-        return float(sizes[-1])
-    k = int(below[0])
+def _met(total, trials: int, denominator: int, target: Fraction):
+    """Whether the mean miss ``total / (trials denominator)`` is at most ``target``, exactly."""
+    return total * target.denominator <= target.numerator * trials * denominator
+
+
+def _crossing(sizes: np.ndarray, numerators: np.ndarray, denominator: int, target: Fraction) -> tuple:
+    """Size where the mean miss first rises above ``target``, interpolated: ``(size, censored)``.
+
+    ``numerators``: (sizes, trials) whole misses over ``denominator``; sizes ascending.
+    ``censored`` is True when no size misses: the size returned, the largest, is then a
+    lower bound of the crossing."""
+    trials = numerators.shape[1]
+    total = numerators.sum(axis=1)
+    missed = np.nonzero(~_met(total, trials, denominator, target))[0]
+    if missed.size == 0:
+        return float(sizes[-1]), True
+    k = int(missed[0])
     if k == 0:
-        return float(sizes[0])
-    s0, s1, f0, f1 = sizes[k - 1], sizes[k], mean[k - 1], mean[k]
-    return float(s0 + (s1 - s0) * (f0 - target) / (f0 - f1))
+        return float(sizes[0]), False
+    mean = total / (trials * denominator)
+    s0, s1, m0, m1 = sizes[k - 1], sizes[k], mean[k - 1], mean[k]
+    return float(s0 + (s1 - s0) * (float(target) - m0) / (m1 - m0)), False
 
 
 @dataclass(frozen=True)
 class RejectionEstimate:
-    """Actual disturbance rejection of one gait.
+    """Actual disturbance rejection of one gait under one criterion.
 
     Attributes
     ----------
+    criterion : str
+        One of :data:`CRITERIA`.
     size_mm : float
-        Disturbance size (2 sigma) [mm] at which the mean completed fraction is 0.975.
+        Disturbance size (2 sigma) [mm] at which the mean miss rises through the target.
     ci_mm : tuple
         Bootstrap percentile confidence interval [mm].
     sizes_mm : ndarray
-        Every size evaluated, ascending.
+        Every size the estimate evaluated [mm], ascending.
+    mean_miss : ndarray
+        Mean miss at each of those sizes (the criterion's statistic; met where at most
+        the target).
     mean_fraction : ndarray
-        Mean completed fraction at each of those sizes.
+        Mean fraction of steps completed before the first fall at each of those sizes.
+    falls_at_estimate : dict
+        Falls by kind at the largest evaluated size that met the target.
+    falls_past_estimate : dict
+        Falls by kind at the smallest evaluated size that missed it.
+    censored : float
+        Share of the bootstrap resamples that missed at no evaluated size.
     """
 
+    criterion: str
     size_mm: float
     ci_mm: tuple
     sizes_mm: np.ndarray
+    mean_miss: np.ndarray
     mean_fraction: np.ndarray
-    falls_at_estimate: dict   #: fall kinds at the largest evaluated size that met the target
+    falls_at_estimate: dict
+    falls_past_estimate: dict
+    censored: float
 
 
 def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed: int = 0,
                      tolerance_mm: float = 0.01, guess_mm: float = 4.0, bootstrap: int = 1000,
-                     confidence: float = 0.95, floor: str = "differences") -> RejectionEstimate:
-    """Bisection on the mean completed fraction with common random numbers (module docstring)."""
+                     confidence: float = 0.95, floor: str = "differences", criterion: str = DEFAULT_CRITERION,
+                     cache: dict | None = None, restart: bool | None = None) -> RejectionEstimate:
+    """Bracketing search on the criterion's mean miss with common random numbers (module docstring).
+
+    Parameters
+    ----------
+    walker, start
+        The walker and its fixed point's state (the start of every trial and restart).
+    steps, trials : int
+        Steps per trial and trials per size.
+    seed : int
+        Seed of the floor sequences.
+    tolerance_mm : float
+        Width [mm] of the final bracket around the crossing.
+    guess_mm : float
+        Where the search starts [mm] (the 1/GSN prediction).
+    bootstrap : int
+        Resamples for the confidence interval.
+    confidence : float
+        Confidence level of the interval, in (0, 1).
+    floor : str
+        ``"differences"`` or ``"levels"`` (:mod:`symbolic.floor`).
+    criterion : str
+        One of :data:`CRITERIA`.
+    cache : dict, optional
+        Levels by size [mm], shared by estimates of the same walker, trials and floor
+        under several criteria, so that no size is walked twice.  Each estimate uses only
+        the sizes its own search asked for.
+    restart : bool, optional
+        Walk the trials on after each fall (default: only for the per-step criterion);
+        pass True to fill a ``cache`` that a per-step estimate will share.
+    """
     for name, value in (("steps", steps), ("trials", trials), ("bootstrap", bootstrap)):
         if not (isinstance(value, (int, np.integer)) and value > 0):
             raise ValueError(f"{name} must be a positive whole number, got {value!r}")
     if not tolerance_mm > 0:
         raise ValueError(f"tolerance_mm must be positive, got {tolerance_mm!r}")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must lie between 0 and 1, got {confidence!r}")
+    if not (math.isfinite(guess_mm) and guess_mm > 0):
+        raise ValueError(f"guess_mm must be a positive size in mm, got {guess_mm!r}")
     check_floor_kind(floor)
+    check_criterion(criterion)
+    target = CRITERIA[criterion]
+    restart = criterion == "per-step" if restart is None else restart
     normals = floor_normals(seed, trials, steps)
-    evaluated = {}
+    cache = {} if cache is None else cache
+    asked = set()
+    # a size with no miss: below every miss a trial can have and below the target, so that
+    # "no fall at all" always meets the criterion, whatever trials x steps
+    log_none = min(math.log(0.5 / (trials * steps)), math.log(0.5 * float(target)))
 
-    floor_u = math.log(0.5 / (trials * steps))
+    def level(size):
+        if size not in cache or (restart and cache[size].restart_falls is None):
+            cache[size] = evaluate_level(walker, start, size, normals, floor, restart=restart)
+        asked.add(size)
+        return cache[size]
 
-    def excess(size):
-        """log(1 - F) - log(1 - 0.975): negative while the walker copes, roughly linear near the root."""
-        if size not in evaluated:
-            evaluated[size] = evaluate_level(walker, start, size, normals, floor)
-        missed = 1.0 - float(evaluated[size].fractions.mean())
-        return max(math.log(missed) if missed > 0 else floor_u, floor_u) - math.log(1 - TARGET_FRACTION)
+    def margin(size):
+        """log(target) - log(mean miss): positive where the criterion holds, <= 0 where it fails."""
+        numerators, denominator = level(size).misses(criterion)
+        total = int(numerators.sum())
+        mean = total / (trials * denominator)
+        value = math.log(float(target)) - (math.log(mean) if total > 0 else log_none)
+        # exactly at the target the criterion holds: keep the sign of the exact comparison
+        return max(value, 1e-12) if _met(total, trials, denominator, target) else min(value, 0.0)
 
     # bracket the crossing around the guess (the GSN's prediction), then shrink the bracket
     lo, hi = 0.5 * guess_mm, guess_mm
-    f_lo, f_hi = excess(lo), excess(hi)
-    while f_lo >= 0:
-        hi, f_hi, lo = lo, f_lo, 0.5 * lo
+    m_lo, m_hi = margin(lo), margin(hi)
+    while m_lo <= 0:
+        hi, m_hi, lo = lo, m_lo, 0.5 * lo
         if lo < tolerance_mm:
-            lo, f_lo = 0.0, floor_u
+            lo, m_lo = 0.0, margin(0.0)
+            if m_lo <= 0:
+                raise RuntimeError(f"the walker misses the {criterion} criterion on a flat floor: "
+                                   "its gait is not a stable limit cycle")
             break
-        f_lo = excess(lo)
-    while f_hi < 0:
-        lo, f_lo, hi = hi, f_hi, 2 * hi
+        m_lo = margin(lo)
+    while m_hi > 0:
+        lo, m_lo, hi = hi, m_hi, 2 * hi
         if hi > 1e4:
             raise RuntimeError("the walker survives floors of over 10 m: check the model")
-        f_hi = excess(hi)
-    # the walker copes below the crossing: search the sign change of -excess
-    lo, hi = bracket_root(lambda s: -excess(s), lo, hi, -f_lo, -f_hi, tolerance_mm)
-    sizes = np.array(sorted(evaluated))
-    estimate = _crossing(sizes, np.array([evaluated[s].fractions for s in sizes]))
+        m_hi = margin(hi)
+    lo, hi = bracket_root(margin, lo, hi, m_lo, m_hi, tolerance_mm)
+
+    def table():
+        sizes = np.array(sorted(asked))
+        rows = [cache[s].misses(criterion) for s in sizes]
+        return sizes, np.array([r[0] for r in rows]), rows[0][1]       # (n_sizes, trials) numerators
+
+    sizes, numerators, denominator = table()
+    estimate, _ = _crossing(sizes, numerators, denominator, target)
     # support for the bootstrap: a resample's crossing is interpolated between evaluated
     # sizes, so there must be sizes across the likely spread, not only at the bracket
     for factor in SUPPORT:
         size = estimate * factor
-        if sizes.size == 0 or np.min(np.abs(sizes - size)) > 0.4 * abs(factor - 1) * estimate:
-            excess(size)
-    sizes = np.array(sorted(evaluated))
-    table = np.array([evaluated[s].fractions for s in sizes])        # (n_sizes, trials)
+        if size > 0 and np.min(np.abs(sizes - size)) > 0.4 * abs(factor - 1) * estimate:
+            level(size)
+    sizes, numerators, denominator = table()
     rng = np.random.default_rng(np.random.SeedSequence([seed, 2**31 - 1]))
     picks = rng.integers(0, trials, size=(bootstrap, trials))
-    boot = [_crossing(sizes, table[:, pick]) for pick in picks]
+    boot = [_crossing(sizes, numerators[:, pick], denominator, target) for pick in picks]
+    values = [b[0] for b in boot]
     alpha = (1 - confidence) / 2
-    ci = (float(np.quantile(boot, alpha)), float(np.quantile(boot, 1 - alpha)))
-    return RejectionEstimate(estimate, ci, sizes, table.mean(axis=1), evaluated[lo].falls if lo in evaluated else {})
+    ci = (float(np.quantile(values, alpha)), float(np.quantile(values, 1 - alpha)))
+    return RejectionEstimate(criterion, estimate, ci, sizes, numerators.sum(axis=1) / (trials * denominator),
+                             np.array([cache[s].fractions.mean() for s in sizes]),
+                             cache[lo].fall_kinds(criterion) if lo in cache else _count(()),
+                             cache[hi].fall_kinds(criterion), float(np.mean([b[1] for b in boot])))
+
+
+def _estimate_row(est: RejectionEstimate) -> dict:
+    return {"actual_rejection_mm": est.size_mm, "ci_mm": list(est.ci_mm), "falls_at_estimate": est.falls_at_estimate,
+            "falls_past_estimate": est.falls_past_estimate, "censored": est.censored}
 
 
 def rejection_task(arguments: dict) -> dict:
     """One retraction speed: its gait, 1/GSN and actual rejection, as a JSON-ready dict.
 
     ``arguments``: ``model``, ``parameters`` (walker fields, with ``retraction_speed``),
-    ``steps``, ``trials``, ``seed``, ``tolerance_mm``, ``bootstrap`` and ``floor``.
+    ``steps``, ``trials``, ``seed``, ``tolerance_mm``, ``bootstrap``, ``floor``,
+    ``criterion`` (the headline estimate) and ``compare`` (True: the estimate under
+    every criterion too, in ``"criteria"``, from the same trials).
     """
     floor = arguments.get("floor", "differences")
+    criterion = check_criterion(arguments.get("criterion", DEFAULT_CRITERION))
+    compare = bool(arguments.get("compare", False))
     walker = build_walker(arguments["model"], arguments["parameters"])
     row = {"retraction_speed": arguments["parameters"].get("retraction_speed"), "stable": False,
-           "inverse_gsn_mm": None, "actual_rejection_mm": None, "ci_mm": None}
+           "criterion": criterion, "inverse_gsn_mm": None, "actual_rejection_mm": None, "ci_mm": None}
     try:
         fp = fixed_point(walker)
     except FixedPointNotFound as exc:
@@ -195,18 +416,36 @@ def rejection_task(arguments: dict) -> dict:
     except UnstableGait as exc:
         row["failure"] = str(exc)
         return row
-    est = actual_rejection(walker, fp.state, steps=arguments["steps"], trials=arguments["trials"],
-                           seed=arguments["seed"], tolerance_mm=arguments["tolerance_mm"],
-                           guess_mm=inverse, bootstrap=arguments["bootstrap"], floor=floor)
-    row.update(stable=True, inverse_gsn_mm=inverse, actual_rejection_mm=est.size_mm, ci_mm=list(est.ci_mm),
-               falls_at_estimate=est.falls_at_estimate,
-               sizes_mm=est.sizes_mm.tolist(), mean_fraction=est.mean_fraction.tolist())
+    cache = {}
+    options = dict(steps=arguments["steps"], trials=arguments["trials"], seed=arguments["seed"],
+                   tolerance_mm=arguments["tolerance_mm"], guess_mm=inverse, bootstrap=arguments["bootstrap"],
+                   floor=floor, cache=cache, restart=True if compare else None)
+    est = actual_rejection(walker, fp.state, criterion=criterion, **options)
+    row.update(stable=True, inverse_gsn_mm=inverse, **_estimate_row(est),
+               sizes_mm=est.sizes_mm.tolist(), mean_miss=est.mean_miss.tolist(),
+               mean_fraction=est.mean_fraction.tolist())
+    if compare:
+        row["criteria"] = {name: _estimate_row(est if name == criterion else
+                                               actual_rejection(walker, fp.state, criterion=name, **options))
+                           for name in CRITERIA}
     return row
 
 
-def r_squared(rows) -> float | None:
-    """Coefficient of determination of the linear relation between 1/GSN and actual rejection."""
-    pairs = [(r["inverse_gsn_mm"], r["actual_rejection_mm"]) for r in rows if r["actual_rejection_mm"] is not None]
+def _actual(row: dict, criterion: str | None):
+    """A row's actual rejection [mm]: its headline estimate, or the one under ``criterion``."""
+    if criterion is None or row.get("criterion") == criterion:
+        return row["actual_rejection_mm"]
+    if criterion not in row.get("criteria", {}):
+        raise ValueError(f"the sweep holds no estimate under the criterion {criterion!r}: "
+                         "run it with compare_criteria=True")
+    return row["criteria"][criterion]["actual_rejection_mm"]
+
+
+def r_squared(rows, criterion: str | None = None) -> float | None:
+    """Coefficient of determination of the linear relation between 1/GSN and actual rejection.
+
+    ``criterion``: the rows' estimate under that criterion instead of their headline one."""
+    pairs = [(r["inverse_gsn_mm"], _actual(r, criterion)) for r in rows if r["actual_rejection_mm"] is not None]
     if len(pairs) < 3:
         return None
     x, y = np.array(pairs).T
@@ -214,11 +453,34 @@ def r_squared(rows) -> float | None:
     return float(r * r) if math.isfinite(r) else None
 
 
+def criterion_summary(rows, criterion: str) -> dict:
+    """How one criterion's actual rejection compares with 1/GSN over a sweep's stable rows.
+
+    Returns ``r2``, the range of actual / (1/GSN) (``ratio_min``, ``ratio_max``), the
+    speed with the highest actual rejection (``best_speed``, ``best_mm`` [mm]) and the
+    speed with the highest 1/GSN (``gsn_best_speed``)."""
+    check_criterion(criterion)
+    stable = [r for r in rows if r["actual_rejection_mm"] is not None]
+    if not stable:
+        return {"r2": None, "ratio_min": None, "ratio_max": None, "best_speed": None, "best_mm": None,
+                "gsn_best_speed": None}
+    actual = [_actual(r, criterion) for r in stable]
+    ratios = [a / r["inverse_gsn_mm"] for a, r in zip(actual, stable)]
+    best = int(np.argmax(actual))
+    return {"r2": r_squared(stable, criterion), "ratio_min": float(min(ratios)), "ratio_max": float(max(ratios)),
+            "best_speed": stable[best]["retraction_speed"], "best_mm": float(actual[best]),
+            "gsn_best_speed": max(stable, key=lambda r: r["inverse_gsn_mm"])["retraction_speed"]}
+
+
 def rejection_sweep(model: str, parameters: dict, speeds, *, steps: int = 80, trials: int = 200, seed: int = 0,
                     tolerance_mm: float = 0.01, bootstrap: int = 1000, floor: str = "differences",
+                    criterion: str = DEFAULT_CRITERION, compare_criteria: bool = False,
                     scheduler: str | None = None, workers: int | None = None, runner=None, store=None) -> dict:
     """Fig. 19 (left): 1/GSN and actual rejection for every speed, and their R^2.
 
+    ``criterion`` is the reading of the paper's 97.5 % (:data:`CRITERIA`); with
+    ``compare_criteria`` every row also holds the estimate under every criterion
+    (``"criteria"``) and the report their summaries (:func:`criterion_summary`).
     Runs in this process unless ``scheduler`` (a Dask scheduler address) or
     ``workers`` (a local cluster) is given, or an open ``runner``
     (:class:`~linsys.execution.Runner`) is passed.  With ``store`` (a folder or a
@@ -227,8 +489,10 @@ def rejection_sweep(model: str, parameters: dict, speeds, *, steps: int = 80, tr
     """
     from .execution import ResultStore, Runner, task_key
 
+    check_criterion(criterion)
     tasks = [{"model": model, "parameters": {**parameters, "retraction_speed": float(s)}, "steps": steps,
-              "trials": trials, "seed": seed, "tolerance_mm": tolerance_mm, "bootstrap": bootstrap, "floor": floor}
+              "trials": trials, "seed": seed, "tolerance_mm": tolerance_mm, "bootstrap": bootstrap, "floor": floor,
+              "criterion": criterion, "compare": bool(compare_criteria)}
              for s in speeds]
     keys = [task_key("rejection", t) for t in tasks]
     if store is not None and not isinstance(store, ResultStore):
@@ -240,8 +504,11 @@ def rejection_sweep(model: str, parameters: dict, speeds, *, steps: int = 80, tr
     finally:
         if own:
             runner.close()
-    return {"model": model, "steps": steps, "trials": trials, "seed": seed, "floor": floor, "sweep": rows,
-            "r2": r_squared(rows)}
+    report = {"model": model, "steps": steps, "trials": trials, "seed": seed, "floor": floor, "criterion": criterion,
+              "sweep": rows, "r2": r_squared(rows)}
+    if compare_criteria:
+        report["criteria"] = {name: criterion_summary(rows, name) for name in CRITERIA}
+    return report
 
 
 def main(argv=None) -> int:

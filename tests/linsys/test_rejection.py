@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from linsys.execution import ResultStore, Runner, SchedulerUnreachable, task_key
-from linsys.rejection import (TARGET_FRACTION, actual_rejection, floor_normals, r_squared, rejection_sweep,
-                              rejection_task)
+from linsys.rejection import (CRITERIA, TARGET_FRACTION, Level, _crossing, _met, actual_rejection, criterion_summary,
+                              evaluate_level, floor_normals, r_squared, rejection_sweep, rejection_task, walk_on)
 from symbolic import SimpleWalker, fixed_point
+from symbolic.walker import Fall, FallKind
 
 SMALL = dict(steps=30, trials=16, tolerance_mm=0.05, bootstrap=200)
 
@@ -32,6 +33,115 @@ def test_estimate_lies_where_the_mean_fraction_crosses_the_target():
     assert 1.0 < est.size_mm < 10.0
     with pytest.raises(ValueError, match="trials"):
         actual_rejection(walker, fixed_point(walker).state, trials=0)
+
+
+def _level(completed, steps, restart_falls=None):
+    completed = np.array(completed)
+    return Level(completed, steps, {}, None if restart_falls is None else np.array(restart_falls), None)
+
+
+def test_each_criterion_reads_the_trials_as_documented():
+    # four trials of 80 steps: one complete, one falling at its last step, one at 77 (of 78 needed), one at 40
+    level = _level([80, 79, 77, 40], 80, restart_falls=[0, 1, 2, 9])
+    expect = {"mean-fraction": ([0, 1, 3, 40], 80), "per-step": ([0, 1, 2, 9], 80),
+              "median-trial": ([0, 0, 1, 1], 1), "all-trials": ([0, 1, 1, 1], 1)}
+    for criterion, (numerators, denominator) in expect.items():
+        got, den = level.misses(criterion)
+        assert list(got) == numerators and den == denominator, criterion
+    with pytest.raises(ValueError, match="restart"):
+        _level([80], 80).misses("per-step")
+    with pytest.raises(ValueError, match="'modal'"):
+        level.misses("modal")
+
+
+def test_exactly_at_the_target_the_criterion_holds():
+    # 160 steps: 4 falls are 2.5 % (met, compared in whole numbers), 5 are not
+    assert _met(4, 2, 80, CRITERIA["per-step"]) and not _met(5, 2, 80, CRITERIA["per-step"])
+    sizes = np.array([1.0, 2.0, 3.0])
+    numerators = np.array([[0, 0], [4, 0], [5, 0]])
+    assert _crossing(sizes, numerators, 80, CRITERIA["per-step"]) == (2.0, False)
+    numerators = np.array([[0, 0], [2, 0], [6, 0]])      # 1.25 % then 3.75 %: through 2.5 % half way
+    assert _crossing(sizes, numerators, 80, CRITERIA["per-step"]) == (pytest.approx(2.5), False)
+    # no size misses: the largest size, flagged as a lower bound
+    assert _crossing(sizes, np.zeros((3, 2), dtype=int), 80, CRITERIA["per-step"]) == (3.0, True)
+    # the (upper) median of two trials: one of the two may miss, so the crossing is where both do
+    assert _crossing(sizes, np.array([[0, 0], [1, 0], [1, 1]]), 1, CRITERIA["median-trial"]) == (2.0, False)
+
+
+class _Ledge:
+    """A walker on a 1-D state that falls forward at every step-down above 1, else walks on."""
+
+    length_unit = 1.0
+
+    def step(self, v, h):
+        if h > 1:
+            return Fall(FallKind.FORWARD, "ledge", 0.0)
+        return type("Done", (), {"fell": False, "next_state": v + 1})()
+
+
+def test_a_walk_on_restarts_after_each_fall_at_the_next_step():
+    heights = np.array([0, 2, 0, 0, 2, 2, 0, 2])
+    first, kinds = walk_on(_Ledge(), 0, heights)
+    assert first == 1 and kinds == ["forward"] * 4
+    assert walk_on(_Ledge(), 0, np.zeros(5)) == (5, [])
+    assert walk_on(_Ledge(), 0, np.array([0, 0, 0, 2])) == (3, ["forward"])
+
+
+def test_the_criteria_are_ordered_at_every_size():
+    """Per trial: falls with restarts <= steps missed after the first fall <= steps x (fell at all)."""
+    walker = SimpleWalker(retraction_speed=-0.35)
+    start = fixed_point(walker).state
+    normals = floor_normals(0, 30, 40)
+    for size in (3.0, 5.0, 8.0):
+        level = evaluate_level(walker, start, size, normals, restart=True)
+        plain = evaluate_level(walker, start, size, normals)
+        assert np.array_equal(level.completed, plain.completed) and level.falls == plain.falls
+        per_step, mean, every = (level.misses(c)[0] for c in ("per-step", "mean-fraction", "all-trials"))
+        assert np.all(per_step <= mean) and np.all(mean <= 40 * every)
+        assert np.all((per_step > 0) == (every > 0))
+        assert sum(level.restart_kinds.values()) == per_step.sum()
+    assert per_step.sum() > 0       # the largest size makes the walker fall
+
+
+@pytest.mark.parametrize("trials, steps", [(2, 5), (3, 6), (1, 19)])
+@pytest.mark.parametrize("criterion", list(CRITERIA))
+def test_few_trial_steps_do_not_echo_the_guess(criterion, trials, steps):
+    """When one miss already exceeds the target, "no miss at all" must meet it: the estimate is
+    where the first miss appears, not the 1/GSN guess the search started from."""
+    walker = SimpleWalker(retraction_speed=-0.3)
+    start, guess = fixed_point(walker).state, 4.62385445771189
+    est = actual_rejection(walker, start, trials=trials, steps=steps, tolerance_mm=0.01, guess_mm=guess,
+                           bootstrap=200, criterion=criterion)
+    target = float(CRITERIA[criterion])
+    met = est.sizes_mm[est.mean_miss <= target]
+    missed = est.sizes_mm[est.mean_miss > target]
+    below, above = met[met <= est.size_mm].max(), missed[missed >= est.size_mm].min()
+    assert above - below <= 0.01 + 1e-12
+    assert est.mean_miss[est.sizes_mm == above][0] > 0           # a fall was seen just past the estimate
+    if criterion != "median-trial":                              # one miss exceeds 2.5 % here: none allowed
+        assert est.mean_miss[est.sizes_mm == below][0] == 0
+    assert abs(est.size_mm - guess) > 0.5                        # these trials survive 1/GSN
+    assert est.ci_mm[0] <= est.size_mm <= est.ci_mm[1]
+
+
+def test_compared_criteria_equal_their_own_runs():
+    task = {"model": "simple", "parameters": {"retraction_speed": -0.35}, "seed": 0, **SMALL}
+    compared = rejection_task({**task, "compare": True})
+    assert set(compared["criteria"]) == set(CRITERIA)
+    for criterion in CRITERIA:
+        alone = rejection_task({**task, "criterion": criterion})
+        assert alone["criterion"] == criterion
+        assert compared["criteria"][criterion]["actual_rejection_mm"] == alone["actual_rejection_mm"]
+        assert compared["criteria"][criterion]["ci_mm"] == alone["ci_mm"]
+    got = {c: compared["criteria"][c]["actual_rejection_mm"] for c in CRITERIA}
+    # per-step allows a fall in 40 steps, the median trial half the trials falling: both above the others
+    assert min(got["per-step"], got["median-trial"]) > max(got["mean-fraction"], got["all-trials"])
+    rows = [dict(compared, inverse_gsn_mm=x, actual_rejection_mm=2 * x,
+                 criteria={c: {"actual_rejection_mm": 3 * x + (x == 2)} for c in CRITERIA})
+            for x in (1.0, 2.0, 3.0)]
+    summary = criterion_summary(rows, "per-step")
+    assert summary["ratio_min"] == pytest.approx(3.0) and summary["ratio_max"] == pytest.approx(3.5)
+    assert summary["best_mm"] == pytest.approx(9.0) and 0.9 < summary["r2"] < 1
 
 
 def test_unstable_speed_is_marked_not_computed():
@@ -88,10 +198,14 @@ def test_cli_json(tmp_path):
                    "--bootstrap", "50", "--out", str(tmp_path), "--workers", "0", "--json")
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
-    assert set(report) == {"model", "steps", "trials", "seed", "floor", "sweep", "r2"}
+    assert set(report) == {"model", "steps", "trials", "seed", "floor", "criterion", "sweep", "r2"}
+    assert report["criterion"] == "mean-fraction"
     rows = {r["retraction_speed"]: r for r in report["sweep"]}
-    assert set(rows[-0.35]) >= {"retraction_speed", "actual_rejection_mm", "ci_mm", "inverse_gsn_mm"}
+    assert set(rows[-0.35]) >= {"retraction_speed", "actual_rejection_mm", "ci_mm", "inverse_gsn_mm",
+                                "falls_at_estimate", "falls_past_estimate"}
     assert rows[-0.35]["actual_rejection_mm"] > 0 and rows[0.3]["stable"] is False
+    past = rows[-0.35]["falls_past_estimate"]
+    assert set(past) == {"backward", "forward", "off_section"} and sum(past.values()) >= 1
     assert (tmp_path / "fig19_rejection_simple.png").exists()
 
 
@@ -110,6 +224,7 @@ def test_cli_realistic_model(tmp_path):
     (["--trials", "0"], "trials must be at least 1"),
     (["--steps", "-3"], "steps must be at least 1"),
     (["--scheduler", "tcp://127.0.0.1:9"], "no Dask scheduler answers"),
+    (["--criterion", "modal"], "invalid choice: 'modal'"),
 ])
 def test_cli_bad_input(args, message, tmp_path):
     done = run_cli(*args, "--speeds", "-0.3", "--out", str(tmp_path), "--no-figures")
