@@ -198,8 +198,11 @@ def make_all(out: Path, quick: bool = False, runner=None, models=("simple", "rea
     Simple walker: Figs. 7, 8, 9, 10, 14, 16, 17 and 19 (left).  Realistic walker:
     Figs. 11, 15 and 18, and with ``realistic_rejection`` Fig. 19 (right), whose trials
     take about two hours on two cores (True: the command line's defaults; or a dict of
-    ``speeds``, ``trials`` and ``steps``).  Trials are kept in ``out/rejection-tasks`` so
-    that a rerun reuses them.  ``results``, if given, receives what the figures show
+    ``speeds``, ``trials``, ``steps`` and ``compare_criteria``).  The simple walker's
+    Fig. 19 also holds the estimate under every criterion of
+    :data:`linsys.rejection.CRITERIA`; the realistic walker's only with
+    ``compare_criteria`` (about three times the trials).  Trials are kept in
+    ``out/rejection-tasks`` so that a rerun reuses them.  ``results``, if given, receives what the figures show
     (the sweeps, the parameter study, the rejection reports), for the reproduction report.
     """
     out.mkdir(parents=True, exist_ok=True)
@@ -257,7 +260,8 @@ def _simple_figures(out, quick, runner, results):
         r_speeds, trials = np.round(np.arange(-0.8, 0.12 + 1e-9, 0.115), 10), 50
     else:
         r_speeds, trials = np.round(np.arange(-0.8, 0.12 + 1e-9, 0.04), 10), 200
-    report = rejection_sweep("simple", {}, r_speeds, trials=trials, runner=runner,
+    # every reading of the paper's 97.5 %, from the same trials: the report compares them
+    report = rejection_sweep("simple", {}, r_speeds, trials=trials, compare_criteria=True, runner=runner,
                              store=ResultStore(out / "rejection-tasks"))
     results["simple_rejection"] = report
     written.append(rejection_figure(report, out / "fig19_rejection_simple.png"))
@@ -293,7 +297,8 @@ def _realistic_figures(out, quick, runner, with_rejection, results):
                                  plan.get("speeds", parse_speeds(DEFAULT_REJECTION_SPEEDS["realistic"])),
                                  trials=plan.get("trials", DEFAULT_TRIALS["realistic"]),
                                  steps=plan.get("steps", DEFAULT_STEPS["realistic"]),
-                                 tolerance_mm=0.02, runner=runner, store=ResultStore(out / "rejection-tasks"))
+                                 tolerance_mm=0.02, compare_criteria=plan.get("compare_criteria", False),
+                                 runner=runner, store=ResultStore(out / "rejection-tasks"))
         results["realistic_rejection"] = report
         written.append(rejection_figure(report, out / "fig19_rejection_realistic.png"))
     return written

@@ -276,7 +276,7 @@ class RejectionEstimate:
 def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed: int = 0,
                      tolerance_mm: float = 0.01, guess_mm: float = 4.0, bootstrap: int = 1000,
                      confidence: float = 0.95, floor: str = "differences", criterion: str = DEFAULT_CRITERION,
-                     cache: dict | None = None, restart: bool | None = None) -> RejectionEstimate:
+                     cache: dict | None = None) -> RejectionEstimate:
     """Bracketing search on the criterion's mean miss with common random numbers (module docstring).
 
     Parameters
@@ -301,11 +301,9 @@ def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed:
         One of :data:`CRITERIA`.
     cache : dict, optional
         Levels by size [mm], shared by estimates of the same walker, trials and floor
-        under several criteria, so that no size is walked twice.  Each estimate uses only
-        the sizes its own search asked for.
-    restart : bool, optional
-        Walk the trials on after each fall (default: only for the per-step criterion);
-        pass True to fill a ``cache`` that a per-step estimate will share.
+        under several criteria, so that no size is walked twice (a per-step estimate walks
+        again, on after each fall, where a cached level ended at first falls).  Each
+        estimate uses only the sizes its own search asked for.
     """
     for name, value in (("steps", steps), ("trials", trials), ("bootstrap", bootstrap)):
         if not (isinstance(value, (int, np.integer)) and value > 0):
@@ -319,7 +317,7 @@ def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed:
     check_floor_kind(floor)
     check_criterion(criterion)
     target = CRITERIA[criterion]
-    restart = criterion == "per-step" if restart is None else restart
+    restart = criterion == "per-step"     # only this reading walks on after a fall
     normals = floor_normals(seed, trials, steps)
     cache = {} if cache is None else cache
     asked = set()
@@ -416,10 +414,12 @@ def rejection_task(arguments: dict) -> dict:
     except UnstableGait as exc:
         row["failure"] = str(exc)
         return row
+    # the criteria share the walks at sizes more than one asks for; only per-step walks on
+    # after a fall, at the sizes it asks for (the others read the same first falls)
     cache = {}
     options = dict(steps=arguments["steps"], trials=arguments["trials"], seed=arguments["seed"],
                    tolerance_mm=arguments["tolerance_mm"], guess_mm=inverse, bootstrap=arguments["bootstrap"],
-                   floor=floor, cache=cache, restart=True if compare else None)
+                   floor=floor, cache=cache)
     est = actual_rejection(walker, fp.state, criterion=criterion, **options)
     row.update(stable=True, inverse_gsn_mm=inverse, **_estimate_row(est),
                sizes_mm=est.sizes_mm.tolist(), mean_miss=est.mean_miss.tolist(),

@@ -43,7 +43,37 @@ EXPLANATIONS = {
     "prototype_tolerance": "The virtual Meta's best eq. (8) estimate is at no retraction (see the optimum row), "
                            "where it lies above the model's 1/GSN.",
     "simple_r2_quick": "The quick run has 50 trials per size at 9 speeds; the full run gives 0.969.",
+    "simple_above_gsn": "Under this reading of the 97.5 % the walker falls backward before 1/GSN predicts at some "
+                        "speeds (README, Fig. 19 left); the table of criteria below gives every reading.",
 }
+#: the paper's Fig. 19, beside each criterion's numbers
+PAPER_FIG19 = {"simple": "R2 0.92, actual higher than 1/GSN, best near the GSN optimum (-0.35)",
+               "realistic": "R2 0.93, actual in line with 1/GSN, best 4.1 mm at the GSN optimum (-0.5)"}
+
+
+def criteria_table(rejections: dict) -> list:
+    """Markdown lines: Fig. 19 under every reading of the 97.5 % criterion, per walker.
+
+    ``rejections``: walker model -> a :func:`~linsys.rejection.rejection_sweep` report
+    (those without ``"criteria"`` are left out)."""
+    lines = []
+    for model, report in rejections.items():
+        if not report or not report.get("criteria"):
+            continue
+        if not lines:
+            lines += ["", "## Fig. 19 under each reading of the 97.5 % criterion", "",
+                      "| walker | criterion | R2 against 1/GSN | actual / (1/GSN) | best actual rejection | "
+                      "1/GSN best at | paper |", "|---|---|---|---|---|---|---|"]
+        for name, c in report["criteria"].items():
+            if c["best_mm"] is None:
+                continue
+            r2 = "-" if c["r2"] is None else f"{c['r2']:.3f}"
+            mark = " (default)" if name == report["criterion"] else ""
+            lines.append(f"| {model} ({report['trials']} trials x {report['steps']} steps) | {name}{mark} | {r2} | "
+                         f"{c['ratio_min']:.2f} to {c['ratio_max']:.2f} | {c['best_mm']:.2f} mm at "
+                         f"{c['best_speed']:+.2f} | {c['gsn_best_speed']:+.2f} | {PAPER_FIG19[model]} |")
+    return lines
+
 
 
 @dataclass
@@ -117,8 +147,15 @@ def headline_rows(results: dict, effective: dict | None, response: dict | None, 
                     explanation="The paper draws the curves without stating their edges; ours are on the figure's "
                                 "grid of speeds."))
     rej = results["simple_rejection"]
-    rows.append(_judge(Row("simple_r2", "Fig. 19 (left): R2 of the actual rejection against 1/GSN", 0.92, rej["r2"],
-                           0.06, "python -m linsys.rejection --json"), "simple_r2_quick" if quick else None))
+    r_simple = "python -m linsys.rejection --json"
+    rows.append(_judge(Row("simple_r2", f"Fig. 19 (left): R2 of the actual rejection ({rej['criterion']}) against "
+                           "1/GSN", 0.92, rej["r2"], 0.06, r_simple), "simple_r2_quick" if quick else None))
+    headline = rej.get("criteria", {}).get(rej["criterion"])
+    if headline and headline["ratio_min"] is not None:
+        rows.append(Row("simple_above_gsn", f"Fig. 19 (left): actual rejection ({rej['criterion']}) against 1/GSN, "
+                        "smallest ratio over the stable speeds", "higher than 1/GSN", headline["ratio_min"], None,
+                        r_simple, within=headline["ratio_min"] > 1,
+                        explanation=None if headline["ratio_min"] > 1 else EXPLANATIONS["simple_above_gsn"]))
     realistic = results["realistic_sweep"]
     rlo, rhi = realistic.stable_range
     rgsn = "python -m linsys.gsn --model realistic --workers 2 --json"
@@ -175,8 +212,9 @@ def _format(value, unit=""):
     return "-" if value is None else str(value)
 
 
-def write_report(rows, out: Path, seconds: float, quick: bool, figures) -> tuple:
-    """``report.md`` and ``report.json`` in ``out``."""
+def write_report(rows, out: Path, seconds: float, quick: bool, figures, rejections: dict | None = None) -> tuple:
+    """``report.md`` and ``report.json`` in ``out``; ``rejections`` (walker model -> its
+    random-floor report) adds the table of every criterion (:func:`criteria_table`)."""
     lines = ["# Reproduction report", "",
              f"`python -m linsys.reproduce{' --quick' if quick else ''}` in {seconds / 60:.1f} minutes"
              f"{' (quick: coarse grids and few trials)' if quick else ''}.", "",
@@ -189,12 +227,16 @@ def write_report(rows, out: Path, seconds: float, quick: bool, figures) -> tuple
     if explained:
         lines += ["", "## Why these differ", ""]
         lines += [f"* **{r.quantity}**: {r.explanation}" for r in explained]
+    lines += criteria_table(rejections or {})
     lines += ["", "## Figures", ""] + [f"* `{Path(f).name}`" for f in figures]
     md = out / "report.md"
     md.write_text("\n".join(lines) + "\n")
     js = out / "report.json"
+    criteria = {model: report["criteria"] for model, report in (rejections or {}).items()
+                if report and report.get("criteria")}
     js.write_text(json.dumps({"quick": quick, "seconds": seconds, "figures": [str(f) for f in figures],
-                              "rows": [{**asdict(r), "difference": r.difference} for r in rows]}, indent=2))
+                              "rows": [{**asdict(r), "difference": r.difference} for r in rows],
+                              "criteria": criteria}, indent=2))
     return md, js
 
 
@@ -218,7 +260,8 @@ def reproduce(out: Path, quick: bool = False, runner=None) -> dict:
     figures += response_figures(response, out)
     rows = headline_rows(results, effective, response, quick)
     seconds = time.perf_counter() - t0
-    write_report(rows, out, seconds, quick, figures)
+    write_report(rows, out, seconds, quick, figures,
+                 {"simple": results["simple_rejection"], "realistic": results.get("realistic_rejection")})
     return json.loads((out / "report.json").read_text())
 
 

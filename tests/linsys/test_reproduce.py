@@ -47,3 +47,21 @@ def test_each_number_is_within_its_tolerance_or_says_why(quick_report):
     for key in CLAIMED:
         assert rows[key]["within"] is True, rows[key]
     assert report["quick"] and report["seconds"] > 0
+
+
+def test_the_report_tables_every_criterion(tmp_path):
+    from linsys.reproduce import Row, write_report
+
+    summary = {"r2": 0.9, "ratio_min": 0.8, "ratio_max": 1.2, "best_speed": -0.36, "best_mm": 3.8,
+               "gsn_best_speed": -0.36}
+    simple = {"criterion": "per-step", "trials": 200, "steps": 80,
+              "criteria": {"mean-fraction": summary, "per-step": {**summary, "ratio_min": 1.3, "best_mm": 6.5},
+                           "median-trial": summary, "all-trials": {**summary, "r2": None}}}
+    md, js = write_report([Row("simple_r2", "R2", 0.92, 0.9, 0.06, "cmd")], tmp_path, 60.0, False, [],
+                          {"simple": simple, "realistic": None})
+    text = md.read_text()
+    lines = [line for line in text.splitlines() if line.startswith("| simple (200 trials x 80 steps)")]
+    assert len(lines) == 4
+    assert "| per-step (default) | 0.900 | 1.30 to 1.20 | 6.50 mm at -0.36 |" in text
+    assert "| all-trials | - |" in text and "realistic (" not in text
+    assert json.loads(js.read_text())["criteria"]["simple"]["per-step"]["best_mm"] == 6.5
