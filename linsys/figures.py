@@ -172,8 +172,15 @@ def rejection_figure(report, path):
         ci = np.array([r["ci_mm"] for r in rows]).T
         # a percentile interval of few trials need not contain the estimate: clip the bars at it
         yerr = [np.clip(actual - ci[0], 0, None), np.clip(ci[1] - actual, 0, None)]
+        criterion = report.get("criterion", "mean-fraction")
         ax.errorbar(speeds, actual, yerr=yerr, fmt="ko", ms=4, capsize=2,
-                    label=f"actual rejection ({report['trials']} trials x {report['steps']} steps, 95 % CI)")
+                    label=f"actual rejection, {criterion} ({report['trials']} trials x {report['steps']} steps, "
+                          "95 % CI)")
+        # the other readings of the 97.5 %, from the same trials, when the sweep compared them
+        others = [name for name in rows[0].get("criteria", {}) if name != criterion]
+        for name, marker in zip(others, ("s", "^", "v")):
+            ax.plot(speeds, [r["criteria"][name]["actual_rejection_mm"] for r in rows], marker, color="0.5",
+                    ms=3, ls=":", lw=0.8, label=name)
         ax.plot(speeds, [r["inverse_gsn_mm"] for r in rows], "b-", label="1/GSN")
     r2 = report.get("r2")
     ax.set_title(f"{TITLES[report['model']]}: random floors" + (f" ($R^2$ = {r2:.2f})" if r2 else ""), fontsize=10)

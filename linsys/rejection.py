@@ -31,15 +31,23 @@ all", and the estimate is where the first miss appears.
 
 **Which is the default.**  :data:`DEFAULT_CRITERION` is the reading that
 reproduces Fig. 19 (left), whose actual rejection explains 92 % of the variance
-of 1/GSN (R^2 = 0.92) and lies *above* it.  On the simple walker (24 speeds
--0.8 to 0.12, 200 trials of 80 steps, seed 0; ``python -m linsys.rejection
---compare-criteria``):
+of 1/GSN (R^2 = 0.92) and is "higher than the Gait Sensitivity Norm predicts".
+On the simple walker (24 speeds -0.8:0.12:0.04, all stable; 200 trials of 80
+steps, seed 0; ``python -m linsys.rejection --compare-criteria``):
 
-========================  ======  =======================  =====================
-criterion                 R^2     actual / (1/GSN)         best actual rejection
-========================  ======  =======================  =====================
-CRITERIA_TABLE
-========================  ======  =======================  =====================
+==============  =====  ================  ======================  ==============
+criterion       R^2    actual / (1/GSN)  above 1/GSN at          best actual
+==============  =====  ================  ======================  ==============
+mean-fraction   0.967  0.35 to 0.89      0 of 24 speeds          3.82 mm, -0.36
+per-step        0.929  1.35 to 4.19      24 of 24 speeds         6.66 mm, -0.24
+median-trial    0.951  0.90 to 1.28      21 of 24 speeds         5.22 mm, -0.32
+all-trials      0.965  0.23 to 0.84      0 of 24 speeds          3.71 mm, -0.36
+==============  =====  ================  ======================  ==============
+
+(1/GSN peaks at -0.36, 4.67 mm.)  Only the per-step reading lies above 1/GSN at
+every speed, and its R^2 is the nearest to 0.92; it is the default.  Its curve
+is flat at the top: 6.52 mm (95 % CI 6.34 to 6.65) at the GSN optimum against
+6.66 mm (6.52 to 6.78) at -0.24.
 
 **Estimator.**  Trials use fixed normal sequences (common random numbers: trial
 ``i`` always uses the sequence seeded by ``(seed, i)``, at every size and every
@@ -80,7 +88,7 @@ from .step_to_step import step_to_step_system
 CRITERIA = {"mean-fraction": Fraction(1, 40), "per-step": Fraction(1, 40), "median-trial": Fraction(1, 2),
             "all-trials": Fraction(1, 40)}
 #: the reading that reproduces Fig. 19 (left); see the module docstring for the numbers
-DEFAULT_CRITERION = "mean-fraction"
+DEFAULT_CRITERION = "per-step"
 #: share of the steps the paper asks a trial to finish
 TARGET_FRACTION = 0.975
 #: sizes, relative to the estimate, evaluated (if no evaluated size is near) to carry the bootstrap

@@ -42,7 +42,8 @@ EXPLANATIONS = {
                          "not in the emulation of Meta (README, Meta).",
     "prototype_tolerance": "The virtual Meta's best eq. (8) estimate is at no retraction (see the optimum row), "
                            "where it lies above the model's 1/GSN.",
-    "simple_r2_quick": "The quick run has 50 trials per size at 9 speeds; the full run gives 0.969.",
+    "simple_r2_quick": "The quick run has 50 trials per size at 9 speeds; the full run gives 0.929 under the "
+                       "per-step criterion (0.967 under mean-fraction).",
     "simple_above_gsn": "Under this reading of the 97.5 % the walker falls backward before 1/GSN predicts at some "
                         "speeds (README, Fig. 19 left); the table of criteria below gives every reading.",
 }

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from linsys.execution import ResultStore, Runner, SchedulerUnreachable, task_key
-from linsys.rejection import (CRITERIA, TARGET_FRACTION, Level, _crossing, _met, actual_rejection, criterion_summary,
-                              evaluate_level, floor_normals, r_squared, rejection_sweep, rejection_task, walk_on)
+from linsys.rejection import (CRITERIA, DEFAULT_CRITERION, TARGET_FRACTION, Level, _crossing, _met, actual_rejection,
+                              criterion_summary, evaluate_level, floor_normals, r_squared, rejection_sweep,
+                              rejection_task, walk_on)
 from symbolic import SimpleWalker, fixed_point
 from symbolic.walker import Fall, FallKind
 
@@ -24,7 +25,7 @@ def test_common_random_numbers_do_not_depend_on_the_trial_count():
 def test_estimate_lies_where_the_mean_fraction_crosses_the_target():
     walker = SimpleWalker(retraction_speed=-0.35)
     est = actual_rejection(walker, fixed_point(walker).state, steps=40, trials=40, tolerance_mm=0.02,
-                           bootstrap=300)
+                           bootstrap=300, criterion="mean-fraction")
     above = est.sizes_mm[est.mean_fraction >= TARGET_FRACTION]
     below = est.sizes_mm[est.mean_fraction < TARGET_FRACTION]
     assert above.max() <= est.size_mm <= below.min()
@@ -33,6 +34,22 @@ def test_estimate_lies_where_the_mean_fraction_crosses_the_target():
     assert 1.0 < est.size_mm < 10.0
     with pytest.raises(ValueError, match="trials"):
         actual_rejection(walker, fixed_point(walker).state, trials=0)
+    with pytest.raises(ValueError, match="'modal'"):
+        actual_rejection(walker, fixed_point(walker).state, criterion="modal")
+
+
+@pytest.mark.parametrize("criterion", list(CRITERIA))
+def test_estimate_lies_where_the_mean_miss_crosses_the_target(criterion):
+    walker = SimpleWalker(retraction_speed=-0.35)
+    est = actual_rejection(walker, fixed_point(walker).state, steps=40, trials=40, tolerance_mm=0.02,
+                           bootstrap=300, criterion=criterion)
+    target = float(CRITERIA[criterion])
+    met, missed = est.sizes_mm[est.mean_miss <= target], est.sizes_mm[est.mean_miss > target]
+    below, above = met[met <= est.size_mm].max(), missed[missed >= est.size_mm].min()
+    assert above - below <= 0.02 + 1e-12
+    assert not np.any(missed < below)       # the crossing found is the first one among the sizes
+    assert est.ci_mm[0] <= est.size_mm <= est.ci_mm[1]
+    assert 1.0 < est.size_mm < 10.0
 
 
 def _level(completed, steps, restart_falls=None):
@@ -136,7 +153,7 @@ def test_compared_criteria_equal_their_own_runs():
     got = {c: compared["criteria"][c]["actual_rejection_mm"] for c in CRITERIA}
     # per-step allows a fall in 40 steps, the median trial half the trials falling: both above the others
     assert min(got["per-step"], got["median-trial"]) > max(got["mean-fraction"], got["all-trials"])
-    rows = [dict(compared, inverse_gsn_mm=x, actual_rejection_mm=2 * x,
+    rows = [dict(compared, criterion="mean-fraction", inverse_gsn_mm=x, actual_rejection_mm=2 * x,
                  criteria={c: {"actual_rejection_mm": 3 * x + (x == 2)} for c in CRITERIA})
             for x in (1.0, 2.0, 3.0)]
     summary = criterion_summary(rows, "per-step")
@@ -199,7 +216,7 @@ def test_cli_json(tmp_path):
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
     assert set(report) == {"model", "steps", "trials", "seed", "floor", "criterion", "sweep", "r2"}
-    assert report["criterion"] == "mean-fraction"
+    assert report["criterion"] == DEFAULT_CRITERION == "per-step"
     rows = {r["retraction_speed"]: r for r in report["sweep"]}
     assert set(rows[-0.35]) >= {"retraction_speed", "actual_rejection_mm", "ci_mm", "inverse_gsn_mm",
                                 "falls_at_estimate", "falls_past_estimate"}
@@ -217,6 +234,8 @@ def test_cli_realistic_model(tmp_path):
     row = json.loads(done.stdout)["sweep"][0]
     assert row["stable"] and 3.0 < row["inverse_gsn_mm"] < 4.5
     assert 1.0 < row["actual_rejection_mm"] < 10.0
+    # 18 trial-steps: one fall already misses 97.5 %, so the estimate sits between no fall and the first
+    assert sum(row["falls_at_estimate"].values()) == 0 and sum(row["falls_past_estimate"].values()) >= 1
     assert (tmp_path / "fig19_rejection_realistic.png").exists()
 
 
