@@ -87,7 +87,7 @@ plt.show()
 # %% [markdown]
 # The README's table puts the actual rejection on random floors beside it: 3.82 mm for
 # the best constant push-off, 14.7 mm at this optimum (`python -m linsys.rejection
-# --speeds=0.05 --push-off-gain 2.367`).
+# --speeds=0.05 --push-off-gain 2.367 --criterion mean-fraction`).
 
 # %% [markdown]
 # ## Passive retraction by design
