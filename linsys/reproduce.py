@@ -48,7 +48,7 @@ EXPLANATIONS = {
                         "speeds (README, Fig. 19 left); the table of criteria below gives every reading.",
 }
 #: the paper's Fig. 19, beside each criterion's numbers
-PAPER_FIG19 = {"simple": "R2 0.92, actual higher than 1/GSN, best near the GSN optimum (-0.35)",
+PAPER_FIG19 = {"simple": "R2 0.92, actual higher than 1/GSN, the same shape",
                "realistic": "R2 0.93, actual in line with 1/GSN, best 4.1 mm at the GSN optimum (-0.5)"}
 
 
