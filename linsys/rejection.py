@@ -25,9 +25,10 @@ whose mean over the ``N`` trials must not exceed a *target*:
     ``m_i`` is 1 if the trial falls at all, else 0; target 0.025 (97.5 % of the
     trials complete every step).
 
-Where one miss already exceeds the target (``1/(N steps)`` for the first two,
-``1/N`` for the last two, above it), the criterion reads "no trial misses at
-all", and the estimate is where the first miss appears.
+Where a single miss already exceeds the target (fewer than 40 trial-steps
+``N steps`` for the first two, fewer than 40 trials for all-trials, a single
+trial for median-trial), the criterion reads "no trial misses at all", and the
+estimate is where the first miss appears.
 
 **Which is the default.**  :data:`DEFAULT_CRITERION` is the reading that
 reproduces Fig. 19 (left), whose actual rejection explains 92 % of the variance
