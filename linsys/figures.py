@@ -172,7 +172,7 @@ def rejection_figure(report, path):
         ci = np.array([r["ci_mm"] for r in rows]).T
         # a percentile interval of few trials need not contain the estimate: clip the bars at it
         yerr = [np.clip(actual - ci[0], 0, None), np.clip(ci[1] - actual, 0, None)]
-        criterion = report.get("criterion", "mean-fraction")
+        criterion = report.get("criterion", "mean-fraction")      # reports made before the criteria had one
         ax.errorbar(speeds, actual, yerr=yerr, fmt="ko", ms=4, capsize=2,
                     label=f"actual rejection, {criterion} ({report['trials']} trials x {report['steps']} steps, "
                           "95 % CI)")
@@ -208,9 +208,10 @@ def make_all(out: Path, quick: bool = False, runner=None, models=("simple", "rea
     ``speeds``, ``trials``, ``steps`` and ``compare_criteria``).  The simple walker's
     Fig. 19 also holds the estimate under every criterion of
     :data:`linsys.rejection.CRITERIA`; the realistic walker's only with
-    ``compare_criteria`` (about three times the trials).  Trials are kept in
-    ``out/rejection-tasks`` so that a rerun reuses them.  ``results``, if given, receives what the figures show
-    (the sweeps, the parameter study, the rejection reports), for the reproduction report.
+    ``compare_criteria`` (each criterion searches its own sizes: several times the
+    walking).  Trials are kept in ``out/rejection-tasks`` so that a rerun reuses them.
+    ``results``, if given, receives what the figures show (the sweeps, the parameter
+    study, the rejection reports), for the reproduction report.
     """
     out.mkdir(parents=True, exist_ok=True)
     written = []
