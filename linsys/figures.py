@@ -171,8 +171,15 @@ def rejection_figure(report, path):
         ci = np.array([r["ci_mm"] for r in rows]).T
         # a percentile interval of few trials need not contain the estimate: clip the bars at it
         yerr = [np.clip(actual - ci[0], 0, None), np.clip(ci[1] - actual, 0, None)]
+        criterion = report.get("criterion", "mean-fraction")      # reports made before the criteria had one
         ax.errorbar(speeds, actual, yerr=yerr, fmt="ko", ms=4, capsize=2,
-                    label=f"actual rejection ({report['trials']} trials x {report['steps']} steps, 95 % CI)")
+                    label=f"actual rejection, {criterion} ({report['trials']} trials x {report['steps']} steps, "
+                          "95 % CI)")
+        # the other readings of the 97.5 %, from the same trials, when the sweep compared them
+        others = [name for name in rows[0].get("criteria", {}) if name != criterion]
+        for name, marker in zip(others, ("s", "^", "v")):
+            ax.plot(speeds, [r["criteria"][name]["actual_rejection_mm"] for r in rows], marker, color="0.5",
+                    ms=3, ls=":", lw=0.8, label=name)
         ax.plot(speeds, [r["inverse_gsn_mm"] for r in rows], "b-", label="1/GSN")
     r2 = report.get("r2")
     ax.set_title(f"{TITLES[report['model']]}: random floors" + (f" ($R^2$ = {r2:.2f})" if r2 else ""), fontsize=10)
@@ -197,9 +204,13 @@ def make_all(out: Path, quick: bool = False, runner=None, models=("simple", "rea
     Simple walker: Figs. 7, 8, 9, 10, 14, 16, 17 and 19 (left).  Realistic walker:
     Figs. 11, 15 and 18, and with ``realistic_rejection`` Fig. 19 (right), whose trials
     take about two hours on two cores (True: the command line's defaults; or a dict of
-    ``speeds``, ``trials`` and ``steps``).  Trials are kept in ``out/rejection-tasks`` so
-    that a rerun reuses them.  ``results``, if given, receives what the figures show
-    (the sweeps, the parameter study, the rejection reports), for the reproduction report.
+    ``speeds``, ``trials``, ``steps`` and ``compare_criteria``).  The simple walker's
+    Fig. 19 also holds the estimate under every criterion of
+    :data:`linsys.rejection.CRITERIA`; the realistic walker's only with
+    ``compare_criteria`` (each criterion searches its own sizes: several times the
+    walking).  Trials are kept in ``out/rejection-tasks`` so that a rerun reuses them.
+    ``results``, if given, receives what the figures show (the sweeps, the parameter
+    study, the rejection reports), for the reproduction report.
     """
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -256,7 +267,8 @@ def _simple_figures(out, quick, runner, results):
         r_speeds, trials = np.round(np.arange(-0.8, 0.12 + 1e-9, 0.115), 10), 50
     else:
         r_speeds, trials = np.round(np.arange(-0.8, 0.12 + 1e-9, 0.04), 10), 200
-    report = rejection_sweep("simple", {}, r_speeds, trials=trials, runner=runner,
+    # every reading of the paper's 97.5 %, from the same trials: the report compares them
+    report = rejection_sweep("simple", {}, r_speeds, trials=trials, compare_criteria=True, runner=runner,
                              store=ResultStore(out / "rejection-tasks"))
     results["simple_rejection"] = report
     written.append(rejection_figure(report, out / "fig19_rejection_simple.png"))
@@ -292,7 +304,8 @@ def _realistic_figures(out, quick, runner, with_rejection, results):
                                  plan.get("speeds", parse_speeds(DEFAULT_REJECTION_SPEEDS["realistic"])),
                                  trials=plan.get("trials", DEFAULT_TRIALS["realistic"]),
                                  steps=plan.get("steps", DEFAULT_STEPS["realistic"]),
-                                 tolerance_mm=0.02, runner=runner, store=ResultStore(out / "rejection-tasks"))
+                                 tolerance_mm=0.02, compare_criteria=plan.get("compare_criteria", False),
+                                 runner=runner, store=ResultStore(out / "rejection-tasks"))
         results["realistic_rejection"] = report
         written.append(rejection_figure(report, out / "fig19_rejection_realistic.png"))
     return written
