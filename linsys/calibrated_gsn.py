@@ -375,9 +375,30 @@ def calibrate(walker, fixed_point, modes=DEFAULT_MODES, steps: int = CALIBRATION
 
 
 # --------------------------------------------------------------------------- the norm
-def failure_probability(steps: int = TRIAL_STEPS, target: float = TARGET_FRACTION) -> float:
-    """``p*``: the constant per-step failure probability at which ``steps``-step trials complete
-    a mean fraction ``target`` of their steps (``F(p) = (1-p)(1-(1-p)^N)/(N p)``)."""
+def failure_probability(steps: int = TRIAL_STEPS, target: float = TARGET_FRACTION,
+                        criterion: str = "mean-fraction") -> float:
+    """``p*``: the constant per-step failure probability at which ``steps``-step trials meet
+    ``criterion`` (:mod:`linsys.rejection`'s readings of the paper's 97.5 %) exactly.
+
+    * ``mean-fraction``: a trial ends at its first fall and the mean completed fraction is
+      ``target``: ``F(p) = (1-p)(1-(1-p)^N)/(N p) = target``;
+    * ``per-step``: the walker restarts after each fall, so ``p`` itself is the share of steps
+      that end in a fall: ``p = 1 - target``;
+    * ``median-trial``: half of the trials fall before completing ``ceil(target N)`` steps:
+      ``1 - (1-p)^ceil(target N) = 1/2``;
+    * ``all-trials``: a share ``target`` of the trials completes all ``N`` steps:
+      ``(1-p)^N = target``.
+    """
+    from .rejection import check_criterion
+
+    criterion = check_criterion(criterion)
+    if criterion == "per-step":
+        return 1.0 - target
+    if criterion == "median-trial":
+        return 1.0 - 0.5 ** (1.0 / math.ceil(target * steps))
+    if criterion == "all-trials":
+        return 1.0 - target ** (1.0 / steps)
+
     def fraction(p):
         return (1 - p) * (1 - (1 - p) ** steps) / (steps * p) - target
     return float(brentq(fraction, 1e-12, 1 - 1e-12, xtol=1e-16, rtol=1e-14))
@@ -451,12 +472,14 @@ def norm_from_channels(n, p_star) -> CalibratedNorm:
     return CalibratedNorm(value, 1000.0 / value, n, terms / max(terms.sum(), 1e-300), p_star)
 
 
-def calibrated_norm(system: ModeSystem, thresholds, steps: int = TRIAL_STEPS) -> CalibratedNorm:
-    """Gamma of ``system`` with the given thresholds (module docstring); python-control
-    gives each weighted channel's H2 norm."""
+def calibrated_norm(system: ModeSystem, thresholds, steps: int = TRIAL_STEPS,
+                    criterion: str = "mean-fraction") -> CalibratedNorm:
+    """Gamma of ``system`` with the given thresholds (module docstring), for trials of
+    ``steps`` steps judged by ``criterion``; python-control gives each weighted channel's H2
+    norm."""
     ss = system.statespace(thresholds)
     A, B, C, D = (np.asarray(m) for m in (ss.A, ss.B, ss.C, ss.D))
-    return norm_from_channels(channel_norms(A, B, C, D), failure_probability(steps))
+    return norm_from_channels(channel_norms(A, B, C, D), failure_probability(steps, criterion=criterion))
 
 
 def calibrated_norm_gradient(A, B, C, D, derivatives, p_star) -> tuple:
@@ -495,11 +518,11 @@ def design_walker(retraction_speed: float, push_off_gain: float, parameters: dic
 
 
 def predict(walker, fixed_point, modes=DEFAULT_MODES, calibration: Calibration | None = None,
-            steps: int = TRIAL_STEPS) -> tuple:
+            steps: int = TRIAL_STEPS, criterion: str = "mean-fraction") -> tuple:
     """``(Calibration, CalibratedNorm)`` of a walker at its fixed point (calibrating if not given)."""
     calibration = calibration or calibrate(walker, fixed_point, modes)
     return calibration, calibrated_norm(mode_system(walker, fixed_point, calibration.modes),
-                                        calibration.thresholds, steps)
+                                        calibration.thresholds, steps, criterion)
 
 
 # --------------------------------------------------------------------------- design optimization

@@ -16,7 +16,6 @@ Unstable designs are reported and left out.  Work runs on the Dask execution lay
 from __future__ import annotations
 
 import argparse
-import inspect
 import math
 import sys
 from pathlib import Path
@@ -35,7 +34,9 @@ DEFAULT_DESIGNS = (
 )
 #: the design space of the search and the optimizer
 SPACE = {"retraction_speed": (-0.8, 0.3), "push_off_gain": (-1.0, 3.0)}
-DEFAULT_CRITERION = "completed_fraction"
+#: the reading of the paper's 97.5 % that the validation is measured under by default (the
+#: calibrated prediction uses the per-step failure probability of whichever is chosen)
+DEFAULT_CRITERION = "mean-fraction"
 
 
 class NotCalibratedModel(Exception):
@@ -60,17 +61,12 @@ def parse_designs(text: str) -> tuple:
 
 
 def _rejection(walker, start, arguments, guess_mm):
-    """:func:`linsys.rejection.actual_rejection`, passing the criterion on when it takes one."""
+    """:func:`linsys.rejection.actual_rejection` under the task's criterion."""
     from .rejection import actual_rejection
 
     options = dict(steps=arguments["steps"], trials=arguments["trials"], seed=arguments["seed"],
                    tolerance_mm=arguments["tolerance_mm"], guess_mm=guess_mm, bootstrap=arguments["bootstrap"])
-    criterion = arguments.get("criterion")
-    if criterion not in (None, DEFAULT_CRITERION):
-        if "criterion" not in inspect.signature(actual_rejection).parameters:
-            raise ValueError(f"this actual_rejection has no criterion option (asked for {criterion!r})")
-        options["criterion"] = criterion
-    return actual_rejection(walker, start, **options)
+    return actual_rejection(walker, start, criterion=arguments.get("criterion", DEFAULT_CRITERION), **options)
 
 
 def actual_task(arguments: dict) -> dict:
@@ -104,14 +100,16 @@ def actual_task(arguments: dict) -> dict:
     return row
 
 
-def prediction(speed: float, gain: float, modes, steps: int = 80, parameters: dict | None = None) -> dict:
+def prediction(speed: float, gain: float, modes, steps: int = 80, parameters: dict | None = None,
+               criterion: str = "mean-fraction") -> dict:
     """The calibrated prediction of one design and its calibration (JSON-ready)."""
     from symbolic.fixed_point import fixed_point
 
     from .calibrated_gsn import design_walker, parse_modes, predict
 
     walker = design_walker(speed, gain, parameters)
-    calibration, norm = predict(walker, fixed_point(walker), parse_modes(",".join(modes)), steps=steps)
+    calibration, norm = predict(walker, fixed_point(walker), parse_modes(",".join(modes)), steps=steps,
+                                criterion=criterion)
     return {"predicted_mm": norm.predicted_mm, "limiting_mode": calibration.modes[norm.limiting].name,
             "shares": norm.shares.tolist(), "channel_norms": norm.channel_norms.tolist(),
             "calibration": calibration.as_dict()}
@@ -143,14 +141,14 @@ def summary(rows) -> dict:
 
 
 def validate(designs=DEFAULT_DESIGNS, *, modes=("forward", "backward"), steps: int = 80, trials: int = 100,
-             seed: int = 5, tolerance_mm: float = 0.02, bootstrap: int = 400, criterion: str | None = None,
+             seed: int = 5, tolerance_mm: float = 0.02, bootstrap: int = 400, criterion: str = DEFAULT_CRITERION,
              parameters: dict | None = None, runner=None, store=None, workers: int | None = None) -> dict:
     """Every design's row and the summary, as the command's JSON."""
     from .execution import ResultStore, Runner, task_key
 
     tasks = [{"retraction_speed": float(s), "push_off_gain": float(g), "parameters": parameters or {},
               "steps": steps, "trials": trials, "seed": seed, "tolerance_mm": tolerance_mm, "bootstrap": bootstrap,
-              **({"criterion": criterion} if criterion else {})} for s, g in designs]
+              "criterion": criterion} for s, g in designs]
     if store is not None and not isinstance(store, ResultStore):
         store = ResultStore(store)
     own = runner is None
@@ -161,10 +159,10 @@ def validate(designs=DEFAULT_DESIGNS, *, modes=("forward", "backward"), steps: i
     finally:
         if own:
             runner.close()
-    stable = [r | prediction(r["retraction_speed"], r["push_off_gain"], modes, steps, parameters)
+    stable = [r | prediction(r["retraction_speed"], r["push_off_gain"], modes, steps, parameters, criterion)
               for r in rows if r["stable"]]
     keys = ("retraction_speed", "push_off_gain", "inverse_gsn_mm", "predicted_mm", "actual_rejection_mm", "ci_mm")
-    return {"model": "simple", "criterion": criterion or DEFAULT_CRITERION, "modes": list(modes), "steps": steps,
+    return {"model": "simple", "criterion": criterion, "modes": list(modes), "steps": steps,
             "trials": trials, "seed": seed,
             "designs": [{k: r[k] for k in keys}
                         | {"radius": r["radius"], "limiting_mode": r["limiting_mode"],
@@ -338,6 +336,7 @@ def main(argv=None) -> int:
 
 def _main(argv=None) -> int:
     from .calibrated_gsn import MODES_BY_NAME, parse_modes
+    from .rejection import CRITERIA
     from .cli import BadInput, Parser, check_out_file, check_out_folder, dump_json, join_negative_values
     from .commands import _positive, _whole
 
@@ -359,8 +358,9 @@ def _main(argv=None) -> int:
                         help="bootstrap resamples of the CI (400)")
     parser.add_argument("--tolerance", type=_positive("tolerance"), default=0.02,
                         help="rejection search tolerance [mm] (0.02)")
-    parser.add_argument("--criterion", default=None,
-                        help="the actual-rejection criterion, passed to linsys.rejection when it takes one")
+    parser.add_argument("--criterion", choices=tuple(CRITERIA), default=DEFAULT_CRITERION,
+                        help="the reading of the paper's 97.5 %% that the actual rejection is measured under and "
+                             f"the prediction is made for (linsys.rejection) ({DEFAULT_CRITERION})")
     parser.add_argument("--workers", type=_whole("workers", 0, 1024), default=None,
                         help="local Dask workers (in this process)")
     parser.add_argument("--out", type=Path, default=None, help="result store folder (finished designs are kept)")

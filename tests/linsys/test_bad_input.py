@@ -102,8 +102,9 @@ def test_a_rejection_speed_without_a_gait_is_a_row(monkeypatch):
     monkeypatch.setattr(rejection, "build_walker", no_gait)
     row = rejection.rejection_task({"model": "realistic", "parameters": {"retraction_speed": 2.0}, "steps": 5,
                                     "trials": 2, "seed": 0, "tolerance_mm": 1, "bootstrap": 5})
-    assert row == {"retraction_speed": 2.0, "stable": False, "inverse_gsn_mm": None, "actual_rejection_mm": None,
-                   "ci_mm": None, "failure": "the walker falls during the design (backward: no heel strike)"}
+    assert row == {"retraction_speed": 2.0, "stable": False, "criterion": rejection.DEFAULT_CRITERION,
+                   "inverse_gsn_mm": None, "actual_rejection_mm": None, "ci_mm": None,
+                   "failure": "the walker falls during the design (backward: no heel strike)"}
 
 
 def test_a_prototype_speed_without_a_gait_is_a_row(monkeypatch, tmp_path):

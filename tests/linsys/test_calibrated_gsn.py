@@ -167,3 +167,22 @@ def test_the_optimize_command_maximizes_the_calibrated_prediction():
     assert 2.2 < result["parameters"]["push_off_gain"] < 2.5
     assert 13.5 < result["predicted_mm"] < 16.5
     assert result["rounds"] and result["calibration"]["modes"][0]["name"] == "forward"
+
+
+def test_the_failure_probability_of_each_criterion_meets_it_exactly():
+    """p* per reading of the 97.5 %: a constant per-step fall probability p meets each criterion
+    with equality (restarts: the share of steps; first falls: a trial's survival (1-p)^k)."""
+    from linsys.calibrated_gsn import failure_probability
+
+    n = 80
+    assert failure_probability(n, criterion="per-step") == pytest.approx(0.025, rel=1e-15)
+    p = failure_probability(n, criterion="median-trial")
+    assert (1 - p) ** 78 == pytest.approx(0.5, rel=1e-12)
+    p = failure_probability(n, criterion="all-trials")
+    assert (1 - p) ** n == pytest.approx(0.975, rel=1e-12)
+    p = failure_probability(n, criterion="mean-fraction")
+    assert p == failure_probability(n)
+    # the mean completed fraction: sum over k of P(complete k steps) / N
+    assert sum((1 - p) ** k for k in range(1, n + 1)) / n == pytest.approx(0.975, rel=1e-12)
+    with pytest.raises(ValueError, match="criterion"):
+        failure_probability(n, criterion="most-trials")
