@@ -63,8 +63,8 @@ def criteria_table(rejections: dict) -> list:
             continue
         if not lines:
             lines += ["", "## Fig. 19 under each reading of the 97.5 % criterion", "",
-                      "| walker | criterion | R2 against 1/GSN | actual / (1/GSN) | best actual rejection | "
-                      "1/GSN best at | paper |", "|---|---|---|---|---|---|---|"]
+                      ("| walker | criterion | R2 against 1/GSN | actual / (1/GSN) | best actual rejection | "
+                       "1/GSN best at | paper |"), "|---|---|---|---|---|---|---|"]
         for name, c in report["criteria"].items():
             if c["best_mm"] is None:
                 continue
