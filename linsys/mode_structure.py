@@ -22,7 +22,7 @@ walker: energy, stance angle and time at swing start, :mod:`symbolic.realistic_p
 image lies on.
 
 ``python -m linsys.mode_structure --model realistic --speeds -1.2,-0.6,0 --json`` prints it
-per speed; ``--control extra_knot=0.45,0.5`` changes the realistic controller.
+per speed; ``--control extra_knot=0.45,0.75`` changes the realistic controller.
 """
 from __future__ import annotations
 
@@ -256,40 +256,26 @@ def _parse_control(items) -> dict:
 
 
 def analyse_speed(model: str, speed: float, control: dict | None = None, swing_start: bool = False,
-                  near_zero: float = NEAR_ZERO, nominal_start: bool = False) -> dict:
+                  near_zero: float = NEAR_ZERO) -> dict:
     """The mode structure of ``model`` at one retraction speed, as a JSON-ready dict
     (``control``: realistic controller changes; ``swing_start``: add the realistic map in
-    swing-start energy, stance angle and time; ``nominal_start``: the realistic hip reference
-    starts from the nominal swing start, :func:`symbolic.realistic_probe.fixed_swing_reference`)."""
-    import contextlib
-
+    swing-start energy, stance angle and time)."""
     from symbolic.fixed_point import FixedPointNotFound, fixed_point
     from symbolic.realistic_walker import GaitDesignFailed
     from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 
-    context = contextlib.nullcontext()
     try:
         if model == "simple":
-            if control or nominal_start:
-                raise ValueError("--control and --nominal-start change the realistic controller only")
+            if control:
+                raise ValueError("--control changes the realistic controller only")
             walker = SimpleWalker(SimpleWalkerParameters(retraction_speed=speed))
         elif model == "realistic":
-            from symbolic.realistic_probe import (
-                ControlVariant,
-                fixed_swing_reference,
-                nominal_start_walker,
-            )
+            from symbolic.realistic_probe import ControlVariant
 
-            variant = ControlVariant.of(**(control or {}))
-            if nominal_start:
-                walker, reference = nominal_start_walker(variant, speed)
-                context = fixed_swing_reference(*reference)
-            else:
-                walker = variant(speed)
+            walker = ControlVariant.of(**(control or {}))(speed)
         else:
             raise ValueError(f"unknown model {model!r}; choose simple or realistic")
-        with context:
-            fp = fixed_point(walker)
+        fp = fixed_point(walker)
     except (GaitDesignFailed, FixedPointNotFound) as exc:
         return {"speed": speed, "failure": exc.reason}
     structure = mode_structure(walker, fp, near_zero)
@@ -304,8 +290,7 @@ def analyse_speed(model: str, speed: float, control: dict | None = None, swing_s
         )
 
         rows = [SWING_START_NAMES.index(n) for n in REDUCED]
-        with context:
-            F = swing_start_jacobian(walker, fp.state)[rows]
+        F = swing_start_jacobian(walker, fp.state)[rows]
         F[REDUCED.index("swing_start_time")] /= walker.nominal_step_time            # the time in T*
         reduced = in_coordinates(structure.A, F, REDUCED_LABELS)
         out["swing_start_map"] = reduced.as_dict()
@@ -358,11 +343,9 @@ def main(argv=None) -> int:
     p.add_argument("--speeds", type=parse_speeds, default=parse_speeds("-1.2,-0.9,-0.6,-0.3,0,0.3"),
                    help="normalized retraction speeds: a comma list or START:STOP:STEP")
     p.add_argument("--control", nargs="*", metavar="FIELD=VALUE",
-                   help="realistic controller changes, e.g. extra_knot=0.45,0.5 hip_gains=150,8")
+                   help="realistic controller changes, e.g. extra_knot=0.45,0.75 hip_gains=150,8")
     p.add_argument("--swing-start", action="store_true",
                    help="realistic: also the map in swing-start time, energy and stance angle")
-    p.add_argument("--nominal-start", action="store_true",
-                   help="realistic: the hip reference starts from the nominal, not the actual, swing start")
     p.add_argument("--near-zero", type=float, default=NEAR_ZERO, help="|multiplier| below which a mode is near-zero")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     args = p.parse_args(argv)
@@ -370,10 +353,10 @@ def main(argv=None) -> int:
         control = _parse_control(args.control)
     except (argparse.ArgumentTypeError, ValueError) as exc:
         p.error(str(exc))
-    results = [analyse_speed(args.model, float(s), control, args.swing_start, args.near_zero, args.nominal_start)
+    results = [analyse_speed(args.model, float(s), control, args.swing_start, args.near_zero)
                for s in args.speeds]
     if args.json:
-        json.dump({"model": args.model, "control": control, "nominal_start": args.nominal_start, "speeds": results},
+        json.dump({"model": args.model, "control": control, "speeds": results},
                   sys.stdout, indent=1)
         print()
     else:

@@ -7,14 +7,16 @@ is (nothing here changes :mod:`symbolic.realistic_walker`):
   fields changed (extra knot, hip gains, push-off range, ...), its nominal gait solved by
   :func:`~symbolic.realistic_walker.design_gait` at every retraction speed.  A frozen dataclass
   with ``__call__(speed)``, so a sweep can send it to other processes.
-* :func:`fixed_swing_reference` (a diagnostic): the hip reference started from the nominal
-  rather than the actual swing-start angle, rate and time, to test whether the restart erases
-  the swing leg's memory.
 * :func:`swing_start`: the state where the swing phase starts (the push-off has turned the
   trailing ankle through its range), reached from a section state by the walker's own heel
   strike and push-off.  Its time, energy and stance-leg angle are three numbers that carry
   everything the double support passes on to the swing (the step map has rank 3), so the
   step-to-step map can be read in them (:func:`swing_start_jacobian`).
+
+(An earlier version had a diagnostic that started the hip reference from the nominal swing
+start by replacing the walker module's ``swing_parameters``; it was removed: a monkeypatch does
+not reach Dask workers, and the trajectory rule it assumed has changed.  Its result, computed
+with the previous code, is recorded in docs/realistic_modes.md.)
 
 The push-off part of :meth:`RealisticWalker.walk_step` is repeated here (heel strike,
 projection, constant-torque push-off to the ankle witness); :func:`swing_start` checks that it
@@ -22,12 +24,10 @@ reaches the swing phase at the time the walker's own step reports.
 """
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import realistic_walker as _walker_module
 from .realistic_walker import (
     NominalGait,
     RealisticControl,
@@ -55,7 +55,7 @@ class ControlVariant:
     """The realistic walker with ``changes`` to its controller, designed at each speed.
 
     ``changes`` is a tuple of ``(RealisticControl field, value)`` pairs (a tuple, so the
-    variant is hashable and picklable), e.g. ``(("extra_knot", (0.45, 0.5)),)``.  Calling it
+    variant is hashable and picklable), e.g. ``(("extra_knot", (0.45, 0.75)),)``.  Calling it
     with a normalized retraction speed returns the walker with the nominal gait of
     :class:`~symbolic.realistic_walker.NominalGait` (step length 0.54 l, Froude 0.16) solved
     and its fixed point as the nominal state.
@@ -128,42 +128,3 @@ def swing_start_jacobian(walker: RealisticWalker, v, steps=None) -> np.ndarray:
         d[i] = steps[i]
         cols.append((swing_start(walker, v + d) - swing_start(walker, v - d)) / (2 * steps[i]))
     return np.column_stack(cols)
-
-
-@contextlib.contextmanager
-def fixed_swing_reference(angle: float, rate: float, start_time: float):
-    """A diagnostic: inside this context every realistic walker's hip reference starts from the
-    given interleg ``angle`` [rad] and ``rate`` [rad/s] at ``start_time`` [s after heel strike]
-    (the nominal swing start) instead of the actual angle and rate where its swing starts.
-
-    The reference is then one fixed function of the time since heel strike (the PD controller
-    meets a small step in it where a perturbed swing starts early or late).  The walker module
-    has no field for this, so the context replaces its ``swing_parameters`` for the duration:
-    use it for experiments in one thread only, never in a sweep's worker processes."""
-    original = _walker_module.swing_parameters
-
-    def fixed(control, start_angle, start_rate, swing_start):
-        return original(control, angle, rate, start_time)
-
-    _walker_module.swing_parameters = fixed
-    try:
-        yield
-    finally:
-        _walker_module.swing_parameters = original
-
-
-def nominal_start_walker(variant: ControlVariant, speed: float, iterations: int = 3):
-    """``(walker, reference)``: the variant's walker at ``speed`` with its nominal gait solved
-    for a hip reference that starts from the nominal swing start (:func:`fixed_swing_reference`
-    with ``reference = (angle, rate, start_time)``), iterated so that the reference starts from
-    the swing start of its own gait.  Analyse the walker inside ``fixed_swing_reference(*reference)``."""
-    walker = variant(speed)
-    for _ in range(iterations):
-        start = swing_start(walker, walker.nominal_state)
-        reference = (float(start[5]), float(start[6]), float(start[0]))
-        with fixed_swing_reference(*reference):
-            designed, state = design_gait(RealisticWalker(control=walker.control, dt=walker.dt),
-                                          NominalGait(variant.step_length, variant.froude))
-        designed._nominal_state = state
-        walker = designed
-    return walker, reference

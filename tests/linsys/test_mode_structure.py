@@ -1,6 +1,8 @@
 """The mode structure of the step maps (docs/realistic_modes.md): Fig. 7's two modes on the
 simple walker, one mode on the realistic walker with its default controller, two with
-another extra knot."""
+another extra knot.  The realistic values are for the hip reference whose knots follow the swing
+start (symbolic/realistic_walker.py: the extra knot's angle a share of the way from the start
+angle to phi*)."""
 import json
 import subprocess
 import sys
@@ -90,12 +92,14 @@ def test_the_default_realistic_walker_has_one_mode_and_rank_three(default_realis
     assert s.zero_columns == ("foot_rate",)
     assert [(a, b) for a, b, _ in s.parallel_columns] == [("thetadot", "phidot")]
     assert s.parallel_columns[0][2] == pytest.approx(1.097, abs=0.005)
-    # one totter mode; the rest within 0.03 of zero; c2 twenty times smaller than the
-    # simple walker's det at the same speed (-0.104)
+    # one totter mode; the rest within 0.03 of zero; |c2| twenty-five times smaller than the
+    # simple walker's det at the same speed (-0.104); with the knot that follows the swing start
+    # it is +0.004 (-0.005 with the previous rule's fixed knot angle 0.3 phi*)
     assert s.kinds() == ("totter", "near-zero", "near-zero", "near-zero", "near-zero")
-    assert s.modes[0].multiplier.real == pytest.approx(-0.386, abs=0.005)
+    assert s.modes[0].multiplier.real == pytest.approx(-0.370, abs=0.005)
     assert max(abs(m.multiplier) for m in s.modes[1:]) < 0.03
-    assert -0.007 < s.invariants[1] < -0.003
+    assert s.invariants[1] == pytest.approx(0.0041, abs=0.002)
+    assert abs(s.invariants[1]) < 0.05 * 0.104
     # the near-zero pair is (99.9 % of its unit eigenvector) pre-impact velocity
     pair = s.modes[1]
     velocity = np.sqrt(sum(abs(pair.components[n]) ** 2 for n in ("thetadot", "phidot", "foot_rate")))
@@ -117,28 +121,30 @@ def test_the_swing_start_state_carries_the_map(default_realistic):
     # through the step length) and the energy - swing-start time loop cancel
     minors = reduced.pair_minors()
     assert sum(m for m, _ in minors.values()) == pytest.approx(s.invariants[1], abs=2e-4)
-    assert minors["energy,stance_angle"][0] == pytest.approx(-0.211, abs=0.01)
-    assert minors["energy,swing_start_time"][0] == pytest.approx(0.211, abs=0.01)
-    # a later swing start gives the next swing start more energy: 1.59 J per T*
-    assert reduced.M[0, 2] == pytest.approx(1.59, abs=0.05)
+    assert minors["energy,stance_angle"][0] == pytest.approx(-0.203, abs=0.01)
+    assert minors["energy,swing_start_time"][0] == pytest.approx(0.210, abs=0.01)
+    # a later swing start gives the next swing start more energy: 1.58 J per T*
+    assert reduced.M[0, 2] == pytest.approx(1.58, abs=0.05)
     # the step reaches a plane, E_s = -17.5 theta_s - 10.8 t_s (J, rad, T*), and the step after
-    # reads that plane through one combination, theta_s + 0.63 t_s, to 0.2 %
+    # reads that plane through one combination, theta_s + 0.63 t_s, to 0.1 %
     plane = image_plane(reduced, 0)
     assert plane.residual < 0.02
-    assert list(plane.coefficients.values()) == pytest.approx([-17.48, -10.80], abs=0.1)
+    assert list(plane.coefficients.values()) == pytest.approx([-17.50, -10.82], abs=0.1)
     ratios = plane.row_ratios()
-    assert ratios == pytest.approx([0.629, 0.630], abs=0.003)
-    assert abs(ratios[0] - ratios[1]) < 0.003
+    assert ratios == pytest.approx([0.627, 0.627], abs=0.003)
+    assert abs(ratios[0] - ratios[1]) < 0.002
 
 
 def test_another_extra_knot_gives_the_realistic_walker_both_modes():
-    walker = ControlVariant.of(extra_knot=(0.45, 0.5))(-0.3)
+    # the knot at 0.45 T*, three quarters of the way from the start angle to phi* (the previous
+    # rule's (0.45 T*, 0.5 phi*) on the nominal gait, where phi_0 = -1.0 phi*)
+    walker = ControlVariant.of(extra_knot=(0.45, 0.75))(-0.3)
     fp = fixed_point(walker)
     s = mode_structure(walker, fp)
     assert s.kinds()[:2] == ("speed", "totter")
-    assert s.modes[0].multiplier.real == pytest.approx(0.255, abs=0.005)
-    assert s.modes[1].multiplier.real == pytest.approx(-0.224, abs=0.005)
-    assert s.invariants[1] == pytest.approx(-0.057, abs=0.003)     # the simple walker's -0.056 at -0.3
+    assert s.modes[0].multiplier.real == pytest.approx(0.250, abs=0.005)
+    assert s.modes[1].multiplier.real == pytest.approx(-0.222, abs=0.005)
+    assert s.invariants[1] == pytest.approx(-0.055, abs=0.003)     # the simple walker's -0.056 at -0.3
     assert s.rank == 3
     # the same plane; the step after reads it through two combinations (ratios 4 % apart)
     F = swing_start_jacobian(walker, fp.state)[[SWING_START_NAMES.index(n) for n in REDUCED]]
@@ -154,7 +160,7 @@ def test_a_variant_names_only_controller_fields():
         ControlVariant.of(knee_gain=3.0)
     with pytest.raises(ValueError, match="not a RealisticControl field"):
         ControlVariant.of(retraction_speed=0.1)
-    assert ControlVariant.of(extra_knot=[0.45, 0.5]) == ControlVariant((("extra_knot", (0.45, 0.5)),))
+    assert ControlVariant.of(extra_knot=[0.45, 0.75]) == ControlVariant((("extra_knot", (0.45, 0.75)),))
 
 
 def test_the_command_prints_json():
