@@ -1,0 +1,121 @@
+"""The controller study (issue 12, docs/controller_study.md): the design, one candidate's row
+against direct evaluations, and candidates without a gait as rows with a reason."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from linsys.controller_study import (
+    PAPER_TARGETS,
+    StudyRanges,
+    candidate_task,
+    control_changes,
+    controller_study,
+    design,
+    format_table,
+    target_distance,
+)
+from symbolic.fixed_point import fixed_point
+from symbolic.realistic_probe import ControlVariant
+
+#: every candidate's extra knot after the join at 0.8 T*: rejected by RealisticControl at once
+LATE_KNOT = StudyRanges(knot_time=(0.85, 0.9))
+
+
+@pytest.mark.parametrize("method", ["sobol", "lhs"])
+def test_the_design_is_reproducible_and_inside_the_ranges(method):
+    ranges = StudyRanges()
+    a, b = design(ranges, 12, seed=3, method=method), design(ranges, 12, seed=3, method=method)
+    assert a == b
+    assert a != design(ranges, 12, seed=4, method=method)
+    assert all(ranges.contains(v) and set(v) == set(ranges.names) for v in a)
+    # space filling: every dimension's twelve values spread over its range (one per twelfth for lhs)
+    for name in ranges.names:
+        lo, hi = getattr(ranges, name)
+        x = np.array([v[name] for v in a])
+        if name in StudyRanges.LOG:
+            x, lo, hi = np.log(x), np.log(lo), np.log(hi)
+        u = (x - lo) / (hi - lo)
+        assert u.min() < 0.25 and u.max() > 0.75
+        if method == "lhs":
+            assert sorted(np.floor(u * 12).astype(int)) == list(range(12))
+
+
+def test_values_become_controller_fields():
+    assert control_changes({}) == {}
+    changes = control_changes({"hip_stiffness": 200.0, "knot_share": 0.8, "ankle_stiffness": 0.5,
+                               "push_off_range": 0.45})
+    assert changes == {"hip_gains": (200.0, 15.0), "extra_knot": (0.5, 0.8), "ankle_gains": (0.5, 0.015),
+                       "push_off_range": 0.45}
+    with pytest.raises(ValueError, match="unknown study parameters"):
+        control_changes({"knee_gain": 1.0})
+    with pytest.raises(ValueError, match="low <= high"):
+        StudyRanges(knot_time=(0.6, 0.4))
+
+
+def test_the_distance_to_the_papers_numbers():
+    assert target_distance(PAPER_TARGETS["stable_range"], PAPER_TARGETS["optimum"]) == 0.0
+    assert target_distance((-1.4, 0.4), -0.5) == pytest.approx(0.3)
+    assert target_distance(None, None) is None
+
+
+def test_a_candidate_without_a_valid_controller_is_a_row_with_the_reason():
+    row = candidate_task({"index": 5, "values": design(LATE_KNOT, 1)[0], "speeds": [-0.3], "tol": 0.1})
+    assert row["index"] == 5 and row["stable_range"] is None and row["distance"] is None
+    assert row["failure"].startswith("invalid controller") and "knot" in row["failure"]
+    json.dumps(row)
+
+
+def test_a_candidate_without_a_stable_gait_is_a_row_with_the_reason():
+    # the default controller at a fast forward swing (phibar = +1.2): a gait, but unstable
+    row = candidate_task({"index": 0, "values": {}, "speeds": [1.2], "tol": 0.1})
+    assert row["stable_range"] is None
+    assert row["failure"].startswith("no stable gait on the grid")
+    assert row["grid"][0]["radius"] > 1 and row["grid"][0]["kinds"][0] == "speed"
+    json.dumps(row)
+
+
+@pytest.fixture(scope="module")
+def default_row():
+    return candidate_task({"index": 0, "values": {}, "speeds": [-1.5, -0.3, 0.6], "tol": 0.05})
+
+
+def test_the_default_controllers_row_matches_direct_evaluations(default_row):
+    row, tol = default_row, 0.05
+    lo, hi = row["stable_range"]
+    # the sweep's values (docs/controller_study.md, tol 0.005: -1.359 .. +0.328, optimum -0.42)
+    assert lo == pytest.approx(-1.359, abs=tol) and hi == pytest.approx(0.328, abs=tol)
+    assert row["edge_causes"][0].startswith("totter") and row["edge_causes"][1].startswith("speed")
+    assert row["optimum"] == pytest.approx(-0.42, abs=0.06)
+    assert row["max_inverse_gsn_mm"] == pytest.approx(3.80, abs=0.02)
+    assert row["distance"] == pytest.approx(target_distance((lo, hi), row["optimum"]))
+    # direct: the spectral radius is below 1 just inside each edge and above 1 just outside
+    variant = ControlVariant()
+    for inside, outside in ((lo + tol, lo - tol), (hi - tol, hi + tol)):
+        radius = [max(abs(np.linalg.eigvals(fixed_point(w).jacobian))) for w in (variant(inside), variant(outside))]
+        assert radius[0] < 1 < radius[1]
+    # one mode: the default controller never shows a speed and a totter multiplier together
+    assert row["modes"]["two_modes"] is False and row["modes"]["two_mode_speeds"] == []
+    assert row["optimum_kinds"][0] == "totter"
+    json.dumps(row)
+
+
+def test_the_study_runs_rows_through_a_store_and_ranks_them(tmp_path):
+    study = controller_study(LATE_KNOT, n=3, seed=1, include_default=False, speeds=[-0.3], store=tmp_path)
+    assert [r["index"] for r in study["rows"]] == [0, 1, 2]
+    assert all(r["failure"].startswith("invalid controller") for r in study["rows"])
+    assert sorted(study["ranking"]) == [0, 1, 2]
+    assert len(list(tmp_path.glob("controller-candidate-*.json"))) == 3
+    again = controller_study(LATE_KNOT, n=3, seed=1, include_default=False, speeds=[-0.3], store=tmp_path)
+    assert again["rows"] == study["rows"]
+    assert "invalid controller" in format_table(study)
+
+
+def test_the_command_prints_json():
+    out = subprocess.run([sys.executable, "-m", "linsys.controller_study", "--candidates", "2", "--no-default",
+                          "--range", "knot_time=0.85,0.9", "--speeds=-0.3", "--json"],
+                         capture_output=True, text=True, check=True).stdout
+    study = json.loads(out)
+    assert study["ranges"]["knot_time"] == [0.85, 0.9] and len(study["rows"]) == 2
