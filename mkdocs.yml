@@ -60,6 +60,8 @@ nav:
       - reproduction/index.md
       - Report: reproduction/report.md
   - Beyond the paper: beyond.md
+  - The realistic walker's modes: realistic_modes.md
+  - The realistic controller study: controller_study.md
   - Benchmarks: benchmarks.md
   - Architecture: architecture.md
   - API:
