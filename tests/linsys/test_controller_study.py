@@ -119,3 +119,28 @@ def test_the_command_prints_json():
                          capture_output=True, text=True, check=True).stdout
     study = json.loads(out)
     assert study["ranges"]["knot_time"] == [0.85, 0.9] and len(study["rows"]) == 2
+
+
+def test_rejection_options_reach_the_estimator(monkeypatch):
+    import linsys.rejection as rejection
+
+    seen = []
+
+    class Estimate:
+        size_mm, ci_mm = 3.5, (3.2, 3.9)
+
+    def fake(walker, start, **options):
+        seen.append(options)
+        return Estimate()
+
+    monkeypatch.setattr(rejection, "actual_rejection", fake)
+    row = candidate_task({"index": 0, "values": {}, "speeds": [-0.3], "tol": 0.1, "rejection_speeds": [-0.3, 1.2],
+                          "rejection_options": {"trials": 7, "criterion": "any"}})
+    assert row["stable_range"] == [-0.3, -0.3] and row["edge_causes"] == ["grid end", "grid end"]
+    # the GSN's prediction is the first guess; the options pass through unchanged
+    assert seen == [{"guess_mm": pytest.approx(row["grid"][0]["inverse_gsn_mm"]), "trials": 7, "criterion": "any"}]
+    ok, unstable = row["rejection"]
+    assert ok["actual_rejection_mm"] == 3.5 and ok["ci_mm"] == [3.2, 3.9]
+    assert unstable["actual_rejection_mm"] is None and unstable["failure"] == "unstable"
+    assert row["rejection_r2"] is None          # fewer than three speeds
+    json.dumps(row)
