@@ -1,4 +1,4 @@
-"""The realistic controller study (issue 12): which choices the paper leaves open move the
+"""The realistic controller study: which choices the paper leaves open move the
 stable range, the GSN optimum and the Floquet structure toward the paper's realistic numbers?
 
     python -m linsys.controller_study [--candidates N] [--seed S] [--range NAME=LOW,HIGH ...]

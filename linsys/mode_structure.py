@@ -327,7 +327,8 @@ def _print_text(result: dict, out=sys.stdout):
             f"{k}: {v['minor']:+.4f} (loop {v['loop_gain']:+.4f})" for k, v in red["pair_minors"].items()), file=out)
         plane = result["swing_start_plane"]
         terms = " + ".join(f"{c:+.3f} {n}" for n, c in plane["coefficients"].items())
-        print(f"   image plane: {plane['dependent']} = {terms} (miss {plane['residual']:.1e}); the map on it:", file=out)
+        miss = plane["residual"]
+        print(f"   image plane: {plane['dependent']} = {terms} (miss {miss:.1e}); the map on it:", file=out)
         for row in plane["reduced"]["M"]:
             print("      " + " ".join(f"{x:+8.4f}" for x in row), file=out)
         if plane["row_ratios"] is not None:

@@ -1,4 +1,4 @@
-"""The controller study (issue 12, docs/controller_study.md): the design, one candidate's row
+"""The controller study (docs/controller_study.md): the design, one candidate's row
 against direct evaluations, and candidates without a gait as rows with a reason."""
 import json
 import subprocess
