@@ -144,3 +144,27 @@ def test_rejection_options_reach_the_estimator(monkeypatch):
     assert unstable["actual_rejection_mm"] is None and unstable["failure"] == "unstable"
     assert row["rejection_r2"] is None          # fewer than three speeds
     json.dumps(row)
+
+
+def test_parameter_effects_recover_a_linear_map():
+    from linsys.controller_study import parameter_effects
+
+    ranges = StudyRanges()
+    values = design(ranges, 16, seed=2, method="lhs")
+    rows = []
+    for k, v in enumerate(values):
+        u_knot = (v["knot_time"] - 0.4) / 0.2
+        u_hip = np.log(v["hip_stiffness"] / 100) / np.log(8)
+        lo, hi = -1.3 + 0.3 * u_knot, 0.3 + 0.1 * u_hip
+        rows.append({"index": k, "values": v, "stable_range": [lo, hi], "optimum": 0.5 * (lo + hi),
+                     "max_inverse_gsn_mm": 3.7})
+    rows.append({"index": 16, "values": {}, "stable_range": [-1.36, 0.33], "optimum": -0.42,
+                 "max_inverse_gsn_mm": 3.8})      # the default's row is left out of the fit
+    effects = parameter_effects({"ranges": ranges.as_dict(), "rows": rows})
+    assert effects["rows"] == 16
+    assert effects["low_edge"]["effects"]["knot_time"] == pytest.approx(0.3, abs=1e-9)
+    assert effects["high_edge"]["effects"]["hip_stiffness"] == pytest.approx(0.1, abs=1e-9)
+    assert effects["optimum"]["effects"]["knot_time"] == pytest.approx(0.15, abs=1e-9)
+    assert effects["optimum"]["r2"] == pytest.approx(1.0)
+    assert effects["max_inverse_gsn_mm"]["r2"] is None        # constant: nothing to explain
+    assert parameter_effects({"ranges": ranges.as_dict(), "rows": rows[:5]}) is None
