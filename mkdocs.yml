@@ -53,6 +53,7 @@ nav:
       - The simple walker and Garcia's model: walkers/simple.md
       - The realistic walker: walkers/realistic.md
       - "The realistic walker's Floquet modes": realistic_modes.md
+      - The realistic controller study: controller_study.md
   - The analyses: analyses.md
   - Command reference: commands.md
   - Bad input and failures: bad_input.md
