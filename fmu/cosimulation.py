@@ -17,6 +17,7 @@ motor's inertia times the ratio squared), so holding their motion over a millise
 accurate, while a foot on its 20 N m/rad series elastic element swings at about 60 Hz and
 would not survive a torque held for a millisecond.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -28,9 +29,20 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from hardware.controller import (SAMPLE_DRIVES, SAMPLE_INPUTS, SAMPLE_LAW, SAMPLE_READ_Q, SAMPLE_READ_QD,
-                                 SAMPLE_STATE, SAMPLE_TIME, SAMPLE_TRAILING_ANKLE, ControllerParameters,
-                                 MetaController, joint_angles, sample_function)
+from hardware.controller import (
+    SAMPLE_DRIVES,
+    SAMPLE_INPUTS,
+    SAMPLE_LAW,
+    SAMPLE_READ_Q,
+    SAMPLE_READ_QD,
+    SAMPLE_STATE,
+    SAMPLE_TIME,
+    SAMPLE_TRAILING_ANKLE,
+    ControllerParameters,
+    MetaController,
+    joint_angles,
+    sample_function,
+)
 from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
 from symbolic.compiled import compile_library
@@ -73,8 +85,11 @@ class CoSimulationResult:
 def _millisecond_library(mechanics) -> dict:
     """:func:`millisecond_function` for each stance and sensor setting, in one library per
     mechanics (compiled once; the library cache keeps it)."""
-    functions = [millisecond_function(mechanics, sample_function(stance, quantize))
-                 for stance in ("A", "B") for quantize in (True, False)]
+    functions = [
+        millisecond_function(mechanics, sample_function(stance, quantize))
+        for stance in ("A", "B")
+        for quantize in (True, False)
+    ]
     return compile_library(functions, "meta_millisecond")
 
 
@@ -97,7 +112,7 @@ def millisecond_function(mechanics, sample: ca.Function) -> ca.Function:
     drives = x[SAMPLE_DRIVES]
     # the coupling law's parameters: the drives' angles and rates at the step's start, the
     # springs and dampers (kept in the mode vector), the start time
-    mode_now = ca.vertcat(mode[:law], drives[6:12], mode[law + 6:hold_at - 1], t, mode[hold_at:])
+    mode_now = ca.vertcat(mode[:law], drives[6:12], mode[law + 6 : hold_at - 1], t, mode[hold_at:])
     q, qd = x[SAMPLE_STATE][:9], x[SAMPLE_STATE][9:]
     begun = start(ca.vertcat(q, qd, ca.MX.zeros(10), t), mode_now)
     ended = step(ca.vertcat(begun[:27], h, t), mode_now)
@@ -129,8 +144,9 @@ class DriveFMU:
         path = Path(path).resolve()
         stat = path.stat()
         md, self._dir = _unpacked(str(path), stat.st_mtime_ns, stat.st_size)
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir, modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName="meta")
+        self.fmu = FMU2Slave(
+            guid=md.guid, unzipDirectory=self._dir, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="meta"
+        )
         vr = {v.name: v.valueReference for v in md.modelVariables}
         self.parameters = [(vr[n], v) for n, v in hardware.flat().items()]
         self.inputs = [vr[n] for n in INPUT_NAMES]
@@ -158,7 +174,7 @@ class DriveFMU:
 
     @staticmethod
     def _check(name, status):
-        if status > 1:      # fmi2Warning: anything worse is an error
+        if status > 1:  # fmi2Warning: anything worse is an error
             raise RuntimeError(f"the drives' FMU: {name} returned status {status}")
 
     def outputs_now(self) -> np.ndarray:
@@ -213,9 +229,18 @@ class DriveFMU:
         self.fmu.freeInstance()
 
 
-def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | None = None,
-                controller: ControllerParameters | None = None, step: float = 1e-3,
-                max_time: float | None = None, floor_heights=None, timings: dict | None = None) -> CoSimulationResult:
+def co_simulate(
+    fmu_path,
+    walker,
+    state,
+    steps: int,
+    hardware: MetaHardware | None = None,
+    controller: ControllerParameters | None = None,
+    step: float = 1e-3,
+    max_time: float | None = None,
+    floor_heights=None,
+    timings: dict | None = None,
+) -> CoSimulationResult:
     """Walk ``steps`` steps from the realistic walker's section state ``state``.
 
     ``walker`` (a :class:`~symbolic.realistic_walker.RealisticWalker`) gives the Table I
@@ -256,8 +281,7 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     torques = ctrl.desired_torques(0.0, q, qd)
     x0 = []
     for d, a, r, tau in zip(drives, angles, rates, torques):
-        x0 += [tau / (d.efficiency * d.ratio * d.motor.torque_constant), d.ratio * (a + tau / d.stiffness),
-               d.ratio * r]
+        x0 += [tau / (d.efficiency * d.ratio * d.motor.torque_constant), d.ratio * (a + tau / d.stiffness), d.ratio * r]
     # the buffers of the compiled millisecond: the sample's input x (with the state (q, qd),
     # the drives' outputs and the law's parameters in it), the mechanics' mode and clock
     # (t, h); its outputs, the sample's (with the FMU's inputs in it) and the mechanics' ends
@@ -268,10 +292,11 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     sampled = np.zeros(SAMPLE_TRAILING_ANKLE + 1)
     n_end = mech.step_functions[1].size1_out(0)
     begun, ended, quiet = np.zeros(n_end), np.zeros(n_end), np.zeros(1)
-    calls = {stance: functions[f"meta_millisecond_{stance}_{variant}"].bind([x, mode, clock],
-                                                                             [sampled, begun, ended, quiet])
-             for stance in ("A", "B")}
-    state = x[SAMPLE_STATE]                       # (q, qd), in place
+    calls = {
+        stance: functions[f"meta_millisecond_{stance}_{variant}"].bind([x, mode, clock], [sampled, begun, ended, quiet])
+        for stance in ("A", "B")
+    }
+    state = x[SAMPLE_STATE]  # (q, qd), in place
     state[:9], state[9:] = q, qd
     q, qd = state[:9], state[9:]
     # the coupling law's parameters: the springs and dampers stay, the drives' angles and rates
@@ -280,12 +305,12 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
     coupling[6:9] = [d.stiffness for d in drives]
     coupling[9:12] = [d.damping for d in drives]
     strikes, interleg, t, fall, kind = [0.0], [], 0.0, None, None
-    level_set = False            # has this step's swing foot moved to its landing floor?
+    level_set = False  # has this step's swing foot moved to its landing floor?
     horizon = max_time if max_time is not None else 2.0 * steps * walker.control.step_time
-    early = 0.3 * walker.control.step_time     # no heel strike this soon after the last one
+    early = 0.3 * walker.control.step_time  # no heel strike this soon after the last one
     names_of, names = None, set()
-    mode_of, view = (None, None), None            # the active set and anchors the mode holds
-    law_of = None                                  # the law's parameters x holds
+    mode_of, view = (None, None), None  # the active set and anchors the mode holds
+    law_of = None  # the law's parameters x holds
     perf_counter = time.perf_counter
 
     def refresh():
@@ -293,7 +318,7 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
         if mode_of[0] is not active or mode_of[1] is not anchors:
             try:
                 view = mech.masks(q, active, anchors)
-            except (RuntimeError, np.linalg.LinAlgError):   # simulate_until tells the failure
+            except (RuntimeError, np.linalg.LinAlgError):  # simulate_until tells the failure
                 view = None
             else:
                 mech.fill_mode(mode, view, anchors, coupling, hold=False)
@@ -324,15 +349,18 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
                 ctrl.start_swing(t, sampled[SAMPLE_READ_Q], sampled[SAMPLE_READ_QD])
                 active = [KNEE_STOP[swing_side] if c.name == f"knee_{swing_side}" else c for c in active]
                 level_set = False
-                refresh()                                    # the swing's law, the unlatched knee
+                refresh()  # the swing's law, the unlatched knee
             elif ctrl.phase == "swing":
-                if (f"heel_{swing_side}" in names and KNEE_LATCH[swing_side] in active
-                        and t - ctrl.heel_strike_time > early):
+                if (
+                    f"heel_{swing_side}" in names
+                    and KNEE_LATCH[swing_side] in active
+                    and t - ctrl.heel_strike_time > early
+                ):
                     ctrl.heel_strike(t, sampled[SAMPLE_READ_Q])
                     strikes.append(t)
                     interleg.append(abs(q[6] - q[3]))
                     x[SAMPLE_TIME] = t - ctrl.heel_strike_time
-                    refresh()                                # the new stance's push-off
+                    refresh()  # the new stance's push-off
                 elif not level_set and f"heel_{swing_side}" not in names and f"toe_{swing_side}" not in names:
                     # the floor levels are anchors 4 (foot 1) and 5 (foot 2)
                     own, other = (4, 5) if swing_side == "1" else (5, 4)
@@ -343,18 +371,27 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
                         anchors = anchors.copy()
                         anchors[own] = landing
                         level_set = True
-                        refresh()                            # the landing floor
+                        refresh()  # the landing floor
             tick = perf_counter()
             advance_drives(t, step)
             tock = perf_counter()
             if quiet[0] and view is not None and t + h >= end_time - 1e-12:
                 state[:] = ended[:18]
-            else:    # an event in this millisecond: the general integration, from the same start
+            else:  # an event in this millisecond: the general integration, from the same start
                 law = coupling.copy()
                 law[0:6], law[12] = x[SAMPLE_DRIVES][6:12], t
-                q_end, qd_end, active, anchors, _ = mech.simulate_until(q.copy(), qd.copy(), active, anchors, step,
-                                                                        dt=step, law_parameters=law, hold=False,
-                                                                        start_time=t, consistent=True)[:5]
+                q_end, qd_end, active, anchors, _ = mech.simulate_until(
+                    q.copy(),
+                    qd.copy(),
+                    active,
+                    anchors,
+                    step,
+                    dt=step,
+                    law_parameters=law,
+                    hold=False,
+                    start_time=t,
+                    consistent=True,
+                )[:5]
                 q[:], qd[:] = q_end, qd_end
             in_fmu += tock - tick + got - start_of_sample
             in_mechanics += perf_counter() - tock
@@ -363,12 +400,11 @@ def co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | No
             if q[1] < 0.3:
                 fall, kind = "the hip dropped below 0.3 m", FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD
                 break
-    except (RuntimeError, np.linalg.LinAlgError) as exc:   # no admissible contacts, a singular set, a NaN
+    except (RuntimeError, np.linalg.LinAlgError) as exc:  # no admissible contacts, a singular set, a NaN
         fall, kind = str(exc), FallKind.NUMERICAL
     finally:
         fmu.close()
     if timings is not None:
         # the compiled millisecond ran inside the controller's part of the clock
-        timings.update(fmu=in_fmu, compiled=in_compiled, mechanics=in_mechanics,
-                       controller=in_controller - in_compiled)
+        timings.update(fmu=in_fmu, compiled=in_compiled, mechanics=in_mechanics, controller=in_controller - in_compiled)
     return CoSimulationResult(np.array(strikes), np.array(interleg), fall, t, kind)

@@ -8,6 +8,7 @@ retraction speed.  The step-to-step spread comes from the roughness, the quantiz
 sensors, friction and the drives' limits.  One task per desired speed runs on Dask like
 every other sweep (:class:`linsys.execution.Runner`); each finished task is kept.
 """
+
 from __future__ import annotations
 
 import sys
@@ -32,24 +33,42 @@ def effective_retraction_task(arguments: dict) -> dict:
     try:
         walker = designed_walker(RealisticSetup(retraction_speed=speed))
         gait = fixed_point(walker)
-    except NO_GAIT as exc:        # no gait at this speed: a row that says why, the others go on
-        return {"retraction_speed": speed, "stable": False, "failure": getattr(exc, "reason", None) or str(exc),
-                "steps_walked": 0, "fall": None, "step_times": [], "interleg_angles": [],
-                "nominal_step_time": None, "nominal_interleg_angle": None, "fit_slope": None, "fit_offset": None,
-                "effective_retraction_speed": None}
+    except NO_GAIT as exc:  # no gait at this speed: a row that says why, the others go on
+        return {
+            "retraction_speed": speed,
+            "stable": False,
+            "failure": getattr(exc, "reason", None) or str(exc),
+            "steps_walked": 0,
+            "fall": None,
+            "step_times": [],
+            "interleg_angles": [],
+            "nominal_step_time": None,
+            "nominal_interleg_angle": None,
+            "fit_slope": None,
+            "fit_offset": None,
+            "effective_retraction_speed": None,
+        }
     sigma = arguments["roughness_mm"] / 2 / 1000
     heights = next(iter(floor_heights(floor_normals(arguments["seed"], 1, steps), sigma, "differences")))
     result = co_simulate(Path(arguments["fmu"]), walker, gait.state, steps, floor_heights=heights)
     times, angles = result.step_times, result.interleg_angles
-    row = {"retraction_speed": speed, "stable": True, "steps_walked": int(len(times)), "fall": result.fall,
-           "fall_kind": result.fall_kind.value if result.fall_kind else None,
-           "step_times": times.tolist(), "interleg_angles": angles.tolist(),
-           "nominal_step_time": walker.control.step_time, "nominal_interleg_angle": walker.control.interleg_angle}
+    row = {
+        "retraction_speed": speed,
+        "stable": True,
+        "steps_walked": int(len(times)),
+        "fall": result.fall,
+        "fall_kind": result.fall_kind.value if result.fall_kind else None,
+        "step_times": times.tolist(),
+        "interleg_angles": angles.tolist(),
+        "nominal_step_time": walker.control.step_time,
+        "nominal_interleg_angle": walker.control.interleg_angle,
+    }
     # the first steps leave the ideal limit cycle for the prototype's own
     keep = slice(min(5, max(len(times) - 3, 0)), None)
     if len(times[keep]) >= 3 and np.ptp(times[keep]) > 0:
-        effective, slope, offset = fitted_retraction_speed(times[keep], angles[keep], walker.control.step_time,
-                                                           walker.control.interleg_angle)
+        effective, slope, offset = fitted_retraction_speed(
+            times[keep], angles[keep], walker.control.step_time, walker.control.interleg_angle
+        )
         row.update(fit_slope=slope, fit_offset=offset, effective_retraction_speed=effective)
     else:
         row.update(fit_slope=None, fit_offset=None, effective_retraction_speed=None)
@@ -69,18 +88,19 @@ def _run_on_prototype(kind, task, tasks, out, runner, label) -> list:
     own = runner is None
     runner = runner or Runner()
     try:
-        return runner.map(task, [{**t, "fmu": fmu} for t in tasks], store=ResultStore(out / "tasks"), keys=keys,
-                          label=label)
+        return runner.map(
+            task, [{**t, "fmu": fmu} for t in tasks], store=ResultStore(out / "tasks"), keys=keys, label=label
+        )
     finally:
         if own:
             runner.close()
 
 
-def effective_retraction(speeds, steps: int = 300, roughness_mm: float = 0.5, seed: int = 0,
-                         out: Path = Path("prototype"), runner=None) -> dict:
+def effective_retraction(
+    speeds, steps: int = 300, roughness_mm: float = 0.5, seed: int = 0, out: Path = Path("prototype"), runner=None
+) -> dict:
     """Fig. 6 for each desired retraction speed."""
-    tasks = [{"retraction_speed": float(s), "steps": steps, "roughness_mm": roughness_mm, "seed": seed}
-             for s in speeds]
+    tasks = [{"retraction_speed": float(s), "steps": steps, "roughness_mm": roughness_mm, "seed": seed} for s in speeds]
     rows = _run_on_prototype("effective-retraction", effective_retraction_task, tasks, out, runner, "prototype")
     return {"steps": steps, "roughness_mm": roughness_mm, "seed": seed, "sweep": rows}
 
@@ -100,40 +120,57 @@ def response_task(arguments: dict) -> dict:
     deviations from the step before the disturbance, and eq. (8)'s GSN estimate [1/m]."""
     from symbolic.fixed_point import fixed_point
     from symbolic.floor import floor_heights, floor_normals
+    from symbolic.models import NO_GAIT
     from symbolic.realistic_walker import RealisticSetup, designed_walker
 
     from .cosimulation import co_simulate
-
-    from symbolic.models import NO_GAIT
 
     speed, trial = float(arguments["retraction_speed"]), int(arguments["trial"])
     try:
         walker = designed_walker(RealisticSetup(retraction_speed=speed))
         gait = fixed_point(walker)
-    except NO_GAIT as exc:        # no gait at this speed: a trial that says why
-        return {"retraction_speed": speed, "trial": trial, "stable": False,
-                "failure": getattr(exc, "reason", None) or str(exc), "fall": None, "warmup_step_times": [],
-                "warmup_interleg_angles": [], "nominal_step_time": None, "nominal_interleg_angle": None,
-                "accepted": False, "deviations": None, "gsn": None}
+    except NO_GAIT as exc:  # no gait at this speed: a trial that says why
+        return {
+            "retraction_speed": speed,
+            "trial": trial,
+            "stable": False,
+            "failure": getattr(exc, "reason", None) or str(exc),
+            "fall": None,
+            "warmup_step_times": [],
+            "warmup_interleg_angles": [],
+            "nominal_step_time": None,
+            "nominal_interleg_angle": None,
+            "accepted": False,
+            "deviations": None,
+            "gsn": None,
+        }
     warm = int(arguments["warmup"])
     sigma = arguments["roughness_mm"] / 2 / 1000
-    rough = next(iter(floor_heights(floor_normals(arguments["seed"] * 100_003 + trial, 1, warm), sigma,
-                                    "differences")))
+    rough = next(iter(floor_heights(floor_normals(arguments["seed"] * 100_003 + trial, 1, warm), sigma, "differences")))
     heights = np.concatenate([rough, [STEP_DOWN_MM / 1000], np.zeros(RECORDED_STEPS - 1)])
     result = co_simulate(Path(arguments["fmu"]), walker, gait.state, warm + RECORDED_STEPS, floor_heights=heights)
     times, angles = result.step_times, result.interleg_angles
-    row = {"retraction_speed": speed, "trial": trial, "fall": result.fall,
-           "fall_kind": result.fall_kind.value if result.fall_kind else None,
-           "warmup_step_times": times[:warm].tolist(), "warmup_interleg_angles": angles[:warm].tolist(),
-           "nominal_step_time": walker.control.step_time, "nominal_interleg_angle": walker.control.interleg_angle}
+    row = {
+        "retraction_speed": speed,
+        "trial": trial,
+        "fall": result.fall,
+        "fall_kind": result.fall_kind.value if result.fall_kind else None,
+        "warmup_step_times": times[:warm].tolist(),
+        "warmup_interleg_angles": angles[:warm].tolist(),
+        "nominal_step_time": walker.control.step_time,
+        "nominal_interleg_angle": walker.control.interleg_angle,
+    }
     if len(times) < warm + RECORDED_STEPS:
         row.update(accepted=False, deviations=None, gsn=None)
         return row
     before = float(times[warm - 1])
-    deviations = times[warm:warm + RECORDED_STEPS] - before
+    deviations = times[warm : warm + RECORDED_STEPS] - before
     # accepted or not is decided against the prototype's nominal, over all trials of the speed
-    row.update(step_time_before=before, deviations=deviations.tolist(),
-               gsn=gsn_estimate(deviations, before, STEP_DOWN_MM / 1000))
+    row.update(
+        step_time_before=before,
+        deviations=deviations.tolist(),
+        gsn=gsn_estimate(deviations, before, STEP_DOWN_MM / 1000),
+    )
     return row
 
 
@@ -146,43 +183,72 @@ def prototype_step_time(rows) -> float:
     return float(np.median(times))
 
 
-def disturbance_response(speeds, trials: int = 50, roughness_mm: float = 0.5, seed: int = 0,
-                         out: Path = Path("prototype"), runner=None) -> dict:
+def disturbance_response(
+    speeds, trials: int = 50, roughness_mm: float = 0.5, seed: int = 0, out: Path = Path("prototype"), runner=None
+) -> dict:
     """Figs. 15 and 18 on the virtual prototype: ``trials`` trials per desired speed."""
-    tasks = [{"retraction_speed": float(s), "trial": k, "warmup": WARMUP_STEPS, "roughness_mm": roughness_mm,
-              "seed": seed} for s in speeds for k in range(trials)]
+    tasks = [
+        {"retraction_speed": float(s), "trial": k, "warmup": WARMUP_STEPS, "roughness_mm": roughness_mm, "seed": seed}
+        for s in speeds
+        for k in range(trials)
+    ]
     rows = _run_on_prototype("response", response_task, tasks, out, runner, "trials")
     summary = []
     for s in speeds:
         mine = [r for r in rows if r["retraction_speed"] == float(s)]
         gaitless = [r for r in mine if r.get("stable") is False]
         if gaitless:
-            summary.append({"retraction_speed": float(s), "stable": False, "failure": gaitless[0]["failure"],
-                            "trials": len(mine), "accepted": 0, "prototype_step_time": None, "falls": 0,
-                            "effective_retraction_speed": None, "median_inverse_gsn_mm": None})
+            summary.append(
+                {
+                    "retraction_speed": float(s),
+                    "stable": False,
+                    "failure": gaitless[0]["failure"],
+                    "trials": len(mine),
+                    "accepted": 0,
+                    "prototype_step_time": None,
+                    "falls": 0,
+                    "effective_retraction_speed": None,
+                    "median_inverse_gsn_mm": None,
+                }
+            )
             continue
         nominal = prototype_step_time(mine)
-        for r in mine:      # against the prototype's own nominal, as a robot knows only its own
+        for r in mine:  # against the prototype's own nominal, as a robot knows only its own
             r["prototype_step_time"] = nominal
-            r["accepted"] = bool(r.get("step_time_before") and abs(r["step_time_before"] / nominal - 1)
-                                 <= REJECT_FRACTION)
+            r["accepted"] = bool(
+                r.get("step_time_before") and abs(r["step_time_before"] / nominal - 1) <= REJECT_FRACTION
+            )
         kept = [r for r in mine if r["accepted"]]
         T = np.concatenate([r["warmup_step_times"][2:] for r in mine]) if mine else np.array([])
         A = np.concatenate([r["warmup_interleg_angles"][2:] for r in mine]) if mine else np.array([])
         effective = None
         if len(T) >= 3 and np.ptp(T) > 0:
-            effective = fitted_retraction_speed(T, A, mine[0]["nominal_step_time"],
-                                                mine[0]["nominal_interleg_angle"])[0]
+            effective = fitted_retraction_speed(T, A, mine[0]["nominal_step_time"], mine[0]["nominal_interleg_angle"])[
+                0
+            ]
         inverse = [1000.0 / r["gsn"] for r in kept if r["gsn"]]
-        summary.append({"retraction_speed": float(s), "stable": True, "trials": len(mine), "accepted": len(kept),
-                        "prototype_step_time": nominal,
-                        # a run the mechanics could not go on with is not a fall
-                        "falls": sum(r["fall"] is not None and r.get("fall_kind") != "numerical" for r in mine),
-                        "numerical_failures": sum(r.get("fall_kind") == "numerical" for r in mine),
-                        "effective_retraction_speed": effective,
-                        "median_inverse_gsn_mm": float(np.median(inverse)) if inverse else None})
-    return {"trials": trials, "roughness_mm": roughness_mm, "seed": seed, "step_down_mm": STEP_DOWN_MM,
-            "summary": summary, "rows": rows}
+        summary.append(
+            {
+                "retraction_speed": float(s),
+                "stable": True,
+                "trials": len(mine),
+                "accepted": len(kept),
+                "prototype_step_time": nominal,
+                # a run the mechanics could not go on with is not a fall
+                "falls": sum(r["fall"] is not None and r.get("fall_kind") != "numerical" for r in mine),
+                "numerical_failures": sum(r.get("fall_kind") == "numerical" for r in mine),
+                "effective_retraction_speed": effective,
+                "median_inverse_gsn_mm": float(np.median(inverse)) if inverse else None,
+            }
+        )
+    return {
+        "trials": trials,
+        "roughness_mm": roughness_mm,
+        "seed": seed,
+        "step_down_mm": STEP_DOWN_MM,
+        "summary": summary,
+        "rows": rows,
+    }
 
 
 def response_figures(report: dict, out: Path) -> list:
@@ -213,9 +279,10 @@ def response_figures(report: dict, out: Path) -> list:
         gait = analyse_gait(designed_walker(RealisticSetup(retraction_speed=s)))
         response = nonlinear_impulse_response(gait.walker, gait.fixed_point, steps=RECORDED_STEPS)
         # the model measured as the prototype is: eq. (8) on its own 4 mm response
-        models[s] = (gait.inverse_gsn_mm or 0.0,
-                     1000.0 / gsn_estimate(response.step_time_deviation, gait.fixed_point.step_time,
-                                           response.floor_step))
+        models[s] = (
+            gait.inverse_gsn_mm or 0.0,
+            1000.0 / gsn_estimate(response.step_time_deviation, gait.fixed_point.step_time, response.floor_step),
+        )
         ax.plot(np.arange(len(response.normalized)), 100 * response.normalized, "ko", ms=4, label="realistic model")
         ax.axhline(0, color="k", lw=0.6)
         ax.set_title(f"desired {s:+.2f} ({row['accepted']}/{row['trials']} trials)", fontsize=9)
@@ -268,8 +335,13 @@ def retraction_figure(report: dict, path: Path) -> Path:
         rate = row["retraction_speed"] * phi_star / T_star
         ax.plot(grid, phi_star + rate * (grid - T_star), "-", color="tab:green", label="desired trajectory")
         if row["fit_slope"] is not None:
-            ax.plot(grid, row["fit_offset"] + row["fit_slope"] * grid, "--", color="tab:red",
-                    label=f"fit: effective {row['effective_retraction_speed']:+.2f}")
+            ax.plot(
+                grid,
+                row["fit_offset"] + row["fit_slope"] * grid,
+                "--",
+                color="tab:red",
+                label=f"fit: effective {row['effective_retraction_speed']:+.2f}",
+            )
         fell = f" (fell: {row['fall'][:30]})" if row["fall"] else ""
         ax.set_title(f"desired {row['retraction_speed']:+.2f}{fell}", fontsize=9)
         ax.set_xlabel("step time [s]")
@@ -292,28 +364,51 @@ def build_parser():
     from linsys.cli import Parser
     from linsys.commands import _positive, _whole, add_execution_options, parse_speeds
 
-    p = Parser(prog="python -m fmu.experiments",
-               description="Experiments on the virtual prototype (Meta's drives co-simulated with "
-                           "the seven-link mechanics).")
+    p = Parser(
+        prog="python -m fmu.experiments",
+        description="Experiments on the virtual prototype (Meta's drives co-simulated with the seven-link mechanics).",
+    )
     sub = p.add_subparsers(dest="experiment", required=True)
 
     def experiment(name, help_text, speeds, count, roughness_help):
         e = sub.add_parser(name, help=help_text)
-        e.add_argument("--speeds", type=parse_speeds, default=parse_speeds(speeds),
-                       help=f"desired normalized retraction speeds (default {speeds})")
-        e.add_argument(f"--{count[0]}", type=_whole(count[0], 1, count[3]), default=count[1],
-                       help=f"{count[2]} ({count[1]}; at most {count[3]})")
-        e.add_argument("--roughness-mm", type=_positive("roughness"), default=0.5,
-                       help=f"floor roughness 2 sigma [mm]{roughness_help} (0.5)")
+        e.add_argument(
+            "--speeds",
+            type=parse_speeds,
+            default=parse_speeds(speeds),
+            help=f"desired normalized retraction speeds (default {speeds})",
+        )
+        e.add_argument(
+            f"--{count[0]}",
+            type=_whole(count[0], 1, count[3]),
+            default=count[1],
+            help=f"{count[2]} ({count[1]}; at most {count[3]})",
+        )
+        e.add_argument(
+            "--roughness-mm",
+            type=_positive("roughness"),
+            default=0.5,
+            help=f"floor roughness 2 sigma [mm]{roughness_help} (0.5)",
+        )
         e.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the floors (0)")
         e.add_argument("--out", type=Path, default=Path("prototype"), help="folder for the FMU, results, figures")
         e.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
         add_execution_options(e, "default: in this process")
 
-    experiment("retraction", "Fig. 6: the effective retraction speed of desired trajectories", "-0.5",
-               ("steps", 300, "steps per speed", 100_000), "")
-    experiment("response", "Figs. 15 and 18: trials with a 4 mm step-down and eq. (8)'s GSN estimate",
-               "-1.0,-0.5,0", ("trials", 50, "trials per speed", 10_000), " during the warm-up steps")
+    experiment(
+        "retraction",
+        "Fig. 6: the effective retraction speed of desired trajectories",
+        "-0.5",
+        ("steps", 300, "steps per speed", 100_000),
+        "",
+    )
+    experiment(
+        "response",
+        "Figs. 15 and 18: trials with a 4 mm step-down and eq. (8)'s GSN estimate",
+        "-1.0,-0.5,0",
+        ("trials", 50, "trials per speed", 10_000),
+        " during the warm-up steps",
+    )
     return p
 
 
@@ -337,9 +432,11 @@ def _main(argv=None) -> int:
                     print(f"{row['retraction_speed']:+8.3f} no gait: {row['failure']}")
                     continue
                 eff, inv = row["effective_retraction_speed"], row["median_inverse_gsn_mm"]
-                print(f"{row['retraction_speed']:+8.3f} {eff if eff is None else f'{eff:+.3f}':>10} "
-                      f"{row['accepted']:>4}/{row['trials']:<4} {row['falls']:>6} "
-                      f"{inv if inv is None else f'{inv:.3f}':>11}")
+                print(
+                    f"{row['retraction_speed']:+8.3f} {eff if eff is None else f'{eff:+.3f}':>10} "
+                    f"{row['accepted']:>4}/{row['trials']:<4} {row['falls']:>6} "
+                    f"{inv if inv is None else f'{inv:.3f}':>11}"
+                )
             if figures:
                 print("figures written to " + ", ".join(str(f) for f in figures))
         return 0
@@ -355,8 +452,11 @@ def _main(argv=None) -> int:
                 print(f"{row['retraction_speed']:+8.3f} {'-':>10} {0:6d}  no gait: {row['failure']}")
                 continue
             eff = row["effective_retraction_speed"]
-            print(f"{row['retraction_speed']:+8.3f} {eff:+10.3f} {row['steps_walked']:6d}  {row['fall'] or ''}"
-                  if eff is not None else f"{row['retraction_speed']:+8.3f} {'-':>10} {row['steps_walked']:6d}")
+            print(
+                f"{row['retraction_speed']:+8.3f} {eff:+10.3f} {row['steps_walked']:6d}  {row['fall'] or ''}"
+                if eff is not None
+                else f"{row['retraction_speed']:+8.3f} {'-':>10} {row['steps_walked']:6d}"
+            )
         if figure:
             print(f"figure written to {figure}")
     return 0

@@ -21,6 +21,7 @@ With ``--fmi-version 3.0`` the same derivation and core give an FMI 3.0 co-simul
 The C core checks at the end of initialization that every parameter lies in its range, with
 checks written here from :data:`hardware.parameters.PARAMETER_RANGES`.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,14 +42,23 @@ from xml.sax.saxutils import quoteattr
 
 import casadi as ca
 
-from hardware.dynamics import INPUT_NAMES, INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS, STATE_NAMES, STATE_UNITS, \
-    hardware_model
+from hardware.dynamics import (
+    INPUT_NAMES,
+    INPUT_UNITS,
+    OUTPUT_NAMES,
+    OUTPUT_UNITS,
+    STATE_NAMES,
+    STATE_UNITS,
+    hardware_model,
+)
 from hardware.parameters import PARAMETER_RANGES, PARAMETER_UNITS, MetaHardware, Range
 from symbolic.compiled import dense
 
 MODEL_IDENTIFIER = "MetaHardware"
-DESCRIPTION = ("Meta's hip and ankle drives (maxon RE 35, gearheads, cable drives, series elastic ankles), "
-               "generated from the CasADi derivation in swingleg's hardware.dynamics")
+DESCRIPTION = (
+    "Meta's hip and ankle drives (maxon RE 35, gearheads, cable drives, series elastic ankles), "
+    "generated from the CasADi derivation in swingleg's hardware.dynamics"
+)
 #: longest time one call of the generated step function covers [s]; a communication step is split
 #: into equal substeps no longer than this
 MAX_STEP = 1e-3
@@ -61,28 +71,47 @@ PROJECT_ROOT = Path(__file__).resolve().parent.parent
 #: descriptions by causality and the last part of a name
 DESCRIPTIONS = {
     "parameter": {
-        "resistance": "terminal resistance", "inductance": "terminal inductance",
-        "torque_constant": "torque constant (equal to the back-emf constant)", "rotor_inertia": "rotor inertia",
-        "viscous_friction": "viscous friction at the motor", "coulomb_friction": "Coulomb friction at the motor",
-        "gear_ratio": "planetary gearhead ratio", "cable_ratio": "cable-drive reduction",
-        "efficiency": "gearhead efficiency", "gear_inertia": "gearhead inertia reflected to the motor",
+        "resistance": "terminal resistance",
+        "inductance": "terminal inductance",
+        "torque_constant": "torque constant (equal to the back-emf constant)",
+        "rotor_inertia": "rotor inertia",
+        "viscous_friction": "viscous friction at the motor",
+        "coulomb_friction": "Coulomb friction at the motor",
+        "gear_ratio": "planetary gearhead ratio",
+        "cable_ratio": "cable-drive reduction",
+        "efficiency": "gearhead efficiency",
+        "gear_inertia": "gearhead inertia reflected to the motor",
         "stiffness": "coupling stiffness at the joint (cable or series elastic element)",
-        "damping": "coupling damping at the joint", "voltage": "supply voltage, the largest motor voltage",
-        "current_limit": "amplifier current limit"},
+        "damping": "coupling damping at the joint",
+        "voltage": "supply voltage, the largest motor voltage",
+        "current_limit": "amplifier current limit",
+    },
     "input": {
         "voltage": "commanded motor voltage (clipped to the supply voltage and to the current limit)",
-        "joint_angle": "joint angle from the mechanics", "joint_rate": "joint rate from the mechanics"},
+        "joint_angle": "joint angle from the mechanics",
+        "joint_rate": "joint rate from the mechanics",
+    },
     "output": {
-        "torque": "torque on the joint", "motor_current": "motor current (sensor)",
+        "torque": "torque on the joint",
+        "motor_current": "motor current (sensor)",
         "drive_angle": "motor angle over the total ratio (encoder, at the joint)",
-        "drive_rate": "motor speed over the total ratio (at the joint)"},
+        "drive_rate": "motor speed over the total ratio (at the joint)",
+    },
     "local": {"current": "motor current", "motor_angle": "motor shaft angle", "motor_speed": "motor shaft speed"},
 }
 
 #: the SI base units of the unit symbols used here, as exponents
-_SI = {"kg": {"kg": 1}, "m": {"m": 1}, "s": {"s": 1}, "A": {"A": 1}, "rad": {"rad": 1},
-       "N": {"kg": 1, "m": 1, "s": -2}, "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
-       "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2}, "H": {"kg": 1, "m": 2, "s": -2, "A": -2}}
+_SI = {
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "s": {"s": 1},
+    "A": {"A": 1},
+    "rad": {"rad": 1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
+    "H": {"kg": 1, "m": 2, "s": -2, "A": -2},
+}
 
 
 def base_unit(unit: str) -> dict:
@@ -110,14 +139,20 @@ def project_metadata() -> dict:
 
     try:
         meta = metadata("swingleg")
-        return {"version": meta["Version"], "author": meta.get("Author") or meta.get("Author-email", ""),
-                "license": meta.get("License-Expression") or meta.get("License", "")}
+        return {
+            "version": meta["Version"],
+            "author": meta.get("Author") or meta.get("Author-email", ""),
+            "license": meta.get("License-Expression") or meta.get("License", ""),
+        }
     except PackageNotFoundError:
         import tomllib
 
         project = tomllib.loads((PROJECT_ROOT / "pyproject.toml").read_text())["project"]
-        return {"version": project["version"], "author": ", ".join(a["name"] for a in project.get("authors", [])),
-                "license": project["license"]["text"]}
+        return {
+            "version": project["version"],
+            "author": ", ".join(a["name"] for a in project.get("authors", [])),
+            "license": project["license"]["text"],
+        }
 
 
 def generation_time() -> datetime:
@@ -125,10 +160,25 @@ def generation_time() -> datetime:
     reproducible-builds convention), else the last commit of the FMU's sources, else the
     newest modification of those files."""
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    if epoch is None and (PROJECT_ROOT / "pyproject.toml").exists():     # a source checkout, not an install
+    if epoch is None and (PROJECT_ROOT / "pyproject.toml").exists():  # a source checkout, not an install
         try:
-            done = subprocess.run(["git", "-C", str(PROJECT_ROOT), "log", "-1", "--format=%ct", "--", "fmu",
-                                   "hardware", "pyproject.toml"], capture_output=True, text=True, timeout=30)
+            done = subprocess.run(
+                [
+                    "git",
+                    "-C",
+                    str(PROJECT_ROOT),
+                    "log",
+                    "-1",
+                    "--format=%ct",
+                    "--",
+                    "fmu",
+                    "hardware",
+                    "pyproject.toml",
+                ],
+                capture_output=True,
+                text=True,
+                timeout=30,
+            )
             epoch = done.stdout.strip() if done.returncode == 0 else None
         except (OSError, subprocess.TimeoutExpired):
             epoch = None
@@ -156,8 +206,10 @@ def _describe(name: str, causality: str) -> str:
 def variables(hardware: MetaHardware) -> list:
     """Every variable once, for both FMI versions: ``(name, value reference, causality,
     variability, initial, unit, start)``; value references follow the wrapper's layout."""
-    rows = [(name, "parameter", "fixed", "exact", PARAMETER_UNITS[name.rpartition(".")[2]], value)
-            for name, value in hardware.flat().items()]
+    rows = [
+        (name, "parameter", "fixed", "exact", PARAMETER_UNITS[name.rpartition(".")[2]], value)
+        for name, value in hardware.flat().items()
+    ]
     rows += [(name, "input", "continuous", None, unit, 0.0) for name, unit in zip(INPUT_NAMES, INPUT_UNITS)]
     rows += [(name, "output", "continuous", "calculated", unit, None) for name, unit in zip(OUTPUT_NAMES, OUTPUT_UNITS)]
     rows += [(name, "local", "continuous", "exact", unit, 0.0) for name, unit in zip(STATE_NAMES, STATE_UNITS)]
@@ -165,8 +217,10 @@ def variables(hardware: MetaHardware) -> list:
 
 
 def _attributes(name, vr, causality, variability, initial):
-    text = (f'name={quoteattr(name)} valueReference="{vr}" description={quoteattr(_describe(name, causality))} '
-            f'causality="{causality}" variability="{variability}"')
+    text = (
+        f'name={quoteattr(name)} valueReference="{vr}" description={quoteattr(_describe(name, causality))} '
+        f'causality="{causality}" variability="{variability}"'
+    )
     return text + (f' initial="{initial}"' if initial else "")
 
 
@@ -191,8 +245,14 @@ def dependencies() -> dict:
     rows_direct, rows_initial = [], []
     for i in range(y.shape[0]):
         inputs = [j for j in range(u.shape[0]) if direct.sparsity().has_nz(i, j)]
-        kinds = ["dependent" if ca.depends_on(direct[i, j], varying) else
-                 "fixed" if ca.depends_on(direct[i, j], p) else "constant" for j in inputs]
+        kinds = [
+            "dependent"
+            if ca.depends_on(direct[i, j], varying)
+            else "fixed"
+            if ca.depends_on(direct[i, j], p)
+            else "constant"
+            for j in inputs
+        ]
         rows_direct.append((inputs, kinds))
         rows_initial.append([j for j in range(initial.size2()) if initial.has_nz(i, j)])
     return {"direct": rows_direct, "initial": rows_initial}
@@ -206,8 +266,9 @@ def _unit_definitions() -> str:
     return "\n".join(unit(u) for u in _units())
 
 
-def model_description(hardware: MetaHardware, guid: str, fmi_version: str = "2.0",
-                      generated: datetime | None = None) -> str:
+def model_description(
+    hardware: MetaHardware, guid: str, fmi_version: str = "2.0", generated: datetime | None = None
+) -> str:
     """The modelDescription.xml text for FMI 2.0 or 3.0 (``generated``: the generation time,
     left out when None)."""
     rows = variables(hardware)
@@ -232,19 +293,26 @@ def model_description(hardware: MetaHardware, guid: str, fmi_version: str = "2.0
         return "\n".join(lines)
 
     def middle(body):
-        return (f'  <UnitDefinitions>\n{_unit_definitions()}\n  </UnitDefinitions>\n'
-                f'  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="{MAX_STEP!r}"/>\n'
-                f'  <ModelVariables>\n{body}\n  </ModelVariables>')
+        return (
+            f"  <UnitDefinitions>\n{_unit_definitions()}\n  </UnitDefinitions>\n"
+            f'  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="{MAX_STEP!r}"/>\n'
+            f"  <ModelVariables>\n{body}\n  </ModelVariables>"
+        )
 
     when = f'generationDateAndTime="{generated.strftime("%Y-%m-%dT%H:%M:%SZ")}" ' if generated else ""
-    head = (f'modelName="{MODEL_IDENTIFIER}" description={quoteattr(DESCRIPTION)}\n'
-            f'  author={quoteattr(meta["author"])} version={quoteattr(meta["version"])}\n'
-            f'  copyright={quoteattr("Copyright (c) " + meta["author"])} license={quoteattr(meta["license"])}\n'
-            f'  generationTool="swingleg {meta["version"]} fmu.export" {when}variableNamingConvention="structured"')
+    head = (
+        f'modelName="{MODEL_IDENTIFIER}" description={quoteattr(DESCRIPTION)}\n'
+        f"  author={quoteattr(meta['author'])} version={quoteattr(meta['version'])}\n"
+        f"  copyright={quoteattr('Copyright (c) ' + meta['author'])} license={quoteattr(meta['license'])}\n"
+        f'  generationTool="swingleg {meta["version"]} fmu.export" {when}variableNamingConvention="structured"'
+    )
     if fmi_version == "2.0":
-        body = "\n".join(f'    <ScalarVariable {_attributes(*r[:5])}>\n      <Real unit="{r[5]}"'
-                         + (f' start="{r[6]!r}"' if r[6] is not None else "") + '/>\n    </ScalarVariable>'
-                         for r in rows)
+        body = "\n".join(
+            f'    <ScalarVariable {_attributes(*r[:5])}>\n      <Real unit="{r[5]}"'
+            + (f' start="{r[6]!r}"' if r[6] is not None else "")
+            + "/>\n    </ScalarVariable>"
+            for r in rows
+        )
         sources = "\n".join(f'        <File name="{f}"/>' for f in ("meta_hardware_step.c", "fmi2_cosimulation.c"))
         return f'''<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" guid="{guid}" {head} numberOfEventIndicators="0">
@@ -265,13 +333,20 @@ def model_description(hardware: MetaHardware, guid: str, fmi_version: str = "2.0
   </ModelStructure>
 </fmiModelDescription>
 '''
-    time_vr = len(rows)     # the wrapper's reference for the independent variable
-    body = "\n".join(f'    <Float64 {_attributes(*r[:5])} unit="{r[5]}"' + (f' start="{r[6]!r}"' if r[6] is not None
-                                                                            else "") + "/>" for r in rows)
-    body = (f'    <Float64 name="time" valueReference="{time_vr}" causality="independent" variability="continuous" '
-            f'description="simulation time" unit="s"/>\n' + body)
-    structure = unknowns("    <Output", "valueReference", False) + "\n" + unknowns("    <InitialUnknown",
-                                                                                     "valueReference", True)
+    time_vr = len(rows)  # the wrapper's reference for the independent variable
+    body = "\n".join(
+        f'    <Float64 {_attributes(*r[:5])} unit="{r[5]}"' + (f' start="{r[6]!r}"' if r[6] is not None else "") + "/>"
+        for r in rows
+    )
+    body = (
+        f'    <Float64 name="time" valueReference="{time_vr}" causality="independent" variability="continuous" '
+        f'description="simulation time" unit="s"/>\n' + body
+    )
+    structure = (
+        unknowns("    <Output", "valueReference", False)
+        + "\n"
+        + unknowns("    <InitialUnknown", "valueReference", True)
+    )
     return f'''<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="3.0" instantiationToken="{guid}" {head}>
   <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true"
@@ -286,9 +361,20 @@ def model_description(hardware: MetaHardware, guid: str, fmi_version: str = "2.0
 
 
 #: the FMI 3.0 functions fmi3_cosimulation.c implements; fmi3_stubs.c answers the rest
-FMI3_IMPLEMENTED = {"fmi3GetVersion", "fmi3SetDebugLogging", "fmi3InstantiateCoSimulation", "fmi3FreeInstance",
-                    "fmi3EnterInitializationMode", "fmi3ExitInitializationMode", "fmi3EnterStepMode",
-                    "fmi3Terminate", "fmi3Reset", "fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep"}
+FMI3_IMPLEMENTED = {
+    "fmi3GetVersion",
+    "fmi3SetDebugLogging",
+    "fmi3InstantiateCoSimulation",
+    "fmi3FreeInstance",
+    "fmi3EnterInitializationMode",
+    "fmi3ExitInitializationMode",
+    "fmi3EnterStepMode",
+    "fmi3Terminate",
+    "fmi3Reset",
+    "fmi3GetFloat64",
+    "fmi3SetFloat64",
+    "fmi3DoStep",
+}
 
 
 def fmi3_stubs() -> str:
@@ -297,8 +383,11 @@ def fmi3_stubs() -> str:
     import re
 
     header = (_fmi_headers() / "fmi3FunctionTypes.h").read_text()
-    out = ["/* written by swingleg's fmu/export.py from fmi3FunctionTypes.h: what this FMU does not offer */",
-           '#include "fmi3Functions.h"', ""]
+    out = [
+        "/* written by swingleg's fmu/export.py from fmi3FunctionTypes.h: what this FMU does not offer */",
+        '#include "fmi3Functions.h"',
+        "",
+    ]
     for returns, name, params in re.findall(r"typedef\s+([\w\s\*]+?)\s*(fmi3\w+)TYPE\s*\(([^;]*?)\);", header, re.S):
         if name in FMI3_IMPLEMENTED:
             continue
@@ -309,8 +398,9 @@ def fmi3_stubs() -> str:
 
 
 def _build_description() -> str:
-    files = "\n".join(f'      <SourceFile name="{f}"/>' for f in ("meta_hardware_step.c", "fmi3_cosimulation.c",
-                                                                      "fmi3_stubs.c"))
+    files = "\n".join(
+        f'      <SourceFile name="{f}"/>' for f in ("meta_hardware_step.c", "fmi3_cosimulation.c", "fmi3_stubs.c")
+    )
     return f'''<?xml version="1.0" encoding="UTF-8"?>
 <fmiBuildDescription fmiVersion="3.0">
   <BuildConfiguration modelIdentifier="{MODEL_IDENTIFIER}">
@@ -367,8 +457,7 @@ static int parameter_admissible(int k, double v) {{
 #: per FMI version: the wrapper, the headers, the platform folder of the binary
 VERSIONS = {
     "2.0": ("fmi2_cosimulation.c", ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"), "linux64"),
-    "3.0": ("fmi3_cosimulation.c", ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
-            "x86_64-linux"),
+    "3.0": ("fmi3_cosimulation.c", ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"), "x86_64-linux"),
 }
 
 
@@ -462,13 +551,20 @@ def _assignment(text: str):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m fmu.export",
-                                description="Build Meta's drives as an FMI co-simulation FMU for external tools.")
+    p = argparse.ArgumentParser(
+        prog="python -m fmu.export", description="Build Meta's drives as an FMI co-simulation FMU for external tools."
+    )
     p.add_argument("--out", type=Path, required=True, help="folder for MetaHardware.fmu")
     p.add_argument("--fmi-version", choices=tuple(VERSIONS), default="2.0", help="FMI version (2.0)")
-    p.add_argument("--set", type=_assignment, action="append", default=[], metavar="NAME=VALUE",
-                   help="change a hardware parameter's start value, e.g. --set ankle.stiffness=25 "
-                        "(names as in the model description)")
+    p.add_argument(
+        "--set",
+        type=_assignment,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="change a hardware parameter's start value, e.g. --set ankle.stiffness=25 "
+        "(names as in the model description)",
+    )
     args = p.parse_args(argv)
     try:
         hardware = MetaHardware.from_flat(dict(args.set))

@@ -6,6 +6,7 @@ assumptions); :mod:`hardware.dynamics` derives their equations with CasADi, the 
 of the FMU in :mod:`fmu`; :mod:`hardware.controller` is Meta's 1 kHz controller with its
 sensors, for the co-simulation in :mod:`fmu.cosimulation`.
 """
+
 from .dynamics import hardware_model
 from .parameters import DriveParameters, MetaHardware, MotorParameters, SupplyParameters
 

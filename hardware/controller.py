@@ -19,6 +19,7 @@ walkers coincide.  Each drive realizes its torque through its compliant coupling
 motor is position controlled to ``joint angle + torque / stiffness``, with a static
 feedforward of the voltage that holds that torque.
 """
+
 from __future__ import annotations
 
 import functools
@@ -27,8 +28,14 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from symbolic.realistic_walker import (LAW_PARAMETERS, SWAP, RealisticControl, push_off_parameters, swing_parameters,
-                                       torque_law)
+from symbolic.realistic_walker import (
+    LAW_PARAMETERS,
+    SWAP,
+    RealisticControl,
+    push_off_parameters,
+    swing_parameters,
+    torque_law,
+)
 
 from .parameters import ENCODER_RESOLUTION, KNEE_ENCODER_RESOLUTION, SEA_TORQUE_RESOLUTION, MetaHardware
 
@@ -49,7 +56,7 @@ class DriveGains:
 
     hip: float = 700.0
     ankle: float = 250.0
-    damping: float = 5.0          #: [V s/rad] on the rate error, both drives
+    damping: float = 5.0  #: [V s/rad] on the rate error, both drives
 
 
 @dataclass(frozen=True)
@@ -81,8 +88,18 @@ SAMPLE_LAW = slice(31, 31 + len(LAW_PARAMETERS))
 #: compliances, holding-voltage and back-emf factors and gains (hip, ankle A, ankle B), the
 #: rate gain, the supply voltage, the seven joint-angle resolutions of q[2:], the drives'
 #: encoder resolution, and the rate resolution and its inverse
-SAMPLE_CONSTANTS = (("compliance", 3), ("hold", 3), ("follow", 3), ("gain", 3), ("damping", 1), ("supply", 1),
-                    ("resolution", 7), ("encoder", 1), ("rate_resolution", 1), ("rate_inverse", 1))
+SAMPLE_CONSTANTS = (
+    ("compliance", 3),
+    ("hold", 3),
+    ("follow", 3),
+    ("gain", 3),
+    ("damping", 1),
+    ("supply", 1),
+    ("resolution", 7),
+    ("encoder", 1),
+    ("rate_resolution", 1),
+    ("rate_inverse", 1),
+)
 _CONSTANTS = slice(SAMPLE_LAW.stop, SAMPLE_LAW.stop + sum(n for _, n in SAMPLE_CONSTANTS))
 #: the compiled sample's flat output: the FMU's inputs (voltages, joint angles, joint rates),
 #: the readings (q, qd), and the trailing ankle's reading (the push-off's progress)
@@ -112,7 +129,7 @@ def sample_function(stance: str, quantize: bool) -> ca.Function:
     s, q, qd, y, law = x[SAMPLE_TIME], x[1:10], x[10:19], x[SAMPLE_DRIVES], x[SAMPLE_LAW]
     c, k = {}, _CONSTANTS.start
     for name, n in SAMPLE_CONSTANTS:
-        c[name], k = x[k:k + n], k + n
+        c[name], k = x[k : k + n], k + n
     if quantize:
         q_read = ca.vertcat(q[0:2], c["resolution"] * _rint(q[2:] / c["resolution"]))
         qd_read = c["rate_resolution"] * _rint(qd * c["rate_inverse"])
@@ -130,13 +147,21 @@ def sample_function(stance: str, quantize: bool) -> ca.Function:
     distal, proximal = [int(i) for i in _DISTAL], [int(i) for i in _PROXIMAL]
     angles_read, rates_read = q_read[distal] - q_read[proximal], qd_read[distal] - qd_read[proximal]
     target = angles_read + torque * c["compliance"]
-    out = (c["gain"] * (target - drive_read) + c["damping"] * (rates_read - drive_rate)
-           + c["follow"] * rates_read + c["hold"] * torque)
+    out = (
+        c["gain"] * (target - drive_read)
+        + c["damping"] * (rates_read - drive_rate)
+        + c["follow"] * rates_read
+        + c["hold"] * torque
+    )
     volts = ca.fmin(ca.fmax(out, -c["supply"]), c["supply"])
     lab = labelled(q_read)
     name = f"meta_sample_{stance}_{'quantized' if quantize else 'exact'}"
-    return ca.Function(name, [x], [ca.vertcat(volts, q[distal] - q[proximal], qd[distal] - qd[proximal], q_read,
-                                              qd_read, lab[8] - lab[7])], {"cse": True})
+    return ca.Function(
+        name,
+        [x],
+        [ca.vertcat(volts, q[distal] - q[proximal], qd[distal] - qd[proximal], q_read, qd_read, lab[8] - lab[7])],
+        {"cse": True},
+    )
 
 
 @functools.lru_cache(maxsize=None)
@@ -166,8 +191,7 @@ class MetaController:
         drives = (hardware.hip, hardware.ankle, hardware.ankle)
         g = parameters.gains
         self._compliance = np.array([1.0 / d.stiffness for d in drives])
-        self._hold = np.array([d.motor.resistance / (d.efficiency * d.ratio * d.motor.torque_constant)
-                               for d in drives])
+        self._hold = np.array([d.motor.resistance / (d.efficiency * d.ratio * d.motor.torque_constant) for d in drives])
         self._follow = np.array([d.motor.torque_constant * d.ratio for d in drives])
         self._gain = np.array([g.hip, g.ankle, g.ankle])
         s = parameters.sensors
@@ -219,13 +243,22 @@ class MetaController:
         s = self.parameters.sensors
         dt = self.parameters.sample_time
         # the same doubles as read() and read_drives() use
-        constants = {"compliance": self._compliance, "hold": self._hold, "follow": self._follow, "gain": self._gain,
-                     "damping": self.parameters.gains.damping, "supply": self.hardware.supply.voltage,
-                     "resolution": self._resolution, "encoder": s.encoder, "rate_resolution": s.encoder / dt,
-                     "rate_inverse": dt / s.encoder}
+        constants = {
+            "compliance": self._compliance,
+            "hold": self._hold,
+            "follow": self._follow,
+            "gain": self._gain,
+            "damping": self.parameters.gains.damping,
+            "supply": self.hardware.supply.voltage,
+            "resolution": self._resolution,
+            "encoder": s.encoder,
+            "rate_resolution": s.encoder / dt,
+            "rate_inverse": dt / s.encoder,
+        }
         x = np.zeros(_CONSTANTS.stop)
-        x[_CONSTANTS] = np.concatenate([np.atleast_1d(np.asarray(constants[n], dtype=float))
-                                        for n, _ in SAMPLE_CONSTANTS])
+        x[_CONSTANTS] = np.concatenate(
+            [np.atleast_1d(np.asarray(constants[n], dtype=float)) for n, _ in SAMPLE_CONSTANTS]
+        )
         return x
 
     def _prepare_samples(self):
@@ -233,8 +266,10 @@ class MetaController:
         mode = "quantized" if self.parameters.sensors.quantize else "exact"
         self._sample_in = self.sample_input()
         self._sample_out = np.zeros(SAMPLE_TRAILING_ANKLE + 1)
-        self._samples = {stance: library[f"meta_sample_{stance}_{mode}"].bind([self._sample_in], [self._sample_out])
-                         for stance in ("A", "B")}
+        self._samples = {
+            stance: library[f"meta_sample_{stance}_{mode}"].bind([self._sample_in], [self._sample_out])
+            for stance in ("A", "B")
+        }
 
     def push_off_over(self, trailing_ankle) -> bool:
         """:meth:`push_off_done` on the trailing ankle's reading (the sample's
@@ -281,8 +316,12 @@ class MetaController:
         of the joint's own motion fed forward (so that a drive asked for no torque moves
         with its joint instead of dragging it) and the voltage that holds the torque."""
         target = joint_angles + torques * self._compliance
-        out = (self._gain * (target - drive_angles) + self.parameters.gains.damping * (joint_rates - drive_rates)
-               + self._follow * joint_rates + self._hold * torques)
+        out = (
+            self._gain * (target - drive_angles)
+            + self.parameters.gains.damping * (joint_rates - drive_rates)
+            + self._follow * joint_rates
+            + self._hold * torques
+        )
         v = self.hardware.supply.voltage
         return np.minimum(np.maximum(out, -v), v)
 
@@ -295,6 +334,19 @@ def joint_angles(q, qd):
     return q[_DISTAL] - q[_PROXIMAL], qd[_DISTAL] - qd[_PROXIMAL]
 
 
-__all__ = ["SAMPLE_DRIVES", "SAMPLE_INPUTS", "SAMPLE_LAW", "SAMPLE_READ_Q", "SAMPLE_READ_QD", "SAMPLE_STATE",
-           "SAMPLE_TIME", "SAMPLE_TRAILING_ANKLE", "ControllerParameters", "DriveGains", "MetaController",
-           "SensorParameters", "joint_angles", "sample_function"]
+__all__ = [
+    "SAMPLE_DRIVES",
+    "SAMPLE_INPUTS",
+    "SAMPLE_LAW",
+    "SAMPLE_READ_Q",
+    "SAMPLE_READ_QD",
+    "SAMPLE_STATE",
+    "SAMPLE_TIME",
+    "SAMPLE_TRAILING_ANKLE",
+    "ControllerParameters",
+    "DriveGains",
+    "MetaController",
+    "SensorParameters",
+    "joint_angles",
+    "sample_function",
+]

@@ -21,6 +21,7 @@ joint rates [rad/s] (hip: interleg angle, leg 2 minus leg 1; ankles: foot minus 
 leg).  Outputs ``y`` (12): the three joint torques [N m], the three motor currents [A],
 the three drive angles ``theta_m / N`` [rad at the joint] and their rates [rad/s].
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -33,11 +34,18 @@ from .parameters import MetaHardware
 DRIVES = ("hip", "ankle_1", "ankle_2")
 STATE_NAMES = tuple(f"{d}.{n}" for d in DRIVES for n in ("current", "motor_angle", "motor_speed"))
 STATE_UNITS = ("A", "rad", "rad/s") * 3
-INPUT_NAMES = (tuple(f"{d}.voltage" for d in DRIVES) + tuple(f"{d}.joint_angle" for d in DRIVES)
-               + tuple(f"{d}.joint_rate" for d in DRIVES))
+INPUT_NAMES = (
+    tuple(f"{d}.voltage" for d in DRIVES)
+    + tuple(f"{d}.joint_angle" for d in DRIVES)
+    + tuple(f"{d}.joint_rate" for d in DRIVES)
+)
 INPUT_UNITS = ("V",) * 3 + ("rad",) * 3 + ("rad/s",) * 3
-OUTPUT_NAMES = (tuple(f"{d}.torque" for d in DRIVES) + tuple(f"{d}.motor_current" for d in DRIVES)
-                + tuple(f"{d}.drive_angle" for d in DRIVES) + tuple(f"{d}.drive_rate" for d in DRIVES))
+OUTPUT_NAMES = (
+    tuple(f"{d}.torque" for d in DRIVES)
+    + tuple(f"{d}.motor_current" for d in DRIVES)
+    + tuple(f"{d}.drive_angle" for d in DRIVES)
+    + tuple(f"{d}.drive_rate" for d in DRIVES)
+)
 OUTPUT_UNITS = ("N.m",) * 3 + ("A",) * 3 + ("rad",) * 3 + ("rad/s",) * 3
 #: speed below which Coulomb friction is smoothed [rad/s at the motor]
 FRICTION_SMOOTHING = 0.1
@@ -66,9 +74,17 @@ class HardwareModel:
 
 def _drive_terms(x, voltage, joint_angle, joint_rate, p, drive):
     i, theta_m, w_m = x[0], x[1], x[2]
-    R, L, kt, Jm, b, tau_c = (p[f"{drive}.motor.{n}"] for n in ("resistance", "inductance", "torque_constant",
-                                                                 "rotor_inertia", "viscous_friction",
-                                                                 "coulomb_friction"))
+    R, L, kt, Jm, b, tau_c = (
+        p[f"{drive}.motor.{n}"]
+        for n in (
+            "resistance",
+            "inductance",
+            "torque_constant",
+            "rotor_inertia",
+            "viscous_friction",
+            "coulomb_friction",
+        )
+    )
     N = p[f"{drive}.gear_ratio"] * p[f"{drive}.cable_ratio"]
     eta, Jg, k, d = (p[f"{drive}.{n}"] for n in ("efficiency", "gear_inertia", "stiffness", "damping"))
     v_s, i_max = p["supply.voltage"], p["supply.current_limit"]
@@ -90,15 +106,19 @@ def hardware_model() -> HardwareModel:
     rates, torques, currents, angles = [], [], [], []
     for k, drive in enumerate(DRIVES):
         kind = "hip" if drive == "hip" else "ankle"
-        r, tau, i, angle = _drive_terms(x[3 * k:3 * k + 3], u[k], u[3 + k], u[6 + k], p, kind)
+        r, tau, i, angle = _drive_terms(x[3 * k : 3 * k + 3], u[k], u[3 + k], u[6 + k], p, kind)
         rates.append(r)
         torques.append(tau)
         currents.append(i)
         angles.append(angle)
     rhs = ca.Function("meta_hardware_rhs", [x, u, p_vec], [ca.vertcat(*rates)], ["x", "u", "p"], ["xdot"])
-    output = ca.Function("meta_hardware_output", [x, u, p_vec],
-                         [ca.vertcat(*torques, *currents, *[a[0] for a in angles], *[a[1] for a in angles])],
-                         ["x", "u", "p"], ["y"])
+    output = ca.Function(
+        "meta_hardware_output",
+        [x, u, p_vec],
+        [ca.vertcat(*torques, *currents, *[a[0] for a in angles], *[a[1] for a in angles])],
+        ["x", "u", "p"],
+        ["y"],
+    )
     h = ca.SX.sym("h")
     xs, dt = x, h / SUBSTEPS
     for _ in range(SUBSTEPS):
@@ -107,6 +127,7 @@ def hardware_model() -> HardwareModel:
         k3 = rhs(xs + dt / 2 * k2, u, p_vec)
         k4 = rhs(xs + dt * k3, u, p_vec)
         xs = xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    step = ca.Function("meta_hardware_step", [x, u, p_vec, h], [xs, output(xs, u, p_vec)],
-                       ["x", "u", "p", "h"], ["x_next", "y"])
+    step = ca.Function(
+        "meta_hardware_step", [x, u, p_vec, h], [xs, output(xs, u, p_vec)], ["x", "u", "p", "h"], ["x_next", "y"]
+    )
     return HardwareModel(rhs, output, step, names)

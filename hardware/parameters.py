@@ -28,6 +28,7 @@ Every value is a field a user can change.  Where a value comes from, stated once
 Angles of a drive are measured at its joint; a drive's torque acts on its joint (the hip:
 on the swing leg relative to the stance leg, as the seven-link model's ``u[0]``).
 """
+
 from __future__ import annotations
 
 import math
@@ -54,8 +55,10 @@ class Range:
     def describe(self) -> str:
         if self.upper == math.inf and self.lower == 0.0:
             return f"a finite {'non-negative' if self.lower_closed else 'positive'} number"
-        return (f"a number in {'[' if self.lower_closed else '('}{self.lower:g}, {self.upper:g}"
-                f"{']' if self.upper_closed else ')'}")
+        return (
+            f"a number in {'[' if self.lower_closed else '('}{self.lower:g}, {self.upper:g}"
+            f"{']' if self.upper_closed else ')'}"
+        )
 
 
 POSITIVE = Range()
@@ -64,11 +67,22 @@ FRACTION = Range(upper=1.0, upper_closed=True)
 
 #: the admissible range of every parameter, by the last part of its name: the one statement of
 #: the rules, used by the dataclasses below and written into the FMU's C checks
-PARAMETER_RANGES = {"resistance": POSITIVE, "inductance": POSITIVE, "torque_constant": POSITIVE,
-                    "rotor_inertia": POSITIVE, "viscous_friction": NON_NEGATIVE, "coulomb_friction": NON_NEGATIVE,
-                    "gear_ratio": POSITIVE, "cable_ratio": POSITIVE, "efficiency": FRACTION,
-                    "gear_inertia": NON_NEGATIVE, "stiffness": POSITIVE, "damping": NON_NEGATIVE,
-                    "voltage": POSITIVE, "current_limit": POSITIVE}
+PARAMETER_RANGES = {
+    "resistance": POSITIVE,
+    "inductance": POSITIVE,
+    "torque_constant": POSITIVE,
+    "rotor_inertia": POSITIVE,
+    "viscous_friction": NON_NEGATIVE,
+    "coulomb_friction": NON_NEGATIVE,
+    "gear_ratio": POSITIVE,
+    "cable_ratio": POSITIVE,
+    "efficiency": FRACTION,
+    "gear_inertia": NON_NEGATIVE,
+    "stiffness": POSITIVE,
+    "damping": NON_NEGATIVE,
+    "voltage": POSITIVE,
+    "current_limit": POSITIVE,
+}
 
 
 def _check_fields(owner, instance):
@@ -139,8 +153,9 @@ class DriveParameters:
 
 def hip_drive() -> DriveParameters:
     """Hip: RE 35, 103:1 planetary (three stages), cable drive (ratio and stiffness assumed)."""
-    return DriveParameters(gear_ratio=103.0, cable_ratio=1.0, efficiency=0.72, gear_inertia=0.8e-7,
-                           stiffness=2000.0, damping=1.0)
+    return DriveParameters(
+        gear_ratio=103.0, cable_ratio=1.0, efficiency=0.72, gear_inertia=0.8e-7, stiffness=2000.0, damping=1.0
+    )
 
 
 #: SEA stiffness at the ankle joint, from the paper's sensor figures [N m/rad]
@@ -152,8 +167,9 @@ SEA_STIFFNESS = SEA_TORQUE_RESOLUTION / ENCODER_RESOLUTION
 
 def ankle_drive() -> DriveParameters:
     """Ankle: RE 35, 23:1 planetary (two stages), 4:1 cable with the series elastic element."""
-    return DriveParameters(gear_ratio=23.0, cable_ratio=4.0, efficiency=0.81, gear_inertia=0.4e-7,
-                           stiffness=SEA_STIFFNESS, damping=0.01)
+    return DriveParameters(
+        gear_ratio=23.0, cable_ratio=4.0, efficiency=0.81, gear_inertia=0.4e-7, stiffness=SEA_STIFFNESS, damping=0.01
+    )
 
 
 @dataclass(frozen=True)
@@ -214,7 +230,19 @@ class MetaHardware:
 
 
 #: units of the parameters, by the last part of their names
-PARAMETER_UNITS = {"resistance": "Ohm", "inductance": "H", "torque_constant": "N.m/A", "rotor_inertia": "kg.m2",
-                   "viscous_friction": "N.m.s/rad", "coulomb_friction": "N.m", "gear_ratio": "1", "cable_ratio": "1",
-                   "efficiency": "1", "gear_inertia": "kg.m2", "stiffness": "N.m/rad", "damping": "N.m.s/rad",
-                   "voltage": "V", "current_limit": "A"}
+PARAMETER_UNITS = {
+    "resistance": "Ohm",
+    "inductance": "H",
+    "torque_constant": "N.m/A",
+    "rotor_inertia": "kg.m2",
+    "viscous_friction": "N.m.s/rad",
+    "coulomb_friction": "N.m",
+    "gear_ratio": "1",
+    "cable_ratio": "1",
+    "efficiency": "1",
+    "gear_inertia": "kg.m2",
+    "stiffness": "N.m/rad",
+    "damping": "N.m.s/rad",
+    "voltage": "V",
+    "current_limit": "A",
+}

@@ -1,4 +1,5 @@
 """Step-to-step analysis of any walker: Floquet modes, (A, B, C, D), GSN, impulse responses, sweeps."""
+
 from symbolic.version import __version__
 
 from .floquet import FloquetAnalysis, FloquetMode, floquet_analysis
@@ -7,7 +8,21 @@ from .impulse_response import ImpulseResponse, linear_impulse_response, nonlinea
 from .step_to_step import StepToStepSystem, step_to_step_system
 from .sweep import GaitAnalysis, analyse_gait, parameter_study, retraction_sweep
 
-__all__ = ["FloquetAnalysis", "FloquetMode", "floquet_analysis", "UnstableGait", "gait_sensitivity_norm",
-           "inverse_gsn_mm", "ImpulseResponse", "linear_impulse_response", "nonlinear_impulse_response",
-           "StepToStepSystem", "step_to_step_system", "GaitAnalysis", "analyse_gait", "parameter_study",
-           "retraction_sweep", "__version__"]
+__all__ = [
+    "FloquetAnalysis",
+    "FloquetMode",
+    "floquet_analysis",
+    "UnstableGait",
+    "gait_sensitivity_norm",
+    "inverse_gsn_mm",
+    "ImpulseResponse",
+    "linear_impulse_response",
+    "nonlinear_impulse_response",
+    "StepToStepSystem",
+    "step_to_step_system",
+    "GaitAnalysis",
+    "analyse_gait",
+    "parameter_study",
+    "retraction_sweep",
+    "__version__",
+]

@@ -6,6 +6,7 @@ interleg angle of the present step against the desired trajectory, whose final
 straight line is the swing-leg retraction.  Written as a GIF (Pillow) or, when the
 file name ends in ``.mp4`` and ffmpeg is installed, as an MP4.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -79,17 +80,17 @@ def animate(walker, state, steps: int, path: Path, fps: int = 25) -> Path:
             ax.plot(leg[0, 2:], leg[1, 2:], "-", color=colour, lw=1.5)
             for j, circle in ((3, "heel"), (4, "toe")):
                 touching = f"{circle}_{side + 1}" in names
-                ax.add_patch(plt.Circle(leg[:, j], r, fill=touching, color="tab:red" if touching else colour,
-                                        lw=1))
+                ax.add_patch(plt.Circle(leg[:, j], r, fill=touching, color="tab:red" if touching else colour, lw=1))
         ax.set_xlim(x_lo, x_hi)
         ax.set_ylim(-0.05, 1.05)
         ax.set_aspect("equal")
-        ax.set_title(f"realistic walker, retraction speed {c.retraction_speed:+.2f}: t = {t:.2f} s, "
-                     f"step {k + 1}", fontsize=9)
+        ax.set_title(
+            f"realistic walker, retraction speed {c.retraction_speed:+.2f}: t = {t:.2f} s, step {k + 1}", fontsize=9
+        )
         ax.text(x_lo + 0.02, 0.97, "filled red: floor contact", fontsize=7, va="top")
         rows = [s for s in samples if s[1] == k]
         t_all = np.array([s[2] for s in rows])
-        phi = np.array([s[3][6] - s[3][3] for s in rows])     # swing minus stance upper leg
+        phi = np.array([s[3][6] - s[3][3] for s in rows])  # swing minus stance upper leg
         ax_phi.plot(t_all, phi, color="0.8", lw=1)
         now = t_all <= t_step
         ax_phi.plot(t_all[now], phi[now], "k-", lw=1.5, label="interleg angle")
@@ -116,10 +117,12 @@ def animate(walker, state, steps: int, path: Path, fps: int = 25) -> Path:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m linsys.animation",
-                                description="Animate a few steps of the realistic seven-link walker's gait.")
-    p.add_argument("--retraction-speed", type=float, default=-0.5,
-                   help="normalized retraction speed, eq. (1) (default -0.5)")
+    p = argparse.ArgumentParser(
+        prog="python -m linsys.animation", description="Animate a few steps of the realistic seven-link walker's gait."
+    )
+    p.add_argument(
+        "--retraction-speed", type=float, default=-0.5, help="normalized retraction speed, eq. (1) (default -0.5)"
+    )
     p.add_argument("--steps", type=int, default=3, help="steps to draw (default 3)")
     p.add_argument("--fps", type=int, default=25, help="frames per second of real time (default 25)")
     p.add_argument("--out", type=Path, default=Path("walk.gif"), help="GIF, or MP4 with ffmpeg (walk.gif)")

@@ -71,6 +71,7 @@ and ``dn_i`` from the derivative of the Lyapunov equation with the adjoint
 thresholds are held at their calibration; :func:`optimize_calibrated` recalibrates at
 each optimum and optimizes again until the thresholds settle.
 """
+
 from __future__ import annotations
 
 import math
@@ -101,11 +102,13 @@ class NotCalibrated(ValueError):
 # --------------------------------------------------------------------------- indicators
 def _scalar(name):
     """An indicator that is one named output of the step."""
+
     def f(y, index, gamma):
         i = index[name].start
         grad = np.zeros(len(y))
         grad[i] = 1.0
         return float(y[i]), grad, np.zeros((len(y), len(y)))
+
     return f
 
 
@@ -174,14 +177,15 @@ class FailureMode:
         if self.side not in (-1, 1) or self.disturbance not in (-1, 1):
             raise ValueError(f"side and disturbance of mode {self.name!r} must be +1 or -1")
         if self.rule not in RULES:
-            raise ValueError(f"threshold rule of mode {self.name!r} must be one of {', '.join(RULES)}, "
-                             f"got {self.rule!r}")
+            raise ValueError(
+                f"threshold rule of mode {self.name!r} must be one of {', '.join(RULES)}, got {self.rule!r}"
+            )
 
 
 RULES = ("floor_step", "zero", "weaker_side")
 DEFAULT_MODES = (
-    FailureMode("forward", "kinetic_energy", +1, +1),                      # a surplus the push-off cannot remove
-    FailureMode("backward", "mid_stance_margin", -1, -1, "weaker_side"),   # too little energy to pass vertical
+    FailureMode("forward", "kinetic_energy", +1, +1),  # a surplus the push-off cannot remove
+    FailureMode("backward", "mid_stance_margin", -1, -1, "weaker_side"),  # too little energy to pass vertical
 )
 #: the other candidates the validation compared (docs/calibrated_gsn.md)
 CANDIDATE_MODES = DEFAULT_MODES + (
@@ -209,9 +213,11 @@ def parse_modes(text: str) -> tuple:
 def _check_walker(walker):
     index = getattr(getattr(walker, "_map", None), "output_index", None)
     if index is None or any(name not in index for name in REQUIRED_OUTPUTS) or len(walker.state_names) != 2:
-        raise NotCalibrated(f"the failure modes of the {getattr(walker, 'name', type(walker).__name__)} walker are "
-                            "not yet calibrated: the calibrated GSN needs the simple walker's step outputs "
-                            f"({', '.join(REQUIRED_OUTPUTS)})")
+        raise NotCalibrated(
+            f"the failure modes of the {getattr(walker, 'name', type(walker).__name__)} walker are "
+            "not yet calibrated: the calibrated GSN needs the simple walker's step outputs "
+            f"({', '.join(REQUIRED_OUTPUTS)})"
+        )
     return index
 
 
@@ -265,8 +271,14 @@ def mode_system(walker, fixed_point, modes=DEFAULT_MODES) -> ModeSystem:
     rows = indicator_rows(step.values, step.jacobian, index, gamma, names)
     nxt = step.jacobian[index["next_state"]]
     L = walker.length_unit
-    return ModeSystem(A=nxt[:, :-1].copy(), B=nxt[:, -1:] / L, C=rows[:, :-1], D=rows[:, -1:] / L,
-                      modes=tuple(modes), nominal=indicator_values(step.values, index, gamma, names))
+    return ModeSystem(
+        A=nxt[:, :-1].copy(),
+        B=nxt[:, -1:] / L,
+        C=rows[:, :-1],
+        D=rows[:, -1:] / L,
+        modes=tuple(modes),
+        nominal=indicator_values(step.values, index, gamma, names),
+    )
 
 
 # --------------------------------------------------------------------------- calibration
@@ -281,8 +293,14 @@ def single_disturbance_trial(walker, start, floor_step: float, steps: int = CALI
     return steps, None
 
 
-def critical_floor_step(walker, start, sign: int, steps: int = CALIBRATION_STEPS, largest: float = LARGEST_STEP,
-                        resolution: float = RESOLUTION) -> dict:
+def critical_floor_step(
+    walker,
+    start,
+    sign: int,
+    steps: int = CALIBRATION_STEPS,
+    largest: float = LARGEST_STEP,
+    resolution: float = RESOLUTION,
+) -> dict:
     """The smallest single floor step of ``sign`` [m] (+1 down, -1 up) that makes the walker fall.
 
     Returns ``{"floor_step_m", "fall_kind", "fall_step"}`` (``floor_step_m`` None when it
@@ -293,7 +311,7 @@ def critical_floor_step(walker, start, sign: int, steps: int = CALIBRATION_STEPS
     if fall is None:
         return {"floor_step_m": None, "fall_kind": None, "fall_step": None}
     lo = 0.0
-    while abs(hi - lo) > resolution:      # the walker copes at lo and falls at hi
+    while abs(hi - lo) > resolution:  # the walker copes at lo and falls at hi
         mid = 0.5 * (lo + hi)
         if single_disturbance_trial(walker, start, mid / L, steps)[1] is None:
             lo = mid
@@ -331,19 +349,35 @@ class Calibration:
     steps: int = CALIBRATION_STEPS
 
     def as_dict(self) -> dict:
-        return {"modes": [asdict(m) for m in self.modes], "thresholds": [float(t) for t in self.thresholds],
-                "relative": [float(t) for t in self.relative], "critical": self.critical,
-                "peaks": [float(p) for p in self.peaks], "steps": self.steps}
+        return {
+            "modes": [asdict(m) for m in self.modes],
+            "thresholds": [float(t) for t in self.thresholds],
+            "relative": [float(t) for t in self.relative],
+            "critical": self.critical,
+            "peaks": [float(p) for p in self.peaks],
+            "steps": self.steps,
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> "Calibration":
-        return cls(modes=tuple(FailureMode(**m) for m in d["modes"]), thresholds=np.array(d["thresholds"], float),
-                   relative=np.array(d["relative"], float), critical=d["critical"],
-                   peaks=np.array(d["peaks"], float), steps=d.get("steps", CALIBRATION_STEPS))
+        return cls(
+            modes=tuple(FailureMode(**m) for m in d["modes"]),
+            thresholds=np.array(d["thresholds"], float),
+            relative=np.array(d["relative"], float),
+            critical=d["critical"],
+            peaks=np.array(d["peaks"], float),
+            steps=d.get("steps", CALIBRATION_STEPS),
+        )
 
 
-def calibrate(walker, fixed_point, modes=DEFAULT_MODES, steps: int = CALIBRATION_STEPS,
-              largest: float = LARGEST_STEP, resolution: float = RESOLUTION) -> Calibration:
+def calibrate(
+    walker,
+    fixed_point,
+    modes=DEFAULT_MODES,
+    steps: int = CALIBRATION_STEPS,
+    largest: float = LARGEST_STEP,
+    resolution: float = RESOLUTION,
+) -> Calibration:
     """Each mode's threshold from single-disturbance trials of the nonlinear walker (module docstring)."""
     system = mode_system(walker, fixed_point, modes)
     response = system.impulse_response(steps)
@@ -367,16 +401,17 @@ def calibrate(walker, fixed_point, modes=DEFAULT_MODES, steps: int = CALIBRATION
         else:
             other = critical["up" if mode.disturbance > 0 else "down"]["floor_step_m"]
             weaker = h is not None and (other is None or abs(h) <= abs(other))
-            thresholds.append(zero if not math.isfinite(floor_step) else
-                              floor_step if weaker else max(zero, floor_step))
+            thresholds.append(
+                zero if not math.isfinite(floor_step) else floor_step if weaker else max(zero, floor_step)
+            )
     thresholds = np.array(thresholds)
-    return Calibration(tuple(modes), thresholds, thresholds / np.abs(system.nominal), critical, np.array(peaks),
-                       steps)
+    return Calibration(tuple(modes), thresholds, thresholds / np.abs(system.nominal), critical, np.array(peaks), steps)
 
 
 # --------------------------------------------------------------------------- the norm
-def failure_probability(steps: int = TRIAL_STEPS, target: float = TARGET_FRACTION,
-                        criterion: str = "mean-fraction") -> float:
+def failure_probability(
+    steps: int = TRIAL_STEPS, target: float = TARGET_FRACTION, criterion: str = "mean-fraction"
+) -> float:
     """``p*``: the constant per-step failure probability at which ``steps``-step trials meet
     ``criterion`` (:mod:`linsys.rejection`'s readings of the paper's 97.5 %) exactly.
 
@@ -401,6 +436,7 @@ def failure_probability(steps: int = TRIAL_STEPS, target: float = TARGET_FRACTIO
 
     def fraction(p):
         return (1 - p) * (1 - (1 - p) ** steps) / (steps * p) - target
+
     return float(brentq(fraction, 1e-12, 1 - 1e-12, xtol=1e-16, rtol=1e-14))
 
 
@@ -450,14 +486,14 @@ def _solve_sigma(n, p_star):
     if active.size == 0:
         return math.inf
     z_star = gaussian.isf(p_star)
-    hi = 1.0 / (z_star * active.max())                        # the largest mode alone reaches p*
+    hi = 1.0 / (z_star * active.max())  # the largest mode alone reaches p*
     lo = 1.0 / (gaussian.isf(p_star / active.size) * active.max())
 
     def excess(log_sigma):
         return float(np.sum(gaussian.sf(1.0 / (math.exp(log_sigma) * active)))) - p_star
 
     if active.size == 1 or excess(math.log(hi)) <= 0:
-        return hi                                             # one mode: sigma = 1 / (z* n), exactly
+        return hi  # one mode: sigma = 1 / (z* n), exactly
     if excess(math.log(lo)) >= 0:
         return lo
     return math.exp(brentq(excess, math.log(lo), math.log(hi), xtol=1e-14, rtol=1e-14))
@@ -472,8 +508,9 @@ def norm_from_channels(n, p_star) -> CalibratedNorm:
     return CalibratedNorm(value, 1000.0 / value, n, terms / max(terms.sum(), 1e-300), p_star)
 
 
-def calibrated_norm(system: ModeSystem, thresholds, steps: int = TRIAL_STEPS,
-                    criterion: str = "mean-fraction") -> CalibratedNorm:
+def calibrated_norm(
+    system: ModeSystem, thresholds, steps: int = TRIAL_STEPS, criterion: str = "mean-fraction"
+) -> CalibratedNorm:
     """Gamma of ``system`` with the given thresholds (module docstring), for trials of
     ``steps`` steps judged by ``criterion``; python-control gives each weighted channel's H2
     norm."""
@@ -505,7 +542,7 @@ def calibrated_norm_gradient(A, B, C, D, derivatives, p_star) -> tuple:
                 d_sq = np.trace(adjoints[i] @ forcing) + 2 * dC[i] @ P @ C[i] + 2 * dD[i] @ D[i]
                 dn[i] = 0.5 * d_sq / n[i]
         d_sigma = -float(np.sum(np.where(active, weight * dn / np.where(active, n, 1.0), 0.0))) / d_sigma_denominator
-        grads.append(-d_sigma / (2 * sigma ** 2))
+        grads.append(-d_sigma / (2 * sigma**2))
     return result, np.array(grads)
 
 
@@ -513,21 +550,36 @@ def calibrated_norm_gradient(A, B, C, D, derivatives, p_star) -> tuple:
 def design_walker(retraction_speed: float, push_off_gain: float, parameters: dict | None = None):
     from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 
-    return SimpleWalker(SimpleWalkerParameters(**{**(parameters or {}), "retraction_speed": float(retraction_speed),
-                                                  "push_off_gain": float(push_off_gain)}))
+    return SimpleWalker(
+        SimpleWalkerParameters(
+            **{**(parameters or {}), "retraction_speed": float(retraction_speed), "push_off_gain": float(push_off_gain)}
+        )
+    )
 
 
-def predict(walker, fixed_point, modes=DEFAULT_MODES, calibration: Calibration | None = None,
-            steps: int = TRIAL_STEPS, criterion: str = "mean-fraction") -> tuple:
+def predict(
+    walker,
+    fixed_point,
+    modes=DEFAULT_MODES,
+    calibration: Calibration | None = None,
+    steps: int = TRIAL_STEPS,
+    criterion: str = "mean-fraction",
+) -> tuple:
     """``(Calibration, CalibratedNorm)`` of a walker at its fixed point (calibrating if not given)."""
     calibration = calibration or calibrate(walker, fixed_point, modes)
-    return calibration, calibrated_norm(mode_system(walker, fixed_point, calibration.modes),
-                                        calibration.thresholds, steps, criterion)
+    return calibration, calibrated_norm(
+        mode_system(walker, fixed_point, calibration.modes), calibration.thresholds, steps, criterion
+    )
 
 
 # --------------------------------------------------------------------------- design optimization
-def calibrated_design_problem(parameters=None, names=("retraction_speed", "push_off_gain"), calibration=None,
-                              model: str = "simple", steps: int = TRIAL_STEPS):
+def calibrated_design_problem(
+    parameters=None,
+    names=("retraction_speed", "push_off_gain"),
+    calibration=None,
+    model: str = "simple",
+    steps: int = TRIAL_STEPS,
+):
     """A :class:`linsys.optimize.DesignProblem` whose objective is the calibrated prediction
     ``1000 / Gamma`` [mm] (in its ``inverse_gsn_mm`` slot) with the exact gradient, at the
     thresholds of ``calibration`` (held fixed)."""
@@ -559,31 +611,33 @@ def calibrated_design_problem(parameters=None, names=("retraction_speed", "push_
             names_ = [m.indicator for m in calibration.modes]
             w = self.weights[:, None]
             A = J[nxt, :n_v]
-            B = J[nxt, n_v:n_v + 1] / L
-            rows = indicator_rows(y, J[:, :n_v + 1], index, gamma, names_)
+            B = J[nxt, n_v : n_v + 1] / L
+            rows = indicator_rows(y, J[:, : n_v + 1], index, gamma, names_)
             C, D = rows[:, :n_v] * w, rows[:, n_v:] / L * w
             derivatives = []
             for k in range(len(self.names)):
-                dv = np.linalg.solve(np.eye(n_v) - A, J[nxt, n_v + 1:] @ dp[:, k])
-                dJ = H[:, :, :n_v] @ dv + H[:, :, n_v:] @ dp[:, k]          # (n_y, n_z)
-                dy = J[:, :n_v] @ dv + J[:, n_v + 1:] @ dp[:, k]
+                dv = np.linalg.solve(np.eye(n_v) - A, J[nxt, n_v + 1 :] @ dp[:, k])
+                dJ = H[:, :, :n_v] @ dv + H[:, :, n_v:] @ dp[:, k]  # (n_y, n_z)
+                dy = J[:, :n_v] @ dv + J[:, n_v + 1 :] @ dp[:, k]
                 d_rows = []
                 for name in names_:
                     _, grad, hess = INDICATORS[name][0](y, index, gamma)
-                    d_rows.append(grad @ dJ[:, :n_v + 1] + (hess @ dy) @ J[:, :n_v + 1])
+                    d_rows.append(grad @ dJ[:, : n_v + 1] + (hess @ dy) @ J[:, : n_v + 1])
                 d_rows = np.vstack(d_rows)
-                derivatives.append((dJ[nxt, :n_v], dJ[nxt, n_v:n_v + 1] / L, d_rows[:, :n_v] * w,
-                                    d_rows[:, n_v:] / L * w))
+                derivatives.append(
+                    (dJ[nxt, :n_v], dJ[nxt, n_v : n_v + 1] / L, d_rows[:, :n_v] * w, d_rows[:, n_v:] / L * w)
+                )
             multipliers = np.linalg.eigvals(A)
             radius = float(np.max(np.abs(multipliers)))
             radius_gradient = self._radius_gradient(A, [d[0] for d in derivatives])
             try:
                 result, d_gamma = calibrated_norm_gradient(A, B, C, D, derivatives, self.p_star)
-                value, gradient = result.predicted_mm, -1000.0 * d_gamma / result.value ** 2
+                value, gradient = result.predicted_mm, -1000.0 * d_gamma / result.value**2
             except UnstableGait:
                 value, gradient = 0.0, np.zeros(len(self.names))
-            out = Evaluation(np.asarray(values, float).copy(), value, gradient, multipliers, radius, radius_gradient,
-                             residual)
+            out = Evaluation(
+                np.asarray(values, float).copy(), value, gradient, multipliers, radius, radius_gradient, residual
+            )
             self._cache[key] = out
             return out
 
@@ -597,13 +651,20 @@ class CalibratedOptimum:
     parameters: dict
     predicted_mm: float
     calibration: dict
-    rounds: list = field(default_factory=list)     #: per round: start, optimum, prediction, thresholds
+    rounds: list = field(default_factory=list)  #: per round: start, optimum, prediction, thresholds
     seconds: float = 0.0
 
 
-def optimize_calibrated(start: dict | None = None, bounds: dict | None = None, margin: float = 0.05,
-                        modes=DEFAULT_MODES, rounds: int = 4, tolerance: float = 0.02, parameters=None,
-                        max_iterations: int = 40) -> CalibratedOptimum:
+def optimize_calibrated(
+    start: dict | None = None,
+    bounds: dict | None = None,
+    margin: float = 0.05,
+    modes=DEFAULT_MODES,
+    rounds: int = 4,
+    tolerance: float = 0.02,
+    parameters=None,
+    max_iterations: int = 40,
+) -> CalibratedOptimum:
     """Maximize the calibrated prediction over (retraction speed, push-off gain).
 
     Each round calibrates the thresholds at the current design, maximizes ``1000/Gamma``
@@ -630,20 +691,57 @@ def optimize_calibrated(start: dict | None = None, bounds: dict | None = None, m
             history[-1]["threshold_change"] = change
             if change < tolerance:
                 break
-        optimum = optimize_design(walker_parameters, names, start=x, bounds=bounds, margin=margin,
-                                  objective="calibrated", calibration=calibration, max_iterations=max_iterations)
-        history.append({"start": dict(x), "calibration": calibration.as_dict(), "optimum": optimum.parameters,
-                        "predicted_mm": optimum.inverse_gsn_mm, "success": optimum.success})
+        optimum = optimize_design(
+            walker_parameters,
+            names,
+            start=x,
+            bounds=bounds,
+            margin=margin,
+            objective="calibrated",
+            calibration=calibration,
+            max_iterations=max_iterations,
+        )
+        history.append(
+            {
+                "start": dict(x),
+                "calibration": calibration.as_dict(),
+                "optimum": optimum.parameters,
+                "predicted_mm": optimum.inverse_gsn_mm,
+                "success": optimum.success,
+            }
+        )
         previous = calibration.thresholds
         x = dict(optimum.parameters)
     walker = design_walker(x["retraction_speed"], x["push_off_gain"], parameters)
     fp = fixed_point(walker)
     calibration, result = predict(walker, fp, modes)
-    return CalibratedOptimum(parameters=x, predicted_mm=result.predicted_mm, calibration=calibration.as_dict(),
-                             rounds=history, seconds=time.perf_counter() - t0)
+    return CalibratedOptimum(
+        parameters=x,
+        predicted_mm=result.predicted_mm,
+        calibration=calibration.as_dict(),
+        rounds=history,
+        seconds=time.perf_counter() - t0,
+    )
 
 
-__all__ = ["FailureMode", "DEFAULT_MODES", "CANDIDATE_MODES", "INDICATORS", "Calibration", "CalibratedNorm",
-           "ModeSystem", "NotCalibrated", "calibrate", "calibrated_norm", "calibrated_norm_gradient",
-           "channel_norms", "critical_floor_step", "failure_probability", "mode_system", "optimize_calibrated",
-           "parse_modes", "predict", "calibrated_design_problem"]
+__all__ = [
+    "FailureMode",
+    "DEFAULT_MODES",
+    "CANDIDATE_MODES",
+    "INDICATORS",
+    "Calibration",
+    "CalibratedNorm",
+    "ModeSystem",
+    "NotCalibrated",
+    "calibrate",
+    "calibrated_norm",
+    "calibrated_norm_gradient",
+    "channel_norms",
+    "critical_floor_step",
+    "failure_probability",
+    "mode_system",
+    "optimize_calibrated",
+    "parse_modes",
+    "predict",
+    "calibrated_design_problem",
+]

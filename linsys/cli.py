@@ -11,6 +11,7 @@ Exit codes, the same for every command (``docs/bad_input.md`` lists the cases):
 
 Never a traceback: set ``SWINGLEG_TRACEBACK=1`` to see one when reporting a bug.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -68,9 +69,10 @@ def run(prog: str, body, argv=None) -> int:
         return fail(prog, "out of memory", EXIT_FAILURE)
     except BrokenPipeError:
         return EXIT_FAILURE
-    except Exception as exc:     # a bug: still one line, and how to see more
-        return fail(prog, f"internal error {type(exc).__name__}: {exc} (SWINGLEG_TRACEBACK=1 shows where)",
-                    EXIT_FAILURE)
+    except Exception as exc:  # a bug: still one line, and how to see more
+        return fail(
+            prog, f"internal error {type(exc).__name__}: {exc} (SWINGLEG_TRACEBACK=1 shows where)", EXIT_FAILURE
+        )
 
 
 def bad_input(exc) -> BadInput:

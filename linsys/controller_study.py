@@ -40,6 +40,7 @@ optional :class:`~linsys.execution.ResultStore`, so an interrupted study resumes
 ranked by :func:`target_distance` to the paper's realistic numbers (stable range -1.1 to 0.4,
 GSN optimum -0.5; :data:`PAPER_TARGETS`).  Results: docs/controller_study.md.
 """
+
 from __future__ import annotations
 
 import json
@@ -114,8 +115,15 @@ class StudyRanges:
     #: dimensions sampled on a log scale
     LOG = ("hip_stiffness", "ankle_stiffness")
     #: units, for tables
-    UNITS = {"hip_stiffness": "N m/rad", "hip_damping": "N m s/rad", "knot_time": "T*", "knot_share": "-",
-             "push_off_range": "rad", "swing_ankle_angle": "rad", "ankle_stiffness": "N m/rad"}
+    UNITS = {
+        "hip_stiffness": "N m/rad",
+        "hip_damping": "N m s/rad",
+        "knot_time": "T*",
+        "knot_share": "-",
+        "push_off_range": "rad",
+        "swing_ankle_angle": "rad",
+        "ankle_stiffness": "N m/rad",
+    }
 
     def __post_init__(self):
         for f in fields(self):
@@ -159,11 +167,15 @@ def control_changes(values: dict) -> dict:
         raise ValueError(f"unknown study parameters {sorted(unknown)}; choose from {sorted(known)}")
     changes = {}
     if "hip_stiffness" in values or "hip_damping" in values:
-        changes["hip_gains"] = (float(values.get("hip_stiffness", default.hip_gains[0])),
-                                float(values.get("hip_damping", default.hip_gains[1])))
+        changes["hip_gains"] = (
+            float(values.get("hip_stiffness", default.hip_gains[0])),
+            float(values.get("hip_damping", default.hip_gains[1])),
+        )
     if "knot_time" in values or "knot_share" in values:
-        changes["extra_knot"] = (float(values.get("knot_time", default.extra_knot[0])),
-                                 float(values.get("knot_share", default.extra_knot[1])))
+        changes["extra_knot"] = (
+            float(values.get("knot_time", default.extra_knot[0])),
+            float(values.get("knot_share", default.extra_knot[1])),
+        )
     for name in ("push_off_range", "swing_ankle_angle"):
         if name in values:
             changes[name] = float(values[name])
@@ -184,7 +196,7 @@ def design(ranges: StudyRanges, n: int, seed: int = 0, method: str = "sobol") ->
     if method == "sobol":
         sampler = qmc.Sobol(d, scramble=True, seed=seed)
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)    # balance warning for n not a power of two
+            warnings.simplefilter("ignore", UserWarning)  # balance warning for n not a power of two
             points = sampler.random(n)
     elif method == "lhs":
         points = qmc.LatinHypercube(d, seed=seed).random(n)
@@ -223,20 +235,32 @@ class _Gaits:
         from .gait_sensitivity import UnstableGait, inverse_gsn_mm
         from .step_to_step import step_to_step_system
 
-        row = {"speed": speed, "stable": False, "radius": None, "multipliers": None, "kinds": None, "c2": None,
-               "inverse_gsn_mm": None}
+        row = {
+            "speed": speed,
+            "stable": False,
+            "radius": None,
+            "multipliers": None,
+            "kinds": None,
+            "c2": None,
+            "inverse_gsn_mm": None,
+        }
         try:
             walker = self.variant(speed)
             fp = fixed_point(walker)
             s = mode_structure(walker, fp, self.near_zero)
-        except Exception as exc:        # no gait (design or fixed point), or a numerical failure
+        except Exception as exc:  # no gait (design or fixed point), or a numerical failure
             row["failure"] = _reason(exc)
             self.rows[speed] = row
             return row
         lam = s.multipliers
         radius = float(np.max(np.abs(lam)))
-        row.update(radius=radius, stable=radius < 1.0, multipliers=[[float(z.real), float(z.imag)] for z in lam[:3]],
-                   kinds=list(s.kinds()[:3]), c2=float(s.invariants[1]))
+        row.update(
+            radius=radius,
+            stable=radius < 1.0,
+            multipliers=[[float(z.real), float(z.imag)] for z in lam[:3]],
+            kinds=list(s.kinds()[:3]),
+            c2=float(s.invariants[1]),
+        )
         if row["stable"]:
             try:
                 row["inverse_gsn_mm"] = float(inverse_gsn_mm(step_to_step_system(walker, fp)))
@@ -272,8 +296,11 @@ def modes_summary(rows) -> dict:
     near-zero (the paper's Fig. 11 picture), and the largest near-zero multiplier."""
     stable = [r for r in rows if r["stable"]]
     two = [r["speed"] for r in stable if "speed" in r["kinds"] and "totter" in r["kinds"]]
-    return {"two_mode_speeds": two, "stable_grid_speeds": [r["speed"] for r in stable],
-            "two_modes": bool(stable) and len(two) >= max(1, len(stable) - 1)}
+    return {
+        "two_mode_speeds": two,
+        "stable_grid_speeds": [r["speed"] for r in stable],
+        "two_modes": bool(stable) and len(two) >= max(1, len(stable) - 1),
+    }
 
 
 def candidate_task(arguments: dict) -> dict:
@@ -288,12 +315,21 @@ def candidate_task(arguments: dict) -> dict:
 
     start = time.perf_counter()
     values = dict(arguments.get("values") or {})
-    row = {"index": arguments.get("index"), "values": values, "changes": None, "stable_range": None,
-           "edge_causes": None, "optimum": None, "max_inverse_gsn_mm": None, "distance": None, "failure": None}
+    row = {
+        "index": arguments.get("index"),
+        "values": values,
+        "changes": None,
+        "stable_range": None,
+        "edge_causes": None,
+        "optimum": None,
+        "max_inverse_gsn_mm": None,
+        "distance": None,
+        "failure": None,
+    }
     try:
         changes = control_changes(values)
         variant = ControlVariant.of(**changes)
-        variant.control(0.0)                    # RealisticControl's own checks
+        variant.control(0.0)  # RealisticControl's own checks
     except (ValueError, TypeError) as exc:
         row.update(failure=f"invalid controller: {exc}", seconds=time.perf_counter() - start)
         return row
@@ -307,8 +343,11 @@ def candidate_task(arguments: dict) -> dict:
     values_gsn = [g["inverse_gsn_mm"] if g["inverse_gsn_mm"] is not None else -math.inf for g in grid]
     if not any(stable) or max(values_gsn) == -math.inf:
         reasons = sorted({g.get("failure") or f"unstable (radius {g['radius']:.3f})" for g in grid})
-        row.update(failure="no stable gait on the grid: " + "; ".join(reasons), modes=modes_summary(grid),
-                   seconds=time.perf_counter() - start)
+        row.update(
+            failure="no stable gait on the grid: " + "; ".join(reasons),
+            modes=modes_summary(grid),
+            seconds=time.perf_counter() - start,
+        )
         return row
     best = int(np.argmax(values_gsn))
     i = j = best
@@ -323,15 +362,22 @@ def candidate_task(arguments: dict) -> dict:
     b = speeds[best + 1] if best < j else hi
     optimum, peak = speeds[best], values_gsn[best]
     if b > a:
-        res = minimize_scalar(lambda s: -(gaits(s)["inverse_gsn_mm"] or 0.0), bounds=(a, b), method="bounded",
-                              options={"xatol": tol})
+        res = minimize_scalar(
+            lambda s: -(gaits(s)["inverse_gsn_mm"] or 0.0), bounds=(a, b), method="bounded", options={"xatol": tol}
+        )
         if -res.fun > peak:
             optimum, peak = float(res.x), float(-res.fun)
     at_optimum = gaits(optimum)
-    row.update(stable_range=[float(lo), float(hi)], edge_causes=[lo_cause, hi_cause], optimum=float(optimum),
-               max_inverse_gsn_mm=float(peak), optimum_multipliers=at_optimum["multipliers"],
-               optimum_kinds=at_optimum["kinds"], modes=modes_summary(grid),
-               distance=target_distance((lo, hi), optimum))
+    row.update(
+        stable_range=[float(lo), float(hi)],
+        edge_causes=[lo_cause, hi_cause],
+        optimum=float(optimum),
+        max_inverse_gsn_mm=float(peak),
+        optimum_multipliers=at_optimum["multipliers"],
+        optimum_kinds=at_optimum["kinds"],
+        modes=modes_summary(grid),
+        distance=target_distance((lo, hi), optimum),
+    )
     rejection_speeds = list(arguments.get("rejection_speeds") or ())
     if rejection_speeds:
         row["rejection"] = _rejection(gaits, rejection_speeds, dict(arguments.get("rejection_options") or {}))
@@ -364,10 +410,22 @@ def _rejection(gaits, speeds, options) -> list:
 
 
 # -- the study -------------------------------------------------------------------------------
-def controller_study(ranges: StudyRanges | None = None, n: int = 16, seed: int = 0, *, method: str = "sobol",
-                     speeds=DEFAULT_SPEEDS, tol: float = 0.02, include_default: bool = True,
-                     rejection_speeds=(), rejection_options: dict | None = None, runner=None,
-                     scheduler: str | None = None, workers: int | None = None, store=None) -> dict:
+def controller_study(
+    ranges: StudyRanges | None = None,
+    n: int = 16,
+    seed: int = 0,
+    *,
+    method: str = "sobol",
+    speeds=DEFAULT_SPEEDS,
+    tol: float = 0.02,
+    include_default: bool = True,
+    rejection_speeds=(),
+    rejection_options: dict | None = None,
+    runner=None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    store=None,
+) -> dict:
     """Every candidate of :func:`design` (and the default controller, index 0, if
     ``include_default``) through :func:`candidate_task` on a
     :class:`~linsys.execution.Runner`; rows ranked by distance to :data:`PAPER_TARGETS`.
@@ -378,9 +436,12 @@ def controller_study(ranges: StudyRanges | None = None, n: int = 16, seed: int =
 
     ranges = ranges or StudyRanges()
     candidates = ([{}] if include_default else []) + design(ranges, n, seed, method)
-    base = {"speeds": [float(s) for s in speeds], "tol": float(tol),
-            "rejection_speeds": [float(s) for s in rejection_speeds],
-            "rejection_options": dict(rejection_options or {})}
+    base = {
+        "speeds": [float(s) for s in speeds],
+        "tol": float(tol),
+        "rejection_speeds": [float(s) for s in rejection_speeds],
+        "rejection_options": dict(rejection_options or {}),
+    }
     tasks = [{"index": k, "values": values, **base} for k, values in enumerate(candidates)]
     if store is not None and not isinstance(store, ResultStore):
         store = ResultStore(store)
@@ -393,12 +454,22 @@ def controller_study(ranges: StudyRanges | None = None, n: int = 16, seed: int =
     finally:
         if own:
             runner.close()
-    for k, r in enumerate(rows):        # a stored row keeps the index of the run that made it
+    for k, r in enumerate(rows):  # a stored row keeps the index of the run that made it
         r["index"] = k
     ranked = sorted(rows, key=lambda r: (r["distance"] is None, r["distance"] or 0.0))
-    return {"ranges": ranges.as_dict(), "n": n, "seed": seed, "method": method, "targets": PAPER_TARGETS,
-            "include_default": include_default, **base, "rows": rows, "ranking": [r["index"] for r in ranked],
-            "seconds": time.perf_counter() - start, "runner": runner.kind}
+    return {
+        "ranges": ranges.as_dict(),
+        "n": n,
+        "seed": seed,
+        "method": method,
+        "targets": PAPER_TARGETS,
+        "include_default": include_default,
+        **base,
+        "rows": rows,
+        "ranking": [r["index"] for r in ranked],
+        "seconds": time.perf_counter() - start,
+        "runner": runner.kind,
+    }
 
 
 #: the outcomes :func:`parameter_effects` fits
@@ -441,8 +512,15 @@ def parameter_effects(study: dict) -> dict:
 
 
 # -- command line ----------------------------------------------------------------------------
-_SHORT = {"hip_stiffness": "Kp", "hip_damping": "Kd", "knot_time": "t_k", "knot_share": "a_k",
-          "push_off_range": "range", "swing_ankle_angle": "ankle", "ankle_stiffness": "Ka"}
+_SHORT = {
+    "hip_stiffness": "Kp",
+    "hip_damping": "Kd",
+    "knot_time": "t_k",
+    "knot_share": "a_k",
+    "push_off_range": "range",
+    "swing_ankle_angle": "ankle",
+    "ankle_stiffness": "Ka",
+}
 
 
 def _kinds_text(row) -> str:
@@ -454,8 +532,7 @@ def _kinds_text(row) -> str:
 def format_table(study: dict) -> str:
     """The study as a text table, ranked by distance to the paper's targets."""
     names = list(study["ranges"])
-    head = ["#"] + [_SHORT[n] for n in names] + ["stable range", "edge causes", "optimum", "1/GSN", "modes",
-                                                 "dist"]
+    head = ["#"] + [_SHORT[n] for n in names] + ["stable range", "edge causes", "optimum", "1/GSN", "modes", "dist"]
     if study.get("rejection_speeds"):
         head += ["R^2"]
     lines = [" | ".join(head)]
@@ -467,8 +544,14 @@ def format_table(study: dict) -> str:
             tail = [f"no gait: {r['failure']}"]
         else:
             lo, hi = r["stable_range"]
-            tail = [f"{lo:+.3f} .. {hi:+.3f}", " / ".join(r["edge_causes"]), f"{r['optimum']:+.3f}",
-                    f"{r['max_inverse_gsn_mm']:.3f}", _kinds_text(r), f"{r['distance']:.3f}"]
+            tail = [
+                f"{lo:+.3f} .. {hi:+.3f}",
+                " / ".join(r["edge_causes"]),
+                f"{r['optimum']:+.3f}",
+                f"{r['max_inverse_gsn_mm']:.3f}",
+                _kinds_text(r),
+                f"{r['distance']:.3f}",
+            ]
             if study.get("rejection_speeds"):
                 tail.append("-" if r.get("rejection_r2") is None else f"{r['rejection_r2']:.3f}")
         lines.append(" | ".join([str(k)] + vals + tail))
@@ -497,20 +580,41 @@ def _main(argv=None) -> int:
     from .commands import _positive, _whole, parse_speeds
 
     p = Parser(prog="python -m linsys.controller_study", description=__doc__.split("\n\n")[0])
-    p.add_argument("--candidates", type=_whole("candidates", 0, 100_000), default=16,
-                   help="candidates of the space-filling design (16)")
+    p.add_argument(
+        "--candidates",
+        type=_whole("candidates", 0, 100_000),
+        default=16,
+        help="candidates of the space-filling design (16)",
+    )
     p.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the design (0)")
-    p.add_argument("--range", nargs="*", metavar="NAME=LOW,HIGH", default=(),
-                   help="change explored ranges, e.g. knot_share=0.6,0.8 (names: StudyRanges' fields)")
+    p.add_argument(
+        "--range",
+        nargs="*",
+        metavar="NAME=LOW,HIGH",
+        default=(),
+        help="change explored ranges, e.g. knot_share=0.6,0.8 (names: StudyRanges' fields)",
+    )
     p.add_argument("--method", choices=("sobol", "lhs"), default="sobol")
-    p.add_argument("--speeds", type=parse_speeds, default=np.array(DEFAULT_SPEEDS),
-                   help="the coarse retraction-speed grid (default -1.5:0.3:0.9)")
+    p.add_argument(
+        "--speeds",
+        type=parse_speeds,
+        default=np.array(DEFAULT_SPEEDS),
+        help="the coarse retraction-speed grid (default -1.5:0.3:0.9)",
+    )
     p.add_argument("--tol", type=_positive("tol"), default=0.02, help="resolution of the edges and the optimum (0.02)")
     p.add_argument("--no-default", action="store_true", help="leave out the default controller's row")
-    p.add_argument("--rejection-speeds", type=parse_speeds, default=None,
-                   help="also estimate the actual rejection at these speeds (about 1 s per 80-step trial)")
-    p.add_argument("--trials", type=_whole("trials", 1, 100_000), default=None,
-                   help="actual-rejection trials (the estimator's default)")
+    p.add_argument(
+        "--rejection-speeds",
+        type=parse_speeds,
+        default=None,
+        help="also estimate the actual rejection at these speeds (about 1 s per 80-step trial)",
+    )
+    p.add_argument(
+        "--trials",
+        type=_whole("trials", 1, 100_000),
+        default=None,
+        help="actual-rejection trials (the estimator's default)",
+    )
     p.add_argument("--workers", type=_whole("workers", 0, 1024), default=None, help="local Dask workers")
     p.add_argument("--scheduler", default=None, help="a Dask scheduler address")
     p.add_argument("--out", type=Path, default=None, help="a ResultStore folder; study.json is written there too")
@@ -523,12 +627,20 @@ def _main(argv=None) -> int:
         ranges = StudyRanges(**_parse_ranges(args.range))
     except (TypeError, ValueError) as exc:
         p.error(str(exc))
-    study = controller_study(ranges, n=args.candidates, seed=args.seed, method=args.method, speeds=args.speeds,
-                             tol=args.tol,
-                             include_default=not args.no_default,
-                             rejection_speeds=() if args.rejection_speeds is None else args.rejection_speeds,
-                             rejection_options=options, scheduler=args.scheduler, workers=args.workers,
-                             store=args.out)
+    study = controller_study(
+        ranges,
+        n=args.candidates,
+        seed=args.seed,
+        method=args.method,
+        speeds=args.speeds,
+        tol=args.tol,
+        include_default=not args.no_default,
+        rejection_speeds=() if args.rejection_speeds is None else args.rejection_speeds,
+        rejection_options=options,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        store=args.out,
+    )
     if args.out is not None:
         (args.out / "study.json").write_text(json.dumps(strict(study), indent=1, allow_nan=False))
     if args.json:

@@ -20,6 +20,7 @@ key and a checksum, so that a file from other code, a damaged or an edited one i
 recomputed (with a warning) rather than trusted.  Dask retries a task whose worker
 died (``retries``).
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -117,8 +118,12 @@ class ResultStore:
         except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
             _warn(f"{path} is not a readable result ({type(exc).__name__}); computing it again")
             return None
-        if not (isinstance(record, dict) and set(record) == {"key", "sha256", "result"}
-                and record["key"] == key and record["result"] is not None):
+        if not (
+            isinstance(record, dict)
+            and set(record) == {"key", "sha256", "result"}
+            and record["key"] == key
+            and record["result"] is not None
+        ):
             _warn(f"{path} is not a stored result of task {key}; computing it again")
             return None
         if record["sha256"] != _checksum(record["result"]):
@@ -160,13 +165,15 @@ def check_scheduler(address: str, timeout: float | None = None) -> None:
         try:
             future.result(timeout=timeout + 1.5)
         except (asyncio.TimeoutError, concurrent.futures.TimeoutError, TimeoutError):
-            raise SchedulerUnreachable(f"no Dask scheduler answers at {address!r}: no handshake within "
-                                       f"{timeout:g} s") from None
+            raise SchedulerUnreachable(
+                f"no Dask scheduler answers at {address!r}: no handshake within {timeout:g} s"
+            ) from None
         except (OSError, ValueError, TypeError) as exc:
             raise SchedulerUnreachable(f"no Dask scheduler answers at {address!r}: {exc}") from None
-        except (MemoryError, Exception) as exc:    # a server that speaks another protocol
-            raise SchedulerUnreachable(f"no Dask scheduler answers at {address!r}: it does not speak the Dask "
-                                       f"protocol ({type(exc).__name__})") from None
+        except (MemoryError, Exception) as exc:  # a server that speaks another protocol
+            raise SchedulerUnreachable(
+                f"no Dask scheduler answers at {address!r}: it does not speak the Dask protocol ({type(exc).__name__})"
+            ) from None
 
 
 class _Progress:
@@ -184,8 +191,9 @@ class _Progress:
             width = 30
             filled = int(width * self.done / self.total)
             elapsed = time.perf_counter() - self.start
-            sys.stderr.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] "
-                             f"{self.done}/{self.total}  {elapsed:6.1f} s")
+            sys.stderr.write(
+                f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total}  {elapsed:6.1f} s"
+            )
             if self.done == self.total:
                 sys.stderr.write("\n")
             sys.stderr.flush()
@@ -207,14 +215,15 @@ class Runner:
         Times Dask resubmits a task whose worker failed.
     """
 
-    def __init__(self, scheduler: str | None = None, workers: int | None = None, progress: bool = False,
-                 retries: int = 3):
+    def __init__(
+        self, scheduler: str | None = None, workers: int | None = None, progress: bool = False, retries: int = 3
+    ):
         if workers is not None and (not isinstance(workers, int) or workers < 1):
             raise ValueError(f"workers must be a positive whole number, got {workers!r}")
         self.scheduler, self.workers, self.progress, self.retries = scheduler, workers, progress, retries
         self._client = None
         self._cluster = None
-        self.reused = 0     #: stored results read back instead of computed, over every map
+        self.reused = 0  #: stored results read back instead of computed, over every map
 
     @property
     def kind(self) -> str:
@@ -237,8 +246,9 @@ class Runner:
             except (OSError, TimeoutError, ValueError) as exc:
                 raise SchedulerUnreachable(f"no Dask scheduler answers at {self.scheduler!r}: {exc}") from None
         else:
-            self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                         dashboard_address=":0")   # any free port: 8787 may be taken
+            self._cluster = LocalCluster(
+                n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=":0"
+            )  # any free port: 8787 may be taken
             self._client = Client(self._cluster)
         return self._client
 
@@ -291,8 +301,10 @@ class Runner:
                 else:
                     results[i] = cached
             self.reused += len(items) - len(todo)
-            print(f"{label}: reused {len(items) - len(todo)} of {len(items)} stored results in {store.folder}",
-                  file=sys.stderr)
+            print(
+                f"{label}: reused {len(items) - len(todo)} of {len(items)} stored results in {store.folder}",
+                file=sys.stderr,
+            )
         bar = _Progress(len(items), label, self.progress)
         bar.advance(len(items) - len(todo))
         saved = []
@@ -307,8 +319,10 @@ class Runner:
         def what_was_saved():
             if store is None:
                 return f"{bar.done} of {len(items)} results ({label}) finished, none kept (no result folder)"
-            return (f"{len(saved)} new and {len(items) - len(todo)} reused of {len(items)} results ({label}) are "
-                    f"saved in {store.folder}; a rerun with the same options continues from there")
+            return (
+                f"{len(saved)} new and {len(items) - len(todo)} reused of {len(items)} results ({label}) are "
+                f"saved in {store.folder}; a rerun with the same options continues from there"
+            )
 
         try:
             client = self._connect() if todo else None
@@ -326,8 +340,9 @@ class Runner:
             except Exception as exc:
                 if not _lost_scheduler(exc):
                     raise
-                raise SchedulerLost(f"the Dask cluster ({self.kind}) went away "
-                                    f"({type(exc).__name__}): {what_was_saved()}") from None
+                raise SchedulerLost(
+                    f"the Dask cluster ({self.kind}) went away ({type(exc).__name__}): {what_was_saved()}"
+                ) from None
             return results
         except KeyboardInterrupt:
             raise RunInterrupted(f"interrupted: {what_was_saved()}") from None
@@ -348,5 +363,13 @@ def _lost_scheduler(exc) -> bool:
     from distributed.client import FutureCancelledError
     from distributed.comm.core import CommClosedError
 
-    return isinstance(exc, (FutureCancelledError, CommClosedError, KilledWorker, asyncio.CancelledError,
-                            concurrent.futures.CancelledError))
+    return isinstance(
+        exc,
+        (
+            FutureCancelledError,
+            CommClosedError,
+            KilledWorker,
+            asyncio.CancelledError,
+            concurrent.futures.CancelledError,
+        ),
+    )

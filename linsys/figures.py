@@ -2,6 +2,7 @@
 
 Every function takes results computed elsewhere and only draws them.
 """
+
 from __future__ import annotations
 
 import sys
@@ -32,7 +33,6 @@ def save_figure(fig, path, dpi: int = 120) -> Path:
     return path
 
 
-
 TITLES = {"simple": "Simple point-mass walker", "realistic": "Realistic seven-link walker"}
 
 
@@ -41,8 +41,13 @@ def floquet_figure(sweep, path, model: str = "simple"):
     fig, ax = plt.subplots(figsize=(6, 4))
     _shade(ax, sweep)
     for name, (color, marker) in MODE_STYLE.items():
-        pts = [(s, m.multiplier.real) for s, g in zip(sweep.speeds, sweep.gaits) if g.floquet
-               for m in g.floquet.modes if m.name == name]
+        pts = [
+            (s, m.multiplier.real)
+            for s, g in zip(sweep.speeds, sweep.gaits)
+            if g.floquet
+            for m in g.floquet.modes
+            if m.name == name
+        ]
         if pts:
             x, y = zip(*pts)
             ax.plot(x, y, marker, color=color, ms=3, label=f"'{name}' mode")
@@ -64,8 +69,12 @@ def eigenvector_figure(sweep, path, every: int = 5):
                 continue
             w = g.floquet.mode(name).eigenvector
             style = "-" if g.stable else ":"
-            ax.annotate("", xy=(s + 0.08 * w[0], 0.08 * w[1]), xytext=(s, 0),
-                        arrowprops=dict(arrowstyle="->", linestyle=style, color=MODE_STYLE[name][0]))
+            ax.annotate(
+                "",
+                xy=(s + 0.08 * w[0], 0.08 * w[1]),
+                xytext=(s, 0),
+                arrowprops=dict(arrowstyle="->", linestyle=style, color=MODE_STYLE[name][0]),
+            )
         ax.set_xlim(sweep.speeds[0] - 0.1, sweep.speeds[-1] + 0.1)
         ax.set_ylim(-0.1, 0.1)
         ax.set_title(f"'{name}' mode: arrow = ($\\Delta\\theta^+$, $\\Delta\\dot\\theta^+$)")
@@ -78,8 +87,11 @@ def _sensitivity_figure(sweep, path, attribute, ylabel, title):
     fig, ax = plt.subplots(figsize=(6, 4))
     _shade(ax, sweep)
     for name in ("speed", "totter"):
-        pts = [(s, getattr(g.floquet.mode(name), attribute)) for s, g in zip(sweep.speeds, sweep.gaits)
-               if g.floquet and g.floquet.mode(name) and getattr(g.floquet.mode(name), attribute) is not None]
+        pts = [
+            (s, getattr(g.floquet.mode(name), attribute))
+            for s, g in zip(sweep.speeds, sweep.gaits)
+            if g.floquet and g.floquet.mode(name) and getattr(g.floquet.mode(name), attribute) is not None
+        ]
         if pts:
             x, y = zip(*pts)
             color, marker = MODE_STYLE[name]
@@ -93,15 +105,17 @@ def _sensitivity_figure(sweep, path, attribute, ylabel, title):
 
 def step_time_sensitivity_figure(sweep, path):
     """Fig. 9: dT_norm/dE_eig of both modes."""
-    ax_range = _sensitivity_figure(sweep, path, "step_time_sensitivity", "$dT_{norm}/dE_{eig}$ [1/(Mgl)]",
-                                   "Step-time sensitivity to mode energy")
+    ax_range = _sensitivity_figure(
+        sweep, path, "step_time_sensitivity", "$dT_{norm}/dE_{eig}$ [1/(Mgl)]", "Step-time sensitivity to mode energy"
+    )
     return ax_range
 
 
 def impact_sensitivity_figure(sweep, path):
     """Fig. 10: dE_impact/dE_eig of both modes."""
-    return _sensitivity_figure(sweep, path, "impact_sensitivity", "$dE_{impact}/dE_{eig}$ [-]",
-                               "Impact energy change per unit mode energy")
+    return _sensitivity_figure(
+        sweep, path, "impact_sensitivity", "$dE_{impact}/dE_{eig}$ [-]", "Impact energy change per unit mode energy"
+    )
 
 
 def impulse_figure(responses, path, model: str = "simple"):
@@ -116,8 +130,14 @@ def impulse_figure(responses, path, model: str = "simple"):
         kn = np.arange(len(non.step_time_deviation))
         ax.plot(kn, 100 * non.normalized, "ko", ms=4, label="nonlinear model")
         if non.fall is not None:
-            ax.annotate(f"falls ({non.fall.kind.value}) in step {len(kn)}", (0.97, 0.04),
-                        xycoords="axes fraction", ha="right", fontsize=7, color="tab:red")
+            ax.annotate(
+                f"falls ({non.fall.kind.value}) in step {len(kn)}",
+                (0.97, 0.04),
+                xycoords="axes fraction",
+                ha="right",
+                fontsize=7,
+                color="tab:red",
+            )
         ax.axhline(0, color="k", lw=0.6)
         ax.set_title(f"$\\bar{{\\dot\\phi}}^-$ = {speed:+.1f}")
         ax.set_xlabel("step after the 4 mm step-down")
@@ -135,8 +155,12 @@ def gsn_figure(sweep, path, model: str = "simple"):
     y = [g.inverse_gsn_mm if g.inverse_gsn_mm is not None else 0.0 for g in sweep.gaits]
     ax.plot(x, y, "k.-", lw=1)
     if sweep.optimal_speed is not None:
-        ax.axvline(sweep.optimal_speed, color="tab:green", ls="--",
-                   label=f"optimum {sweep.optimal_speed:+.3f}: {sweep.max_inverse_gsn_mm:.2f} mm")
+        ax.axvline(
+            sweep.optimal_speed,
+            color="tab:green",
+            ls="--",
+            label=f"optimum {sweep.optimal_speed:+.3f}: {sweep.max_inverse_gsn_mm:.2f} mm",
+        )
         ax.legend(fontsize=8)
     ax.set_ylabel("1/GSN [mm]")
     ax.set_title(f"{TITLES[model]}: Gait Sensitivity Norm")
@@ -171,15 +195,29 @@ def rejection_figure(report, path):
         ci = np.array([r["ci_mm"] for r in rows]).T
         # a percentile interval of few trials need not contain the estimate: clip the bars at it
         yerr = [np.clip(actual - ci[0], 0, None), np.clip(ci[1] - actual, 0, None)]
-        criterion = report.get("criterion", "mean-fraction")      # reports made before the criteria had one
-        ax.errorbar(speeds, actual, yerr=yerr, fmt="ko", ms=4, capsize=2,
-                    label=f"actual rejection, {criterion} ({report['trials']} trials x {report['steps']} steps, "
-                          "95 % CI)")
+        criterion = report.get("criterion", "mean-fraction")  # reports made before the criteria had one
+        ax.errorbar(
+            speeds,
+            actual,
+            yerr=yerr,
+            fmt="ko",
+            ms=4,
+            capsize=2,
+            label=f"actual rejection, {criterion} ({report['trials']} trials x {report['steps']} steps, 95 % CI)",
+        )
         # the other readings of the 97.5 %, from the same trials, when the sweep compared them
         others = [name for name in rows[0].get("criteria", {}) if name != criterion]
         for name, marker in zip(others, ("s", "^", "v")):
-            ax.plot(speeds, [r["criteria"][name]["actual_rejection_mm"] for r in rows], marker, color="0.5",
-                    ms=3, ls=":", lw=0.8, label=name)
+            ax.plot(
+                speeds,
+                [r["criteria"][name]["actual_rejection_mm"] for r in rows],
+                marker,
+                color="0.5",
+                ms=3,
+                ls=":",
+                lw=0.8,
+                label=name,
+            )
         ax.plot(speeds, [r["inverse_gsn_mm"] for r in rows], "b-", label="1/GSN")
     r2 = report.get("r2")
     ax.set_title(f"{TITLES[report['model']]}: random floors" + (f" ($R^2$ = {r2:.2f})" if r2 else ""), fontsize=10)
@@ -193,12 +231,19 @@ def walker_of_gait(step_length, step_time, speed):
     """The simple walker with a given nominal step length [l], step time [sqrt(l/g)] and speed."""
     from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 
-    return SimpleWalker(SimpleWalkerParameters(step_length=step_length, froude=step_length / step_time),
-                        retraction_speed=float(speed))
+    return SimpleWalker(
+        SimpleWalkerParameters(step_length=step_length, froude=step_length / step_time), retraction_speed=float(speed)
+    )
 
 
-def make_all(out: Path, quick: bool = False, runner=None, models=("simple", "realistic"),
-             realistic_rejection=False, results: dict | None = None) -> list:
+def make_all(
+    out: Path,
+    quick: bool = False,
+    runner=None,
+    models=("simple", "realistic"),
+    realistic_rejection=False,
+    results: dict | None = None,
+) -> list:
     """Compute and draw the paper's figures of the simulation models.
 
     Simple walker: Figs. 7, 8, 9, 10, 14, 16, 17 and 19 (left).  Realistic walker:
@@ -268,8 +313,15 @@ def _simple_figures(out, quick, runner, results):
     else:
         r_speeds, trials = np.round(np.arange(-0.8, 0.12 + 1e-9, 0.04), 10), 200
     # every reading of the paper's 97.5 %, from the same trials: the report compares them
-    report = rejection_sweep("simple", {}, r_speeds, trials=trials, compare_criteria=True, runner=runner,
-                             store=ResultStore(out / "rejection-tasks"))
+    report = rejection_sweep(
+        "simple",
+        {},
+        r_speeds,
+        trials=trials,
+        compare_criteria=True,
+        runner=runner,
+        store=ResultStore(out / "rejection-tasks"),
+    )
     results["simple_rejection"] = report
     written.append(rejection_figure(report, out / "fig19_rejection_simple.png"))
     return written
@@ -290,22 +342,29 @@ def _realistic_figures(out, quick, runner, with_rejection, results):
     speeds = np.round(np.arange(-1.5, 0.6 + 1e-9, 0.15 if quick else 0.07), 10)
     sweep = retraction_sweep(make, speeds, tol=1e-2 if quick else 2e-3, mapper=mapper)
     results["realistic_sweep"] = sweep
-    written = [floquet_figure(sweep, out / "fig11_floquet_realistic.png", model="realistic"),
-               gsn_figure(sweep, out / "fig18_inverse_gsn_realistic.png", model="realistic")]
+    written = [
+        floquet_figure(sweep, out / "fig11_floquet_realistic.png", model="realistic"),
+        gsn_figure(sweep, out / "fig18_inverse_gsn_realistic.png", model="realistic"),
+    ]
     responses = _responses([(s, make(s)) for s in REALISTIC_RESPONSE_SPEEDS])
     written.append(impulse_figure(responses, out / "fig15_impulse_response_realistic.png", model="realistic"))
     if with_rejection:
         from .execution import ResultStore
         from .rejection import rejection_sweep
 
-        parameters = {"step_length": 0.54, "froude": 0.16, "dt": RealisticSetup.dt}   # as the command line's
+        parameters = {"step_length": 0.54, "froude": 0.16, "dt": RealisticSetup.dt}  # as the command line's
         plan = with_rejection if isinstance(with_rejection, dict) else {}
-        report = rejection_sweep("realistic", parameters,
-                                 plan.get("speeds", parse_speeds(DEFAULT_REJECTION_SPEEDS["realistic"])),
-                                 trials=plan.get("trials", DEFAULT_TRIALS["realistic"]),
-                                 steps=plan.get("steps", DEFAULT_STEPS["realistic"]),
-                                 tolerance_mm=0.02, compare_criteria=plan.get("compare_criteria", False),
-                                 runner=runner, store=ResultStore(out / "rejection-tasks"))
+        report = rejection_sweep(
+            "realistic",
+            parameters,
+            plan.get("speeds", parse_speeds(DEFAULT_REJECTION_SPEEDS["realistic"])),
+            trials=plan.get("trials", DEFAULT_TRIALS["realistic"]),
+            steps=plan.get("steps", DEFAULT_STEPS["realistic"]),
+            tolerance_mm=0.02,
+            compare_criteria=plan.get("compare_criteria", False),
+            runner=runner,
+            store=ResultStore(out / "rejection-tasks"),
+        )
         results["realistic_rejection"] = report
         written.append(rejection_figure(report, out / "fig19_rejection_realistic.png"))
     return written
@@ -321,15 +380,20 @@ def build_parser():
     """The command line's parser (no work done)."""
     from .cli import Parser
 
-    p = Parser(prog="python -m linsys.figures",
-               description="Reproduce the paper's figures of the simulation models: Figs. 7 to 11 "
-                           "and 14 to 19.")
+    p = Parser(
+        prog="python -m linsys.figures",
+        description="Reproduce the paper's figures of the simulation models: Figs. 7 to 11 and 14 to 19.",
+    )
     p.add_argument("--out", type=Path, default=Path("figures"), help="output folder (figures/)")
     p.add_argument("--quick", action="store_true", help="coarser speed grids, 50 trials for Fig. 19 (left)")
-    p.add_argument("--model", choices=("simple", "realistic", "all"), default="all",
-                   help="which walker's figures (default all)")
-    p.add_argument("--realistic-rejection", action="store_true",
-                   help="also Fig. 19 (right): the realistic walker on random floors (about two hours on 2 cores)")
+    p.add_argument(
+        "--model", choices=("simple", "realistic", "all"), default="all", help="which walker's figures (default all)"
+    )
+    p.add_argument(
+        "--realistic-rejection",
+        action="store_true",
+        help="also Fig. 19 (right): the realistic walker on random floors (about two hours on 2 cores)",
+    )
     from .commands import add_execution_options
 
     add_execution_options(p, "default: a local cluster with one worker per CPU")

@@ -17,6 +17,7 @@ For a fixed point ``v*`` with step-map Jacobian ``A``:
   removes all of it, and a mode with zero energy content (the totter mode at
   ``phibar = 0``) has neither sensitivity (``None``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -5,6 +5,7 @@ height, output: step-time deviation over 0.2 T*), computed by python-control.
 Its reciprocal predicts the floor-height disturbance at which a fall becomes
 likely; it is reported in millimetres.
 """
+
 from __future__ import annotations
 
 import math
@@ -41,8 +42,10 @@ def gait_sensitivity_norm(system) -> float:
     P = 0.5 * (P + P.T)
     eigenvalues = np.linalg.eigvalsh(P)
     if eigenvalues.min() < -1e-9 * max(1.0, eigenvalues.max()):
-        raise UnstableGait(f"the controllability Gramian is indefinite (eigenvalue {eigenvalues.min():.3g}) "
-                           f"although the spectral radius is {radius:.4f}")
+        raise UnstableGait(
+            f"the controllability Gramian is indefinite (eigenvalue {eigenvalues.min():.3g}) "
+            f"although the spectral radius is {radius:.4f}"
+        )
     return float(np.sqrt(np.trace(C @ P @ C.T + D @ D.T)))
 
 
@@ -107,6 +110,8 @@ def gsn_estimate(step_time_deviations, step_time: float, floor_step: float) -> f
     weighted by 0.2 of it as the GSN's output is."""
     deviations = np.asarray(step_time_deviations, dtype=float)
     if not (step_time > 0 and floor_step > 0 and len(deviations)):
-        raise ValueError(f"eq. (8) needs deviations, a positive step time and floor step, got {len(deviations)} "
-                         f"deviations, {step_time!r} and {floor_step!r}")
+        raise ValueError(
+            f"eq. (8) needs deviations, a positive step time and floor step, got {len(deviations)} "
+            f"deviations, {step_time!r} and {floor_step!r}"
+        )
     return float(np.sqrt(np.sum((deviations / (0.2 * step_time)) ** 2)) / floor_step)

@@ -3,6 +3,7 @@
 The command line lives in :mod:`linsys.commands`; the norm itself in
 :mod:`linsys.gait_sensitivity`.  Run ``python -m linsys.gsn --help`` for options.
 """
+
 from .gait_sensitivity import gait_sensitivity_norm, gsn_by_sum, inverse_gsn_mm  # noqa: F401
 
 

@@ -5,6 +5,7 @@ nonlinear one walks the full hybrid model from the fixed point over one step of
 ``dh`` and then level floor.  Both are step-time deviations from ``T*`` in model
 time units, ``k = 0`` being the step that meets the disturbance.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -44,16 +45,19 @@ class ImpulseResponse:
         return self.step_time_deviation / self.step_time
 
 
-def linear_impulse_response(system, steps: int = 7, floor_step: float = STEP_DOWN, disturbance: int = 0,
-                            indicator: int = 0) -> ImpulseResponse:
+def linear_impulse_response(
+    system, steps: int = 7, floor_step: float = STEP_DOWN, disturbance: int = 0, indicator: int = 0
+) -> ImpulseResponse:
     """Eq. (6) from a :class:`~linsys.step_to_step.StepToStepSystem`: the response of
     indicator ``indicator`` (the step time by default) to one disturbance ``disturbance``
     of size ``floor_step`` in its unit (the first, the floor height, by default)."""
     if steps < 1:
         raise ValueError(f"steps must be at least 1, got {steps!r}")
     if not (0 <= disturbance < system.B.shape[1] and 0 <= indicator < system.C.shape[0]):
-        raise ValueError(f"disturbance {disturbance} and indicator {indicator} must index the system's "
-                         f"{system.B.shape[1]} disturbances and {system.C.shape[0]} indicators")
+        raise ValueError(
+            f"disturbance {disturbance} and indicator {indicator} must index the system's "
+            f"{system.B.shape[1]} disturbances and {system.C.shape[0]} indicators"
+        )
     out = [float(system.D[indicator, disturbance])]
     x = system.B[:, disturbance].copy()
     for _ in range(steps - 1):

@@ -24,6 +24,7 @@ image lies on.
 ``python -m linsys.mode_structure --model realistic --speeds -1.2,-0.6,0 --json`` prints it
 per speed; ``--control extra_knot=0.45,0.75`` changes the realistic controller.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -59,10 +60,12 @@ class Mode:
     sign_name: str
 
     def as_dict(self) -> dict:
-        return {"multiplier": [self.multiplier.real, self.multiplier.imag], "kind": self.kind,
-                "sign_name": self.sign_name,
-                "eigenvector": {k: ([v.real, v.imag] if isinstance(v, complex) else v)
-                                for k, v in self.components.items()}}
+        return {
+            "multiplier": [self.multiplier.real, self.multiplier.imag],
+            "kind": self.kind,
+            "sign_name": self.sign_name,
+            "eigenvector": {k: ([v.real, v.imag] if isinstance(v, complex) else v) for k, v in self.components.items()},
+        }
 
 
 @dataclass(frozen=True)
@@ -73,11 +76,11 @@ class ModeStructure:
     A: np.ndarray
     singular_values: np.ndarray
     rank: int
-    invariants: np.ndarray          #: c1, c2, ..., cn
-    modes: tuple                    #: largest multiplier first
-    columns: dict                   #: input state -> {output state: dA}
-    zero_columns: tuple             #: inputs the next state does not depend on
-    parallel_columns: tuple         #: (input a, input b, ratio of column a to column b)
+    invariants: np.ndarray  #: c1, c2, ..., cn
+    modes: tuple  #: largest multiplier first
+    columns: dict  #: input state -> {output state: dA}
+    zero_columns: tuple  #: inputs the next state does not depend on
+    parallel_columns: tuple  #: (input a, input b, ratio of column a to column b)
 
     @property
     def multipliers(self) -> np.ndarray:
@@ -91,11 +94,17 @@ class ModeStructure:
         return tuple(m for m in self.modes if m.kind != "near-zero")
 
     def as_dict(self) -> dict:
-        return {"state_names": list(self.state_names), "A": self.A.tolist(),
-                "singular_values": self.singular_values.tolist(), "rank": self.rank,
-                "invariants": self.invariants.tolist(), "modes": [m.as_dict() for m in self.modes],
-                "columns": self.columns, "zero_columns": list(self.zero_columns),
-                "parallel_columns": [list(p) for p in self.parallel_columns]}
+        return {
+            "state_names": list(self.state_names),
+            "A": self.A.tolist(),
+            "singular_values": self.singular_values.tolist(),
+            "rank": self.rank,
+            "invariants": self.invariants.tolist(),
+            "modes": [m.as_dict() for m in self.modes],
+            "columns": self.columns,
+            "zero_columns": list(self.zero_columns),
+            "parallel_columns": [list(p) for p in self.parallel_columns],
+        }
 
 
 def characteristic_invariants(A) -> np.ndarray:
@@ -103,8 +112,12 @@ def characteristic_invariants(A) -> np.ndarray:
     symmetric functions of its eigenvalues (``c1`` the trace, ``cn`` the determinant)."""
     A = np.asarray(A, dtype=float)
     n = len(A)
-    return np.array([sum(np.linalg.det(A[np.ix_(idx, idx)]) for idx in itertools.combinations(range(n), k))
-                     for k in range(1, n + 1)])
+    return np.array(
+        [
+            sum(np.linalg.det(A[np.ix_(idx, idx)]) for idx in itertools.combinations(range(n), k))
+            for k in range(1, n + 1)
+        ]
+    )
 
 
 def _classify(lam: complex, near_zero: float) -> tuple:
@@ -157,8 +170,7 @@ def structure_of(A, names, near_zero: float = NEAR_ZERO) -> ModeStructure:
         if cos > PARALLEL:
             parallel.append((names[i], names[j], float(A[:, i] @ A[:, j] / norms[j] ** 2)))
     columns = {n: {m: float(A[k, j]) for k, m in enumerate(names)} for j, n in enumerate(names)}
-    return ModeStructure(names, A, sv, rank, characteristic_invariants(A), tuple(modes), columns, zero,
-                         tuple(parallel))
+    return ModeStructure(names, A, sv, rank, characteristic_invariants(A), tuple(modes), columns, zero, tuple(parallel))
 
 
 @dataclass(frozen=True)
@@ -179,15 +191,21 @@ class ReducedMap:
         out = {}
         for i, j in itertools.combinations(range(len(self.names)), 2):
             M = self.M
-            out[f"{self.names[i]},{self.names[j]}"] = (float(M[i, i] * M[j, j] - M[i, j] * M[j, i]),
-                                                        float(M[i, j] * M[j, i]))
+            out[f"{self.names[i]},{self.names[j]}"] = (
+                float(M[i, i] * M[j, j] - M[i, j] * M[j, i]),
+                float(M[i, j] * M[j, i]),
+            )
         return out
 
     def as_dict(self) -> dict:
-        return {"names": list(self.names), "M": self.M.tolist(), "residual": self.residual,
-                "eigenvalues": [[z.real, z.imag] for z in np.linalg.eigvals(self.M)],
-                "invariants": characteristic_invariants(self.M).tolist(),
-                "pair_minors": {k: {"minor": m, "loop_gain": g} for k, (m, g) in self.pair_minors().items()}}
+        return {
+            "names": list(self.names),
+            "M": self.M.tolist(),
+            "residual": self.residual,
+            "eigenvalues": [[z.real, z.imag] for z in np.linalg.eigvals(self.M)],
+            "invariants": characteristic_invariants(self.M).tolist(),
+            "pair_minors": {k: {"minor": m, "loop_gain": g} for k, (m, g) in self.pair_minors().items()},
+        }
 
 
 @dataclass(frozen=True)
@@ -210,9 +228,13 @@ class ImagePlane:
         return M[:, 1] / M[:, 0]
 
     def as_dict(self) -> dict:
-        return {"dependent": self.dependent, "coefficients": self.coefficients, "residual": self.residual,
-                "reduced": self.reduced.as_dict(), "row_ratios": self.row_ratios().tolist()
-                if self.reduced.M.shape == (2, 2) else None}
+        return {
+            "dependent": self.dependent,
+            "coefficients": self.coefficients,
+            "residual": self.residual,
+            "reduced": self.reduced.as_dict(),
+            "row_ratios": self.row_ratios().tolist() if self.reduced.M.shape == (2, 2) else None,
+        }
 
 
 def image_plane(reduced: ReducedMap, dependent: int = 0) -> ImagePlane:
@@ -226,8 +248,12 @@ def image_plane(reduced: ReducedMap, dependent: int = 0) -> ImagePlane:
     # z_dep = c . z_others on the plane: the map on z_others
     R = M[np.ix_(others, others)] + np.outer(M[others, dependent], coefficients)
     names = tuple(reduced.names[j] for j in others)
-    return ImagePlane(reduced.names[dependent], {n: float(c) for n, c in zip(names, coefficients)}, residual,
-                      ReducedMap(R, names, residual))
+    return ImagePlane(
+        reduced.names[dependent],
+        {n: float(c) for n, c in zip(names, coefficients)},
+        residual,
+        ReducedMap(R, names, residual),
+    )
 
 
 def in_coordinates(A, F, names) -> ReducedMap:
@@ -254,8 +280,9 @@ def _parse_control(items) -> dict:
     return out
 
 
-def analyse_speed(model: str, speed: float, control: dict | None = None, swing_start: bool = False,
-                  near_zero: float = NEAR_ZERO) -> dict:
+def analyse_speed(
+    model: str, speed: float, control: dict | None = None, swing_start: bool = False, near_zero: float = NEAR_ZERO
+) -> dict:
     """The mode structure of ``model`` at one retraction speed, as a JSON-ready dict
     (``control``: realistic controller changes; ``swing_start``: add the realistic map in
     swing-start energy, stance angle and time)."""
@@ -278,8 +305,7 @@ def analyse_speed(model: str, speed: float, control: dict | None = None, swing_s
     except (GaitDesignFailed, FixedPointNotFound) as exc:
         return {"speed": speed, "failure": exc.reason}
     structure = mode_structure(walker, fp, near_zero)
-    out = {"speed": speed, "fixed_point": dict(zip(walker.state_names, fp.state.tolist())),
-           **structure.as_dict()}
+    out = {"speed": speed, "fixed_point": dict(zip(walker.state_names, fp.state.tolist())), **structure.as_dict()}
     if swing_start and model == "realistic":
         from symbolic.realistic_probe import (
             REDUCED,
@@ -290,7 +316,7 @@ def analyse_speed(model: str, speed: float, control: dict | None = None, swing_s
 
         rows = [SWING_START_NAMES.index(n) for n in REDUCED]
         F = swing_start_jacobian(walker, fp.state)[rows]
-        F[REDUCED.index("swing_start_time")] /= walker.nominal_step_time            # the time in T*
+        F[REDUCED.index("swing_start_time")] /= walker.nominal_step_time  # the time in T*
         reduced = in_coordinates(structure.A, F, REDUCED_LABELS)
         out["swing_start_map"] = reduced.as_dict()
         out["swing_start_plane"] = image_plane(reduced, 0).as_dict()
@@ -303,8 +329,11 @@ def _print_text(result: dict, out=sys.stdout):
         print(f"speed {s:+.3f}: no gait ({result['failure']})", file=out)
         return
     names = result["state_names"]
-    print(f"speed {s:+.3f}: rank {result['rank']}, singular values "
-          + " ".join(f"{x:.4g}" for x in result["singular_values"]), file=out)
+    print(
+        f"speed {s:+.3f}: rank {result['rank']}, singular values "
+        + " ".join(f"{x:.4g}" for x in result["singular_values"]),
+        file=out,
+    )
     print("   invariants c1..cn " + " ".join(f"{x:+.4g}" for x in result["invariants"]), file=out)
     for m in result["modes"]:
         re, im = m["multiplier"]
@@ -322,8 +351,11 @@ def _print_text(result: dict, out=sys.stdout):
         print(f"   map in {', '.join(red['names'])} (residual {red['residual']:.1e}):", file=out)
         for row in red["M"]:
             print("      " + " ".join(f"{x:+8.4f}" for x in row), file=out)
-        print("   pair minors (sum c2) and loop gains: " + "; ".join(
-            f"{k}: {v['minor']:+.4f} (loop {v['loop_gain']:+.4f})" for k, v in red["pair_minors"].items()), file=out)
+        print(
+            "   pair minors (sum c2) and loop gains: "
+            + "; ".join(f"{k}: {v['minor']:+.4f} (loop {v['loop_gain']:+.4f})" for k, v in red["pair_minors"].items()),
+            file=out,
+        )
         plane = result["swing_start_plane"]
         terms = " + ".join(f"{c:+.3f} {n}" for n, c in plane["coefficients"].items())
         miss = plane["residual"]
@@ -331,8 +363,10 @@ def _print_text(result: dict, out=sys.stdout):
         for row in plane["reduced"]["M"]:
             print("      " + " ".join(f"{x:+8.4f}" for x in row), file=out)
         if plane["row_ratios"] is not None:
-            print("   row ratios (equal: one combination read) " + " ".join(f"{x:+.4f}" for x in plane["row_ratios"]),
-                  file=out)
+            print(
+                "   row ratios (equal: one combination read) " + " ".join(f"{x:+.4f}" for x in plane["row_ratios"]),
+                file=out,
+            )
 
 
 def main(argv=None) -> int:
@@ -347,22 +381,36 @@ def _main(argv=None) -> int:
 
     p = Parser(prog="python -m linsys.mode_structure", description=__doc__.split("\n\n")[0])
     p.add_argument("--model", choices=("simple", "realistic"), default="realistic")
-    p.add_argument("--speeds", type=parse_speeds, default=parse_speeds("-1.2,-0.9,-0.6,-0.3,0,0.3"),
-                   help="normalized retraction speeds: a comma list or START:STOP:STEP")
-    p.add_argument("--control", nargs="*", metavar="FIELD=VALUE",
-                   help="realistic controller changes, e.g. extra_knot=0.45,0.75 hip_gains=150,8")
-    p.add_argument("--swing-start", action="store_true",
-                   help="realistic: also the map in swing-start time, energy and stance angle")
-    p.add_argument("--near-zero", type=_finite("near-zero", positive=True), default=NEAR_ZERO,
-                   help="|multiplier| below which a mode is near-zero")
+    p.add_argument(
+        "--speeds",
+        type=parse_speeds,
+        default=parse_speeds("-1.2,-0.9,-0.6,-0.3,0,0.3"),
+        help="normalized retraction speeds: a comma list or START:STOP:STEP",
+    )
+    p.add_argument(
+        "--control",
+        nargs="*",
+        metavar="FIELD=VALUE",
+        help="realistic controller changes, e.g. extra_knot=0.45,0.75 hip_gains=150,8",
+    )
+    p.add_argument(
+        "--swing-start",
+        action="store_true",
+        help="realistic: also the map in swing-start time, energy and stance angle",
+    )
+    p.add_argument(
+        "--near-zero",
+        type=_finite("near-zero", positive=True),
+        default=NEAR_ZERO,
+        help="|multiplier| below which a mode is near-zero",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     args = p.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     try:
         control = _parse_control(args.control)
     except (argparse.ArgumentTypeError, ValueError) as exc:
         p.error(str(exc))
-    results = [analyse_speed(args.model, float(s), control, args.swing_start, args.near_zero)
-               for s in args.speeds]
+    results = [analyse_speed(args.model, float(s), control, args.swing_start, args.near_zero) for s in args.speeds]
     if args.json:
         dump_json({"model": args.model, "control": control, "speeds": results}, indent=1)
     else:

@@ -26,6 +26,7 @@ Newton iteration with its derivative ``(I - A)^-1 dF/dp dp/dtheta``, and the GSN
 weights move with the nominal indicators (0.2 T*).  Every derivative is CasADi's; the
 tests check them against central differences of the whole chain.
 """
+
 from __future__ import annotations
 
 import math
@@ -42,8 +43,15 @@ from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 from symbolic.spring_swing_walker import SpringSwingParameters, SpringSwingWalker
 
 from .gait_sensitivity import UnstableGait, gsn_gradient
-from .step_to_step import (PAPER_DISTURBANCES, PAPER_INDICATORS, StepToStepSystem, length_scales,
-                           parse_disturbances, parse_indicators, system_matrices)
+from .step_to_step import (
+    PAPER_DISTURBANCES,
+    PAPER_INDICATORS,
+    StepToStepSystem,
+    length_scales,
+    parse_disturbances,
+    parse_indicators,
+    system_matrices,
+)
 
 #: name -> (default bounds, what it is)
 DESIGN_PARAMETERS = {
@@ -54,8 +62,10 @@ DESIGN_PARAMETERS = {
     "step_time": ((2.0, 5.0), "nominal step time [sqrt(l/g)] (simple)"),
 }
 #: the design parameters of each model
-MODEL_PARAMETERS = {"simple": ("retraction_speed", "push_off_gain", "step_length", "step_time"),
-                    "spring": ("hip_stiffness", "push_off_gain")}
+MODEL_PARAMETERS = {
+    "simple": ("retraction_speed", "push_off_gain", "step_length", "step_time"),
+    "spring": ("hip_stiffness", "push_off_gain"),
+}
 
 
 class DesignError(ValueError):
@@ -94,7 +104,7 @@ class SimpleDesign:
         p = walker._p.copy()
         nominal = walker.nominal
         speed = walker.parameters.retraction_speed
-        for name, value in values.items():      # the gait-keeping parameters, without a new design
+        for name, value in values.items():  # the gait-keeping parameters, without a new design
             if name == "retraction_speed":
                 p[self.RATE] = nominal.interleg_angle / nominal.step_time * value
                 speed = value
@@ -111,29 +121,30 @@ class SimpleDesign:
                 elif name == "push_off_gain":
                     dp[self.GAIN, j] = 1.0
                 elif name == "step_length":
-                    d_phi = -1.0 / math.cos(nominal.fixed_point[0])      # phi* = -2 asin(L/2)
+                    d_phi = -1.0 / math.cos(nominal.fixed_point[0])  # phi* = -2 asin(L/2)
                     dp[self.PHI_STAR, j] = d_phi
                     dp[self.RATE, j] = speed / T * d_phi
-                else:   # step_time
+                else:  # step_time
                     dp[self.T_STAR, j] = 1.0
                     dp[self.T_KNOT, j] = walker.parameters.knot_fraction
-                    dp[self.RATE, j] = -speed * phi / T ** 2
+                    dp[self.RATE, j] = -speed * phi / T**2
                 if name in moving:
                     dp[:, j] = self._design_response(J, index, y, dp[:, j], 1.0 if name == "step_time" else 0.0)
             return dp
+
         return walker, p, jacobian, (walker.nominal_design_evaluations if moving else 0)
 
     def _design_response(self, J, index, y, explicit, step_time_change):
         """``explicit`` plus the changes of E0 and K* that keep the design conditions."""
         n_v = 2
         nxt = index["next_state"]
-        A, F_p = J[nxt, :n_v], J[nxt, n_v + 1:]
-        T_v, T_p = J[index["step_time"]][0, :n_v], J[index["step_time"]][0, n_v + 1:]
+        A, F_p = J[nxt, :n_v], J[nxt, n_v + 1 :]
+        T_v, T_p = J[index["step_time"]][0, :n_v], J[index["step_time"]][0, n_v + 1 :]
         rate = J[index["stance_rate"]][0]
         loss = J[index["impact_energy_loss"]][0]
         stance_rate = float(y[index["stance_rate"]][0])
         K_v = stance_rate * rate[:n_v] - loss[:n_v]
-        K_p = stance_rate * rate[n_v + 1:] - loss[n_v + 1:]
+        K_p = stance_rate * rate[n_v + 1 :] - loss[n_v + 1 :]
         resolvent = np.linalg.inv(np.eye(n_v) - A)
 
         def conditions(dp):
@@ -143,7 +154,7 @@ class SimpleDesign:
         unit = np.zeros((len(explicit), 2))
         unit[self.E0, 0] = unit[self.K_STAR, 1] = 1.0
         base = conditions(explicit)
-        M = np.column_stack([conditions(explicit + unit[:, k]) - base for k in range(2)])   # linear: exact
+        M = np.column_stack([conditions(explicit + unit[:, k]) - base for k in range(2)])  # linear: exact
         ab = np.linalg.solve(M, np.array([step_time_change, 0.0]) - base)
         return explicit + unit @ ab
 
@@ -173,9 +184,10 @@ class SpringDesign:
             for j, name in enumerate(names):
                 if name == "hip_stiffness":
                     dp[2, j], dp[3, j] = 1.0, -dT_dkappa / dT_drest
-                else:   # the gain enters as it is; the nominal gait does not move with it
+                else:  # the gain enters as it is; the nominal gait does not move with it
                     dp[4, j] = 1.0
             return dp
+
         return walker, p, jacobian, walker.design_evaluations
 
 
@@ -188,11 +200,11 @@ class Evaluation:
 
     values: np.ndarray
     inverse_gsn_mm: float
-    gradient: np.ndarray          #: d(1/GSN [mm]) / d parameters
+    gradient: np.ndarray  #: d(1/GSN [mm]) / d parameters
     multipliers: np.ndarray
     radius: float
     radius_gradient: np.ndarray
-    residual: float               #: the fixed point's residual
+    residual: float  #: the fixed point's residual
 
 
 @dataclass
@@ -233,16 +245,24 @@ class DesignOptimum:
 class DesignProblem:
     """1/GSN of a walker model as a function of chosen design parameters."""
 
-    def __init__(self, parameters=None, names=("retraction_speed",), disturbances=PAPER_DISTURBANCES,
-                 indicators=PAPER_INDICATORS, model: str = "simple"):
+    def __init__(
+        self,
+        parameters=None,
+        names=("retraction_speed",),
+        disturbances=PAPER_DISTURBANCES,
+        indicators=PAPER_INDICATORS,
+        model: str = "simple",
+    ):
         if model not in DESIGNS:
             raise DesignError(f"unknown model {model!r} for the optimizer; choose from {', '.join(DESIGNS)}")
         if not names:
             raise DesignError("choose at least one design parameter")
         for n in names:
             if n not in MODEL_PARAMETERS[model]:
-                raise DesignError(f"unknown design parameter {n!r} for the {model} model; choose from "
-                                  f"{', '.join(MODEL_PARAMETERS[model])}")
+                raise DesignError(
+                    f"unknown design parameter {n!r} for the {model} model; choose from "
+                    f"{', '.join(MODEL_PARAMETERS[model])}"
+                )
         self.names = tuple(names)
         self.design = DESIGNS[model](parameters)
         self.base = self.design.base
@@ -270,7 +290,7 @@ class DesignProblem:
         S = self.sensitivity
         n_v, nxt = S.n_v, S.index["next_state"]
         residual = math.inf
-        for _ in range(8):   # Newton on the fixed point with the exact Jacobian
+        for _ in range(8):  # Newton on the fixed point with the exact Jacobian
             raw = self.base._map.evaluate(v, 0.0, p, T, jacobian=False)
             self.step_map_evaluations += 1
             T = raw.step_time
@@ -296,12 +316,19 @@ class DesignProblem:
         derivatives = []
         for k in range(len(self.names)):
             # d v* / d design: (I - A)^-1 dF/dp dp/dtheta (zero where the nominal gait stays)
-            dvk = np.linalg.solve(np.eye(n_v) - A, J[nxt, n_v + 1:] @ dp[:, k])
+            dvk = np.linalg.solve(np.eye(n_v) - A, J[nxt, n_v + 1 :] @ dp[:, k])
             dJ = H[:, :, :n_v] @ dvk + H[:, :, n_v:] @ dp[:, k]
             dA, dB, dC, dD = self._matrices(v, J, dJ, dvk)
             # the weights move with the nominal indicators (0.2 T*, ...): d(C/s) = (dC - C ds/s)/s
-            d_nominal = np.array([(J[S.index[ind.name]][0, :n_v] @ dvk + J[S.index[ind.name]][0, n_v + 1:] @ dp[:, k])
-                                  for ind in self.indicators]) * self._scale
+            d_nominal = (
+                np.array(
+                    [
+                        (J[S.index[ind.name]][0, :n_v] @ dvk + J[S.index[ind.name]][0, n_v + 1 :] @ dp[:, k])
+                        for ind in self.indicators
+                    ]
+                )
+                * self._scale
+            )
             relative = (d_nominal / nominal)[:, None]
             derivatives.append((dA, dB, dC - system.C * relative, dD - system.D * relative))
         multipliers = np.linalg.eigvals(A)
@@ -310,11 +337,12 @@ class DesignProblem:
         try:
             gsn, gsn_grad = gsn_gradient(system, derivatives)
             inverse = 1000.0 / gsn
-            gradient = -1000.0 * gsn_grad / gsn ** 2
+            gradient = -1000.0 * gsn_grad / gsn**2
         except UnstableGait:
             inverse, gradient = 0.0, np.zeros(len(self.names))
-        out = Evaluation(np.asarray(values, float).copy(), inverse, gradient, multipliers, radius, radius_gradient,
-                         residual)
+        out = Evaluation(
+            np.asarray(values, float).copy(), inverse, gradient, multipliers, radius, radius_gradient, residual
+        )
         self._cache[key] = out
         return out
 
@@ -329,8 +357,14 @@ class DesignProblem:
 
         def assemble(jac, direction):
             # the (state, floor height) columns of the next state and of each indicator
-            return system_matrices(jac[nxt, :n_v + 1], [jac[r, :n_v + 1] for r in rows], self.disturbances,
-                                   self.indicators, self.base.length_unit, direction)
+            return system_matrices(
+                jac[nxt, : n_v + 1],
+                [jac[r, : n_v + 1] for r in rows],
+                self.disturbances,
+                self.indicators,
+                self.base.length_unit,
+                direction,
+            )
 
         matrices = assemble(dJ, G)
         if dv is None or not hip:
@@ -338,9 +372,16 @@ class DesignProblem:
         # d(A G) = dA G + A dG: G moves with v*, its derivative by central differences of
         # the analytic direction
         eps = 1e-7
-        dG = np.column_stack([(self.base.hip_impulse_direction(v + eps * e) -
-                               self.base.hip_impulse_direction(v - eps * e)) / (2 * eps)
-                              for e in np.eye(n_v)]) @ dv
+        dG = (
+            np.column_stack(
+                [
+                    (self.base.hip_impulse_direction(v + eps * e) - self.base.hip_impulse_direction(v - eps * e))
+                    / (2 * eps)
+                    for e in np.eye(n_v)
+                ]
+            )
+            @ dv
+        )
         _, B_extra, _, D_extra = assemble(J, dG)
         hip_columns = np.array([d.name == "hip_impulse" for d in self.disturbances])
         A, B, C, D = matrices
@@ -350,23 +391,34 @@ class DesignProblem:
         A, B, C, D = self._matrices(v, J, J, None)
         S = self.sensitivity
         nominal = tuple(float(y[S.index[ind.name]][0]) * k for ind, k in zip(self.indicators, self._scale))
-        return StepToStepSystem(A, B, C, D, step_time=step_time,
-                                disturbances=self.disturbances, indicators=self.indicators, nominal=nominal)
+        return StepToStepSystem(
+            A, B, C, D, step_time=step_time, disturbances=self.disturbances, indicators=self.indicators, nominal=nominal
+        )
 
     @staticmethod
     def _radius_gradient(A, dAs) -> np.ndarray:
         """d max|lambda| / d design, from the dominant multiplier's left and right eigenvectors."""
         lam, right = np.linalg.eig(A)
         k = int(np.argmax(np.abs(lam)))
-        left = np.linalg.inv(right)[k]          # row: left eigenvector with left @ right[:, k] = 1
+        left = np.linalg.inv(right)[k]  # row: left eigenvector with left @ right[:, k] = 1
         if abs(lam[k]) == 0:
             return np.zeros(len(dAs))
         return np.array([float(np.real(np.conj(lam[k]) * (left @ dA @ right[:, k])) / abs(lam[k])) for dA in dAs])
 
 
-def optimize_design(parameters=None, names=("retraction_speed",), start=None, bounds=None, margin: float = 0.05,
-                    disturbances=PAPER_DISTURBANCES, indicators=PAPER_INDICATORS, max_iterations: int = 40,
-                    model: str = "simple", objective: str = "gsn", calibration=None) -> DesignOptimum:
+def optimize_design(
+    parameters=None,
+    names=("retraction_speed",),
+    start=None,
+    bounds=None,
+    margin: float = 0.05,
+    disturbances=PAPER_DISTURBANCES,
+    indicators=PAPER_INDICATORS,
+    max_iterations: int = 40,
+    model: str = "simple",
+    objective: str = "gsn",
+    calibration=None,
+) -> DesignOptimum:
     """Maximize 1/GSN of a walker over the design parameters ``names``.
 
     Parameters
@@ -396,7 +448,7 @@ def optimize_design(parameters=None, names=("retraction_speed",), start=None, bo
         raise DesignError(f"margin must lie in [0, 1), got {margin!r}")
     if not (isinstance(max_iterations, int) and max_iterations >= 1):
         raise DesignError(f"max_iterations must be a whole number of at least 1, got {max_iterations!r}")
-    kind = objective        # (the name is taken below by SLSQP's objective function)
+    kind = objective  # (the name is taken below by SLSQP's objective function)
     if objective == "gsn":
         problem = DesignProblem(parameters, names, disturbances, indicators, model)
     elif objective == "calibrated":
@@ -437,9 +489,15 @@ def optimize_design(parameters=None, names=("retraction_speed",), start=None, bo
     def stability_gradient(x):
         return -problem.evaluate(x).radius_gradient
 
-    result = minimize(objective, x0, jac=True, method="SLSQP", bounds=[box[n] for n in problem.names],
-                      constraints=[{"type": "ineq", "fun": stability, "jac": stability_gradient}],
-                      options={"maxiter": max_iterations, "ftol": 1e-12})
+    result = minimize(
+        objective,
+        x0,
+        jac=True,
+        method="SLSQP",
+        bounds=[box[n] for n in problem.names],
+        constraints=[{"type": "ineq", "fun": stability, "jac": stability_gradient}],
+        options={"maxiter": max_iterations, "ftol": 1e-12},
+    )
     best = problem.evaluate(result.x)
     # first-order optimality: the gradient less its part along the active constraints'
     # normals (bounds at their limits, the margin when the multipliers sit on it)
@@ -454,11 +512,19 @@ def optimize_design(parameters=None, names=("retraction_speed",), start=None, bo
         grad = grad - N @ np.linalg.lstsq(N, grad, rcond=None)[0]
     return DesignOptimum(
         parameters={n: float(a) for n, a in zip(problem.names, result.x)},
-        inverse_gsn_mm=best.inverse_gsn_mm, gradient_norm=float(np.linalg.norm(grad)),
+        inverse_gsn_mm=best.inverse_gsn_mm,
+        gradient_norm=float(np.linalg.norm(grad)),
         multipliers=[[float(z.real), float(z.imag)] for z in best.multipliers],
-        jacobian_evaluations=problem.jacobian_evaluations, step_map_evaluations=problem.step_map_evaluations,
-        success=bool(result.success), message=str(result.message), seconds=time.perf_counter() - t0,
-        bounds=box, margin=margin, history=history, objective=kind)
+        jacobian_evaluations=problem.jacobian_evaluations,
+        step_map_evaluations=problem.step_map_evaluations,
+        success=bool(result.success),
+        message=str(result.message),
+        seconds=time.perf_counter() - t0,
+        bounds=box,
+        margin=margin,
+        history=history,
+        objective=kind,
+    )
 
 
 def _parse_values(text: str) -> dict:
@@ -486,27 +552,50 @@ def build_parser():
     from .commands import _finite, _whole
 
     parser = Parser(prog="python -m linsys.optimize", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--model", choices=tuple(DESIGNS), default="simple",
-                        help="simple (prescribed swing leg) or spring (a sprung swing leg) (simple)")
-    parser.add_argument("--parameters", default=None,
-                        help="design parameters, comma-separated: retraction_speed, push_off_gain (simple); "
-                             "hip_stiffness, push_off_gain (spring) (default: the first)")
+    parser.add_argument(
+        "--model",
+        choices=tuple(DESIGNS),
+        default="simple",
+        help="simple (prescribed swing leg) or spring (a sprung swing leg) (simple)",
+    )
+    parser.add_argument(
+        "--parameters",
+        default=None,
+        help="design parameters, comma-separated: retraction_speed, push_off_gain (simple); "
+        "hip_stiffness, push_off_gain (spring) (default: the first)",
+    )
     parser.add_argument("--start", default="", help="start values NAME=VALUE,... (default: the walker's)")
     parser.add_argument("--bounds", default="", help="bounds NAME=LOW:HIGH,... (defaults per parameter)")
-    parser.add_argument("--margin", type=_finite("margin"), default=0.05,
-                        help="stability margin on the multipliers (0.05)")
+    parser.add_argument(
+        "--margin", type=_finite("margin"), default=0.05, help="stability margin on the multipliers (0.05)"
+    )
     parser.add_argument("--disturbances", default="floor_height", help="NAME[:SCALE],... (floor_height, hip_impulse)")
     parser.add_argument("--indicators", default="step_time", help="NAME[:FAILURE],... (step_time, step_length)")
-    parser.add_argument("--set", default="",
-                        help="walker parameters NAME=VALUE,... (for example push_off_maximum=0.02)")
-    parser.add_argument("--compare-sweep", type=_whole("compare-sweep", 0, 100_000), default=0, metavar="N",
-                        help="also sweep the first parameter over N values between its bounds (the others at "
-                             "the optimum) and report the sweep's best")
-    parser.add_argument("--figure", type=Path, default=None, metavar="PNG",
-                        help="two design parameters: draw 1/GSN over their bounds with the optimizer's path")
-    parser.add_argument("--objective", choices=("gsn", "calibrated"), default="gsn",
-                        help="gsn: maximize 1/GSN; calibrated: the calibrated prediction of linsys.calibrated_gsn, "
-                             "its thresholds calibrated at the start design and recalibrated at each optimum (gsn)")
+    parser.add_argument(
+        "--set", default="", help="walker parameters NAME=VALUE,... (for example push_off_maximum=0.02)"
+    )
+    parser.add_argument(
+        "--compare-sweep",
+        type=_whole("compare-sweep", 0, 100_000),
+        default=0,
+        metavar="N",
+        help="also sweep the first parameter over N values between its bounds (the others at "
+        "the optimum) and report the sweep's best",
+    )
+    parser.add_argument(
+        "--figure",
+        type=Path,
+        default=None,
+        metavar="PNG",
+        help="two design parameters: draw 1/GSN over their bounds with the optimizer's path",
+    )
+    parser.add_argument(
+        "--objective",
+        choices=("gsn", "calibrated"),
+        default="gsn",
+        help="gsn: maximize 1/GSN; calibrated: the calibrated prediction of linsys.calibrated_gsn, "
+        "its thresholds calibrated at the start design and recalibrated at each optimum (gsn)",
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     return parser
 
@@ -521,8 +610,7 @@ def _main(argv=None) -> int:
     if args.objective == "calibrated":
         return _calibrated_main(parser, args)
     try:
-        names = tuple(n.strip() for n in (args.parameters or MODEL_PARAMETERS[args.model][0]).split(",")
-                      if n.strip())
+        names = tuple(n.strip() for n in (args.parameters or MODEL_PARAMETERS[args.model][0]).split(",") if n.strip())
         if args.figure is not None and len(names) != 2:
             raise DesignError(f"--figure draws two design parameters, got {len(names)}: {', '.join(names)}")
         bounds = {}
@@ -534,21 +622,43 @@ def _main(argv=None) -> int:
             except ValueError:
                 raise DesignError(f"expected NAME=LOW:HIGH with numbers, got {item!r}") from None
         walker_parameters = (SimpleWalkerParameters if args.model == "simple" else SpringSwingParameters)(
-            **_parse_values(args.set))
-        optimum = optimize_design(walker_parameters, names, _parse_values(args.start), bounds, args.margin,
-                                  parse_disturbances(args.disturbances), parse_indicators(args.indicators),
-                                  model=args.model)
+            **_parse_values(args.set)
+        )
+        optimum = optimize_design(
+            walker_parameters,
+            names,
+            _parse_values(args.start),
+            bounds,
+            args.margin,
+            parse_disturbances(args.disturbances),
+            parse_indicators(args.indicators),
+            model=args.model,
+        )
     except (ValueError, TypeError) as exc:
         parser.error(str(exc))
     report = asdict(optimum)
     if args.figure is not None:
-        report["figure"] = str(design_figure(walker_parameters, optimum, names, args.figure,
-                                             parse_disturbances(args.disturbances), parse_indicators(args.indicators),
-                                             args.model))
+        report["figure"] = str(
+            design_figure(
+                walker_parameters,
+                optimum,
+                names,
+                args.figure,
+                parse_disturbances(args.disturbances),
+                parse_indicators(args.indicators),
+                args.model,
+            )
+        )
     if args.compare_sweep:
-        report["sweep"] = compare_sweep(walker_parameters, optimum, names, args.compare_sweep,
-                                        parse_disturbances(args.disturbances), parse_indicators(args.indicators),
-                                        args.model)
+        report["sweep"] = compare_sweep(
+            walker_parameters,
+            optimum,
+            names,
+            args.compare_sweep,
+            parse_disturbances(args.disturbances),
+            parse_indicators(args.indicators),
+            args.model,
+        )
     if args.json:
         dump_json(report, indent=2)
         return 0
@@ -558,13 +668,17 @@ def _main(argv=None) -> int:
     print(f"  1/GSN              {optimum.inverse_gsn_mm:.4f} mm")
     print(f"  gradient norm      {optimum.gradient_norm:.2e} mm per unit")
     print("  multipliers        " + ", ".join(f"{complex(*m):.4f}" for m in optimum.multipliers))
-    print(f"  evaluations        {optimum.jacobian_evaluations} step-map Jacobians, "
-          f"{optimum.step_map_evaluations} step maps, {optimum.seconds:.2f} s")
+    print(
+        f"  evaluations        {optimum.jacobian_evaluations} step-map Jacobians, "
+        f"{optimum.step_map_evaluations} step maps, {optimum.seconds:.2f} s"
+    )
     print(f"  converged          {optimum.success} ({optimum.message})")
     if args.compare_sweep:
         s = report["sweep"]
-        print(f"the sweep it replaces: {s['points']} values of {names[0]}, best {s['best_value']:+.5f} with "
-              f"1/GSN {s['best_inverse_gsn_mm']:.4f} mm, {s['jacobian_evaluations']} Jacobians")
+        print(
+            f"the sweep it replaces: {s['points']} values of {names[0]}, best {s['best_value']:+.5f} with "
+            f"1/GSN {s['best_inverse_gsn_mm']:.4f} mm, {s['jacobian_evaluations']} Jacobians"
+        )
     return 0
 
 
@@ -573,8 +687,9 @@ def _calibrated_main(parser, args) -> int:
     from .calibrated_gsn import optimize_calibrated
     from .cli import dump_json
 
-    if args.model != "simple" or (args.parameters and set(n.strip() for n in args.parameters.split(","))
-                                  != {"retraction_speed", "push_off_gain"}):
+    if args.model != "simple" or (
+        args.parameters and set(n.strip() for n in args.parameters.split(",")) != {"retraction_speed", "push_off_gain"}
+    ):
         parser.error("--objective calibrated optimizes the simple walker over retraction_speed,push_off_gain")
     try:
         bounds = {}
@@ -582,26 +697,41 @@ def _calibrated_main(parser, args) -> int:
             name, _, rng = item.partition("=")
             low, _, high = rng.partition(":")
             bounds[name.strip()] = (float(low), float(high))
-        result = optimize_calibrated(start=_parse_values(args.start) or None, bounds=bounds or None,
-                                     margin=args.margin, parameters=_parse_values(args.set) or None)
+        result = optimize_calibrated(
+            start=_parse_values(args.start) or None,
+            bounds=bounds or None,
+            margin=args.margin,
+            parameters=_parse_values(args.set) or None,
+        )
     except (ValueError, TypeError) as exc:
         parser.error(str(exc))
     if args.json:
         dump_json(asdict(result), indent=2)
         return 0
-    print(f"optimum of the calibrated prediction over retraction_speed, push_off_gain "
-          f"({len(result.rounds)} calibration rounds, {result.seconds:.1f} s):")
+    print(
+        f"optimum of the calibrated prediction over retraction_speed, push_off_gain "
+        f"({len(result.rounds)} calibration rounds, {result.seconds:.1f} s):"
+    )
     for n, v in result.parameters.items():
         print(f"  {n:<18} {v:+.5f}")
     print(f"  predicted          {result.predicted_mm:.4f} mm")
-    for mode, t, r in zip(result.calibration["modes"], result.calibration["thresholds"],
-                          result.calibration["relative"]):
+    for mode, t, r in zip(
+        result.calibration["modes"], result.calibration["thresholds"], result.calibration["relative"]
+    ):
         print(f"  threshold {mode['name']:<9}{mode['indicator']:>18} {t:.5g} ({r:.3f} of nominal)")
     return 0
 
 
-def design_figure(parameters, optimum: DesignOptimum, names, path: Path, disturbances=PAPER_DISTURBANCES,
-                  indicators=PAPER_INDICATORS, model: str = "simple", points: int = 41) -> Path:
+def design_figure(
+    parameters,
+    optimum: DesignOptimum,
+    names,
+    path: Path,
+    disturbances=PAPER_DISTURBANCES,
+    indicators=PAPER_INDICATORS,
+    model: str = "simple",
+    points: int = 41,
+) -> Path:
     """1/GSN over the bounds of two design parameters (0 where unstable), the stability
     margin's contour and the optimizer's path."""
     import matplotlib
@@ -627,8 +757,13 @@ def design_figure(parameters, optimum: DesignOptimum, names, path: Path, disturb
     path_x = [h[0][names[0]] for h in optimum.history]
     path_y = [h[0][names[1]] for h in optimum.history]
     ax.plot(path_x, path_y, "r.-", lw=0.8, ms=3, label="SLSQP iterates")
-    ax.plot([optimum.parameters[names[0]]], [optimum.parameters[names[1]]], "r*", ms=12,
-            label=f"optimum, 1/GSN {optimum.inverse_gsn_mm:.1f} mm")
+    ax.plot(
+        [optimum.parameters[names[0]]],
+        [optimum.parameters[names[1]]],
+        "r*",
+        ms=12,
+        label=f"optimum, 1/GSN {optimum.inverse_gsn_mm:.1f} mm",
+    )
     ax.set_xlabel(names[0].replace("_", " "))
     ax.set_ylabel(names[1].replace("_", " "))
     ax.set_title(f"{model} walker: 1/GSN (white dashes: multipliers at {1 - optimum.margin:g})", fontsize=9)
@@ -638,8 +773,15 @@ def design_figure(parameters, optimum: DesignOptimum, names, path: Path, disturb
     return save_figure(fig, path, dpi=130)
 
 
-def compare_sweep(parameters, optimum: DesignOptimum, names, points: int, disturbances=PAPER_DISTURBANCES,
-                  indicators=PAPER_INDICATORS, model: str = "simple") -> dict:
+def compare_sweep(
+    parameters,
+    optimum: DesignOptimum,
+    names,
+    points: int,
+    disturbances=PAPER_DISTURBANCES,
+    indicators=PAPER_INDICATORS,
+    model: str = "simple",
+) -> dict:
     """Sweep the first design parameter over ``points`` values within its bounds (the others
     at the optimum): the grid search the optimizer replaces."""
     problem = DesignProblem(parameters, names, disturbances, indicators, model)
@@ -651,13 +793,17 @@ def compare_sweep(parameters, optimum: DesignOptimum, names, points: int, distur
         x[0] = g
         try:
             e = problem.evaluate(x)
-        except ValueError:      # no design there (a spring with no rest angle that lands at T*)
+        except ValueError:  # no design there (a spring with no rest angle that lands at T*)
             continue
         if e.radius < 1.0 and e.inverse_gsn_mm > best[0]:
             best = (e.inverse_gsn_mm, float(g))
-    return {"points": points, "best_value": best[1], "best_inverse_gsn_mm": best[0],
-            "spacing": float(grid[1] - grid[0]) if points > 1 else 0.0,
-            "jacobian_evaluations": problem.jacobian_evaluations}
+    return {
+        "points": points,
+        "best_value": best[1],
+        "best_inverse_gsn_mm": best[0],
+        "spacing": float(grid[1] - grid[0]) if points > 1 else 0.0,
+        "jacobian_evaluations": problem.jacobian_evaluations,
+    }
 
 
 if __name__ == "__main__":

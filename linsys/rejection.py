@@ -68,6 +68,7 @@ So that a resample's crossing is interpolated between nearby sizes, sizes at
 0.85, 0.93 and 1.07 times the estimate are evaluated too, unless one is already
 close.
 """
+
 from __future__ import annotations
 
 import math
@@ -86,8 +87,12 @@ from .gait_sensitivity import UnstableGait, inverse_gsn_mm
 from .step_to_step import step_to_step_system
 
 #: the readings of "finish 97.5 % of the 80 steps", with the largest mean miss each allows
-CRITERIA = {"mean-fraction": Fraction(1, 40), "per-step": Fraction(1, 40), "median-trial": Fraction(1, 2),
-            "all-trials": Fraction(1, 40)}
+CRITERIA = {
+    "mean-fraction": Fraction(1, 40),
+    "per-step": Fraction(1, 40),
+    "median-trial": Fraction(1, 2),
+    "all-trials": Fraction(1, 40),
+}
 #: the reading that reproduces Fig. 19 (left); see the module docstring for the numbers
 DEFAULT_CRITERION = "per-step"
 #: share of the steps the paper asks a trial to finish
@@ -197,8 +202,9 @@ class Level:
         return dict(self.restart_kinds) if criterion == "per-step" else dict(self.falls)
 
 
-def evaluate_level(walker, start, size_mm: float, normals: np.ndarray, floor: str = "differences",
-                   restart: bool = False) -> Level:
+def evaluate_level(
+    walker, start, size_mm: float, normals: np.ndarray, floor: str = "differences", restart: bool = False
+) -> Level:
     """Walk every trial at disturbance size ``size_mm`` [mm] (= 2 sigma).
 
     With ``restart`` each trial walks on after a fall (from ``start``, over the rest of
@@ -216,8 +222,13 @@ def evaluate_level(walker, start, size_mm: float, normals: np.ndarray, floor: st
             if fall is not None:
                 first.append(fall.kind.value)
         completed.append(done)
-    return Level(np.array(completed, dtype=int), steps, _count(first),
-                 np.array(counts, dtype=int) if restart else None, _count(every) if restart else None)
+    return Level(
+        np.array(completed, dtype=int),
+        steps,
+        _count(first),
+        np.array(counts, dtype=int) if restart else None,
+        _count(every) if restart else None,
+    )
 
 
 def _met(total, trials: int, denominator: int, target: Fraction):
@@ -282,10 +293,21 @@ class RejectionEstimate:
     censored: float
 
 
-def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed: int = 0,
-                     tolerance_mm: float = 0.01, guess_mm: float = 4.0, bootstrap: int = 1000,
-                     confidence: float = 0.95, floor: str = "differences", criterion: str = DEFAULT_CRITERION,
-                     cache: dict | None = None) -> RejectionEstimate:
+def actual_rejection(
+    walker,
+    start,
+    *,
+    steps: int = 80,
+    trials: int = 200,
+    seed: int = 0,
+    tolerance_mm: float = 0.01,
+    guess_mm: float = 4.0,
+    bootstrap: int = 1000,
+    confidence: float = 0.95,
+    floor: str = "differences",
+    criterion: str = DEFAULT_CRITERION,
+    cache: dict | None = None,
+) -> RejectionEstimate:
     """Bracketing search on the criterion's mean miss with common random numbers (module docstring).
 
     Parameters
@@ -326,7 +348,7 @@ def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed:
     check_floor_kind(floor)
     check_criterion(criterion)
     target = CRITERIA[criterion]
-    restart = criterion == "per-step"     # only this reading walks on after a fall
+    restart = criterion == "per-step"  # only this reading walks on after a fall
     normals = floor_normals(seed, trials, steps)
     cache = {} if cache is None else cache
     asked = set()
@@ -357,8 +379,9 @@ def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed:
         if lo < tolerance_mm:
             lo, m_lo = 0.0, margin(0.0)
             if m_lo <= 0:
-                raise RuntimeError(f"the walker misses the {criterion} criterion on a flat floor: "
-                                   "its gait is not a stable limit cycle")
+                raise RuntimeError(
+                    f"the walker misses the {criterion} criterion on a flat floor: its gait is not a stable limit cycle"
+                )
             break
         m_lo = margin(lo)
     while m_hi > 0:
@@ -371,7 +394,7 @@ def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed:
     def table():
         sizes = np.array(sorted(asked))
         rows = [cache[s].misses(criterion) for s in sizes]
-        return sizes, np.array([r[0] for r in rows]), rows[0][1]       # (n_sizes, trials) numerators
+        return sizes, np.array([r[0] for r in rows]), rows[0][1]  # (n_sizes, trials) numerators
 
     sizes, numerators, denominator = table()
     estimate, _ = _crossing(sizes, numerators, denominator, target)
@@ -388,15 +411,27 @@ def actual_rejection(walker, start, *, steps: int = 80, trials: int = 200, seed:
     values = [b[0] for b in boot]
     alpha = (1 - confidence) / 2
     ci = (float(np.quantile(values, alpha)), float(np.quantile(values, 1 - alpha)))
-    return RejectionEstimate(criterion, estimate, ci, sizes, numerators.sum(axis=1) / (trials * denominator),
-                             np.array([cache[s].fractions.mean() for s in sizes]),
-                             cache[lo].fall_kinds(criterion) if lo in cache else _count(()),
-                             cache[hi].fall_kinds(criterion), float(np.mean([b[1] for b in boot])))
+    return RejectionEstimate(
+        criterion,
+        estimate,
+        ci,
+        sizes,
+        numerators.sum(axis=1) / (trials * denominator),
+        np.array([cache[s].fractions.mean() for s in sizes]),
+        cache[lo].fall_kinds(criterion) if lo in cache else _count(()),
+        cache[hi].fall_kinds(criterion),
+        float(np.mean([b[1] for b in boot])),
+    )
 
 
 def _estimate_row(est: RejectionEstimate) -> dict:
-    return {"actual_rejection_mm": est.size_mm, "ci_mm": list(est.ci_mm), "falls_at_estimate": est.falls_at_estimate,
-            "falls_past_estimate": est.falls_past_estimate, "censored": est.censored}
+    return {
+        "actual_rejection_mm": est.size_mm,
+        "ci_mm": list(est.ci_mm),
+        "falls_at_estimate": est.falls_at_estimate,
+        "falls_past_estimate": est.falls_past_estimate,
+        "censored": est.censored,
+    }
 
 
 def rejection_task(arguments: dict) -> dict:
@@ -410,11 +445,17 @@ def rejection_task(arguments: dict) -> dict:
     floor = arguments.get("floor", "differences")
     criterion = check_criterion(arguments.get("criterion", DEFAULT_CRITERION))
     compare = bool(arguments.get("compare", False))
-    row = {"retraction_speed": arguments["parameters"].get("retraction_speed"), "stable": False,
-           "criterion": criterion, "inverse_gsn_mm": None, "actual_rejection_mm": None, "ci_mm": None}
+    row = {
+        "retraction_speed": arguments["parameters"].get("retraction_speed"),
+        "stable": False,
+        "criterion": criterion,
+        "inverse_gsn_mm": None,
+        "actual_rejection_mm": None,
+        "ci_mm": None,
+    }
     try:
         walker = build_walker(arguments["model"], arguments["parameters"])
-    except NO_GAIT as exc:        # no gait designed at this speed: a row that says why
+    except NO_GAIT as exc:  # no gait designed at this speed: a row that says why
         row["failure"] = getattr(exc, "reason", None) or str(exc)
         return row
     try:
@@ -430,17 +471,32 @@ def rejection_task(arguments: dict) -> dict:
     # the criteria share the walks at sizes more than one asks for; only per-step walks on
     # after a fall, at the sizes it asks for (the others read the same first falls)
     cache = {}
-    options = dict(steps=arguments["steps"], trials=arguments["trials"], seed=arguments["seed"],
-                   tolerance_mm=arguments["tolerance_mm"], guess_mm=inverse, bootstrap=arguments["bootstrap"],
-                   floor=floor, cache=cache)
+    options = dict(
+        steps=arguments["steps"],
+        trials=arguments["trials"],
+        seed=arguments["seed"],
+        tolerance_mm=arguments["tolerance_mm"],
+        guess_mm=inverse,
+        bootstrap=arguments["bootstrap"],
+        floor=floor,
+        cache=cache,
+    )
     est = actual_rejection(walker, fp.state, criterion=criterion, **options)
-    row.update(stable=True, inverse_gsn_mm=inverse, **_estimate_row(est),
-               sizes_mm=est.sizes_mm.tolist(), mean_miss=est.mean_miss.tolist(),
-               mean_fraction=est.mean_fraction.tolist())
+    row.update(
+        stable=True,
+        inverse_gsn_mm=inverse,
+        **_estimate_row(est),
+        sizes_mm=est.sizes_mm.tolist(),
+        mean_miss=est.mean_miss.tolist(),
+        mean_fraction=est.mean_fraction.tolist(),
+    )
     if compare:
-        row["criteria"] = {name: _estimate_row(est if name == criterion else
-                                               actual_rejection(walker, fp.state, criterion=name, **options))
-                           for name in CRITERIA}
+        row["criteria"] = {
+            name: _estimate_row(
+                est if name == criterion else actual_rejection(walker, fp.state, criterion=name, **options)
+            )
+            for name in CRITERIA
+        }
     return row
 
 
@@ -449,8 +505,9 @@ def _actual(row: dict, criterion: str | None):
     if criterion is None or row.get("criterion") == criterion:
         return row["actual_rejection_mm"]
     if criterion not in row.get("criteria", {}):
-        raise ValueError(f"the sweep holds no estimate under the criterion {criterion!r}: "
-                         "run it with compare_criteria=True")
+        raise ValueError(
+            f"the sweep holds no estimate under the criterion {criterion!r}: run it with compare_criteria=True"
+        )
     return row["criteria"][criterion]["actual_rejection_mm"]
 
 
@@ -475,20 +532,45 @@ def criterion_summary(rows, criterion: str) -> dict:
     check_criterion(criterion)
     stable = [r for r in rows if r["actual_rejection_mm"] is not None]
     if not stable:
-        return {"r2": None, "ratio_min": None, "ratio_max": None, "best_speed": None, "best_mm": None,
-                "gsn_best_speed": None}
+        return {
+            "r2": None,
+            "ratio_min": None,
+            "ratio_max": None,
+            "best_speed": None,
+            "best_mm": None,
+            "gsn_best_speed": None,
+        }
     actual = [_actual(r, criterion) for r in stable]
     ratios = [a / r["inverse_gsn_mm"] for a, r in zip(actual, stable)]
     best = int(np.argmax(actual))
-    return {"r2": r_squared(stable, criterion), "ratio_min": float(min(ratios)), "ratio_max": float(max(ratios)),
-            "best_speed": stable[best]["retraction_speed"], "best_mm": float(actual[best]),
-            "gsn_best_speed": max(stable, key=lambda r: r["inverse_gsn_mm"])["retraction_speed"]}
+    return {
+        "r2": r_squared(stable, criterion),
+        "ratio_min": float(min(ratios)),
+        "ratio_max": float(max(ratios)),
+        "best_speed": stable[best]["retraction_speed"],
+        "best_mm": float(actual[best]),
+        "gsn_best_speed": max(stable, key=lambda r: r["inverse_gsn_mm"])["retraction_speed"],
+    }
 
 
-def rejection_sweep(model: str, parameters: dict, speeds, *, steps: int = 80, trials: int = 200, seed: int = 0,
-                    tolerance_mm: float = 0.01, bootstrap: int = 1000, floor: str = "differences",
-                    criterion: str = DEFAULT_CRITERION, compare_criteria: bool = False,
-                    scheduler: str | None = None, workers: int | None = None, runner=None, store=None) -> dict:
+def rejection_sweep(
+    model: str,
+    parameters: dict,
+    speeds,
+    *,
+    steps: int = 80,
+    trials: int = 200,
+    seed: int = 0,
+    tolerance_mm: float = 0.01,
+    bootstrap: int = 1000,
+    floor: str = "differences",
+    criterion: str = DEFAULT_CRITERION,
+    compare_criteria: bool = False,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    runner=None,
+    store=None,
+) -> dict:
     """Fig. 19 (left): 1/GSN and actual rejection for every speed, and their R^2.
 
     ``criterion`` is the reading of the paper's 97.5 % (:data:`CRITERIA`); with
@@ -503,10 +585,21 @@ def rejection_sweep(model: str, parameters: dict, speeds, *, steps: int = 80, tr
     from .execution import ResultStore, Runner, task_key
 
     check_criterion(criterion)
-    tasks = [{"model": model, "parameters": {**parameters, "retraction_speed": float(s)}, "steps": steps,
-              "trials": trials, "seed": seed, "tolerance_mm": tolerance_mm, "bootstrap": bootstrap, "floor": floor,
-              "criterion": criterion, "compare": bool(compare_criteria)}
-             for s in speeds]
+    tasks = [
+        {
+            "model": model,
+            "parameters": {**parameters, "retraction_speed": float(s)},
+            "steps": steps,
+            "trials": trials,
+            "seed": seed,
+            "tolerance_mm": tolerance_mm,
+            "bootstrap": bootstrap,
+            "floor": floor,
+            "criterion": criterion,
+            "compare": bool(compare_criteria),
+        }
+        for s in speeds
+    ]
     keys = [task_key("rejection", t) for t in tasks]
     if store is not None and not isinstance(store, ResultStore):
         store = ResultStore(store)
@@ -517,8 +610,16 @@ def rejection_sweep(model: str, parameters: dict, speeds, *, steps: int = 80, tr
     finally:
         if own:
             runner.close()
-    report = {"model": model, "steps": steps, "trials": trials, "seed": seed, "floor": floor, "criterion": criterion,
-              "sweep": rows, "r2": r_squared(rows)}
+    report = {
+        "model": model,
+        "steps": steps,
+        "trials": trials,
+        "seed": seed,
+        "floor": floor,
+        "criterion": criterion,
+        "sweep": rows,
+        "r2": r_squared(rows),
+    }
     if compare_criteria:
         report["criteria"] = {name: criterion_summary(rows, name) for name in CRITERIA}
     return report

@@ -13,6 +13,7 @@ other sweep; finished tasks are kept under ``--out`` and reused by a rerun.  ``-
 (about three minutes) uses coarse grids and few trials: its Monte Carlo numbers are
 rough, and the rows it leaves out say so.
 """
+
 from __future__ import annotations
 
 import json
@@ -30,27 +31,29 @@ from .cli import strict
 #: why a number differs from the paper's (the README's account, in one sentence each)
 EXPLANATIONS = {
     "realistic_stable_low": "The paper gives no controller gains, knot points or push-off details, and the "
-                            "totter multiplier moves about 0.9 per unit retraction speed, so a small difference "
-                            "in the controller moves the fast-retraction edge (README, realistic walker).",
+    "totter multiplier moves about 0.9 per unit retraction speed, so a small difference "
+    "in the controller moves the fast-retraction edge (README, realistic walker).",
     "realistic_r2": "With retraction the realistic walker falls forward on random floors before 1/GSN predicts "
-                    "(the swing foot meets a raised floor late), so the actual rejection follows 1/GSN without "
-                    "retraction and falls below it with retraction (README, Fig. 19 right).",
+    "(the swing foot meets a raised floor late), so the actual rejection follows 1/GSN without "
+    "retraction and falls below it with retraction (README, Fig. 19 right).",
     "realistic_rejection_at_optimum": "Our best actual rejection is at zero retraction, not at the GSN optimum, "
-                                      "for the reason of the R2 row; the paper computed three speeds only.",
+    "for the reason of the R2 row; the paper computed three speeds only.",
     "prototype_optimum": "The virtual Meta's eq. (8) estimate rises all the way to no retraction, and so does the "
-                         "realistic model's own eq. (8) on a 4 mm step-down (its linear 1/GSN peaks at -0.43): the "
-                         "step-down is not small for this walker, and the difference lies in the realistic model, "
-                         "not in the emulation of Meta (README, Meta).",
+    "realistic model's own eq. (8) on a 4 mm step-down (its linear 1/GSN peaks at -0.43): the "
+    "step-down is not small for this walker, and the difference lies in the realistic model, "
+    "not in the emulation of Meta (README, Meta).",
     "prototype_tolerance": "The virtual Meta's best eq. (8) estimate is at no retraction (see the optimum row), "
-                           "where it lies above the model's 1/GSN.",
+    "where it lies above the model's 1/GSN.",
     "simple_r2_quick": "The quick run has 50 trials per size at 9 speeds; the full run gives 0.929 under the "
-                       "per-step criterion (0.967 under mean-fraction).",
+    "per-step criterion (0.967 under mean-fraction).",
     "simple_above_gsn": "Under this reading of the 97.5 % the walker falls backward before 1/GSN predicts at some "
-                        "speeds (README, Fig. 19 left); the table of criteria below gives every reading.",
+    "speeds (README, Fig. 19 left); the table of criteria below gives every reading.",
 }
 #: the paper's Fig. 19, beside each criterion's numbers
-PAPER_FIG19 = {"simple": "R2 0.92, actual higher than 1/GSN, the same shape",
-               "realistic": "R2 0.93, actual in line with 1/GSN, best 4.1 mm at the GSN optimum (-0.5)"}
+PAPER_FIG19 = {
+    "simple": "R2 0.92, actual higher than 1/GSN, the same shape",
+    "realistic": "R2 0.93, actual in line with 1/GSN, best 4.1 mm at the GSN optimum (-0.5)",
+}
 
 
 def criteria_table(rejections: dict) -> list:
@@ -63,19 +66,27 @@ def criteria_table(rejections: dict) -> list:
         if not report or not report.get("criteria"):
             continue
         if not lines:
-            lines += ["", "## Fig. 19 under each reading of the 97.5 % criterion", "",
-                      ("| walker | criterion | R2 against 1/GSN | actual / (1/GSN) | best actual rejection | "
-                       "1/GSN best at | paper |"), "|---|---|---|---|---|---|---|"]
+            lines += [
+                "",
+                "## Fig. 19 under each reading of the 97.5 % criterion",
+                "",
+                (
+                    "| walker | criterion | R2 against 1/GSN | actual / (1/GSN) | best actual rejection | "
+                    "1/GSN best at | paper |"
+                ),
+                "|---|---|---|---|---|---|---|",
+            ]
         for name, c in report["criteria"].items():
             if c["best_mm"] is None:
                 continue
             r2 = "-" if c["r2"] is None else f"{c['r2']:.3f}"
             mark = " (default)" if name == report["criterion"] else ""
-            lines.append(f"| {model} ({report['trials']} trials x {report['steps']} steps) | {name}{mark} | {r2} | "
-                         f"{c['ratio_min']:.2f} to {c['ratio_max']:.2f} | {c['best_mm']:.2f} mm at "
-                         f"{c['best_speed']:+.2f} | {c['gsn_best_speed']:+.2f} | {PAPER_FIG19[model]} |")
+            lines.append(
+                f"| {model} ({report['trials']} trials x {report['steps']} steps) | {name}{mark} | {r2} | "
+                f"{c['ratio_min']:.2f} to {c['ratio_max']:.2f} | {c['best_mm']:.2f} mm at "
+                f"{c['best_speed']:+.2f} | {c['gsn_best_speed']:+.2f} | {PAPER_FIG19[model]} |"
+            )
     return lines
-
 
 
 @dataclass
@@ -116,16 +127,38 @@ def headline_rows(results: dict, effective: dict | None, response: dict | None, 
     simple = results["simple_sweep"]
     lo, hi = simple.stable_range
     gsn = "python -m linsys.gsn --json"
-    rows += [_judge(Row("simple_stable_low", "simple walker: stable range, fast-retraction edge", -0.80, lo, 0.05,
-                        gsn)),
-             _judge(Row("simple_stable_high", "simple walker: stable range, forward-swing edge", 0.12, hi, 0.02, gsn)),
-             _judge(Row("simple_optimum", "simple walker: GSN-optimal retraction speed", -0.35, simple.optimal_speed,
-                        0.03, gsn))]
+    rows += [
+        _judge(Row("simple_stable_low", "simple walker: stable range, fast-retraction edge", -0.80, lo, 0.05, gsn)),
+        _judge(Row("simple_stable_high", "simple walker: stable range, forward-swing edge", 0.12, hi, 0.02, gsn)),
+        _judge(
+            Row("simple_optimum", "simple walker: GSN-optimal retraction speed", -0.35, simple.optimal_speed, 0.03, gsn)
+        ),
+    ]
     shares = [g.first_step_energy_share for g in simple.gaits if g.stable]
-    rows += [_judge(Row("energy_share_low", "share of a step-down's energy left after the disturbed step, lowest",
-                        85.0, 100 * min(shares), 1.5, gsn, "%")),
-             _judge(Row("energy_share_high", "share of a step-down's energy left after the disturbed step, highest",
-                        91.0, 100 * max(shares), 1.5, gsn, "%"))]
+    rows += [
+        _judge(
+            Row(
+                "energy_share_low",
+                "share of a step-down's energy left after the disturbed step, lowest",
+                85.0,
+                100 * min(shares),
+                1.5,
+                gsn,
+                "%",
+            )
+        ),
+        _judge(
+            Row(
+                "energy_share_high",
+                "share of a step-down's energy left after the disturbed step, highest",
+                91.0,
+                100 * max(shares),
+                1.5,
+                gsn,
+                "%",
+            )
+        ),
+    ]
     study = results["parameter_study"]
     inside = []
     for i in range(len(study.step_lengths)):
@@ -133,78 +166,204 @@ def headline_rows(results: dict, effective: dict | None, response: dict | None, 
             stable = study.speeds[study.inverse_gsn_mm[i, j] > 0]
             inside.append(bool(len(stable)) and stable.min() < study.optimal_speed[i, j] < min(stable.max(), 0.0))
     study_cmd = "python -m linsys.figures --model simple (Fig. 17)"
-    rows.append(_judge(Row("fig17_optimum_inside", "Fig. 17: the optimum is negative and inside the stable range, "
-                           "for every step length and time", "all 9 gaits", f"{sum(inside)} of {len(inside)} gaits",
-                           None, study_cmd)))
+    rows.append(
+        _judge(
+            Row(
+                "fig17_optimum_inside",
+                "Fig. 17: the optimum is negative and inside the stable range, for every step length and time",
+                "all 9 gaits",
+                f"{sum(inside)} of {len(inside)} gaits",
+                None,
+                study_cmd,
+            )
+        )
+    )
     rows[-1].within = all(inside)
     best = study.inverse_gsn_mm.max(axis=2)
     faster = best[-1, 0] > best[0, -1]
-    rows.append(Row("fig17_faster_walks_reject_more", "Fig. 17: longer, quicker steps reject more "
-                    "(1/GSN at L = 0.64, T = 3.0 against L = 0.44, T = 3.75)", "larger",
-                    f"{best[-1, 0]:.2f} mm against {best[0, -1]:.2f} mm", None, study_cmd, within=bool(faster)))
+    rows.append(
+        Row(
+            "fig17_faster_walks_reject_more",
+            "Fig. 17: longer, quicker steps reject more (1/GSN at L = 0.64, T = 3.0 against L = 0.44, T = 3.75)",
+            "larger",
+            f"{best[-1, 0]:.2f} mm against {best[0, -1]:.2f} mm",
+            None,
+            study_cmd,
+            within=bool(faster),
+        )
+    )
     edges = study.speeds[(study.inverse_gsn_mm > 0).any(axis=(0, 1))]
-    rows.append(Row("fig17_stable_range", "Fig. 17: speeds with a stable gait for some step length and time",
-                    "not given (the curves span about -1 to 0.3)", f"{edges.min():+.2f} to {edges.max():+.2f}", None,
-                    study_cmd, within=None,
-                    explanation="The paper draws the curves without stating their edges; ours are on the figure's "
-                                "grid of speeds."))
+    rows.append(
+        Row(
+            "fig17_stable_range",
+            "Fig. 17: speeds with a stable gait for some step length and time",
+            "not given (the curves span about -1 to 0.3)",
+            f"{edges.min():+.2f} to {edges.max():+.2f}",
+            None,
+            study_cmd,
+            within=None,
+            explanation="The paper draws the curves without stating their edges; ours are on the figure's "
+            "grid of speeds.",
+        )
+    )
     rej = results["simple_rejection"]
     r_simple = "python -m linsys.rejection --json"
-    rows.append(_judge(Row("simple_r2", f"Fig. 19 (left): R2 of the actual rejection ({rej['criterion']}) against "
-                           "1/GSN", 0.92, rej["r2"], 0.06, r_simple), "simple_r2_quick" if quick else None))
+    rows.append(
+        _judge(
+            Row(
+                "simple_r2",
+                f"Fig. 19 (left): R2 of the actual rejection ({rej['criterion']}) against 1/GSN",
+                0.92,
+                rej["r2"],
+                0.06,
+                r_simple,
+            ),
+            "simple_r2_quick" if quick else None,
+        )
+    )
     headline = rej.get("criteria", {}).get(rej["criterion"])
     if headline and headline["ratio_min"] is not None:
-        rows.append(Row("simple_above_gsn", f"Fig. 19 (left): actual rejection ({rej['criterion']}) against 1/GSN, "
-                        "smallest ratio over the stable speeds", "higher than 1/GSN", headline["ratio_min"], None,
-                        r_simple, within=headline["ratio_min"] > 1,
-                        explanation=None if headline["ratio_min"] > 1 else EXPLANATIONS["simple_above_gsn"]))
+        rows.append(
+            Row(
+                "simple_above_gsn",
+                f"Fig. 19 (left): actual rejection ({rej['criterion']}) against 1/GSN, "
+                "smallest ratio over the stable speeds",
+                "higher than 1/GSN",
+                headline["ratio_min"],
+                None,
+                r_simple,
+                within=headline["ratio_min"] > 1,
+                explanation=None if headline["ratio_min"] > 1 else EXPLANATIONS["simple_above_gsn"],
+            )
+        )
     realistic = results["realistic_sweep"]
     rlo, rhi = realistic.stable_range
     rgsn = "python -m linsys.gsn --model realistic --workers 2 --json"
-    rows += [_judge(Row("realistic_stable_low", "realistic walker: stable range, fast-retraction edge", -1.1, rlo,
-                        0.15, rgsn)),
-             _judge(Row("realistic_stable_high", "realistic walker: stable range, forward-swing edge", 0.4, rhi, 0.1,
-                        rgsn)),
-             _judge(Row("realistic_optimum", "realistic walker: GSN-optimal retraction speed", -0.50,
-                        realistic.optimal_speed, 0.1, rgsn))]
-    nearest = min((g for g in realistic.gaits if g.stable),
-                  key=lambda g: abs(g.walker.control.retraction_speed - realistic.optimal_speed))
+    rows += [
+        _judge(
+            Row("realistic_stable_low", "realistic walker: stable range, fast-retraction edge", -1.1, rlo, 0.15, rgsn)
+        ),
+        _judge(Row("realistic_stable_high", "realistic walker: stable range, forward-swing edge", 0.4, rhi, 0.1, rgsn)),
+        _judge(
+            Row(
+                "realistic_optimum",
+                "realistic walker: GSN-optimal retraction speed",
+                -0.50,
+                realistic.optimal_speed,
+                0.1,
+                rgsn,
+            )
+        ),
+    ]
+    nearest = min(
+        (g for g in realistic.gaits if g.stable),
+        key=lambda g: abs(g.walker.control.retraction_speed - realistic.optimal_speed),
+    )
     extra = sorted(np.abs(nearest.floquet.multipliers))[-3] if len(nearest.floquet.multipliers) >= 3 else 0.0
-    rows.append(_judge(Row("realistic_extra_multipliers", "realistic walker: the two extra Floquet multipliers "
-                           "(largest modulus) near the optimum", 0.0, float(extra), 0.1, rgsn)))
+    rows.append(
+        _judge(
+            Row(
+                "realistic_extra_multipliers",
+                "realistic walker: the two extra Floquet multipliers (largest modulus) near the optimum",
+                0.0,
+                float(extra),
+                0.1,
+                rgsn,
+            )
+        )
+    )
     rr = results.get("realistic_rejection")
     r_cmd = "python -m linsys.rejection --model realistic --json"
     if rr is not None:
         stable_rows = [r for r in rr["sweep"] if r["stable"] and r["actual_rejection_mm"] is not None]
         at_optimum = min(stable_rows, key=lambda r: abs(r["retraction_speed"] - realistic.optimal_speed))
-        rows.append(_judge(Row("realistic_r2", "Fig. 19 (right): R2 of the actual rejection against 1/GSN", 0.93,
-                               rr["r2"], 0.1, r_cmd)))
-        rows.append(_judge(Row("realistic_rejection_at_optimum", "realistic walker: actual rejection at the GSN "
-                               f"optimum (at {at_optimum['retraction_speed']:+.2f})", 4.1,
-                               at_optimum["actual_rejection_mm"], 1.0, r_cmd, "mm")))
+        rows.append(
+            _judge(
+                Row(
+                    "realistic_r2",
+                    "Fig. 19 (right): R2 of the actual rejection against 1/GSN",
+                    0.93,
+                    rr["r2"],
+                    0.1,
+                    r_cmd,
+                )
+            )
+        )
+        rows.append(
+            _judge(
+                Row(
+                    "realistic_rejection_at_optimum",
+                    f"realistic walker: actual rejection at the GSN optimum (at {at_optimum['retraction_speed']:+.2f})",
+                    4.1,
+                    at_optimum["actual_rejection_mm"],
+                    1.0,
+                    r_cmd,
+                    "mm",
+                )
+            )
+        )
     if response is not None:
         summary = [s for s in response["summary"] if s["median_inverse_gsn_mm"] is not None]
         best_row = max(summary, key=lambda s: s["median_inverse_gsn_mm"])
         p_cmd = "python -m fmu.experiments response --json"
-        rows.append(_judge(Row("prototype_optimum", "virtual Meta: effective retraction speed of the best eq. (8) "
-                               "estimate", -0.54, best_row["effective_retraction_speed"], 0.15, p_cmd)))
-        rows.append(_judge(Row("prototype_tolerance", "virtual Meta: predicted rough-floor tolerance (2 sigma), the "
-                               "best median 1/GSN of eq. (8)", 3.7, best_row["median_inverse_gsn_mm"], 1.0, p_cmd,
-                               "mm")))
+        rows.append(
+            _judge(
+                Row(
+                    "prototype_optimum",
+                    "virtual Meta: effective retraction speed of the best eq. (8) estimate",
+                    -0.54,
+                    best_row["effective_retraction_speed"],
+                    0.15,
+                    p_cmd,
+                )
+            )
+        )
+        rows.append(
+            _judge(
+                Row(
+                    "prototype_tolerance",
+                    "virtual Meta: predicted rough-floor tolerance (2 sigma), the best median 1/GSN of eq. (8)",
+                    3.7,
+                    best_row["median_inverse_gsn_mm"],
+                    1.0,
+                    p_cmd,
+                    "mm",
+                )
+            )
+        )
     if effective is not None:
         for row in effective["sweep"]:
             if row.get("effective_retraction_speed") is None:
                 continue
-            rows.append(_judge(Row(f"fig6_{row['retraction_speed']:+.1f}", "Fig. 6: effective retraction of the "
-                                   f"virtual Meta at a desired {row['retraction_speed']:+.1f} (Meta: effective near "
-                                   "desired)", row["retraction_speed"], row["effective_retraction_speed"], 0.1,
-                                   "python -m fmu.experiments retraction --json")))
+            rows.append(
+                _judge(
+                    Row(
+                        f"fig6_{row['retraction_speed']:+.1f}",
+                        "Fig. 6: effective retraction of the "
+                        f"virtual Meta at a desired {row['retraction_speed']:+.1f} (Meta: effective near "
+                        "desired)",
+                        row["retraction_speed"],
+                        row["effective_retraction_speed"],
+                        0.1,
+                        "python -m fmu.experiments retraction --json",
+                    )
+                )
+            )
     if quick:
         for key, what in (("realistic_r2", "Fig. 19 (right)"), ("prototype_optimum", "Figs. 15 and 18")):
             if not any(r.key == key for r in rows):
-                rows.append(Row(key, f"{what}: left out of --quick", "-", None, None, "python -m linsys.reproduce",
-                                explanation="--quick leaves out the realistic walker's random-floor curve; the "
-                                            "full run has it."))
+                rows.append(
+                    Row(
+                        key,
+                        f"{what}: left out of --quick",
+                        "-",
+                        None,
+                        None,
+                        "python -m linsys.reproduce",
+                        explanation="--quick leaves out the realistic walker's random-floor curve; the "
+                        "full run has it.",
+                    )
+                )
     return rows
 
 
@@ -217,14 +376,21 @@ def _format(value, unit=""):
 def write_report(rows, out: Path, seconds: float, quick: bool, figures, rejections: dict | None = None) -> tuple:
     """``report.md`` and ``report.json`` in ``out``; ``rejections`` (walker model -> its
     random-floor report) adds the table of every criterion (:func:`criteria_table`)."""
-    lines = ["# Reproduction report", "",
-             f"`python -m linsys.reproduce{' --quick' if quick else ''}` in {seconds / 60:.1f} minutes"
-             f"{' (quick: coarse grids and few trials)' if quick else ''}.", "",
-             "| quantity | paper | ours | difference | tolerance | status | command |", "|---|---|---|---|---|---|---|"]
+    lines = [
+        "# Reproduction report",
+        "",
+        f"`python -m linsys.reproduce{' --quick' if quick else ''}` in {seconds / 60:.1f} minutes"
+        f"{' (quick: coarse grids and few trials)' if quick else ''}.",
+        "",
+        "| quantity | paper | ours | difference | tolerance | status | command |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         status = {True: "within", False: "differs (see below)", None: "see below" if r.explanation else "-"}[r.within]
-        lines.append(f"| {r.quantity} | {_format(r.paper, r.unit)} | {_format(r.ours, r.unit)} | "
-                     f"{_format(r.difference)} | {_format(r.tolerance)} | {status} | `{r.command}` |")
+        lines.append(
+            f"| {r.quantity} | {_format(r.paper, r.unit)} | {_format(r.ours, r.unit)} | "
+            f"{_format(r.difference)} | {_format(r.tolerance)} | {status} | `{r.command}` |"
+        )
     explained = [r for r in rows if r.explanation]
     if explained:
         lines += ["", "## Why these differ", ""]
@@ -234,11 +400,24 @@ def write_report(rows, out: Path, seconds: float, quick: bool, figures, rejectio
     md = out / "report.md"
     md.write_text("\n".join(lines) + "\n")
     js = out / "report.json"
-    criteria = {model: report["criteria"] for model, report in (rejections or {}).items()
-                if report and report.get("criteria")}
-    js.write_text(json.dumps(strict({"quick": quick, "seconds": seconds, "figures": [str(f) for f in figures],
-                                     "rows": [{**asdict(r), "difference": r.difference} for r in rows],
-                                     "criteria": criteria}), indent=2, allow_nan=False))
+    criteria = {
+        model: report["criteria"] for model, report in (rejections or {}).items() if report and report.get("criteria")
+    }
+    js.write_text(
+        json.dumps(
+            strict(
+                {
+                    "quick": quick,
+                    "seconds": seconds,
+                    "figures": [str(f) for f in figures],
+                    "rows": [{**asdict(r), "difference": r.difference} for r in rows],
+                    "criteria": criteria,
+                }
+            ),
+            indent=2,
+            allow_nan=False,
+        )
+    )
     return md, js
 
 
@@ -254,17 +433,28 @@ def reproduce(out: Path, quick: bool = False, runner=None) -> dict:
     plan = {"speeds": np.array([-0.45, 0.0]), "trials": 8, "steps": 20} if quick else True
     figures = make_all(out, quick, runner, ("simple", "realistic"), realistic_rejection=plan, results=results)
     proto = out / "prototype"
-    effective = effective_retraction([-0.5] if quick else [-1.0, -0.5, 0.0], steps=40 if quick else 300,
-                                     out=proto, runner=runner)
+    effective = effective_retraction(
+        [-0.5] if quick else [-1.0, -0.5, 0.0], steps=40 if quick else 300, out=proto, runner=runner
+    )
     fig06 = retraction_figure(effective, out / "fig06_effective_retraction.png")
-    figures += [fig06] if fig06 else []     # none when no desired speed has a gait
-    response = disturbance_response([-0.5, 0.0] if quick else [-1.0, -0.8, -0.6, -0.5, -0.4, -0.2, 0.0],
-                                    trials=3 if quick else 50, out=proto, runner=runner)
+    figures += [fig06] if fig06 else []  # none when no desired speed has a gait
+    response = disturbance_response(
+        [-0.5, 0.0] if quick else [-1.0, -0.8, -0.6, -0.5, -0.4, -0.2, 0.0],
+        trials=3 if quick else 50,
+        out=proto,
+        runner=runner,
+    )
     figures += response_figures(response, out)
     rows = headline_rows(results, effective, response, quick)
     seconds = time.perf_counter() - t0
-    write_report(rows, out, seconds, quick, figures,
-                 {"simple": results["simple_rejection"], "realistic": results.get("realistic_rejection")})
+    write_report(
+        rows,
+        out,
+        seconds,
+        quick,
+        figures,
+        {"simple": results["simple_rejection"], "realistic": results.get("realistic_rejection")},
+    )
     return json.loads((out / "report.json").read_text())
 
 

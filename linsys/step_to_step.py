@@ -17,6 +17,7 @@ Any other set is the user's choice (:class:`Disturbance`, :class:`Indicator`):
 * indicators ``step_time`` and ``step_length``, each weighted by the deviation at
   which a fall is expected, a fraction ``failure`` of its nominal value.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -75,8 +76,7 @@ class Indicator:
         if self.name not in INDICATORS:
             raise ValueError(f"unknown gait indicator {self.name!r}; choose from {', '.join(INDICATORS)}")
         if not (isinstance(self.failure, (int, float)) and self.failure > 0):
-            raise ValueError(f"the failure fraction of indicator {self.name!r} must be positive, "
-                             f"got {self.failure!r}")
+            raise ValueError(f"the failure fraction of indicator {self.name!r} must be positive, got {self.failure!r}")
 
 
 PAPER_DISTURBANCES = (Disturbance(),)
@@ -166,8 +166,10 @@ def hip_impulse_columns(walker, fixed_point) -> np.ndarray:
     """d v / d (hip velocity change [m/s]) at the start of the step, shape (n_v, 1)."""
     columns = getattr(walker, "hip_impulse_direction", None)
     if columns is None:
-        raise ValueError(f"the {getattr(walker, 'name', type(walker).__name__)} walker does not model a hip impulse; "
-                         "its disturbances: floor_height")
+        raise ValueError(
+            f"the {getattr(walker, 'name', type(walker).__name__)} walker does not model a hip impulse; "
+            "its disturbances: floor_height"
+        )
     return np.asarray(columns(fixed_point.state), dtype=float).reshape(-1, 1)
 
 
@@ -176,8 +178,9 @@ def length_scales(indicators, length_unit: float) -> np.ndarray:
     return np.array([length_unit if ind.name == "step_length" else 1.0 for ind in indicators])
 
 
-def system_matrices(next_state, indicator_rows, disturbances, indicators, length_unit: float,
-                    hip_direction=None) -> tuple:
+def system_matrices(
+    next_state, indicator_rows, disturbances, indicators, length_unit: float, hip_direction=None
+) -> tuple:
     """(A, B, C, D) from Jacobian rows: ``next_state`` (n_v, n_v + 1) and each indicator's
     (1, n_v + 1), columns (state, floor height in model units).  A floor height becomes
     a column per metre; a hip impulse is a jump ``hip_direction`` (n_v,) of the start
@@ -197,8 +200,13 @@ def system_matrices(next_state, indicator_rows, disturbances, indicators, length
     return A.copy(), np.hstack(B_cols), C, np.hstack(D_cols)
 
 
-def step_to_step_system(walker, fixed_point, failure_fraction: float = FAILURE_STEP_TIME_FRACTION,
-                        disturbances=PAPER_DISTURBANCES, indicators=PAPER_INDICATORS):
+def step_to_step_system(
+    walker,
+    fixed_point,
+    failure_fraction: float = FAILURE_STEP_TIME_FRACTION,
+    disturbances=PAPER_DISTURBANCES,
+    indicators=PAPER_INDICATORS,
+):
     """(A, B, C, D) of ``walker`` at ``fixed_point`` for the given disturbances and indicators
     (the paper's by default: floor height in metres, step time)."""
     if not failure_fraction > 0:
@@ -206,10 +214,26 @@ def step_to_step_system(walker, fixed_point, failure_fraction: float = FAILURE_S
     if tuple(indicators) == PAPER_INDICATORS and failure_fraction != FAILURE_STEP_TIME_FRACTION:
         indicators = (Indicator("step_time", failure_fraction),)
     hip = hip_impulse_columns(walker, fixed_point) if any(d.name == "hip_impulse" for d in disturbances) else None
-    A, B, C, D = system_matrices(fixed_point.step.derivative("next_state"),
-                                 [fixed_point.step.derivative(ind.name) for ind in indicators], disturbances,
-                                 indicators, walker.length_unit, hip)
-    nominal = tuple(fixed_point.step.output(ind.name) * k
-                    for ind, k in zip(indicators, length_scales(indicators, walker.length_unit)))
-    return StepToStepSystem(A=A, B=B, C=C, D=D, step_time=fixed_point.step_time, failure_fraction=failure_fraction,
-                            disturbances=tuple(disturbances), indicators=tuple(indicators), nominal=nominal)
+    A, B, C, D = system_matrices(
+        fixed_point.step.derivative("next_state"),
+        [fixed_point.step.derivative(ind.name) for ind in indicators],
+        disturbances,
+        indicators,
+        walker.length_unit,
+        hip,
+    )
+    nominal = tuple(
+        fixed_point.step.output(ind.name) * k
+        for ind, k in zip(indicators, length_scales(indicators, walker.length_unit))
+    )
+    return StepToStepSystem(
+        A=A,
+        B=B,
+        C=C,
+        D=D,
+        step_time=fixed_point.step_time,
+        failure_fraction=failure_fraction,
+        disturbances=tuple(disturbances),
+        indicators=tuple(indicators),
+        nominal=nominal,
+    )

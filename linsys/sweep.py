@@ -6,6 +6,7 @@ speeds, locates the stable range's edges by bisection on the spectral radius
 and the GSN optimum by a bounded scalar search.  Nothing here knows which
 walker it analyses.
 """
+
 from __future__ import annotations
 
 import math
@@ -58,14 +59,25 @@ def analyse_gait(walker, guess=None) -> GaitAnalysis:
     except FixedPointNotFound as exc:
         return GaitAnalysis(walker, None, None, None, None, None, exc.reason)
     floquet = floquet_analysis(walker, fp)
-    system = step_to_step_system(walker, fp, disturbances=getattr(walker, "gsn_disturbances", PAPER_DISTURBANCES),
-                                 indicators=getattr(walker, "gsn_indicators", PAPER_INDICATORS))
+    system = step_to_step_system(
+        walker,
+        fp,
+        disturbances=getattr(walker, "gsn_disturbances", PAPER_DISTURBANCES),
+        indicators=getattr(walker, "gsn_indicators", PAPER_INDICATORS),
+    )
     try:
         inverse = inverse_gsn_mm(system)
     except UnstableGait:
         inverse = None
-    return GaitAnalysis(walker, fp, floquet, system, inverse, linear_impulse_response(system),
-                        first_step_energy_share=first_step_energy_share(walker, fp))
+    return GaitAnalysis(
+        walker,
+        fp,
+        floquet,
+        system,
+        inverse,
+        linear_impulse_response(system),
+        first_step_energy_share=first_step_energy_share(walker, fp),
+    )
 
 
 @dataclass(frozen=True)
@@ -74,7 +86,7 @@ class RetractionSweep:
 
     speeds: np.ndarray
     gaits: tuple
-    stable_range: tuple | None      #: (lo, hi) refined to ``tol``; None if no speed is stable
+    stable_range: tuple | None  #: (lo, hi) refined to ``tol``; None if no speed is stable
     optimal_speed: float | None
     max_inverse_gsn_mm: float | None
 
@@ -110,8 +122,7 @@ def _edges(make_walker, brackets, tol, mapper):
     return [0.5 * (lo + hi) for lo, hi in brackets]
 
 
-def retraction_sweep(make_walker: Callable[[float], object], speeds, tol: float = 1e-4,
-                     mapper=map) -> RetractionSweep:
+def retraction_sweep(make_walker: Callable[[float], object], speeds, tol: float = 1e-4, mapper=map) -> RetractionSweep:
     """Analyse ``make_walker(speed)`` for every speed and refine range and optimum.
 
     Parameters
@@ -140,15 +151,20 @@ def retraction_sweep(make_walker: Callable[[float], object], speeds, tol: float 
         i -= 1
     while j < len(speeds) - 1 and stable[j + 1]:
         j += 1
-    brackets = ([(speeds[i], speeds[i - 1])] if i > 0 else []) + \
-        ([(speeds[j], speeds[j + 1])] if j < len(speeds) - 1 else [])
+    brackets = ([(speeds[i], speeds[i - 1])] if i > 0 else []) + (
+        [(speeds[j], speeds[j + 1])] if j < len(speeds) - 1 else []
+    )
     refined = iter(_edges(make_walker, brackets, tol, mapper))
     lo = next(refined) if i > 0 else speeds[i]
     hi = next(refined) if j < len(speeds) - 1 else speeds[j]
     a, b = speeds[max(best - 1, i)], speeds[min(best + 1, j)]
     if b > a:
-        res = minimize_scalar(lambda s: -(_analyse_made(make_walker, s).inverse_gsn_mm or 0.0),
-                              bounds=(a, b), method="bounded", options={"xatol": tol})
+        res = minimize_scalar(
+            lambda s: -(_analyse_made(make_walker, s).inverse_gsn_mm or 0.0),
+            bounds=(a, b),
+            method="bounded",
+            options={"xatol": tol},
+        )
         optimum, peak = float(res.x), float(-res.fun)
         if peak < values[best]:
             optimum, peak = float(speeds[best]), float(values[best])
@@ -164,12 +180,13 @@ class ParameterStudy:
     speeds: np.ndarray
     step_lengths: tuple
     step_times: tuple
-    inverse_gsn_mm: np.ndarray      #: (n_lengths, n_times, n_speeds), NaN-free: 0 where unstable
-    optimal_speed: np.ndarray       #: (n_lengths, n_times)
+    inverse_gsn_mm: np.ndarray  #: (n_lengths, n_times, n_speeds), NaN-free: 0 where unstable
+    optimal_speed: np.ndarray  #: (n_lengths, n_times)
 
 
-def parameter_study(make_walker: Callable[[float, float, float], object], speeds, step_lengths, step_times,
-                    mapper=map) -> ParameterStudy:
+def parameter_study(
+    make_walker: Callable[[float, float, float], object], speeds, step_lengths, step_times, mapper=map
+) -> ParameterStudy:
     """1/GSN over ``speeds`` for every (step length, step time); unstable gaits give 0."""
     speeds = np.asarray(speeds, dtype=float)
     grid = [(L, T, s) for L in step_lengths for T in step_times for s in speeds]

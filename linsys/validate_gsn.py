@@ -13,6 +13,7 @@ rejection and their prediction/actual ratios, and draws predicted against actual
 Unstable designs are reported and left out.  Work runs on the Dask execution layer
 (:mod:`linsys.execution`); with ``--out`` every finished design is kept and a rerun reuses it.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -26,11 +27,42 @@ import numpy as np
 #: margin (every multiplier inside 0.95), reaching into the high-gain region where 1/GSN stops
 #: predicting (the issue's 0.05:2.8, |multiplier| 0.977, is shown apart: docs/calibrated_gsn.md)
 DEFAULT_DESIGNS = (
-    (-0.6, -0.5), (-0.6, 0.0), (-0.6, 0.2), (-0.5, -0.5), (-0.5, 0.25), (-0.4, -0.25), (-0.4, 0.25), (-0.4, 0.5),
-    (-0.35, 0.0), (-0.3, 0.5), (-0.3, 0.75), (-0.2, -0.5), (-0.2, 0.0), (-0.2, 0.5), (-0.2, 1.0), (-0.1, 0.0),
-    (-0.1, 0.75), (-0.1, 1.25), (-0.1, 1.5), (0.0, 0.0), (0.0, 1.0), (0.0, 1.5), (0.0, 2.0), (0.0, 2.25),
-    (0.05, 0.0), (0.05, 1.5), (0.05, 2.0), (0.05, 2.37), (0.05, 2.6), (0.1, 1.0), (0.1, 2.0), (0.1, 2.3),
-    (0.1, 2.6), (0.1, 3.0), (0.2, 2.0), (0.2, 2.6),
+    (-0.6, -0.5),
+    (-0.6, 0.0),
+    (-0.6, 0.2),
+    (-0.5, -0.5),
+    (-0.5, 0.25),
+    (-0.4, -0.25),
+    (-0.4, 0.25),
+    (-0.4, 0.5),
+    (-0.35, 0.0),
+    (-0.3, 0.5),
+    (-0.3, 0.75),
+    (-0.2, -0.5),
+    (-0.2, 0.0),
+    (-0.2, 0.5),
+    (-0.2, 1.0),
+    (-0.1, 0.0),
+    (-0.1, 0.75),
+    (-0.1, 1.25),
+    (-0.1, 1.5),
+    (0.0, 0.0),
+    (0.0, 1.0),
+    (0.0, 1.5),
+    (0.0, 2.0),
+    (0.0, 2.25),
+    (0.05, 0.0),
+    (0.05, 1.5),
+    (0.05, 2.0),
+    (0.05, 2.37),
+    (0.05, 2.6),
+    (0.1, 1.0),
+    (0.1, 2.0),
+    (0.1, 2.3),
+    (0.1, 2.6),
+    (0.1, 3.0),
+    (0.2, 2.0),
+    (0.2, 2.6),
 )
 #: the design space of the search and the optimizer
 SPACE = {"retraction_speed": (-0.8, 0.3), "push_off_gain": (-1.0, 3.0)}
@@ -64,8 +96,14 @@ def _rejection(walker, start, arguments, guess_mm):
     """:func:`linsys.rejection.actual_rejection` under the task's criterion."""
     from .rejection import actual_rejection
 
-    options = dict(steps=arguments["steps"], trials=arguments["trials"], seed=arguments["seed"],
-                   tolerance_mm=arguments["tolerance_mm"], guess_mm=guess_mm, bootstrap=arguments["bootstrap"])
+    options = dict(
+        steps=arguments["steps"],
+        trials=arguments["trials"],
+        seed=arguments["seed"],
+        tolerance_mm=arguments["tolerance_mm"],
+        guess_mm=guess_mm,
+        bootstrap=arguments["bootstrap"],
+    )
     return actual_rejection(walker, start, criterion=arguments.get("criterion", DEFAULT_CRITERION), **options)
 
 
@@ -84,8 +122,14 @@ def actual_task(arguments: dict) -> dict:
     from .step_to_step import step_to_step_system
 
     speed, gain = arguments["retraction_speed"], arguments["push_off_gain"]
-    row = {"retraction_speed": speed, "push_off_gain": gain, "stable": False, "inverse_gsn_mm": None,
-           "actual_rejection_mm": None, "ci_mm": None}
+    row = {
+        "retraction_speed": speed,
+        "push_off_gain": gain,
+        "stable": False,
+        "inverse_gsn_mm": None,
+        "actual_rejection_mm": None,
+        "ci_mm": None,
+    }
     walker = design_walker(speed, gain, arguments.get("parameters"))
     try:
         fp = fixed_point(walker)
@@ -94,25 +138,38 @@ def actual_task(arguments: dict) -> dict:
         row["failure"] = getattr(exc, "reason", str(exc))
         return row
     est = _rejection(walker, fp.state, arguments, min(max(inverse, 1.0), 15.0))
-    row.update(stable=True, radius=float(np.max(np.abs(np.linalg.eigvals(fp.jacobian)))), inverse_gsn_mm=inverse,
-               actual_rejection_mm=est.size_mm, ci_mm=list(est.ci_mm), falls_at_estimate=est.falls_at_estimate,
-               sizes_mm=est.sizes_mm.tolist(), mean_fraction=est.mean_fraction.tolist())
+    row.update(
+        stable=True,
+        radius=float(np.max(np.abs(np.linalg.eigvals(fp.jacobian)))),
+        inverse_gsn_mm=inverse,
+        actual_rejection_mm=est.size_mm,
+        ci_mm=list(est.ci_mm),
+        falls_at_estimate=est.falls_at_estimate,
+        sizes_mm=est.sizes_mm.tolist(),
+        mean_fraction=est.mean_fraction.tolist(),
+    )
     return row
 
 
-def prediction(speed: float, gain: float, modes, steps: int = 80, parameters: dict | None = None,
-               criterion: str = "mean-fraction") -> dict:
+def prediction(
+    speed: float, gain: float, modes, steps: int = 80, parameters: dict | None = None, criterion: str = "mean-fraction"
+) -> dict:
     """The calibrated prediction of one design and its calibration (JSON-ready)."""
     from symbolic.fixed_point import fixed_point
 
     from .calibrated_gsn import design_walker, parse_modes, predict
 
     walker = design_walker(speed, gain, parameters)
-    calibration, norm = predict(walker, fixed_point(walker), parse_modes(",".join(modes)), steps=steps,
-                                criterion=criterion)
-    return {"predicted_mm": norm.predicted_mm, "limiting_mode": calibration.modes[norm.limiting].name,
-            "shares": norm.shares.tolist(), "channel_norms": norm.channel_norms.tolist(),
-            "calibration": calibration.as_dict()}
+    calibration, norm = predict(
+        walker, fixed_point(walker), parse_modes(",".join(modes)), steps=steps, criterion=criterion
+    )
+    return {
+        "predicted_mm": norm.predicted_mm,
+        "limiting_mode": calibration.modes[norm.limiting].name,
+        "shares": norm.shares.tolist(),
+        "channel_norms": norm.channel_norms.tolist(),
+        "calibration": calibration.as_dict(),
+    }
 
 
 def r_squared(x, y) -> float | None:
@@ -134,47 +191,97 @@ def summary(rows) -> dict:
         ratio = pred / actual if len(ok) else np.array([])
         out[f"r2_{key}"] = r_squared(pred, actual)
         # against the identity line: the fraction of variance the prediction itself explains
-        out[f"r2_identity_{key}"] = (float(1 - np.sum((actual - pred) ** 2) / np.sum((actual - actual.mean()) ** 2))
-                                     if len(ok) >= 3 else None)
+        out[f"r2_identity_{key}"] = (
+            float(1 - np.sum((actual - pred) ** 2) / np.sum((actual - actual.mean()) ** 2)) if len(ok) >= 3 else None
+        )
         out[f"ratio_{key}"] = [float(ratio.min()), float(ratio.max())] if len(ok) else None
     return out
 
 
-def validate(designs=DEFAULT_DESIGNS, *, modes=("forward", "backward"), steps: int = 80, trials: int = 100,
-             seed: int = 5, tolerance_mm: float = 0.02, bootstrap: int = 400, criterion: str = DEFAULT_CRITERION,
-             parameters: dict | None = None, runner=None, store=None, workers: int | None = None) -> dict:
+def validate(
+    designs=DEFAULT_DESIGNS,
+    *,
+    modes=("forward", "backward"),
+    steps: int = 80,
+    trials: int = 100,
+    seed: int = 5,
+    tolerance_mm: float = 0.02,
+    bootstrap: int = 400,
+    criterion: str = DEFAULT_CRITERION,
+    parameters: dict | None = None,
+    runner=None,
+    store=None,
+    workers: int | None = None,
+) -> dict:
     """Every design's row and the summary, as the command's JSON."""
     from .execution import ResultStore, Runner, task_key
 
-    tasks = [{"retraction_speed": float(s), "push_off_gain": float(g), "parameters": parameters or {},
-              "steps": steps, "trials": trials, "seed": seed, "tolerance_mm": tolerance_mm, "bootstrap": bootstrap,
-              "criterion": criterion} for s, g in designs]
+    tasks = [
+        {
+            "retraction_speed": float(s),
+            "push_off_gain": float(g),
+            "parameters": parameters or {},
+            "steps": steps,
+            "trials": trials,
+            "seed": seed,
+            "tolerance_mm": tolerance_mm,
+            "bootstrap": bootstrap,
+            "criterion": criterion,
+        }
+        for s, g in designs
+    ]
     if store is not None and not isinstance(store, ResultStore):
         store = ResultStore(store)
     own = runner is None
     runner = runner or Runner(workers=workers)
     try:
-        rows = runner.map(actual_task, tasks, store=store,
-                          keys=[task_key("actual", t) for t in tasks] if store else None, label="designs")
+        rows = runner.map(
+            actual_task,
+            tasks,
+            store=store,
+            keys=[task_key("actual", t) for t in tasks] if store else None,
+            label="designs",
+        )
     finally:
         if own:
             runner.close()
-    stable = [r | prediction(r["retraction_speed"], r["push_off_gain"], modes, steps, parameters, criterion)
-              for r in rows if r["stable"]]
+    stable = [
+        r | prediction(r["retraction_speed"], r["push_off_gain"], modes, steps, parameters, criterion)
+        for r in rows
+        if r["stable"]
+    ]
     keys = ("retraction_speed", "push_off_gain", "inverse_gsn_mm", "predicted_mm", "actual_rejection_mm", "ci_mm")
-    return {"model": "simple", "criterion": criterion, "modes": list(modes), "steps": steps,
-            "trials": trials, "seed": seed,
-            "designs": [{k: r[k] for k in keys}
-                        | {"radius": r["radius"], "limiting_mode": r["limiting_mode"],
-                           "falls_at_estimate": r["falls_at_estimate"], "shares": r["shares"],
-                           "thresholds": r["calibration"]["thresholds"],
-                           "relative_thresholds": r["calibration"]["relative"],
-                           "critical_floor_steps_m": {k: v["floor_step_m"]
-                                                      for k, v in r["calibration"]["critical"].items()}}
-                        for r in stable],
-            "unstable": [{"retraction_speed": r["retraction_speed"], "push_off_gain": r["push_off_gain"],
-                          "failure": r.get("failure")} for r in rows if not r["stable"]],
-            **summary(stable)}
+    return {
+        "model": "simple",
+        "criterion": criterion,
+        "modes": list(modes),
+        "steps": steps,
+        "trials": trials,
+        "seed": seed,
+        "designs": [
+            {k: r[k] for k in keys}
+            | {
+                "radius": r["radius"],
+                "limiting_mode": r["limiting_mode"],
+                "falls_at_estimate": r["falls_at_estimate"],
+                "shares": r["shares"],
+                "thresholds": r["calibration"]["thresholds"],
+                "relative_thresholds": r["calibration"]["relative"],
+                "critical_floor_steps_m": {k: v["floor_step_m"] for k, v in r["calibration"]["critical"].items()},
+            }
+            for r in stable
+        ],
+        "unstable": [
+            {
+                "retraction_speed": r["retraction_speed"],
+                "push_off_gain": r["push_off_gain"],
+                "failure": r.get("failure"),
+            }
+            for r in rows
+            if not r["stable"]
+        ],
+        **summary(stable),
+    }
 
 
 #: mode sets the validation compares (``--compare-modes``): the paper's indicator made
@@ -207,8 +314,12 @@ def compare_modes(result: dict, mode_sets=None, parameters: dict | None = None) 
         modes = parse_modes(",".join(names))
         pred = np.array([predict(w, fp, modes, steps=result["steps"])[1].predicted_mm for w, fp in walkers])
         ratio = pred / actual
-        out[label] = {"modes": list(names), "r2": r_squared(pred, actual),
-                      "ratio": [float(ratio.min()), float(ratio.max())], "predicted_mm": pred.tolist()}
+        out[label] = {
+            "modes": list(names),
+            "r2": r_squared(pred, actual),
+            "ratio": [float(ratio.min()), float(ratio.max())],
+            "predicted_mm": pred.tolist(),
+        }
     return out
 
 
@@ -240,8 +351,10 @@ def figure(result: dict, path: Path) -> Path:
     actual = np.array([r["actual_rejection_mm"] for r in rows])
     ci = np.array([r["ci_mm"] for r in rows]).T
     fig, axes = plt.subplots(1, 2, figsize=(9.5, 4.2), sharey=False)
-    for ax, key, label, r2 in ((axes[0], "inverse_gsn_mm", "paper: 1/GSN", result["r2_paper"]),
-                               (axes[1], "predicted_mm", "calibrated: 1000/Gamma", result["r2_calibrated"])):
+    for ax, key, label, r2 in (
+        (axes[0], "inverse_gsn_mm", "paper: 1/GSN", result["r2_paper"]),
+        (axes[1], "predicted_mm", "calibrated: 1000/Gamma", result["r2_calibrated"]),
+    ):
         pred = np.array([r[key] for r in rows])
         gains = np.array([r["push_off_gain"] for r in rows])
         ax.errorbar(pred, actual, yerr=[actual - ci[0], ci[1] - actual], fmt="none", ecolor="0.6", lw=0.8)
@@ -275,8 +388,13 @@ def design_plane(points: int = 21, margin: float = 0.05, modes=("forward", "back
             if e.radius < 1 - margin:
                 paper[i, j] = e.inverse_gsn_mm
                 calibrated[i, j] = prediction(float(v), float(g), modes)["predicted_mm"]
-    return {"speeds": speeds.tolist(), "gains": gains.tolist(), "inverse_gsn_mm": paper.tolist(),
-            "predicted_mm": calibrated.tolist(), "margin": margin}
+    return {
+        "speeds": speeds.tolist(),
+        "gains": gains.tolist(),
+        "inverse_gsn_mm": paper.tolist(),
+        "predicted_mm": calibrated.tolist(),
+        "margin": margin,
+    }
 
 
 def plane_figure(plane: dict, path: Path, marks: dict | None = None) -> Path:
@@ -289,8 +407,10 @@ def plane_figure(plane: dict, path: Path, marks: dict | None = None) -> Path:
     from .figures import save_figure
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
-    for ax, key, label in ((axes[0], "inverse_gsn_mm", "paper: 1/GSN [mm]"),
-                           (axes[1], "predicted_mm", "calibrated: 1000/Gamma [mm]")):
+    for ax, key, label in (
+        (axes[0], "inverse_gsn_mm", "paper: 1/GSN [mm]"),
+        (axes[1], "predicted_mm", "calibrated: 1000/Gamma [mm]"),
+    ):
         Z = np.array(plane[key], dtype=float)
         mesh = ax.contourf(plane["speeds"], plane["gains"], np.minimum(Z, 40), levels=24, cmap="viridis")
         fig.colorbar(mesh, ax=ax, label=label + " (clipped at 40)")
@@ -305,27 +425,36 @@ def plane_figure(plane: dict, path: Path, marks: dict | None = None) -> Path:
 
 
 def print_table(result: dict) -> None:
-    print(f"simple walker, {result['trials']} trials of {result['steps']} steps, seed {result['seed']}, "
-          f"criterion {result['criterion']}, modes {', '.join(result['modes'])}")
-    print(f"{'speed':>7} {'gain':>6} {'1/GSN':>8} {'pred.':>8} {'actual':>8} {'95% CI':>17} {'paper/act':>9} "
-          f"{'cal/act':>8}  limiting  falls b/f")
+    print(
+        f"simple walker, {result['trials']} trials of {result['steps']} steps, seed {result['seed']}, "
+        f"criterion {result['criterion']}, modes {', '.join(result['modes'])}"
+    )
+    print(
+        f"{'speed':>7} {'gain':>6} {'1/GSN':>8} {'pred.':>8} {'actual':>8} {'95% CI':>17} {'paper/act':>9} "
+        f"{'cal/act':>8}  limiting  falls b/f"
+    )
     for r in result["designs"]:
         a = r["actual_rejection_mm"]
         falls = r["falls_at_estimate"]
-        print(f"{r['retraction_speed']:+7.3f} {r['push_off_gain']:6.3f} {r['inverse_gsn_mm']:8.2f} "
-              f"{r['predicted_mm']:8.2f} {a:8.2f} {r['ci_mm'][0]:8.2f}-{r['ci_mm'][1]:<8.2f} "
-              f"{r['inverse_gsn_mm'] / a:9.2f} {r['predicted_mm'] / a:8.2f}  {r['limiting_mode']:<9} "
-              f"{falls.get('backward', 0)}/{falls.get('forward', 0)}")
+        print(
+            f"{r['retraction_speed']:+7.3f} {r['push_off_gain']:6.3f} {r['inverse_gsn_mm']:8.2f} "
+            f"{r['predicted_mm']:8.2f} {a:8.2f} {r['ci_mm'][0]:8.2f}-{r['ci_mm'][1]:<8.2f} "
+            f"{r['inverse_gsn_mm'] / a:9.2f} {r['predicted_mm'] / a:8.2f}  {r['limiting_mode']:<9} "
+            f"{falls.get('backward', 0)}/{falls.get('forward', 0)}"
+        )
     for u in result["unstable"]:
         print(f"{u['retraction_speed']:+7.3f} {u['push_off_gain']:6.3f}  unstable: {u['failure']}")
+
     def number(x):
         return "n/a" if x is None else f"{x:.3f}"
 
     for key, name in (("paper", "paper's 1/GSN"), ("calibrated", "calibrated")):
         ratio = result[f"ratio_{key}"]
         span = f"{ratio[0]:.2f} to {ratio[1]:.2f}" if ratio else "n/a"
-        print(f"{name:>14}: R^2 {number(result[f'r2_{key}'])} (about the identity line "
-              f"{number(result[f'r2_identity_{key}'])}), prediction/actual {span}")
+        print(
+            f"{name:>14}: R^2 {number(result[f'r2_{key}'])} (about the identity line "
+            f"{number(result[f'r2_identity_{key}'])}), prediction/actual {span}"
+        )
 
 
 def main(argv=None) -> int:
@@ -336,45 +465,80 @@ def main(argv=None) -> int:
 
 def _main(argv=None) -> int:
     from .calibrated_gsn import MODES_BY_NAME, parse_modes
-    from .rejection import CRITERIA
     from .cli import BadInput, Parser, check_out_file, check_out_folder, dump_json, join_negative_values
     from .commands import _positive, _whole
+    from .rejection import CRITERIA
 
     parser = Parser(prog="python -m linsys.validate_gsn", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--model", choices=("simple", "realistic"), default="simple",
-                        help="simple (calibrated); realistic is not calibrated yet (exit 2)")
-    parser.add_argument("--designs", type=parse_designs, default=None, metavar="SPEED:GAIN,...",
-                        help=f"designs to validate (default: the {len(DEFAULT_DESIGNS)}-design validation set); write "
-                             "--designs=-0.35:0,... when the first speed is negative")
-    parser.add_argument("--search", type=_whole("search", 0, 100_000), default=0, metavar="N",
-                        help="instead: N random stable designs of the design space (the Monte Carlo search)")
-    parser.add_argument("--modes", default="forward,backward",
-                        help=f"failure modes, comma-separated, from {', '.join(MODES_BY_NAME)} (forward,backward)")
-    parser.add_argument("--trials", type=_whole("trials", 1, 100_000), default=100,
-                        help="random-floor trials per design (100)")
+    parser.add_argument(
+        "--model",
+        choices=("simple", "realistic"),
+        default="simple",
+        help="simple (calibrated); realistic is not calibrated yet (exit 2)",
+    )
+    parser.add_argument(
+        "--designs",
+        type=parse_designs,
+        default=None,
+        metavar="SPEED:GAIN,...",
+        help=f"designs to validate (default: the {len(DEFAULT_DESIGNS)}-design validation set); write "
+        "--designs=-0.35:0,... when the first speed is negative",
+    )
+    parser.add_argument(
+        "--search",
+        type=_whole("search", 0, 100_000),
+        default=0,
+        metavar="N",
+        help="instead: N random stable designs of the design space (the Monte Carlo search)",
+    )
+    parser.add_argument(
+        "--modes",
+        default="forward,backward",
+        help=f"failure modes, comma-separated, from {', '.join(MODES_BY_NAME)} (forward,backward)",
+    )
+    parser.add_argument(
+        "--trials", type=_whole("trials", 1, 100_000), default=100, help="random-floor trials per design (100)"
+    )
     parser.add_argument("--steps", type=_whole("steps", 1, 100_000), default=80, help="steps per trial (80)")
     parser.add_argument("--seed", type=_whole("seed", 0), default=5, help="seed of the floors (5)")
-    parser.add_argument("--bootstrap", type=_whole("bootstrap", 1, 100_000), default=400,
-                        help="bootstrap resamples of the CI (400)")
-    parser.add_argument("--tolerance", type=_positive("tolerance"), default=0.02,
-                        help="rejection search tolerance [mm] (0.02)")
-    parser.add_argument("--criterion", choices=tuple(CRITERIA), default=DEFAULT_CRITERION,
-                        help="the reading of the paper's 97.5 %% that the actual rejection is measured under and "
-                             f"the prediction is made for (linsys.rejection) ({DEFAULT_CRITERION})")
-    parser.add_argument("--workers", type=_whole("workers", 0, 1024), default=None,
-                        help="local Dask workers (in this process)")
+    parser.add_argument(
+        "--bootstrap", type=_whole("bootstrap", 1, 100_000), default=400, help="bootstrap resamples of the CI (400)"
+    )
+    parser.add_argument(
+        "--tolerance", type=_positive("tolerance"), default=0.02, help="rejection search tolerance [mm] (0.02)"
+    )
+    parser.add_argument(
+        "--criterion",
+        choices=tuple(CRITERIA),
+        default=DEFAULT_CRITERION,
+        help="the reading of the paper's 97.5 %% that the actual rejection is measured under and "
+        f"the prediction is made for (linsys.rejection) ({DEFAULT_CRITERION})",
+    )
+    parser.add_argument(
+        "--workers", type=_whole("workers", 0, 1024), default=None, help="local Dask workers (in this process)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="result store folder (finished designs are kept)")
     parser.add_argument("--figure", type=Path, default=None, help="figure of predicted against actual (PNG)")
-    parser.add_argument("--plane", type=Path, default=None, metavar="PNG",
-                        help="instead: draw both norms over the design plane (each design calibrated)")
-    parser.add_argument("--compare-modes", action="store_true",
-                        help="also compare the prediction of other failure-mode sets on the same actual rejections")
+    parser.add_argument(
+        "--plane",
+        type=Path,
+        default=None,
+        metavar="PNG",
+        help="instead: draw both norms over the design plane (each design calibrated)",
+    )
+    parser.add_argument(
+        "--compare-modes",
+        action="store_true",
+        help="also compare the prediction of other failure-mode sets on the same actual rejections",
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     if args.model == "realistic":
-        raise BadInput("the realistic walker's failure modes are not yet calibrated (its step map lacks the "
-                       "simple walker's outputs and one calibration costs hours of seven-link steps); use "
-                       "--model simple")
+        raise BadInput(
+            "the realistic walker's failure modes are not yet calibrated (its step map lacks the "
+            "simple walker's outputs and one calibration costs hours of seven-link steps); use "
+            "--model simple"
+        )
     # every place a result goes is checked before the work
     for path, what in ((args.figure, "--figure"), (args.plane, "--plane")):
         if path is not None:
@@ -386,11 +550,12 @@ def _main(argv=None) -> int:
         from .optimize import optimize_design
 
         plane = design_plane(modes=tuple(m.name for m in parse_modes(args.modes)))
-        gsn = optimize_design(None, tuple(SPACE), start={"retraction_speed": 0.0, "push_off_gain": 1.5},
-                              bounds=SPACE)
+        gsn = optimize_design(None, tuple(SPACE), start={"retraction_speed": 0.0, "push_off_gain": 1.5}, bounds=SPACE)
         cal = optimize_calibrated(bounds=SPACE, modes=parse_modes(args.modes))
-        plane["optima"] = {"1/GSN optimum": [gsn.parameters[n] for n in SPACE],
-                           "calibrated optimum": [cal.parameters[n] for n in SPACE]}
+        plane["optima"] = {
+            "1/GSN optimum": [gsn.parameters[n] for n in SPACE],
+            "calibrated optimum": [cal.parameters[n] for n in SPACE],
+        }
         plane["figure"] = str(plane_figure(plane, args.plane, plane["optima"]))
         if args.json:
             dump_json(plane)
@@ -400,9 +565,18 @@ def _main(argv=None) -> int:
     try:
         modes = tuple(m.name for m in parse_modes(args.modes))
         designs = args.designs or (search_designs(args.search) if args.search else DEFAULT_DESIGNS)
-        result = validate(designs, modes=modes, steps=args.steps, trials=args.trials, seed=args.seed,
-                          tolerance_mm=args.tolerance, bootstrap=args.bootstrap, criterion=args.criterion,
-                          store=args.out, workers=args.workers)
+        result = validate(
+            designs,
+            modes=modes,
+            steps=args.steps,
+            trials=args.trials,
+            seed=args.seed,
+            tolerance_mm=args.tolerance,
+            bootstrap=args.bootstrap,
+            criterion=args.criterion,
+            store=args.out,
+            workers=args.workers,
+        )
     except ValueError as exc:
         parser.error(str(exc))
     if args.figure is not None and len(result["designs"]) >= 1:
@@ -418,12 +592,16 @@ def _main(argv=None) -> int:
     print_table(result)
     if args.search and result["designs"]:
         b = result["search_best"]
-        print(f"Monte Carlo best of {len(result['designs'])}: speed {b['retraction_speed']:+.4f}, gain "
-              f"{b['push_off_gain']:.4f}: actual {b['actual_rejection_mm']:.2f} mm "
-              f"(95 % CI {b['ci_mm'][0]:.2f} to {b['ci_mm'][1]:.2f})")
+        print(
+            f"Monte Carlo best of {len(result['designs'])}: speed {b['retraction_speed']:+.4f}, gain "
+            f"{b['push_off_gain']:.4f}: actual {b['actual_rejection_mm']:.2f} mm "
+            f"(95 % CI {b['ci_mm'][0]:.2f} to {b['ci_mm'][1]:.2f})"
+        )
     for label, c in result.get("mode_sets", {}).items():
-        print(f"  modes {label:<27} ({', '.join(c['modes'])}): R^2 {c['r2']:.3f}, prediction/actual "
-              f"{c['ratio'][0]:.2f} to {c['ratio'][1]:.2f}")
+        print(
+            f"  modes {label:<27} ({', '.join(c['modes'])}): R^2 {c['r2']:.3f}, prediction/actual "
+            f"{c['ratio'][0]:.2f} to {c['ratio'][1]:.2f}"
+        )
     if "figure" in result:
         print(f"figure: {result['figure']}")
     return 0

@@ -29,8 +29,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from symbolic.latex import show
-from symbolic.simple_walker import (SimpleWalker, equations_of_motion, heel_strike_and_push_off,
-                                    swing_foot_height, swing_start)
+from symbolic.simple_walker import (
+    SimpleWalker,
+    equations_of_motion,
+    heel_strike_and_push_off,
+    swing_foot_height,
+    swing_start,
+)
 from symbolic.swing_leg import desired_interleg_angle
 
 theta, phi, thetadot, phidot, gamma, E = (ca.SX.sym(n) for n in ("theta", "phi", "thetadot", "phidot", "gamma", "E"))
@@ -53,8 +58,9 @@ show(r"\begin{bmatrix}\ddot\theta \\ \ddot\phi\end{bmatrix}", qdd, names)
 # first row matters; the second is the passive model's.
 
 # %%
-garcia = ca.vertcat(ca.sin(theta - gamma),
-                    ca.sin(theta - gamma) + thetadot ** 2 * ca.sin(phi) - ca.cos(theta - gamma) * ca.sin(phi))
+garcia = ca.vertcat(
+    ca.sin(theta - gamma), ca.sin(theta - gamma) + thetadot**2 * ca.sin(phi) - ca.cos(theta - gamma) * ca.sin(phi)
+)
 check = ca.Function("check", [theta, phi, thetadot, phidot, gamma], [qdd - garcia])
 rng = np.random.default_rng(0)
 worst = max(float(ca.norm_inf(check(*rng.normal(size=5) * 0.4))) for _ in range(100))

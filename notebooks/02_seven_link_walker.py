@@ -29,8 +29,14 @@ from symbolic.fixed_point import fixed_point
 from symbolic.latex import show
 from symbolic.multibody import Body, PlanarMultibody
 from symbolic.realistic_walker import RealisticSetup, designed_walker
-from symbolic.seven_link import (CIRCLES, IMPACT_ORDER, RealisticWalkerParameters, bisecting_hip, candidate_rows,
-                                 multibody)
+from symbolic.seven_link import (
+    CIRCLES,
+    IMPACT_ORDER,
+    RealisticWalkerParameters,
+    bisecting_hip,
+    candidate_rows,
+    multibody,
+)
 
 # %% [markdown]
 # ## The method on a textbook case: a double pendulum
@@ -39,8 +45,9 @@ from symbolic.seven_link import (CIRCLES, IMPACT_ORDER, RealisticWalkerParameter
 # position).  The derived mass matrix is the textbook one:
 
 # %%
-pendulum = PlanarMultibody([Body("a", 1.3, 1.3 * 0.9 ** 2 / 12, 0.9, 0.45),
-                            Body("b", 0.7, 0.7 * 0.6 ** 2 / 12, 0.6, 0.3, parent="a")])
+pendulum = PlanarMultibody(
+    [Body("a", 1.3, 1.3 * 0.9**2 / 12, 0.9, 0.45), Body("b", 0.7, 0.7 * 0.6**2 / 12, 0.6, 0.3, parent="a")]
+)
 names = {"q_2": r"\theta_1", "q_3": r"\theta_2", "qd_2": r"\dot\theta_1", "qd_3": r"\dot\theta_2"}
 show(r"M_{\theta\theta}", pendulum.mass_matrix[2:, 2:], names)
 

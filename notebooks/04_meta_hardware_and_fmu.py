@@ -49,10 +49,20 @@ from symbolic.realistic_walker import RealisticSetup, designed_walker
 # %%
 model = hardware_model()
 symbols = {}
-short = {"motor.resistance": "R", "motor.inductance": "L", "motor.torque_constant": "k_t",
-         "motor.rotor_inertia": "J_m", "motor.viscous_friction": "b", "motor.coulomb_friction": "tau_c",
-         "gear_ratio": "N_g", "cable_ratio": "N_c", "efficiency": "eta", "gear_inertia": "J_g",
-         "stiffness": "k", "damping": "d"}
+short = {
+    "motor.resistance": "R",
+    "motor.inductance": "L",
+    "motor.torque_constant": "k_t",
+    "motor.rotor_inertia": "J_m",
+    "motor.viscous_friction": "b",
+    "motor.coulomb_friction": "tau_c",
+    "gear_ratio": "N_g",
+    "cable_ratio": "N_c",
+    "efficiency": "eta",
+    "gear_inertia": "J_g",
+    "stiffness": "k",
+    "damping": "d",
+}
 p = []
 for name in model.parameter_names:
     part = name.split(".", 1)
@@ -65,8 +75,16 @@ state = [ca.SX.sym(n) for n in ("i", "theta_m", "omega_m")]
 x_hip = ca.vertcat(*state, *[ca.SX.sym(f"x{k}") for k in range(3, 9)])
 u_hip = ca.vertcat(ca.SX.sym("V"), 0, 0, ca.SX.sym("phi"), 0, 0, ca.SX.sym("phidot"), 0, 0)
 rhs = model.rhs(x_hip, u_hip, p)[:3]
-names = {"theta_m": r"\theta_m", "omega_m": r"\omega_m", "phi": r"\varphi", "phidot": r"\dot\varphi",
-         "tau_c": r"\tau_c", "eta": r"\eta", "supply_voltage": "V_s", "supply_current_limit": "i_{max}"}
+names = {
+    "theta_m": r"\theta_m",
+    "omega_m": r"\omega_m",
+    "phi": r"\varphi",
+    "phidot": r"\dot\varphi",
+    "tau_c": r"\tau_c",
+    "eta": r"\eta",
+    "supply_voltage": "V_s",
+    "supply_current_limit": "i_{max}",
+}
 show(r"\frac{d}{dt}\begin{bmatrix} i \\ \theta_m \\ \omega_m \end{bmatrix}", rhs, names, simplify=False)
 
 # %% [markdown]
@@ -98,9 +116,14 @@ assert problems == []
 inputs = np.zeros(2, dtype=[("time", float), ("ankle_1.voltage", float)])
 inputs["time"] = [0.0, 3.0]
 inputs["ankle_1.voltage"] = [2.0, 2.0]
-result = simulate_fmu(str(fmu), stop_time=3.0, step_size=1e-3, input=inputs,
-                      start_values={"ankle.motor.coulomb_friction": 0.0},
-                      output=["ankle_1.torque", "ankle_1.motor_current"])
+result = simulate_fmu(
+    str(fmu),
+    stop_time=3.0,
+    step_size=1e-3,
+    input=inputs,
+    start_values={"ankle.motor.coulomb_friction": 0.0},
+    output=["ankle_1.torque", "ankle_1.motor_current"],
+)
 hw = MetaHardware()
 stall = hw.ankle.efficiency * hw.ankle.ratio * hw.ankle.motor.torque_constant * 2.0 / hw.ankle.motor.resistance
 fig, ax = plt.subplots(figsize=(5.5, 3.2))

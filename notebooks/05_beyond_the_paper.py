@@ -61,8 +61,10 @@ for g in (0.0, 1.0, 2.0):
 
 # %%
 one = optimize_design(names=("retraction_speed",))
-print(f"optimum {one.parameters['retraction_speed']:+.5f}, 1/GSN {one.inverse_gsn_mm:.4f} mm, "
-      f"{one.jacobian_evaluations} step-map Jacobians (the sweep: -0.3666)")
+print(
+    f"optimum {one.parameters['retraction_speed']:+.5f}, 1/GSN {one.inverse_gsn_mm:.4f} mm, "
+    f"{one.jacobian_evaluations} step-map Jacobians (the sweep: -0.3666)"
+)
 
 # %% [markdown]
 # Then the policy and the retraction speed together, with every multiplier inside 0.7:
@@ -99,9 +101,11 @@ plt.show()
 # %%
 rows = [analyse_stiffness(k, steps=120) for k in (0.15, 0.2, 0.25, 0.3)]
 for r in rows:
-    print(f"kappa {r.hip_stiffness:.2f}: own speed {r.swing_speed:+.3f}, effective "
-          f"{r.effective_speed if r.effective_speed is None else round(r.effective_speed, 3)}, "
-          f"1/GSN {r.inverse_gsn_mm}, prescribed {r.prescribed_inverse_gsn_mm}  {r.reason or ''}")
+    print(
+        f"kappa {r.hip_stiffness:.2f}: own speed {r.swing_speed:+.3f}, effective "
+        f"{r.effective_speed if r.effective_speed is None else round(r.effective_speed, 3)}, "
+        f"1/GSN {r.inverse_gsn_mm}, prescribed {r.prescribed_inverse_gsn_mm}  {r.reason or ''}"
+    )
 
 # %% [markdown]
 # ## Other disturbances and indicators
@@ -118,8 +122,10 @@ floor_4mm, hip_5cm = Disturbance("floor_height", 0.004), Disturbance("hip_impuls
 floor = step_to_step_system(w, gait, disturbances=(floor_4mm,))
 hip = step_to_step_system(w, gait, disturbances=(hip_5cm,))
 both_inputs = step_to_step_system(w, gait, disturbances=(floor_4mm, hip_5cm))
-print(f"GSN floor {gait_sensitivity_norm(floor):.2f}, hip {gait_sensitivity_norm(hip):.2f}, "
-      f"both {gait_sensitivity_norm(both_inputs):.2f} = "
-      f"{np.hypot(gait_sensitivity_norm(floor), gait_sensitivity_norm(hip)):.2f}")
+print(
+    f"GSN floor {gait_sensitivity_norm(floor):.2f}, hip {gait_sensitivity_norm(hip):.2f}, "
+    f"both {gait_sensitivity_norm(both_inputs):.2f} = "
+    f"{np.hypot(gait_sensitivity_norm(floor), gait_sensitivity_norm(hip)):.2f}"
+)
 two = step_to_step_system(w, gait, indicators=(Indicator(), Indicator("step_length", 0.1)))
 print(f"1/GSN with the step length as a second indicator: {inverse_gsn_mm(two):.3f} mm")

@@ -6,10 +6,22 @@
 * :mod:`symbolic.fixed_point` -- Newton iteration for limit cycles;
 * :mod:`symbolic.walker` -- the interface every walker offers the analysis chain.
 """
+
 from .fixed_point import FixedPoint, FixedPointNotFound, fixed_point
 from .simple_walker import PassiveWalker, PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters
 from .version import __version__
 from .walker import Fall, FallKind, Step
 
-__all__ = ["FixedPoint", "FixedPointNotFound", "fixed_point", "PassiveWalker", "PassiveWalkerParameters",
-           "SimpleWalker", "SimpleWalkerParameters", "Fall", "FallKind", "Step", "__version__"]
+__all__ = [
+    "FixedPoint",
+    "FixedPointNotFound",
+    "fixed_point",
+    "PassiveWalker",
+    "PassiveWalkerParameters",
+    "SimpleWalker",
+    "SimpleWalkerParameters",
+    "Fall",
+    "FallKind",
+    "Step",
+    "__version__",
+]

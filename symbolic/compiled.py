@@ -11,6 +11,7 @@ Without a C compiler (or with ``SWINGLEG_NO_COMPILE=1``) the same interface
 falls back to CasADi's own virtual machine, which gives identical numbers, only
 slower.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -62,13 +63,13 @@ def _compiler() -> str | None:
 
 def dense(function: ca.Function) -> ca.Function:
     """The same Function with dense inputs and outputs (generated C stores only nonzeros)."""
-    if all(function.sparsity_in(i).is_dense() for i in range(function.n_in())) and \
-            all(function.sparsity_out(i).is_dense() for i in range(function.n_out())):
+    if all(function.sparsity_in(i).is_dense() for i in range(function.n_in())) and all(
+        function.sparsity_out(i).is_dense() for i in range(function.n_out())
+    ):
         return function
     args = [ca.MX.sym(function.name_in(i), *function.size_in(i)) for i in range(function.n_in())]
     outs = function.call(args)
-    return ca.Function(function.name(), args, [ca.densify(o) for o in outs],
-                       function.name_in(), function.name_out())
+    return ca.Function(function.name(), args, [ca.densify(o) for o in outs], function.name_in(), function.name_out())
 
 
 def compile_library(functions, name: str) -> dict:
@@ -154,10 +155,11 @@ class CompiledFunction:
             shaped = [np.asarray(a, dtype=float).reshape(s, order="F") for a, s in zip(args, self._in_sizes)]
             out = self.function(*shaped)
             out = out if isinstance(out, tuple) else (out,)
-            return tuple(self._shape(np.array(o, dtype=float).ravel(order="F"), s)
-                         for o, s in zip(out, self._out_sizes))
+            return tuple(
+                self._shape(np.array(o, dtype=float).ravel(order="F"), s) for o, s in zip(out, self._out_sizes)
+            )
         for buf, a, size in zip(self._in_bufs, args, self._in_sizes):
-            if size[1] == 1:   # scalars and columns: no reordering needed
+            if size[1] == 1:  # scalars and columns: no reordering needed
                 buf[:] = a
             else:
                 buf[:] = np.ravel(a, order="F")
@@ -191,9 +193,11 @@ class CompiledFunction:
                 if a.dtype != np.float64 or not a.flags.c_contiguous or a.size != r * c:
                     raise ValueError(f"{self.name}: each {kind} must be a contiguous float64 array of its size")
         if self._lib is None:
+
             def evaluate():
                 for o, value in zip(outputs, self(*inputs)):
                     o[:] = np.ravel(value, order="F")
+
             return evaluate
         lib = self._lib
         sizes = [ctypes.c_longlong() for _ in range(4)]
@@ -207,6 +211,7 @@ class CompiledFunction:
         def evaluate():
             if call(arg, res, iw, w, 0) != 0:
                 raise RuntimeError(f"{name} returned an error code")
+
         # the arrays must outlive the pointers taken to them
         evaluate.arrays = (inputs, outputs, arg, res, iw, w)
         return evaluate

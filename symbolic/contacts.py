@@ -23,6 +23,7 @@ The rules, in the paper's words made exact:
   until every impulse is admissible.  Continuous forces are left out of the
   impact, as in the paper.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -59,9 +60,13 @@ def constraint_terms(multibody, constraints, generalized_force=None, inputs=()):
     """CasADi Function ``(q, qd, *inputs) -> (M, Q - h, J, Jdot qd)`` for stacked constraints."""
     J, Jd = multibody.constraint_terms(constraints)
     Q = ca.SX.zeros(multibody.n) if generalized_force is None else generalized_force
-    return ca.Function("terms", [multibody.q, multibody.qd, *inputs],
-                       [multibody.mass_matrix, Q - multibody.bias, J, Jd],
-                       ["q", "qd", *[str(i) for i in range(len(inputs))]], ["M", "f", "J", "Jdqd"])
+    return ca.Function(
+        "terms",
+        [multibody.q, multibody.qd, *inputs],
+        [multibody.mass_matrix, Q - multibody.bias, J, Jd],
+        ["q", "qd", *[str(i) for i in range(len(inputs))]],
+        ["M", "f", "J", "Jdqd"],
+    )
 
 
 def _rows(active):
@@ -94,7 +99,7 @@ def _solve_kkt(M, Ja, top, bottom):
 # dispatch per call, three times per KKT solve (the impacts and release tests of a walk)
 try:
     from numpy.linalg import _umath_linalg as _lapack
-except ImportError:     # another numpy: its public functions
+except ImportError:  # another numpy: its public functions
     _lapack = None
 
 
@@ -162,6 +167,7 @@ def kkt_solver(M, f, J, Jdqd):
     """The solver :func:`choose_release` asks, from the model terms at one instant:
     ``solve(kept) -> (normal_force, normal_rate)``, the normal force [N] on a kept
     unilateral contact and the normal acceleration [m/s^2] of any contact's point."""
+
     def solve(kept):
         qdd, force = accelerations(M, f, J, Jdqd, kept)
         normal, i = {}, 0
@@ -170,6 +176,7 @@ def kkt_solver(M, f, J, Jdqd):
                 normal[c.name] = force[i + c.rows.index(c.normal_row)]
             i += len(c.rows)
         return (lambda c: normal[c.name]), (lambda c: J[c.normal_row] @ qdd + Jdqd[c.normal_row])
+
     return solve
 
 
@@ -244,15 +251,16 @@ def impact(M, J, qd_minus, existing, new, order=None) -> ImpactResult:
         qd, impulse = _solve_kkt(M, J[rows], M @ qd_minus, np.zeros(len(rows)))
         by_name, i = {}, 0
         for c in constraints:
-            by_name[c.name] = impulse[i:i + len(c.rows)]
+            by_name[c.name] = impulse[i : i + len(c.rows)]
             i += len(c.rows)
         return qd, impulse, by_name
 
     released = []
     while True:
         qd, impulse, by_name = solve(active)
-        wrong = next((c for c in check if c in active
-                      and by_name[c.name][c.rows.index(c.normal_row)] < -IMPACT_TOLERANCE), None)
+        wrong = next(
+            (c for c in check if c in active and by_name[c.name][c.rows.index(c.normal_row)] < -IMPACT_TOLERANCE), None
+        )
         if wrong is None:
             break
         active.remove(wrong)
@@ -265,8 +273,8 @@ def impact(M, J, qd_minus, existing, new, order=None) -> ImpactResult:
         qd, impulse, by_name = solve(bilateral + kept)
         gone = [c for c in touching if c not in kept]
         normal = {c.name: by_name[c.name][c.rows.index(c.normal_row)] for c in bilateral + kept if c.unilateral}
-        if _admissible(bilateral + kept, lambda c: normal[c.name], gone, lambda c: J[c.normal_row] @ qd,
-                       IMPACT_TOLERANCE):
-            return ImpactResult(qd, tuple(bilateral + kept), by_name,
-                                tuple(c.name for c in gone if c in existing))
+        if _admissible(
+            bilateral + kept, lambda c: normal[c.name], gone, lambda c: J[c.normal_row] @ qd, IMPACT_TOLERANCE
+        ):
+            return ImpactResult(qd, tuple(bilateral + kept), by_name, tuple(c.name for c in gone if c in existing))
     raise RuntimeError("no admissible set of contacts for this impact")

@@ -6,6 +6,7 @@ event-time correction).  A backtracking line search on ``|P(v) - v|`` keeps the
 iteration from jumping out of the basin; a fall, a singular Jacobian or a
 diverging iteration raises :class:`FixedPointNotFound` with the reason.
 """
+
 from __future__ import annotations
 
 import math
@@ -118,8 +119,7 @@ def fixed_point(walker, guess=None, tol: float | None = None, max_iterations: in
                 break
             alpha *= 0.5
         else:
-            raise FixedPointNotFound("Newton's line search found no decrease of the residual "
-                                     f"(residual {norm:.3g})", v)
+            raise FixedPointNotFound(f"Newton's line search found no decrease of the residual (residual {norm:.3g})", v)
         v = v + alpha * delta
         step, r = evaluate(v)
         if r is None:

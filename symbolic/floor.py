@@ -15,6 +15,7 @@ height distribution" (section V-E) are offered:
 In both, the disturbance size is ``2 sigma``: 95 % of the values lie within
 ``+-2 sigma``.  Each trial's normal sequence depends only on ``(seed, trial)``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -24,8 +25,9 @@ FLOOR_KINDS = ("differences", "levels")
 
 def floor_normals(seed: int, trials: int, steps: int) -> np.ndarray:
     """Standard normal sequences, shape (trials, steps); row i depends only on (seed, i)."""
-    return np.array([np.random.default_rng(np.random.SeedSequence([seed, i])).standard_normal(steps)
-                     for i in range(trials)])
+    return np.array(
+        [np.random.default_rng(np.random.SeedSequence([seed, i])).standard_normal(steps) for i in range(trials)]
+    )
 
 
 def check_floor_kind(kind: str) -> str:

@@ -22,6 +22,7 @@ step-to-step state and any gait outputs.
   so the Python side can verify that the root found is the *first* valid
   crossing, and fall back to a scan over a long horizon when it is not.
 """
+
 from __future__ import annotations
 
 import math
@@ -77,7 +78,7 @@ class RawStep:
     """Numbers of one successfully found heel strike (model units)."""
 
     step_time: float
-    outputs: np.ndarray          #: stacked outputs, see HybridStep.output_slice
+    outputs: np.ndarray  #: stacked outputs, see HybridStep.output_slice
     jacobian: np.ndarray | None  #: (n_y, n_v + 1): d outputs / d (v, h)
 
 
@@ -106,8 +107,9 @@ class HybridStep:
         Robust path horizon as a multiple of the step-time guess.
     """
 
-    def __init__(self, phase: HybridPhase, name: str, steps: int = 120, newton_iterations: int = 3,
-                 scan_horizon: float = 4.0):
+    def __init__(
+        self, phase: HybridPhase, name: str, steps: int = 120, newton_iterations: int = 3, scan_horizon: float = 4.0
+    ):
         self.phase = phase
         self.steps = steps
         self.scan_horizon = scan_horizon
@@ -128,8 +130,11 @@ class HybridStep:
         # One SX Function advances `group` RK4 steps (unrolled, so the C compiler sees
         # straight-line code) and returns every intermediate node; mapaccum loops over groups.
         coarse = steps // 2
-        group = next(g for g in (10, 8, 6, 5, 4, 3, 2, 1)
-                     if steps % g == 0 and coarse % g == 0 and round(coarse * scan_horizon) % g == 0)
+        group = next(
+            g
+            for g in (10, 8, 6, 5, 4, 3, 2, 1)
+            if steps % g == 0 and coarse % g == 0 and round(coarse * scan_horizon) % g == 0
+        )
         S = ca.SX.sym("S", n_x, n_v)
         S_next = ca.mtimes(ca.jacobian(x_next, x), S) + ca.jacobian(x_next, v)
         rk4 = ca.Function(f"{name}_rk4", [x, t, dt, v, p], [x_next])
@@ -172,19 +177,21 @@ class HybridStep:
             x0 = start(V, P)
             width = x0.numel()
             _, nodes = stepper.mapaccum(f"{stepper.name()}_acc{n}", m)(
-                x0, times[:, :n:group], ca.repmat(T_ / n, 1, m), ca.repmat(V, 1, m), ca.repmat(P, 1, m))
+                x0, times[:, :n:group], ca.repmat(T_ / n, 1, m), ca.repmat(V, 1, m), ca.repmat(P, 1, m)
+            )
             return ca.horzcat(x0, ca.reshape(nodes, width, n)), times
 
         def witnesses(X, times, n):
-            G, A, F = wit.map(n + 1)(X[:n_x, :], times, ca.repmat(V, 1, n + 1), ca.repmat(H, 1, n + 1),
-                                     ca.repmat(P, 1, n + 1))
+            G, A, F = wit.map(n + 1)(
+                X[:n_x, :], times, ca.repmat(V, 1, n + 1), ca.repmat(H, 1, n + 1), ca.repmat(P, 1, n + 1)
+            )
             return G.T, A.T, F.T
 
         def verdict(X, times, n):
             """Counts that decide if the root ends the step: armed downward crossings before the
             last interval, nodes past a fall witness, and whether the end is armed and descending."""
             G, A, F = witnesses(X, times, n)
-            early = ca.sum1((G[:n - 1] > 0) * (G[1:n] <= 0) * (A[1:n] > 0))
+            early = ca.sum1((G[: n - 1] > 0) * (G[1:n] <= 0) * (A[1:n] > 0))
             return ca.vertcat(early, ca.sum1(F > 0), (A[n] > 0) * (G[n - 1] >= G[n]))
 
         X, times = integrate(T, steps, rk4, lift)
@@ -199,8 +206,9 @@ class HybridStep:
         yT, dyT = y_jac(x_end, ca.reshape(Xs[n_x:, -1], n_x, n_v), T, V, H, P)
         _, ydotT = y(x_end, T, V, H, P)
         g_end, gdot_end = g_rate(x_end, T, V, H, P)
-        eval_fun = ca.Function(f"{name}_eval", [V, H, P, T],
-                               [yT, dyT, ydotT, g_end, gdot_end, verdict(Xs, times, steps)])
+        eval_fun = ca.Function(
+            f"{name}_eval", [V, H, P, T], [yT, dyT, ydotT, g_end, gdot_end, verdict(Xs, times, steps)]
+        )
         # Newton on the coarse grid; the fine pass then corrects T and y to first order
         Tk = ca.MX.sym("T_guess")
         T_root = Tk
@@ -257,8 +265,9 @@ class HybridStep:
             correction = -gT / gdot
             if abs(correction) <= 1e-7 * T:
                 if verdict[0] == 0 and verdict[1] == 0 and verdict[2] > 0:
-                    return self._corrected(T, correction, res[1], res[3] if jacobian else res[2],
-                                           res[2] if jacobian else None)
+                    return self._corrected(
+                        T, correction, res[1], res[3] if jacobian else res[2], res[2] if jacobian else None
+                    )
                 break
             T += correction
         T = self._robust_time(v, h, p, T_guess)
@@ -278,8 +287,11 @@ class HybridStep:
         dt = T_end / self.n_scan
         if k_down is None or (k_fall is not None and k_fall <= k_down + 1):
             when = (k_fall if k_fall is not None else self.n_scan) * dt
-            reason = "the hip reached the floor before the swing foot landed" if k_fall is not None \
+            reason = (
+                "the hip reached the floor before the swing foot landed"
+                if k_fall is not None
                 else f"no heel strike within {self.scan_horizon:g} nominal step times"
+            )
             raise NoHeelStrike(reason, when)
         lo, hi = k_down * dt, (k_down + 1) * dt
         # bracketed: safeguarded Newton (Newton step if it stays inside, else bisection)

@@ -11,6 +11,7 @@ hyperbolic and exponential functions, minimum and maximum); anything else raises
 ``ValueError`` naming the operation.  ``show(label, expr)`` displays it in a notebook
 (IPython's Math) and prints it elsewhere.
 """
+
 from __future__ import annotations
 
 import casadi as ca
@@ -32,15 +33,34 @@ def _sympy_scalar(e: ca.SX, sp, cache: dict):
         return sp.Integer(int(value)) if value == int(value) else sp.Float(value)
     op = e.op()
     a = [_sympy_scalar(e.dep(i), sp, cache) for i in range(e.n_dep())]
-    table = {ca.OP_ADD: lambda: a[0] + a[1], ca.OP_SUB: lambda: a[0] - a[1], ca.OP_MUL: lambda: a[0] * a[1],
-             ca.OP_DIV: lambda: a[0] / a[1], ca.OP_NEG: lambda: -a[0], ca.OP_TWICE: lambda: 2 * a[0],
-             ca.OP_INV: lambda: 1 / a[0], ca.OP_SQ: lambda: a[0] ** 2, ca.OP_POW: lambda: a[0] ** a[1],
-             ca.OP_CONSTPOW: lambda: a[0] ** a[1], ca.OP_SQRT: lambda: sp.sqrt(a[0]), ca.OP_FABS: lambda: sp.Abs(a[0]),
-             ca.OP_SIN: lambda: sp.sin(a[0]), ca.OP_COS: lambda: sp.cos(a[0]), ca.OP_TAN: lambda: sp.tan(a[0]),
-             ca.OP_ASIN: lambda: sp.asin(a[0]), ca.OP_ACOS: lambda: sp.acos(a[0]), ca.OP_ATAN: lambda: sp.atan(a[0]),
-             ca.OP_EXP: lambda: sp.exp(a[0]), ca.OP_LOG: lambda: sp.log(a[0]), ca.OP_FMIN: lambda: sp.Min(a[0], a[1]),
-             ca.OP_FMAX: lambda: sp.Max(a[0], a[1]), ca.OP_ATAN2: lambda: sp.atan2(a[0], a[1]),
-             ca.OP_SINH: lambda: sp.sinh(a[0]), ca.OP_COSH: lambda: sp.cosh(a[0]), ca.OP_TANH: lambda: sp.tanh(a[0])}
+    table = {
+        ca.OP_ADD: lambda: a[0] + a[1],
+        ca.OP_SUB: lambda: a[0] - a[1],
+        ca.OP_MUL: lambda: a[0] * a[1],
+        ca.OP_DIV: lambda: a[0] / a[1],
+        ca.OP_NEG: lambda: -a[0],
+        ca.OP_TWICE: lambda: 2 * a[0],
+        ca.OP_INV: lambda: 1 / a[0],
+        ca.OP_SQ: lambda: a[0] ** 2,
+        ca.OP_POW: lambda: a[0] ** a[1],
+        ca.OP_CONSTPOW: lambda: a[0] ** a[1],
+        ca.OP_SQRT: lambda: sp.sqrt(a[0]),
+        ca.OP_FABS: lambda: sp.Abs(a[0]),
+        ca.OP_SIN: lambda: sp.sin(a[0]),
+        ca.OP_COS: lambda: sp.cos(a[0]),
+        ca.OP_TAN: lambda: sp.tan(a[0]),
+        ca.OP_ASIN: lambda: sp.asin(a[0]),
+        ca.OP_ACOS: lambda: sp.acos(a[0]),
+        ca.OP_ATAN: lambda: sp.atan(a[0]),
+        ca.OP_EXP: lambda: sp.exp(a[0]),
+        ca.OP_LOG: lambda: sp.log(a[0]),
+        ca.OP_FMIN: lambda: sp.Min(a[0], a[1]),
+        ca.OP_FMAX: lambda: sp.Max(a[0], a[1]),
+        ca.OP_ATAN2: lambda: sp.atan2(a[0], a[1]),
+        ca.OP_SINH: lambda: sp.sinh(a[0]),
+        ca.OP_COSH: lambda: sp.cosh(a[0]),
+        ca.OP_TANH: lambda: sp.tanh(a[0]),
+    }
     if op not in table:
         raise ValueError(f"no SymPy form for CasADi operation code {op} in {e}")
     return table[op]()
@@ -52,8 +72,7 @@ def to_sympy(expr):
     expr, cache = ca.SX(expr), {}
     if expr.is_scalar():
         return _sympy_scalar(expr, sp, cache)
-    return sp.Matrix(expr.size1(), expr.size2(),
-                     lambda i, j: _sympy_scalar(expr[int(i), int(j)], sp, cache))
+    return sp.Matrix(expr.size1(), expr.size2(), lambda i, j: _sympy_scalar(expr[int(i), int(j)], sp, cache))
 
 
 def latex(expr, names: dict | None = None, simplify: bool = True) -> str:

@@ -3,6 +3,7 @@
 A task carries ``(model name, parameter dict)``, not a walker: the receiving
 process rebuilds the walker (and loads its compiled step map from the cache).
 """
+
 from __future__ import annotations
 
 import dataclasses

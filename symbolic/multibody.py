@@ -26,10 +26,10 @@ From this CasADi derives, symbolically and once:
 Nothing here knows about walking: :mod:`symbolic.seven_link` builds the walker
 from these pieces, and later models can reuse them.
 """
+
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass
 
 import casadi as ca
@@ -71,8 +71,10 @@ class Body:
 
     def __post_init__(self):
         if not self.mass > 0 or self.inertia < 0:
-            raise ValueError(f"body {self.name!r}: mass must be positive and inertia non-negative, "
-                             f"got {self.mass!r}, {self.inertia!r}")
+            raise ValueError(
+                f"body {self.name!r}: mass must be positive and inertia non-negative, "
+                f"got {self.mass!r}, {self.inertia!r}"
+            )
 
 
 def axis(theta):
@@ -178,7 +180,7 @@ class PlanarMultibody:
         m = J.shape[0]
         kkt = ca.blockcat([[self.mass_matrix, J.T], [J, ca.SX.zeros(m, m)]])
         sol = ca.solve(kkt, ca.vertcat(Q - self.bias, -Jdqd))
-        return sol[:self.n], -sol[self.n:]
+        return sol[: self.n], -sol[self.n :]
 
     def impact(self, constraints, qd_minus):
         """Symbolic ``(qd_plus, impulse)`` of a perfectly plastic impact that enforces ``J qd_plus = 0``."""
@@ -186,7 +188,7 @@ class PlanarMultibody:
         m = J.shape[0]
         kkt = ca.blockcat([[self.mass_matrix, J.T], [J, ca.SX.zeros(m, m)]])
         sol = ca.solve(kkt, ca.vertcat(ca.mtimes(self.mass_matrix, qd_minus), ca.SX.zeros(m)))
-        return sol[:self.n], -sol[self.n:]
+        return sol[: self.n], -sol[self.n :]
 
     def joint_torque_force(self, child: str, torque):
         """Generalized force of a torque acting on ``child`` and, reversed, on its parent."""

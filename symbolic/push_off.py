@@ -17,6 +17,7 @@ The same formula serves numbers (the realistic walker sets its ankle torque per 
 and CasADi expressions (the simple walker's compiled step map), through ``fmin`` and
 ``fmax`` arguments.
 """
+
 from __future__ import annotations
 
 import math

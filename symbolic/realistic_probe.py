@@ -22,6 +22,7 @@ The push-off part of :meth:`RealisticWalker.walk_step` is repeated here (heel st
 projection, constant-torque push-off to the ankle witness); :func:`swing_start` checks that it
 reaches the swing phase at the time the walker's own step reports.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -37,8 +38,15 @@ from .realistic_walker import (
 )
 
 #: the swing-start quantities :func:`swing_start` returns, in order, and their units
-SWING_START_NAMES = ("swing_start_time", "energy", "kinetic_energy", "stance_angle", "stance_rate",
-                     "interleg_angle", "interleg_rate")
+SWING_START_NAMES = (
+    "swing_start_time",
+    "energy",
+    "kinetic_energy",
+    "stance_angle",
+    "stance_rate",
+    "interleg_angle",
+    "interleg_rate",
+)
 SWING_START_UNITS = ("s", "J", "J", "rad", "rad/s", "rad", "rad/s")
 #: the three the study reads the step map in (energy, stance-leg angle and time at swing start)
 REDUCED = ("energy", "stance_angle", "swing_start_time")
@@ -72,8 +80,10 @@ class ControlVariant:
         fields = RealisticControl.__dataclass_fields__
         for name, _ in self.changes:
             if name not in fields or name == "retraction_speed":
-                raise ValueError(f"{name!r} is not a RealisticControl field a variant can change "
-                                 f"(choose from {', '.join(f for f in fields if f != 'retraction_speed')})")
+                raise ValueError(
+                    f"{name!r} is not a RealisticControl field a variant can change "
+                    f"(choose from {', '.join(f for f in fields if f != 'retraction_speed')})"
+                )
 
     @classmethod
     def of(cls, **changes) -> ControlVariant:
@@ -108,11 +118,19 @@ def swing_start(walker: RealisticWalker, v) -> np.ndarray:
     ankle_end = q[8] - q[7] - c.push_off_range
     push = push_off_parameters(c)
     push[0] = c.push_off_torque_for(walker.kinetic_energy(q, qd))
-    q, qd, _, _, _, t = m.simulate_until(q, qd, active, anchors, 2.0, law_parameters=push,
-                                         witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end, dt=walker.dt,
-                                         hold=walker.hold, event_tolerance=walker.event_tolerance)
-    return np.array([t, float(m.energy(q, qd)), walker.kinetic_energy(q, qd), q[3], qd[3], q[6] - q[3],
-                     qd[6] - qd[3]])
+    q, qd, _, _, _, t = m.simulate_until(
+        q,
+        qd,
+        active,
+        anchors,
+        2.0,
+        law_parameters=push,
+        witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end,
+        dt=walker.dt,
+        hold=walker.hold,
+        event_tolerance=walker.event_tolerance,
+    )
+    return np.array([t, float(m.energy(q, qd)), walker.kinetic_energy(q, qd), q[3], qd[3], q[6] - q[3], qd[6] - qd[3]])
 
 
 def swing_start_jacobian(walker: RealisticWalker, v, steps=None) -> np.ndarray:

@@ -41,6 +41,7 @@ up to 1 rad/s its angle stays within 10 % of ``|phi_j - phi_0|`` of the interval
 between the start angle and the join's angle ``phi_j``, and its rate below
 ``3.2 |phi_j - phi_0| / (t_j - s) + |phidot_0| + |phidot_r|``.
 """
+
 from __future__ import annotations
 
 import functools
@@ -52,8 +53,17 @@ import numpy as np
 
 from .contacts import accelerations
 from .push_off import PushOffPolicy
-from .seven_link import (HEEL, HIP, KNEE_FLEXION, KNEE_LATCH, KNEE_STOP, N_ANCHORS, TOE, RealisticWalkerParameters,
-                         shared_mechanics)
+from .seven_link import (
+    HEEL,
+    HIP,
+    KNEE_FLEXION,
+    KNEE_LATCH,
+    KNEE_STOP,
+    N_ANCHORS,
+    TOE,
+    RealisticWalkerParameters,
+    shared_mechanics,
+)
 from .swing_leg import interleg_rate, spline_interleg_angle
 from .walker import Fall, FallKind, Step
 
@@ -125,13 +135,16 @@ class RealisticControl:
         if not 0.0 < self.minimum_swing <= 1.0:
             raise ValueError(f"minimum_swing must lie in (0, 1] (a fraction of T*), got {self.minimum_swing!r}")
         if not (len(self.extra_knot) == 2 and all(0.0 < f < 1.0 for f in self.extra_knot)):
-            raise ValueError(f"extra_knot must be two fractions in (0, 1) (of T* and of the way to phi*), got "
-                             f"{self.extra_knot!r}")
+            raise ValueError(
+                f"extra_knot must be two fractions in (0, 1) (of T* and of the way to phi*), got {self.extra_knot!r}"
+            )
         if not 0.0 < self.extra_knot_share < 1.0:
             raise ValueError(f"extra_knot_share must lie in (0, 1), got {self.extra_knot_share!r}")
         if not self.extra_knot[0] < self.knot_fraction:
-            raise ValueError(f"the extra knot's time {self.extra_knot[0]!r} T* must come before the join at "
-                             f"knot_fraction = {self.knot_fraction!r} T*")
+            raise ValueError(
+                f"the extra knot's time {self.extra_knot[0]!r} T* must come before the join at "
+                f"knot_fraction = {self.knot_fraction!r} T*"
+            )
         if not (math.isfinite(self.step_time) and self.step_time > 0):
             raise ValueError(f"step_time must be positive [s], got {self.step_time!r}")
 
@@ -144,16 +157,31 @@ class RealisticControl:
         [J]: the constant torque over the fixed range does the policy's work."""
         if not self.push_off_gain:
             return self.push_off_torque
-        work = self.push_off.energy(self.push_off_torque * self.push_off_range, self.nominal_kinetic_energy,
-                                    kinetic_energy)
+        work = self.push_off.energy(
+            self.push_off_torque * self.push_off_range, self.nominal_kinetic_energy, kinetic_energy
+        )
         return work / self.push_off_range
 
 
 #: layout of the realistic torque law's parameter vector (times [s] on the swing's clock, from its start;
 #: ``swing_start`` itself after heel strike)
-LAW_PARAMETERS = ("push_off_torque", "hip_kp", "hip_kd", "ankle_kp", "ankle_kd", "ankle_angle",
-                  "start_angle", "start_rate", "step_time", "interleg_angle", "rate", "knot_time",
-                  "extra_knot_time", "extra_knot_angle", "swing_start")
+LAW_PARAMETERS = (
+    "push_off_torque",
+    "hip_kp",
+    "hip_kd",
+    "ankle_kp",
+    "ankle_kd",
+    "ankle_angle",
+    "start_angle",
+    "start_rate",
+    "step_time",
+    "interleg_angle",
+    "rate",
+    "knot_time",
+    "extra_knot_time",
+    "extra_knot_angle",
+    "swing_start",
+)
 
 
 def torque_law() -> ca.Function:
@@ -205,19 +233,50 @@ def swing_parameters(control: RealisticControl, start_angle, start_rate, start_t
         # a spline through the rest angle alone is the rest angle: the PD is a spring and damper
         rest = c.hip_spring_rest
         join, knot_time, _ = swing_knots(c, rest, s)
-        return np.array([0.0, c.hip_spring, c.hip_spring_damping, *c.ankle_gains, c.swing_ankle_angle, rest, 0.0,
-                         c.step_time - s, rest, 0.0, join, knot_time, rest, s])
+        return np.array(
+            [
+                0.0,
+                c.hip_spring,
+                c.hip_spring_damping,
+                *c.ankle_gains,
+                c.swing_ankle_angle,
+                rest,
+                0.0,
+                c.step_time - s,
+                rest,
+                0.0,
+                join,
+                knot_time,
+                rest,
+                s,
+            ]
+        )
     rate = interleg_rate(c.retraction_speed, c.step_time, c.interleg_angle)
     join, knot_time, knot_angle = swing_knots(c, float(start_angle), s)
-    return np.array([0.0, *c.hip_gains, *c.ankle_gains, c.swing_ankle_angle, start_angle, start_rate,
-                     c.step_time - s, c.interleg_angle, rate, join, knot_time, knot_angle, s])
+    return np.array(
+        [
+            0.0,
+            *c.hip_gains,
+            *c.ankle_gains,
+            c.swing_ankle_angle,
+            start_angle,
+            start_rate,
+            c.step_time - s,
+            c.interleg_angle,
+            rate,
+            join,
+            knot_time,
+            knot_angle,
+            s,
+        ]
+    )
 
 
 def push_off_parameters(control: RealisticControl) -> np.ndarray:
     """Torque-law parameters of the push-off: a constant ankle torque, the hip free."""
     p = np.zeros(len(LAW_PARAMETERS))
     p[0] = control.push_off_torque
-    p[8], p[11], p[12] = 1.0, 1.0, 0.5   # any well-defined spline (its gains are zero)
+    p[8], p[11], p[12] = 1.0, 1.0, 0.5  # any well-defined spline (its gains are zero)
     return p
 
 
@@ -239,8 +298,17 @@ def _law() -> ca.Function:
 
 
 SWAP = np.array([0, 1, 2, 6, 7, 8, 3, 4, 5])
-RENAME = {"heel_1": "heel_2", "heel_2": "heel_1", "toe_1": "toe_2", "toe_2": "toe_1", "knee_1": "knee_2",
-          "knee_2": "knee_1", "flexion_1": "flexion_2", "flexion_2": "flexion_1", "hip": "hip"}
+RENAME = {
+    "heel_1": "heel_2",
+    "heel_2": "heel_1",
+    "toe_1": "toe_2",
+    "toe_2": "toe_1",
+    "knee_1": "knee_2",
+    "knee_2": "knee_1",
+    "flexion_1": "flexion_2",
+    "flexion_2": "flexion_1",
+    "hip": "hip",
+}
 
 
 def swap_legs(constraints) -> list:
@@ -337,8 +405,15 @@ class RealisticWalker:
     disturbance_states = ("floor_offset",)
     verify_jacobian = False
 
-    def __init__(self, parameters: RealisticWalkerParameters | None = None, control: RealisticControl | None = None,
-                 dt: float = 4e-3, hold: bool = False, event_tolerance: float = 1e-12, **changes):
+    def __init__(
+        self,
+        parameters: RealisticWalkerParameters | None = None,
+        control: RealisticControl | None = None,
+        dt: float = 4e-3,
+        hold: bool = False,
+        event_tolerance: float = 1e-12,
+        **changes,
+    ):
         self.parameters = parameters or RealisticWalkerParameters()
         control = control or RealisticControl()
         self.control = replace(control, **changes) if changes else control
@@ -353,8 +428,11 @@ class RealisticWalker:
         self._nominal_state = None
 
     def __getstate__(self):  # compiled code is rebuilt (from the cache) in the receiving process
-        return {k: getattr(self, k) for k in ("parameters", "control", "dt", "hold", "event_tolerance",
-                                              "_nominal_state", "setup") if hasattr(self, k)}
+        return {
+            k: getattr(self, k)
+            for k in ("parameters", "control", "dt", "hold", "event_tolerance", "_nominal_state", "setup")
+            if hasattr(self, k)
+        }
 
     def __setstate__(self, state):
         self.__init__(state["parameters"], state["control"], state["dt"], state["hold"], state["event_tolerance"])
@@ -363,8 +441,9 @@ class RealisticWalker:
             self.setup = state["setup"]
 
     # -- one step of the full model ------------------------------------------------
-    def walk_step(self, q, qd, active, anchors, pending=(), floor_height: float = 0.0, max_time: float = 2.0,
-                  record=None):
+    def walk_step(
+        self, q, qd, active, anchors, pending=(), floor_height: float = 0.0, max_time: float = 2.0, record=None
+    ):
         """Simulate one step; return a :class:`WalkingStep` or a :class:`~symbolic.walker.Fall`.
 
         The step starts with the heel strike that makes the ``pending`` contacts (none
@@ -397,7 +476,7 @@ class RealisticWalker:
         if pending:
             try:
                 qd, active, event = m.make_contacts(q, qd, active, list(pending), anchors)
-            except (RuntimeError, np.linalg.LinAlgError) as exc:   # the heel strike has no admissible contact set
+            except (RuntimeError, np.linalg.LinAlgError) as exc:  # the heel strike has no admissible contact set
                 return failure(exc, 0.0)
             q, qd = m.project(q, qd, active, anchors)
             events.append(event)
@@ -407,8 +486,15 @@ class RealisticWalker:
         push[0] = c.push_off_torque_for(self.kinetic_energy(q, qd))
         try:
             q, qd, active, anchors, ev, t = m.simulate_until(
-                q, qd, active, anchors, max_time, law_parameters=push,
-                witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end, **options)
+                q,
+                qd,
+                active,
+                anchors,
+                max_time,
+                law_parameters=push,
+                witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end,
+                **options,
+            )
         except (RuntimeError, np.linalg.LinAlgError) as exc:
             return failure(exc, 0.0)
         events += ev
@@ -424,8 +510,11 @@ class RealisticWalker:
             return bool({"heel_2", "toe_2"} & {k.name for k in active_})
 
         def landing(q_, qd_, active_, new):
-            return (bool({"heel_2", "toe_2"} & {k.name for k in new}) and KNEE_LATCH["2"] in active_
-                    and self._swing_ahead(q_))
+            return (
+                bool({"heel_2", "toe_2"} & {k.name for k in new})
+                and KNEE_LATCH["2"] in active_
+                and self._swing_ahead(q_)
+            )
 
         def left_floor(q_, qd_, active_, event):
             return not on_floor(active_)
@@ -440,7 +529,7 @@ class RealisticWalker:
 
         # the swing foot moves to its landing floor once it has left the old one and is
         # above the new one (it never meets the edge of a floor step)
-        phases = []   # (witness, stop)
+        phases = []  # (witness, stop)
         if on_floor(active):
             phases.append((hip_low, left_floor))
         if landing_floor != anchors[5]:
@@ -450,11 +539,21 @@ class RealisticWalker:
         try:
             for witness, stop in phases:
                 if witness is not hip_low and above_landing(q, qd) <= 0:
-                    anchors[5] = landing_floor   # already above the landing floor
+                    anchors[5] = landing_floor  # already above the landing floor
                     continue
                 q, qd, active, anchors, ev, t = m.simulate_until(
-                    q, qd, active, anchors, swing_start + max_time - t, law_parameters=law, start_time=t,
-                    witness=witness, stop=stop, before_contact=landing, **options)
+                    q,
+                    qd,
+                    active,
+                    anchors,
+                    swing_start + max_time - t,
+                    law_parameters=law,
+                    start_time=t,
+                    witness=witness,
+                    stop=stop,
+                    before_contact=landing,
+                    **options,
+                )
                 events += ev
                 if not ev or ev[-1][1] == "pending" or hip_low(q, qd) <= 0:
                     break
@@ -475,7 +574,7 @@ class RealisticWalker:
         q, qd, active, anchors = relabel(q, qd, active, anchors)
         pending = swap_legs(pending)
         q = q.copy()
-        q[1] -= anchors[4]            # the new stance floor becomes height 0
+        q[1] -= anchors[4]  # the new stance floor becomes height 0
         anchors[4:] -= anchors[4]
         return WalkingStep(q, qd, tuple(active), anchors, tuple(pending), t, length, interleg, loss, tuple(events))
 
@@ -495,8 +594,9 @@ class RealisticWalker:
         not a fall)."""
         v = np.asarray(v, dtype=float)
         if v.shape != (len(self.state_names),):
-            raise ValueError(f"a realistic-walker state has {len(self.state_names)} entries "
-                             f"{self.state_names}, got shape {v.shape}")
+            raise ValueError(
+                f"a realistic-walker state has {len(self.state_names)} entries {self.state_names}, got shape {v.shape}"
+            )
         if not np.all(np.isfinite(v)):
             raise ValueError(f"a realistic-walker state must be finite, got {v.tolist()}")
         return v
@@ -515,7 +615,7 @@ class RealisticWalker:
         q[1] = self.parameters.leg_length + offset
         anchors = np.zeros(N_ANCHORS)
         anchors[5] = offset
-        free = [1, 5]   # hip height (trailing foot flat on its floor) and leading foot angle (heel touching)
+        free = [1, 5]  # hip height (trailing foot flat on its floor) and leading foot angle (heel touching)
         for _ in range(30):
             _, _, J, _, rows = m.terms(q, np.zeros(9), np.zeros(3), anchors)[:5]
             gaps = rows[[4, 8]]
@@ -555,8 +655,9 @@ class RealisticWalker:
 
     def on_section(self, step: WalkingStep) -> bool:
         """The step ended on the section: the trailing foot flat, the leading heel landing."""
-        return ({k.name for k in step.active} == set(SECTION_CONTACTS)
-                and tuple(k.name for k in step.pending) == SECTION_LANDING)
+        return {k.name for k in step.active} == set(SECTION_CONTACTS) and tuple(
+            k.name for k in step.pending
+        ) == SECTION_LANDING
 
     # -- the walker interface of the analysis chain -------------------------------------
     @property
@@ -600,7 +701,7 @@ class RealisticWalker:
         columns, errors = [], []
         for i, eps in enumerate(self.difference_steps):
             pair = []
-            for scale in ((1.0, 4.0) if self.verify_jacobian else (1.0,)):
+            for scale in (1.0, 4.0) if self.verify_jacobian else (1.0,):
                 sides = []
                 for sign in (1.0, -1.0):
                     x = base.copy()
@@ -613,13 +714,21 @@ class RealisticWalker:
             columns.append(pair[0])
             if self.verify_jacobian:
                 errors.append(np.max(np.abs(pair[0] - pair[1])))
-        return Step(result.next_state, result.step_time, result.impact_energy_loss, result.values, result.index,
-                    np.column_stack(columns), jacobian_error=float(max(errors)) if errors else None)
+        return Step(
+            result.next_state,
+            result.step_time,
+            result.impact_energy_loss,
+            result.values,
+            result.index,
+            np.column_stack(columns),
+            jacobian_error=float(max(errors)) if errors else None,
+        )
 
     def with_control(self, control: RealisticControl) -> "RealisticWalker":
         """The same walker with other controller parameters."""
-        return RealisticWalker(self.parameters, control, dt=self.dt, hold=self.hold,
-                               event_tolerance=self.event_tolerance)
+        return RealisticWalker(
+            self.parameters, control, dt=self.dt, hold=self.hold, event_tolerance=self.event_tolerance
+        )
 
     def kinetic_energy(self, q, qd) -> float:
         """``qd^T M qd / 2`` [J]."""
@@ -635,16 +744,25 @@ class RealisticWalker:
         if isinstance(walked, Fall):
             return walked
         if not self.on_section(walked):
-            return Fall(FallKind.OFF_SECTION,
-                        f"the step ended with contacts {sorted(k.name for k in walked.active)}, landing with "
-                        f"{[k.name for k in walked.pending]}, off the section (trailing foot flat, leading heel "
-                        "landing)", walked.step_time)
+            return Fall(
+                FallKind.OFF_SECTION,
+                f"the step ended with contacts {sorted(k.name for k in walked.active)}, landing with "
+                f"{[k.name for k in walked.pending]}, off the section (trailing foot flat, leading heel "
+                "landing)",
+                walked.step_time,
+            )
         nxt = self.coordinates(walked.q, walked.qd, walked.anchors)
-        values = np.concatenate([nxt, [walked.step_time, walked.heel_strike_loss, walked.step_length,
-                                       walked.interleg_angle]])
+        values = np.concatenate(
+            [nxt, [walked.step_time, walked.heel_strike_loss, walked.step_length, walked.interleg_angle]]
+        )
         n = len(nxt)
-        index = {"next_state": slice(0, n), "step_time": slice(n, n + 1), "impact_energy_loss": slice(n + 1, n + 2),
-                 "step_length": slice(n + 2, n + 3), "interleg_angle": slice(n + 3, n + 4)}
+        index = {
+            "next_state": slice(0, n),
+            "step_time": slice(n, n + 1),
+            "impact_energy_loss": slice(n + 1, n + 2),
+            "step_length": slice(n + 2, n + 3),
+            "interleg_angle": slice(n + 3, n + 4),
+        }
         return Step(nxt, walked.step_time, walked.heel_strike_loss, values, index)
 
     def walk(self, v, heights):
@@ -690,9 +808,9 @@ class RealisticWalker:
         p, c = self.parameters, self.control
         half = 0.5 * c.interleg_angle
         q = np.zeros(9)
-        q[3] = q[4] = half           # leg 1 leads (foot ahead of the hip), knee straight
-        q[6] = q[7] = -half          # leg 2 trails
-        q[8] = -0.3                  # trailing foot tilted forward onto its toe
+        q[3] = q[4] = half  # leg 1 leads (foot ahead of the hip), knee straight
+        q[6] = q[7] = -half  # leg 2 trails
+        q[8] = -0.3  # trailing foot tilted forward onto its toe
         leg = p.upper_leg_length + p.lower_leg_length
         q[0] = -leg * math.sin(half) + p.heel_ankle
         q[1] = leg * math.cos(half) + p.foot_radius
@@ -705,7 +823,7 @@ class RealisticWalker:
         # smallest one whose hip moves forwards at `speed`
         J = m.terms(q, np.zeros(9), np.zeros(3), anchors)[2][[r for k in active for r in k.rows]]
         _, sv, vt = np.linalg.svd(J)
-        null = vt[np.sum(sv > 1e-10):].T
+        null = vt[np.sum(sv > 1e-10) :].T
         coeff = np.linalg.lstsq(null[:1], [speed], rcond=None)[0]
         return q, null @ coeff, active, anchors
 
@@ -758,8 +876,9 @@ class GaitDesignFailed(RuntimeError):
         self.reason = reason
 
 
-def design_gait(walker: RealisticWalker, gait: NominalGait = NominalGait(), tol: float = 1e-9,
-                max_iterations: int = 12):
+def design_gait(
+    walker: RealisticWalker, gait: NominalGait = NominalGait(), tol: float = 1e-9, max_iterations: int = 12
+):
     """Solve the push-off torque and the nominal interleg angle phi* for the nominal gait.
 
     Newton iteration on ``z = (v, push_off_torque, phi*)`` for ``P(v) = v``, step
@@ -793,8 +912,12 @@ def design_gait(walker: RealisticWalker, gait: NominalGait = NominalGait(), tol:
         step = w.step(z[:-2])
         if isinstance(step, Fall):
             raise GaitDesignFailed(f"the walker falls during the design ({step.kind.value}: {step.reason})")
-        return np.concatenate([step.next_state - z[:-2], [(step.step_time - T_star) / T_star,
-                                                          (step.output("step_length") - L_star) / L_star]])
+        return np.concatenate(
+            [
+                step.next_state - z[:-2],
+                [(step.step_time - T_star) / T_star, (step.output("step_length") - L_star) / L_star],
+            ]
+        )
 
     z = np.concatenate([walker.nominal_state, [walker.control.push_off_torque, getattr(walker.control, free)]])
     r = residual(z)
@@ -858,8 +981,9 @@ class RealisticSetup:
     hip_damping: float = 0.0
 
     def __post_init__(self):
-        if self.hip_stiffness is not None and not (isinstance(self.hip_stiffness, (int, float))
-                                                   and self.hip_stiffness > 0):
+        if self.hip_stiffness is not None and not (
+            isinstance(self.hip_stiffness, (int, float)) and self.hip_stiffness > 0
+        ):
             raise ValueError(f"hip_stiffness must be positive [N m/rad] or None, got {self.hip_stiffness!r}")
         if not (isinstance(self.hip_damping, (int, float)) and self.hip_damping >= 0):
             raise ValueError(f"hip_damping must be >= 0 [N m s/rad], got {self.hip_damping!r}")
@@ -868,7 +992,7 @@ class RealisticSetup:
         if not 0 < self.dt <= 0.01:
             raise ValueError(f"dt must lie in (0, 0.01] s, got {self.dt!r}")
         NominalGait(self.step_length, self.froude)
-        PushOffPolicy(self.push_off_gain, self.push_off_maximum)   # checks the policy fields
+        PushOffPolicy(self.push_off_gain, self.push_off_maximum)  # checks the policy fields
 
 
 def designed_walker(setup: RealisticSetup = RealisticSetup()) -> RealisticWalker:
@@ -880,22 +1004,33 @@ def designed_walker(setup: RealisticSetup = RealisticSetup()) -> RealisticWalker
     control = RealisticControl(retraction_speed=float(setup.retraction_speed))
     if setup.hip_stiffness is not None:
         # start the rest angle's search where the trajectory's line would land
-        control = replace(control, hip_spring=float(setup.hip_stiffness), hip_spring_damping=float(setup.hip_damping),
-                          hip_spring_rest=control.interleg_angle)
+        control = replace(
+            control,
+            hip_spring=float(setup.hip_stiffness),
+            hip_spring_damping=float(setup.hip_damping),
+            hip_spring_rest=control.interleg_angle,
+        )
     walker = RealisticWalker(control=control, dt=setup.dt)
     designed, state = design_gait(walker, NominalGait(setup.step_length, setup.froude))
     if setup.push_off_gain or setup.push_off_maximum is not None:
         c = designed.control
         if setup.push_off_maximum is not None and setup.push_off_maximum < c.push_off_torque * c.push_off_range:
-            raise ValueError(f"push_off_maximum {setup.push_off_maximum} J is below the nominal gait's push-off "
-                             f"work {c.push_off_torque * c.push_off_range:.4g} J")
+            raise ValueError(
+                f"push_off_maximum {setup.push_off_maximum} J is below the nominal gait's push-off "
+                f"work {c.push_off_torque * c.push_off_range:.4g} J"
+            )
         q, qd, active, anchors, pending = designed.section_state(state)
         qd, active, _ = designed.mechanics.make_contacts(q, qd, active, list(pending), anchors)
-        q, qd = designed.mechanics.project(q, qd, active, anchors)     # as walk_step does
+        q, qd = designed.mechanics.project(q, qd, active, anchors)  # as walk_step does
         kinetic = designed.kinetic_energy(q, qd)
-        designed = designed.with_control(replace(c, push_off_gain=float(setup.push_off_gain),
-                                                 push_off_maximum=setup.push_off_maximum,
-                                                 nominal_kinetic_energy=kinetic))
+        designed = designed.with_control(
+            replace(
+                c,
+                push_off_gain=float(setup.push_off_gain),
+                push_off_maximum=setup.push_off_maximum,
+                nominal_kinetic_energy=kinetic,
+            )
+        )
     designed._nominal_state = state
     designed.setup = setup
     return designed

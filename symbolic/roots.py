@@ -1,4 +1,5 @@
 """A bracketing root search shared by event location and the rejection estimator."""
+
 from __future__ import annotations
 
 import math

@@ -18,6 +18,7 @@ event found by the step map.  This is what the GSN's design gradient needs: A, B
 are blocks of dy/dz, and their derivatives with respect to a parameter are blocks of
 the second expression.
 """
+
 from __future__ import annotations
 
 from functools import lru_cache

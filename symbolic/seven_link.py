@@ -29,11 +29,11 @@ knee's 140 degrees.
 Angles are absolute (see :mod:`symbolic.multibody`): a leg at angle 0 hangs straight
 down; positive angles turn counter-clockwise, with the walker walking towards +x.
 """
+
 from __future__ import annotations
 
 import functools
 import math
-
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
@@ -140,10 +140,25 @@ def multibody(p: RealisticWalkerParameters | None = None) -> PlanarMultibody:
     bodies = [Body("body", p.body_mass, p.body_inertia, p.body_com_height, -p.body_com_height, p.body_com_offset)]
     for side in ("1", "2"):
         bodies += [
-            Body(f"upper_leg_{side}", p.upper_leg_mass, p.upper_leg_inertia, p.upper_leg_length,
-                 p.upper_leg_com, 0.0, "body", 0.0),
-            Body(f"lower_leg_{side}", p.lower_leg_mass, p.lower_leg_inertia, p.lower_leg_length,
-                 p.lower_leg_com, 0.0, f"upper_leg_{side}"),
+            Body(
+                f"upper_leg_{side}",
+                p.upper_leg_mass,
+                p.upper_leg_inertia,
+                p.upper_leg_length,
+                p.upper_leg_com,
+                0.0,
+                "body",
+                0.0,
+            ),
+            Body(
+                f"lower_leg_{side}",
+                p.lower_leg_mass,
+                p.lower_leg_inertia,
+                p.lower_leg_length,
+                p.lower_leg_com,
+                0.0,
+                f"upper_leg_{side}",
+            ),
             Body(f"foot_{side}", p.foot_mass, p.foot_inertia, 0.0, 0.0, p.foot_com_offset, f"lower_leg_{side}"),
         ]
     return PlanarMultibody(bodies, gravity=p.gravity)
@@ -248,7 +263,7 @@ class ModeView(NamedTuple):
     release_rows: np.ndarray
     closing: np.ndarray
     floor: np.ndarray
-    packed: np.ndarray      #: all of it as the compiled step reads it (see :func:`_pack`)
+    packed: np.ndarray  #: all of it as the compiled step reads it (see :func:`_pack`)
     exact: tuple = ()
 
 
@@ -256,9 +271,10 @@ def _pack(mask, release_masks, release_rows, closing, floor) -> np.ndarray:
     """Masks, release columns and the event rows in the compiled step's layout."""
     closing_mask, floor_mask, used = np.zeros(N_ROWS), np.zeros(N_ROWS), np.zeros(MAX_FLOOR_CONTACTS)
     closing_mask[closing] = floor_mask[floor] = 1.0
-    used[:len(floor)] = 1.0
-    return np.concatenate([mask, release_masks.ravel(order="F"), release_rows.ravel(order="F"),
-                           closing_mask, floor_mask, used])
+    used[: len(floor)] = 1.0
+    return np.concatenate(
+        [mask, release_masks.ravel(order="F"), release_rows.ravel(order="F"), closing_mask, floor_mask, used]
+    )
 
 
 # the compiled step's flat output: the next start (q, qd, qdd), the gaps of every
@@ -307,23 +323,31 @@ class SevenLinkMechanics:
         mb = self.mb = multibody(p)
         u = ca.SX.sym("u", 3)
         anchors = ca.SX.sym("x0", N_ANCHORS)
-        Q = (mb.joint_torque_force("upper_leg_2", u[0]) - mb.joint_torque_force("upper_leg_1", u[0])
-             + mb.joint_torque_force("foot_1", u[1]) + mb.joint_torque_force("foot_2", u[2]))
+        Q = (
+            mb.joint_torque_force("upper_leg_2", u[0])
+            - mb.joint_torque_force("upper_leg_1", u[0])
+            + mb.joint_torque_force("foot_1", u[1])
+            + mb.joint_torque_force("foot_2", u[2])
+        )
         phi = candidate_rows(mb, p, anchors)
         J = ca.jacobian(phi, mb.q)
         Jd = ca.jtimes(ca.mtimes(J, mb.qd), mb.q, mb.qd)
         energy = mb.kinetic_energy + mb.potential_energy
         centres = ca.horzcat(*[c for s in ("1", "2") for c in foot_circle_centres(mb, p, s)])
         thetas = ca.vertcat(mb.angle("foot_1"), mb.angle("foot_1"), mb.angle("foot_2"), mb.angle("foot_2"))
-        rolled = (centres[0, :].T + p.foot_radius * thetas)
-        terms = ca.Function("seven_link_terms", [mb.q, mb.qd, u, anchors],
-                            [mb.mass_matrix, Q - mb.bias, J, Jd, phi, energy, rolled])
+        rolled = centres[0, :].T + p.foot_radius * thetas
+        terms = ca.Function(
+            "seven_link_terms", [mb.q, mb.qd, u, anchors], [mb.mass_matrix, Q - mb.bias, J, Jd, phi, energy, rolled]
+        )
         self._terms = CompiledFunction(terms)
         # joint and contact-circle positions, for drawing
         drawn = [mb.point("body", -2 * p.body_com_height, 0.0), mb.point("body", 0.0)]
         for side in ("1", "2"):
-            drawn += [mb.point(f"lower_leg_{side}", 0.0), mb.point(f"foot_{side}", 0.0),
-                      *foot_circle_centres(mb, p, side)]
+            drawn += [
+                mb.point(f"lower_leg_{side}", 0.0),
+                mb.point(f"foot_{side}", 0.0),
+                *foot_circle_centres(mb, p, side),
+            ]
         self._points = ca.Function("seven_link_points", [mb.q], [ca.horzcat(*drawn)])
         step, begin = self._step_function(terms)
         compiled = compile_library([step, begin], "seven_link_step")
@@ -399,7 +423,7 @@ class SevenLinkMechanics:
             # the end state: the next step's start (a held torque is re-sampled there too)
             u1 = self.torque_law(t1, q1, qd1, p)
             M, f, J, Jd = terms(q1, qd1, u1, anchors)[:4]
-            inverted = inverse_mass(M, f, J)      # shared by the release tests
+            inverted = inverse_mass(M, f, J)  # shared by the release tests
             qdd1, force1 = constrained(M, f, J, Jd, mask, inverted)
             rates, release_forces = [], []
             for i in range(k):
@@ -411,11 +435,14 @@ class SevenLinkMechanics:
             # margin (negative when an active floor contact pulls or would lift off on its own)
             big = 1e10
             closing_gap = ca.mmin(phi1 + big * (1 - closing)) + GAP_TOLERANCE
-            margin = ca.mmin(ca.vertcat(RELEASE_TOLERANCE - ca.vertcat(*rates) + big * (1 - used),
-                                        force1 + RELEASE_TOLERANCE + big * (1 - floor)))
+            margin = ca.mmin(
+                ca.vertcat(
+                    RELEASE_TOLERANCE - ca.vertcat(*rates) + big * (1 - used),
+                    force1 + RELEASE_TOLERANCE + big * (1 - floor),
+                )
+            )
             # one flat output: a call then costs about 3 us of Python
-            return ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1, *release_forces, closing_gap,
-                              margin)
+            return ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1, *release_forces, closing_gap, margin)
 
         q1 = q0 + h / 6 * (qd0 + 2 * v2 + 2 * v3 + v4)
         qd1 = qd0 + h / 6 * (qdd0 + 2 * a2 + 2 * a3 + a4)
@@ -488,7 +515,7 @@ class SevenLinkMechanics:
         # row); each entry keeps its constraints, so that an identity is never reused
         key = tuple(map(id, active))
         hit = self._mask_cache.get(key)
-        if hit is not None:   # the rank pattern of a contact set does not change within it
+        if hit is not None:  # the rank pattern of a contact set does not change within it
             return hit[1]
         J = self.terms(q, np.zeros(self.n), np.zeros(3), anchors)[2]
 
@@ -503,8 +530,10 @@ class SevenLinkMechanics:
         unilateral = [c for c in active if c.unilateral]
         if len(unilateral) > MAX_FLOOR_CONTACTS:
             listed = ", ".join(c.name for c in unilateral)
-            raise RuntimeError(f"{len(unilateral)} unilateral contacts at once ({listed}), more than the compiled "
-                               f"step's {MAX_FLOOR_CONTACTS}")
+            raise RuntimeError(
+                f"{len(unilateral)} unilateral contacts at once ({listed}), more than the compiled "
+                f"step's {MAX_FLOOR_CONTACTS}"
+            )
         mask = independent(active)
         release_masks = np.tile(mask[:, None], (1, MAX_FLOOR_CONTACTS))
         release_rows = np.zeros((N_ROWS, MAX_FLOOR_CONTACTS))
@@ -512,19 +541,30 @@ class SevenLinkMechanics:
             release_masks[:, i] = independent([o for o in active if o is not c])
             release_rows[c.normal_row, i] = 1.0
         names = {c.name for c in active}
-        closing = [c.normal_row for side in ("1", "2")
-                   for c in (HEEL[side], TOE[side], KNEE_STOP[side], KNEE_FLEXION[side]) if c.name not in names]
+        closing = [
+            c.normal_row
+            for side in ("1", "2")
+            for c in (HEEL[side], TOE[side], KNEE_STOP[side], KNEE_FLEXION[side])
+            if c.name not in names
+        ]
         floor = [c.normal_row for c in active if c.unilateral]
         closing, floor = np.array(closing, dtype=int), np.array(floor, dtype=int)
         exact = (bool(np.all(mask[floor] == 1.0)),) + tuple(
-            bool(np.all(release_masks[[r for r in floor if r != floor[i]], i] == 1.0)) for i in range(len(floor)))
-        view = ModeView(mask, release_masks, release_rows, closing, floor,
-                        _pack(mask, release_masks, release_rows, closing, floor), exact)
+            bool(np.all(release_masks[[r for r in floor if r != floor[i]], i] == 1.0)) for i in range(len(floor))
+        )
+        view = ModeView(
+            mask,
+            release_masks,
+            release_rows,
+            closing,
+            floor,
+            _pack(mask, release_masks, release_rows, closing, floor),
+            exact,
+        )
         self._mask_cache[key] = (tuple(active), view)
         return view
 
-    def simulate(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9,
-                 hold=True):
+    def simulate(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9, hold=True):
         """Integrate with contact release, creation and impacts (section II-B).
 
         The torque law's parameters ``law_parameters`` (zero torques by default) are
@@ -539,9 +579,24 @@ class SevenLinkMechanics:
         """
         return self.simulate_until(q, qd, active, anchors, duration, dt, law_parameters, event_tolerance, hold)[:5]
 
-    def simulate_until(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9,
-                       hold=True, witness=None, stop=None, start_time=0.0, before_contact=None, record=None,
-                       consistent=False):
+    def simulate_until(
+        self,
+        q,
+        qd,
+        active,
+        anchors,
+        duration,
+        dt=1e-3,
+        law_parameters=None,
+        event_tolerance=1e-9,
+        hold=True,
+        witness=None,
+        stop=None,
+        start_time=0.0,
+        before_contact=None,
+        record=None,
+        consistent=False,
+    ):
         """:meth:`simulate` that may end early; returns ``(..., events, time)``.
 
         ``witness(q, qd) -> float``: the run ends where it first becomes <= 0, located
@@ -568,8 +623,10 @@ class SevenLinkMechanics:
         """
         active, anchors = list(active), np.array(anchors, dtype=float)
         if anchors.shape != (N_ANCHORS,):
-            raise ValueError(f"anchors must hold {N_ANCHORS} contact constants (four rolling anchors and two "
-                             f"floor levels), got shape {anchors.shape}")
+            raise ValueError(
+                f"anchors must hold {N_ANCHORS} contact constants (four rolling anchors and two "
+                f"floor levels), got shape {anchors.shape}"
+            )
         p = np.zeros(self.n_law_parameters) if law_parameters is None else np.asarray(law_parameters, float)
         if p.shape != (self.n_law_parameters,):
             raise ValueError(f"law_parameters must have {self.n_law_parameters} entries, got shape {p.shape}")
@@ -587,12 +644,12 @@ class SevenLinkMechanics:
             return np.concatenate([v[:head], anchors, p, [hold_flag], v[head:]])
 
         mode = mode_vector()
-        Q, QD, GAPS = _Q, _QD, _GAPS     # of the compiled step's flat output
-        buffer = np.empty(29)            # the start (q, qd, qdd, h, t), refilled for every call
+        Q, QD, GAPS = _Q, _QD, _GAPS  # of the compiled step's flat output
+        buffer = np.empty(29)  # the start (q, qd, qdd, h, t), refilled for every call
         step_call, start_call = self._step.call_flat, self._start.call_flat
 
         def checked(out):
-            if not math.isfinite(out[:27].sum()):    # a NaN or an infinity anywhere makes the sum one
+            if not math.isfinite(out[:27].sum()):  # a NaN or an infinity anywhere makes the sum one
                 raise SimulationFailure("the integration diverged (a non-finite state)", t)
             return out
 
@@ -636,11 +693,16 @@ class SevenLinkMechanics:
                 value = event_value(out, with_release)
                 if value < 0:
                     start = now
-                    h = _locate(lambda s: event_value(advance(start, s), with_release), h, event_tolerance,
-                                event_value(now, with_release), value)
+                    h = _locate(
+                        lambda s: event_value(advance(start, s), with_release),
+                        h,
+                        event_tolerance,
+                        event_value(now, with_release),
+                        value,
+                    )
                     out = advance(now, h)
                     hits = self._violations(out[GAPS], active)
-                    if not hits:           # a release: handled at the start of the next step
+                    if not hits:  # a release: handled at the start of the next step
                         now, t = out, t + h
                         continue
                     q1, qd1 = out[Q], out[QD]
@@ -651,9 +713,9 @@ class SevenLinkMechanics:
                             new.append(c)
                             k = CIRCLES.index(c.name)
                             anchors[k] = rolled[k]
-                        elif c is KNEE_STOP[c.name[-1]]:   # full extension: the knee latches
+                        elif c is KNEE_STOP[c.name[-1]]:  # full extension: the knee latches
                             new.append(KNEE_LATCH[c.name[-1]])
-                        else:                               # the flexion stop
+                        else:  # the flexion stop
                             new.append(c)
                     if before_contact is not None and before_contact(q1, qd1, active, new):
                         events.append((t + h, "pending", tuple(c.name for c in new), 0.0))
@@ -687,7 +749,7 @@ class SevenLinkMechanics:
             return now[Q].copy(), now[QD].copy(), active, anchors, events, t
         except SimulationFailure:
             raise
-        except (RuntimeError, np.linalg.LinAlgError) as exc:   # an impact with no admissible set, a singular one
+        except (RuntimeError, np.linalg.LinAlgError) as exc:  # an impact with no admissible set, a singular one
             raise SimulationFailure(str(exc), t) from exc
 
     @property
@@ -710,7 +772,7 @@ class SevenLinkMechanics:
         :meth:`simulate_until` lays them out."""
         head, law, hold_at = self.mode_layout()
         mode[:head] = view.packed[:head]
-        mode[hold_at + 1:] = view.packed[head:]
+        mode[hold_at + 1 :] = view.packed[head:]
         mode[head:law] = anchors
         mode[law:hold_at] = law_parameters
         mode[hold_at] = 1.0 if hold else 0.0
@@ -739,7 +801,7 @@ class SevenLinkMechanics:
             if len(missing) == 1 and len(kept) == len(active) - 1:
                 i = next(j for j, c in enumerate(floor) if c.name in missing)
                 if view.exact[1 + i]:
-                    column = out[_RELEASE_FORCES][N_ROWS * i:N_ROWS * (i + 1)]
+                    column = out[_RELEASE_FORCES][N_ROWS * i : N_ROWS * (i + 1)]
                     rate = out[_RATES][i]
                     return (lambda c: column[c.normal_row]), (lambda c: rate if c is floor[i] else kkt(kept)[1](c))
             return kkt(kept)
@@ -751,8 +813,12 @@ class SevenLinkMechanics:
         """Inactive candidates whose gap is negative (a floor contact below the floor,
         an unlatched knee past full extension or past its flexion stop)."""
         names = {c.name for c in active}
-        return [c for side in ("1", "2") for c in (HEEL[side], TOE[side], KNEE_STOP[side], KNEE_FLEXION[side])
-                if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE]
+        return [
+            c
+            for side in ("1", "2")
+            for c in (HEEL[side], TOE[side], KNEE_STOP[side], KNEE_FLEXION[side])
+            if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE
+        ]
 
 
 def quiet_end(start, end):
@@ -778,6 +844,6 @@ def shared_mechanics(parameters: RealisticWalkerParameters, law_factory) -> Seve
 def _locate(g, h, tolerance, g_start, g_end):
     """The first ``s`` in ``(0, h]`` where ``g(s) <= 0``, given ``g(0) = g_start > 0 >= g(h) = g_end``,
     to ``tolerance``: the right end of the final bracket, where ``g <= 0``."""
-    if not g_start > 0:   # already violated at the start: the event is at the start
+    if not g_start > 0:  # already violated at the start: the event is at the start
         return 0.0
     return bracket_root(g, 0.0, h, g_start, g_end, tolerance)[1]

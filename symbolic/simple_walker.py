@@ -17,6 +17,7 @@ The model is dimensionless: hip mass ``M = 1``, leg length ``l = 1``, ``g = 1``;
 time in ``sqrt(l/g)``, energy in ``M g l``.  ``leg_length`` [m] converts floor
 heights to metres.  The feet are point masses ``m = mu M`` with ``mu -> 0``.
 """
+
 from __future__ import annotations
 
 import math
@@ -128,9 +129,9 @@ def heel_strike_and_push_off():
     mass = 1.0
     hip = hip_position(th)
     v_minus = ca.jtimes(hip, th, thd)
-    beta = th - ph                                  # swing-leg angle: the new stance leg
+    beta = th - ph  # swing-leg angle: the new stance leg
     e_lead = ca.vertcat(-ca.sin(beta), ca.cos(beta))  # new stance foot -> hip
-    e_trail = ca.vertcat(-ca.sin(th), ca.cos(th))     # trailing foot -> hip
+    e_trail = ca.vertcat(-ca.sin(th), ca.cos(th))  # trailing foot -> hip
     kkt = ca.blockcat([[mass * ca.SX.eye(2), -e_lead], [e_lead.T, ca.SX(0)]])
     v_plus = ca.solve(kkt, ca.vertcat(mass * v_minus, 0))[:2]
     loss = 0.5 * mass * (ca.dot(v_minus, v_minus) - ca.dot(v_plus, v_plus))
@@ -141,13 +142,15 @@ def heel_strike_and_push_off():
     v_after = v_plus + impulse * w
     th_new = beta
     thd_new = -ca.dot(v_after, ca.vertcat(ca.cos(th_new), ca.sin(th_new)))
-    swing_angle = th                                # old stance leg is the new swing leg
+    swing_angle = th  # old stance leg is the new swing leg
     swing_rate = -ca.dot(v_after, ca.vertcat(ca.cos(swing_angle), ca.sin(swing_angle)))
     return ca.Function(
-        "transition", [th, thd, ph, energy],
+        "transition",
+        [th, thd, ph, energy],
         [th_new, thd_new, th_new - swing_angle, thd_new - swing_rate, loss, impulse],
         ["theta", "thetadot", "phi", "E"],
-        ["theta_plus", "thetadot_plus", "phi_plus", "phidot_plus", "impact_energy_loss", "push_off_impulse"])
+        ["theta_plus", "thetadot_plus", "phi_plus", "phidot_plus", "impact_energy_loss", "push_off_impulse"],
+    )
 
 
 def swing_start(theta, thetadot):
@@ -211,7 +214,11 @@ def actuated_step_map(steps: int = INTEGRATION_STEPS) -> HybridStep:
     phi_d = desired_interleg_angle(t, phi0, phid0, p[2], p[3], p[4], p[5])
     phid_d = ca.jacobian(phi_d, t)
     phase = HybridPhase(
-        state=x, time=t, start=v, floor=h, params=p,
+        state=x,
+        time=t,
+        start=v,
+        floor=h,
+        params=p,
         lift=v,
         flow=ca.vertcat(x[1], qdd[0]),
         guard=swing_foot_height(x[0], phi_d) + h,
@@ -231,7 +238,11 @@ def passive_step_map(steps: int = INTEGRATION_STEPS) -> HybridStep:
     qdd = eom(x[[0, 2]], x[[1, 3]], p[0])
     phi0, phid0 = swing_start(v[0], v[1])
     phase = HybridPhase(
-        state=x, time=t, start=v, floor=h, params=p,
+        state=x,
+        time=t,
+        start=v,
+        floor=h,
+        params=p,
         lift=ca.vertcat(v[0], v[1], phi0, phid0),
         flow=ca.vertcat(x[1], qdd[0], x[3], qdd[1]),
         guard=swing_foot_height(x[0], x[2]) + h,
@@ -254,7 +265,11 @@ def spring_swing_step_map(steps: int = INTEGRATION_STEPS) -> HybridStep:
     eom = equations_of_motion(0.0, hip_spring=True)
     qdd = eom(x[[0, 2]], x[[1, 3]], p[0], p[2], p[3])
     phase = HybridPhase(
-        state=x, time=t, start=v, floor=h, params=p,
+        state=x,
+        time=t,
+        start=v,
+        floor=h,
+        params=p,
         lift=v,
         flow=ca.vertcat(x[1], qdd[0], x[3], qdd[1]),
         guard=swing_foot_height(x[0], x[2]) + h,
@@ -316,7 +331,7 @@ class SimpleWalkerParameters:
         _check_range("slope", self.slope, -0.5, 0.5)
         _check_range("knot_fraction", self.knot_fraction, 0.0, 1.0)
         _check_range("retraction_speed", self.retraction_speed, -math.inf, math.inf)
-        PushOffPolicy(self.push_off_gain, self.push_off_maximum)   # checks the policy fields
+        PushOffPolicy(self.push_off_gain, self.push_off_maximum)  # checks the policy fields
 
     @property
     def push_off(self) -> PushOffPolicy:
@@ -333,12 +348,12 @@ class SimpleWalkerParameters:
 class NominalGait:
     """The designed limit cycle: the same for every retraction speed."""
 
-    step_time: float          #: [sqrt(l/g)]
-    step_length: float        #: [l]
-    fixed_point: np.ndarray   #: (theta+, thetadot+) [rad, rad/sqrt(l/g)]
-    interleg_angle: float     #: phi* at heel strike [rad]
-    push_off_energy: float    #: E_push [M g l]
-    kinetic_energy: float = 0.0   #: K* just after heel strike, before push-off [M g l]
+    step_time: float  #: [sqrt(l/g)]
+    step_length: float  #: [l]
+    fixed_point: np.ndarray  #: (theta+, thetadot+) [rad, rad/sqrt(l/g)]
+    interleg_angle: float  #: phi* at heel strike [rad]
+    push_off_energy: float  #: E_push [M g l]
+    kinetic_energy: float = 0.0  #: K* just after heel strike, before push-off [M g l]
 
 
 class _PointMassWalker:
@@ -391,9 +406,14 @@ class _PointMassWalker:
         except NoHeelStrike as exc:
             return Fall(FallKind.FORWARD, exc.reason, exc.time)
         index, y = self._map.output_index, raw.outputs
-        return Step(next_state=y[index["next_state"]], step_time=raw.step_time,
-                    impact_energy_loss=float(y[index["impact_energy_loss"]][0]), values=y, index=index,
-                    jacobian=raw.jacobian)
+        return Step(
+            next_state=y[index["next_state"]],
+            step_time=raw.step_time,
+            impact_energy_loss=float(y[index["impact_energy_loss"]][0]),
+            values=y,
+            index=index,
+            jacobian=raw.jacobian,
+        )
 
     def step(self, state, floor_height: float = 0.0, jacobian: bool = False):
         """One step from ``state`` over a floor ``floor_height`` lower [l] -> Step or Fall."""
@@ -415,14 +435,28 @@ class SimpleWalker(_PointMassWalker):
         self.parameters = replace(parameters, **changes) if changes else parameters
         self._map = actuated_step_map()
         self.nominal = self._design_nominal_gait()
-        self.trajectory = SwingLegTrajectory(self.nominal.step_time, self.nominal.interleg_angle,
-                                             self.parameters.retraction_speed, self.parameters.knot_fraction)
+        self.trajectory = SwingLegTrajectory(
+            self.nominal.step_time,
+            self.nominal.interleg_angle,
+            self.parameters.retraction_speed,
+            self.parameters.knot_fraction,
+        )
         self.push_off = self.parameters.push_off
         if self.push_off.limit < self.nominal.push_off_energy:
-            raise ValueError(f"push_off_maximum {self.push_off.maximum} is below the nominal gait's push-off energy "
-                             f"{self.nominal.push_off_energy:.6g} M g l")
-        self._p = np.array([self.parameters.slope, self.nominal.push_off_energy, *self.trajectory.parameters(),
-                            self.push_off.gain, self.push_off.limit, self.nominal.kinetic_energy])
+            raise ValueError(
+                f"push_off_maximum {self.push_off.maximum} is below the nominal gait's push-off energy "
+                f"{self.nominal.push_off_energy:.6g} M g l"
+            )
+        self._p = np.array(
+            [
+                self.parameters.slope,
+                self.nominal.push_off_energy,
+                *self.trajectory.parameters(),
+                self.push_off.gain,
+                self.push_off.limit,
+                self.nominal.kinetic_energy,
+            ]
+        )
         self._time_guess = self.nominal.step_time
 
     @property
@@ -442,7 +476,7 @@ class SimpleWalker(_PointMassWalker):
         p0 = np.array([gamma, 0.0, T, phi_star, 0.0, par.knot_fraction * T, 0.0, 1.0, 0.0])
         where = self._map.output_slice("stance_angle").start
 
-        self.nominal_design_evaluations = 0      #: step maps the design took
+        self.nominal_design_evaluations = 0  #: step maps the design took
 
         def miss(rate):
             # stance angle at T* beyond the mirror of the start: monotonic in the initial rate
@@ -453,14 +487,17 @@ class SimpleWalker(_PointMassWalker):
         try:
             rate = brentq(miss, -20.0, slowest, xtol=1e-15, rtol=1e-15, maxiter=200)
         except ValueError:
-            raise ValueError(f"no stance motion covers step length {par.step_length} in step time {T:.4g}; "
-                             "choose a larger Froude number") from None
+            raise ValueError(
+                f"no stance motion covers step length {par.step_length} in step time {T:.4g}; "
+                "choose a larger Froude number"
+            ) from None
         _check_compressive_stance(par, theta, rate)
         try:
             raw = self._map.evaluate(np.array([theta, rate]), 0.0, p0, T, jacobian=False)
         except NoHeelStrike as exc:
-            raise ValueError(f"no nominal gait of step length {par.step_length} in step time {T:.4g}: "
-                             f"{exc.reason}") from None
+            raise ValueError(
+                f"no nominal gait of step length {par.step_length} in step time {T:.4g}: {exc.reason}"
+            ) from None
         at_strike = raw.outputs[self._map.output_slice("stance_rate")][0]
         after = heel_strike_and_push_off()(-theta, at_strike, phi_star, 0.0)
         energy = 0.5 * (rate**2 - float(after[1]) ** 2)
@@ -476,12 +513,14 @@ def _check_compressive_stance(par, theta, rate):
     foot on the floor can only push, so ``thetadot^2 <= cos(theta - gamma)`` (model units)
     must hold over the whole step.  The stance conserves ``thetadot^2 / 2 + cos(theta - gamma)``,
     so the margin is smallest where ``cos`` is: at the step's start or its end, ``+-theta``."""
-    energy = 0.5 * rate ** 2 + math.cos(theta - par.slope)
+    energy = 0.5 * rate**2 + math.cos(theta - par.slope)
     lowest = min(math.cos(theta - par.slope), math.cos(-theta - par.slope))
     if 2 * (energy - lowest) > lowest:
-        raise ValueError(f"froude {par.froude:g} with step length {par.step_length:g} has no walking gait: the "
-                         f"stance leg would have to pull on the floor (thetadot^2 = {2 * (energy - lowest):.3g} "
-                         f"> cos theta = {lowest:.3g}); choose a smaller Froude number")
+        raise ValueError(
+            f"froude {par.froude:g} with step length {par.step_length:g} has no walking gait: the "
+            f"stance leg would have to pull on the floor (thetadot^2 = {2 * (energy - lowest):.3g} "
+            f"> cos theta = {lowest:.3g}); choose a smaller Froude number"
+        )
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ natural frequency is ``sqrt(1 + kappa)`` (gravity plus spring, in ``sqrt(g/l)``)
 State ``v = (theta, thetadot, phi, phidot)`` just after push-off; units as the simple
 walker's (``g = l = 1``).
 """
+
 from __future__ import annotations
 
 import math
@@ -30,8 +31,14 @@ from scipy.optimize import brentq
 
 from .multibody import GRAVITY
 from .push_off import PushOffPolicy
-from .simple_walker import (SimpleWalker, SimpleWalkerParameters, _check_range, _PointMassWalker,
-                            heel_strike_and_push_off, spring_swing_step_map)
+from .simple_walker import (
+    SimpleWalker,
+    SimpleWalkerParameters,
+    _check_range,
+    _PointMassWalker,
+    heel_strike_and_push_off,
+    spring_swing_step_map,
+)
 
 
 class NoSpringDesign(ValueError):
@@ -63,14 +70,19 @@ class SpringSwingParameters:
 
     def __post_init__(self):
         _check_range("hip_stiffness", self.hip_stiffness, -1.0, 1e3)
-        PushOffPolicy(self.push_off_gain, self.push_off_maximum)   # checks the policy fields
-        self.stance()                                               # checks the gait fields
+        PushOffPolicy(self.push_off_gain, self.push_off_maximum)  # checks the policy fields
+        self.stance()  # checks the gait fields
 
     def stance(self) -> SimpleWalkerParameters:
         """The prescribed-swing walker with the same nominal gait (its stance half is ours)."""
-        return SimpleWalkerParameters(step_length=self.step_length, froude=self.froude, slope=self.slope,
-                                      leg_length=self.leg_length, push_off_gain=self.push_off_gain,
-                                      push_off_maximum=self.push_off_maximum)
+        return SimpleWalkerParameters(
+            step_length=self.step_length,
+            froude=self.froude,
+            slope=self.slope,
+            leg_length=self.leg_length,
+            push_off_gain=self.push_off_gain,
+            push_off_maximum=self.push_off_maximum,
+        )
 
     @property
     def natural_frequency(self) -> float:
@@ -104,13 +116,22 @@ class SpringSwingWalker(_PointMassWalker):
 
     def _parameter_vector(self, rest_angle: float) -> np.ndarray:
         par, nominal = self.parameters, self.nominal
-        return np.array([par.slope, nominal.push_off_energy, par.hip_stiffness, rest_angle, self.push_off.gain,
-                         self.push_off.limit, nominal.kinetic_energy])
+        return np.array(
+            [
+                par.slope,
+                nominal.push_off_energy,
+                par.hip_stiffness,
+                rest_angle,
+                self.push_off.gain,
+                self.push_off.limit,
+                nominal.kinetic_energy,
+            ]
+        )
 
     def _design_rest_angle(self) -> float:
         """``phi_rest`` that puts the swing foot on the floor at ``T*`` (the nominal heel strike)."""
         T, target = self.nominal.step_time, self.nominal.interleg_angle
-        self.design_evaluations = 0      #: step maps the design took
+        self.design_evaluations = 0  #: step maps the design took
         where = self._map.output_slice("interleg_angle").start
 
         def miss(rest):
@@ -129,14 +150,18 @@ class SpringSwingWalker(_PointMassWalker):
                 rest = brentq(miss, a, b, xtol=1e-14, rtol=1e-14)
                 break
         else:
-            raise NoSpringDesign(f"hip_stiffness {self.parameters.hip_stiffness}: no rest angle in [-2, 2] rad "
-                                 f"lands the swing leg at T* = {T:.4g}")
+            raise NoSpringDesign(
+                f"hip_stiffness {self.parameters.hip_stiffness}: no rest angle in [-2, 2] rad "
+                f"lands the swing leg at T* = {T:.4g}"
+            )
         self._p = self._parameter_vector(rest)
         step = self.step(self.nominal_state)
         if step.fell or abs(step.step_time - T) > 1e-8 * T:
-            raise NoSpringDesign(f"hip_stiffness {self.parameters.hip_stiffness}: the swing foot touches the floor "
-                                 f"before T* (at {getattr(step, 'step_time', float('nan')):.4g}); no gait lands "
-                                 "there first")
+            raise NoSpringDesign(
+                f"hip_stiffness {self.parameters.hip_stiffness}: the swing foot touches the floor "
+                f"before T* (at {getattr(step, 'step_time', float('nan')):.4g}); no gait lands "
+                "there first"
+            )
         return float(rest)
 
     @property

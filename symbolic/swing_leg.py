@@ -15,6 +15,7 @@ Normalized retraction speed, eq. (1)::
 means the interleg angle is shrinking at heel strike: the swing leg moves
 backwards (retracts) before it lands, whatever the sign convention of angles.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -110,8 +111,12 @@ def spline_interleg_angle(t, angle0, rate0, knot_times, knot_angles, step_time, 
     full = [rate0, *[slopes[i] for i in range(n - 1)], rate]
     # for Hermite segments, y''(t_i-) = y''(t_i+) reads:
     # (m_{i-1} + 2 m_i - 3 d_{i-1}) / h_{i-1} = (3 d_i - 2 m_i - m_{i+1}) / h_i
-    eqs = ca.vertcat(*[(full[i - 1] + 2 * full[i] - 3 * d[i - 1]) / h[i - 1]
-                       - (3 * d[i] - 2 * full[i] - full[i + 1]) / h[i] for i in range(1, n)])
+    eqs = ca.vertcat(
+        *[
+            (full[i - 1] + 2 * full[i] - 3 * d[i - 1]) / h[i - 1] - (3 * d[i] - 2 * full[i] - full[i + 1]) / h[i]
+            for i in range(1, n)
+        ]
+    )
     A = ca.jacobian(eqs, slopes)
     b = -ca.substitute(eqs, slopes, ca.DM.zeros(n - 1))
     solved = ca.solve(A, b)
@@ -119,8 +124,12 @@ def spline_interleg_angle(t, angle0, rate0, knot_times, knot_angles, step_time, 
     out = interleg_angle + rate * (t - step_time)
     for i in reversed(range(n)):
         s = (t - times[i]) / h[i]
-        seg = ((2 * s**3 - 3 * s**2 + 1) * values[i] + (s**3 - 2 * s**2 + s) * h[i] * full[i]
-               + (-2 * s**3 + 3 * s**2) * values[i + 1] + (s**3 - s**2) * h[i] * full[i + 1])
+        seg = (
+            (2 * s**3 - 3 * s**2 + 1) * values[i]
+            + (s**3 - 2 * s**2 + s) * h[i] * full[i]
+            + (-2 * s**3 + 3 * s**2) * values[i + 1]
+            + (s**3 - s**2) * h[i] * full[i + 1]
+        )
         out = ca.if_else(t < times[i + 1], seg, out)
     return out
 
@@ -136,7 +145,9 @@ def fitted_retraction_speed(step_times, interleg_angles, step_time: float, inter
     """
     times, angles = np.asarray(step_times, float), np.asarray(interleg_angles, float)
     if times.shape != angles.shape or len(times) < 3 or np.ptp(times) == 0:
-        raise ValueError(f"a fit needs three or more steps of different durations, got {len(times)} step times "
-                         f"and {len(angles)} angles")
+        raise ValueError(
+            f"a fit needs three or more steps of different durations, got {len(times)} step times "
+            f"and {len(angles)} angles"
+        )
     slope, offset = np.polyfit(times, angles, 1)
     return float(normalized_retraction_speed(slope, step_time, interleg_angle)), float(slope), float(offset)

@@ -7,6 +7,7 @@ installed copy it comes from the installed distribution's metadata
 (``importlib.metadata.version("swingleg")``).  It is exposed as ``symbolic.__version__``
 and ``linsys.__version__``.
 """
+
 from __future__ import annotations
 
 import importlib.metadata

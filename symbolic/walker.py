@@ -14,6 +14,7 @@ and the GSN never ask which walker they have:
 * ``energy(v)`` and ``energy_gradient(v)``: mechanical energy of a start-of-step
   state [model energy units], for the mode energies of Figs. 9 and 10.
 """
+
 from __future__ import annotations
 
 import enum
@@ -26,7 +27,7 @@ class FallKind(enum.Enum):
     """How a step failed."""
 
     BACKWARD = "backward"  #: the stance leg never passed vertical
-    FORWARD = "forward"    #: the swing foot did not land before the hip reached the floor
+    FORWARD = "forward"  #: the swing foot did not land before the hip reached the floor
     #: the step ended in a state the step-to-step coordinates cannot describe (for the
     #: seven-link walker: a heel strike with other contacts than the section's)
     OFF_SECTION = "off_section"

@@ -1,6 +1,7 @@
 """The project's habits: lint, a documentation site that builds without warnings, a short
 README that opens with the two set-up commands, one version, and docstrings that speak of the
 code as it is."""
+
 import io
 import os
 import re
@@ -13,7 +14,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("symbolic", "linsys", "hardware", "fmu")
 SETUP_COMMANDS = (
-    'python3 -m venv .venv && . .venv/bin/activate && pip install . && python -m linsys.gsn',
+    "python3 -m venv .venv && . .venv/bin/activate && pip install . && python -m linsys.gsn",
     'python3 -m venv .venv && . .venv/bin/activate && pip install ".[test]" && python -m pytest',
 )
 README_LIMIT = 10_000  # bytes
@@ -21,14 +22,21 @@ README_LIMIT = 10_000  # bytes
 
 def _run(*args, timeout=300):
     env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
-    return subprocess.run([sys.executable, "-m", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout, env=env)
+    return subprocess.run(
+        [sys.executable, "-m", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout, env=env
+    )
 
 
 def test_ruff_finds_nothing():
     """The lint rules of pyproject.toml's [tool.ruff.lint] hold on the whole tree."""
     done = _run("ruff", "check", "--no-cache", ".")
     assert "No module named ruff" not in done.stderr, "ruff is part of the test extra: pip install '.[test]'"
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_the_tree_is_formatted():
+    """``ruff format --check``: the formatter of pyproject.toml's [tool.ruff.format] changes nothing."""
+    done = _run("ruff", "format", "--check", "--no-cache", ".")
     assert done.returncode == 0, done.stdout + done.stderr
 
 
@@ -39,11 +47,17 @@ def test_the_documentation_builds_strictly(tmp_path):
     assert done.returncode == 0, done.stdout + done.stderr
     assert "WARNING" not in done.stderr, done.stderr
     site = tmp_path / "site"
-    for page in ("index.html", "getting_started/index.html", "conventions/index.html",
-                 "reproduction/report/index.html", "api/symbolic/index.html", "api/hardware/index.html"):
+    for page in (
+        "index.html",
+        "getting_started/index.html",
+        "conventions/index.html",
+        "reproduction/report/index.html",
+        "api/symbolic/index.html",
+        "api/hardware/index.html",
+    ):
         assert (site / page).is_file(), page
     api = (site / "api" / "symbolic" / "index.html").read_text(encoding="utf-8")
-    assert 'id="symbolic.fixed_point.fixed_point"' in api   # rendered from the docstrings
+    assert 'id="symbolic.fixed_point.fixed_point"' in api  # rendered from the docstrings
 
 
 def test_the_readme_is_short_and_opens_with_the_two_setup_commands():
@@ -79,8 +93,11 @@ def test_docstrings_and_comments_name_no_issue():
     found = []
     for folder in (*PACKAGES, "tests", "notebooks"):
         for path in sorted((ROOT / folder).rglob("*.py")):
-            found += [f"{path.relative_to(ROOT)}:{n}: {line.strip()}"
-                      for n, line in _comments_and_strings(path) if pattern.search(line)]
+            found += [
+                f"{path.relative_to(ROOT)}:{n}: {line.strip()}"
+                for n, line in _comments_and_strings(path)
+                if pattern.search(line)
+            ]
     assert not found, "\n".join(found)
 
 
@@ -92,6 +109,10 @@ def test_the_version_is_defined_once_and_readable_at_run_time():
     assert symbolic.__version__ == linsys.__version__ == version
     assert re.fullmatch(r"\d+\.\d+\.\d+", version)
     literal = re.compile(r"""^\s*__version__\s*=\s*['"]""", re.MULTILINE)
-    defined = [str(p.relative_to(ROOT)) for folder in PACKAGES for p in (ROOT / folder).rglob("*.py")
-               if literal.search(p.read_text(encoding="utf-8"))]
+    defined = [
+        str(p.relative_to(ROOT))
+        for folder in PACKAGES
+        for p in (ROOT / folder).rglob("*.py")
+        if literal.search(p.read_text(encoding="utf-8"))
+    ]
     assert not defined, f"a version literal besides pyproject.toml's: {defined}"

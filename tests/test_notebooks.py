@@ -1,4 +1,5 @@
 """Every derivation notebook runs top to bottom; each asserts its own numbers."""
+
 import os
 import subprocess
 import sys
@@ -16,10 +17,11 @@ def test_there_is_a_notebook_per_derivation():
 @pytest.mark.parametrize("notebook", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_the_notebook_runs(notebook, tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg")
-    done = subprocess.run([sys.executable, str(notebook)], capture_output=True, text=True, env=env, cwd=tmp_path,
-                          timeout=600)
+    done = subprocess.run(
+        [sys.executable, str(notebook)], capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600
+    )
     assert done.returncode == 0, done.stderr[-3000:]
-    assert "= " in done.stdout       # it printed its rendered equations or numbers
+    assert "= " in done.stdout  # it printed its rendered equations or numbers
 
 
 def test_a_casadi_expression_renders_simplified():

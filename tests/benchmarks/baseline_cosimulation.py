@@ -6,6 +6,7 @@ through :meth:`~symbolic.seven_link.SevenLinkMechanics.simulate_until`, the FMU 
 for every trial); only its clock counts fmi2GetReal under the FMU, as the new loop does.
 It walks bit for bit as the new loop does, which the benchmark checks.
 """
+
 from __future__ import annotations
 
 import time
@@ -35,8 +36,9 @@ class BaselineDriveFMU:
 
         md = read_model_description(str(path))
         self._dir = extract(str(path))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir, modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName="meta")
+        self.fmu = FMU2Slave(
+            guid=md.guid, unzipDirectory=self._dir, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="meta"
+        )
         vr = {v.name: v.valueReference for v in md.modelVariables}
         self.parameters = [(vr[n], v) for n, v in hardware.flat().items()]
         self.inputs = [vr[n] for n in INPUT_NAMES]
@@ -64,7 +66,7 @@ class BaselineDriveFMU:
 
     @staticmethod
     def _check(name, status):
-        if status > 1:      # fmi2Warning: anything worse is an error
+        if status > 1:  # fmi2Warning: anything worse is an error
             raise RuntimeError(f"the drives' FMU: {name} returned status {status}")
 
     def outputs_now(self) -> np.ndarray:
@@ -81,9 +83,18 @@ class BaselineDriveFMU:
         self.fmu.freeInstance()
 
 
-def baseline_co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHardware | None = None,
-                controller: ControllerParameters | None = None, step: float = 1e-3,
-                max_time: float | None = None, floor_heights=None, timings: dict | None = None) -> CoSimulationResult:
+def baseline_co_simulate(
+    fmu_path,
+    walker,
+    state,
+    steps: int,
+    hardware: MetaHardware | None = None,
+    controller: ControllerParameters | None = None,
+    step: float = 1e-3,
+    max_time: float | None = None,
+    floor_heights=None,
+    timings: dict | None = None,
+) -> CoSimulationResult:
     """Walk ``steps`` steps from the realistic walker's section state ``state``.
 
     ``walker`` (a :class:`~symbolic.realistic_walker.RealisticWalker`) gives the Table I
@@ -113,14 +124,13 @@ def baseline_co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHard
     torques = ctrl.desired_torques(0.0, q, qd)
     x0 = []
     for d, a, r, tau in zip(drives, angles, rates, torques):
-        x0 += [tau / (d.efficiency * d.ratio * d.motor.torque_constant), d.ratio * (a + tau / d.stiffness),
-               d.ratio * r]
+        x0 += [tau / (d.efficiency * d.ratio * d.motor.torque_constant), d.ratio * (a + tau / d.stiffness), d.ratio * r]
     fmu = BaselineDriveFMU(Path(fmu_path), hardware)
     fmu.start(x0, [0.0, 0.0, 0.0, *angles, *rates])
     stiffness = np.array([d.stiffness for d in drives])
     damping = np.array([d.damping for d in drives])
     strikes, interleg, t, fall, kind = [0.0], [], 0.0, None, None
-    level_set = False            # has this step's swing foot moved to its landing floor?
+    level_set = False  # has this step's swing foot moved to its landing floor?
     horizon = max_time if max_time is not None else 2.0 * steps * walker.control.step_time
     try:
         while len(strikes) <= steps and t < horizon:
@@ -136,8 +146,12 @@ def baseline_co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHard
                 ctrl.start_swing(t, q_read, qd_read)
                 active = [KNEE_STOP[swing_side] if c.name == f"knee_{swing_side}" else c for c in active]
                 level_set = False
-            elif (ctrl.phase == "swing" and f"heel_{swing_side}" in names
-                  and KNEE_LATCH[swing_side] in active and t - ctrl.heel_strike_time > 0.3 * walker.control.step_time):
+            elif (
+                ctrl.phase == "swing"
+                and f"heel_{swing_side}" in names
+                and KNEE_LATCH[swing_side] in active
+                and t - ctrl.heel_strike_time > 0.3 * walker.control.step_time
+            ):
                 ctrl.heel_strike(t, q_read)
                 strikes.append(t)
                 interleg.append(abs(q[6] - q[3]))
@@ -159,9 +173,9 @@ def baseline_co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHard
             fmu.step(t, step, [*volts, *angles, *rates])
             tock = time.perf_counter()
             law = np.concatenate([drive_angle, drive_rate, stiffness, damping, [t]])
-            q, qd, active, anchors, _ = mech.simulate_until(q, qd, active, anchors, step, dt=step,
-                                                            law_parameters=law, hold=False, start_time=t,
-                                                            consistent=True)[:5]
+            q, qd, active, anchors, _ = mech.simulate_until(
+                q, qd, active, anchors, step, dt=step, law_parameters=law, hold=False, start_time=t, consistent=True
+            )[:5]
             clock["fmu"] += tock - tick + got - start_of_sample
             clock["mechanics"] += time.perf_counter() - tock
             clock["controller"] += tick - got
@@ -169,7 +183,7 @@ def baseline_co_simulate(fmu_path, walker, state, steps: int, hardware: MetaHard
             if q[1] < 0.3:
                 fall, kind = "the hip dropped below 0.3 m", FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD
                 break
-    except (RuntimeError, np.linalg.LinAlgError) as exc:   # no admissible contacts, a singular set, a NaN
+    except (RuntimeError, np.linalg.LinAlgError) as exc:  # no admissible contacts, a singular set, a NaN
         fall, kind = str(exc), FallKind.NUMERICAL
     finally:
         fmu.close()

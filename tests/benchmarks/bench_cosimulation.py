@@ -21,6 +21,7 @@ ideal-actuator realistic walker over the same steps (the mechanics alone, with i
 evaluated in the compiled step) is printed for scale.  Target: at least 30 times
 faster than real time on one core.
 """
+
 import argparse
 import sys
 import tempfile
@@ -58,49 +59,72 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         path = build_fmu(tmp)
         for loop in loops.values():
-            loop(path, walker, gait.state, steps=1)            # warm the caches
+            loop(path, walker, gait.state, steps=1)  # warm the caches
         for _ in range(args.repeats):
             for name, loop in loops.items():
                 runs[name].append(timed(loop, path, walker, gait.state, args.steps))
     results = [r[0] for rs in runs.values() for r in rs]
-    same = all(np.array_equal(r.heel_strikes, results[0].heel_strikes)
-               and np.array_equal(r.interleg_angles, results[0].interleg_angles) and r.fall == results[0].fall
-               for r in results)
+    same = all(
+        np.array_equal(r.heel_strikes, results[0].heel_strikes)
+        and np.array_equal(r.interleg_angles, results[0].interleg_angles)
+        and r.fall == results[0].fall
+        for r in results
+    )
     simulated = results[0].time
     samples = simulated / 1e-3
-    print(f"{args.steps} steps, {simulated:.2f} s simulated, {args.repeats} alternating runs per loop; "
-          f"heel strikes and interleg angles bit for bit alike in all runs: {same}")
+    print(
+        f"{args.steps} steps, {simulated:.2f} s simulated, {args.repeats} alternating runs per loop; "
+        f"heel strikes and interleg angles bit for bit alike in all runs: {same}"
+    )
     best = {}
     for name, rs in runs.items():
         walls, cpus = [r[1] for r in rs], [r[2] for r in rs]
         best[name] = min(rs, key=lambda r: r[1])
-        print(f"{name:<9} times real time: wall {', '.join(f'{simulated / w:.1f}' for w in walls)} "
-              f"(best {simulated / min(walls):.1f}); CPU {', '.join(f'{simulated / c:.1f}' for c in cpus)} "
-              f"(best {simulated / min(cpus):.1f})")
+        print(
+            f"{name:<9} times real time: wall {', '.join(f'{simulated / w:.1f}' for w in walls)} "
+            f"(best {simulated / min(walls):.1f}); CPU {', '.join(f'{simulated / c:.1f}' for c in cpus)} "
+            f"(best {simulated / min(cpus):.1f})"
+        )
     pairs = list(zip(runs["baseline"], runs["compiled"]))
     wall_ratios = [b[1] / c[1] for b, c in pairs]
     cpu_ratios = [b[2] / c[2] for b, c in pairs]
-    print(f"ratio compiled / baseline speed, run by run: wall {', '.join(f'{r:.2f}' for r in wall_ratios)} "
-          f"(median {np.median(wall_ratios):.2f}); CPU {', '.join(f'{r:.2f}' for r in cpu_ratios)} "
-          f"(median {np.median(cpu_ratios):.2f})")
-    print(f"compiled loop: {simulated / min(r[2] for r in runs['compiled']):.1f} times real time on one CPU "
-          "(target >= 30)")
+    print(
+        f"ratio compiled / baseline speed, run by run: wall {', '.join(f'{r:.2f}' for r in wall_ratios)} "
+        f"(median {np.median(wall_ratios):.2f}); CPU {', '.join(f'{r:.2f}' for r in cpu_ratios)} "
+        f"(median {np.median(cpu_ratios):.2f})"
+    )
+    print(
+        f"compiled loop: {simulated / min(r[2] for r in runs['compiled']):.1f} times real time on one CPU "
+        "(target >= 30)"
+    )
     print(f"{'us per communication step':<28}{'baseline':>10}{'compiled':>10}   (fastest wall run of each)")
-    parts = {"fmu": "fmu", "compiled": "compiled millisecond", "mechanics": "mechanics (Python, events)",
-             "controller": "controller (Python)"}
+    parts = {
+        "fmu": "fmu",
+        "compiled": "compiled millisecond",
+        "mechanics": "mechanics (Python, events)",
+        "controller": "controller (Python)",
+    }
     for part, label in parts.items():
-        print(f"  {label:<26}" + "".join(f"{1e6 * best[n][3][part] / samples:10.1f}" if part in best[n][3]
-                                          else f"{'-':>10}" for n in loops))
-    print(f"  {'rest (master loop)':<26}" + "".join(
-        f"{1e6 * (best[n][1] - sum(best[n][3].values())) / samples:10.1f}" for n in loops))
+        print(
+            f"  {label:<26}"
+            + "".join(
+                f"{1e6 * best[n][3][part] / samples:10.1f}" if part in best[n][3] else f"{'-':>10}" for n in loops
+            )
+        )
+    print(
+        f"  {'rest (master loop)':<26}"
+        + "".join(f"{1e6 * (best[n][1] - sum(best[n][3].values())) / samples:10.1f}" for n in loops)
+    )
     print(f"  {'total':<26}" + "".join(f"{1e6 * best[n][1] / samples:10.1f}" for n in loops))
     v = gait.state
     t0 = time.perf_counter()
     for _ in range(args.steps):
         v = walker.step(v).next_state
     ideal = time.perf_counter() - t0
-    print(f"for scale, ideal actuators (the realistic step map, 2 ms steps): {args.steps * gait.step_time / ideal:.1f} "
-          "times real time")
+    print(
+        f"for scale, ideal actuators (the realistic step map, 2 ms steps): {args.steps * gait.step_time / ideal:.1f} "
+        "times real time"
+    )
 
 
 if __name__ == "__main__":

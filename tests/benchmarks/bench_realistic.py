@@ -15,6 +15,7 @@
     its default 31 speeds (about two minutes).
 Targets: (a) < 20 ms, (d) < 2 minutes on two cores.
 """
+
 import subprocess
 import sys
 import time
@@ -39,6 +40,7 @@ def numpy_baseline(mechanics, q, qd, active, anchors, law, duration, dt):
     law_f = mechanics.torque_law
     t = 0.0
     while t < duration - 1e-12:
+
         def rhs(tau, q_, qd_):
             u = np.array(law_f(t + tau, q_, qd_, law)).ravel()
             return qd_, mechanics.acceleration(q_, qd_, u, active, anchors)
@@ -62,8 +64,10 @@ def main():
     step_4ms, step4 = best_of(lambda: walker.step(v))
     fine = designed_walker(RealisticSetup(retraction_speed=-0.5, dt=2e-3))
     step_2ms, step = best_of(lambda: fine.step(v))
-    print(f"(a) one step map: {1e3 * step_4ms:.1f} ms at the default dt = 4 ms, {1e3 * step_2ms:.1f} ms at 2 ms "
-          f"(step time differs by {abs(step.step_time - step4.step_time):.1e} s); target < 20 ms")
+    print(
+        f"(a) one step map: {1e3 * step_4ms:.1f} ms at the default dt = 4 ms, {1e3 * step_2ms:.1f} ms at 2 ms "
+        f"(step time differs by {abs(step.step_time - step4.step_time):.1e} s); target < 20 ms"
+    )
 
     # the longest stretch of the step without a contact event
     q, qd, active, anchors, pending = walker.section_state(v)
@@ -76,31 +80,41 @@ def main():
     _, q0, qd0, contacts, anchors0 = next(s for s in record if s[0] >= t_from)
     first = next(s for s in record if s[0] > swing_start)
     law = swing_parameters(walker.control, first[1][6] - first[1][3], first[2][6] - first[2][3], swing_start)
-    law[-1] -= t_from    # the window starts the clock at 0
+    law[-1] -= t_from  # the window starts the clock at 0
     m = walker.mechanics
     duration, dt = 0.9 * (times[gap + 1] - t_from), walker.dt
-    ours, (_, _, _, _, events) = best_of(lambda: m.simulate(q0, qd0, contacts, anchors0, duration, dt=dt,
-                                                            law_parameters=law, hold=False))
+    ours, (_, _, _, _, events) = best_of(
+        lambda: m.simulate(q0, qd0, contacts, anchors0, duration, dt=dt, law_parameters=law, hold=False)
+    )
     if events:
         raise SystemExit(f"the benchmark window is meant to hold no contact event, got {events}")
     base, _ = best_of(lambda: numpy_baseline(m, q0, qd0, contacts, anchors0, law, duration, dt), repeat=2)
-    print(f"(b) {duration:.3f} s without contact events: compiled {1e3 * ours:.1f} ms, numpy {1e3 * base:.0f} ms, "
-          f"ratio {base / ours:.0f}x")
+    print(
+        f"(b) {duration:.3f} s without contact events: compiled {1e3 * ours:.1f} ms, numpy {1e3 * base:.0f} ms, "
+        f"ratio {base / ours:.0f}x"
+    )
 
     design, _ = best_of(lambda: designed_walker(RealisticSetup(retraction_speed=-0.5)), repeat=2)
     fp_time, fp = best_of(lambda: fixed_point(walker), repeat=2)
-    print(f"(c) nominal-gait design {design:.2f} s; fixed point with its Jacobian {fp_time:.2f} s "
-          f"({fp.iterations} Newton iterations, residual {fp.residual:.1e})")
+    print(
+        f"(c) nominal-gait design {design:.2f} s; fixed point with its Jacobian {fp_time:.2f} s "
+        f"({fp.iterations} Newton iterations, residual {fp.residual:.1e})"
+    )
 
     if "--sweep" in sys.argv:
         t0 = time.perf_counter()
-        done = subprocess.run([sys.executable, "-m", "linsys.gsn", "--model", "realistic", "--workers", "2",
-                               "--no-figures", "--json"], capture_output=True, text=True)
+        done = subprocess.run(
+            [sys.executable, "-m", "linsys.gsn", "--model", "realistic", "--workers", "2", "--no-figures", "--json"],
+            capture_output=True,
+            text=True,
+        )
         wall = time.perf_counter() - t0
         if done.returncode != 0:
             raise SystemExit(done.stderr)
-        print(f"(d) the whole realistic sweep (31 speeds, edges and optimum refined) on 2 workers: {wall:.0f} s; "
-              "target < 120 s")
+        print(
+            f"(d) the whole realistic sweep (31 speeds, edges and optimum refined) on 2 workers: {wall:.0f} s; "
+            "target < 120 s"
+        )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@
     compile cache) and warm.
 Prints the times and the ratios; targets: (a) <= 50 us, (b)/(a) >= 100, (c) < 10 s.
 """
+
 import math
 import os
 import subprocess
@@ -39,8 +40,15 @@ def scipy_step_map(walker, v, h, tol=1e-10):
         return math.cos(x[0]) - math.cos(x[0] - p) + h if p < -SCUFFING_BAND else 1.0
 
     strike.terminal, strike.direction = True, -1
-    sol = solve_ivp(lambda _, x: [x[1], math.sin(x[0])], (0, 4 * walker.nominal_step_time), v,
-                    method="DOP853", events=strike, rtol=tol, atol=tol)
+    sol = solve_ivp(
+        lambda _, x: [x[1], math.sin(x[0])],
+        (0, 4 * walker.nominal_step_time),
+        v,
+        method="DOP853",
+        events=strike,
+        rtol=tol,
+        atol=tol,
+    )
     T = sol.t_events[0][0]
     th, thd = sol.y_events[0][0]
     p = float(phi(T))
@@ -77,16 +85,21 @@ def main():
     base, _ = scipy_with_jacobian(walker, v, h)
     print(f"(a) ours, step map + Jacobian: {ours * 1e6:9.1f} us   (target <= 50 us)")
     print(f"(b) solve_ivp + finite diffs:  {ref * 1e6:9.1f} us")
-    print(f"    ratio (b)/(a): {ref / ours:8.0f}x   (target >= 100x); "
-          f"step times differ by {abs(step.step_time - base[2]):.1e}")
+    print(
+        f"    ratio (b)/(a): {ref / ours:8.0f}x   (target >= 100x); "
+        f"step times differ by {abs(step.step_time - base[2]):.1e}"
+    )
     env = dict(os.environ)
     with tempfile.TemporaryDirectory() as cache:
         env["SWINGLEG_CACHE"] = cache
         for label in ("cold start (empty compile cache)", "warm"):
             start = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "linsys.gsn", "--out", os.path.join(cache, "figures")],
-                           env=env, check=True,
-                           capture_output=True)
+            subprocess.run(
+                [sys.executable, "-m", "linsys.gsn", "--out", os.path.join(cache, "figures")],
+                env=env,
+                check=True,
+                capture_output=True,
+            )
             print(f"(c) python -m linsys.gsn, {label}: {time.perf_counter() - start:6.2f} s   (target < 10 s)")
 
 

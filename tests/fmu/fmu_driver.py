@@ -5,6 +5,7 @@ object: each FMI call made with its status (0 OK ... 3 error), the messages the 
 the values the scenario read.  The tests run it in a subprocess with a timeout, so that a call
 that crashes or hangs the FMU fails its own test and the suite goes on.
 """
+
 from __future__ import annotations
 
 import json
@@ -31,24 +32,31 @@ class Driver:
         directory = extract(path)
         identifier = self.md.coSimulation.modelIdentifier
         if self.version == "2.0":
-            from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                                   fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
             from fmpy import calloc, free
+            from fmpy.fmi2 import (
+                FMU2Slave,
+                fmi2CallbackAllocateMemoryTYPE,
+                fmi2CallbackFreeMemoryTYPE,
+                fmi2CallbackFunctions,
+                fmi2CallbackLoggerTYPE,
+            )
             from fmpy.logging import addLoggerProxy
 
-            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=directory, modelIdentifier=identifier,
-                                 instanceName="driver")
+            self.fmu = FMU2Slave(
+                guid=self.md.guid, unzipDirectory=directory, modelIdentifier=identifier, instanceName="driver"
+            )
             self._callbacks = fmi2CallbackFunctions()
             self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log2)
             self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(byref(self._callbacks))     # formats the variadic message in C
+            addLoggerProxy(byref(self._callbacks))  # formats the variadic message in C
             self.fmu.instantiate(callbacks=self._callbacks)
         else:
             from fmpy.fmi3 import FMU3Slave
 
-            self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=directory, modelIdentifier=identifier,
-                                 instanceName="driver")
+            self.fmu = FMU3Slave(
+                guid=self.md.guid, unzipDirectory=directory, modelIdentifier=identifier, instanceName="driver"
+            )
             self.fmu.instantiate(logMessage=self._log3)
             self.vr["time"] = next(v.valueReference for v in self.md.modelVariables if v.causality == "independent")
 
@@ -128,8 +136,12 @@ def zero_step(d):
     d.do_step(0.0, 1e-3)
     before = d.get(["ankle_1.torque", "ankle_1.motor_current"])
     status = d.do_step(1e-3, 0.0)
-    return {"status": status, "time": d.time(), "before": before,
-            "after": d.get(["ankle_1.torque", "ankle_1.motor_current"])}
+    return {
+        "status": status,
+        "time": d.time(),
+        "before": before,
+        "after": d.get(["ankle_1.torque", "ankle_1.motor_current"]),
+    }
 
 
 def long_step(d, h):
@@ -138,8 +150,12 @@ def long_step(d, h):
     d.initialize(**{"ankle_1.voltage": 2.0})
     tick = time.perf_counter()
     status = d.do_step(0.0, float(h))
-    return {"status": status, "seconds": time.perf_counter() - tick, "time": d.time(),
-            "values": d.get(["ankle_1.torque", "ankle_1.motor_current"])}
+    return {
+        "status": status,
+        "seconds": time.perf_counter() - tick,
+        "time": d.time(),
+        "values": d.get(["ankle_1.torque", "ankle_1.motor_current"]),
+    }
 
 
 def wrong_point(d):
@@ -168,10 +184,12 @@ def after_terminate(d):
 
 
 def out_of_order(d):
-    out = {"step_before_initialization": d.do_step(0.0, 1e-3),
-           "get_before_initialization": d.get(["hip.torque"]) is None,
-           "exit_before_enter": d.exit(),
-           "terminate_before_initialization": d.terminate()}
+    out = {
+        "step_before_initialization": d.do_step(0.0, 1e-3),
+        "get_before_initialization": d.get(["hip.torque"]) is None,
+        "exit_before_enter": d.exit(),
+        "terminate_before_initialization": d.terminate(),
+    }
     d.setup()
     out["enter"] = d.enter()
     out["enter_again"] = d.enter()
@@ -213,7 +231,7 @@ def parameter_sweep(d, *probes):
 def initial_outputs(d):
     """Outputs read in initialization mode follow the start states, inputs and parameters."""
     d.setup()
-    d.set({"hip.motor_angle": -10.3})         # -0.1 rad at the joint (ratio 103)
+    d.set({"hip.motor_angle": -10.3})  # -0.1 rad at the joint (ratio 103)
     d.enter()
     out = {"start_state": d.get(["hip.torque", "hip.drive_angle"])}
     d.set({"hip.joint_angle": 0.1})
@@ -227,10 +245,14 @@ def initial_outputs(d):
 
 def finite_values(d):
     d.initialize()
-    out = {"large": d.set({"ankle_1.joint_rate": 1e301}), "read": d.get(["ankle_1.joint_rate"]),
-           "largest": d.set({"hip.joint_angle": -sys.float_info.max}),
-           "nan": d.set({"hip.voltage": math.nan}), "inf": d.set({"hip.voltage": math.inf}),
-           "voltage": d.get(["hip.voltage"])}
+    out = {
+        "large": d.set({"ankle_1.joint_rate": 1e301}),
+        "read": d.get(["ankle_1.joint_rate"]),
+        "largest": d.set({"hip.joint_angle": -sys.float_info.max}),
+        "nan": d.set({"hip.voltage": math.nan}),
+        "inf": d.set({"hip.voltage": math.inf}),
+        "voltage": d.get(["hip.voltage"]),
+    }
     return out
 
 
@@ -248,9 +270,22 @@ def direct_feedthrough(d):
     return changed
 
 
-SCENARIOS = {f.__name__: f for f in (bad_step, zero_step, long_step, wrong_point, after_terminate, out_of_order,
-                                     bad_parameter, parameter_sweep, initial_outputs, finite_values,
-                                     direct_feedthrough)}
+SCENARIOS = {
+    f.__name__: f
+    for f in (
+        bad_step,
+        zero_step,
+        long_step,
+        wrong_point,
+        after_terminate,
+        out_of_order,
+        bad_parameter,
+        parameter_sweep,
+        initial_outputs,
+        finite_values,
+        direct_feedthrough,
+    )
+}
 
 
 def main(argv):

@@ -4,6 +4,7 @@
 start values, simulates from 0 to STOP [s] at the communication step STEP [s] and prints one
 JSON object: the sample times [s] after each step and each output's samples.  The tests compare it with fmpy.
 """
+
 from __future__ import annotations
 
 import json
@@ -20,9 +21,9 @@ def main(argv):
     path, stop, step, *rest = argv
     split = rest.index("--")
     starts = dict(item.split("=") for item in rest[:split])
-    outputs = rest[split + 1:]
+    outputs = rest[split + 1 :]
     log_output_level(CosimLogLevel.WARNING)
-    nanoseconds = round(float(step) * 1e9)          # libcosim's time is an integer count of ns
+    nanoseconds = round(float(step) * 1e9)  # libcosim's time is an integer count of ns
     steps = round(float(stop) / float(step))
     execution = CosimExecution.from_step_size(step_size=nanoseconds)
     index = execution.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name="drives"))

@@ -5,6 +5,7 @@ metadata; and the FMI 2.0 FMU under an independent master (libcosim).
 Every call sequence runs in its own process (``fmu_driver.py``, through fmpy's low-level
 slave) with a timeout, so that a call that crashes or hangs the FMU fails its own test.
 """
+
 import json
 import math
 import subprocess
@@ -28,7 +29,7 @@ HERE = Path(__file__).parent
 ROOT = HERE.parent.parent
 #: generous for a loaded machine: the longest scenario takes well under a second
 TIMEOUT = 60
-ERROR = 3           # fmi2Error and fmi3Error
+ERROR = 3  # fmi2Error and fmi3Error
 
 
 @pytest.fixture(scope="module", params=["2.0", "3.0"])
@@ -59,8 +60,11 @@ def casadi_run(h, n, volts=2.0):
 
 # ---- step sizes
 
-@pytest.mark.parametrize("step, message", [("nan", "finite"), ("inf", "finite"), ("-1e-3", "not negative"),
-                                           ("1e16", "longer than the longest")])
+
+@pytest.mark.parametrize(
+    "step, message",
+    [("nan", "finite"), ("inf", "finite"), ("-1e-3", "not negative"), ("1e16", "longer than the longest")],
+)
 def test_a_step_that_is_not_finite_and_positive_is_refused_and_logged(fmu_path, step, message):
     out = run(fmu_path, "bad_step", step)
     r = out["result"]
@@ -88,13 +92,17 @@ def test_a_long_step_is_split_into_equal_counted_substeps(fmu_path, step, subste
 
 # ---- parameters
 
-@pytest.mark.parametrize("name, value, rule", [
-    ("hip.gear_ratio", -103.0, "a finite positive number"),
-    ("ankle.motor.resistance", 0.0, "a finite positive number"),
-    ("ankle.efficiency", 1.5, "a number in (0, 1]"),
-    ("supply.voltage", -36.0, "a finite positive number"),
-    ("ankle.stiffness", -20.0, "a finite positive number"),
-])
+
+@pytest.mark.parametrize(
+    "name, value, rule",
+    [
+        ("hip.gear_ratio", -103.0, "a finite positive number"),
+        ("ankle.motor.resistance", 0.0, "a finite positive number"),
+        ("ankle.efficiency", 1.5, "a number in (0, 1]"),
+        ("supply.voltage", -36.0, "a finite positive number"),
+        ("ankle.stiffness", -20.0, "a finite positive number"),
+    ],
+)
 def test_a_parameter_out_of_its_range_is_named_at_the_end_of_initialization(fmu_path, name, value, rule):
     out = run(fmu_path, "bad_parameter", name, value)
     r = out["result"]
@@ -136,6 +144,7 @@ def test_every_parameter_has_a_range():
 
 # ---- initialization
 
+
 def test_outputs_read_in_initialization_mode_follow_states_inputs_and_parameters(fmu_path):
     """The hip motor at -10.3 rad is -0.1 rad at the joint (ratio 103): -200 N m on the 2000 N m/rad
     cable; the joint at 0.1 rad doubles it; half the stiffness halves it again."""
@@ -147,6 +156,7 @@ def test_outputs_read_in_initialization_mode_follow_states_inputs_and_parameters
 
 
 # ---- the state machine
+
 
 def test_calls_out_of_the_state_machines_order_are_refused(fmu_path):
     out = run(fmu_path, "out_of_order")
@@ -177,6 +187,7 @@ def test_a_communication_point_other_than_the_fmus_time_is_refused(fmu_path):
 
 # ---- values
 
+
 def test_every_finite_value_is_accepted_and_no_other(fmu_path):
     out = run(fmu_path, "finite_values")
     r = out["result"]
@@ -187,6 +198,7 @@ def test_every_finite_value_is_accepted_and_no_other(fmu_path):
 
 # ---- model structure
 
+
 def test_each_outputs_dependencies_are_the_casadi_sparsity_and_the_binarys(fmu_path):
     md = read_model_description(str(fmu_path))
     declared = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
@@ -195,7 +207,7 @@ def test_each_outputs_dependencies_are_the_casadi_sparsity_and_the_binarys(fmu_p
     for drive in DRIVES:
         assert declared[f"{drive}.torque"] == [f"{drive}.joint_angle", f"{drive}.joint_rate"]
         kinds = next(u.dependenciesKind for u in md.outputs if u.variable.name == f"{drive}.torque")
-        assert kinds == ["fixed", "fixed"]      # -k and -d: parameters only
+        assert kinds == ["fixed", "fixed"]  # -k and -d: parameters only
     # the binary agrees: an input changes, without a step, exactly the outputs declared on it
     changed = run(fmu_path, "direct_feedthrough")["result"]
     assert set(changed) == set(INPUT_NAMES)
@@ -210,15 +222,26 @@ def test_each_initial_unknowns_dependencies_are_its_knowns(fmu_path):
     else:
         root = ElementTree.fromstring(zipfile.ZipFile(fmu_path).read("modelDescription.xml"))
         by_vr = {v.valueReference: v.name for v in md.modelVariables}
-        initial = {by_vr[int(e.get("valueReference"))]: {by_vr[int(k)] for k in e.get("dependencies").split()}
-                   for e in root.iter("InitialUnknown")}
-    assert initial["hip.torque"] == {"hip.gear_ratio", "hip.cable_ratio", "hip.stiffness", "hip.damping",
-                                     "hip.joint_angle", "hip.joint_rate", "hip.motor_angle", "hip.motor_speed"}
+        initial = {
+            by_vr[int(e.get("valueReference"))]: {by_vr[int(k)] for k in e.get("dependencies").split()}
+            for e in root.iter("InitialUnknown")
+        }
+    assert initial["hip.torque"] == {
+        "hip.gear_ratio",
+        "hip.cable_ratio",
+        "hip.stiffness",
+        "hip.damping",
+        "hip.joint_angle",
+        "hip.joint_rate",
+        "hip.motor_angle",
+        "hip.motor_speed",
+    }
     assert initial["ankle_2.motor_current"] == {"ankle_2.current"}
     assert initial["ankle_1.drive_rate"] == {"ankle.gear_ratio", "ankle.cable_ratio", "ankle_1.motor_speed"}
 
 
 # ---- metadata
+
 
 def test_fmpys_validator_finds_no_problem_even_in_the_names_and_the_structure(fmu_path):
     assert validate_fmu(str(fmu_path)) == []
@@ -301,14 +324,23 @@ def test_the_readme_counts_the_parameters():
 
 # ---- an independent master
 
+
 def test_libcosim_computes_what_fmpy_computes(tmp_path):
     """The same FMI 2.0 FMU, start values and 1 ms steps under libcosim and under fmpy: a locked
     ankle at 0.05 rad driven at 2 V for 0.3 s, torque (a direct output) and current."""
     path = build_fmu(tmp_path, fmi_version="2.0")
     starts = {"ankle_1.voltage": 2.0, "ankle_1.joint_angle": 0.05}
     outputs = ["ankle_1.torque", "ankle_1.motor_current"]
-    command = [sys.executable, str(HERE / "libcosim_master.py"), str(path), "0.3", "1e-3",
-               *(f"{k}={v}" for k, v in starts.items()), "--", *outputs]
+    command = [
+        sys.executable,
+        str(HERE / "libcosim_master.py"),
+        str(path),
+        "0.3",
+        "1e-3",
+        *(f"{k}={v}" for k, v in starts.items()),
+        "--",
+        *outputs,
+    ]
     done = subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT)
     assert done.returncode == 0, done.stderr[-3000:]
     cosim = json.loads(done.stdout.strip().splitlines()[-1])
@@ -319,16 +351,25 @@ def test_libcosim_computes_what_fmpy_computes(tmp_path):
         difference = np.max(np.abs(np.array(cosim[name]) - reference[name][1:]))
         assert difference < 1e-12, (name, difference)
     # and the run is not trivially zero: the SEA winds up against the locked joint
-    assert reference["ankle_1.torque"][-1] > 2.0 and not math.isclose(reference["ankle_1.torque"][1],
-                                                                      reference["ankle_1.torque"][-1])
+    assert reference["ankle_1.torque"][-1] > 2.0 and not math.isclose(
+        reference["ankle_1.torque"][1], reference["ankle_1.torque"][-1]
+    )
 
 
 def test_libcosim_reports_the_fmus_error_for_a_parameter_out_of_range(tmp_path):
     """The FMU's logged error reaches the independent master, which stops (libcosim ends the
     process: an error in initialization is not returned to Python)."""
     path = build_fmu(tmp_path, fmi_version="2.0")
-    command = [sys.executable, str(HERE / "libcosim_master.py"), str(path), "0.01", "1e-3", "hip.gear_ratio=-103",
-               "--", "hip.torque"]
+    command = [
+        sys.executable,
+        str(HERE / "libcosim_master.py"),
+        str(path),
+        "0.01",
+        "1e-3",
+        "hip.gear_ratio=-103",
+        "--",
+        "hip.torque",
+    ]
     done = subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT)
     assert done.returncode != 0
     assert "parameter hip.gear_ratio must be a finite positive number, got -103" in done.stderr

@@ -1,4 +1,5 @@
 """The drives' FMU co-simulated with the seven-link mechanics through fmpy."""
+
 import numpy as np
 import pytest
 
@@ -20,12 +21,17 @@ def idealized(scale):
     """Frictionless drives with ``scale`` times less inertia, loops ``sqrt(scale)`` times
     stiffer, unquantized sensors and no supply limits: ideal actuators as scale grows."""
     hw = MetaHardware()
-    changes = {"hip.motor.coulomb_friction": 0.0, "ankle.motor.coulomb_friction": 0.0,
-               "hip.motor.rotor_inertia": hw.hip.motor.rotor_inertia / scale,
-               "ankle.motor.rotor_inertia": hw.ankle.motor.rotor_inertia / scale,
-               "hip.gear_inertia": hw.hip.gear_inertia / scale, "ankle.gear_inertia": hw.ankle.gear_inertia / scale,
-               "supply.voltage": 400.0, "supply.current_limit": 100.0}
-    gains = DriveGains(hip=700.0 * scale ** 0.5, ankle=250.0 * scale ** 0.5)
+    changes = {
+        "hip.motor.coulomb_friction": 0.0,
+        "ankle.motor.coulomb_friction": 0.0,
+        "hip.motor.rotor_inertia": hw.hip.motor.rotor_inertia / scale,
+        "ankle.motor.rotor_inertia": hw.ankle.motor.rotor_inertia / scale,
+        "hip.gear_inertia": hw.hip.gear_inertia / scale,
+        "ankle.gear_inertia": hw.ankle.gear_inertia / scale,
+        "supply.voltage": 400.0,
+        "supply.current_limit": 100.0,
+    }
+    gains = DriveGains(hip=700.0 * scale**0.5, ankle=250.0 * scale**0.5)
     return MetaHardware.from_flat(changes), gains
 
 
@@ -60,8 +66,24 @@ def test_the_effective_retraction_experiment_recovers_the_desired_slope(tmp_path
     import subprocess
     import sys
 
-    done = subprocess.run([sys.executable, "-m", "fmu.experiments", "retraction", "--speeds=-0.5", "--steps", "20",
-                           "--out", str(tmp_path), "--workers", "0", "--json"], capture_output=True, text=True)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fmu.experiments",
+            "retraction",
+            "--speeds=-0.5",
+            "--steps",
+            "20",
+            "--out",
+            str(tmp_path),
+            "--workers",
+            "0",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert done.returncode == 0, done.stderr
     row = json.loads(done.stdout)["sweep"][0]
     assert row["fall"] is None and row["steps_walked"] == 20
@@ -76,8 +98,24 @@ def test_the_disturbance_response_experiment_measures_eq8(tmp_path):
     import subprocess
     import sys
 
-    done = subprocess.run([sys.executable, "-m", "fmu.experiments", "response", "--speeds=-0.5", "--trials", "2",
-                           "--out", str(tmp_path), "--workers", "0", "--json"], capture_output=True, text=True)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fmu.experiments",
+            "response",
+            "--speeds=-0.5",
+            "--trials",
+            "2",
+            "--out",
+            str(tmp_path),
+            "--workers",
+            "0",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert done.returncode == 0, done.stderr
     row = json.loads(done.stdout)["summary"][0]
     assert row["trials"] == 2 and row["falls"] == 0 and row["accepted"] >= 1
@@ -138,8 +176,9 @@ def test_the_co_simulated_mechanics_stop_a_knee_at_its_flexion_limit():
     anchors = np.array([-p.heel_ankle, p.foot_length - p.heel_ankle, 0.0, 0.0, 0.0, 0.0])
     active = [HIP, KNEE_LATCH["1"], HEEL["1"], TOE["1"]]
     record = []
-    *_, events, _ = mech.simulate_until(q, qd, active, anchors, 0.15, law_parameters=np.zeros(13), hold=False,
-                                        record=record)
+    *_, events, _ = mech.simulate_until(
+        q, qd, active, anchors, 0.15, law_parameters=np.zeros(13), hold=False, record=record
+    )
     assert events[0][1] == "impact" and events[0][2][0] == KNEE_FLEXION["2"].name and events[0][3] > 0
     assert max(r[1][6] - r[1][7] for r in record) == pytest.approx(KNEE_FLEXION_LIMIT, abs=1e-8)
 
@@ -162,43 +201,88 @@ PREVIOUS_LOOP = {
     "default": (
         # heel strikes [s]
         (
-            "0x0.0p+0", "0x1.8ac083126e97ep-1", "0x1.94fdf3b6458ffp+0", "0x1.2ed916872aed0p+1",
-            "0x1.970a3d70a3b56p+1", "0x1.fb22d0e56013cp+1", "0x1.319999999994ap+2", "0x1.64ccccccccdaap+2",
-            "0x1.975c28f5c2afcp+2", "0x1.cb22d0e56074fp+2", "0x1.fe24dd2f1ae5ep+2",
+            "0x0.0p+0",
+            "0x1.8ac083126e97ep-1",
+            "0x1.94fdf3b6458ffp+0",
+            "0x1.2ed916872aed0p+1",
+            "0x1.970a3d70a3b56p+1",
+            "0x1.fb22d0e56013cp+1",
+            "0x1.319999999994ap+2",
+            "0x1.64ccccccccdaap+2",
+            "0x1.975c28f5c2afcp+2",
+            "0x1.cb22d0e56074fp+2",
+            "0x1.fe24dd2f1ae5ep+2",
         ),
         # interleg angles at the heel strikes after the first [rad]
         (
-            "0x1.2b82485eb41dap-1", "0x1.246551f37148ap-1", "0x1.291c70557ce8bp-1", "0x1.23ced0ead7850p-1",
-            "0x1.296ae57dfcea6p-1", "0x1.2435b6e170ad4p-1", "0x1.262253250d4fep-1", "0x1.27fa0c884c6ecp-1",
-            "0x1.24ef87e6297a2p-1", "0x1.26f1a74748a0dp-1",
+            "0x1.2b82485eb41dap-1",
+            "0x1.246551f37148ap-1",
+            "0x1.291c70557ce8bp-1",
+            "0x1.23ced0ead7850p-1",
+            "0x1.296ae57dfcea6p-1",
+            "0x1.2435b6e170ad4p-1",
+            "0x1.262253250d4fep-1",
+            "0x1.27fa0c884c6ecp-1",
+            "0x1.24ef87e6297a2p-1",
+            "0x1.26f1a74748a0dp-1",
         ),
     ),
     "floors": (
         # heel strikes [s]
         (
-            "0x0.0p+0", "0x1.8ac083126e97ep-1", "0x1.96c8b43957fe5p+0", "0x1.2851eb851ea41p+1",
-            "0x1.af3b645a1c877p+1", "0x1.07ffffffffebcp+2", "0x1.3e45a1cac082cp+2", "0x1.6bc6a7ef9dc29p+2",
-            "0x1.a75c28f5c2b5ap+2", "0x1.dba5e353f8085p+2", "0x1.073b645a1ccb0p+3",
+            "0x0.0p+0",
+            "0x1.8ac083126e97ep-1",
+            "0x1.96c8b43957fe5p+0",
+            "0x1.2851eb851ea41p+1",
+            "0x1.af3b645a1c877p+1",
+            "0x1.07ffffffffebcp+2",
+            "0x1.3e45a1cac082cp+2",
+            "0x1.6bc6a7ef9dc29p+2",
+            "0x1.a75c28f5c2b5ap+2",
+            "0x1.dba5e353f8085p+2",
+            "0x1.073b645a1ccb0p+3",
         ),
         # interleg angles at the heel strikes after the first [rad]
         (
-            "0x1.2b82485eb41dap-1", "0x1.233cf4fb86b33p-1", "0x1.379f0f1dbad0ep-1", "0x1.fefdcd8785752p-2",
-            "0x1.30b94db1686acp-1", "0x1.1eca9b75ba590p-1", "0x1.3e63c246ca8dap-1", "0x1.11f06eaf183a5p-1",
-            "0x1.238c275e807edp-1", "0x1.27746e80e6736p-1",
+            "0x1.2b82485eb41dap-1",
+            "0x1.233cf4fb86b33p-1",
+            "0x1.379f0f1dbad0ep-1",
+            "0x1.fefdcd8785752p-2",
+            "0x1.30b94db1686acp-1",
+            "0x1.1eca9b75ba590p-1",
+            "0x1.3e63c246ca8dap-1",
+            "0x1.11f06eaf183a5p-1",
+            "0x1.238c275e807edp-1",
+            "0x1.27746e80e6736p-1",
         ),
     ),
     "unquantized": (
         # heel strikes [s]
         (
-            "0x0.0p+0", "0x1.95810624dd2f7p-1", "0x1.9ae147ae14685p+0", "0x1.347ae147adfecp+1",
-            "0x1.9d4fdf3b6437bp+1", "0x1.01cac08312581p+2", "0x1.35a1cac0830efp+2", "0x1.69eb851eb861ap+2",
-            "0x1.9d70a3d70a601p+2", "0x1.d1a9fbe76cc11p+2", "0x1.03020c49ba7fcp+3",
+            "0x0.0p+0",
+            "0x1.95810624dd2f7p-1",
+            "0x1.9ae147ae14685p+0",
+            "0x1.347ae147adfecp+1",
+            "0x1.9d4fdf3b6437bp+1",
+            "0x1.01cac08312581p+2",
+            "0x1.35a1cac0830efp+2",
+            "0x1.69eb851eb861ap+2",
+            "0x1.9d70a3d70a601p+2",
+            "0x1.d1a9fbe76cc11p+2",
+            "0x1.03020c49ba7fcp+3",
         ),
         # interleg angles at the heel strikes after the first [rad]
         (
-            "0x1.278a540b9e4cdp-1", "0x1.23fe7ed7e3e20p-1", "0x1.25a9c4b070060p-1", "0x1.23082ee8fcd7fp-1",
-            "0x1.264eb2afb75d0p-1", "0x1.24d914d215796p-1", "0x1.2375596efbfbfp-1", "0x1.2578e7dc29286p-1",
-            "0x1.23dff53475ce0p-1", "0x1.23866a10efcf9p-1",
+            "0x1.278a540b9e4cdp-1",
+            "0x1.23fe7ed7e3e20p-1",
+            "0x1.25a9c4b070060p-1",
+            "0x1.23082ee8fcd7fp-1",
+            "0x1.264eb2afb75d0p-1",
+            "0x1.24d914d215796p-1",
+            "0x1.2375596efbfbfp-1",
+            "0x1.2578e7dc29286p-1",
+            "0x1.23dff53475ce0p-1",
+            "0x1.23866a10efcf9p-1",
         ),
     ),
 }

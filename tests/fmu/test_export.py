@@ -1,4 +1,5 @@
 """Meta's drives as an FMI 2.0 co-simulation FMU: valid, runnable, and the same numbers as the derivation."""
+
 import subprocess
 import sys
 
@@ -32,9 +33,16 @@ def locked_ankle_run(fmu_path, volts, stop=1.5, **start):
     inputs = np.zeros(2, dtype=[("time", float), ("ankle_1.voltage", float)])
     inputs["time"] = [0.0, stop]
     inputs["ankle_1.voltage"] = volts
-    return simulate_fmu(str(fmu_path), stop_time=stop, step_size=1e-3, input=inputs, start_values=start,
-                        output=["ankle_1.torque", "ankle_1.motor_current", "ankle_1.drive_angle"],
-                        fmi_call_logger=None, debug_logging=False)
+    return simulate_fmu(
+        str(fmu_path),
+        stop_time=stop,
+        step_size=1e-3,
+        input=inputs,
+        start_values=start,
+        output=["ankle_1.torque", "ankle_1.motor_current", "ankle_1.drive_angle"],
+        fmi_call_logger=None,
+        debug_logging=False,
+    )
 
 
 def test_a_locked_ankle_settles_at_the_stall_torque_of_the_drive(fmu_path):
@@ -48,8 +56,9 @@ def test_a_locked_ankle_settles_at_the_stall_torque_of_the_drive(fmu_path):
     assert result["ankle_1.motor_current"][-1] == pytest.approx(2.0 / m.resistance, rel=1e-3)
     assert result["ankle_1.torque"][-1] == pytest.approx(stall, rel=1e-3)
     assert result["ankle_1.drive_angle"][-1] == pytest.approx(stall / a.stiffness, rel=1e-3)
-    stiffer = locked_ankle_run(fmu_path, 2.0, stop=6.0,
-                               **{"ankle.stiffness": 2 * SEA_STIFFNESS, "ankle.motor.coulomb_friction": 0.0})
+    stiffer = locked_ankle_run(
+        fmu_path, 2.0, stop=6.0, **{"ankle.stiffness": 2 * SEA_STIFFNESS, "ankle.motor.coulomb_friction": 0.0}
+    )
     assert stiffer["ankle_1.drive_angle"][-1] == pytest.approx(0.5 * stall / a.stiffness, rel=1e-3)
 
 
@@ -70,15 +79,19 @@ def test_the_current_limit_holds(fmu_path):
     assert np.max(np.abs(result["ankle_1.motor_current"])) <= MetaHardware().supply.current_limit * (1 + 1e-6)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--set", "ankle.stifness=20"], "unknown hardware parameter"),
-    (["--set", "ankle.stiffness=-1"], "must be a finite positive number"),
-    (["--set", "ankle.stiffness"], "NAME=VALUE"),
-    (["--fmi-version", "1.0"], "invalid choice"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--set", "ankle.stifness=20"], "unknown hardware parameter"),
+        (["--set", "ankle.stiffness=-1"], "must be a finite positive number"),
+        (["--set", "ankle.stiffness"], "NAME=VALUE"),
+        (["--fmi-version", "1.0"], "invalid choice"),
+    ],
+)
 def test_cli_bad_options(args, message, tmp_path):
-    done = subprocess.run([sys.executable, "-m", "fmu.export", "--out", str(tmp_path), *args],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        [sys.executable, "-m", "fmu.export", "--out", str(tmp_path), *args], capture_output=True, text=True
+    )
     assert done.returncode == 2 and message in done.stderr
 
 
@@ -91,11 +104,12 @@ def test_states_can_be_set_before_initialization_only(fmu_path):
     if md.fmiVersion != "2.0":
         pytest.skip("the master uses the FMI 2.0 interface")
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)), modelIdentifier="MetaHardware",
-                    instanceName="t")
+    fmu = FMU2Slave(
+        guid=md.guid, unzipDirectory=extract(str(fmu_path)), modelIdentifier="MetaHardware", instanceName="t"
+    )
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
-    fmu.setReal([vr["ankle_1.motor_angle"]], [9.2])             # 0.1 rad at the joint (ratio 92)
+    fmu.setReal([vr["ankle_1.motor_angle"]], [9.2])  # 0.1 rad at the joint (ratio 92)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
     angle, torque = fmu.getReal([vr["ankle_1.drive_angle"], vr["ankle_1.torque"]])

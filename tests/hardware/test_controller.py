@@ -1,4 +1,5 @@
 """Meta's 1 kHz controller: torque through the compliant couplings, and the sensors' quantization."""
+
 import numpy as np
 import pytest
 
@@ -22,8 +23,9 @@ def test_a_held_torque_at_rest_asks_for_the_stall_voltage(controller):
     v = controller.voltages(torques, joints, np.zeros(3), joints + torques / stiffness, np.zeros(3))
     for k, drive in enumerate((meta.hip, meta.ankle, meta.ankle)):
         m = drive.motor
-        assert v[k] == pytest.approx(m.resistance * torques[k] / (drive.efficiency * drive.ratio * m.torque_constant),
-                                     rel=1e-12)
+        assert v[k] == pytest.approx(
+            m.resistance * torques[k] / (drive.efficiency * drive.ratio * m.torque_constant), rel=1e-12
+        )
 
 
 def test_no_torque_follows_the_joint_with_its_back_emf(controller):
@@ -46,10 +48,11 @@ def test_encoders_quantize_to_the_papers_resolutions(controller):
     q = np.array([0.123456, 0.5, 0.00031, 0.00049, 0.0051, 0.00051, 0.00011, 0.0016, 0.00029])
     qd = np.array([0.0, 0.0, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     q_read, qd_read = controller.read(q, qd)
-    assert np.array_equal(q_read[:2], q[:2])                            # the hip position is not a joint
+    assert np.array_equal(q_read[:2], q[:2])  # the hip position is not a joint
     assert q_read[2:] == pytest.approx([4e-4, 4e-4, 6e-3, 6e-4, 2e-4, 3e-3, 2e-4], rel=1e-12)
-    assert qd_read[2] == pytest.approx(0.2, rel=1e-12)                  # 2e-4 rad per 1 ms sample
-    plain = MetaController(RealisticControl(), MetaHardware(),
-                           ControllerParameters(sensors=SensorParameters(quantize=False)))
+    assert qd_read[2] == pytest.approx(0.2, rel=1e-12)  # 2e-4 rad per 1 ms sample
+    plain = MetaController(
+        RealisticControl(), MetaHardware(), ControllerParameters(sensors=SensorParameters(quantize=False))
+    )
     q_plain, qd_plain = plain.read(q, qd)
     assert np.array_equal(q_plain, q) and np.array_equal(qd_plain, qd)

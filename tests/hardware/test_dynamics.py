@@ -1,4 +1,5 @@
 """Meta's drive equations (the FMU's source): stall equilibrium, voltage and current limits."""
+
 import numpy as np
 import pytest
 
@@ -25,15 +26,15 @@ def test_a_locked_ankle_at_stall_is_an_equilibrium_with_the_stall_torque(model):
     torque = a.efficiency * a.ratio * a.motor.torque_constant * current
     assert torque == pytest.approx(7.366, abs=1e-3)
     x = np.zeros(9)
-    x[3:6] = (current, a.ratio * torque / a.stiffness, 0.0)        # ankle 1, joint locked at 0
+    x[3:6] = (current, a.ratio * torque / a.stiffness, 0.0)  # ankle 1, joint locked at 0
     u = np.zeros(9)
     u[1] = voltage
     xdot = np.array(model.rhs(x, u, model.parameters())).ravel()
     assert np.abs(xdot[3:6]).max() < 1e-9
     y = np.array(model.output(x, u, model.parameters())).ravel()
-    assert y[1] == pytest.approx(torque, rel=1e-12)                 # ankle 1's torque
-    assert y[4] == pytest.approx(current, rel=1e-12)                # its current
-    assert y[7] == pytest.approx(torque / a.stiffness, rel=1e-12)   # its drive angle at the joint
+    assert y[1] == pytest.approx(torque, rel=1e-12)  # ankle 1's torque
+    assert y[4] == pytest.approx(current, rel=1e-12)  # its current
+    assert y[7] == pytest.approx(torque / a.stiffness, rel=1e-12)  # its drive angle at the joint
 
 
 def test_the_voltage_is_clipped_by_the_supply_and_by_the_current_limit(model):
@@ -42,9 +43,9 @@ def test_the_voltage_is_clipped_by_the_supply_and_by_the_current_limit(model):
     m = meta.hip.motor
     p = model.parameters()
     u = np.zeros(9)
-    u[0] = 5.0                                                      # below both limits
+    u[0] = 5.0  # below both limits
     assert np.array(model.rhs(np.zeros(9), u, p)).ravel()[0] == pytest.approx(5.0 / m.inductance, rel=1e-12)
-    u[0] = 100.0                                                    # clipped: R i_max = 18.3 V < 36 V
+    u[0] = 100.0  # clipped: R i_max = 18.3 V < 36 V
     limit = min(meta.supply.voltage, m.resistance * meta.supply.current_limit)
     assert limit == pytest.approx(18.33, abs=1e-9)
     assert np.array(model.rhs(np.zeros(9), u, p)).ravel()[0] == pytest.approx(limit / m.inductance, rel=1e-12)

@@ -1,10 +1,19 @@
 """Meta's drive parameters: their values and sources, the flat names the FMU uses, bad values refused."""
+
 import math
 
 import pytest
 
-from hardware.parameters import (ENCODER_RESOLUTION, PARAMETER_UNITS, SEA_STIFFNESS, SEA_TORQUE_RESOLUTION,
-                                 DriveParameters, MetaHardware, MotorParameters, SupplyParameters)
+from hardware.parameters import (
+    ENCODER_RESOLUTION,
+    PARAMETER_UNITS,
+    SEA_STIFFNESS,
+    SEA_TORQUE_RESOLUTION,
+    DriveParameters,
+    MetaHardware,
+    MotorParameters,
+    SupplyParameters,
+)
 
 
 def test_the_sea_stiffness_is_derived_from_the_papers_sensor_figures():
@@ -16,8 +25,8 @@ def test_the_sea_stiffness_is_derived_from_the_papers_sensor_figures():
 
 def test_the_papers_gear_ratios_and_the_stated_supply():
     meta = MetaHardware()
-    assert meta.hip.ratio == 103.0                 # 103:1 planetary, 1:1 cable (assumed)
-    assert meta.ankle.ratio == 92.0                # 23:1 planetary and a 4:1 cable
+    assert meta.hip.ratio == 103.0  # 103:1 planetary, 1:1 cable (assumed)
+    assert meta.ankle.ratio == 92.0  # 23:1 planetary and a 4:1 cable
     assert (meta.supply.voltage, meta.supply.current_limit) == (36.0, 30.0)
     assert meta.hip.motor == meta.ankle.motor == MotorParameters()
     assert meta.hip.motor.resistance == 0.611 and meta.hip.motor.torque_constant == 30.2e-3
@@ -25,7 +34,7 @@ def test_the_papers_gear_ratios_and_the_stated_supply():
 
 def test_flat_names_every_parameter_once_with_a_unit():
     flat = MetaHardware().flat()
-    assert len(flat) == 2 * (6 + 6) + 2          # per drive: 6 motor and 6 drive fields; the supply's 2
+    assert len(flat) == 2 * (6 + 6) + 2  # per drive: 6 motor and 6 drive fields; the supply's 2
     assert flat["hip.motor.resistance"] == 0.611
     assert flat["ankle.cable_ratio"] == 4.0
     assert flat["supply.current_limit"] == 30.0
@@ -49,15 +58,18 @@ def test_an_unknown_name_is_refused_by_name():
         MetaHardware.from_flat({"ankle.stifness": 20})
 
 
-@pytest.mark.parametrize("name, value, message", [
-    ("supply.voltage", -1.0, "supply.voltage must be a finite positive number, got -1.0"),
-    ("supply.current_limit", 0.0, "supply.current_limit must be a finite positive number, got 0.0"),
-    ("hip.motor.resistance", math.nan, "motor.resistance must be a finite positive number, got nan"),
-    ("ankle.motor.viscous_friction", -1e-6, "motor.viscous_friction must be a finite non-negative number"),
-    ("ankle.stiffness", math.inf, "drive.stiffness must be a finite positive number, got inf"),
-    ("hip.damping", -1.0, "drive.damping must be a finite non-negative number, got -1.0"),
-    ("hip.efficiency", 1.5, r"drive.efficiency must be a number in \(0, 1\], got 1.5"),
-])
+@pytest.mark.parametrize(
+    "name, value, message",
+    [
+        ("supply.voltage", -1.0, "supply.voltage must be a finite positive number, got -1.0"),
+        ("supply.current_limit", 0.0, "supply.current_limit must be a finite positive number, got 0.0"),
+        ("hip.motor.resistance", math.nan, "motor.resistance must be a finite positive number, got nan"),
+        ("ankle.motor.viscous_friction", -1e-6, "motor.viscous_friction must be a finite non-negative number"),
+        ("ankle.stiffness", math.inf, "drive.stiffness must be a finite positive number, got inf"),
+        ("hip.damping", -1.0, "drive.damping must be a finite non-negative number, got -1.0"),
+        ("hip.efficiency", 1.5, r"drive.efficiency must be a number in \(0, 1\], got 1.5"),
+    ],
+)
 def test_a_bad_value_is_refused_naming_it(name, value, message):
     with pytest.raises(ValueError, match=message):
         MetaHardware.from_flat({name: value})

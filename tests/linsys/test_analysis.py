@@ -1,4 +1,5 @@
 """Step-to-step system, GSN, impulse responses and the paper's numbers for the simple walker."""
+
 import json
 import subprocess
 import sys
@@ -7,8 +8,14 @@ import control
 import numpy as np
 import pytest
 
-from linsys import (analyse_gait, gait_sensitivity_norm, linear_impulse_response, nonlinear_impulse_response,
-                    retraction_sweep, step_to_step_system)
+from linsys import (
+    analyse_gait,
+    gait_sensitivity_norm,
+    linear_impulse_response,
+    nonlinear_impulse_response,
+    retraction_sweep,
+    step_to_step_system,
+)
 from linsys.gait_sensitivity import UnstableGait, gsn_by_sum
 from symbolic import SimpleWalker, fixed_point
 
@@ -57,6 +64,7 @@ def test_linear_response_predicts_a_small_nonlinear_step():
 
 def test_fig14_shapes():
     """Totter-like oscillation at -0.6, near critical damping at -0.3, monotonic at 0."""
+
     def response(speed):
         return analyse_gait(SimpleWalker(retraction_speed=speed)).impulse_response.step_time_deviation
 
@@ -86,12 +94,12 @@ def test_floquet_modes(sweep):
     zero = by_speed[0.0].floquet
     assert zero.dominant.name == "speed" and zero.dominant.multiplier.real > 0
     totter_at_zero = min(zero.modes, key=lambda m: abs(m.multiplier))
-    assert totter_at_zero.step_time_sensitivity is None   # a mode with no energy content
+    assert totter_at_zero.step_time_sensitivity is None  # a mode with no energy content
     mild = by_speed[-0.35].floquet
     for mode in mild.modes:
-        assert -2 < mode.impact_sensitivity < 0          # "stable for -2 < dE_impact/dE_eig < 0"
-        assert mode.step_time_sensitivity < 0             # more energy, shorter step
-        assert mode.eigenvector[1] < 0                    # drawn faster than nominal
+        assert -2 < mode.impact_sensitivity < 0  # "stable for -2 < dE_impact/dE_eig < 0"
+        assert mode.step_time_sensitivity < 0  # more energy, shorter step
+        assert mode.eigenvector[1] < 0  # drawn faster than nominal
 
 
 def test_impact_sensitivity_tracks_the_multiplier(sweep):
@@ -110,8 +118,14 @@ def test_cli_json_marks_unstable_speeds():
     done = run_cli("--json", "--no-figures", "--speeds", "-0.6,-0.3,0,0.5")
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
-    assert set(report) >= {"model", "nominal", "sweep", "stable_range", "optimal_retraction_speed",
-                           "max_inverse_gsn_mm"}
+    assert set(report) >= {
+        "model",
+        "nominal",
+        "sweep",
+        "stable_range",
+        "optimal_retraction_speed",
+        "max_inverse_gsn_mm",
+    }
     rows = {r["retraction_speed"]: r for r in report["sweep"]}
     assert rows[0.5]["stable"] is False and rows[0.5]["inverse_gsn_mm"] is None
     assert rows[-0.3]["stable"] is True and rows[-0.3]["inverse_gsn_mm"] > 4
@@ -126,14 +140,17 @@ def test_cli_passive_reports_both_gaits():
     assert gaits["long-period"]["fixed_point"] == pytest.approx([0.20031090049483, -0.19983247291764], abs=1e-8)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--speeds", "abc"], "cannot read speeds"),
-    (["--speeds", "0:-1:0.1"], "START <= STOP"),
-    (["--step-length", "2.5"], "(0, 2)"),
-    (["--froude", "0"], "positive"),
-    (["--leg-length", "-1"], "positive"),
-    (["--model", "seven-link"], "invalid choice"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--speeds", "abc"], "cannot read speeds"),
+        (["--speeds", "0:-1:0.1"], "START <= STOP"),
+        (["--step-length", "2.5"], "(0, 2)"),
+        (["--froude", "0"], "positive"),
+        (["--leg-length", "-1"], "positive"),
+        (["--model", "seven-link"], "invalid choice"),
+    ],
+)
 def test_cli_bad_input(args, message):
     done = run_cli(*args, "--no-figures")
     assert done.returncode == 2
@@ -150,8 +167,7 @@ def test_cli_realistic_model(tmp_path):
     """The same table and JSON for the seven-link walker: five multipliers per speed (the four
     of the paper's count and one exact zero of the section before heel strike), the nominal
     gait of the paper, and Figs. 11 and 18."""
-    done = run_cli("--model", "realistic", "--json", "--speeds", "-0.5,0", "--tolerance", "0.1",
-                   "--out", str(tmp_path))
+    done = run_cli("--model", "realistic", "--json", "--speeds", "-0.5,0", "--tolerance", "0.1", "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
     assert report["nominal"]["step_length"] == pytest.approx(0.54 * 0.62)
@@ -160,15 +176,31 @@ def test_cli_realistic_model(tmp_path):
     assert all(r["stable"] and len(r["floquet_multipliers"]) == 5 for r in rows.values())
     assert rows[-0.5]["dominant_mode"] == "totter" and rows[0.0]["dominant_mode"] == "speed"
     assert 3.0 < report["max_inverse_gsn_mm"] < 4.5
-    assert {p.name for p in tmp_path.glob("*.png")} == {"fig11_floquet_realistic.png",
-                                                         "fig18_inverse_gsn_realistic.png"}
+    assert {p.name for p in tmp_path.glob("*.png")} == {
+        "fig11_floquet_realistic.png",
+        "fig18_inverse_gsn_realistic.png",
+    }
     bad = run_cli("--model", "realistic", "--slope", "0.01", "--no-figures")
     assert bad.returncode != 0 and "--slope applies to the simple and passive models" in bad.stderr
 
 
 def test_figures_command_writes_every_figure(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "linsys.figures", "--quick", "--model", "simple",
-                           "--out", str(tmp_path), "--workers", "0"], capture_output=True, text=True)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "linsys.figures",
+            "--quick",
+            "--model",
+            "simple",
+            "--out",
+            str(tmp_path),
+            "--workers",
+            "0",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert done.returncode == 0, done.stderr
     names = {p.name for p in tmp_path.glob("*.png")}
     assert {f"fig{n:02d}" for n in (7, 8, 9, 10, 14, 16, 17, 19)} <= {n[:5] for n in names}

@@ -3,6 +3,7 @@ line; never a traceback, never a NaN passed on (docs/bad_input.md lists every ca
 
 Commands run in-process through their ``main(argv)`` wherever they refuse before any work; the
 property-based tests parse only, or call the walker APIs with small budgets."""
+
 import contextlib
 import io
 import json
@@ -21,8 +22,15 @@ from linsys.gsn import main as gsn_main
 from linsys.rejection import main as rejection_main
 from tests.linsys.test_execution import _Listener
 
-MAINS = {"gsn": gsn_main, "rejection": rejection_main, "figures": figures.main, "reproduce": reproduce.main,
-         "optimize": optimize.main, "passive_retraction": passive_retraction.main, "experiments": experiments.main}
+MAINS = {
+    "gsn": gsn_main,
+    "rejection": rejection_main,
+    "figures": figures.main,
+    "reproduce": reproduce.main,
+    "optimize": optimize.main,
+    "passive_retraction": passive_retraction.main,
+    "experiments": experiments.main,
+}
 
 
 def call(main, argv):
@@ -62,7 +70,7 @@ def test_the_force_check_is_the_walkers_own():
     theta = math.asin(0.27)
     walker = SimpleWalker(SimpleWalkerParameters(froude=0.9))
     rate = walker.nominal.fixed_point[1]
-    assert rate ** 2 < math.cos(theta)
+    assert rate**2 < math.cos(theta)
 
 
 # --------------------------------------------------------------------------- lost work
@@ -100,11 +108,26 @@ def test_a_rejection_speed_without_a_gait_is_a_row(monkeypatch):
         raise GaitDesignFailed("the walker falls during the design (backward: no heel strike)")
 
     monkeypatch.setattr(rejection, "build_walker", no_gait)
-    row = rejection.rejection_task({"model": "realistic", "parameters": {"retraction_speed": 2.0}, "steps": 5,
-                                    "trials": 2, "seed": 0, "tolerance_mm": 1, "bootstrap": 5})
-    assert row == {"retraction_speed": 2.0, "stable": False, "criterion": rejection.DEFAULT_CRITERION,
-                   "inverse_gsn_mm": None, "actual_rejection_mm": None, "ci_mm": None,
-                   "failure": "the walker falls during the design (backward: no heel strike)"}
+    row = rejection.rejection_task(
+        {
+            "model": "realistic",
+            "parameters": {"retraction_speed": 2.0},
+            "steps": 5,
+            "trials": 2,
+            "seed": 0,
+            "tolerance_mm": 1,
+            "bootstrap": 5,
+        }
+    )
+    assert row == {
+        "retraction_speed": 2.0,
+        "stable": False,
+        "criterion": rejection.DEFAULT_CRITERION,
+        "inverse_gsn_mm": None,
+        "actual_rejection_mm": None,
+        "ci_mm": None,
+        "failure": "the walker falls during the design (backward: no heel strike)",
+    }
 
 
 def test_a_prototype_speed_without_a_gait_is_a_row(monkeypatch, tmp_path):
@@ -115,23 +138,28 @@ def test_a_prototype_speed_without_a_gait_is_a_row(monkeypatch, tmp_path):
         raise GaitDesignFailed("no convergence in 12 iterations (residual 0.5)")
 
     monkeypatch.setattr(realistic, "designed_walker", no_gait)
-    row = experiments.effective_retraction_task({"retraction_speed": 5.0, "steps": 5, "roughness_mm": 0.5,
-                                                 "seed": 0, "fmu": "unused.fmu"})
+    row = experiments.effective_retraction_task(
+        {"retraction_speed": 5.0, "steps": 5, "roughness_mm": 0.5, "seed": 0, "fmu": "unused.fmu"}
+    )
     assert row["stable"] is False and row["failure"].startswith("no convergence")
     assert experiments.retraction_figure({"sweep": [row]}, tmp_path / "fig.png") is None
-    trial = experiments.response_task({"retraction_speed": 5.0, "trial": 0, "warmup": 3, "roughness_mm": 0.5,
-                                       "seed": 0, "fmu": "unused.fmu"})
+    trial = experiments.response_task(
+        {"retraction_speed": 5.0, "trial": 0, "warmup": 3, "roughness_mm": 0.5, "seed": 0, "fmu": "unused.fmu"}
+    )
     assert trial["stable"] is False and trial["accepted"] is False
 
 
-@pytest.mark.parametrize("name, argv", [
-    ("gsn", ["--speeds=-0.3"]),
-    ("rejection", ["--speeds=-0.3"]),
-    ("figures", ["--quick"]),
-    ("reproduce", ["--quick"]),
-    ("passive_retraction", ["--stiffness", "0.2"]),
-    ("experiments", ["retraction"]),
-])
+@pytest.mark.parametrize(
+    "name, argv",
+    [
+        ("gsn", ["--speeds=-0.3"]),
+        ("rejection", ["--speeds=-0.3"]),
+        ("figures", ["--quick"]),
+        ("reproduce", ["--quick"]),
+        ("passive_retraction", ["--stiffness", "0.2"]),
+        ("experiments", ["retraction"]),
+    ],
+)
 def test_an_out_that_cannot_be_written_is_refused_before_any_work(name, argv, tmp_path):
     a_file = tmp_path / "a-file"
     a_file.write_text("")
@@ -148,13 +176,16 @@ def test_an_optimize_figure_that_cannot_be_written_is_refused_before_any_work(tm
     assert "two design parameters" in refused(optimize.main, ["--figure", str(tmp_path / "f.png")])
 
 
-@pytest.mark.parametrize("name, argv", [
-    ("gsn", ["--speeds=-0.3", "--no-figures"]),
-    ("figures", ["--quick", "--model", "simple"]),
-    ("reproduce", ["--quick"]),
-    ("experiments", ["retraction"]),
-    ("rejection", ["--speeds=-0.3", "--no-figures"]),
-])
+@pytest.mark.parametrize(
+    "name, argv",
+    [
+        ("gsn", ["--speeds=-0.3", "--no-figures"]),
+        ("figures", ["--quick", "--model", "simple"]),
+        ("reproduce", ["--quick"]),
+        ("experiments", ["retraction"]),
+        ("rejection", ["--speeds=-0.3", "--no-figures"]),
+    ],
+)
 def test_an_unreachable_scheduler_is_one_line_everywhere(name, argv, tmp_path):
     server = _Listener("close")
     try:
@@ -167,37 +198,41 @@ def test_an_unreachable_scheduler_is_one_line_everywhere(name, argv, tmp_path):
 
 
 # --------------------------------------------------------------------------- absurd numbers
-@pytest.mark.parametrize("name, argv, message", [
-    ("gsn", ["--speeds=-1:0.3:1e-12"], "at most 10000"),
-    ("gsn", ["--speeds=1e308"], "must lie within +-1000"),
-    ("gsn", ["--speeds=nan"], "finite"),
-    ("gsn", ["--step-length", "1e-9"], "no nominal gait of step length 1e-09"),
-    ("gsn", ["--leg-length", "1e-300"], "leg_length must lie in [0.001, 1000.0]"),
-    ("gsn", ["--model", "passive", "--slope", "0"], "slope must lie in (0.0, 0.5)"),
-    ("gsn", ["--step-length", "1.5", "--froude", "0.01"], "choose a larger Froude number"),
-    ("gsn", ["--model", "realistic", "--dt", "1"], "dt must lie in (0, 0.01]"),
-    ("gsn", ["--model", "realistic", "--slope", "0.01"], "--slope applies to the simple and passive"),
-    ("passive_retraction", ["--stiffness", "nan"], "hip_stiffness must lie in"),
-    ("passive_retraction", ["--seed", "-1"], "seed must be at least 0"),
-    ("passive_retraction", ["--roughness-mm", "inf"], "roughness must be finite"),
-    ("passive_retraction", ["--damping", "nan"], "damping must be finite"),
-    ("passive_retraction", ["--model", "realistic", "--damping", "-1"], "hip_damping must be >= 0"),
-    ("passive_retraction", ["--steps", "2"], "steps must be at least 3"),
-    ("optimize", ["--start", "retraction_speed=nan"], "must be a finite number"),
-    ("optimize", ["--bounds", "retraction_speed=-inf:0"], "must be finite"),
-    ("optimize", ["--start", "retraction_speed=5"], "outside its bounds"),
-    ("optimize", ["--compare-sweep", "-3"], "compare-sweep must be at least 0"),
-    ("optimize", ["--margin", "nan"], "margin must be finite"),
-    ("optimize", ["--set", "froude=nan"], "froude must lie in"),
-    ("rejection", ["--trials", "100000000"], "the limit is 1 GiB"),
-    ("rejection", ["--bootstrap", "10000000", "--trials", "200"], "the limit is 1 GiB"),
-    ("rejection", ["--model", "realistic", "--dt", "1"], "dt must lie in"),
-    ("experiments", ["retraction", "--steps", "0"], "steps must be at least 1"),
-    ("experiments", ["response", "--trials", "100000000"], "trials must be at most 10000"),
-])
+@pytest.mark.parametrize(
+    "name, argv, message",
+    [
+        ("gsn", ["--speeds=-1:0.3:1e-12"], "at most 10000"),
+        ("gsn", ["--speeds=1e308"], "must lie within +-1000"),
+        ("gsn", ["--speeds=nan"], "finite"),
+        ("gsn", ["--step-length", "1e-9"], "no nominal gait of step length 1e-09"),
+        ("gsn", ["--leg-length", "1e-300"], "leg_length must lie in [0.001, 1000.0]"),
+        ("gsn", ["--model", "passive", "--slope", "0"], "slope must lie in (0.0, 0.5)"),
+        ("gsn", ["--step-length", "1.5", "--froude", "0.01"], "choose a larger Froude number"),
+        ("gsn", ["--model", "realistic", "--dt", "1"], "dt must lie in (0, 0.01]"),
+        ("gsn", ["--model", "realistic", "--slope", "0.01"], "--slope applies to the simple and passive"),
+        ("passive_retraction", ["--stiffness", "nan"], "hip_stiffness must lie in"),
+        ("passive_retraction", ["--seed", "-1"], "seed must be at least 0"),
+        ("passive_retraction", ["--roughness-mm", "inf"], "roughness must be finite"),
+        ("passive_retraction", ["--damping", "nan"], "damping must be finite"),
+        ("passive_retraction", ["--model", "realistic", "--damping", "-1"], "hip_damping must be >= 0"),
+        ("passive_retraction", ["--steps", "2"], "steps must be at least 3"),
+        ("optimize", ["--start", "retraction_speed=nan"], "must be a finite number"),
+        ("optimize", ["--bounds", "retraction_speed=-inf:0"], "must be finite"),
+        ("optimize", ["--start", "retraction_speed=5"], "outside its bounds"),
+        ("optimize", ["--compare-sweep", "-3"], "compare-sweep must be at least 0"),
+        ("optimize", ["--margin", "nan"], "margin must be finite"),
+        ("optimize", ["--set", "froude=nan"], "froude must lie in"),
+        ("rejection", ["--trials", "100000000"], "the limit is 1 GiB"),
+        ("rejection", ["--bootstrap", "10000000", "--trials", "200"], "the limit is 1 GiB"),
+        ("rejection", ["--model", "realistic", "--dt", "1"], "dt must lie in"),
+        ("experiments", ["retraction", "--steps", "0"], "steps must be at least 1"),
+        ("experiments", ["response", "--trials", "100000000"], "trials must be at most 10000"),
+    ],
+)
 def test_absurd_numbers_exit_2_with_one_line(name, argv, message, tmp_path):
-    extra = ([] if name == "optimize" else ["--out", str(tmp_path)]) + \
-        (["--no-figures"] if name in ("gsn", "passive_retraction", "rejection") else [])
+    extra = ([] if name == "optimize" else ["--out", str(tmp_path)]) + (
+        ["--no-figures"] if name in ("gsn", "passive_retraction", "rejection") else []
+    )
     line = refused(MAINS[name], [*argv, *extra])
     assert message in line
 
@@ -214,8 +249,7 @@ def test_the_trial_limit_is_told_before_any_work():
 def test_json_has_no_nan():
     text = io.StringIO()
     cli.dump_json({"a": math.nan, "b": [math.inf, 1.0, np.float64("nan")], "c": np.array([1.0, np.nan])}, text)
-    assert json.loads(text.getvalue(), parse_constant=_refuse) == {"a": None, "b": [None, 1.0, None],
-                                                                    "c": [1.0, None]}
+    assert json.loads(text.getvalue(), parse_constant=_refuse) == {"a": None, "b": [None, 1.0, None], "c": [1.0, None]}
 
 
 def _refuse(name):
@@ -251,13 +285,19 @@ def test_the_passive_table_without_a_gait_prints():
 
 
 def test_negative_values_in_exponent_form_are_values():
-    args = commands.gsn_parser().parse_args(commands.join_negative_values(["--push-off-gain", "-5e-1",
-                                                                          "--speeds", "-1:0.3:0.1"]))
+    args = commands.gsn_parser().parse_args(
+        commands.join_negative_values(["--push-off-gain", "-5e-1", "--speeds", "-1:0.3:0.1"])
+    )
     assert args.push_off_gain == -0.5 and args.speeds[0] == -1.0
     args = optimize.build_parser().parse_args(cli.join_negative_values(["--margin", "-.5"]))
     assert args.margin == -0.5
-    assert cli.join_negative_values(["--json", "--speeds", "-0.5,0", "--no-figures", "--x", "-inf", "-1"]) == \
-        ["--json", "--speeds=-0.5,0", "--no-figures", "--x=-inf", "-1"]
+    assert cli.join_negative_values(["--json", "--speeds", "-0.5,0", "--no-figures", "--x", "-inf", "-1"]) == [
+        "--json",
+        "--speeds=-0.5,0",
+        "--no-figures",
+        "--x=-inf",
+        "-1",
+    ]
 
 
 def test_help_shows_a_plain_percent_sign():
@@ -300,18 +340,26 @@ def test_api_arguments_are_checked():
 
 def test_end_to_end_exit_codes_without_a_traceback():
     """A few cases through a fresh interpreter, as a user meets them."""
-    for argv, code in ((["linsys.gsn", "--speeds=-0.3", "--froude", "5", "--json"], 2),
-                       (["linsys.gsn", "--speeds", "abc"], 2),
-                       (["linsys.rejection", "--trials", "100000000"], 2)):
+    for argv, code in (
+        (["linsys.gsn", "--speeds=-0.3", "--froude", "5", "--json"], 2),
+        (["linsys.gsn", "--speeds", "abc"], 2),
+        (["linsys.rejection", "--trials", "100000000"], 2),
+    ):
         done = subprocess.run([sys.executable, "-m", *argv], capture_output=True, text=True, timeout=120)
         assert done.returncode == code, done.stderr
         assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr and done.stdout == ""
 
 
 # --------------------------------------------------------------------------- properties
-PARSERS = {"gsn": commands.gsn_parser, "rejection": commands.rejection_parser, "figures": figures.build_parser,
-           "reproduce": reproduce.build_parser, "optimize": optimize.build_parser,
-           "passive_retraction": passive_retraction.build_parser, "experiments": experiments.build_parser}
+PARSERS = {
+    "gsn": commands.gsn_parser,
+    "rejection": commands.rejection_parser,
+    "figures": figures.build_parser,
+    "reproduce": reproduce.build_parser,
+    "optimize": optimize.build_parser,
+    "passive_retraction": passive_retraction.build_parser,
+    "experiments": experiments.build_parser,
+}
 
 
 def _options(parser):
@@ -322,12 +370,47 @@ def _options(parser):
 
 
 VALUES = st.one_of(
-    st.sampled_from(["nan", "-nan", "inf", "-inf", "1e308", "-1e308", "1e-300", "0", "-0", "-1", "1", "0.5",
-                     "-5e-1", "1e9", "100000000", "-1:0.3:1e-12", "-1:0.3:0.1", "0:-1:0.1", "1:2:0", "a:b:c", "",
-                     ",", "1,,2", "simple", "realistic", "passive", "spring", "floor_height:0", "step_time:-1",
-                     "retraction_speed=nan", "x=1", "retraction_speed=-1:0", "tcp://", "levels", "--json"]),
+    st.sampled_from(
+        [
+            "nan",
+            "-nan",
+            "inf",
+            "-inf",
+            "1e308",
+            "-1e308",
+            "1e-300",
+            "0",
+            "-0",
+            "-1",
+            "1",
+            "0.5",
+            "-5e-1",
+            "1e9",
+            "100000000",
+            "-1:0.3:1e-12",
+            "-1:0.3:0.1",
+            "0:-1:0.1",
+            "1:2:0",
+            "a:b:c",
+            "",
+            ",",
+            "1,,2",
+            "simple",
+            "realistic",
+            "passive",
+            "spring",
+            "floor_height:0",
+            "step_time:-1",
+            "retraction_speed=nan",
+            "x=1",
+            "retraction_speed=-1:0",
+            "tcp://",
+            "levels",
+            "--json",
+        ]
+    ),
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
-    st.integers(min_value=-10 ** 12, max_value=10 ** 12).map(str),
+    st.integers(min_value=-(10**12), max_value=10**12).map(str),
     st.text(max_size=12),
 )
 
@@ -359,7 +442,7 @@ def test_any_command_line_parses_or_is_refused_in_one_line(name, data):
             assert exc.code == 2, (argv, err.getvalue())
             assert err.getvalue().count("\n") == 1 and ": error: " in err.getvalue(), (argv, err.getvalue())
             return
-    for value in vars(args).values():      # what parses is finite: no NaN or infinity gets through
+    for value in vars(args).values():  # what parses is finite: no NaN or infinity gets through
         if isinstance(value, float):
             assert math.isfinite(value), (argv, args)
         if isinstance(value, np.ndarray):
@@ -379,19 +462,29 @@ def test_speeds_parse_to_a_bounded_finite_grid_or_a_typed_error(text):
     assert 0 < speeds.size <= commands.MAX_SPEEDS and np.all(np.abs(speeds) <= commands.MAX_ABS_SPEED)
 
 
-NUMBERS = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10, 10),
-                    st.sampled_from([0.54, 0.16, 0.3, -0.3, 0.009, 1.0]))
+NUMBERS = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(-10, 10),
+    st.sampled_from([0.54, 0.16, 0.3, -0.3, 0.009, 1.0]),
+)
 
 
 @settings(max_examples=40, deadline=None)
 @given(step_length=NUMBERS, froude=NUMBERS, slope=NUMBERS, leg_length=NUMBERS, speed=NUMBERS, gain=NUMBERS)
-def test_simple_walker_parameters_give_a_walker_or_a_value_error(step_length, froude, slope, leg_length, speed,
-                                                                  gain):
+def test_simple_walker_parameters_give_a_walker_or_a_value_error(step_length, froude, slope, leg_length, speed, gain):
     from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 
     try:
-        walker = SimpleWalker(SimpleWalkerParameters(retraction_speed=speed, step_length=step_length, froude=froude,
-                                                     slope=slope, leg_length=leg_length, push_off_gain=gain))
+        walker = SimpleWalker(
+            SimpleWalkerParameters(
+                retraction_speed=speed,
+                step_length=step_length,
+                froude=froude,
+                slope=slope,
+                leg_length=leg_length,
+                push_off_gain=gain,
+            )
+        )
     except ValueError as exc:
         assert str(exc)
         return
@@ -405,9 +498,11 @@ def test_other_parameter_types_check_their_ranges(slope, leg_length, stiffness, 
     from symbolic.simple_walker import PassiveWalkerParameters
     from symbolic.spring_swing_walker import SpringSwingParameters
 
-    for make in (lambda: PassiveWalkerParameters(slope=slope, leg_length=leg_length),
-                 lambda: SpringSwingParameters(hip_stiffness=stiffness),
-                 lambda: RealisticSetup(hip_stiffness=stiffness, hip_damping=damping, dt=dt)):
+    for make in (
+        lambda: PassiveWalkerParameters(slope=slope, leg_length=leg_length),
+        lambda: SpringSwingParameters(hip_stiffness=stiffness),
+        lambda: RealisticSetup(hip_stiffness=stiffness, hip_damping=damping, dt=dt),
+    ):
         try:
             make()
         except ValueError as exc:
@@ -469,9 +564,13 @@ def test_a_task_file_of_any_content_is_a_result_or_recomputed(tmp_path_factory, 
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.recursive(st.floats(allow_nan=True, allow_infinity=True) | st.integers() | st.none() | st.text(max_size=5),
-                    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=4), children,
-                                                                                      max_size=4), max_leaves=20))
+@given(
+    st.recursive(
+        st.floats(allow_nan=True, allow_infinity=True) | st.integers() | st.none() | st.text(max_size=5),
+        lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=4), children, max_size=4),
+        max_leaves=20,
+    )
+)
 def test_every_json_output_is_strict(value):
     text = io.StringIO()
     cli.dump_json(value, text)
@@ -492,8 +591,9 @@ def test_optimize_values_parse_or_give_a_design_error(text):
 
 
 @pytest.mark.parametrize("name", ["gsn", "rejection", "figures", "reproduce", "passive_retraction", "experiments"])
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                 HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+)
 @given(data=st.data())
 def test_any_command_line_with_an_unwritable_out_is_refused_in_one_line(name, data, tmp_path):
     """The whole command, in-process: with ``--out`` a file, every command refuses before any work,

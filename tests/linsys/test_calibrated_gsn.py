@@ -1,6 +1,7 @@
 """The calibrated GSN: failure modes with thresholds from the nonlinear walker, a
 norm that predicts the actual rejection once the push-off depends on the state, its exact
 gradient and the validation command."""
+
 import json
 import math
 import subprocess
@@ -11,9 +12,20 @@ import numpy as np
 import pytest
 from scipy.stats import norm as gaussian
 
-from linsys.calibrated_gsn import (DEFAULT_MODES, NotCalibrated, calibrate, calibrated_design_problem,
-                                   calibrated_norm, critical_floor_step, design_walker, failure_probability,
-                                   mode_system, norm_from_channels, predict, single_disturbance_trial)
+from linsys.calibrated_gsn import (
+    DEFAULT_MODES,
+    NotCalibrated,
+    calibrate,
+    calibrated_design_problem,
+    calibrated_norm,
+    critical_floor_step,
+    design_walker,
+    failure_probability,
+    mode_system,
+    norm_from_channels,
+    predict,
+    single_disturbance_trial,
+)
 from linsys.optimize import optimize_design
 from linsys.validate_gsn import parse_designs, validate
 from symbolic.fixed_point import fixed_point
@@ -75,8 +87,8 @@ def test_the_backward_threshold_is_the_margin_unless_step_ups_are_the_weaker_sid
     cal = calibrate(walker, fp)
     margin = walker.energy(fp.state) - 1.0
     assert abs(cal.critical["up"]["floor_step_m"]) > cal.critical["down"]["floor_step_m"]
-    assert cal.thresholds[1] >= margin - 1e-15              # the walker's own backward-fall test
-    slow = design_walker(0.2, 2.0)                           # falls from smaller step-ups than step-downs
+    assert cal.thresholds[1] >= margin - 1e-15  # the walker's own backward-fall test
+    slow = design_walker(0.2, 2.0)  # falls from smaller step-ups than step-downs
     gait = fixed_point(slow)
     weak = calibrate(slow, gait)
     assert abs(weak.critical["up"]["floor_step_m"]) < weak.critical["down"]["floor_step_m"]
@@ -93,6 +105,7 @@ def test_the_realistic_walker_is_not_calibrated():
     class Other:
         name = "realistic"
         state_names = tuple("abcdefgh")
+
     with pytest.raises(NotCalibrated):
         mode_system(Other(), None)
 
@@ -104,20 +117,30 @@ def test_the_calibrated_gradient_matches_central_differences(high_gain):
     h = 1e-5
     for x in (np.array([0.05, 2.0]), np.array([-0.2, 0.5])):
         e = problem.evaluate(x)
-        fd = np.array([(problem.evaluate(x + h * d).inverse_gsn_mm - problem.evaluate(x - h * d).inverse_gsn_mm)
-                       / (2 * h) for d in np.eye(2)])
+        fd = np.array(
+            [
+                (problem.evaluate(x + h * d).inverse_gsn_mm - problem.evaluate(x - h * d).inverse_gsn_mm) / (2 * h)
+                for d in np.eye(2)
+            ]
+        )
         assert e.gradient == pytest.approx(fd, rel=1e-5, abs=1e-6)
     # and the value is the analysis chain's own
-    assert problem.evaluate([0.05, 2.37]).inverse_gsn_mm == pytest.approx(predict(walker, fp, calibration=cal)[1]
-                                                                        .predicted_mm, rel=1e-5)
+    assert problem.evaluate([0.05, 2.37]).inverse_gsn_mm == pytest.approx(
+        predict(walker, fp, calibration=cal)[1].predicted_mm, rel=1e-5
+    )
 
 
 def test_the_optimizer_takes_the_calibrated_objective(high_gain):
     walker, fp = high_gain
     cal = calibrate(walker, fp)
-    opt = optimize_design(None, ("retraction_speed", "push_off_gain"), start={"retraction_speed": 0.05,
-                                                                               "push_off_gain": 2.37},
-                          objective="calibrated", calibration=cal, max_iterations=15)
+    opt = optimize_design(
+        None,
+        ("retraction_speed", "push_off_gain"),
+        start={"retraction_speed": 0.05, "push_off_gain": 2.37},
+        objective="calibrated",
+        calibration=cal,
+        max_iterations=15,
+    )
     assert opt.objective == "calibrated"
     assert opt.inverse_gsn_mm >= predict(walker, fp, calibration=cal)[1].predicted_mm - 1e-9
 
@@ -131,22 +154,45 @@ def test_the_calibrated_norm_predicts_where_the_papers_fails():
     assert result["r2_calibrated"] > result["r2_paper"]
     lo, hi = result["ratio_calibrated"]
     assert 0.7 <= lo and hi <= 1.4
-    assert result["ratio_paper"][1] > 3       # 1/GSN at the high-gain designs
+    assert result["ratio_paper"][1] > 3  # 1/GSN at the high-gain designs
     assert {"model", "criterion", "designs", "r2_paper", "r2_calibrated"} <= set(result)
-    assert set(result["designs"][0]) >= {"retraction_speed", "push_off_gain", "inverse_gsn_mm", "predicted_mm",
-                                         "actual_rejection_mm", "ci_mm"}
+    assert set(result["designs"][0]) >= {
+        "retraction_speed",
+        "push_off_gain",
+        "inverse_gsn_mm",
+        "predicted_mm",
+        "actual_rejection_mm",
+        "ci_mm",
+    }
 
 
 def test_the_command(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "linsys.validate_gsn", "--model", "realistic"],
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "linsys.validate_gsn", "--model", "realistic"], capture_output=True, text=True
+    )
     assert out.returncode == 2 and "not yet calibrated" in out.stderr
-    out = subprocess.run([sys.executable, "-m", "linsys.validate_gsn", "--designs=-0.35:0,-0.35:1", "--trials",
-                          "20", "--bootstrap", "20", "--tolerance", "0.1", "--json", "--figure",
-                          str(tmp_path / "v.png")], capture_output=True, text=True)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "linsys.validate_gsn",
+            "--designs=-0.35:0,-0.35:1",
+            "--trials",
+            "20",
+            "--bootstrap",
+            "20",
+            "--tolerance",
+            "0.1",
+            "--json",
+            "--figure",
+            str(tmp_path / "v.png"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)
-    assert [d["retraction_speed"] for d in result["designs"]] == [-0.35]     # -0.35:1 is unstable
+    assert [d["retraction_speed"] for d in result["designs"]] == [-0.35]  # -0.35:1 is unstable
     assert result["unstable"][0]["push_off_gain"] == 1.0
     assert (tmp_path / "v.png").exists()
     with pytest.raises(Exception):
@@ -158,9 +204,22 @@ def test_default_modes_are_forward_and_backward():
 
 
 def test_the_optimize_command_maximizes_the_calibrated_prediction():
-    out = subprocess.run([sys.executable, "-m", "linsys.optimize", "--objective", "calibrated", "--parameters",
-                          "retraction_speed,push_off_gain", "--start", "retraction_speed=0.05,push_off_gain=2.3",
-                          "--json"], capture_output=True, text=True)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "linsys.optimize",
+            "--objective",
+            "calibrated",
+            "--parameters",
+            "retraction_speed,push_off_gain",
+            "--start",
+            "retraction_speed=0.05,push_off_gain=2.3",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)
     # on the ridge where the push-off cancels the first step, and an honest number there (actual 14.8 mm)

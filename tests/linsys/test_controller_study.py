@@ -1,5 +1,6 @@
 """The controller study (docs/controller_study.md): the design, one candidate's row
 against direct evaluations, and candidates without a gait as rows with a reason."""
+
 import json
 import subprocess
 import sys
@@ -45,10 +46,15 @@ def test_the_design_is_reproducible_and_inside_the_ranges(method):
 
 def test_values_become_controller_fields():
     assert control_changes({}) == {}
-    changes = control_changes({"hip_stiffness": 200.0, "knot_share": 0.8, "ankle_stiffness": 0.5,
-                               "push_off_range": 0.45})
-    assert changes == {"hip_gains": (200.0, 15.0), "extra_knot": (0.5, 0.8), "ankle_gains": (0.5, 0.015),
-                       "push_off_range": 0.45}
+    changes = control_changes(
+        {"hip_stiffness": 200.0, "knot_share": 0.8, "ankle_stiffness": 0.5, "push_off_range": 0.45}
+    )
+    assert changes == {
+        "hip_gains": (200.0, 15.0),
+        "extra_knot": (0.5, 0.8),
+        "ankle_gains": (0.5, 0.015),
+        "push_off_range": 0.45,
+    }
     with pytest.raises(ValueError, match="unknown study parameters"):
         control_changes({"knee_gain": 1.0})
     with pytest.raises(ValueError, match="low <= high"):
@@ -114,9 +120,23 @@ def test_the_study_runs_rows_through_a_store_and_ranks_them(tmp_path):
 
 
 def test_the_command_prints_json():
-    out = subprocess.run([sys.executable, "-m", "linsys.controller_study", "--candidates", "2", "--no-default",
-                          "--range", "knot_time=0.85,0.9", "--speeds=-0.3", "--json"],
-                         capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "linsys.controller_study",
+            "--candidates",
+            "2",
+            "--no-default",
+            "--range",
+            "knot_time=0.85,0.9",
+            "--speeds=-0.3",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     study = json.loads(out)
     assert study["ranges"]["knot_time"] == [0.85, 0.9] and len(study["rows"]) == 2
 
@@ -134,15 +154,23 @@ def test_rejection_options_reach_the_estimator(monkeypatch):
         return Estimate()
 
     monkeypatch.setattr(rejection, "actual_rejection", fake)
-    row = candidate_task({"index": 0, "values": {}, "speeds": [-0.3], "tol": 0.1, "rejection_speeds": [-0.3, 1.2],
-                          "rejection_options": {"trials": 7, "criterion": "any"}})
+    row = candidate_task(
+        {
+            "index": 0,
+            "values": {},
+            "speeds": [-0.3],
+            "tol": 0.1,
+            "rejection_speeds": [-0.3, 1.2],
+            "rejection_options": {"trials": 7, "criterion": "any"},
+        }
+    )
     assert row["stable_range"] == [-0.3, -0.3] and row["edge_causes"] == ["grid end", "grid end"]
     # the GSN's prediction is the first guess; the options pass through unchanged
     assert seen == [{"guess_mm": pytest.approx(row["grid"][0]["inverse_gsn_mm"]), "trials": 7, "criterion": "any"}]
     ok, unstable = row["rejection"]
     assert ok["actual_rejection_mm"] == 3.5 and ok["ci_mm"] == [3.2, 3.9]
     assert unstable["actual_rejection_mm"] is None and unstable["failure"] == "unstable"
-    assert row["rejection_r2"] is None          # fewer than three speeds
+    assert row["rejection_r2"] is None  # fewer than three speeds
     json.dumps(row)
 
 
@@ -156,15 +184,17 @@ def test_parameter_effects_recover_a_linear_map():
         u_knot = (v["knot_time"] - 0.4) / 0.2
         u_hip = np.log(v["hip_stiffness"] / 100) / np.log(8)
         lo, hi = -1.3 + 0.3 * u_knot, 0.3 + 0.1 * u_hip
-        rows.append({"index": k, "values": v, "stable_range": [lo, hi], "optimum": 0.5 * (lo + hi),
-                     "max_inverse_gsn_mm": 3.7})
-    rows.append({"index": 16, "values": {}, "stable_range": [-1.36, 0.33], "optimum": -0.42,
-                 "max_inverse_gsn_mm": 3.8})      # the default's row is left out of the fit
+        rows.append(
+            {"index": k, "values": v, "stable_range": [lo, hi], "optimum": 0.5 * (lo + hi), "max_inverse_gsn_mm": 3.7}
+        )
+    rows.append(
+        {"index": 16, "values": {}, "stable_range": [-1.36, 0.33], "optimum": -0.42, "max_inverse_gsn_mm": 3.8}
+    )  # the default's row is left out of the fit
     effects = parameter_effects({"ranges": ranges.as_dict(), "rows": rows})
     assert effects["rows"] == 16
     assert effects["low_edge"]["effects"]["knot_time"] == pytest.approx(0.3, abs=1e-9)
     assert effects["high_edge"]["effects"]["hip_stiffness"] == pytest.approx(0.1, abs=1e-9)
     assert effects["optimum"]["effects"]["knot_time"] == pytest.approx(0.15, abs=1e-9)
     assert effects["optimum"]["r2"] == pytest.approx(1.0)
-    assert effects["max_inverse_gsn_mm"]["r2"] is None        # constant: nothing to explain
+    assert effects["max_inverse_gsn_mm"]["r2"] is None  # constant: nothing to explain
     assert parameter_effects({"ranges": ranges.as_dict(), "rows": rows[:5]}) is None

@@ -1,5 +1,6 @@
 """The execution layer: keys that cover the code, checked task files, bounded scheduler handshakes,
 and what a run says when its scheduler goes away or it is interrupted."""
+
 import json
 import re
 import socket
@@ -9,8 +10,15 @@ import time
 import pytest
 
 from linsys import execution
-from linsys.execution import (ResultStore, RunInterrupted, Runner, SchedulerLost, SchedulerUnreachable,
-                              check_scheduler, task_key)
+from linsys.execution import (
+    ResultStore,
+    RunInterrupted,
+    Runner,
+    SchedulerLost,
+    SchedulerUnreachable,
+    check_scheduler,
+    task_key,
+)
 
 
 # --------------------------------------------------------------------------- keys cover the code
@@ -54,8 +62,9 @@ def test_a_rerun_says_how_many_results_it_reused(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- checked task files
-@pytest.mark.parametrize("content", [b"[]", b"{}", b"NaN", b"null", b"\x00\xff\xfe binary", b"",
-                                     b'{"value": 9', b"[" * 100000])
+@pytest.mark.parametrize(
+    "content", [b"[]", b"{}", b"NaN", b"null", b"\x00\xff\xfe binary", b"", b'{"value": 9', b"[" * 100000]
+)
 def test_a_damaged_task_file_is_computed_again_with_a_warning(tmp_path, capsys, content):
     store = ResultStore(tmp_path)
     key = task_key("square", 3)
@@ -128,16 +137,21 @@ def listener(request):
     server.close()
 
 
-@pytest.mark.parametrize("listener, message", [("silent", "no handshake within 1 s"),
-                                               ("http", "does not speak the Dask protocol"),
-                                               ("close", "no Dask scheduler answers")],
-                         indirect=["listener"])
+@pytest.mark.parametrize(
+    "listener, message",
+    [
+        ("silent", "no handshake within 1 s"),
+        ("http", "does not speak the Dask protocol"),
+        ("close", "no Dask scheduler answers"),
+    ],
+    indirect=["listener"],
+)
 def test_a_listener_that_is_not_a_scheduler_fails_within_the_limit(listener, message, monkeypatch):
     monkeypatch.setattr(execution, "CONNECT_TIMEOUT", 1.0)
     start = time.perf_counter()
     with pytest.raises(SchedulerUnreachable, match=message):
         Runner(scheduler=listener.address).map(abs, [1])
-    assert time.perf_counter() - start < 10.0     # 1 s and margins; a loaded machine takes more
+    assert time.perf_counter() - start < 10.0  # 1 s and margins; a loaded machine takes more
 
 
 @pytest.mark.parametrize("listener", ["silent", "http"], indirect=True)
@@ -210,7 +224,7 @@ def test_the_command_line_turns_them_into_one_line(capsys):
         assert len(err) == 1 and err[0].startswith("prog: error: ") and text in err[0]
 
 
-_DRIVER = r'''
+_DRIVER = r"""
 import sys, threading, time
 from linsys.cli import run
 from linsys.execution import ResultStore, Runner, task_key
@@ -237,7 +251,7 @@ def body(argv):
 
 
 sys.exit(run("prog", body, []))
-'''
+"""
 
 
 @pytest.mark.parametrize("how", ["ctrl-c", "lost"])
@@ -246,9 +260,13 @@ def test_a_run_cut_short_ends_in_one_line_that_says_what_was_saved(how, tmp_path
     import subprocess
     import sys
 
-    done = subprocess.Popen([sys.executable, "-c", _DRIVER, str(tmp_path), how], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    done = subprocess.Popen(
+        [sys.executable, "-c", _DRIVER, str(tmp_path), how],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     assert done.stdout.readline() == "started\n"
     if how == "ctrl-c":
         time.sleep(1.0)

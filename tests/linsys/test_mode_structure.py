@@ -3,6 +3,7 @@ simple walker, one mode on the realistic walker with its default controller, two
 another extra knot.  The realistic values are for the hip reference whose knots follow the swing
 start (symbolic/realistic_walker.py: the extra knot's angle a share of the way from the start
 angle to phi*)."""
+
 import json
 import subprocess
 import sys
@@ -33,11 +34,14 @@ def simple_structure(speed):
     return mode_structure(walker, fixed_point(walker))
 
 
-@pytest.mark.parametrize("speed, kinds, multipliers, c2", [
-    (-0.6, ("totter", "speed"), (-0.6317, 0.1648), -0.1041),
-    (-0.3, ("speed", "totter"), (0.2833, -0.1979), -0.05606),
-    (0.0, ("speed", "near-zero"), (0.7297, 0.0), 0.0),
-])
+@pytest.mark.parametrize(
+    "speed, kinds, multipliers, c2",
+    [
+        (-0.6, ("totter", "speed"), (-0.6317, 0.1648), -0.1041),
+        (-0.3, ("speed", "totter"), (0.2833, -0.1979), -0.05606),
+        (0.0, ("speed", "near-zero"), (0.7297, 0.0), 0.0),
+    ],
+)
 def test_the_simple_walker_has_fig_7s_speed_and_totter_modes(speed, kinds, multipliers, c2):
     s = simple_structure(speed)
     assert s.kinds() == kinds
@@ -48,8 +52,10 @@ def test_the_simple_walker_has_fig_7s_speed_and_totter_modes(speed, kinds, multi
     # the map is nearly rank one all the same: sigma_2 / sigma_1 about 0.01
     assert s.singular_values[1] / s.singular_values[0] < 0.012
     if speed < 0:
-        totter, speed_mode = s.modes[[m.kind for m in s.modes].index("totter")], \
-            s.modes[[m.kind for m in s.modes].index("speed")]
+        totter, speed_mode = (
+            s.modes[[m.kind for m in s.modes].index("totter")],
+            s.modes[[m.kind for m in s.modes].index("speed")],
+        )
         # Fig. 8: both faster than nominal; the totter mode has the larger step-length share
         assert speed_mode.components["thetadot"] < 0 and totter.components["thetadot"] < 0
         assert totter.components["theta"] > speed_mode.components["theta"] > 0
@@ -70,8 +76,10 @@ def test_a_map_in_other_coordinates_keeps_its_nonzero_multipliers():
     reduced = in_coordinates(A, F, ("a", "b", "c"))
     assert reduced.residual < 1e-10
     nonzero = sorted(np.linalg.eigvals(A), key=abs)[-3:]
-    assert np.allclose(sorted(np.linalg.eigvals(reduced.M), key=lambda z: (z.real, z.imag)),
-                       sorted(nonzero, key=lambda z: (z.real, z.imag)))
+    assert np.allclose(
+        sorted(np.linalg.eigvals(reduced.M), key=lambda z: (z.real, z.imag)),
+        sorted(nonzero, key=lambda z: (z.real, z.imag)),
+    )
     s = structure_of(A, "vwxyz")
     assert s.rank == 3 and s.kinds().count("near-zero") == 2
 
@@ -144,7 +152,7 @@ def test_another_extra_knot_gives_the_realistic_walker_both_modes():
     assert s.kinds()[:2] == ("speed", "totter")
     assert s.modes[0].multiplier.real == pytest.approx(0.250, abs=0.005)
     assert s.modes[1].multiplier.real == pytest.approx(-0.222, abs=0.005)
-    assert s.invariants[1] == pytest.approx(-0.055, abs=0.003)     # the simple walker's -0.056 at -0.3
+    assert s.invariants[1] == pytest.approx(-0.055, abs=0.003)  # the simple walker's -0.056 at -0.3
     assert s.rank == 3
     # the same plane; the step after reads it through two combinations (ratios 4 % apart)
     F = swing_start_jacobian(walker, fp.state)[[SWING_START_NAMES.index(n) for n in REDUCED]]
@@ -164,8 +172,12 @@ def test_a_variant_names_only_controller_fields():
 
 
 def test_the_command_prints_json():
-    out = subprocess.run([sys.executable, "-m", "linsys.mode_structure", "--model", "simple", "--speeds=-0.3",
-                          "--json"], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "linsys.mode_structure", "--model", "simple", "--speeds=-0.3", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     result = json.loads(out)["speeds"][0]
     assert [m["kind"] for m in result["modes"]] == ["speed", "totter"]
     assert result["invariants"][1] == pytest.approx(-0.05606, abs=2e-4)

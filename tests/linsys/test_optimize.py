@@ -1,5 +1,6 @@
 """Design gradients and the optimizer: second derivatives of the step map, the
 GSN's gradient through its Lyapunov equation, the push-off policy and general disturbances."""
+
 import json
 import subprocess
 import sys
@@ -30,7 +31,7 @@ def test_second_derivatives_of_the_step_map_match_finite_differences():
         return S(v, 0.0, p, raw.step_time)[1]
 
     eps = 1e-6
-    for k in (4, 6):      # the retraction line's slope and the push-off gain
+    for k in (4, 6):  # the retraction line's slope and the push-off gain
         up, down = walker._p.copy(), walker._p.copy()
         up[k] += eps
         down[k] -= eps
@@ -45,14 +46,20 @@ def test_second_derivatives_of_the_step_map_match_finite_differences():
 def central_differences(problem, x, h=1e-5):
     """d(1/GSN)/dx by central differences of the whole chain (design, fixed point, GSN)."""
     x = np.asarray(x, dtype=float)
-    return np.array([(problem.evaluate(x + h * e).inverse_gsn_mm - problem.evaluate(x - h * e).inverse_gsn_mm)
-                     / (2 * h) for e in np.eye(len(x))])
+    return np.array(
+        [
+            (problem.evaluate(x + h * e).inverse_gsn_mm - problem.evaluate(x - h * e).inverse_gsn_mm) / (2 * h)
+            for e in np.eye(len(x))
+        ]
+    )
 
 
 @pytest.mark.parametrize("disturbances", [("floor_height",), ("floor_height", "hip_impulse")])
 def test_the_gsn_gradient_matches_finite_differences(disturbances):
-    problem = DesignProblem(names=("retraction_speed", "push_off_gain"),
-                            disturbances=[Disturbance(d, 0.05 if d == "hip_impulse" else 1.0) for d in disturbances])
+    problem = DesignProblem(
+        names=("retraction_speed", "push_off_gain"),
+        disturbances=[Disturbance(d, 0.05 if d == "hip_impulse" else 1.0) for d in disturbances],
+    )
     x = np.array([-0.2, 0.6])
     e = problem.evaluate(x)
     assert e.residual < 1e-12
@@ -71,10 +78,9 @@ def test_the_optimizer_finds_the_sweep_optimum_with_few_jacobians():
         walker = SimpleWalker(retraction_speed=speed)
         return -inverse_gsn_mm(step_to_step_system(walker, fixed_point(walker)))
 
-    reference = minimize_scalar(minus_inverse_gsn, bounds=(-0.6, -0.1), method="bounded",
-                                options={"xatol": 1e-5}).x
+    reference = minimize_scalar(minus_inverse_gsn, bounds=(-0.6, -0.1), method="bounded", options={"xatol": 1e-5}).x
     assert abs(optimum.parameters["retraction_speed"] - reference) < 0.005
-    assert abs(optimum.parameters["retraction_speed"] - (-0.3666)) < 0.005      # the sweep's, README
+    assert abs(optimum.parameters["retraction_speed"] - (-0.3666)) < 0.005  # the sweep's, README
     assert optimum.jacobian_evaluations <= 25
     assert optimum.success and optimum.gradient_norm < 1e-4
 
@@ -92,11 +98,11 @@ def test_a_push_off_policy_keeps_the_nominal_gait_and_its_limits(gain):
     step = walker.step(walker.nominal_state)
     assert np.max(np.abs(step.next_state - walker.nominal_state)) < 1e-10
     assert step.output("push_off_energy") == pytest.approx(walker.nominal.push_off_energy, rel=1e-10)
-    up = walker.step(walker.nominal_state, floor_height=-0.01)     # a step up: more energy needed
+    up = walker.step(walker.nominal_state, floor_height=-0.01)  # a step up: more energy needed
     down = walker.step(walker.nominal_state, floor_height=0.03)
     if gain:
         assert up.output("push_off_energy") == pytest.approx(0.013)  # at its maximum
-        assert down.output("push_off_energy") == 0.0                 # it cannot brake
+        assert down.output("push_off_energy") == 0.0  # it cannot brake
     else:
         assert up.output("push_off_energy") == down.output("push_off_energy") == walker.nominal.push_off_energy
     with pytest.raises(ValueError, match="push_off_maximum"):
@@ -109,8 +115,9 @@ def test_a_gsn_of_several_disturbances_is_the_root_sum_of_squares():
     both = step_to_step_system(walker, gait, disturbances=(Disturbance(), Disturbance("hip_impulse", 0.05)))
     floor = step_to_step_system(walker, gait)
     hip = step_to_step_system(walker, gait, disturbances=(Disturbance("hip_impulse", 0.05),))
-    assert gait_sensitivity_norm(both) == pytest.approx(np.hypot(gait_sensitivity_norm(floor),
-                                                                 gait_sensitivity_norm(hip)), rel=1e-10)
+    assert gait_sensitivity_norm(both) == pytest.approx(
+        np.hypot(gait_sensitivity_norm(floor), gait_sensitivity_norm(hip)), rel=1e-10
+    )
     two = step_to_step_system(walker, gait, indicators=(Indicator(), Indicator("step_length", 0.1)))
     assert two.C.shape == (2, 2) and two.D.shape == (2, 1)
     assert two.nominal[1] == pytest.approx(gait.step.output("step_length"))
@@ -127,14 +134,16 @@ def test_a_hip_impulse_keeps_the_part_across_the_stance_leg():
 
 
 def test_the_optimize_command(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "linsys.optimize", "--json", "--compare-sweep", "11"],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        [sys.executable, "-m", "linsys.optimize", "--json", "--compare-sweep", "11"], capture_output=True, text=True
+    )
     assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout)
     assert out["parameters"]["retraction_speed"] == pytest.approx(-0.3666, abs=0.005)
     assert out["sweep"]["points"] == 11 and out["sweep"]["best_inverse_gsn_mm"] <= out["inverse_gsn_mm"] + 1e-9
-    bad = subprocess.run([sys.executable, "-m", "linsys.optimize", "--parameters", "knee_stiffness"],
-                         capture_output=True, text=True)
+    bad = subprocess.run(
+        [sys.executable, "-m", "linsys.optimize", "--parameters", "knee_stiffness"], capture_output=True, text=True
+    )
     assert bad.returncode == 2 and "knee_stiffness" in bad.stderr
 
 
@@ -145,8 +154,10 @@ def test_the_spring_walkers_gradient_follows_its_redesigned_rest_angle():
     e = problem.evaluate(x)
     assert e.gradient == pytest.approx(central_differences(problem, x), rel=1e-4)
     optimum = optimize_design(names=("hip_stiffness",), model="spring")
-    scan = {k: DesignProblem(names=("hip_stiffness",), model="spring").evaluate([k]).inverse_gsn_mm
-            for k in (optimum.parameters["hip_stiffness"] - 0.01, optimum.parameters["hip_stiffness"] + 0.01)}
+    scan = {
+        k: DesignProblem(names=("hip_stiffness",), model="spring").evaluate([k]).inverse_gsn_mm
+        for k in (optimum.parameters["hip_stiffness"] - 0.01, optimum.parameters["hip_stiffness"] + 0.01)
+    }
     assert all(value < optimum.inverse_gsn_mm for value in scan.values())
     assert optimum.jacobian_evaluations <= 25
 
@@ -161,5 +172,4 @@ def test_gradients_with_respect_to_the_nominal_gait_follow_its_redesign():
     assert e.gradient == pytest.approx(central_differences(problem, x), rel=1e-6)
     walker = problem.walker(x)
     assert walker.nominal.step_time == pytest.approx(3.0) and walker.nominal.step_length == pytest.approx(0.6)
-    assert e.inverse_gsn_mm == pytest.approx(inverse_gsn_mm(step_to_step_system(walker, fixed_point(walker))),
-                                             rel=1e-6)
+    assert e.inverse_gsn_mm == pytest.approx(inverse_gsn_mm(step_to_step_system(walker, fixed_point(walker))), rel=1e-6)

@@ -1,4 +1,5 @@
 """Actual disturbance rejection on random floors and the execution layer under it."""
+
 import json
 import os
 import subprocess
@@ -8,9 +9,22 @@ import numpy as np
 import pytest
 
 from linsys.execution import ResultStore, Runner, SchedulerUnreachable, task_key
-from linsys.rejection import (CRITERIA, DEFAULT_CRITERION, TARGET_FRACTION, Level, _crossing, _met, actual_rejection,
-                              criterion_summary, evaluate_level, floor_normals, r_squared, rejection_sweep,
-                              rejection_task, walk_on)
+from linsys.rejection import (
+    CRITERIA,
+    DEFAULT_CRITERION,
+    TARGET_FRACTION,
+    Level,
+    _crossing,
+    _met,
+    actual_rejection,
+    criterion_summary,
+    evaluate_level,
+    floor_normals,
+    r_squared,
+    rejection_sweep,
+    rejection_task,
+    walk_on,
+)
 from symbolic import SimpleWalker, fixed_point
 from symbolic.walker import Fall, FallKind
 
@@ -24,8 +38,15 @@ def test_common_random_numbers_do_not_depend_on_the_trial_count():
 
 def test_estimate_lies_where_the_mean_fraction_crosses_the_target():
     walker = SimpleWalker(retraction_speed=-0.35)
-    est = actual_rejection(walker, fixed_point(walker).state, steps=40, trials=40, tolerance_mm=0.02,
-                           bootstrap=300, criterion="mean-fraction")
+    est = actual_rejection(
+        walker,
+        fixed_point(walker).state,
+        steps=40,
+        trials=40,
+        tolerance_mm=0.02,
+        bootstrap=300,
+        criterion="mean-fraction",
+    )
     above = est.sizes_mm[est.mean_fraction >= TARGET_FRACTION]
     below = est.sizes_mm[est.mean_fraction < TARGET_FRACTION]
     assert above.max() <= est.size_mm <= below.min()
@@ -41,13 +62,14 @@ def test_estimate_lies_where_the_mean_fraction_crosses_the_target():
 @pytest.mark.parametrize("criterion", list(CRITERIA))
 def test_estimate_lies_where_the_mean_miss_crosses_the_target(criterion):
     walker = SimpleWalker(retraction_speed=-0.35)
-    est = actual_rejection(walker, fixed_point(walker).state, steps=40, trials=40, tolerance_mm=0.02,
-                           bootstrap=300, criterion=criterion)
+    est = actual_rejection(
+        walker, fixed_point(walker).state, steps=40, trials=40, tolerance_mm=0.02, bootstrap=300, criterion=criterion
+    )
     target = float(CRITERIA[criterion])
     met, missed = est.sizes_mm[est.mean_miss <= target], est.sizes_mm[est.mean_miss > target]
     below, above = met[met <= est.size_mm].max(), missed[missed >= est.size_mm].min()
     assert above - below <= 0.02 + 1e-12
-    assert not np.any(missed < below)       # the crossing found is the first one among the sizes
+    assert not np.any(missed < below)  # the crossing found is the first one among the sizes
     assert est.ci_mm[0] <= est.size_mm <= est.ci_mm[1]
     assert 1.0 < est.size_mm < 10.0
 
@@ -60,8 +82,12 @@ def _level(completed, steps, restart_falls=None):
 def test_each_criterion_reads_the_trials_as_documented():
     # four trials of 80 steps: one complete, one falling at its last step, one at 77 (of 78 needed), one at 40
     level = _level([80, 79, 77, 40], 80, restart_falls=[0, 1, 2, 9])
-    expect = {"mean-fraction": ([0, 1, 3, 40], 80), "per-step": ([0, 1, 2, 9], 80),
-              "median-trial": ([0, 0, 1, 1], 1), "all-trials": ([0, 1, 1, 1], 1)}
+    expect = {
+        "mean-fraction": ([0, 1, 3, 40], 80),
+        "per-step": ([0, 1, 2, 9], 80),
+        "median-trial": ([0, 0, 1, 1], 1),
+        "all-trials": ([0, 1, 1, 1], 1),
+    }
     for criterion, (numerators, denominator) in expect.items():
         got, den = level.misses(criterion)
         assert list(got) == numerators and den == denominator, criterion
@@ -77,7 +103,7 @@ def test_exactly_at_the_target_the_criterion_holds():
     sizes = np.array([1.0, 2.0, 3.0])
     numerators = np.array([[0, 0], [4, 0], [5, 0]])
     assert _crossing(sizes, numerators, 80, CRITERIA["per-step"]) == (2.0, False)
-    numerators = np.array([[0, 0], [2, 0], [6, 0]])      # 1.25 % then 3.75 %: through 2.5 % half way
+    numerators = np.array([[0, 0], [2, 0], [6, 0]])  # 1.25 % then 3.75 %: through 2.5 % half way
     assert _crossing(sizes, numerators, 80, CRITERIA["per-step"]) == (pytest.approx(2.5), False)
     # no size misses: the largest size, flagged as a lower bound
     assert _crossing(sizes, np.zeros((3, 2), dtype=int), 80, CRITERIA["per-step"]) == (3.0, True)
@@ -117,7 +143,7 @@ def test_the_criteria_are_ordered_at_every_size():
         assert np.all(per_step <= mean) and np.all(mean <= 40 * every)
         assert np.all((per_step > 0) == (every > 0))
         assert sum(level.restart_kinds.values()) == per_step.sum()
-    assert per_step.sum() > 0       # the largest size makes the walker fall
+    assert per_step.sum() > 0  # the largest size makes the walker fall
 
 
 @pytest.mark.parametrize("trials, steps", [(2, 5), (3, 6), (1, 19)])
@@ -127,17 +153,18 @@ def test_few_trial_steps_do_not_echo_the_guess(criterion, trials, steps):
     where the first miss appears, not the 1/GSN guess the search started from."""
     walker = SimpleWalker(retraction_speed=-0.3)
     start, guess = fixed_point(walker).state, 4.62385445771189
-    est = actual_rejection(walker, start, trials=trials, steps=steps, tolerance_mm=0.01, guess_mm=guess,
-                           bootstrap=200, criterion=criterion)
+    est = actual_rejection(
+        walker, start, trials=trials, steps=steps, tolerance_mm=0.01, guess_mm=guess, bootstrap=200, criterion=criterion
+    )
     target = float(CRITERIA[criterion])
     met = est.sizes_mm[est.mean_miss <= target]
     missed = est.sizes_mm[est.mean_miss > target]
     below, above = met[met <= est.size_mm].max(), missed[missed >= est.size_mm].min()
     assert above - below <= 0.01 + 1e-12
-    assert est.mean_miss[est.sizes_mm == above][0] > 0           # a fall was seen just past the estimate
-    if criterion != "median-trial":                              # one miss exceeds 2.5 % here: none allowed
+    assert est.mean_miss[est.sizes_mm == above][0] > 0  # a fall was seen just past the estimate
+    if criterion != "median-trial":  # one miss exceeds 2.5 % here: none allowed
         assert est.mean_miss[est.sizes_mm == below][0] == 0
-    assert abs(est.size_mm - guess) > 0.5                        # these trials survive 1/GSN
+    assert abs(est.size_mm - guess) > 0.5  # these trials survive 1/GSN
     assert est.ci_mm[0] <= est.size_mm <= est.ci_mm[1]
 
 
@@ -153,9 +180,16 @@ def test_compared_criteria_equal_their_own_runs():
     got = {c: compared["criteria"][c]["actual_rejection_mm"] for c in CRITERIA}
     # per-step allows a fall in 40 steps, the median trial half the trials falling: both above the others
     assert min(got["per-step"], got["median-trial"]) > max(got["mean-fraction"], got["all-trials"])
-    rows = [dict(compared, criterion="mean-fraction", inverse_gsn_mm=x, actual_rejection_mm=2 * x,
-                 criteria={c: {"actual_rejection_mm": 3 * x + (x == 2)} for c in CRITERIA})
-            for x in (1.0, 2.0, 3.0)]
+    rows = [
+        dict(
+            compared,
+            criterion="mean-fraction",
+            inverse_gsn_mm=x,
+            actual_rejection_mm=2 * x,
+            criteria={c: {"actual_rejection_mm": 3 * x + (x == 2)} for c in CRITERIA},
+        )
+        for x in (1.0, 2.0, 3.0)
+    ]
     summary = criterion_summary(rows, "per-step")
     assert summary["ratio_min"] == pytest.approx(3.0) and summary["ratio_max"] == pytest.approx(3.5)
     assert summary["best_mm"] == pytest.approx(9.0) and 0.9 < summary["r2"] < 1
@@ -211,15 +245,36 @@ def run_cli(*args):
 
 
 def test_cli_json(tmp_path):
-    done = run_cli("--speeds", "-0.35,0.3", "--trials", "8", "--steps", "20", "--tolerance-mm", "0.1",
-                   "--bootstrap", "50", "--out", str(tmp_path), "--workers", "0", "--json")
+    done = run_cli(
+        "--speeds",
+        "-0.35,0.3",
+        "--trials",
+        "8",
+        "--steps",
+        "20",
+        "--tolerance-mm",
+        "0.1",
+        "--bootstrap",
+        "50",
+        "--out",
+        str(tmp_path),
+        "--workers",
+        "0",
+        "--json",
+    )
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
     assert set(report) == {"model", "steps", "trials", "seed", "floor", "criterion", "sweep", "r2"}
     assert report["criterion"] == DEFAULT_CRITERION == "per-step"
     rows = {r["retraction_speed"]: r for r in report["sweep"]}
-    assert set(rows[-0.35]) >= {"retraction_speed", "actual_rejection_mm", "ci_mm", "inverse_gsn_mm",
-                                "falls_at_estimate", "falls_past_estimate"}
+    assert set(rows[-0.35]) >= {
+        "retraction_speed",
+        "actual_rejection_mm",
+        "ci_mm",
+        "inverse_gsn_mm",
+        "falls_at_estimate",
+        "falls_past_estimate",
+    }
     # numerical failures are counted apart from the falls
     assert set(rows[-0.35]["falls_at_estimate"]) == {"backward", "forward", "off_section", "numerical"}
     assert rows[-0.35]["actual_rejection_mm"] > 0 and rows[0.3]["stable"] is False
@@ -230,8 +285,24 @@ def test_cli_json(tmp_path):
 
 def test_cli_realistic_model(tmp_path):
     """The seven-link walker on random floors: a handful of short trials at one speed."""
-    done = run_cli("--model", "realistic", "--speeds=-0.5", "--trials", "3", "--steps", "6", "--tolerance-mm",
-                   "0.5", "--bootstrap", "20", "--out", str(tmp_path), "--workers", "0", "--json")
+    done = run_cli(
+        "--model",
+        "realistic",
+        "--speeds=-0.5",
+        "--trials",
+        "3",
+        "--steps",
+        "6",
+        "--tolerance-mm",
+        "0.5",
+        "--bootstrap",
+        "20",
+        "--out",
+        str(tmp_path),
+        "--workers",
+        "0",
+        "--json",
+    )
     assert done.returncode == 0, done.stderr
     row = json.loads(done.stdout)["sweep"][0]
     assert row["stable"] and 3.0 < row["inverse_gsn_mm"] < 4.5
@@ -245,18 +316,35 @@ def test_the_default_steps_are_the_papers_and_fewer_are_reported_as_fewer(tmp_pa
     from linsys.commands import DEFAULT_STEPS
 
     assert DEFAULT_STEPS == {"simple": 80, "realistic": 80}
-    done = run_cli("--speeds=-0.35", "--trials", "4", "--steps", "20", "--tolerance-mm", "0.2", "--bootstrap", "20",
-                   "--out", str(tmp_path), "--workers", "0", "--no-figures")
+    done = run_cli(
+        "--speeds=-0.35",
+        "--trials",
+        "4",
+        "--steps",
+        "20",
+        "--tolerance-mm",
+        "0.2",
+        "--bootstrap",
+        "20",
+        "--out",
+        str(tmp_path),
+        "--workers",
+        "0",
+        "--no-figures",
+    )
     assert done.returncode == 0, done.stderr
     assert "4 trials of 20 steps (fewer than the paper's 80)" in done.stdout
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--trials", "0"], "trials must be at least 1"),
-    (["--steps", "-3"], "steps must be at least 1"),
-    (["--scheduler", "tcp://127.0.0.1:9"], "no Dask scheduler answers"),
-    (["--criterion", "modal"], "invalid choice: 'modal'"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--trials", "0"], "trials must be at least 1"),
+        (["--steps", "-3"], "steps must be at least 1"),
+        (["--scheduler", "tcp://127.0.0.1:9"], "no Dask scheduler answers"),
+        (["--criterion", "modal"], "invalid choice: 'modal'"),
+    ],
+)
 def test_cli_bad_input(args, message, tmp_path):
     done = run_cli(*args, "--speeds", "-0.3", "--out", str(tmp_path), "--no-figures")
     assert done.returncode != 0
@@ -275,8 +363,8 @@ def test_floor_readings():
     diffs = floor_heights(z, 0.002, "differences")
     levels = floor_heights(z, 0.002, "levels")
     assert np.array_equal(diffs, 0.002 * z)
-    assert levels[:, 0] == pytest.approx(-0.002 * z[:, 0])                # first foot starts at level 0
-    assert levels[:, 5] == pytest.approx(0.002 * (z[:, 4] - z[:, 5]))     # step-down when the floor drops
+    assert levels[:, 0] == pytest.approx(-0.002 * z[:, 0])  # first foot starts at level 0
+    assert levels[:, 5] == pytest.approx(0.002 * (z[:, 4] - z[:, 5]))  # step-down when the floor drops
     assert np.std(levels[:, 1:]) == pytest.approx(0.002 * np.sqrt(2), rel=0.03)
     with pytest.raises(ValueError, match="floor kind"):
         floor_heights(z, 0.002, "bumps")
@@ -300,5 +388,5 @@ def test_numerical_failures_are_counted_apart_from_falls():
             return Step(np.zeros(1), 1.0, 0.0, np.zeros(1), {})
 
     normals = np.array([[0.0, 3.0], [-3.0, 0.0], [0.0, 0.0], [3.0, 3.0]])
-    level = evaluate_level(Failing(), np.zeros(1), 4.0, normals)     # sigma 2 mm: heights of +-6 mm
+    level = evaluate_level(Failing(), np.zeros(1), 4.0, normals)  # sigma 2 mm: heights of +-6 mm
     assert level.falls == {"backward": 0, "forward": 1, "off_section": 0, "numerical": 2}

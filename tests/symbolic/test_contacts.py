@@ -1,4 +1,5 @@
 """Unilateral contact release and the impact iteration on a rod with two floor contacts."""
+
 import math
 
 import casadi as ca
@@ -42,7 +43,7 @@ def test_resting_rod_keeps_both_contacts_and_carries_its_weight():
 
 
 def test_lifting_one_end_releases_that_contact_only():
-    _, terms, q = rod(push=2 * G)          # twice the weight, upwards, at the right end
+    _, terms, q = rod(push=2 * G)  # twice the weight, upwards, at the right end
     M, f, J, Jd = evaluate(terms, q, np.zeros(3))
     assert release(M, f.ravel(), J, Jd.ravel(), [LEFT, RIGHT]) == [LEFT]
 
@@ -50,7 +51,7 @@ def test_lifting_one_end_releases_that_contact_only():
 def test_impact_keeps_an_admissible_trailing_contact():
     """Uniform rod pivoting on its left end hits with its right end: P_L = m l w / 6, P_R = m l w / 3."""
     _, terms, q = rod()
-    w = 2.0                                   # clockwise: the right end falls at w l
+    w = 2.0  # clockwise: the right end falls at w l
     qd = np.array([0.0, 0.0, -w])
     M, _, J, _ = evaluate(terms, q, qd)
     out = impact(M, J, qd, [LEFT], [RIGHT])
@@ -68,8 +69,8 @@ def test_impact_releases_a_pulling_contact_and_solves_again():
     M, _, J, _ = evaluate(terms, q, qd)
     out = impact(M, J, qd, [LEFT], [RIGHT])
     assert out.released == ("left",) and [c.name for c in out.active] == ["right"]
-    c = length / 2                            # angular momentum about the right end, before and after:
-    before = inertia * -w + m * c * (w * c)   # the CoM falls at w c, a lever arm c to the left of that end
+    c = length / 2  # angular momentum about the right end, before and after:
+    before = inertia * -w + m * c * (w * c)  # the CoM falls at w c, a lever arm c to the left of that end
     after = (inertia + m * c**2) * out.qd[2]
     assert after == pytest.approx(before)
     assert out.impulses["right"][1] > 0
@@ -91,7 +92,7 @@ def test_the_kkt_solve_is_numpys_to_the_bit():
         A = rng.normal(size=(9, 9))
         M = A @ A.T + rng.uniform(0.01, 9.0) * np.eye(9)
         Ja = rng.normal(size=(int(rng.integers(1, 10)), 9))
-        if k % 3 == 0 and len(Ja) > 1:       # a redundant row (a flat foot's shared direction)
+        if k % 3 == 0 and len(Ja) > 1:  # a redundant row (a flat foot's shared direction)
             Ja[-1] = Ja[0] * rng.choice([1.0, 2.0, -0.5])
         if k % 5 == 0 and len(Ja) > 2:
             Ja[1] = 0.0

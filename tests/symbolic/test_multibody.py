@@ -1,4 +1,5 @@
 """The planar multibody derivation against textbook cases."""
+
 import math
 
 import casadi as ca
@@ -6,8 +7,14 @@ import numpy as np
 import pytest
 
 from symbolic.multibody import Body, PlanarMultibody
-from symbolic.seven_link import (RealisticWalkerParameters, bisecting_hip, foot_circle_centres, knee_latch,
-                                 multibody, rolling_contact)
+from symbolic.seven_link import (
+    RealisticWalkerParameters,
+    bisecting_hip,
+    foot_circle_centres,
+    knee_latch,
+    multibody,
+    rolling_contact,
+)
 
 RNG = np.random.default_rng(3)
 
@@ -15,8 +22,9 @@ RNG = np.random.default_rng(3)
 def test_compound_double_pendulum_matches_the_textbook():
     """Two uniform rods on a fixed pivot (pinned by constraints): the classical equations."""
     m1, m2, l1, l2, g = 1.3, 0.7, 0.9, 0.6, 9.81
-    mb = PlanarMultibody([Body("a", m1, m1 * l1**2 / 12, l1, l1 / 2),
-                          Body("b", m2, m2 * l2**2 / 12, l2, l2 / 2, parent="a")], gravity=g)
+    mb = PlanarMultibody(
+        [Body("a", m1, m1 * l1**2 / 12, l1, l1 / 2), Body("b", m2, m2 * l2**2 / 12, l2, l2 / 2, parent="a")], gravity=g
+    )
     qdd, lam = mb.forward_dynamics(ca.SX.zeros(4), [mb.q[:2]])
     f = ca.Function("f", [mb.q, mb.qd], [qdd, lam])
     for _ in range(10):
@@ -24,10 +32,18 @@ def test_compound_double_pendulum_matches_the_textbook():
         acc, _ = (np.array(v).ravel() for v in f([0, 0, t1, t2], [0, 0, w1, w2]))
         a1, a2 = acc[2], acc[3]
         d = t1 - t2
-        eq1 = ((m1 / 3 + m2) * l1**2 * a1 + m2 * l1 * l2 / 2 * math.cos(d) * a2
-               + m2 * l1 * l2 / 2 * math.sin(d) * w2**2 + (m1 / 2 + m2) * g * l1 * math.sin(t1))
-        eq2 = (m2 * l2**2 / 3 * a2 + m2 * l1 * l2 / 2 * math.cos(d) * a1
-               - m2 * l1 * l2 / 2 * math.sin(d) * w1**2 + m2 / 2 * g * l2 * math.sin(t2))
+        eq1 = (
+            (m1 / 3 + m2) * l1**2 * a1
+            + m2 * l1 * l2 / 2 * math.cos(d) * a2
+            + m2 * l1 * l2 / 2 * math.sin(d) * w2**2
+            + (m1 / 2 + m2) * g * l1 * math.sin(t1)
+        )
+        eq2 = (
+            m2 * l2**2 / 3 * a2
+            + m2 * l1 * l2 / 2 * math.cos(d) * a1
+            - m2 * l1 * l2 / 2 * math.sin(d) * w1**2
+            + m2 / 2 * g * l2 * math.sin(t2)
+        )
         assert abs(eq1) < 1e-10 and abs(eq2) < 1e-10
         assert acc[:2] == pytest.approx([0, 0], abs=1e-12)
 
@@ -51,7 +67,7 @@ def test_seven_link_walker_conserves_energy_in_flight():
     h = 1e-4
 
     def rhs(x):
-        return np.concatenate([x[mb.n:], np.array(f(x[:mb.n], x[mb.n:])).ravel()])
+        return np.concatenate([x[mb.n :], np.array(f(x[: mb.n], x[mb.n :])).ravel()])
 
     x = np.concatenate([q, qd])
     for _ in range(2000):  # 0.2 s
@@ -60,19 +76,19 @@ def test_seven_link_walker_conserves_energy_in_flight():
         k3 = rhs(x + h / 2 * k2)
         k4 = rhs(x + h * k3)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    assert abs(float(energy(x[:mb.n], x[mb.n:])) - e0) < 1e-9 * abs(e0)
+    assert abs(float(energy(x[: mb.n], x[mb.n :])) - e0) < 1e-9 * abs(e0)
 
 
 def test_plastic_end_impact_of_a_falling_rod():
     """A level rod falling at v hits the floor with one end: omega = 3 v / (2 l)."""
     m, length, v = 1.0, 0.8, 1.7
     mb = PlanarMultibody([Body("rod", m, m * length**2 / 12, length, length / 2)])
-    rod_angle = math.pi / 2          # axis along +x: the proximal end is the one that hits
+    rod_angle = math.pi / 2  # axis along +x: the proximal end is the one that hits
     qd_plus, impulse = mb.impact([mb.q[:2]], ca.DM([0, -v, 0]))
     f = ca.Function("f", [mb.q], [qd_plus, impulse])
     qd, imp = (np.array(a).ravel() for a in f([0, 0, rod_angle]))
-    assert qd[2] == pytest.approx(-3 * v / (2 * length))   # clockwise: the free end keeps falling
-    assert imp[1] > 0                                   # the floor pushes up
+    assert qd[2] == pytest.approx(-3 * v / (2 * length))  # clockwise: the free end keeps falling
+    assert imp[1] > 0  # the floor pushes up
     ke = ca.Function("T", [mb.q, mb.qd], [mb.kinetic_energy])
     assert float(ke([0, 0, rod_angle], qd)) < 0.5 * m * v**2
 
@@ -82,10 +98,13 @@ def test_walker_constraints_have_the_stated_geometry():
     mb = multibody(p)
     q = ca.DM([0.1, p.leg_length] + [0.0] * 7)
     heel, toe = foot_circle_centres(mb, p, "1")
-    geometry = ca.Function("g", [mb.q], [heel, toe, bisecting_hip(mb), knee_latch(mb, "1"),
-                                         rolling_contact(mb, p, heel, "1", 0.1 - p.heel_ankle)])
+    geometry = ca.Function(
+        "g",
+        [mb.q],
+        [heel, toe, bisecting_hip(mb), knee_latch(mb, "1"), rolling_contact(mb, p, heel, "1", 0.1 - p.heel_ankle)],
+    )
     h, t, bis, knee, roll = (np.array(a).ravel() for a in geometry(q))
-    assert h == pytest.approx([0.1 - 0.025, 0.02])      # heel centre r_f above the floor, behind the ankle
+    assert h == pytest.approx([0.1 - 0.025, 0.02])  # heel centre r_f above the floor, behind the ankle
     assert t == pytest.approx([0.1 + 0.06, 0.02])
     assert bis == pytest.approx([0.0]) and knee == pytest.approx([0.0])
     assert roll == pytest.approx([0.0, 0.0], abs=1e-15)

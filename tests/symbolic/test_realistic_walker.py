@@ -1,4 +1,5 @@
 """The realistic walker as a step map: its section, its Jacobian, its gait and its Floquet modes."""
+
 import numpy as np
 import pytest
 
@@ -6,9 +7,17 @@ from linsys.floquet import floquet_analysis
 from linsys.gait_sensitivity import gait_sensitivity_norm, gsn_by_sum
 from linsys.step_to_step import step_to_step_system
 from symbolic.fixed_point import fixed_point
-from symbolic.realistic_walker import (NominalGait, RealisticControl, RealisticSetup, RealisticWalker,
-                                       RealisticWalkerParameters, design_gait, desired_interleg, designed_walker,
-                                       swing_knots)
+from symbolic.realistic_walker import (
+    NominalGait,
+    RealisticControl,
+    RealisticSetup,
+    RealisticWalker,
+    RealisticWalkerParameters,
+    design_gait,
+    designed_walker,
+    desired_interleg,
+    swing_knots,
+)
 from symbolic.swing_leg import interleg_rate
 from symbolic.walker import Fall, FallKind
 
@@ -29,8 +38,8 @@ def test_the_section_state_is_consistent_and_its_coordinates_round_trip(designed
     terms = designed.mechanics.terms(q, qd, np.zeros(3), anchors)
     J, gaps = terms[2], terms[4]
     rows = [r for c in active for r in c.rows]
-    assert np.max(np.abs(gaps[rows])) < 1e-12          # trailing foot flat, knees latched, hip bisected
-    assert abs(gaps[pending[0].normal_row]) < 1e-12     # the leading heel touches its floor
+    assert np.max(np.abs(gaps[rows])) < 1e-12  # trailing foot flat, knees latched, hip bisected
+    assert abs(gaps[pending[0].normal_row]) < 1e-12  # the leading heel touches its floor
     assert np.max(np.abs(J[rows] @ qd)) < 1e-12
     assert designed.coordinates(q, qd, anchors) == pytest.approx(v, abs=1e-14)
 
@@ -41,7 +50,7 @@ def test_bad_states_get_clear_errors(designed):
     with pytest.raises(ValueError, match="finite"):
         designed.section_state([np.nan] * 6)
     with pytest.raises(ValueError, match="no configuration"):
-        designed.section_state([0.3, 0.5, 0.0, 0.0, 0.0, 0.0])       # the trailing leg ahead: no foot reaches
+        designed.section_state([0.3, 0.5, 0.0, 0.0, 0.0, 0.0])  # the trailing leg ahead: no foot reaches
     step = designed.step(np.array([0.3, 0.5, 0.0, 0.0, 0.0, 0.0]))
     assert isinstance(step, Fall) and step.kind is FallKind.OFF_SECTION and "no configuration" in step.reason
 
@@ -69,12 +78,14 @@ def test_the_map_is_smooth_in_the_floor_height_and_the_floor_offset(designed, ga
     v = gait.state
     base = designed.step(v).values
     for column, eps in ((None, 1e-6), (5, 1e-6)):
+
         def at(d):
             if column is None:
                 return designed.step(v, d).values
             x = v.copy()
             x[column] += d
             return designed.step(x).values
+
         forward = (at(eps) - base) / eps
         backward = (base - at(-eps)) / eps
         assert forward == pytest.approx(backward, abs=2e-3 * max(1.0, np.max(np.abs(forward))))
@@ -94,7 +105,7 @@ def test_floquet_multipliers_predict_the_decay_of_a_perturbation(designed, gait)
     dominant = floquet.dominant
     assert floquet.stable and dominant.name == "totter"
     assert -0.4 < dominant.multiplier.real < -0.2
-    assert all(abs(m.multiplier) < 0.05 for m in floquet.modes[1:])   # the extra modes: close to zero
+    assert all(abs(m.multiplier) < 0.05 for m in floquet.modes[1:])  # the extra modes: close to zero
     w = np.zeros(len(gait.state))
     w[:5] = dominant.eigenvector
     v = gait.state + 1e-5 * w
@@ -110,7 +121,7 @@ def test_floquet_multipliers_predict_the_decay_of_a_perturbation(designed, gait)
 def test_the_gait_sensitivity_norm_matches_its_series(designed, gait):
     system = step_to_step_system(designed, gait)
     assert gait_sensitivity_norm(system) == pytest.approx(gsn_by_sum(system, terms=200), rel=1e-9)
-    assert 3.0 < 1000 / gait_sensitivity_norm(system) < 4.5      # mm, near the paper's 4.1 mm
+    assert 3.0 < 1000 / gait_sensitivity_norm(system) < 4.5  # mm, near the paper's 4.1 mm
 
 
 def test_the_walker_walks_random_floors_with_its_full_state(designed, gait):
@@ -190,8 +201,7 @@ def test_the_hip_trajectory_is_well_posed_for_every_swing_start(start_rate):
         h = 1e-6
         for t in ts[1:-1:37]:
             up, down = desired_interleg(c, t + h, a0, start_rate, s), desired_interleg(c, t - h, a0, start_rate, s)
-            assert (up[0] - down[0]) / (2 * h) == pytest.approx(desired_interleg(c, t, a0, start_rate, s)[1],
-                                                               abs=1e-6)
+            assert (up[0] - down[0]) / (2 * h) == pytest.approx(desired_interleg(c, t, a0, start_rate, s)[1], abs=1e-6)
         # C1 into the line at the join, and on it from there
         before = desired_interleg(c, join - 1e-7, a0, start_rate, s)
         assert before[0] == pytest.approx(line(join - 1e-7), abs=1e-9)
@@ -251,10 +261,11 @@ def test_a_numerical_failure_is_its_own_outcome_at_the_time_it_happens(designed,
     failed = designed.walk_step(*start)
     assert isinstance(failed, Fall) and failed.kind is FallKind.NUMERICAL
     assert "no admissible set" in failed.reason
-    assert failed.time == pytest.approx(knee, abs=designed.dt)       # where it happened
+    assert failed.time == pytest.approx(knee, abs=designed.dt)  # where it happened
     monkeypatch.undo()
 
     from dataclasses import replace
+
     diverging = designed.with_control(replace(designed.control, hip_gains=(np.nan, 15.0)))
     failed = diverging.step(gait.state)
     assert failed.kind is FallKind.NUMERICAL and "diverged" in failed.reason
@@ -278,8 +289,7 @@ def test_a_fall_carries_the_kind_and_time_of_the_fall(designed, gait):
 
 def test_the_nominal_gait_does_not_meet_the_knee_flexion_stop(gait):
     """The fixed point at -0.5 stored before the flexion stop existed: the same to 1e-10."""
-    before = [0.3217090498262509, -0.5585447974556546, -1.0494050343883583, 0.32564197315093524, -1.08282558923066,
-              0.0]
+    before = [0.3217090498262509, -0.5585447974556546, -1.0494050343883583, 0.32564197315093524, -1.08282558923066, 0.0]
     assert gait.state == pytest.approx(before, abs=1e-10)
     assert gait.step_time == pytest.approx(0.8484673175405721, abs=1e-10)
 
@@ -303,9 +313,15 @@ def test_a_falling_step_stops_its_knee_at_the_flexion_stop(designed, gait):
     assert max(flexion) == pytest.approx(KNEE_FLEXION_LIMIT, abs=1e-8)
 
 
-@pytest.mark.parametrize("options, message", [({"max_iterations": -1}, "max_iterations"),
-                                              ({"max_iterations": 2.5}, "max_iterations"),
-                                              ({"tol": 0.0}, "tol"), ({"tol": float("nan")}, "tol")])
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"max_iterations": -1}, "max_iterations"),
+        ({"max_iterations": 2.5}, "max_iterations"),
+        ({"tol": 0.0}, "tol"),
+        ({"tol": float("nan")}, "tol"),
+    ],
+)
 def test_the_gait_design_refuses_bad_options(options, message):
     with pytest.raises(ValueError, match=message):
         design_gait(RealisticWalker(), **options)

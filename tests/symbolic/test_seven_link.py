@@ -1,4 +1,5 @@
 """The seven-link walker's mode-switching mechanics: energy, contacts, impacts, time steps."""
+
 import math
 
 import numpy as np
@@ -28,12 +29,12 @@ def test_continuous_phase_conserves_energy_on_its_constraints(mechanics):
     q, qd, active, anchors = single_stance(mechanics)
     e0 = mechanics.energy(q, qd)
     q1, qd1, active1, anchors1, events = mechanics.simulate(q, qd, active, anchors, 0.06)
-    assert events == []                                           # no contact change yet
+    assert events == []  # no contact change yet
     assert abs(mechanics.energy(q1, qd1) - e0) < 1e-6 * abs(e0)
     phi = mechanics.terms(q1, qd1, np.zeros(3), anchors1)[4]
     rows = [r for c in active1 for r in c.rows]
     assert np.max(np.abs(phi[rows])) < 1e-9
-    assert qd1[3] > 0                                             # it falls forwards over the stance foot
+    assert qd1[3] > 0  # it falls forwards over the stance foot
 
 
 def test_trailing_toe_strikes_and_impacts_only_dissipate(mechanics):
@@ -55,7 +56,7 @@ def test_double_support_on_two_flat_feet_does_not_chatter(mechanics):
     e0 = mechanics.energy(q, np.zeros(9))
     q1, qd1, active1, _, events = mechanics.simulate(q, np.zeros(9), active, anchors, 0.2)
     assert events == [] and len(active1) == len(active)
-    assert q1[0] < 0                     # the upper body's CoM is behind the hip: it tips backwards
+    assert q1[0] < 0  # the upper body's CoM is behind the hip: it tips backwards
     assert abs(mechanics.energy(q1, qd1) - e0) < 1e-9 * abs(e0)
 
 
@@ -88,7 +89,7 @@ def test_realistic_walker_converges_to_a_limit_cycle():
         step = walker.walk_step(q, qd, active, anchors)
         assert isinstance(step, WalkingStep), step
         assert "swing" in [e[1] for e in step.events]
-        assert any(e[1] == "impact" and "knee_2" in e[2] for e in step.events)   # knee impact
+        assert any(e[1] == "impact" and "knee_2" in e[2] for e in step.events)  # knee impact
         times.append(step.step_time)
         q, qd, active, anchors = step.q, step.qd, list(step.active), step.anchors
     assert 0.8 < times[-1] < 0.95
@@ -145,7 +146,7 @@ def test_a_knee_meets_its_flexion_stop_with_an_impact_and_never_passes_it(mechan
     before = [mechanics.energy(r[1], r[2]) for r in record if r[0] < t_stop]
     assert np.max(np.abs(np.array(before) - e0)) < 1e-6 * abs(e0)
     flexion = np.array([r[1][6] - r[1][7] for r in record])
-    assert flexion.max() == pytest.approx(KNEE_FLEXION_LIMIT, abs=1e-8)   # reached, never passed
+    assert flexion.max() == pytest.approx(KNEE_FLEXION_LIMIT, abs=1e-8)  # reached, never passed
     assert all(e[3] >= 0 for e in events) and mechanics.energy(q1, qd1) < e0
     with pytest.raises(ValueError, match="knee_flexion_limit"):
         type(mechanics.parameters)(knee_flexion_limit=4.0)
@@ -162,13 +163,16 @@ def test_the_flexion_stops_are_closing_candidates_and_too_many_contacts_are_an_e
         mechanics.masks(q, crowded, anchors)
 
 
-@pytest.mark.parametrize("name, value, message", [
-    ("gravity", 0.0, "gravity must be a positive finite number"),
-    ("body_mass", -8.0, "body_mass must be a positive finite number"),
-    ("foot_radius", float("nan"), "foot_radius must be a positive finite number"),
-    ("upper_leg_com", -0.1, "upper_leg_com must be a non-negative finite number"),
-    ("body_com_offset", float("inf"), "body_com_offset must be a finite number"),
-])
+@pytest.mark.parametrize(
+    "name, value, message",
+    [
+        ("gravity", 0.0, "gravity must be a positive finite number"),
+        ("body_mass", -8.0, "body_mass must be a positive finite number"),
+        ("foot_radius", float("nan"), "foot_radius must be a positive finite number"),
+        ("upper_leg_com", -0.1, "upper_leg_com must be a non-negative finite number"),
+        ("body_com_offset", float("inf"), "body_com_offset must be a finite number"),
+    ],
+)
 def test_table_one_parameters_are_checked_by_name(name, value, message):
     with pytest.raises(ValueError, match=message):
         RealisticWalkerParameters(**{name: value})

@@ -1,4 +1,5 @@
 """The simple walker's derivation, step map, falls and fixed points."""
+
 import math
 
 import casadi as ca
@@ -6,10 +7,22 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from symbolic import (Fall, FallKind, FixedPointNotFound, PassiveWalker, SimpleWalker, SimpleWalkerParameters,
-                      fixed_point)
-from symbolic.simple_walker import (actuated_step_map, equations_of_motion, heel_strike_and_push_off,
-                                    passive_gaits, swing_foot_height)
+from symbolic import (
+    Fall,
+    FallKind,
+    FixedPointNotFound,
+    PassiveWalker,
+    SimpleWalker,
+    SimpleWalkerParameters,
+    fixed_point,
+)
+from symbolic.simple_walker import (
+    actuated_step_map,
+    equations_of_motion,
+    heel_strike_and_push_off,
+    passive_gaits,
+    swing_foot_height,
+)
 from symbolic.swing_leg import SwingLegTrajectory, desired_interleg_angle, normalized_retraction_speed
 
 RNG = np.random.default_rng(7)
@@ -31,8 +44,9 @@ def test_transition_reproduces_eq3_on_level_floor():
         assert th_p == pytest.approx(-th, abs=1e-14)
         assert ph_p == pytest.approx(-2 * th, abs=1e-14)
         assert thd_p == pytest.approx(-math.sqrt(e_paper + (math.cos(2 * th) * thd) ** 2), rel=1e-12)
-        assert phd_p == pytest.approx(-(1 - math.cos(2 * th)) * math.sqrt(e_paper + (math.cos(2 * th) * thd) ** 2),
-                                      rel=1e-12)
+        assert phd_p == pytest.approx(
+            -(1 - math.cos(2 * th)) * math.sqrt(e_paper + (math.cos(2 * th) * thd) ** 2), rel=1e-12
+        )
         assert loss == pytest.approx(0.5 * thd**2 * math.sin(2 * th) ** 2, rel=1e-12)
         assert impulse >= 0
 
@@ -62,7 +76,7 @@ def test_swing_trajectory_passes_the_nominal_point_with_the_retraction_slope():
     assert traj.rate * traj.interleg_angle < 0
     tk = 0.8 * traj.step_time
     below, above = (np.array(f(tk + d)).ravel() for d in (-1e-7, 1e-7))
-    assert below == pytest.approx(above, abs=1e-6)          # C1 at the knot
+    assert below == pytest.approx(above, abs=1e-6)  # C1 at the knot
     start = np.array(f(0.0)).ravel()
     assert start == pytest.approx([0.5, -0.1], abs=1e-14)
 
@@ -152,11 +166,11 @@ def test_garcia_long_period_gait_and_both_multipliers():
     assert long_fp.state == pytest.approx([0.20031090049483, -0.19983247291764], abs=1e-8)
     assert long_fp.residual < 1e-10
     lam_long = np.linalg.eigvals(long_fp.jacobian)
-    assert np.all(np.abs(lam_long) < 1)                                 # stable
+    assert np.all(np.abs(lam_long) < 1)  # stable
     assert lam_long.real == pytest.approx([-0.1901, -0.1901], abs=1e-3)  # complex pair
     assert short_fp.state == pytest.approx([0.19393736960624, -0.20386692731962], abs=1e-8)
     assert short_fp.step_time < long_fp.step_time
-    assert np.max(np.abs(np.linalg.eigvals(short_fp.jacobian))) > 1      # unstable
+    assert np.max(np.abs(np.linalg.eigvals(short_fp.jacobian))) > 1  # unstable
 
 
 def test_slope_lowers_the_push_off():
@@ -166,8 +180,10 @@ def test_slope_lowers_the_push_off():
     assert fixed_point(downhill).residual < 1e-10
 
 
-@pytest.mark.parametrize("field, value", [("step_length", 2.5), ("step_length", 0.0), ("froude", -1.0),
-                                          ("leg_length", 0.0), ("knot_fraction", 1.2)])
+@pytest.mark.parametrize(
+    "field, value",
+    [("step_length", 2.5), ("step_length", 0.0), ("froude", -1.0), ("leg_length", 0.0), ("knot_fraction", 1.2)],
+)
 def test_bad_parameters_name_the_value(field, value):
     with pytest.raises(ValueError, match=field):
         SimpleWalkerParameters(**{field: value})
@@ -205,7 +221,7 @@ def test_spline_through_extra_knots_is_c2_and_ends_on_the_line():
     assert at(0.0)[:2] == pytest.approx([-0.45, 0.2])
     assert at(0.3)[0] == pytest.approx(0.35)
     eps = 1e-7
-    assert at(0.3 - eps) == pytest.approx(at(0.3 + eps), abs=1e-4)      # C2 at the extra knot
+    assert at(0.3 - eps) == pytest.approx(at(0.3 + eps), abs=1e-4)  # C2 at the extra knot
     assert at(tk - eps)[:2] == pytest.approx(at(tk + eps)[:2], abs=1e-5)  # C1 into the line
     assert at(T)[:2] == pytest.approx([phi, rate])
 
@@ -214,7 +230,7 @@ def test_compiled_function_returns_sparse_outputs_dense():
     from symbolic.compiled import CompiledFunction
 
     x = ca.SX.sym("x", 3)
-    jac = ca.jacobian(ca.vertcat(x[0] * x[1], ca.sin(x[2])), x)   # structural zeros
+    jac = ca.jacobian(ca.vertcat(x[0] * x[1], ca.sin(x[2])), x)  # structural zeros
     f = CompiledFunction(ca.Function("sparse_jacobian", [x], [jac]))
     (out,) = f(np.array([2.0, 3.0, 0.5]))
     assert out == pytest.approx(np.array([[3.0, 2.0, 0.0], [0.0, 0.0, math.cos(0.5)]]))

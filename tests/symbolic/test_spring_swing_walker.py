@@ -1,4 +1,5 @@
 """Passive swing-leg retraction by design: the simple walker with a sprung swing leg."""
+
 import json
 import subprocess
 import sys
@@ -41,7 +42,7 @@ def test_a_stiffer_spring_swings_back_sooner():
     assert speeds[0] > speeds[1] > speeds[2]
     assert speeds[2] < 0 < speeds[0]
     with pytest.raises(NoSpringDesign, match="hip_stiffness 0"):
-        SpringSwingWalker(hip_stiffness=0.0)       # without a spring the rest angle has no effect
+        SpringSwingWalker(hip_stiffness=0.0)  # without a spring the rest angle has no effect
 
 
 def test_the_fig6_fit_recovers_a_prescribed_retraction_speed():
@@ -58,8 +59,21 @@ def test_the_fig6_fit_recovers_a_prescribed_retraction_speed():
 
 
 def test_the_passive_retraction_command(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "linsys.passive_retraction", "--stiffness=0.2,0.35", "--steps",
-                           "60", "--out", str(tmp_path), "--json"], capture_output=True, text=True)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "linsys.passive_retraction",
+            "--stiffness=0.2,0.35",
+            "--steps",
+            "60",
+            "--out",
+            str(tmp_path),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert done.returncode == 0, done.stderr
     rows = json.loads(done.stdout)["rows"]
     stable, unstable = rows
