@@ -53,6 +53,7 @@ from hardware.dynamics import (
 )
 from hardware.parameters import PARAMETER_RANGES, PARAMETER_UNITS, MetaHardware, Range
 from symbolic.compiled import dense
+from symbolic.version import project_metadata
 
 MODEL_IDENTIFIER = "MetaHardware"
 DESCRIPTION = (
@@ -130,29 +131,6 @@ def base_unit(unit: str) -> dict:
             for base, k in _SI[match[1]].items():
                 exponents[base] = exponents.get(base, 0) + sign * power * k
     return {base: k for base, k in exponents.items() if k != 0}
-
-
-def project_metadata() -> dict:
-    """swingleg's version, author and license: from the installed package's metadata, else from
-    pyproject.toml, the one place they are written."""
-    from importlib.metadata import PackageNotFoundError, metadata
-
-    try:
-        meta = metadata("swingleg")
-        return {
-            "version": meta["Version"],
-            "author": meta.get("Author") or meta.get("Author-email", ""),
-            "license": meta.get("License-Expression") or meta.get("License", ""),
-        }
-    except PackageNotFoundError:
-        import tomllib
-
-        project = tomllib.loads((PROJECT_ROOT / "pyproject.toml").read_text())["project"]
-        return {
-            "version": project["version"],
-            "author": ", ".join(a["name"] for a in project.get("authors", [])),
-            "license": project["license"]["text"],
-        }
 
 
 def generation_time() -> datetime:

@@ -434,6 +434,14 @@ def _estimate_row(est: RejectionEstimate) -> dict:
     }
 
 
+def estimator_options(arguments: dict, guess_mm: float) -> dict:
+    """The keyword arguments of :func:`actual_rejection` that a task's ``arguments`` carry
+    (``steps``, ``trials``, ``seed``, ``tolerance_mm``, ``bootstrap``, optionally ``floor``),
+    with the search starting from ``guess_mm``."""
+    keys = ("steps", "trials", "seed", "tolerance_mm", "bootstrap")
+    return {**{k: arguments[k] for k in keys}, "floor": arguments.get("floor", "differences"), "guess_mm": guess_mm}
+
+
 def rejection_task(arguments: dict) -> dict:
     """One retraction speed: its gait, 1/GSN and actual rejection, as a JSON-ready dict.
 
@@ -442,7 +450,6 @@ def rejection_task(arguments: dict) -> dict:
     ``criterion`` (the headline estimate) and ``compare`` (True: the estimate under
     every criterion too, in ``"criteria"``, from the same trials).
     """
-    floor = arguments.get("floor", "differences")
     criterion = check_criterion(arguments.get("criterion", DEFAULT_CRITERION))
     compare = bool(arguments.get("compare", False))
     row = {
@@ -471,16 +478,7 @@ def rejection_task(arguments: dict) -> dict:
     # the criteria share the walks at sizes more than one asks for; only per-step walks on
     # after a fall, at the sizes it asks for (the others read the same first falls)
     cache = {}
-    options = dict(
-        steps=arguments["steps"],
-        trials=arguments["trials"],
-        seed=arguments["seed"],
-        tolerance_mm=arguments["tolerance_mm"],
-        guess_mm=inverse,
-        bootstrap=arguments["bootstrap"],
-        floor=floor,
-        cache=cache,
-    )
+    options = dict(estimator_options(arguments, inverse), cache=cache)
     est = actual_rejection(walker, fp.state, criterion=criterion, **options)
     row.update(
         stable=True,

@@ -94,17 +94,11 @@ def parse_designs(text: str) -> tuple:
 
 def _rejection(walker, start, arguments, guess_mm):
     """:func:`linsys.rejection.actual_rejection` under the task's criterion."""
-    from .rejection import actual_rejection
+    from .rejection import actual_rejection, estimator_options
 
-    options = dict(
-        steps=arguments["steps"],
-        trials=arguments["trials"],
-        seed=arguments["seed"],
-        tolerance_mm=arguments["tolerance_mm"],
-        guess_mm=guess_mm,
-        bootstrap=arguments["bootstrap"],
+    return actual_rejection(
+        walker, start, criterion=arguments.get("criterion", DEFAULT_CRITERION), **estimator_options(arguments, guess_mm)
     )
-    return actual_rejection(walker, start, criterion=arguments.get("criterion", DEFAULT_CRITERION), **options)
 
 
 def actual_task(arguments: dict) -> dict:

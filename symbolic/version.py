@@ -17,8 +17,8 @@ from pathlib import Path
 DISTRIBUTION = "swingleg"
 
 
-def _source_tree_version() -> str | None:
-    """``project.version`` of the ``pyproject.toml`` beside the packages, if it is swingleg's."""
+def _source_tree_project() -> dict | None:
+    """The ``[project]`` table of the ``pyproject.toml`` beside the packages, if it is swingleg's."""
     pyproject = Path(__file__).resolve().parent.parent / "pyproject.toml"
     try:
         project = tomllib.loads(pyproject.read_text(encoding="utf-8")).get("project", {})
@@ -26,7 +26,30 @@ def _source_tree_version() -> str | None:
         return None
     if project.get("name") != DISTRIBUTION or not isinstance(project.get("version"), str):
         return None
-    return project["version"]
+    return project
+
+
+def _source_tree_version() -> str | None:
+    project = _source_tree_project()
+    return None if project is None else project["version"]
+
+
+def project_metadata() -> dict:
+    """swingleg's ``version``, ``author`` and ``license``, from the same place as the version:
+    the source tree's ``pyproject.toml``, else the installed distribution's metadata."""
+    project = _source_tree_project()
+    if project is not None:
+        return {
+            "version": project["version"],
+            "author": ", ".join(a["name"] for a in project.get("authors", [])),
+            "license": project["license"]["text"],
+        }
+    meta = importlib.metadata.metadata(DISTRIBUTION)
+    return {
+        "version": meta["Version"],
+        "author": meta.get("Author") or meta.get("Author-email", ""),
+        "license": meta.get("License-Expression") or meta.get("License", ""),
+    }
 
 
 def package_version() -> str:
