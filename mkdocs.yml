@@ -72,3 +72,4 @@ nav:
       - linsys: api/linsys.md
       - hardware: api/hardware.md
       - fmu: api/fmu.md
+      - swingleg: api/swingleg.md

@@ -290,7 +290,7 @@ def response_figures(report: dict, out: Path) -> list:
     axes[0][0].set_ylabel("$(T_k - T^*)/T^*$ [%]")
     axes[0][0].legend(fontsize=7)
     fig.suptitle("Virtual Meta against the realistic model (Fig. 15)", fontsize=10)
-    from linsys.figures import save_figure
+    from linsys.plots import save_figure
 
     paths = [save_figure(fig, out / "fig15_prototype_response.png")]
 
@@ -348,7 +348,7 @@ def retraction_figure(report: dict, path: Path) -> Path:
         ax.set_ylabel("interleg angle at heel strike [rad]")
         ax.legend(fontsize=7)
     fig.suptitle("Virtual Meta: effective swing-leg retraction (Fig. 6)", fontsize=10)
-    from linsys.figures import save_figure
+    from linsys.plots import save_figure
 
     return save_figure(fig, path)
 
@@ -361,8 +361,7 @@ def main(argv=None) -> int:
 
 def build_parser():
     """The command line's parser (no work done)."""
-    from linsys.cli import Parser
-    from linsys.commands import _positive, _whole, add_execution_options, parse_speeds
+    from linsys.cli import Parser, add_execution_options, parse_speeds, positive, whole
 
     p = Parser(
         prog="python -m fmu.experiments",
@@ -380,17 +379,17 @@ def build_parser():
         )
         e.add_argument(
             f"--{count[0]}",
-            type=_whole(count[0], 1, count[3]),
+            type=whole(count[0], 1, count[3]),
             default=count[1],
             help=f"{count[2]} ({count[1]}; at most {count[3]})",
         )
         e.add_argument(
             "--roughness-mm",
-            type=_positive("roughness"),
+            type=positive("roughness"),
             default=0.5,
             help=f"floor roughness 2 sigma [mm]{roughness_help} (0.5)",
         )
-        e.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the floors (0)")
+        e.add_argument("--seed", type=whole("seed", 0), default=0, help="seed of the floors (0)")
         e.add_argument("--out", type=Path, default=Path("prototype"), help="folder for the FMU, results, figures")
         e.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
         add_execution_options(e, "default: in this process")
@@ -413,8 +412,7 @@ def build_parser():
 
 
 def _main(argv=None) -> int:
-    from linsys.cli import check_out_folder, dump_json
-    from linsys.commands import join_negative_values, make_runner
+    from linsys.cli import check_out_folder, dump_json, join_negative_values, make_runner
 
     p = build_parser()
     args = p.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))

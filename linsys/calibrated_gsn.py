@@ -68,14 +68,14 @@ would count one fall several times), dominated by the mode closest to failing.
 ``u_i = 1 / (sigma n_i)``, ``dsigma = -sum_i phi(u_i) u_i dn_i / n_i / (sum_i phi(u_i) u_i / sigma)``,
 and ``dn_i`` from the derivative of the Lyapunov equation with the adjoint
 ``Q_i = A^T Q_i A + c_i^T c_i`` (as :func:`linsys.gait_sensitivity.gsn_gradient`).  The
-thresholds are held at their calibration; :func:`optimize_calibrated` recalibrates at
+thresholds are held at their calibration; :func:`linsys.optimize.optimize_calibrated` recalibrates at
 each optimum and optimizes again until the thresholds settle.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import control
 import numpy as np
@@ -211,10 +211,11 @@ def parse_modes(text: str) -> tuple:
 
 
 def _check_walker(walker):
-    index = getattr(getattr(walker, "_map", None), "output_index", None)
+    # the failure modes are calibrated on the simple walker's step map: its outputs, its two states
+    index = walker.step_map.output_index if walker.name in ("simple", "passive") else None
     if index is None or any(name not in index for name in REQUIRED_OUTPUTS) or len(walker.state_names) != 2:
         raise NotCalibrated(
-            f"the failure modes of the {getattr(walker, 'name', type(walker).__name__)} walker are "
+            f"the failure modes of the {walker.name} walker are "
             "not yet calibrated: the calibrated GSN needs the simple walker's step outputs "
             f"({', '.join(REQUIRED_OUTPUTS)})"
         )
@@ -572,158 +573,6 @@ def predict(
     )
 
 
-# --------------------------------------------------------------------------- design optimization
-def calibrated_design_problem(
-    parameters=None,
-    names=("retraction_speed", "push_off_gain"),
-    calibration=None,
-    model: str = "simple",
-    steps: int = TRIAL_STEPS,
-):
-    """A :class:`linsys.optimize.DesignProblem` whose objective is the calibrated prediction
-    ``1000 / Gamma`` [mm] (in its ``inverse_gsn_mm`` slot) with the exact gradient, at the
-    thresholds of ``calibration`` (held fixed)."""
-    from .optimize import DesignError, DesignProblem, Evaluation
-
-    if model != "simple":
-        raise DesignError(f"the calibrated norm is calibrated for the simple walker only, not {model!r}")
-    if calibration is None:
-        raise DesignError("the calibrated objective needs a calibration (linsys.calibrated_gsn.calibrate)")
-
-    class CalibratedDesignProblem(DesignProblem):
-        objective = "calibrated"
-
-        def __init__(self):
-            super().__init__(parameters, names, model=model)
-            self.calibration = calibration
-            self.p_star = failure_probability(steps)
-            self.weights = 1.0 / np.asarray(calibration.thresholds, dtype=float)
-
-        def evaluate(self, values) -> Evaluation:
-            key = ("calibrated",) + tuple(np.round(np.asarray(values, float), 15))
-            if key in self._cache:
-                return self._cache[key]
-            v, T, y, J, H, dp, residual = self.linearization(values)
-            S = self.sensitivity
-            n_v, nxt = S.n_v, S.index["next_state"]
-            index, gamma = S.index, self.base.parameters.slope
-            L = self.base.length_unit
-            names_ = [m.indicator for m in calibration.modes]
-            w = self.weights[:, None]
-            A = J[nxt, :n_v]
-            B = J[nxt, n_v : n_v + 1] / L
-            rows = indicator_rows(y, J[:, : n_v + 1], index, gamma, names_)
-            C, D = rows[:, :n_v] * w, rows[:, n_v:] / L * w
-            derivatives = []
-            for k in range(len(self.names)):
-                dv = np.linalg.solve(np.eye(n_v) - A, J[nxt, n_v + 1 :] @ dp[:, k])
-                dJ = H[:, :, :n_v] @ dv + H[:, :, n_v:] @ dp[:, k]  # (n_y, n_z)
-                dy = J[:, :n_v] @ dv + J[:, n_v + 1 :] @ dp[:, k]
-                d_rows = []
-                for name in names_:
-                    _, grad, hess = INDICATORS[name][0](y, index, gamma)
-                    d_rows.append(grad @ dJ[:, : n_v + 1] + (hess @ dy) @ J[:, : n_v + 1])
-                d_rows = np.vstack(d_rows)
-                derivatives.append(
-                    (dJ[nxt, :n_v], dJ[nxt, n_v : n_v + 1] / L, d_rows[:, :n_v] * w, d_rows[:, n_v:] / L * w)
-                )
-            multipliers = np.linalg.eigvals(A)
-            radius = float(np.max(np.abs(multipliers)))
-            radius_gradient = self._radius_gradient(A, [d[0] for d in derivatives])
-            try:
-                result, d_gamma = calibrated_norm_gradient(A, B, C, D, derivatives, self.p_star)
-                value, gradient = result.predicted_mm, -1000.0 * d_gamma / result.value**2
-            except UnstableGait:
-                value, gradient = 0.0, np.zeros(len(self.names))
-            out = Evaluation(
-                np.asarray(values, float).copy(), value, gradient, multipliers, radius, radius_gradient, residual
-            )
-            self._cache[key] = out
-            return out
-
-    return CalibratedDesignProblem()
-
-
-@dataclass
-class CalibratedOptimum:
-    """What :func:`optimize_calibrated` found."""
-
-    parameters: dict
-    predicted_mm: float
-    calibration: dict
-    rounds: list = field(default_factory=list)  #: per round: start, optimum, prediction, thresholds
-    seconds: float = 0.0
-
-
-def optimize_calibrated(
-    start: dict | None = None,
-    bounds: dict | None = None,
-    margin: float = 0.05,
-    modes=DEFAULT_MODES,
-    rounds: int = 4,
-    tolerance: float = 0.02,
-    parameters=None,
-    max_iterations: int = 40,
-) -> CalibratedOptimum:
-    """Maximize the calibrated prediction over (retraction speed, push-off gain).
-
-    Each round calibrates the thresholds at the current design, maximizes ``1000/Gamma``
-    with them held (SLSQP with the exact gradient, :func:`linsys.optimize.optimize_design`),
-    and moves to that optimum; it stops when the thresholds change by less than
-    ``tolerance`` (relative) or after ``rounds``."""
-    import time
-
-    from symbolic.fixed_point import fixed_point
-    from symbolic.simple_walker import SimpleWalkerParameters
-
-    from .optimize import optimize_design
-
-    t0 = time.perf_counter()
-    walker_parameters = SimpleWalkerParameters(**(parameters or {}))
-    names = ("retraction_speed", "push_off_gain")
-    x = {"retraction_speed": 0.0, "push_off_gain": 1.5, **(start or {})}
-    history, previous, optimum = [], None, None
-    for _ in range(rounds):
-        walker = design_walker(x["retraction_speed"], x["push_off_gain"], parameters)
-        calibration = calibrate(walker, fixed_point(walker), modes)
-        if previous is not None:
-            change = float(np.max(np.abs(calibration.thresholds / previous - 1)))
-            history[-1]["threshold_change"] = change
-            if change < tolerance:
-                break
-        optimum = optimize_design(
-            walker_parameters,
-            names,
-            start=x,
-            bounds=bounds,
-            margin=margin,
-            objective="calibrated",
-            calibration=calibration,
-            max_iterations=max_iterations,
-        )
-        history.append(
-            {
-                "start": dict(x),
-                "calibration": calibration.as_dict(),
-                "optimum": optimum.parameters,
-                "predicted_mm": optimum.inverse_gsn_mm,
-                "success": optimum.success,
-            }
-        )
-        previous = calibration.thresholds
-        x = dict(optimum.parameters)
-    walker = design_walker(x["retraction_speed"], x["push_off_gain"], parameters)
-    fp = fixed_point(walker)
-    calibration, result = predict(walker, fp, modes)
-    return CalibratedOptimum(
-        parameters=x,
-        predicted_mm=result.predicted_mm,
-        calibration=calibration.as_dict(),
-        rounds=history,
-        seconds=time.perf_counter() - t0,
-    )
-
-
 __all__ = [
     "FailureMode",
     "DEFAULT_MODES",
@@ -740,8 +589,6 @@ __all__ = [
     "critical_floor_step",
     "failure_probability",
     "mode_system",
-    "optimize_calibrated",
     "parse_modes",
     "predict",
-    "calibrated_design_problem",
 ]

@@ -15,6 +15,7 @@ Never a traceback: set ``SWINGLEG_TRACEBACK=1`` to see one when reporting a bug.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -22,7 +23,24 @@ import re
 import sys
 from pathlib import Path
 
+import numpy as np
+
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+
+#: the name a command is called by, when not its ``python -m`` one (``swingleg gsn``)
+_program_name: str | None = None
+
+
+@contextlib.contextmanager
+def program_name(name: str):
+    """Within: every :class:`Parser` and :func:`run` call themselves ``name``, so that
+    usage lines and error lines show how the command was called."""
+    global _program_name
+    previous, _program_name = _program_name, name
+    try:
+        yield
+    finally:
+        _program_name = previous
 
 
 class BadInput(ValueError):
@@ -31,6 +49,11 @@ class BadInput(ValueError):
 
 class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line (``PROG: error: ...``), exit 2."""
+
+    def __init__(self, *args, **kwargs):
+        if _program_name is not None:
+            kwargs["prog"] = _program_name
+        super().__init__(*args, **kwargs)
 
     def error(self, message):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {_one_line(message)} (see --help)\n")
@@ -47,6 +70,7 @@ def fail(prog: str, message, code: int) -> int:
 
 def run(prog: str, body, argv=None) -> int:
     """``body(argv)`` with every failure turned into one line on stderr and its exit code."""
+    prog = _program_name or prog
     from .execution import RunInterrupted, SchedulerLost, SchedulerUnreachable
 
     if os.environ.get("SWINGLEG_TRACEBACK"):
@@ -143,3 +167,161 @@ def join_negative_values(argv):
             out.append(arg)
             i += 1
     return out
+
+
+#: most speeds one sweep takes: more would take days (a realistic speed costs about a second)
+MAX_SPEEDS = 10_000
+#: the largest normalized retraction speed a sweep takes: eq. (1)'s speeds of real gaits lie within
+#: +-1.5; far beyond, the swing-leg line leaves any reach of the leg
+MAX_ABS_SPEED = 1e3
+
+
+def parse_speeds(text: str) -> np.ndarray:
+    """``START:STOP:STEP`` (STOP included) or a comma list of normalized retraction speeds."""
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            if len(parts) != 3:
+                raise ValueError
+            start, stop, step = parts
+            if step <= 0 or stop < start:
+                raise argparse.ArgumentTypeError(f"speeds {text!r}: need START <= STOP and STEP > 0 in START:STOP:STEP")
+            count = math.floor((stop - start) / step + 1e-9) + 1 if math.isfinite((stop - start) / step) else math.inf
+            if not count <= MAX_SPEEDS:
+                raise argparse.ArgumentTypeError(
+                    f"speeds {text!r} give {count:.3g} speeds; at most {MAX_SPEEDS} are allowed"
+                )
+            values = start + step * np.arange(int(count))
+        else:
+            values = np.array([float(p) for p in text.split(",") if p.strip()])
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"cannot read speeds {text!r}: give START:STOP:STEP (e.g. -1:0.3:0.02) or a comma list"
+        ) from None
+    if values.size == 0 or not np.all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(f"speeds {text!r} must be finite numbers")
+    if np.max(np.abs(values)) > MAX_ABS_SPEED:
+        raise argparse.ArgumentTypeError(
+            f"speeds {text!r}: a normalized retraction speed must lie within "
+            f"+-{MAX_ABS_SPEED:g} (the paper's lie within +-1.5)"
+        )
+    if values.size > MAX_SPEEDS:
+        raise argparse.ArgumentTypeError(f"speeds {text!r} give {values.size} speeds; at most {MAX_SPEEDS} are allowed")
+    # rounding strips the grid's float noise; it would overflow a speed near the float limit
+    rounded = np.round(values, 12)
+    return np.where(np.isfinite(rounded), rounded, values)
+
+
+def finite(name, positive=False):
+    """An argparse type: a finite number (and positive, if asked), named in its error."""
+
+    def check(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        if positive and not value > 0:
+            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
+        return value
+
+    return check
+
+
+def positive(name):
+    """An argparse type: a finite positive number, named in its error."""
+    return finite(name, positive=True)
+
+
+def step_length(text):
+    """An argparse type: a nominal step length [leg lengths]."""
+    value = positive("step length")(text)
+    if not value < 2:
+        raise argparse.ArgumentTypeError(f"step length must lie in (0, 2) leg lengths, got {text}")
+    return value
+
+
+def slope(text):
+    """An argparse type: a floor slope [rad]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"slope must be a number in radians, got {text!r}") from None
+    if not abs(value) < 0.5:
+        raise argparse.ArgumentTypeError(f"slope must lie in (-0.5, 0.5) rad, got {text}")
+    return value
+
+
+def whole(name, minimum=1, maximum=None):
+    """An argparse type: a whole number in [minimum, maximum], named in its error."""
+
+    def check(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{name} must be at least {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"{name} must be at most {maximum}, got {value}")
+        return value
+
+    return check
+
+
+def add_time_step_option(p: argparse.ArgumentParser):
+    """``--dt``: the realistic model's integration time step."""
+    from symbolic.realistic_walker import RealisticSetup
+
+    p.add_argument(
+        "--dt",
+        type=positive("dt"),
+        default=RealisticSetup.dt,
+        help=f"realistic model: integration time step [s] ({RealisticSetup.dt:g}; events are located "
+        "to 1e-12 s whatever it is)",
+    )
+
+
+def add_execution_options(p: argparse.ArgumentParser, default_workers: str):
+    """``--workers`` and ``--scheduler``: where the work runs."""
+    g = p.add_argument_group("where the work runs (results are identical everywhere)")
+    g.add_argument(
+        "--workers",
+        type=whole("workers", 0, 1024),
+        default=None,
+        help=f"local Dask cluster of N worker processes; 0 runs in this process ({default_workers})",
+    )
+    g.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="address of an existing Dask scheduler, e.g. tcp://10.0.0.5:8786",
+    )
+
+
+def make_runner(args, progress: bool, auto_workers: int | None = None):
+    """The Runner the options ask for; ``auto_workers`` when neither option is given."""
+    from .execution import Runner
+
+    workers = args.workers if args.workers is not None else auto_workers
+    runner = Runner(scheduler=args.scheduler, workers=workers or None, progress=progress)
+    # an address that does not answer is told at once, not after the work before the first map
+    return runner.connect() if args.scheduler else runner
+
+
+def add_push_off_options(p):
+    """``--push-off-gain`` and ``--push-off-maximum``: the push-off policy."""
+    p.add_argument(
+        "--push-off-gain",
+        type=finite("push-off gain"),
+        default=0.0,
+        help="state-dependent push-off: energy per unit of kinetic-energy deficit after heel strike "
+        "(0: the paper's constant push-off)",
+    )
+    p.add_argument(
+        "--push-off-maximum",
+        type=positive("push-off maximum"),
+        default=None,
+        help="largest push-off energy (M g l for simple, J for realistic; default: no limit)",
+    )

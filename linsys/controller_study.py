@@ -576,17 +576,16 @@ def main(argv=None) -> int:
 
 
 def _main(argv=None) -> int:
-    from .cli import Parser, check_out_folder, dump_json, join_negative_values, strict
-    from .commands import _positive, _whole, parse_speeds
+    from .cli import Parser, check_out_folder, dump_json, join_negative_values, parse_speeds, positive, strict, whole
 
     p = Parser(prog="python -m linsys.controller_study", description=__doc__.split("\n\n")[0])
     p.add_argument(
         "--candidates",
-        type=_whole("candidates", 0, 100_000),
+        type=whole("candidates", 0, 100_000),
         default=16,
         help="candidates of the space-filling design (16)",
     )
-    p.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the design (0)")
+    p.add_argument("--seed", type=whole("seed", 0), default=0, help="seed of the design (0)")
     p.add_argument(
         "--range",
         nargs="*",
@@ -601,7 +600,7 @@ def _main(argv=None) -> int:
         default=np.array(DEFAULT_SPEEDS),
         help="the coarse retraction-speed grid (default -1.5:0.3:0.9)",
     )
-    p.add_argument("--tol", type=_positive("tol"), default=0.02, help="resolution of the edges and the optimum (0.02)")
+    p.add_argument("--tol", type=positive("tol"), default=0.02, help="resolution of the edges and the optimum (0.02)")
     p.add_argument("--no-default", action="store_true", help="leave out the default controller's row")
     p.add_argument(
         "--rejection-speeds",
@@ -611,11 +610,11 @@ def _main(argv=None) -> int:
     )
     p.add_argument(
         "--trials",
-        type=_whole("trials", 1, 100_000),
+        type=whole("trials", 1, 100_000),
         default=None,
         help="actual-rejection trials (the estimator's default)",
     )
-    p.add_argument("--workers", type=_whole("workers", 0, 1024), default=None, help="local Dask workers")
+    p.add_argument("--workers", type=whole("workers", 0, 1024), default=None, help="local Dask workers")
     p.add_argument("--scheduler", default=None, help="a Dask scheduler address")
     p.add_argument("--out", type=Path, default=None, help="a ResultStore folder; study.json is written there too")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")

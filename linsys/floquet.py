@@ -87,7 +87,7 @@ def dynamic_states(walker) -> list:
     ``disturbance_states`` (states that only carry the last disturbance, such as the
     seven-link walker's trailing floor offset; their rows of A are zero, so each adds
     an exact zero multiplier and nothing else)."""
-    skip = set(getattr(walker, "disturbance_states", ()))
+    skip = set(walker.disturbance_states)
     return [i for i, name in enumerate(walker.state_names) if name not in skip]
 
 

@@ -93,7 +93,7 @@ def first_step_energy_share(walker, fixed_point) -> float:
     """
     dv = fixed_point.step.derivative("next_state")[:, -1]
     left = float(walker.energy_gradient(fixed_point.step.next_state) @ dv)
-    if getattr(walker, "section_before_impact", False):
+    if walker.section_before_impact:
         # the state is taken just before the closing heel strike: that impact's extra loss
         # (the loss of the next step's first event, the same map at the fixed point) comes off
         left -= float(fixed_point.step.derivative("impact_energy_loss")[0, :-1] @ dv)

@@ -376,8 +376,7 @@ def main(argv=None) -> int:
 
 
 def _main(argv=None) -> int:
-    from .cli import Parser, dump_json, join_negative_values
-    from .commands import _finite, parse_speeds
+    from .cli import Parser, dump_json, finite, join_negative_values, parse_speeds
 
     p = Parser(prog="python -m linsys.mode_structure", description=__doc__.split("\n\n")[0])
     p.add_argument("--model", choices=("simple", "realistic"), default="realistic")
@@ -400,7 +399,7 @@ def _main(argv=None) -> int:
     )
     p.add_argument(
         "--near-zero",
-        type=_finite("near-zero", positive=True),
+        type=finite("near-zero", positive=True),
         default=NEAR_ZERO,
         help="|multiplier| below which a mode is near-zero",
     )

@@ -38,10 +38,22 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
+from symbolic.fixed_point import fixed_point
 from symbolic.sensitivity import sensitivity_of
 from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 from symbolic.spring_swing_walker import SpringSwingParameters, SpringSwingWalker
 
+from .calibrated_gsn import (
+    DEFAULT_MODES,
+    TRIAL_STEPS,
+    calibrate,
+    calibrated_norm_gradient,
+    design_walker,
+    failure_probability,
+    indicator_rows,
+    predict,
+)
+from .calibrated_gsn import INDICATORS as CALIBRATED_INDICATORS
 from .gait_sensitivity import UnstableGait, gsn_gradient
 from .step_to_step import (
     PAPER_DISTURBANCES,
@@ -83,11 +95,18 @@ class SimpleDesign:
     """
 
     model = "simple"
-    #: step-map parameter indices: [gamma, E0, T*, phi*, rate, t_knot, gain, E_max, K*]
-    E0, T_STAR, PHI_STAR, RATE, T_KNOT, GAIN, K_STAR = 1, 2, 3, 4, 5, 6, 8
 
     def __init__(self, parameters=None):
         self.base = SimpleWalker(parameters or SimpleWalkerParameters())
+        # where the design's quantities sit in the step map's parameters
+        at = self.base.map_parameter_index
+        self.E0, self.T_STAR, self.PHI_STAR = (
+            at("push_off_energy"),
+            at("nominal_step_time"),
+            at("nominal_interleg_angle"),
+        )
+        self.RATE, self.T_KNOT, self.GAIN = at("retraction_rate"), at("knot_time"), at("push_off_gain")
+        self.K_STAR = at("nominal_kinetic_energy")
 
     def walker(self, values: dict):
         values = dict(values)
@@ -101,7 +120,7 @@ class SimpleDesign:
         design took."""
         moving = {"step_length", "step_time"} & set(values)
         walker = self.walker(values) if moving else self.base
-        p = walker._p.copy()
+        p = walker.map_parameters
         nominal = walker.nominal
         speed = walker.parameters.retraction_speed
         for name, value in values.items():  # the gait-keeping parameters, without a new design
@@ -173,19 +192,21 @@ class SpringDesign:
 
     def p_vector(self, values: dict):
         walker = self.walker(values)
-        p = walker._p.copy()
+        p = walker.map_parameters
         names = list(values)
+        at = walker.map_parameter_index
+        stiffness, rest, gain = at("hip_stiffness"), at("rest_angle"), at("push_off_gain")
 
         def jacobian(J, index, y):
             dp = np.zeros((len(p), len(names)))
             T = J[index["step_time"]][0]
             n_v = len(walker.state_names)
-            dT_dkappa, dT_drest = T[n_v + 1 + 2], T[n_v + 1 + 3]
+            dT_dkappa, dT_drest = T[n_v + 1 + stiffness], T[n_v + 1 + rest]
             for j, name in enumerate(names):
                 if name == "hip_stiffness":
-                    dp[2, j], dp[3, j] = 1.0, -dT_dkappa / dT_drest
+                    dp[stiffness, j], dp[rest, j] = 1.0, -dT_dkappa / dT_drest
                 else:  # the gain enters as it is; the nominal gait does not move with it
-                    dp[4, j] = 1.0
+                    dp[gain, j] = 1.0
             return dp
 
         return walker, p, jacobian, walker.design_evaluations
@@ -268,7 +289,7 @@ class DesignProblem:
         self.base = self.design.base
         self.disturbances, self.indicators = tuple(disturbances), tuple(indicators)
         self._scale = length_scales(self.indicators, self.base.length_unit)
-        self.sensitivity = sensitivity_of(self.base._map)
+        self.sensitivity = sensitivity_of(self.base.step_map)
         self.jacobian_evaluations = 0
         self.step_map_evaluations = 0
         self._cache = {}
@@ -291,7 +312,7 @@ class DesignProblem:
         n_v, nxt = S.n_v, S.index["next_state"]
         residual = math.inf
         for _ in range(8):  # Newton on the fixed point with the exact Jacobian
-            raw = self.base._map.evaluate(v, 0.0, p, T, jacobian=False)
+            raw = self.base.step_map.evaluate(v, 0.0, p, T, jacobian=False)
             self.step_map_evaluations += 1
             T = raw.step_time
             r = raw.outputs[nxt] - v
@@ -452,8 +473,6 @@ def optimize_design(
     if objective == "gsn":
         problem = DesignProblem(parameters, names, disturbances, indicators, model)
     elif objective == "calibrated":
-        from .calibrated_gsn import calibrated_design_problem
-
         problem = calibrated_design_problem(parameters, names, calibration, model)
     else:
         raise DesignError(f"unknown objective {objective!r}; choose gsn or calibrated")
@@ -540,6 +559,150 @@ def _parse_values(text: str) -> dict:
     return out
 
 
+# --------------------------------------------------------------------------- the calibrated objective
+# (here, not in linsys.calibrated_gsn: the norm knows nothing of the optimizer that uses it)
+def calibrated_design_problem(
+    parameters=None,
+    names=("retraction_speed", "push_off_gain"),
+    calibration=None,
+    model: str = "simple",
+    steps: int = TRIAL_STEPS,
+):
+    """A :class:`linsys.optimize.DesignProblem` whose objective is the calibrated prediction
+    ``1000 / Gamma`` [mm] (in its ``inverse_gsn_mm`` slot) with the exact gradient, at the
+    thresholds of ``calibration`` (held fixed)."""
+    if model != "simple":
+        raise DesignError(f"the calibrated norm is calibrated for the simple walker only, not {model!r}")
+    if calibration is None:
+        raise DesignError("the calibrated objective needs a calibration (linsys.calibrated_gsn.calibrate)")
+
+    class CalibratedDesignProblem(DesignProblem):
+        objective = "calibrated"
+
+        def __init__(self):
+            super().__init__(parameters, names, model=model)
+            self.calibration = calibration
+            self.p_star = failure_probability(steps)
+            self.weights = 1.0 / np.asarray(calibration.thresholds, dtype=float)
+
+        def evaluate(self, values) -> Evaluation:
+            key = ("calibrated",) + tuple(np.round(np.asarray(values, float), 15))
+            if key in self._cache:
+                return self._cache[key]
+            v, T, y, J, H, dp, residual = self.linearization(values)
+            S = self.sensitivity
+            n_v, nxt = S.n_v, S.index["next_state"]
+            index, gamma = S.index, self.base.parameters.slope
+            L = self.base.length_unit
+            names_ = [m.indicator for m in calibration.modes]
+            w = self.weights[:, None]
+            A = J[nxt, :n_v]
+            B = J[nxt, n_v : n_v + 1] / L
+            rows = indicator_rows(y, J[:, : n_v + 1], index, gamma, names_)
+            C, D = rows[:, :n_v] * w, rows[:, n_v:] / L * w
+            derivatives = []
+            for k in range(len(self.names)):
+                dv = np.linalg.solve(np.eye(n_v) - A, J[nxt, n_v + 1 :] @ dp[:, k])
+                dJ = H[:, :, :n_v] @ dv + H[:, :, n_v:] @ dp[:, k]  # (n_y, n_z)
+                dy = J[:, :n_v] @ dv + J[:, n_v + 1 :] @ dp[:, k]
+                d_rows = []
+                for name in names_:
+                    _, grad, hess = CALIBRATED_INDICATORS[name][0](y, index, gamma)
+                    d_rows.append(grad @ dJ[:, : n_v + 1] + (hess @ dy) @ J[:, : n_v + 1])
+                d_rows = np.vstack(d_rows)
+                derivatives.append(
+                    (dJ[nxt, :n_v], dJ[nxt, n_v : n_v + 1] / L, d_rows[:, :n_v] * w, d_rows[:, n_v:] / L * w)
+                )
+            multipliers = np.linalg.eigvals(A)
+            radius = float(np.max(np.abs(multipliers)))
+            radius_gradient = self._radius_gradient(A, [d[0] for d in derivatives])
+            try:
+                result, d_gamma = calibrated_norm_gradient(A, B, C, D, derivatives, self.p_star)
+                value, gradient = result.predicted_mm, -1000.0 * d_gamma / result.value**2
+            except UnstableGait:
+                value, gradient = 0.0, np.zeros(len(self.names))
+            out = Evaluation(
+                np.asarray(values, float).copy(), value, gradient, multipliers, radius, radius_gradient, residual
+            )
+            self._cache[key] = out
+            return out
+
+    return CalibratedDesignProblem()
+
+
+@dataclass
+class CalibratedOptimum:
+    """What :func:`optimize_calibrated` found."""
+
+    parameters: dict
+    predicted_mm: float
+    calibration: dict
+    rounds: list = field(default_factory=list)  #: per round: start, optimum, prediction, thresholds
+    seconds: float = 0.0
+
+
+def optimize_calibrated(
+    start: dict | None = None,
+    bounds: dict | None = None,
+    margin: float = 0.05,
+    modes=DEFAULT_MODES,
+    rounds: int = 4,
+    tolerance: float = 0.02,
+    parameters=None,
+    max_iterations: int = 40,
+) -> CalibratedOptimum:
+    """Maximize the calibrated prediction over (retraction speed, push-off gain).
+
+    Each round calibrates the thresholds at the current design, maximizes ``1000/Gamma``
+    with them held (SLSQP with the exact gradient, :func:`linsys.optimize.optimize_design`),
+    and moves to that optimum; it stops when the thresholds change by less than
+    ``tolerance`` (relative) or after ``rounds``."""
+    t0 = time.perf_counter()
+    walker_parameters = SimpleWalkerParameters(**(parameters or {}))
+    names = ("retraction_speed", "push_off_gain")
+    x = {"retraction_speed": 0.0, "push_off_gain": 1.5, **(start or {})}
+    history, previous, optimum = [], None, None
+    for _ in range(rounds):
+        walker = design_walker(x["retraction_speed"], x["push_off_gain"], parameters)
+        calibration = calibrate(walker, fixed_point(walker), modes)
+        if previous is not None:
+            change = float(np.max(np.abs(calibration.thresholds / previous - 1)))
+            history[-1]["threshold_change"] = change
+            if change < tolerance:
+                break
+        optimum = optimize_design(
+            walker_parameters,
+            names,
+            start=x,
+            bounds=bounds,
+            margin=margin,
+            objective="calibrated",
+            calibration=calibration,
+            max_iterations=max_iterations,
+        )
+        history.append(
+            {
+                "start": dict(x),
+                "calibration": calibration.as_dict(),
+                "optimum": optimum.parameters,
+                "predicted_mm": optimum.inverse_gsn_mm,
+                "success": optimum.success,
+            }
+        )
+        previous = calibration.thresholds
+        x = dict(optimum.parameters)
+    walker = design_walker(x["retraction_speed"], x["push_off_gain"], parameters)
+    fp = fixed_point(walker)
+    calibration, result = predict(walker, fp, modes)
+    return CalibratedOptimum(
+        parameters=x,
+        predicted_mm=result.predicted_mm,
+        calibration=calibration.as_dict(),
+        rounds=history,
+        seconds=time.perf_counter() - t0,
+    )
+
+
 def main(argv=None) -> int:
     from .cli import run
 
@@ -548,8 +711,7 @@ def main(argv=None) -> int:
 
 def build_parser():
     """The command line's parser (no work done)."""
-    from .cli import Parser
-    from .commands import _finite, _whole
+    from .cli import Parser, finite, whole
 
     parser = Parser(prog="python -m linsys.optimize", description=__doc__.split("\n\n")[0])
     parser.add_argument(
@@ -567,7 +729,7 @@ def build_parser():
     parser.add_argument("--start", default="", help="start values NAME=VALUE,... (default: the walker's)")
     parser.add_argument("--bounds", default="", help="bounds NAME=LOW:HIGH,... (defaults per parameter)")
     parser.add_argument(
-        "--margin", type=_finite("margin"), default=0.05, help="stability margin on the multipliers (0.05)"
+        "--margin", type=finite("margin"), default=0.05, help="stability margin on the multipliers (0.05)"
     )
     parser.add_argument("--disturbances", default="floor_height", help="NAME[:SCALE],... (floor_height, hip_impulse)")
     parser.add_argument("--indicators", default="step_time", help="NAME[:FAILURE],... (step_time, step_length)")
@@ -576,7 +738,7 @@ def build_parser():
     )
     parser.add_argument(
         "--compare-sweep",
-        type=_whole("compare-sweep", 0, 100_000),
+        type=whole("compare-sweep", 0, 100_000),
         default=0,
         metavar="N",
         help="also sweep the first parameter over N values between its bounds (the others at "
@@ -684,7 +846,6 @@ def _main(argv=None) -> int:
 
 def _calibrated_main(parser, args) -> int:
     """``--objective calibrated``: rounds of calibration and SLSQP (linsys.calibrated_gsn)."""
-    from .calibrated_gsn import optimize_calibrated
     from .cli import dump_json
 
     if args.model != "simple" or (
@@ -768,7 +929,7 @@ def design_figure(
     ax.set_ylabel(names[1].replace("_", " "))
     ax.set_title(f"{model} walker: 1/GSN (white dashes: multipliers at {1 - optimum.margin:g})", fontsize=9)
     ax.legend(fontsize=7, loc="lower left")
-    from .figures import save_figure
+    from .plots import save_figure
 
     return save_figure(fig, path, dpi=130)
 

@@ -171,7 +171,7 @@ def figure(rows, out: Path, model: str = "simple") -> Path:
     ax.set_title(f"{model} walker: a hip spring against the prescribed trajectory", fontsize=9)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    from .figures import save_figure
+    from .plots import save_figure
 
     return save_figure(fig, Path(out) / f"passive_retraction_{model}.png", dpi=130)
 
@@ -223,8 +223,7 @@ def main(argv=None) -> int:
 
 def build_parser():
     """The command line's parser (no work done)."""
-    from .cli import Parser
-    from .commands import _finite, _positive, _whole
+    from .cli import Parser, finite, positive, whole
 
     parser = Parser(prog="python -m linsys.passive_retraction", description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", choices=("simple", "realistic"), default="simple", help="walker (simple)")
@@ -236,18 +235,18 @@ def build_parser():
         "(0.05:0.5:0.05), realistic: N m/rad (8:16:1)",
     )
     parser.add_argument(
-        "--damping", type=_finite("damping"), default=1.0, help="realistic: the hip spring's damping [N m s/rad] (1.0)"
+        "--damping", type=finite("damping"), default=1.0, help="realistic: the hip spring's damping [N m s/rad] (1.0)"
     )
     parser.add_argument(
         "--steps",
-        type=_whole("steps", 3, 100_000),
+        type=whole("steps", 3, 100_000),
         default=None,
         help="rough-floor steps for the Fig. 6 fit (simple 300, realistic 100)",
     )
     parser.add_argument(
-        "--roughness-mm", type=_positive("roughness"), default=0.5, help="2 sigma of the floor differences [mm] (0.5)"
+        "--roughness-mm", type=positive("roughness"), default=0.5, help="2 sigma of the floor differences [mm] (0.5)"
     )
-    parser.add_argument("--seed", type=_whole("seed", 0), default=0, help="seed of the floor (0)")
+    parser.add_argument("--seed", type=whole("seed", 0), default=0, help="seed of the floor (0)")
     parser.add_argument("--out", type=Path, default=Path("figures"), help="folder for the figure (figures/)")
     parser.add_argument("--no-figures", action="store_true")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")

@@ -71,18 +71,41 @@ close.
 
 from __future__ import annotations
 
+import argparse
 import math
+import os
+import sys
 from dataclasses import dataclass
 from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 
 from symbolic.fixed_point import FixedPointNotFound, fixed_point
 from symbolic.floor import check_floor_kind, floor_heights, floor_normals  # noqa: F401  (floor_normals: API)
 from symbolic.models import NO_GAIT, build_walker
+from symbolic.realistic_walker import RealisticSetup
 from symbolic.roots import bracket_root
+from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
 from symbolic.walker import FallKind
 
+from .cli import (
+    BadInput,
+    Parser,
+    add_execution_options,
+    add_push_off_options,
+    add_time_step_option,
+    bad_input,
+    check_out_folder,
+    dump_json,
+    join_negative_values,
+    make_runner,
+    parse_speeds,
+    positive,
+    run,
+    step_length,
+    whole,
+)
 from .gait_sensitivity import UnstableGait, inverse_gsn_mm
 from .step_to_step import step_to_step_system
 
@@ -111,17 +134,9 @@ def check_criterion(criterion: str) -> str:
 def walk(walker, start, heights):
     """Walk over the floor ``heights`` [model length units]: (steps completed, the Fall or None).
 
-    A walker with its own ``walk`` (one that carries more state from step to step than
-    its step-to-step coordinates, such as the seven-link walker) walks itself."""
-    if hasattr(walker, "walk"):
-        return walker.walk(start, heights)
-    v = start
-    for k, h in enumerate(heights):
-        step = walker.step(v, h)
-        if step.fell:
-            return k, step
-        v = step.next_state
-    return len(heights), None
+    Every walker walks itself (:meth:`symbolic.walker.Walker.walk`): the seven-link walker
+    carries more state from step to step than its step-to-step coordinates."""
+    return walker.walk(start, heights)
 
 
 def walk_on(walker, start, heights):
@@ -623,10 +638,238 @@ def rejection_sweep(
     return report
 
 
-def main(argv=None) -> int:
-    from .commands import rejection_command
+# --------------------------------------------------------------------------- the command line
+DEFAULT_REJECTION_SPEEDS = {"simple": "-0.8:0.12:0.04", "realistic": "-1.3:0.3:0.1"}
+#: trials per size by default: a realistic step costs about 1000 times a simple one
+DEFAULT_TRIALS = {"simple": 200, "realistic": 50}
+#: steps per trial, the paper's 80 for every model (fewer on request, and reported as fewer)
+PAPER_STEPS = 80
+DEFAULT_STEPS = {"simple": PAPER_STEPS, "realistic": PAPER_STEPS}
 
-    return rejection_command(argv)
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser (no work done)."""
+    p = Parser(
+        prog="python -m linsys.rejection",
+        description="Actual disturbance rejection on random floors against 1/GSN (Fig. 19 left): the largest "
+        "floor disturbance (2 sigma) at which the walker completes 97.5 % of its steps, in one of "
+        "four readings (--criterion).",
+    )
+    p.add_argument("--model", choices=("simple", "realistic"), default="simple", help="walker model (default: simple)")
+    p.add_argument(
+        "--speeds",
+        type=parse_speeds,
+        default=None,
+        help="normalized retraction speeds (default "
+        + ", ".join(f"{m} {s}" for m, s in DEFAULT_REJECTION_SPEEDS.items())
+        + ")",
+    )
+    p.add_argument(
+        "--trials",
+        type=whole("trials"),
+        default=None,
+        help="trials per size (" + ", ".join(f"{m} {n}" for m, n in DEFAULT_TRIALS.items()) + ")",
+    )
+    p.add_argument(
+        "--steps",
+        type=whole("steps"),
+        default=None,
+        help=f"steps per trial (the paper's {PAPER_STEPS} for every model)",
+    )
+    p.add_argument("--seed", type=whole("seed", 0), default=0, help="seed of the floor sequences (0)")
+    p.add_argument(
+        "--tolerance-mm",
+        type=positive("tolerance"),
+        default=0.01,
+        help="bisection resolution of the disturbance size [mm] (0.01)",
+    )
+    p.add_argument(
+        "--bootstrap",
+        type=whole("bootstrap"),
+        default=1000,
+        help="bootstrap resamples for the confidence interval (1000)",
+    )
+    p.add_argument(
+        "--floor",
+        choices=("differences", "levels"),
+        default="differences",
+        help="Gaussian per-step height differences (default) or Gaussian floor levels",
+    )
+    p.add_argument(
+        "--criterion",
+        choices=tuple(CRITERIA),
+        default=DEFAULT_CRITERION,
+        help="reading of 'finish 97.5 %% of the steps': mean-fraction (the mean over trials of the "
+        "fraction of steps completed before the first fall is at least 0.975), per-step (at most "
+        "2.5 %% of all steps end in a fall, the walker restarting on its limit cycle after each), "
+        "median-trial (the median trial completes ceil(0.975 steps) steps), all-trials (97.5 %% "
+        f"of the trials complete every step); default {DEFAULT_CRITERION}",
+    )
+    p.add_argument(
+        "--compare-criteria",
+        action="store_true",
+        help="also estimate every other criterion from the same trials, with R^2 and actual/(1/GSN) per criterion",
+    )
+    p.add_argument("--step-length", type=step_length, default=0.54, help="nominal step length [leg lengths]")
+    p.add_argument("--froude", type=positive("Froude number"), default=0.16, help="nominal Froude number")
+    p.add_argument("--leg-length", type=positive("leg length"), default=1.0, help="leg length [m] (1.0)")
+    add_time_step_option(p)
+    add_push_off_options(p)
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("rejection"),
+        help="folder for finished results (reused by reruns) and the figure (rejection/)",
+    )
+    p.add_argument("--no-figures", action="store_true", help="do not write the figure")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    add_execution_options(p, "default: a local cluster with one worker per CPU")
+    return p
+
+
+#: the largest working set one speed's estimate may take: its floors (trials x steps normals)
+#: and its bootstrap picks (bootstrap x trials indices), 8 bytes each
+MEMORY_LIMIT_BYTES = 2**30
+
+
+def _check_rejection_size(trials, steps, bootstrap):
+    need = 8 * (trials * steps + bootstrap * trials)
+    if need > MEMORY_LIMIT_BYTES:
+        raise BadInput(
+            f"--trials {trials} with --steps {steps} and --bootstrap {bootstrap} need about "
+            f"{need / 2**30:.3g} GiB per speed; the limit is {MEMORY_LIMIT_BYTES / 2**30:g} GiB "
+            "(8 bytes x (trials x steps + bootstrap x trials))"
+        )
+
+
+def run_rejection(args) -> dict:
+    from .execution import ResultStore
+
+    speeds = args.speeds if args.speeds is not None else parse_speeds(DEFAULT_REJECTION_SPEEDS[args.model])
+    trials = args.trials if args.trials is not None else DEFAULT_TRIALS[args.model]
+    steps = args.steps if args.steps is not None else DEFAULT_STEPS[args.model]
+    _check_rejection_size(trials, steps, args.bootstrap)
+    check_out_folder(args.out)
+    try:
+        if args.model == "realistic":
+            parameters = {"step_length": args.step_length, "froude": args.froude, "dt": args.dt}
+        else:
+            parameters = {"step_length": args.step_length, "froude": args.froude, "leg_length": args.leg_length}
+        # only when asked, so that finished results of the constant push-off keep their keys
+        if args.push_off_gain:
+            parameters["push_off_gain"] = args.push_off_gain
+        if args.push_off_maximum is not None:
+            parameters["push_off_maximum"] = args.push_off_maximum
+        if args.model == "realistic":
+            RealisticSetup(**parameters)
+        else:
+            SimpleWalker(SimpleWalkerParameters(**parameters))
+    except ValueError as exc:
+        raise bad_input(exc) from None
+    store = ResultStore(args.out / "tasks")
+    auto = min(os.cpu_count() or 1, len(speeds)) if len(speeds) > 1 else None
+    with make_runner(args, progress=not args.json, auto_workers=auto) as runner:
+        report = rejection_sweep(
+            args.model,
+            parameters,
+            speeds,
+            steps=steps,
+            trials=trials,
+            seed=args.seed,
+            tolerance_mm=args.tolerance_mm,
+            bootstrap=args.bootstrap,
+            floor=args.floor,
+            criterion=args.criterion,
+            compare_criteria=args.compare_criteria,
+            runner=runner,
+            store=store,
+        )
+    if not args.no_figures:
+        from .plots import rejection_figure
+
+        rejection_figure(report, args.out / f"fig19_rejection_{args.model}.png")
+    return report
+
+
+def _falls(falls):
+    return (
+        f"{falls.get('backward', 0)}/{falls.get('forward', 0)}/{falls.get('off_section', 0)}/"
+        f"{falls.get('numerical', 0)}"
+    )
+
+
+def _print_rejection(report, out=None):
+    out = sys.stdout if out is None else out
+    fewer = f" (fewer than the paper's {PAPER_STEPS})" if report["steps"] < PAPER_STEPS else ""
+    print(
+        f"model: {report['model']}, {report['trials']} trials of {report['steps']} steps{fewer}, "
+        f"seed {report['seed']}, Gaussian floor {report['floor']}, criterion {report['criterion']}",
+        file=out,
+    )
+    print(
+        f"{'speed':>8} {'1/GSN [mm]':>11} {'actual [mm]':>12} {'95 % CI [mm]':>18}  "
+        "falls at / past the estimate (backward/forward/off-section/numerical failures)",
+        file=out,
+    )
+    for row in report["sweep"]:
+        if not row["stable"]:
+            print(f"{row['retraction_speed']:+8.3f} {'unstable':>11}  {row.get('failure') or ''}", file=out)
+            continue
+        lo, hi = row["ci_mm"]
+        print(
+            f"{row['retraction_speed']:+8.3f} {row['inverse_gsn_mm']:11.3f} {row['actual_rejection_mm']:12.3f} "
+            f"{f'[{lo:.3f}, {hi:.3f}]':>18}  {_falls(row.get('falls_at_estimate', {}))} / "
+            f"{_falls(row.get('falls_past_estimate', {}))}",
+            file=out,
+        )
+    r2 = report["r2"]
+    print(
+        f"R^2 of actual rejection against 1/GSN: {r2:.3f} (paper: 0.92)"
+        if r2 is not None
+        else "R^2: fewer than three stable speeds",
+        file=out,
+    )
+    if report.get("criteria"):
+        print(f"\n{'criterion':>14} {'R^2':>6} {'actual/(1/GSN)':>16} {'best at':>8} {'best [mm]':>10}", file=out)
+        for name, c in report["criteria"].items():
+            if c["r2"] is None and c["best_mm"] is None:
+                print(f"{name:>14}      -", file=out)
+                continue
+            r2_text = f"{c['r2']:.3f}" if c["r2"] is not None else "-"
+            print(
+                f"{name:>14} {r2_text:>6} {c['ratio_min']:7.2f} to {c['ratio_max']:4.2f} "
+                f"{c['best_speed']:+8.2f} {c['best_mm']:10.3f}",
+                file=out,
+            )
+        print("paper: R^2 = 0.92, actual above 1/GSN", file=out)
+
+
+def main(argv=None) -> int:
+    """``python -m linsys.rejection``."""
+    return run("python -m linsys.rejection", _rejection_command, argv)
+
+
+def _rejection_command(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser().parse_args(join_negative_values(argv))
+    report = run_rejection(args)
+    if args.json:
+        keys = (
+            "retraction_speed",
+            "stable",
+            "criterion",
+            "actual_rejection_mm",
+            "ci_mm",
+            "inverse_gsn_mm",
+            "falls_at_estimate",
+            "falls_past_estimate",
+            "failure",
+        ) + (("criteria",) if report.get("criteria") else ())
+        slim = dict(report, sweep=[{k: r.get(k) for k in keys if k in r} for r in report["sweep"]])
+        dump_json(slim)
+    else:
+        _print_rejection(report)
+    return 0
 
 
 if __name__ == "__main__":

@@ -471,15 +471,14 @@ def build_parser():
     parser = Parser(prog="python -m linsys.reproduce", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("reproduction"), help="folder for everything (reproduction/)")
     parser.add_argument("--quick", action="store_true", help="coarse grids and few trials (about three minutes)")
-    from .commands import add_execution_options
+    from .cli import add_execution_options
 
     add_execution_options(parser, "default: a local cluster with one worker per CPU")
     return parser
 
 
 def _main(argv=None) -> int:
-    from .cli import check_out_folder
-    from .commands import make_runner
+    from .cli import check_out_folder, make_runner
 
     parser = build_parser()
     args = parser.parse_args(argv)

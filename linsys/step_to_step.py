@@ -83,6 +83,27 @@ PAPER_DISTURBANCES = (Disturbance(),)
 PAPER_INDICATORS = (Indicator(),)
 
 
+@dataclass(frozen=True)
+class AnalysisSpec:
+    """What to analyse on a walker, passed beside it (never attached to it): the GSN's
+    disturbances and gait indicators; their ``scale`` and ``failure`` fractions are the
+    norm's input and output weights.  The default is the paper's choice."""
+
+    disturbances: tuple = PAPER_DISTURBANCES
+    indicators: tuple = PAPER_INDICATORS
+
+    def __post_init__(self):
+        object.__setattr__(self, "disturbances", tuple(self.disturbances))
+        object.__setattr__(self, "indicators", tuple(self.indicators))
+        if not self.disturbances or not all(isinstance(d, Disturbance) for d in self.disturbances):
+            raise ValueError(f"an analysis needs Disturbances, got {self.disturbances!r}")
+        if not self.indicators or not all(isinstance(i, Indicator) for i in self.indicators):
+            raise ValueError(f"an analysis needs Indicators, got {self.indicators!r}")
+
+
+PAPER_SPEC = AnalysisSpec()
+
+
 def _parse_named(text: str, kind, what: str) -> tuple:
     """``"a,b:0.1"`` -> ``(kind("a"), kind("b", 0.1))``."""
     out = []
@@ -164,13 +185,12 @@ class StepToStepSystem:
 
 def hip_impulse_columns(walker, fixed_point) -> np.ndarray:
     """d v / d (hip velocity change [m/s]) at the start of the step, shape (n_v, 1)."""
-    columns = getattr(walker, "hip_impulse_direction", None)
-    if columns is None:
+    if "hip_impulse" not in walker.disturbance_names:
         raise ValueError(
-            f"the {getattr(walker, 'name', type(walker).__name__)} walker does not model a hip impulse; "
-            "its disturbances: floor_height"
+            f"the {walker.name} walker does not model a hip impulse; its disturbances: "
+            + ", ".join(walker.disturbance_names)
         )
-    return np.asarray(columns(fixed_point.state), dtype=float).reshape(-1, 1)
+    return np.asarray(walker.hip_impulse_direction(fixed_point.state), dtype=float).reshape(-1, 1)
 
 
 def length_scales(indicators, length_unit: float) -> np.ndarray:
@@ -206,9 +226,12 @@ def step_to_step_system(
     failure_fraction: float = FAILURE_STEP_TIME_FRACTION,
     disturbances=PAPER_DISTURBANCES,
     indicators=PAPER_INDICATORS,
+    spec: AnalysisSpec | None = None,
 ):
     """(A, B, C, D) of ``walker`` at ``fixed_point`` for the given disturbances and indicators
-    (the paper's by default: floor height in metres, step time)."""
+    (the paper's by default: floor height in metres, step time), or those of ``spec``."""
+    if spec is not None:
+        disturbances, indicators = spec.disturbances, spec.indicators
     if not failure_fraction > 0:
         raise ValueError(f"failure_fraction must be positive, got {failure_fraction!r}")
     if tuple(indicators) == PAPER_INDICATORS and failure_fraction != FAILURE_STEP_TIME_FRACTION:

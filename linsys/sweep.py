@@ -23,7 +23,7 @@ from symbolic.models import NO_GAIT
 from .floquet import FloquetAnalysis, floquet_analysis
 from .gait_sensitivity import UnstableGait, inverse_gsn_mm
 from .impulse_response import ImpulseResponse, first_step_energy_share, linear_impulse_response
-from .step_to_step import PAPER_DISTURBANCES, PAPER_INDICATORS, StepToStepSystem, step_to_step_system
+from .step_to_step import PAPER_SPEC, AnalysisSpec, StepToStepSystem, step_to_step_system
 
 
 @dataclass(frozen=True)
@@ -49,22 +49,16 @@ class GaitAnalysis:
         return self.floquet is not None and self.floquet.stable
 
 
-def analyse_gait(walker, guess=None) -> GaitAnalysis:
+def analyse_gait(walker, guess=None, spec: AnalysisSpec = PAPER_SPEC) -> GaitAnalysis:
     """Fixed point, Floquet modes, (A, B, C, D), 1/GSN and the linear impulse response.
 
-    The GSN's disturbances and indicators are the walker's ``gsn_disturbances`` and
-    ``gsn_indicators`` when it has them (set by the command-line factories), else the paper's."""
+    The GSN's disturbances and indicators are ``spec``'s (the paper's by default)."""
     try:
         fp = fixed_point(walker, guess)
     except FixedPointNotFound as exc:
         return GaitAnalysis(walker, None, None, None, None, None, exc.reason)
     floquet = floquet_analysis(walker, fp)
-    system = step_to_step_system(
-        walker,
-        fp,
-        disturbances=getattr(walker, "gsn_disturbances", PAPER_DISTURBANCES),
-        indicators=getattr(walker, "gsn_indicators", PAPER_INDICATORS),
-    )
+    system = step_to_step_system(walker, fp, spec=spec)
     try:
         inverse = inverse_gsn_mm(system)
     except UnstableGait:
@@ -91,38 +85,40 @@ class RetractionSweep:
     max_inverse_gsn_mm: float | None
 
 
-def _analyse_made(make_walker, arguments):
+def _analyse_made(make_walker, spec, arguments):
     """Module-level (so picklable for Dask): analyse ``make_walker(*arguments)``; a walker
     whose gait cannot be designed there gives an analysis without a gait and the reason."""
     try:
         walker = make_walker(*np.atleast_1d(arguments))
     except NO_GAIT as exc:
         return GaitAnalysis(None, None, None, None, None, None, getattr(exc, "reason", None) or str(exc))
-    return analyse_gait(walker)
+    return analyse_gait(walker, spec=spec)
 
 
-def _inverse_gsn_or_zero(make_walker, arguments):
-    return _analyse_made(make_walker, arguments).inverse_gsn_mm or 0.0
+def _inverse_gsn_or_zero(make_walker, spec, arguments):
+    return _analyse_made(make_walker, spec, arguments).inverse_gsn_mm or 0.0
 
 
-def _radius(make_walker, speed):
-    a = _analyse_made(make_walker, speed)
+def _radius(make_walker, spec, speed):
+    a = _analyse_made(make_walker, spec, speed)
     return a.floquet.spectral_radius if a.floquet is not None else math.inf
 
 
-def _edges(make_walker, brackets, tol, mapper):
+def _edges(make_walker, spec, brackets, tol, mapper):
     """Bisect every ``(stable speed, unstable speed)`` bracket to ``tol``, all brackets
     in step (one ``mapper`` call per round, so they run side by side)."""
     brackets = [list(b) for b in brackets]
     while any(abs(hi - lo) > tol for lo, hi in brackets):
         open_ = [k for k, (lo, hi) in enumerate(brackets) if abs(hi - lo) > tol]
         mids = [0.5 * sum(brackets[k]) for k in open_]
-        for k, mid, radius in zip(open_, mids, mapper(partial(_radius, make_walker), mids)):
+        for k, mid, radius in zip(open_, mids, mapper(partial(_radius, make_walker, spec), mids)):
             brackets[k][0 if radius < 1.0 else 1] = mid
     return [0.5 * (lo + hi) for lo, hi in brackets]
 
 
-def retraction_sweep(make_walker: Callable[[float], object], speeds, tol: float = 1e-4, mapper=map) -> RetractionSweep:
+def retraction_sweep(
+    make_walker: Callable[[float], object], speeds, tol: float = 1e-4, mapper=map, spec: AnalysisSpec = PAPER_SPEC
+) -> RetractionSweep:
     """Analyse ``make_walker(speed)`` for every speed and refine range and optimum.
 
     Parameters
@@ -137,9 +133,11 @@ def retraction_sweep(make_walker: Callable[[float], object], speeds, tol: float 
         process, the default) or :meth:`linsys.execution.Runner.map`; then
         ``make_walker`` must be picklable (a module-level function or a frozen
         dataclass with ``__call__``, not a lambda).
+    spec : AnalysisSpec
+        The GSN's disturbances and indicators (the paper's by default).
     """
     speeds = np.asarray(sorted(set(float(s) for s in speeds)))
-    gaits = tuple(mapper(partial(_analyse_made, make_walker), speeds))
+    gaits = tuple(mapper(partial(_analyse_made, make_walker, spec), speeds))
     stable = np.array([g.stable for g in gaits])
     if not stable.any():
         return RetractionSweep(speeds, gaits, None, None, None)
@@ -154,13 +152,13 @@ def retraction_sweep(make_walker: Callable[[float], object], speeds, tol: float 
     brackets = ([(speeds[i], speeds[i - 1])] if i > 0 else []) + (
         [(speeds[j], speeds[j + 1])] if j < len(speeds) - 1 else []
     )
-    refined = iter(_edges(make_walker, brackets, tol, mapper))
+    refined = iter(_edges(make_walker, spec, brackets, tol, mapper))
     lo = next(refined) if i > 0 else speeds[i]
     hi = next(refined) if j < len(speeds) - 1 else speeds[j]
     a, b = speeds[max(best - 1, i)], speeds[min(best + 1, j)]
     if b > a:
         res = minimize_scalar(
-            lambda s: -(_analyse_made(make_walker, s).inverse_gsn_mm or 0.0),
+            lambda s: -(_analyse_made(make_walker, spec, s).inverse_gsn_mm or 0.0),
             bounds=(a, b),
             method="bounded",
             options={"xatol": tol},
@@ -185,12 +183,17 @@ class ParameterStudy:
 
 
 def parameter_study(
-    make_walker: Callable[[float, float, float], object], speeds, step_lengths, step_times, mapper=map
+    make_walker: Callable[[float, float, float], object],
+    speeds,
+    step_lengths,
+    step_times,
+    mapper=map,
+    spec: AnalysisSpec = PAPER_SPEC,
 ) -> ParameterStudy:
     """1/GSN over ``speeds`` for every (step length, step time); unstable gaits give 0."""
     speeds = np.asarray(speeds, dtype=float)
     grid = [(L, T, s) for L in step_lengths for T in step_times for s in speeds]
-    results = list(mapper(partial(_inverse_gsn_or_zero, make_walker), grid))
+    results = list(mapper(partial(_inverse_gsn_or_zero, make_walker, spec), grid))
     values = np.array(results).reshape(len(step_lengths), len(step_times), len(speeds))
     optimum = speeds[np.argmax(values, axis=2)]
     return ParameterStudy(speeds, tuple(step_lengths), tuple(step_times), values, optimum)

@@ -339,7 +339,7 @@ def figure(result: dict, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .figures import save_figure
+    from .plots import save_figure
 
     rows = result["designs"]
     actual = np.array([r["actual_rejection_mm"] for r in rows])
@@ -398,7 +398,7 @@ def plane_figure(plane: dict, path: Path, marks: dict | None = None) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .figures import save_figure
+    from .plots import save_figure
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     for ax, key, label in (
@@ -459,8 +459,16 @@ def main(argv=None) -> int:
 
 def _main(argv=None) -> int:
     from .calibrated_gsn import MODES_BY_NAME, parse_modes
-    from .cli import BadInput, Parser, check_out_file, check_out_folder, dump_json, join_negative_values
-    from .commands import _positive, _whole
+    from .cli import (
+        BadInput,
+        Parser,
+        check_out_file,
+        check_out_folder,
+        dump_json,
+        join_negative_values,
+        positive,
+        whole,
+    )
     from .rejection import CRITERIA
 
     parser = Parser(prog="python -m linsys.validate_gsn", description=__doc__.split("\n\n")[0])
@@ -480,7 +488,7 @@ def _main(argv=None) -> int:
     )
     parser.add_argument(
         "--search",
-        type=_whole("search", 0, 100_000),
+        type=whole("search", 0, 100_000),
         default=0,
         metavar="N",
         help="instead: N random stable designs of the design space (the Monte Carlo search)",
@@ -491,15 +499,15 @@ def _main(argv=None) -> int:
         help=f"failure modes, comma-separated, from {', '.join(MODES_BY_NAME)} (forward,backward)",
     )
     parser.add_argument(
-        "--trials", type=_whole("trials", 1, 100_000), default=100, help="random-floor trials per design (100)"
+        "--trials", type=whole("trials", 1, 100_000), default=100, help="random-floor trials per design (100)"
     )
-    parser.add_argument("--steps", type=_whole("steps", 1, 100_000), default=80, help="steps per trial (80)")
-    parser.add_argument("--seed", type=_whole("seed", 0), default=5, help="seed of the floors (5)")
+    parser.add_argument("--steps", type=whole("steps", 1, 100_000), default=80, help="steps per trial (80)")
+    parser.add_argument("--seed", type=whole("seed", 0), default=5, help="seed of the floors (5)")
     parser.add_argument(
-        "--bootstrap", type=_whole("bootstrap", 1, 100_000), default=400, help="bootstrap resamples of the CI (400)"
+        "--bootstrap", type=whole("bootstrap", 1, 100_000), default=400, help="bootstrap resamples of the CI (400)"
     )
     parser.add_argument(
-        "--tolerance", type=_positive("tolerance"), default=0.02, help="rejection search tolerance [mm] (0.02)"
+        "--tolerance", type=positive("tolerance"), default=0.02, help="rejection search tolerance [mm] (0.02)"
     )
     parser.add_argument(
         "--criterion",
@@ -509,7 +517,7 @@ def _main(argv=None) -> int:
         f"the prediction is made for (linsys.rejection) ({DEFAULT_CRITERION})",
     )
     parser.add_argument(
-        "--workers", type=_whole("workers", 0, 1024), default=None, help="local Dask workers (in this process)"
+        "--workers", type=whole("workers", 0, 1024), default=None, help="local Dask workers (in this process)"
     )
     parser.add_argument("--out", type=Path, default=None, help="result store folder (finished designs are kept)")
     parser.add_argument("--figure", type=Path, default=None, help="figure of predicted against actual (PNG)")
@@ -540,8 +548,7 @@ def _main(argv=None) -> int:
     if args.out is not None:
         check_out_folder(args.out)
     if args.plane is not None:
-        from .calibrated_gsn import optimize_calibrated
-        from .optimize import optimize_design
+        from .optimize import optimize_calibrated, optimize_design
 
         plane = design_plane(modes=tuple(m.name for m in parse_modes(args.modes)))
         gsn = optimize_design(None, tuple(SPACE), start={"retraction_speed": 0.0, "push_off_gain": 1.5}, bounds=SPACE)

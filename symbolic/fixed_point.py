@@ -82,7 +82,7 @@ def fixed_point(walker, guess=None, tol: float | None = None, max_iterations: in
     if v.shape != (len(walker.state_names),) or not np.all(np.isfinite(v)):
         raise ValueError(f"guess must be {len(walker.state_names)} finite numbers, got {guess!r}")
     if tol is None:
-        tol = getattr(walker, "fixed_point_tolerance", 1e-10)
+        tol = walker.fixed_point_tolerance
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
         raise ValueError(f"tol must be a positive finite number, got {tol!r}")
 
@@ -97,7 +97,7 @@ def fixed_point(walker, guess=None, tol: float | None = None, max_iterations: in
         raise FixedPointNotFound(f"the walker falls ({step.kind.value}: {step.reason}) from the initial guess", v)
     # one more Newton step below tol takes an exact step map's state to rounding level; a
     # walker whose map is accurate only to about tol says so with fixed_point_polish = False
-    polish = getattr(walker, "fixed_point_polish", True)
+    polish = walker.fixed_point_polish
     polished = False
     for iteration in range(max_iterations + 1):
         norm = float(np.max(np.abs(r)))

@@ -11,11 +11,13 @@ import dataclasses
 from .fixed_point import FixedPointNotFound
 from .realistic_walker import GaitDesignFailed, RealisticSetup, designed_walker
 from .simple_walker import PassiveWalker, PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters
-from .spring_swing_walker import NoSpringDesign
+from .spring_swing_walker import NoSpringDesign, SpringSwingParameters, SpringSwingWalker
 
+#: every walker a command accepts: name -> (parameter dataclass, constructor from it)
 MODELS = {
     "simple": (SimpleWalkerParameters, SimpleWalker),
     "passive": (PassiveWalkerParameters, PassiveWalker),
+    "spring": (SpringSwingParameters, SpringSwingWalker),
     "realistic": (RealisticSetup, designed_walker),
 }
 
@@ -37,3 +39,30 @@ def build_walker(model: str, parameters: dict | None = None):
 def parameters_of(walker) -> dict:
     """The fields ``build_walker`` takes for this walker, as a plain dict (JSON-ready)."""
     return dataclasses.asdict(getattr(walker, "setup", walker.parameters))
+
+
+@dataclasses.dataclass(frozen=True)
+class WalkerAtSpeed:
+    """Picklable ``speed -> SimpleWalker`` for sweeps that run on other processes."""
+
+    base: SimpleWalkerParameters
+
+    def __call__(self, speed):
+        return SimpleWalker(self.base, retraction_speed=float(speed))
+
+
+@dataclasses.dataclass(frozen=True)
+class RealisticAtSpeed:
+    """Picklable ``speed -> realistic walker`` with the nominal gait solved at that speed."""
+
+    base: RealisticSetup
+
+    def __call__(self, speed):
+        return designed_walker(dataclasses.replace(self.base, retraction_speed=float(speed)))
+
+
+def walker_of_gait(step_length, step_time, speed):
+    """The simple walker with a given nominal step length [l], step time [sqrt(l/g)] and speed."""
+    return SimpleWalker(
+        SimpleWalkerParameters(step_length=step_length, froude=step_length / step_time), retraction_speed=float(speed)
+    )

@@ -65,7 +65,7 @@ from .seven_link import (
     shared_mechanics,
 )
 from .swing_leg import interleg_rate, spline_interleg_angle
-from .walker import Fall, FallKind, Step
+from .walker import Fall, FallKind, Step, Walker
 
 
 @dataclass(frozen=True)
@@ -358,7 +358,7 @@ class WalkingStep:
     events: tuple
 
 
-class RealisticWalker:
+class RealisticWalker(Walker):
     """The seven-link walker with its controllers, seen by the analysis chain as a step map.
 
     The Poincare section lies just before heel strike (legs relabelled, so the landing
@@ -392,6 +392,7 @@ class RealisticWalker:
     name = "realistic"
     state_names = ("theta", "phi", "thetadot", "phidot", "foot_rate", "floor_offset")
     state_units = ("rad", "rad", "rad/s", "rad/s", "rad/s", "m")
+    disturbance_names = ("floor_height", "hip_impulse")
     #: the section lies just before heel strike: a step's own impact is its first event
     section_before_impact = True
     length_unit = 1.0

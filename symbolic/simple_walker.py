@@ -32,7 +32,7 @@ from .hybrid import HybridPhase, HybridStep, NoHeelStrike
 from .multibody import GRAVITY
 from .push_off import PushOffPolicy, policy_energy
 from .swing_leg import SwingLegTrajectory, desired_interleg_angle
-from .walker import Fall, FallKind, Step
+from .walker import Fall, FallKind, Step, Walker
 
 INTEGRATION_STEPS = 120
 #: Heel strike counts only once the swing leg is this far ahead of the stance leg [rad].
@@ -356,13 +356,16 @@ class NominalGait:
     kinetic_energy: float = 0.0  #: K* just after heel strike, before push-off [M g l]
 
 
-class _PointMassWalker:
-    """Shared step evaluation and energy of both point-mass walkers."""
+class _PointMassWalker(Walker):
+    """Shared step evaluation and energy of the point-mass walkers."""
 
     state_names = ("theta", "thetadot")
+    disturbance_names = ("floor_height", "hip_impulse")
     state_units = ("rad", "rad per sqrt(l/g)")
     #: weight M g in model units (M = g = 1): energy added per unit of floor step-down
     weight = 1.0
+    #: the step map's parameters, in the order of :attr:`map_parameters`
+    map_parameter_names: tuple = ()
 
     def __getstate__(self):  # compiled code is rebuilt in the receiving process
         return {"parameters": self.parameters}
@@ -377,6 +380,27 @@ class _PointMassWalker:
 
     def energy(self, v) -> float:
         return float(start_energy(v[0], v[1], self.parameters.slope))
+
+    @property
+    def step_map(self) -> HybridStep:
+        """The compiled step map ``(v, h, p, T guess) -> outputs`` (for its derivatives,
+        :func:`symbolic.sensitivity.sensitivity_of`); ``p`` is :attr:`map_parameters`."""
+        return self._map
+
+    @property
+    def map_parameters(self) -> np.ndarray:
+        """The step map's parameters of this walker (a copy), named by :attr:`map_parameter_names`."""
+        return self._p.copy()
+
+    def map_parameter_index(self, name: str) -> int:
+        """Where the step map's parameter ``name`` sits in :attr:`map_parameters`."""
+        try:
+            return self.map_parameter_names.index(name)
+        except ValueError:
+            raise KeyError(
+                f"the {self.name} walker's step map has no parameter {name!r}; its parameters: "
+                + ", ".join(self.map_parameter_names)
+            ) from None
 
     def hip_impulse_direction(self, v) -> np.ndarray:
         """d v / d (the hip's horizontal velocity change [m/s]) at the start of a step.
@@ -429,6 +453,17 @@ class SimpleWalker(_PointMassWalker):
     """
 
     name = "simple"
+    map_parameter_names = (
+        "slope",
+        "push_off_energy",  # E0 [M g l]
+        "nominal_step_time",  # T*
+        "nominal_interleg_angle",  # phi*
+        "retraction_rate",  # the swing line's slope [rad per sqrt(l/g)]
+        "knot_time",  # the spline's knot
+        "push_off_gain",
+        "push_off_limit",
+        "nominal_kinetic_energy",  # K* [M g l]
+    )
 
     def __init__(self, parameters: SimpleWalkerParameters | None = None, **changes):
         parameters = parameters or SimpleWalkerParameters()
@@ -547,6 +582,7 @@ class PassiveWalker(_PointMassWalker):
     """Garcia's simplest walking model; it has several gaits, found by :func:`passive_gaits`."""
 
     name = "passive"
+    map_parameter_names = ("slope",)
 
     def __init__(self, parameters: PassiveWalkerParameters | None = None, **changes):
         parameters = parameters or PassiveWalkerParameters()

@@ -94,6 +94,15 @@ class SpringSwingWalker(_PointMassWalker):
     """Passive swing-leg retraction: the swing leg on a hip spring (see the module docstring)."""
 
     name = "spring"
+    map_parameter_names = (
+        "slope",
+        "push_off_energy",
+        "hip_stiffness",
+        "rest_angle",
+        "push_off_gain",
+        "push_off_limit",
+        "nominal_kinetic_energy",
+    )
     state_names = ("theta", "thetadot", "phi", "phidot")
     state_units = ("rad", "rad per sqrt(l/g)", "rad", "rad per sqrt(l/g)")
 

@@ -1,24 +1,18 @@
-"""What a walker is to the analysis chain.
+"""What a walker is to the analysis chain: the :class:`Walker` protocol, :class:`Step` and
+:class:`Fall`.
 
-Every walker (simple, passive, seven-link, the co-simulated prototype) offers the
-same small interface, so fixed points, Floquet analysis, the step-to-step system
-and the GSN never ask which walker they have:
-
-* ``state_names`` and ``nominal_state``: the step-to-step state ``v`` (the
-  independent initial conditions of a step, just after heel strike);
-* ``nominal_step_time`` [model time units];
-* ``length_unit`` [m per model length unit], to give floor heights in metres;
-* ``weight`` [model energy units per model length unit]: ``M g``, the energy a
-  unit step-down adds;
-* ``step(v, floor_height, jacobian)`` -> :class:`Step` or :class:`Fall`;
-* ``energy(v)`` and ``energy_gradient(v)``: mechanical energy of a start-of-step
-  state [model energy units], for the mode energies of Figs. 9 and 10.
+Every walker (simple, passive, spring, seven-link, the co-simulated prototype) offers the
+same small interface, so fixed points, Floquet analysis, the step-to-step system, the GSN
+and the random-floor trials never ask which walker they have.  What to analyse (which
+disturbances, which indicators, their weights) is not the walker's: it travels beside it
+(:class:`linsys.step_to_step.AnalysisSpec`).
 """
 
 from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -97,3 +91,83 @@ class Step:
 
 
 StepResult = Step | Fall
+
+
+@runtime_checkable
+class Walker(Protocol):
+    """What the analysis needs of a walker.
+
+    A walker class states it by deriving from this protocol, which also gives it the
+    defaults below; any other object with these members is a walker too
+    (``isinstance(obj, Walker)`` checks that they exist).
+
+    Attributes
+    ----------
+    name : str
+        The model's name (:data:`symbolic.models.MODELS`).
+    state_names : tuple of str
+        The step-to-step state ``v``: the independent initial conditions of a step.
+    nominal_state : ndarray
+        Where a fixed-point search starts.
+    nominal_step_time : float
+        [model time units].
+    length_unit : float
+        Metres per model length unit, to give floor heights in metres.
+    weight : float
+        ``M g`` [model energy units per model length unit]: the energy a unit step-down adds.
+    disturbance_names : tuple of str
+        The disturbances that act on it (``floor_height``; ``hip_impulse`` if it has
+        :meth:`hip_impulse_direction`).
+    indicator_names : tuple of str
+        The gait indicators its steps report (named outputs of :class:`Step`).
+    disturbance_states : tuple of str
+        States that only carry the last disturbance (Floquet analysis leaves them out).
+    section_before_impact : bool
+        Whether ``v`` is taken just before the heel strike that closes a step.
+    fixed_point_tolerance : float
+        ``max |P(v) - v|`` a fixed point needs.
+    fixed_point_polish : bool
+        Whether one more Newton step below the tolerance reaches rounding level (an exact
+        step map) or not (a map accurate to about the tolerance).
+    """
+
+    name: str
+    state_names: tuple
+    nominal_state: np.ndarray
+    nominal_step_time: float
+    length_unit: float
+    weight: float
+    disturbance_names: tuple = ("floor_height",)
+    indicator_names: tuple = ("step_time", "step_length")
+    disturbance_states: tuple = ()
+    section_before_impact: bool = False
+    fixed_point_tolerance: float = 1e-10
+    fixed_point_polish: bool = True
+
+    def step(self, v, floor_height: float = 0.0, jacobian: bool = False) -> Step | Fall:
+        """One step from ``v`` over a floor ``floor_height`` lower [model length units]."""
+        ...
+
+    def energy(self, v) -> float:
+        """Mechanical energy of a start-of-step state [model energy units]."""
+        ...
+
+    def energy_gradient(self, v) -> np.ndarray:
+        """d energy / d v, for the mode energies of Figs. 9 and 10."""
+        ...
+
+    def hip_impulse_direction(self, v) -> np.ndarray:
+        """d v / d (the hip's horizontal velocity change [m/s]) at the start of a step."""
+        raise ValueError(f"the {self.name} walker does not model a hip impulse; its disturbances: floor_height")
+
+    def walk(self, start, heights) -> tuple:
+        """Walk over the floor ``heights`` [model length units] from ``start``: (steps
+        completed, the :class:`Fall` or None).  A walker that carries more state from step
+        to step than ``v`` (the seven-link walker) walks itself."""
+        v = start
+        for k, h in enumerate(heights):
+            step = self.step(v, h)
+            if step.fell:
+                return k, step
+            v = step.next_state
+        return len(heights), None

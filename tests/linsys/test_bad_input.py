@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fmu import experiments
-from linsys import cli, commands, figures, optimize, passive_retraction, reproduce
+from linsys import cli, commands, figures, optimize, passive_retraction, rejection, reproduce
 from linsys.gsn import main as gsn_main
 from linsys.rejection import main as rejection_main
 from tests.linsys.test_execution import _Listener
@@ -75,8 +75,8 @@ def test_the_force_check_is_the_walkers_own():
 
 # --------------------------------------------------------------------------- lost work
 def test_a_gait_less_speed_is_a_row_and_the_others_stay():
-    from linsys.commands import WalkerAtSpeed
     from linsys.sweep import retraction_sweep
+    from symbolic.models import WalkerAtSpeed
     from symbolic.realistic_walker import GaitDesignFailed
     from symbolic.simple_walker import SimpleWalkerParameters
 
@@ -353,7 +353,7 @@ def test_end_to_end_exit_codes_without_a_traceback():
 # --------------------------------------------------------------------------- properties
 PARSERS = {
     "gsn": commands.gsn_parser,
-    "rejection": commands.rejection_parser,
+    "rejection": rejection.build_parser,
     "figures": figures.build_parser,
     "reproduce": reproduce.build_parser,
     "optimize": optimize.build_parser,

@@ -16,7 +16,6 @@ from linsys.calibrated_gsn import (
     DEFAULT_MODES,
     NotCalibrated,
     calibrate,
-    calibrated_design_problem,
     calibrated_norm,
     critical_floor_step,
     design_walker,
@@ -26,7 +25,7 @@ from linsys.calibrated_gsn import (
     predict,
     single_disturbance_trial,
 )
-from linsys.optimize import optimize_design
+from linsys.optimize import calibrated_design_problem, optimize_design
 from linsys.validate_gsn import parse_designs, validate
 from symbolic.fixed_point import fixed_point
 

@@ -17,29 +17,43 @@ from symbolic.sensitivity import sensitivity_of
 from symbolic.simple_walker import SimpleWalker
 
 
+def test_the_step_map_parameters_are_named():
+    walker = SimpleWalker(retraction_speed=-0.3, push_off_gain=0.5)
+    p, at = walker.map_parameters, walker.map_parameter_index
+    assert len(p) == len(walker.map_parameter_names) == 9
+    assert p[at("push_off_gain")] == 0.5 and p[at("slope")] == 0.0
+    assert p[at("nominal_step_time")] == walker.nominal_step_time
+    assert p[at("retraction_rate")] == pytest.approx(walker.trajectory.rate)
+    p[at("push_off_gain")] = 9.0  # a copy: the walker keeps its own
+    assert walker.map_parameters[at("push_off_gain")] == 0.5
+    with pytest.raises(KeyError, match="no parameter 'gain'"):
+        at("gain")
+
+
 def test_second_derivatives_of_the_step_map_match_finite_differences():
     walker = SimpleWalker(retraction_speed=-0.3, push_off_gain=0.5)
     gait = fixed_point(walker)
-    S = sensitivity_of(walker._map)
-    y, J, H, g = S(gait.state, 0.0, walker._p, gait.step_time)
+    S = sensitivity_of(walker.step_map)
+    p = walker.map_parameters
+    y, J, H, g = S(gait.state, 0.0, p, gait.step_time)
     assert abs(g) < 1e-12
     assert np.allclose(y, gait.step.values, atol=1e-12)
     assert np.allclose(J[:, :3], gait.step.jacobian, rtol=1e-5, atol=1e-5)
 
     def jacobian_at(v, p):
-        raw = walker._map.evaluate(v, 0.0, p, gait.step_time, jacobian=False)
+        raw = walker.step_map.evaluate(v, 0.0, p, gait.step_time, jacobian=False)
         return S(v, 0.0, p, raw.step_time)[1]
 
     eps = 1e-6
-    for k in (4, 6):  # the retraction line's slope and the push-off gain
-        up, down = walker._p.copy(), walker._p.copy()
+    for k in map(walker.map_parameter_index, ("retraction_rate", "push_off_gain")):
+        up, down = p.copy(), p.copy()
         up[k] += eps
         down[k] -= eps
         fd = (jacobian_at(gait.state, up) - jacobian_at(gait.state, down)) / (2 * eps)
         assert np.max(np.abs(fd - H[:, :, 2 + k])) < 1e-6 * max(1.0, np.max(np.abs(fd)))
     for k in range(2):
         e = np.eye(2)[k] * eps
-        fd = (jacobian_at(gait.state + e, walker._p) - jacobian_at(gait.state - e, walker._p)) / (2 * eps)
+        fd = (jacobian_at(gait.state + e, p) - jacobian_at(gait.state - e, p)) / (2 * eps)
         assert np.max(np.abs(fd - H[:, :, k])) < 1e-6 * np.max(np.abs(fd))
 
 

@@ -26,7 +26,7 @@ from linsys.rejection import (
     walk_on,
 )
 from symbolic import SimpleWalker, fixed_point
-from symbolic.walker import Fall, FallKind
+from symbolic.walker import Fall, FallKind, Walker
 
 SMALL = dict(steps=30, trials=16, tolerance_mm=0.05, bootstrap=200)
 
@@ -111,7 +111,7 @@ def test_exactly_at_the_target_the_criterion_holds():
     assert _crossing(sizes, np.array([[0, 0], [1, 0], [1, 1]]), 1, CRITERIA["median-trial"]) == (2.0, False)
 
 
-class _Ledge:
+class _Ledge(Walker):
     """A walker on a 1-D state that falls forward at every step-down above 1, else walks on."""
 
     length_unit = 1.0
@@ -313,7 +313,7 @@ def test_cli_realistic_model(tmp_path):
 
 
 def test_the_default_steps_are_the_papers_and_fewer_are_reported_as_fewer(tmp_path):
-    from linsys.commands import DEFAULT_STEPS
+    from linsys.rejection import DEFAULT_STEPS
 
     assert DEFAULT_STEPS == {"simple": 80, "realistic": 80}
     done = run_cli(
@@ -375,9 +375,9 @@ def test_numerical_failures_are_counted_apart_from_falls():
     import numpy as np
 
     from linsys.rejection import evaluate_level
-    from symbolic.walker import Fall, FallKind, Step
+    from symbolic.walker import Fall, FallKind, Step, Walker
 
-    class Failing:
+    class Failing(Walker):
         length_unit = 1.0
 
         def step(self, v, h):

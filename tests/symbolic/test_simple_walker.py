@@ -151,10 +151,10 @@ def test_large_step_down_uses_the_robust_event_search():
     """A disturbance far from nominal still gives the first heel strike, not a later root."""
     walker = SimpleWalker(retraction_speed=-0.3)
     v = walker.nominal_state
-    fast = walker._map
+    fast = walker.step_map
     step = walker.step(v, 0.05)
     T_scan = 4 * walker.nominal_step_time
-    G, A, F = fast._scan(v, 0.05, walker._p, T_scan)
+    G, A, F = fast._scan(v, 0.05, walker.map_parameters, T_scan)
     k = np.argmax((G[:-1] > 0) & (G[1:] <= 0) & (A[1:] > 0))
     assert k * T_scan / fast.n_scan <= step.step_time <= (k + 1) * T_scan / fast.n_scan
 
@@ -192,7 +192,7 @@ def test_bad_parameters_name_the_value(field, value):
 def test_compiled_code_equals_casadi_virtual_machine():
     walker = SimpleWalker(retraction_speed=-0.3)
     fast = actuated_step_map()._fast
-    args = (walker.nominal_state + 0.001, 0.001, walker._p, walker.nominal_step_time)
+    args = (walker.nominal_state + 0.001, 0.001, walker.map_parameters, walker.nominal_step_time)
     compiled = fast(*args)
     vm = fast.function(*[np.atleast_1d(a) for a in args])
     assert compiled[0] == pytest.approx(float(vm[0]), rel=1e-13)
