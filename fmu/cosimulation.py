@@ -47,7 +47,7 @@ from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
 from symbolic.compiled import compile_library
 from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, quiet_end, shared_mechanics
-from symbolic.walker import FallKind
+from symbolic.walker import Fall, FallKind, Walker
 
 
 def coupling_law() -> ca.Function:
@@ -65,16 +65,20 @@ def coupling_law() -> ca.Function:
 @dataclass(frozen=True)
 class CoSimulationResult:
     """Heel strikes [s] and the step times between them, the interleg angle at each heel strike
-    after the first [rad, magnitude]; ``fall`` is a reason or None, ``fall_kind`` its kind:
-    forward or backward by the hip's motion when the hip dropped below 0.3 m, NUMERICAL when
-    the mechanics could not go on (no admissible contact set, a non-finite state); ``time``
-    when the run ended [s]."""
+    after the first [rad, magnitude]; ``fall`` the walkers' own typed :class:`~symbolic.walker.Fall`
+    or None: forward or backward by the hip's motion when the hip dropped below 0.3 m,
+    NUMERICAL when the mechanics or the drives could not go on (no admissible contact set, a
+    non-finite state, an FMU error), its ``time`` into the step [s]; ``time`` when the run
+    ended [s]."""
 
     heel_strikes: np.ndarray
     interleg_angles: np.ndarray
-    fall: str | None
+    fall: Fall | None
     time: float
-    fall_kind: FallKind | None = None
+
+    @property
+    def fall_kind(self) -> FallKind | None:
+        return self.fall.kind if self.fall is not None else None
 
     @property
     def step_times(self) -> np.ndarray:
@@ -121,40 +125,53 @@ def millisecond_function(mechanics, sample: ca.Function) -> ca.Function:
 
 
 @functools.lru_cache(maxsize=None)
-def _unpacked(path: str, modified: int, size: int):
-    """The FMU at ``path`` unpacked once per process and its model description (keyed by the
-    file's modification time and size, so that a rebuilt FMU is unpacked again): a trial
-    then only loads the drives' library."""
-    from fmpy import extract, read_model_description
+def _model_description(path: str, modified: int, size: int):
+    """The model description of the FMU at ``path``, read once per process (keyed by the
+    file's modification time and size, so that a rebuilt FMU is read again)."""
+    from fmpy import read_model_description
 
-    return read_model_description(path), extract(path)
+    return read_model_description(path)
 
 
 class DriveFMU:
-    """The FMU's drives through fmpy's FMI 2.0 interface.
+    """The FMU's drives through fmpy's public FMI 2.0 interface (:class:`fmpy.fmi2.FMU2Slave`).
 
-    The per-millisecond calls (fmi2SetReal, fmi2DoStep, fmi2GetReal) go to the FMI
-    functions fmpy loaded, with value-reference and value arrays allocated once: fmpy's
-    ``setReal``/``getReal`` build both on every call, which cost more than the drives'
-    own step."""
+    The per-millisecond calls are fmpy's own wrappers of the C functions (``fmi2SetReal``,
+    ``fmi2DoStep``, ``fmi2GetReal``, which check the status), given value-reference and
+    value arrays allocated once: fmpy's ``setReal``/``getReal`` build both on every call,
+    which took 14 us a millisecond against 8 us (7.6 us calling the C functions directly).
+
+    Each instance unpacks the FMU into its own temporary folder and :meth:`close` removes it
+    (also when a use ``with DriveFMU(...) as fmu`` ends in an error)."""
 
     def __init__(self, path: Path, hardware: MetaHardware):
+        import shutil
+
+        from fmpy import extract
         from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 
         path = Path(path).resolve()
         stat = path.stat()
-        md, self._dir = _unpacked(str(path), stat.st_mtime_ns, stat.st_size)
-        self.fmu = FMU2Slave(
-            guid=md.guid, unzipDirectory=self._dir, modelIdentifier=md.coSimulation.modelIdentifier, instanceName="meta"
-        )
+        md = _model_description(str(path), stat.st_mtime_ns, stat.st_size)
+        self._dir, self._instantiated = extract(path), False
+        try:
+            self.fmu = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=self._dir,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName="meta",
+            )
+            self.fmu.instantiate()
+        except BaseException:
+            shutil.rmtree(self._dir, ignore_errors=True)
+            raise
+        self._instantiated = True
         vr = {v.name: v.valueReference for v in md.modelVariables}
         self.parameters = [(vr[n], v) for n, v in hardware.flat().items()]
         self.inputs = [vr[n] for n in INPUT_NAMES]
         self.outputs = [vr[n] for n in OUTPUT_NAMES]
         self.states = [vr[n] for n in STATE_NAMES]
-        self.fmu.instantiate()
-        functions = self.fmu._functions
-        self._set, self._get, self._do = functions["fmi2SetReal"], functions["fmi2GetReal"], functions["fmi2DoStep"]
+        self._set, self._get, self._do = self.fmu.fmi2SetReal, self.fmu.fmi2GetReal, self.fmu.fmi2DoStep
         self._component = self.fmu.component
         self._in_vr = (fmi2ValueReference * len(self.inputs))(*self.inputs)
         self._in_values = (fmi2Real * len(self.inputs))()
@@ -173,31 +190,37 @@ class DriveFMU:
         self.fmu.exitInitializationMode()
 
     @staticmethod
-    def _check(name, status):
-        if status > 1:  # fmi2Warning: anything worse is an error
-            raise RuntimeError(f"the drives' FMU: {name} returned status {status}")
+    def _failed(exc) -> RuntimeError:
+        """fmpy's exception for a status worse than fmi2Warning, as the mechanics' failures are
+        (co_simulate reports it as a NUMERICAL fall)."""
+        return RuntimeError(f"the drives' FMU: {exc}")
 
     def outputs_now(self) -> np.ndarray:
         """The twelve outputs (:data:`~hardware.dynamics.OUTPUT_NAMES`) in a buffer that the
         next call overwrites."""
-        status = self._get(self._component, self._out_vr, self._n_out, self._out_values)
-        if status > 1:
-            self._check("fmi2GetReal", status)
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            self._get(self._component, self._out_vr, self._n_out, self._out_values)
+        except FMICallException as exc:
+            raise self._failed(exc) from None
         return self._out_view
 
     def step(self, t, h, inputs):
+        from fmpy.fmi1 import FMICallException
+
         self._in_view[:] = inputs
-        status = self._set(self._component, self._in_vr, self._n_in, self._in_values)
-        if status > 1:
-            self._check("fmi2SetReal", status)
-        status = self._do(self._component, t, h, 1)
-        if status > 1:
-            self._check("fmi2DoStep", status)
+        try:
+            self._set(self._component, self._in_vr, self._n_in, self._in_values)
+            self._do(self._component, t, h, 1)
+        except FMICallException as exc:
+            raise self._failed(exc) from None
 
     def bind(self, outputs: np.ndarray, inputs: np.ndarray):
         """``(get, advance)`` on pointers taken once: ``get()`` writes the twelve outputs into
         ``outputs``, ``advance(t, h)`` sets the nine inputs from ``inputs`` and steps the drives
         from ``t`` by ``h`` (views of a caller's buffers, which must outlive the calls)."""
+        from fmpy.fmi1 import FMICallException
         from fmpy.fmi2 import fmi2Real
 
         for a, n in ((outputs, self._n_out), (inputs, self._n_in)):
@@ -206,27 +229,41 @@ class DriveFMU:
         out_ptr = ctypes.cast(outputs.ctypes.data, ctypes.POINTER(fmi2Real))
         in_ptr = ctypes.cast(inputs.ctypes.data, ctypes.POINTER(fmi2Real))
         get_real, set_real, do_step, component = self._get, self._set, self._do, self._component
-        out_vr, in_vr, n_out, n_in, check = self._out_vr, self._in_vr, self._n_out, self._n_in, self._check
+        out_vr, in_vr, n_out, n_in, failed = self._out_vr, self._in_vr, self._n_out, self._n_in, self._failed
 
         def get():
-            status = get_real(component, out_vr, n_out, out_ptr)
-            if status > 1:
-                check("fmi2GetReal", status)
+            try:
+                get_real(component, out_vr, n_out, out_ptr)
+            except FMICallException as exc:
+                raise failed(exc) from None
 
         def advance(t, h):
-            status = set_real(component, in_vr, n_in, in_ptr)
-            if status > 1:
-                check("fmi2SetReal", status)
-            status = do_step(component, t, h, 1)
-            if status > 1:
-                check("fmi2DoStep", status)
+            try:
+                set_real(component, in_vr, n_in, in_ptr)
+                do_step(component, t, h, 1)
+            except FMICallException as exc:
+                raise failed(exc) from None
 
         get.buffers = advance.buffers = (outputs, inputs)
         return get, advance
 
     def close(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
+        """End the simulation, free the instance and its library, and remove the unpacked FMU."""
+        import shutil
+
+        if self._instantiated:
+            self._instantiated = False
+            try:
+                self.fmu.terminate()
+                self.fmu.freeInstance()
+            finally:
+                shutil.rmtree(self._dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
 
 def co_simulate(
@@ -330,8 +367,12 @@ def co_simulate(
         in_compiled += perf_counter() - begin
 
     fmu = DriveFMU(Path(fmu_path), hardware)
-    fmu.start(x0, [0.0, 0.0, 0.0, *angles, *rates])
-    get_drives, advance_drives = fmu.bind(x[SAMPLE_DRIVES], sampled[SAMPLE_INPUTS])
+    try:
+        fmu.start(x0, [0.0, 0.0, 0.0, *angles, *rates])
+        get_drives, advance_drives = fmu.bind(x[SAMPLE_DRIVES], sampled[SAMPLE_INPUTS])
+    except BaseException:
+        fmu.close()
+        raise
     try:
         while len(strikes) <= steps and t < horizon:
             start_of_sample = perf_counter()
@@ -407,4 +448,49 @@ def co_simulate(
     if timings is not None:
         # the compiled millisecond ran inside the controller's part of the clock
         timings.update(fmu=in_fmu, compiled=in_compiled, mechanics=in_mechanics, controller=in_controller - in_compiled)
-    return CoSimulationResult(np.array(strikes), np.array(interleg), fall, t, kind)
+    ended_in = Fall(kind, fall, t - strikes[-1]) if fall is not None else None
+    return CoSimulationResult(np.array(strikes), np.array(interleg), ended_in, t)
+
+
+class VirtualMeta(Walker):
+    """The co-simulated prototype as a walker on random floors: the realistic ``walker``'s
+    section, start and controller gains, Meta's drives in the FMU at ``fmu_path``.
+
+    It walks (:meth:`walk`, what the random-floor trials of :mod:`linsys.rejection` use)
+    and reports falls as every walker does; it has no step map: the co-simulation does not
+    end a step on the realistic walker's Poincare section, so :meth:`step` refuses (the
+    fixed point, the Floquet modes and the GSN are the realistic walker's)."""
+
+    name = "virtual_meta"
+    section_before_impact = True
+    length_unit = 1.0
+    disturbance_states = ("floor_offset",)
+
+    def __init__(self, fmu_path, walker, hardware: MetaHardware | None = None):
+        self.fmu_path, self.walker, self.hardware = Path(fmu_path), walker, hardware or MetaHardware()
+        self.state_names = walker.state_names
+        self.weight = walker.weight
+        self.nominal_step_time = walker.nominal_step_time
+
+    @property
+    def nominal_state(self) -> np.ndarray:
+        return self.walker.nominal_state
+
+    def step(self, v, floor_height: float = 0.0, jacobian: bool = False):
+        raise NotImplementedError(
+            "the virtual Meta has no step map: the co-simulation does not stop on the section; "
+            "walk it (VirtualMeta.walk) or analyse the realistic walker"
+        )
+
+    def energy(self, v) -> float:
+        return self.walker.energy(v)
+
+    def energy_gradient(self, v) -> np.ndarray:
+        return self.walker.energy_gradient(v)
+
+    def walk(self, start, heights) -> tuple:
+        """``(steps completed, the Fall or None)`` over the floor ``heights`` [m] from the
+        realistic walker's section state ``start``."""
+        heights = np.asarray(heights, dtype=float)
+        result = co_simulate(self.fmu_path, self.walker, start, len(heights), self.hardware, floor_heights=heights)
+        return len(result.step_times), result.fall

@@ -56,7 +56,7 @@ def effective_retraction_task(arguments: dict) -> dict:
         "retraction_speed": speed,
         "stable": True,
         "steps_walked": int(len(times)),
-        "fall": result.fall,
+        "fall": result.fall.reason if result.fall else None,
         "fall_kind": result.fall_kind.value if result.fall_kind else None,
         "step_times": times.tolist(),
         "interleg_angles": angles.tolist(),
@@ -153,7 +153,7 @@ def response_task(arguments: dict) -> dict:
     row = {
         "retraction_speed": speed,
         "trial": trial,
-        "fall": result.fall,
+        "fall": result.fall.reason if result.fall else None,
         "fall_kind": result.fall_kind.value if result.fall_kind else None,
         "warmup_step_times": times[:warm].tolist(),
         "warmup_interleg_angles": angles[:warm].tolist(),

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fmu.cosimulation import co_simulate
+from fmu.cosimulation import DriveFMU, VirtualMeta, co_simulate
 from fmu.export import build_fmu
 from hardware.controller import ControllerParameters, DriveGains, SensorParameters
 from hardware.parameters import MetaHardware
@@ -185,12 +185,21 @@ def test_the_co_simulated_mechanics_stop_a_knee_at_its_flexion_limit():
 
 def test_a_co_simulated_fall_has_its_kind(setup):
     """A 3 cm step-down throws the virtual Meta forwards: a fall, not a numerical failure."""
-    from symbolic.walker import FallKind
+    from linsys.rejection import walk_on
+    from symbolic.walker import Fall, FallKind, Walker
 
     path, walker, gait = setup
     result = co_simulate(path, walker, gait.state, steps=4, floor_heights=[0.0, 0.03, 0.0, 0.0])
-    assert result.fall == "the hip dropped below 0.3 m" and result.fall_kind is FallKind.FORWARD
+    assert isinstance(result.fall, Fall) and result.fall.kind is FallKind.FORWARD is result.fall_kind
+    assert result.fall.reason == "the hip dropped below 0.3 m"
+    assert 0 < result.fall.time < 2 * walker.control.step_time
     assert len(result.step_times) < 4
+    # the prototype as a walker: the same walk, and the random-floor trials' own counting
+    meta = VirtualMeta(path, walker)
+    assert isinstance(meta, Walker)
+    done, fall = meta.walk(gait.state, [0.0, 0.03, 0.0, 0.0])
+    assert done == len(result.step_times) and fall == result.fall
+    assert walk_on(meta, gait.state, np.array([0.0, 0.03, 0.0, 0.0]))[0] == done
 
 
 #: heel strikes and interleg angles (float.hex) of ten-step walks as the master loop gave them
@@ -307,3 +316,23 @@ def test_the_compiled_loop_walks_bit_for_bit_as_the_previous_one(setup, name):
     assert result.fall is None
     assert [float(v).hex() for v in result.heel_strikes] == list(strikes)
     assert [float(v).hex() for v in result.interleg_angles] == list(angles)
+
+
+def test_a_run_leaves_no_unpacked_fmu_behind(setup, tmp_path, monkeypatch):
+    import tempfile
+
+    path, walker, gait = setup
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    result = co_simulate(path, walker, gait.state, steps=1)
+    assert result.fall is None and len(result.step_times) == 1
+    assert list(tmp_path.iterdir()) == []
+    # the folder lives as long as its master, also when the master's user fails
+    drives = DriveFMU(path, MetaHardware())
+    unpacked = list(tmp_path.iterdir())
+    assert len(unpacked) == 1 and (unpacked[0] / "modelDescription.xml").exists()
+    with pytest.raises(RuntimeError, match="a failing user"):
+        with drives:
+            drives.start(np.zeros(9), np.zeros(9))
+            raise RuntimeError("a failing user")
+    assert list(tmp_path.iterdir()) == []
+    drives.close()  # a second close does nothing
