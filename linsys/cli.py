@@ -234,23 +234,36 @@ def positive(name):
     return finite(name, positive=True)
 
 
+# A model parameter's range is its parameter dataclass's (SimpleWalkerParameters,
+# RealisticSetup, ...), the one place that states it: the command lines read numbers and show
+# the dataclass's error, as one line with exit 2 (bad_input).
+
+
 def step_length(text):
-    """An argparse type: a nominal step length [leg lengths]."""
-    value = positive("step length")(text)
-    if not value < 2:
-        raise argparse.ArgumentTypeError(f"step length must lie in (0, 2) leg lengths, got {text}")
-    return value
+    """An argparse type: a nominal step length [leg lengths], a finite number; its range is
+    the model's (simple (0, 2), realistic (0, 1.5)), checked by the model's parameters."""
+    return finite("step length")(text)
 
 
 def slope(text):
-    """An argparse type: a floor slope [rad]."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"slope must be a number in radians, got {text!r}") from None
-    if not abs(value) < 0.5:
-        raise argparse.ArgumentTypeError(f"slope must lie in (-0.5, 0.5) rad, got {text}")
-    return value
+    """An argparse type: a floor slope [rad], a finite number; its range is the model's."""
+    return finite("slope")(text)
+
+
+def model_parameter(parameters, field_name: str, label: str | None = None):
+    """An argparse type: a number for ``field_name`` of the dataclass ``parameters``, checked
+    there (its ``__post_init__``) with the other fields at their defaults."""
+    read = finite(label or field_name)
+
+    def check(text):
+        value = read(text)
+        try:
+            parameters(**{field_name: value})
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(getattr(exc, "reason", None) or str(exc)) from None
+        return value
+
+    return check
 
 
 def whole(name, minimum=1, maximum=None):
@@ -276,7 +289,7 @@ def add_time_step_option(p: argparse.ArgumentParser):
 
     p.add_argument(
         "--dt",
-        type=positive("dt"),
+        type=model_parameter(RealisticSetup, "dt"),
         default=RealisticSetup.dt,
         help=f"realistic model: integration time step [s] ({RealisticSetup.dt:g}; events are located "
         "to 1e-12 s whatever it is)",

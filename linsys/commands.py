@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from symbolic.models import RealisticAtSpeed, WalkerAtSpeed
-from symbolic.realistic_walker import NominalGait, RealisticSetup, RealisticWalkerParameters
+from symbolic.realistic_walker import GaitTarget, RealisticSetup, RealisticWalkerParameters
 from symbolic.simple_walker import PassiveWalkerParameters, SimpleWalkerParameters, passive_gaits
 
 from .cli import (  # noqa: F401  (MAX_SPEEDS, MAX_ABS_SPEED, parse_speeds: the command's limits, as before)
@@ -76,7 +76,7 @@ def gsn_parser() -> argparse.ArgumentParser:
         + ")",
     )
     p.add_argument("--step-length", type=step_length, default=0.54, help="nominal step length [leg lengths] (0.54)")
-    p.add_argument("--froude", type=positive("Froude number"), default=0.16, help="nominal Froude number (0.16)")
+    p.add_argument("--froude", type=finite("Froude number"), default=0.16, help="nominal Froude number (0.16)")
     p.add_argument(
         "--slope",
         type=slope,
@@ -85,7 +85,7 @@ def gsn_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--leg-length",
-        type=positive("leg length"),
+        type=finite("leg length"),
         default=1.0,
         help="simple and passive models: leg length [m], converts floor heights to metres (1.0); "
         "the realistic model's is Table I's 0.62 m",
@@ -218,7 +218,7 @@ def run_gsn(args) -> dict:
     tol = args.tolerance if args.tolerance is not None else DEFAULT_TOLERANCE[args.model]
     if args.model == "realistic":
         make = _realistic_factory(args)
-        gait = NominalGait(args.step_length, args.froude)
+        gait = GaitTarget(args.step_length, args.froude)
         table = RealisticWalkerParameters()
         nominal = {
             "step_time": gait.step_time(table),

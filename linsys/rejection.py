@@ -98,6 +98,7 @@ from .cli import (
     bad_input,
     check_out_folder,
     dump_json,
+    finite,
     join_negative_values,
     make_runner,
     parse_speeds,
@@ -711,8 +712,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="also estimate every other criterion from the same trials, with R^2 and actual/(1/GSN) per criterion",
     )
     p.add_argument("--step-length", type=step_length, default=0.54, help="nominal step length [leg lengths]")
-    p.add_argument("--froude", type=positive("Froude number"), default=0.16, help="nominal Froude number")
-    p.add_argument("--leg-length", type=positive("leg length"), default=1.0, help="leg length [m] (1.0)")
+    p.add_argument("--froude", type=finite("Froude number"), default=0.16, help="nominal Froude number")
+    p.add_argument("--leg-length", type=finite("leg length"), default=1.0, help="leg length [m] (1.0)")
     add_time_step_option(p)
     add_push_off_options(p)
     p.add_argument(

@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .realistic_walker import (
-    NominalGait,
+    GaitTarget,
     RealisticControl,
     RealisticWalker,
     design_gait,
@@ -65,7 +65,7 @@ class ControlVariant:
     ``changes`` is a tuple of ``(RealisticControl field, value)`` pairs (a tuple, so the
     variant is hashable and picklable), e.g. ``(("extra_knot", (0.45, 0.75)),)``.  Calling it
     with a normalized retraction speed returns the walker with the nominal gait of
-    :class:`~symbolic.realistic_walker.NominalGait` (step length 0.54 l, Froude 0.16) solved
+    :class:`~symbolic.realistic_walker.GaitTarget` (step length 0.54 l, Froude 0.16) solved
     and its fixed point as the nominal state.
 
     Raises (on call) :class:`~symbolic.realistic_walker.GaitDesignFailed` where no gait exists.
@@ -98,7 +98,7 @@ class ControlVariant:
 
     def __call__(self, speed: float) -> RealisticWalker:
         walker = RealisticWalker(control=self.control(speed), dt=self.dt)
-        designed, state = design_gait(walker, NominalGait(self.step_length, self.froude))
+        designed, state = design_gait(walker, GaitTarget(self.step_length, self.froude))
         designed._nominal_state = state
         return designed
 

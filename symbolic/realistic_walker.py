@@ -844,7 +844,7 @@ def _settled_state(walker, steps: int = 25):
 
 
 @dataclass(frozen=True)
-class NominalGait:
+class GaitTarget:
     """The gait every retraction speed shares: step length and Froude number.
 
     Attributes
@@ -877,9 +877,7 @@ class GaitDesignFailed(RuntimeError):
         self.reason = reason
 
 
-def design_gait(
-    walker: RealisticWalker, gait: NominalGait = NominalGait(), tol: float = 1e-9, max_iterations: int = 12
-):
+def design_gait(walker: RealisticWalker, gait: GaitTarget = GaitTarget(), tol: float = 1e-9, max_iterations: int = 12):
     """Solve the push-off torque and the nominal interleg angle phi* for the nominal gait.
 
     Newton iteration on ``z = (v, push_off_torque, phi*)`` for ``P(v) = v``, step
@@ -992,7 +990,7 @@ class RealisticSetup:
             raise ValueError(f"retraction_speed must be a finite number, got {self.retraction_speed!r}")
         if not 0 < self.dt <= 0.01:
             raise ValueError(f"dt must lie in (0, 0.01] s, got {self.dt!r}")
-        NominalGait(self.step_length, self.froude)
+        GaitTarget(self.step_length, self.froude)
         PushOffPolicy(self.push_off_gain, self.push_off_maximum)  # checks the policy fields
 
 
@@ -1012,7 +1010,7 @@ def designed_walker(setup: RealisticSetup = RealisticSetup()) -> RealisticWalker
             hip_spring_rest=control.interleg_angle,
         )
     walker = RealisticWalker(control=control, dt=setup.dt)
-    designed, state = design_gait(walker, NominalGait(setup.step_length, setup.froude))
+    designed, state = design_gait(walker, GaitTarget(setup.step_length, setup.froude))
     if setup.push_off_gain or setup.push_off_maximum is not None:
         c = designed.control
         if setup.push_off_maximum is not None and setup.push_off_maximum < c.push_off_torque * c.push_off_range:

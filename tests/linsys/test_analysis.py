@@ -103,11 +103,18 @@ def test_floquet_modes(sweep):
 
 
 def test_impact_sensitivity_tracks_the_multiplier(sweep):
-    """Fig. 10: a multiplier of 0 goes with dE_impact/dE_eig = -1 (section III-C)."""
-    for gait in sweep.gaits:
-        for mode in gait.floquet.modes:
-            if mode.impact_sensitivity is not None and mode.name == "speed" and gait.stable:
-                assert mode.multiplier.real == pytest.approx(1 + mode.impact_sensitivity, abs=0.25)
+    """Fig. 10: a multiplier of 0 goes with dE_impact/dE_eig = -1 (section III-C): for a speed
+    mode, whose energy is all the impact changes, lambda = 1 + dE_impact/dE_eig."""
+    checked = set()
+    for speed, gait in zip(sweep.speeds, sweep.gaits):
+        for mode in gait.floquet.modes if gait.stable else ():
+            if mode.name == "speed":
+                assert mode.impact_sensitivity is not None
+                assert mode.multiplier.real == pytest.approx(1 + mode.impact_sensitivity, abs=1e-5)
+                checked.add(float(speed))
+    # every stable gait has its speed mode checked: 19 speeds from -0.80 to 0.10
+    stable = {float(s) for s, g in zip(sweep.speeds, sweep.gaits) if g.stable}
+    assert checked == stable and len(stable) == 19
 
 
 def run_cli(*args):

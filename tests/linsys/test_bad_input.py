@@ -20,6 +20,8 @@ from fmu import experiments
 from linsys import cli, commands, figures, optimize, passive_retraction, rejection, reproduce
 from linsys.gsn import main as gsn_main
 from linsys.rejection import main as rejection_main
+from symbolic.realistic_walker import RealisticSetup
+from symbolic.simple_walker import PassiveWalkerParameters, SimpleWalkerParameters
 from tests.linsys.test_execution import _Listener
 
 MAINS = {
@@ -604,3 +606,37 @@ def test_any_command_line_with_an_unwritable_out_is_refused_in_one_line(name, da
     code, _, err = call(MAINS[name], [*cli.join_negative_values(argv), "--out", str(a_file)])
     lines = [ln for ln in err.splitlines() if not ln.startswith("warning:")]
     assert code == 2 and len(lines) == 1 and ": error: " in lines[0], (argv, err)
+
+
+# --------------------------------------------------------------------------- one source of ranges
+def _dataclass_error(make) -> str:
+    with pytest.raises(ValueError) as refused_:
+        make()
+    return str(refused_.value)
+
+
+@pytest.mark.parametrize(
+    "name, argv, make",
+    [
+        ("gsn", ["--step-length", "2.5"], lambda: SimpleWalkerParameters(step_length=2.5)),
+        ("gsn", ["--model", "realistic", "--step-length", "1.7"], lambda: RealisticSetup(step_length=1.7)),
+        ("rejection", ["--model", "realistic", "--step-length", "1.6"], lambda: RealisticSetup(step_length=1.6)),
+        ("rejection", ["--step-length", "2"], lambda: SimpleWalkerParameters(step_length=2.0)),
+        ("gsn", ["--slope", "0.7"], lambda: SimpleWalkerParameters(slope=0.7)),
+        ("gsn", ["--model", "passive", "--slope", "0.7"], lambda: PassiveWalkerParameters(slope=0.7)),
+        ("gsn", ["--froude", "-1"], lambda: SimpleWalkerParameters(froude=-1.0)),
+        ("gsn", ["--model", "realistic", "--froude", "0"], lambda: RealisticSetup(froude=0.0)),
+        ("gsn", ["--leg-length", "0"], lambda: SimpleWalkerParameters(leg_length=0.0)),
+        ("gsn", ["--model", "realistic", "--dt", "0.5"], lambda: RealisticSetup(dt=0.5)),
+    ],
+)
+def test_a_range_is_the_models_and_the_command_shows_its_error(name, argv, make, tmp_path):
+    message = _dataclass_error(make)
+    line = refused(MAINS[name], [*argv, "--out", str(tmp_path), "--no-figures"])
+    assert message in line
+
+
+def test_the_step_lengths_the_models_take_differ_and_the_commands_follow_them():
+    # 1.6 leg lengths: a simple walker's step, not a realistic walker's
+    SimpleWalkerParameters(step_length=1.6)
+    assert "(0, 1.5)" in _dataclass_error(lambda: RealisticSetup(step_length=1.6))

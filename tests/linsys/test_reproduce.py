@@ -5,7 +5,16 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+from scipy.optimize import brentq, minimize_scalar
+
+from linsys.floquet import floquet_analysis
+from linsys.gait_sensitivity import inverse_gsn_mm
+from linsys.impulse_response import first_step_energy_share
+from linsys.step_to_step import step_to_step_system
+from symbolic.fixed_point import FixedPointNotFound, fixed_point
+from symbolic.simple_walker import SimpleWalker
 
 #: the rows whose agreement with the paper we claim (the others may differ, with a reason)
 CLAIMED = (
@@ -60,6 +69,71 @@ def test_every_figure_of_figs_6_to_11_and_14_to_19_is_written(quick_report):
     assert (out / "report.md").read_text().startswith("# Reproduction report")
 
 
+#: the paper's numbers (section IV, Figs. 16 and 18) that the report must quote as the paper's
+PAPER = {
+    "simple_stable_low": -0.80,
+    "simple_stable_high": 0.12,
+    "simple_optimum": -0.35,
+    "energy_share_low": 85.0,
+    "energy_share_high": 91.0,
+    "realistic_stable_low": -1.1,
+    "realistic_stable_high": 0.4,
+    "realistic_optimum": -0.5,
+}
+#: the quick simple sweep's grid (linsys.studies.simple_studies)
+QUICK_SPEEDS = np.round(np.arange(-1.0, 0.3 + 1e-9, 0.05), 10)
+
+
+def _gait(speed):
+    walker = SimpleWalker(retraction_speed=float(speed))
+    return walker, fixed_point(walker)
+
+
+def _radius_minus_one(speed):
+    walker, gait = _gait(speed)
+    return floquet_analysis(walker, gait).spectral_radius - 1.0
+
+
+def test_the_report_quotes_the_paper_and_our_differences(quick_report):
+    _, report = quick_report
+    rows = {r["key"]: r for r in report["rows"]}
+    for key, paper in PAPER.items():
+        assert rows[key]["paper"] == paper, key
+    for r in report["rows"]:
+        if isinstance(r["ours"], float) and isinstance(r["paper"], float):
+            assert r["difference"] == pytest.approx(r["ours"] - r["paper"], abs=1e-12), r
+
+
+def test_the_simple_walkers_numbers_agree_with_an_independent_computation(quick_report):
+    """Edges by Brent's method on the spectral radius, the optimum by a bounded search on 1/GSN,
+    the energy shares gait by gait: none through the sweep that made the report."""
+    _, report = quick_report
+    rows = {r["key"]: r for r in report["rows"]}
+    low, high = brentq(_radius_minus_one, -1.0, -0.6, xtol=1e-8), brentq(_radius_minus_one, 0.0, 0.2, xtol=1e-8)
+    assert low == pytest.approx(-0.8443, abs=1e-3) and high == pytest.approx(0.1230, abs=1e-3)
+    # the sweep bisects its edges to 1e-4
+    assert rows["simple_stable_low"]["ours"] == pytest.approx(low, abs=1e-4)
+    assert rows["simple_stable_high"]["ours"] == pytest.approx(high, abs=1e-4)
+    best = minimize_scalar(
+        lambda s: -inverse_gsn_mm(step_to_step_system(*_gait(s))),
+        bounds=(-0.6, -0.1),
+        method="bounded",
+        options={"xatol": 1e-6},
+    )
+    assert rows["simple_optimum"]["ours"] == pytest.approx(best.x, abs=2e-4)
+    shares = []
+    for speed in QUICK_SPEEDS:
+        try:
+            walker, gait = _gait(speed)
+        except FixedPointNotFound:
+            continue
+        if floquet_analysis(walker, gait).stable:
+            shares.append(100 * first_step_energy_share(walker, gait))
+    assert len(shares) == sum(low < s < high for s in QUICK_SPEEDS)
+    assert rows["energy_share_low"]["ours"] == pytest.approx(min(shares), rel=1e-9)
+    assert rows["energy_share_high"]["ours"] == pytest.approx(max(shares), rel=1e-9)
+
+
 def test_each_number_is_within_its_tolerance_or_says_why(quick_report):
     _, report = quick_report
     rows = {r["key"]: r for r in report["rows"]}
@@ -74,12 +148,22 @@ def test_each_number_is_within_its_tolerance_or_says_why(quick_report):
     ):
         assert key in rows, key
     for r in report["rows"]:
-        if r["within"] is True and r["tolerance"] is not None:
-            assert abs(r["ours"] - r["paper"]) <= r["tolerance"], r
         if r["within"] is not True:
             assert r["explanation"], r
     for key in CLAIMED:
         assert rows[key]["within"] is True, rows[key]
+    # what we claim, against the paper's own numbers and the tolerances stated here, not the report's
+    for key, tolerance in {
+        "simple_stable_low": 0.05,
+        "simple_stable_high": 0.02,
+        "simple_optimum": 0.03,
+        "energy_share_low": 1.5,
+        "energy_share_high": 1.5,
+        "realistic_stable_high": 0.1,
+        "realistic_optimum": 0.1,
+    }.items():
+        assert abs(rows[key]["ours"] - PAPER[key]) <= tolerance, rows[key]
+        assert rows[key]["tolerance"] == tolerance, rows[key]
     assert report["quick"] and report["seconds"] > 0
 
 

@@ -8,7 +8,7 @@ from linsys.gait_sensitivity import gait_sensitivity_norm, gsn_by_sum
 from linsys.step_to_step import step_to_step_system
 from symbolic.fixed_point import fixed_point
 from symbolic.realistic_walker import (
-    NominalGait,
+    GaitTarget,
     RealisticControl,
     RealisticSetup,
     RealisticWalker,
@@ -58,7 +58,7 @@ def test_bad_states_get_clear_errors(designed):
 def test_the_designed_gait_has_the_nominal_step_length_and_froude_number(designed, gait):
     table = RealisticWalkerParameters()
     assert table.leg_length == pytest.approx(0.62)
-    assert gait.step_time == pytest.approx(NominalGait().step_time(table), abs=1e-8)
+    assert gait.step_time == pytest.approx(GaitTarget().step_time(table), abs=1e-8)
     assert gait.step_time == pytest.approx(0.54 * 0.62 / (0.16 * np.sqrt(9.81 * 0.62)), abs=1e-8)
     assert gait.step.output("step_length") == pytest.approx(0.54 * 0.62, abs=1e-8)
     assert gait.residual < 1e-9
