@@ -5,7 +5,7 @@ from symbolic.version import __version__
 from .floquet import FloquetAnalysis, FloquetMode, floquet_analysis
 from .gait_sensitivity import UnstableGait, gait_sensitivity_norm, inverse_gsn_mm
 from .impulse_response import ImpulseResponse, linear_impulse_response, nonlinear_impulse_response
-from .step_to_step import StepToStepSystem, step_to_step_system
+from .step_to_step import AnalysisSpec, StepToStepSystem, step_to_step_system
 from .sweep import GaitAnalysis, analyse_gait, parameter_study, retraction_sweep
 
 __all__ = [
@@ -18,6 +18,7 @@ __all__ = [
     "ImpulseResponse",
     "linear_impulse_response",
     "nonlinear_impulse_response",
+    "AnalysisSpec",
     "StepToStepSystem",
     "step_to_step_system",
     "GaitAnalysis",

@@ -136,4 +136,6 @@ walker = SimpleWalker(retraction_speed=-0.35)
 step = walker.step(walker.nominal_state, jacobian=True)
 print("fixed point", walker.nominal_state, "residual", np.max(np.abs(step.next_state - walker.nominal_state)))
 print("step time T* =", step.step_time, " step length =", step.output("step_length"))
+# the designed gait: L = 0.54 and T* = L / Fr = 0.54 / 0.16
+assert abs(step.step_time - 3.375) < 1e-9 and abs(step.output("step_length") - 0.54) < 1e-12
 assert np.max(np.abs(step.next_state - walker.nominal_state)) < 1e-10

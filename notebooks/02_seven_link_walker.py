@@ -126,6 +126,7 @@ axes[1].set_title("active contact set over one step", fontsize=9)
 fig.tight_layout()
 plt.show()
 assert abs(walked.step_time - walker.control.step_time) < 1e-6
+assert abs(walked.step_length - 0.54 * walker.parameters.leg_length) < 1e-6  # the designed 0.3348 m
 
 # %% [markdown]
 # ## The impact iteration at heel strike
@@ -146,6 +147,7 @@ normal = {c.name: result.impulses[c.name][c.rows.index(c.normal_row)] for c in r
 assert all(value >= -1e-9 for value in normal.values())
 energy = walker.mechanics.energy
 print(f"energy lost in the impact: {energy(q, qd) - energy(q, result.qd):.4f} J")
+assert result.released == ("toe_2",) and abs(energy(q, qd) - energy(q, result.qd) - 0.0673) < 5e-4
 
 # %% [markdown]
 # ## The walker drawn at a few instants

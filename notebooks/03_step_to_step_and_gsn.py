@@ -50,6 +50,7 @@ system = step_to_step_system(walker, gait)
 for name in "ABCD":
     print(f"{name} =", sp.latex(sp.Matrix(np.round(getattr(system, name), 5))))
 print("Floquet multipliers (eigenvalues of A):", np.linalg.eigvals(system.A))
+assert np.allclose(np.sort(np.linalg.eigvals(system.A).real), [-0.26040, 0.24798], atol=1e-5)
 
 # %% [markdown]
 # ## The python-control object and its H2 norm
@@ -59,6 +60,7 @@ ss = system.statespace
 print(ss)
 gsn = control.norm(ss, p=2)
 print(f"GSN = {gsn:.4f} per metre, 1/GSN = {1000 / gsn:.3f} mm (l = 1 m)")
+assert abs(gsn - 214.3305) < 1e-3
 assert abs(gsn - gait_sensitivity_norm(system)) < 1e-9 * gsn
 
 # %% [markdown]
@@ -123,3 +125,4 @@ ax.set_xlabel("normalized retraction speed φ̄")
 ax.set_ylabel("1/GSN [mm]")
 plt.show()
 print("best of this grid:", speeds[int(np.argmax(values))], max(values))
+assert abs(speeds[int(np.argmax(values))] + 0.35) < 1e-9 and abs(max(values) - 4.6657) < 1e-3

@@ -134,6 +134,7 @@ ax.set_xlabel("t [s]")
 ax.legend(fontsize=8)
 plt.show()
 print(f"final torque {result['ankle_1.torque'][-1]:.4f} N m against the stall torque {stall:.4f}")
+assert 0.99 * stall < result["ankle_1.torque"][-1] <= stall
 
 # %% [markdown]
 # ## The virtual prototype: a few co-simulated steps
@@ -149,6 +150,9 @@ gait = fixed_point(walker)
 result = co_simulate(fmu, walker, gait.state, steps=5)
 print("fall:", result.fall)
 print("step times [s]:", np.round(result.step_times, 3), " ideal:", round(gait.step_time, 4))
+# it walks every step, about 5 % faster than with ideal actuators
+assert result.fall is None and len(result.step_times) == 5
+assert 0.92 < np.mean(result.step_times) / gait.step_time < 0.98
 fig, ax = plt.subplots(figsize=(5.5, 3.0))
 ax.plot(result.step_times, "o-", label="virtual Meta")
 ax.axhline(gait.step_time, color="k", ls=":", label="ideal actuators")

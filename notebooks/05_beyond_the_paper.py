@@ -51,6 +51,7 @@ for g in (0.0, 1.0, 2.0):
     w = SimpleWalker(retraction_speed=-0.2, push_off_gain=g)
     step = w.step(w.nominal_state)
     print(f"gain {g}: fixed-point residual {np.max(np.abs(step.next_state - w.nominal_state)):.1e}")
+    assert np.max(np.abs(step.next_state - w.nominal_state)) < 1e-13
 
 # %% [markdown]
 # ## The optimizer: exact gradients through the step map and the H2 norm
@@ -65,6 +66,8 @@ print(
     f"optimum {one.parameters['retraction_speed']:+.5f}, 1/GSN {one.inverse_gsn_mm:.4f} mm, "
     f"{one.jacobian_evaluations} step-map Jacobians (the sweep: -0.3666)"
 )
+assert abs(one.parameters["retraction_speed"] + 0.3666) < 1e-4 and abs(one.inverse_gsn_mm - 4.6684) < 1e-4
+assert one.jacobian_evaluations <= 6
 
 # %% [markdown]
 # Then the policy and the retraction speed together, with every multiplier inside 0.7:
@@ -73,6 +76,8 @@ print(
 both = optimize_design(names=("retraction_speed", "push_off_gain"), margin=0.3)
 print(both.parameters, f"1/GSN {both.inverse_gsn_mm:.2f} mm, {both.jacobian_evaluations} Jacobians")
 print(f"{both.inverse_gsn_mm / one.inverse_gsn_mm:.1f} times the best constant push-off")
+assert abs(both.parameters["retraction_speed"] - 0.0499) < 1e-3 and abs(both.parameters["push_off_gain"] - 2.367) < 1e-2
+assert abs(both.inverse_gsn_mm - 74.78) < 0.05 and both.success
 
 problem = DesignProblem(names=("retraction_speed", "push_off_gain"))
 speeds, gains = np.linspace(-0.8, 0.4, 25), np.linspace(-0.5, 3.0, 25)
@@ -106,6 +111,11 @@ for r in rows:
         f"{r.effective_speed if r.effective_speed is None else round(r.effective_speed, 3)}, "
         f"1/GSN {r.inverse_gsn_mm}, prescribed {r.prescribed_inverse_gsn_mm}  {r.reason or ''}"
     )
+# a softer spring swings the leg forward at heel strike, a stiffer one retracts it; past about
+# 0.3 the gait is unstable, and where both exist the prescribed trajectory rejects more
+assert [round(r.swing_speed, 3) for r in rows] == [0.592, 0.296, -0.009, -0.322]
+assert rows[-1].inverse_gsn_mm is None and "spectral radius" in rows[-1].reason
+assert all(r.prescribed_inverse_gsn_mm > r.inverse_gsn_mm for r in rows[:-1])
 
 # %% [markdown]
 # ## Other disturbances and indicators
@@ -127,5 +137,12 @@ print(
     f"both {gait_sensitivity_norm(both_inputs):.2f} = "
     f"{np.hypot(gait_sensitivity_norm(floor), gait_sensitivity_norm(hip)):.2f}"
 )
+assert (
+    abs(gait_sensitivity_norm(both_inputs) - np.hypot(gait_sensitivity_norm(floor), gait_sensitivity_norm(hip))) < 1e-12
+)
+assert abs(gait_sensitivity_norm(floor) - 0.86) < 0.005 and abs(gait_sensitivity_norm(hip) - 1.03) < 0.005
 two = step_to_step_system(w, gait, indicators=(Indicator(), Indicator("step_length", 0.1)))
 print(f"1/GSN with the step length as a second indicator: {inverse_gsn_mm(two):.3f} mm")
+# a second indicator adds a channel: the norm grows, its inverse falls below the step time's alone
+assert abs(inverse_gsn_mm(two) - 3.854) < 1e-3
+assert inverse_gsn_mm(two) < inverse_gsn_mm(step_to_step_system(w, gait))  # the step time's alone: 4.666

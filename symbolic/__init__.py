@@ -10,7 +10,7 @@
 from .fixed_point import FixedPoint, FixedPointNotFound, fixed_point
 from .simple_walker import PassiveWalker, PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters
 from .version import __version__
-from .walker import Fall, FallKind, Step
+from .walker import Fall, FallKind, Step, Walker
 
 __all__ = [
     "FixedPoint",
@@ -23,5 +23,6 @@ __all__ = [
     "Fall",
     "FallKind",
     "Step",
+    "Walker",
     "__version__",
 ]
