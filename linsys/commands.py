@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from symbolic.models import RealisticAtSpeed, WalkerAtSpeed
-from symbolic.realistic_walker import GaitTarget, RealisticSetup, RealisticWalkerParameters
+from symbolic.realistic_walker import RealisticSetup
 from symbolic.simple_walker import PassiveWalkerParameters, SimpleWalkerParameters, passive_gaits
 
 from .cli import (  # noqa: F401  (MAX_SPEEDS, MAX_ABS_SPEED, parse_speeds: the command's limits, as before)
@@ -218,25 +218,14 @@ def run_gsn(args) -> dict:
     tol = args.tolerance if args.tolerance is not None else DEFAULT_TOLERANCE[args.model]
     if args.model == "realistic":
         make = _realistic_factory(args)
-        gait = GaitTarget(args.step_length, args.froude)
-        table = RealisticWalkerParameters()
-        nominal = {
-            "step_time": gait.step_time(table),
-            "step_length": gait.step_length * table.leg_length,
-            "fixed_point": None,
-        }
+        nominal = make.nominal()
         figures = {"floquet": "fig11_floquet_realistic.png", "gsn": "fig18_inverse_gsn_realistic.png"}
     else:
         try:
             make = _simple_walker_factory(args)
-            gait = make(0.0).nominal
+            nominal = make.nominal()
         except ValueError as exc:
             raise bad_input(exc) from None
-        nominal = {
-            "step_time": gait.step_time,
-            "step_length": gait.step_length,
-            "fixed_point": gait.fixed_point.tolist(),
-        }
         figures = {"floquet": "fig07_floquet_multipliers.png", "gsn": "fig16_inverse_gsn.png"}
     with make_runner(args, progress=not args.json) as runner:
         result = retraction_sweep(make, speeds, tol=tol, mapper=runner.map, spec=_analysis_spec(args))

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 
 from .fixed_point import FixedPointNotFound
-from .realistic_walker import GaitDesignFailed, RealisticSetup, designed_walker
+from .realistic_walker import GaitDesignFailed, GaitTarget, RealisticSetup, RealisticWalkerParameters, designed_walker
 from .simple_walker import PassiveWalker, PassiveWalkerParameters, SimpleWalker, SimpleWalkerParameters
 from .spring_swing_walker import NoSpringDesign, SpringSwingParameters, SpringSwingWalker
 
@@ -50,6 +50,12 @@ class WalkerAtSpeed:
     def __call__(self, speed):
         return SimpleWalker(self.base, retraction_speed=float(speed))
 
+    def nominal(self) -> dict:
+        """The gait every speed shares: ``step_time`` [sqrt(l/g)], ``step_length`` [l] and the
+        ``fixed_point``; a ``ValueError`` if no such gait exists."""
+        gait = self(0.0).nominal
+        return {"step_time": gait.step_time, "step_length": gait.step_length, "fixed_point": gait.fixed_point.tolist()}
+
 
 @dataclasses.dataclass(frozen=True)
 class RealisticAtSpeed:
@@ -59,6 +65,16 @@ class RealisticAtSpeed:
 
     def __call__(self, speed):
         return designed_walker(dataclasses.replace(self.base, retraction_speed=float(speed)))
+
+    def nominal(self) -> dict:
+        """The gait every speed shares: ``step_time`` [s] and ``step_length`` [m] of Table I's
+        walker; its ``fixed_point`` is None (each speed's gait is designed on its own)."""
+        target, table = GaitTarget(self.base.step_length, self.base.froude), RealisticWalkerParameters()
+        return {
+            "step_time": target.step_time(table),
+            "step_length": target.step_length * table.leg_length,
+            "fixed_point": None,
+        }
 
 
 def walker_of_gait(step_length, step_time, speed):

@@ -73,3 +73,19 @@ def test_a_short_rejection_is_unchanged(tmp_path):
     (row,) = json.loads(done.stdout)["sweep"]
     assert row["actual_rejection_mm"] == pytest.approx(REJECTION["actual_rejection_mm"], rel=1e-9)
     assert row["ci_mm"] == pytest.approx(REJECTION["ci_mm"], rel=1e-9)
+
+
+#: python -m linsys.gsn --model realistic --speeds=-0.6,-0.5 --tolerance 0.05 --json: per speed
+#: the totter multiplier and 1/GSN [mm] (to 1e-6: the seven-link map is a finite difference)
+REALISTIC = {-0.6: (-0.36962322280123266, 3.7240839415500866), -0.5: (-0.2639898390324891, 3.78724272045097)}
+
+
+def test_the_realistic_sweep_is_unchanged(capsys):
+    report = swingleg_json(
+        capsys, "gsn", "--model", "realistic", "--speeds=-0.6,-0.5", "--tolerance", "0.05", "--no-figures", "--json"
+    )
+    assert report["nominal"]["step_time"] == pytest.approx(0.8484673175737683, rel=1e-9)
+    for row in report["sweep"]:
+        multiplier, inverse = REALISTIC[row["retraction_speed"]]
+        assert row["floquet_multipliers"][0] == pytest.approx([multiplier, 0.0], rel=1e-6, abs=1e-9)
+        assert row["inverse_gsn_mm"] == pytest.approx(inverse, rel=1e-6)
