@@ -152,9 +152,10 @@ def test_cli_passive_reports_both_gaits():
     [
         (["--speeds", "abc"], "cannot read speeds"),
         (["--speeds", "0:-1:0.1"], "START <= STOP"),
-        (["--step-length", "2.5"], "(0, 2)"),
-        (["--froude", "0"], "positive"),
-        (["--leg-length", "-1"], "positive"),
+        # the ranges are the walker's parameters' (SimpleWalkerParameters), shown as they say them
+        (["--step-length", "2.5"], "step_length must lie in (0.0, 2.0), got 2.5"),
+        (["--froude", "0"], "froude must lie in (0.0, inf), got 0.0"),
+        (["--leg-length", "-1"], "leg_length must lie in [0.001, 1000.0], got -1.0"),
         (["--model", "seven-link"], "invalid choice"),
     ],
 )
