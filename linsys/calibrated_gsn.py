@@ -83,7 +83,7 @@ from scipy.optimize import brentq
 from scipy.stats import norm as gaussian
 
 from .gait_sensitivity import UnstableGait
-from .rejection import TARGET_FRACTION
+from .rejection import TARGET_FRACTION, walk
 
 #: steps of a random-floor trial, as in the paper's actual rejection
 TRIAL_STEPS = 80
@@ -96,7 +96,7 @@ RESOLUTION = 1e-6
 
 
 class NotCalibrated(ValueError):
-    """A walker whose failure modes are not calibrated (the realistic walker, for now)."""
+    """A failure mode whose indicator this walker's steps do not give."""
 
 
 # --------------------------------------------------------------------------- indicators
@@ -133,13 +133,26 @@ def _mid_stance_margin(y, index, gamma):
 
 #: name -> (function of the step's outputs: value, gradient and Hessian over them; unit)
 INDICATORS = {
-    "step_time": (_scalar("step_time"), "sqrt(l/g)"),
+    "step_time": (_scalar("step_time"), "model time"),
     "kinetic_energy": (_kinetic_energy, "M g l"),
     "push_off_energy": (_scalar("push_off_energy"), "M g l"),
     "mid_stance_margin": (_mid_stance_margin, "M g l"),
+    "step_length": (_scalar("step_length"), "m"),
+    "interleg_angle": (_scalar("interleg_angle"), "rad"),
 }
-#: the outputs every indicator needs from a step map
-REQUIRED_OUTPUTS = ("next_state", "step_time", "stance_rate", "impact_energy_loss", "push_off_energy")
+#: the step outputs each indicator reads
+INDICATOR_OUTPUTS = {
+    "step_time": ("step_time",),
+    "kinetic_energy": ("stance_rate", "impact_energy_loss"),
+    "push_off_energy": ("push_off_energy",),
+    "mid_stance_margin": ("next_state",),
+    "step_length": ("step_length",),
+    "interleg_angle": ("interleg_angle",),
+}
+#: indicators whose formula is the simple walker's (unit mass and leg, the state (theta,
+#: thetadot) on a slope): they need its state and its slope
+SIMPLE_WALKER_INDICATORS = ("kinetic_energy", "mid_stance_margin")
+SIMPLE_WALKER_STATE = ("theta", "thetadot")
 
 
 @dataclass(frozen=True)
@@ -195,7 +208,19 @@ CANDIDATE_MODES = DEFAULT_MODES + (
     FailureMode("backward_margin_zero", "mid_stance_margin", -1, -1, "zero"),
     FailureMode("backward_step_time", "step_time", +1, -1),
 )
-MODES_BY_NAME = {m.name: m for m in CANDIDATE_MODES}
+#: the realistic walker's failure modes: it falls forward after single floor steps of either
+#: sign (about 5 mm at every retraction speed), through the step after the disturbed one, which
+#: a step-down shortens and a step-up lengthens by some 45 ms per mm (docs/calibrated_gsn.md)
+REALISTIC_MODES = (
+    FailureMode("short_step_after_step_down", "step_time", -1, +1),
+    FailureMode("long_step_after_step_up", "step_time", +1, -1),
+)
+MODES_BY_NAME = {m.name: m for m in CANDIDATE_MODES + REALISTIC_MODES}
+
+
+def default_modes(walker) -> tuple:
+    """The failure modes the validation chose for this walker's model."""
+    return REALISTIC_MODES if walker.name == "realistic" else DEFAULT_MODES
 
 
 def parse_modes(text: str) -> tuple:
@@ -210,15 +235,23 @@ def parse_modes(text: str) -> tuple:
     return tuple(out)
 
 
-def _check_walker(walker):
-    index = getattr(getattr(walker, "_map", None), "output_index", None)
-    if index is None or any(name not in index for name in REQUIRED_OUTPUTS) or len(walker.state_names) != 2:
-        raise NotCalibrated(
-            f"the failure modes of the {getattr(walker, 'name', type(walker).__name__)} walker are "
-            "not yet calibrated: the calibrated GSN needs the simple walker's step outputs "
-            f"({', '.join(REQUIRED_OUTPUTS)})"
-        )
-    return index
+def _check_walker(walker, fixed_point, modes) -> tuple:
+    """``(index of the step's outputs, slope)`` when every mode's indicator can be read from
+    this walker's steps, else :class:`NotCalibrated` naming what is missing."""
+    index = fixed_point.step.index
+    name = getattr(walker, "name", type(walker).__name__)
+    for mode in modes:
+        missing = [o for o in INDICATOR_OUTPUTS[mode.indicator] if o not in index]
+        simple_only = mode.indicator in SIMPLE_WALKER_INDICATORS
+        if missing or (simple_only and tuple(walker.state_names) != SIMPLE_WALKER_STATE):
+            raise NotCalibrated(
+                f"failure mode {mode.name!r} cannot be read from the {name} walker's steps: its "
+                f"indicator {mode.indicator!r} needs "
+                + (f"the step outputs {', '.join(missing)}" if missing else "the simple walker's state and slope")
+                + f"; this walker's modes are {', '.join(m.name for m in default_modes(walker))}"
+            )
+    needs_slope = any(m.indicator in SIMPLE_WALKER_INDICATORS for m in modes)
+    return index, (walker.parameters.slope if needs_slope else 0.0)
 
 
 def indicator_rows(y, J, index, gamma, names) -> np.ndarray:
@@ -262,12 +295,13 @@ class ModeSystem:
         return control.ss(*self.weighted(thresholds), dt=True)
 
 
-def mode_system(walker, fixed_point, modes=DEFAULT_MODES) -> ModeSystem:
-    """:class:`ModeSystem` of ``walker`` at ``fixed_point`` (the simple walker's outputs)."""
-    index = _check_walker(walker)
+def mode_system(walker, fixed_point, modes=None) -> ModeSystem:
+    """:class:`ModeSystem` of ``walker`` at ``fixed_point`` (``modes``: default
+    :func:`default_modes`)."""
+    modes = default_modes(walker) if modes is None else tuple(modes)
+    index, gamma = _check_walker(walker, fixed_point, modes)
     step = fixed_point.step
     names = [m.indicator for m in modes]
-    gamma = walker.parameters.slope
     rows = indicator_rows(step.values, step.jacobian, index, gamma, names)
     nxt = step.jacobian[index["next_state"]]
     L = walker.length_unit
@@ -283,14 +317,12 @@ def mode_system(walker, fixed_point, modes=DEFAULT_MODES) -> ModeSystem:
 
 # --------------------------------------------------------------------------- calibration
 def single_disturbance_trial(walker, start, floor_step: float, steps: int = CALIBRATION_STEPS):
-    """One floor step ``floor_step`` [model length] from ``start``, then flat floor: the Fall or None."""
-    v = start
-    for k in range(steps):
-        result = walker.step(v, floor_step if k == 0 else 0.0)
-        if result.fell:
-            return k, result
-        v = result.next_state
-    return steps, None
+    """One floor step ``floor_step`` [model length] from ``start``, then flat floor:
+    ``(steps completed, the Fall or None)``, walked as the random-floor trials walk
+    (:func:`linsys.rejection.walk`: the seven-link walker carries its full state)."""
+    heights = np.zeros(steps)
+    heights[0] = floor_step
+    return walk(walker, start, heights)
 
 
 def critical_floor_step(
@@ -373,12 +405,14 @@ class Calibration:
 def calibrate(
     walker,
     fixed_point,
-    modes=DEFAULT_MODES,
+    modes=None,
     steps: int = CALIBRATION_STEPS,
     largest: float = LARGEST_STEP,
     resolution: float = RESOLUTION,
 ) -> Calibration:
-    """Each mode's threshold from single-disturbance trials of the nonlinear walker (module docstring)."""
+    """Each mode's threshold from single-disturbance trials of the nonlinear walker (module
+    docstring); ``modes`` default :func:`default_modes`."""
+    modes = default_modes(walker) if modes is None else tuple(modes)
     system = mode_system(walker, fixed_point, modes)
     response = system.impulse_response(steps)
     critical = {}
@@ -547,20 +581,25 @@ def calibrated_norm_gradient(A, B, C, D, derivatives, p_star) -> tuple:
 
 
 # --------------------------------------------------------------------------- one design
-def design_walker(retraction_speed: float, push_off_gain: float, parameters: dict | None = None):
-    from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
+#: the walkers a design (retraction speed, push-off gain) of the validation can be made of
+DESIGN_MODELS = ("simple", "realistic")
 
-    return SimpleWalker(
-        SimpleWalkerParameters(
-            **{**(parameters or {}), "retraction_speed": float(retraction_speed), "push_off_gain": float(push_off_gain)}
-        )
-    )
+
+def design_walker(retraction_speed: float, push_off_gain: float, parameters: dict | None = None, model="simple"):
+    """The ``model`` walker (:data:`DESIGN_MODELS`) at this retraction speed and push-off gain,
+    other fields from ``parameters`` (the realistic walker's gait designed at each speed)."""
+    from symbolic.models import build_walker
+
+    if model not in DESIGN_MODELS:
+        raise ValueError(f"unknown design model {model!r}; choose from {', '.join(DESIGN_MODELS)}")
+    fields = {**(parameters or {}), "retraction_speed": float(retraction_speed), "push_off_gain": float(push_off_gain)}
+    return build_walker(model, fields)
 
 
 def predict(
     walker,
     fixed_point,
-    modes=DEFAULT_MODES,
+    modes=None,
     calibration: Calibration | None = None,
     steps: int = TRIAL_STEPS,
     criterion: str = "mean-fraction",
@@ -728,6 +767,9 @@ __all__ = [
     "FailureMode",
     "DEFAULT_MODES",
     "CANDIDATE_MODES",
+    "REALISTIC_MODES",
+    "DESIGN_MODELS",
+    "default_modes",
     "INDICATORS",
     "Calibration",
     "CalibratedNorm",

@@ -4,8 +4,9 @@
                                   [--trials 100] [--seed 5] [--workers N] [--out DIR] [--figure PNG]
     python -m linsys.validate_gsn --search N [--json]     (the Monte Carlo search of the design space)
 
-For every design (normalized retraction speed, push-off gain) of the simple walker: its
-fixed point, the paper's 1/GSN, the calibrated prediction 1000/Gamma
+For every design (normalized retraction speed, push-off gain) of the simple walker, or of
+the realistic walker (``--model realistic``: by default the retraction speeds of Fig. 19
+right with the constant push-off): its fixed point, the paper's 1/GSN, the calibrated prediction 1000/Gamma
 (:mod:`linsys.calibrated_gsn`, thresholds calibrated on that design) and the actual
 rejection on random floors (:func:`linsys.rejection.actual_rejection`: 80 steps, the
 bootstrap confidence interval).  Prints the table, the R^2 of each norm against the actual
@@ -64,15 +65,16 @@ DEFAULT_DESIGNS = (
     (0.2, 2.0),
     (0.2, 2.6),
 )
+#: the realistic walker's validation set: the retraction speeds of Fig. 19 (right), the paper's
+#: constant push-off
+REALISTIC_DESIGNS = tuple((s, 0.0) for s in (-1.2, -1.05, -0.9, -0.75, -0.6, -0.45, -0.3, -0.15, 0.0, 0.15, 0.3))
+#: random-floor trials per design, per model (as :mod:`linsys.rejection`)
+DEFAULT_TRIALS = {"simple": 100, "realistic": 50}
 #: the design space of the search and the optimizer
 SPACE = {"retraction_speed": (-0.8, 0.3), "push_off_gain": (-1.0, 3.0)}
 #: the reading of the paper's 97.5 % that the validation is measured under by default (the
 #: calibrated prediction uses the per-step failure probability of whichever is chosen)
 DEFAULT_CRITERION = "mean-fraction"
-
-
-class NotCalibratedModel(Exception):
-    """``--model realistic``: its failure modes are not calibrated yet."""
 
 
 def parse_designs(text: str) -> tuple:
@@ -105,9 +107,10 @@ def actual_task(arguments: dict) -> dict:
     """One design's fixed point, 1/GSN and actual rejection (JSON-ready); the prediction does not
     enter, so the calibrated modes can change without walking the floors again.
 
-    ``arguments``: ``retraction_speed``, ``push_off_gain``, ``parameters`` (other walker
-    fields), ``steps``, ``trials``, ``seed``, ``tolerance_mm``, ``bootstrap`` and optionally
-    ``criterion``.  The rejection search starts from 1/GSN clipped to 1 to 15 mm.
+    ``arguments``: ``model`` (:data:`~linsys.calibrated_gsn.DESIGN_MODELS`, default simple),
+    ``retraction_speed``, ``push_off_gain``, ``parameters`` (other walker fields), ``steps``,
+    ``trials``, ``seed``, ``tolerance_mm``, ``bootstrap`` and optionally ``criterion``.  The
+    rejection search starts from 1/GSN clipped to 1 to 15 mm.
     """
     from symbolic.fixed_point import FixedPointNotFound, fixed_point
 
@@ -124,7 +127,7 @@ def actual_task(arguments: dict) -> dict:
         "actual_rejection_mm": None,
         "ci_mm": None,
     }
-    walker = design_walker(speed, gain, arguments.get("parameters"))
+    walker = design_walker(speed, gain, arguments.get("parameters"), arguments.get("model", "simple"))
     try:
         fp = fixed_point(walker)
         inverse = inverse_gsn_mm(step_to_step_system(walker, fp))
@@ -146,14 +149,20 @@ def actual_task(arguments: dict) -> dict:
 
 
 def prediction(
-    speed: float, gain: float, modes, steps: int = 80, parameters: dict | None = None, criterion: str = "mean-fraction"
+    speed: float,
+    gain: float,
+    modes,
+    steps: int = 80,
+    parameters: dict | None = None,
+    criterion: str = "mean-fraction",
+    model: str = "simple",
 ) -> dict:
     """The calibrated prediction of one design and its calibration (JSON-ready)."""
     from symbolic.fixed_point import fixed_point
 
     from .calibrated_gsn import design_walker, parse_modes, predict
 
-    walker = design_walker(speed, gain, parameters)
+    walker = design_walker(speed, gain, parameters, model)
     calibration, norm = predict(
         walker, fixed_point(walker), parse_modes(",".join(modes)), steps=steps, criterion=criterion
     )
@@ -193,11 +202,12 @@ def summary(rows) -> dict:
 
 
 def validate(
-    designs=DEFAULT_DESIGNS,
+    designs=None,
     *,
-    modes=("forward", "backward"),
+    model: str = "simple",
+    modes=None,
     steps: int = 80,
-    trials: int = 100,
+    trials: int | None = None,
     seed: int = 5,
     tolerance_mm: float = 0.02,
     bootstrap: int = 400,
@@ -207,11 +217,25 @@ def validate(
     store=None,
     workers: int | None = None,
 ) -> dict:
-    """Every design's row and the summary, as the command's JSON."""
+    """Every design's row and the summary, as the command's JSON.
+
+    ``designs`` default: :data:`DEFAULT_DESIGNS` (simple) or :data:`REALISTIC_DESIGNS`;
+    ``modes`` (names) default: the model's (:func:`linsys.calibrated_gsn.default_modes`);
+    ``trials`` default: :data:`DEFAULT_TRIALS`."""
+    from .calibrated_gsn import DEFAULT_MODES, DESIGN_MODELS, REALISTIC_MODES
     from .execution import ResultStore, Runner, task_key
 
+    if model not in DESIGN_MODELS:
+        raise ValueError(f"unknown model {model!r}; choose from {', '.join(DESIGN_MODELS)}")
+    if designs is None:
+        designs = REALISTIC_DESIGNS if model == "realistic" else DEFAULT_DESIGNS
+    if modes is None:
+        modes = tuple(m.name for m in (REALISTIC_MODES if model == "realistic" else DEFAULT_MODES))
+    if trials is None:
+        trials = DEFAULT_TRIALS[model]
     tasks = [
         {
+            "model": model,
             "retraction_speed": float(s),
             "push_off_gain": float(g),
             "parameters": parameters or {},
@@ -240,13 +264,13 @@ def validate(
         if own:
             runner.close()
     stable = [
-        r | prediction(r["retraction_speed"], r["push_off_gain"], modes, steps, parameters, criterion)
+        r | prediction(r["retraction_speed"], r["push_off_gain"], modes, steps, parameters, criterion, model)
         for r in rows
         if r["stable"]
     ]
     keys = ("retraction_speed", "push_off_gain", "inverse_gsn_mm", "predicted_mm", "actual_rejection_mm", "ci_mm")
     return {
-        "model": "simple",
+        "model": model,
         "criterion": criterion,
         "modes": list(modes),
         "steps": steps,
@@ -420,7 +444,7 @@ def plane_figure(plane: dict, path: Path, marks: dict | None = None) -> Path:
 
 def print_table(result: dict) -> None:
     print(
-        f"simple walker, {result['trials']} trials of {result['steps']} steps, seed {result['seed']}, "
+        f"{result['model']} walker, {result['trials']} trials of {result['steps']} steps, seed {result['seed']}, "
         f"criterion {result['criterion']}, modes {', '.join(result['modes'])}"
     )
     print(
@@ -468,14 +492,16 @@ def _main(argv=None) -> int:
         "--model",
         choices=("simple", "realistic"),
         default="simple",
-        help="simple (calibrated); realistic is not calibrated yet (exit 2)",
+        help="simple (default) or realistic (its designs are retraction speeds with the constant "
+        "push-off, its modes the two forward falls)",
     )
     parser.add_argument(
         "--designs",
         type=parse_designs,
         default=None,
         metavar="SPEED:GAIN,...",
-        help=f"designs to validate (default: the {len(DEFAULT_DESIGNS)}-design validation set); write "
+        help=f"designs to validate (default: the {len(DEFAULT_DESIGNS)}-design validation set of the simple "
+        f"walker, the realistic walker's {len(REALISTIC_DESIGNS)} speeds); write "
         "--designs=-0.35:0,... when the first speed is negative",
     )
     parser.add_argument(
@@ -487,11 +513,15 @@ def _main(argv=None) -> int:
     )
     parser.add_argument(
         "--modes",
-        default="forward,backward",
-        help=f"failure modes, comma-separated, from {', '.join(MODES_BY_NAME)} (forward,backward)",
+        default=None,
+        help=f"failure modes, comma-separated, from {', '.join(MODES_BY_NAME)} (the model's: simple "
+        "forward,backward; realistic short_step_after_step_down,long_step_after_step_up)",
     )
     parser.add_argument(
-        "--trials", type=_whole("trials", 1, 100_000), default=100, help="random-floor trials per design (100)"
+        "--trials",
+        type=_whole("trials", 1, 100_000),
+        default=None,
+        help="random-floor trials per design (simple 100, realistic 50)",
     )
     parser.add_argument("--steps", type=_whole("steps", 1, 100_000), default=80, help="steps per trial (80)")
     parser.add_argument("--seed", type=_whole("seed", 0), default=5, help="seed of the floors (5)")
@@ -528,11 +558,15 @@ def _main(argv=None) -> int:
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     if args.model == "realistic":
-        raise BadInput(
-            "the realistic walker's failure modes are not yet calibrated (its step map lacks the "
-            "simple walker's outputs and one calibration costs hours of seven-link steps); use "
-            "--model simple"
-        )
+        for given, option in (
+            (args.search, "--search"),
+            (args.plane, "--plane"),
+            (args.compare_modes, "--compare-modes"),
+        ):
+            if given:
+                raise BadInput(
+                    f"{option} explores the simple walker's design plane; leave it out with --model realistic"
+                )
     # every place a result goes is checked before the work
     for path, what in ((args.figure, "--figure"), (args.plane, "--plane")):
         if path is not None:
@@ -543,9 +577,9 @@ def _main(argv=None) -> int:
         from .calibrated_gsn import optimize_calibrated
         from .optimize import optimize_design
 
-        plane = design_plane(modes=tuple(m.name for m in parse_modes(args.modes)))
+        plane = design_plane(modes=tuple(m.name for m in parse_modes(args.modes or "forward,backward")))
         gsn = optimize_design(None, tuple(SPACE), start={"retraction_speed": 0.0, "push_off_gain": 1.5}, bounds=SPACE)
-        cal = optimize_calibrated(bounds=SPACE, modes=parse_modes(args.modes))
+        cal = optimize_calibrated(bounds=SPACE, modes=parse_modes(args.modes or "forward,backward"))
         plane["optima"] = {
             "1/GSN optimum": [gsn.parameters[n] for n in SPACE],
             "calibrated optimum": [cal.parameters[n] for n in SPACE],
@@ -557,10 +591,11 @@ def _main(argv=None) -> int:
             print(f"figure: {plane['figure']}")
         return 0
     try:
-        modes = tuple(m.name for m in parse_modes(args.modes))
-        designs = args.designs or (search_designs(args.search) if args.search else DEFAULT_DESIGNS)
+        modes = None if args.modes is None else tuple(m.name for m in parse_modes(args.modes))
+        designs = args.designs or (search_designs(args.search) if args.search else None)
         result = validate(
             designs,
+            model=args.model,
             modes=modes,
             steps=args.steps,
             trials=args.trials,

@@ -565,6 +565,18 @@ class RealisticWalker:
             return fall_of("the hip dropped below 0.3 m", t, qd)
         if not (ev and ev[-1][1] == "pending"):
             return fall_of(f"no heel strike within {max_time} s", t, qd)
+        if anchors[5] != landing_floor:
+            # the floor steps at the swing foot's landing: a foot that lands before it has
+            # cleared a raised floor has met the step's riser (a trip), and one that never left
+            # the old floor has not stepped; landing on the old level instead would walk on a
+            # floor the trial does not have
+            if landing_floor > anchors[5]:
+                reason = (
+                    f"the swing foot tripped on a {1000 * (landing_floor - anchors[5]):.1f} mm step-up it never cleared"
+                )
+            else:
+                reason = "the swing foot never left the floor before its heel strike (it did not reach the step-down)"
+            return fall_of(reason, t, qd)
         pending = [k for k in (HEEL["2"], TOE["2"]) if k.name in ev[-1][2]]
         rolled = m.terms(q, qd, np.zeros(3), anchors)[6]
         r = self.parameters.foot_radius

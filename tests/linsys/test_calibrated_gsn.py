@@ -14,6 +14,7 @@ from scipy.stats import norm as gaussian
 
 from linsys.calibrated_gsn import (
     DEFAULT_MODES,
+    REALISTIC_MODES,
     NotCalibrated,
     calibrate,
     calibrated_design_problem,
@@ -101,13 +102,48 @@ def test_a_walker_that_never_falls_gets_an_infinite_threshold(high_gain):
     assert critical_floor_step(walker, fp.state, +1, largest=0.005)["floor_step_m"] is None
 
 
-def test_the_realistic_walker_is_not_calibrated():
+def test_a_mode_the_walker_cannot_show_is_refused_by_name():
+    """The simple walker's energy indicators need its state and slope: on a walker with
+    other steps the mode is refused, naming the mode and the walker's own modes."""
+
     class Other:
         name = "realistic"
-        state_names = tuple("abcdefgh")
+        state_names = tuple("abcdef")
 
-    with pytest.raises(NotCalibrated):
-        mode_system(Other(), None)
+    class Gait:
+        class step:
+            index = {"next_state": slice(0, 6), "step_time": slice(6, 7), "impact_energy_loss": slice(7, 8)}
+
+    with pytest.raises(NotCalibrated, match="'backward'.*simple walker's state.*short_step_after_step_down"):
+        mode_system(Other(), Gait(), DEFAULT_MODES[1:])
+    with pytest.raises(NotCalibrated, match="'forward'.*stance_rate"):
+        mode_system(Other(), Gait(), DEFAULT_MODES[:1])
+
+
+def test_the_realistic_walker_is_calibrated_on_its_forward_falls():
+    """Without retraction the seven-link walker falls forward after a single floor step of
+    about 5.6 mm down or 5.8 mm up, in the step after the disturbed one: its step-time
+    thresholds are a third of T*, not the 20 % the paper assumes."""
+    walker = design_walker(0.0, 0.0, model="realistic")
+    fp = fixed_point(walker)
+    cal = calibrate(walker, fp)
+    assert [m.name for m in cal.modes] == [m.name for m in REALISTIC_MODES]
+    for label, sign in (("down", 1), ("up", -1)):
+        crit = cal.critical[label]
+        h = crit["floor_step_m"]
+        assert crit["fall_kind"] == "forward" and crit["fall_step"] == 1
+        assert 0.004 < sign * h < 0.008
+        # the located step is the edge: one resolution less and the walker copes
+        assert single_disturbance_trial(walker, fp.state, h - 2e-6 * sign)[1] is None
+        assert single_disturbance_trial(walker, fp.state, h)[1] is not None
+    response = mode_system(walker, fp, cal.modes).impulse_response()
+    for k, mode in enumerate(cal.modes):
+        h = cal.critical["down" if mode.disturbance > 0 else "up"]["floor_step_m"]
+        peak = np.max(mode.side * mode.disturbance * response[k])
+        assert cal.thresholds[k] == pytest.approx(abs(h) * peak, rel=1e-12)
+        assert 0.25 < cal.relative[k] < 0.4
+    _, norm = predict(walker, fp, calibration=cal, criterion="per-step")
+    assert 3.0 < norm.predicted_mm < 7.0
 
 
 def test_the_calibrated_gradient_matches_central_differences(high_gain):
@@ -168,9 +204,11 @@ def test_the_calibrated_norm_predicts_where_the_papers_fails():
 
 def test_the_command(tmp_path):
     out = subprocess.run(
-        [sys.executable, "-m", "linsys.validate_gsn", "--model", "realistic"], capture_output=True, text=True
+        [sys.executable, "-m", "linsys.validate_gsn", "--model", "realistic", "--search", "3"],
+        capture_output=True,
+        text=True,
     )
-    assert out.returncode == 2 and "not yet calibrated" in out.stderr
+    assert out.returncode == 2 and "--search explores the simple walker's design plane" in out.stderr
     out = subprocess.run(
         [
             sys.executable,

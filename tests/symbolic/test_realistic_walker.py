@@ -287,6 +287,18 @@ def test_a_fall_carries_the_kind_and_time_of_the_fall(designed, gait):
     assert q_last[1] == pytest.approx(0.3, abs=0.02) and qd_last[0] < 0
 
 
+def test_a_step_up_the_swing_foot_never_clears_is_a_trip(designed, gait):
+    """A 100 mm step-up is higher than the swing foot lifts: the foot comes down on the old
+    level, which the trial's floor does not have there, so the step is a forward fall (it once
+    counted as a flat step), while a 10 mm step-up is cleared and walked."""
+    q, qd, active, anchors, pending = designed.section_state(gait.state)
+    trip = designed.walk_step(q, qd, active, anchors, pending, floor_height=-0.1)
+    assert isinstance(trip, Fall) and trip.kind is FallKind.FORWARD and "tripped on a 100.0 mm step-up" in trip.reason
+    assert trip.time == pytest.approx(gait.step_time, abs=0.05)
+    cleared = designed.walk_step(q, qd, active, anchors, pending, floor_height=-0.01)
+    assert not isinstance(cleared, Fall) and cleared.anchors[5] == pytest.approx(-0.01, abs=1e-15)
+
+
 def test_the_nominal_gait_does_not_meet_the_knee_flexion_stop(gait):
     """The fixed point at -0.5 stored before the flexion stop existed: the same to 1e-10."""
     before = [0.3217090498262509, -0.5585447974556546, -1.0494050343883583, 0.32564197315093524, -1.08282558923066, 0.0]
