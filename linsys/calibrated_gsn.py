@@ -26,6 +26,10 @@ an energy surplus after heel strike (``kinetic_energy``, above), calibrated on
 step-downs; and **backward**, the mid-stance margin (below), calibrated on step-ups with
 the ``weaker_side`` rule (next paragraph).
 
+The realistic walker's modes (:data:`REALISTIC_MODES`) are the step time on both sides: it
+falls forward after single floor steps of either sign, in the step after the disturbed one,
+which a step-down shortens and a step-up lengthens (:func:`default_modes` picks a walker's).
+
 **Calibration** (:func:`calibrate`).  From the fixed point the nonlinear walker takes one
 floor step ``h`` and then walks ``steps`` (40) steps on flat floor.  Bisection finds the
 smallest ``|h|`` of each sign at which it falls (to ``resolution`` = 1 um).  A mode's
