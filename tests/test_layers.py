@@ -105,7 +105,7 @@ def test_every_module_sits_in_one_layer(graph):
     packages = {m for m in graph.modules if (ROOT / m.replace(".", "/") / "__init__.py").exists()}
     # a package's __init__ may gather its modules; every module proper sits in exactly one layer
     loose = sorted(m for m in graph.modules - packages if len(layer_of(m)) != 1)
-    assert loose == []
+    assert loose == [], "give each new module its layer in pyproject.toml's [tool.importlinter]"
 
 
 def test_the_contract_breaks_on_an_upward_import_or_one_across_a_layer(graph):
