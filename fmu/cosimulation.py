@@ -240,6 +240,7 @@ def co_simulate(
     max_time: float | None = None,
     floor_heights=None,
     timings: dict | None = None,
+    trace: list | None = None,
 ) -> CoSimulationResult:
     """Walk ``steps`` steps from the realistic walker's section state ``state``.
 
@@ -253,7 +254,9 @@ def co_simulate(
     steps).  ``timings``: a dict that receives the wall time [s] spent in the FMU (its three
     calls), in the compiled millisecond, in the rest of the mechanics (the test of the
     compiled ends, the milliseconds with an event) and in the rest of the controller (its
-    phase logic), for the benchmark.
+    phase logic), for the benchmark.  ``trace``: a list that receives per millisecond what the
+    controller read and commanded, ``(t, sample input, FMU inputs, heel switches (legs 1, 2),
+    knee latches (legs 1, 2))`` (copies; :func:`fmu.controller_fmu.replay` feeds it back).
 
     Every millisecond is first one compiled call (:func:`millisecond_function`): the
     controller's sample (sensors, torque law, voltages) and the mechanics' start and step
@@ -372,6 +375,9 @@ def co_simulate(
                         anchors[own] = landing
                         level_set = True
                         refresh()  # the landing floor
+            if trace is not None:
+                heels, latches = [f"heel_{k}" in names for k in "12"], [KNEE_LATCH[k] in active for k in "12"]
+                trace.append((t, x.copy(), sampled[SAMPLE_INPUTS].copy(), heels, latches))
             tick = perf_counter()
             advance_drives(t, step)
             tock = perf_counter()

@@ -36,6 +36,8 @@ import sys
 import tempfile
 import uuid
 import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -172,8 +174,8 @@ def _fmi_headers() -> Path:
     return Path(fmpy.__file__).parent / "c-code"
 
 
-def _units() -> list:
-    return sorted(set(PARAMETER_UNITS.values()) | set(STATE_UNITS) | set(INPUT_UNITS) | set(OUTPUT_UNITS) | {"s"})
+def _units(rows) -> list:
+    return sorted({r[5] for r in rows} | {"s"})
 
 
 def _describe(name: str, causality: str) -> str:
@@ -194,9 +196,45 @@ def variables(hardware: MetaHardware) -> list:
     return [(name, vr, *rest) for vr, (name, *rest) in enumerate(rows)]
 
 
-def _attributes(name, vr, causality, variability, initial):
+@dataclass(frozen=True)
+class FmuSpec:
+    """What one FMU of the project is, for the generic writer: its identifier and description,
+    its variables ``(name, value reference, causality, variability, initial, unit, start,
+    description)`` in the core's layout [parameters | inputs | outputs | states], the generated
+    C file and the CasADi Functions in it (``step``, ``output``, the core's layout), each
+    output's dependencies (as :func:`dependencies`), the text of ``model_config.h`` but the
+    GUID (a function of the GUID) and the default communication step."""
+
+    identifier: str
+    description: str
+    rows: tuple
+    c_file: str
+    functions: tuple
+    dependencies: dict
+    config: Callable
+    step_size: float
+
+
+def drive_spec(hardware: MetaHardware) -> FmuSpec:
+    """The drives' FMU (read at call time, so that the module's constants can be changed)."""
+    model = _model()
+    rows = tuple((*r, _describe(r[0], r[2])) for r in variables(hardware))
+    return FmuSpec(
+        MODEL_IDENTIFIER,
+        DESCRIPTION,
+        rows,
+        "meta_hardware_step.c",
+        (dense(model.step), dense(model.output)),
+        dependencies(),
+        functools.partial(_config_header, hardware),
+        MAX_STEP,
+    )
+
+
+def _attributes(row):
+    name, vr, causality, variability, initial, *_, description = row
     text = (
-        f'name={quoteattr(name)} valueReference="{vr}" description={quoteattr(_describe(name, causality))} '
+        f'name={quoteattr(name)} valueReference="{vr}" description={quoteattr(description)} '
         f'causality="{causality}" variability="{variability}"'
     )
     return text + (f' initial="{initial}"' if initial else "")
@@ -236,20 +274,25 @@ def dependencies() -> dict:
     return {"direct": rows_direct, "initial": rows_initial}
 
 
-def _unit_definitions() -> str:
+def _unit_definitions(rows) -> str:
     def unit(name):
         exponents = " ".join(f'{base}="{k}"' for base, k in base_unit(name).items())
         return f'    <Unit name="{name}">\n      <BaseUnit{" " + exponents if exponents else ""}/>\n    </Unit>'
 
-    return "\n".join(unit(u) for u in _units())
+    return "\n".join(unit(u) for u in _units(rows))
 
 
 def model_description(
     hardware: MetaHardware, guid: str, fmi_version: str = "2.0", generated: datetime | None = None
 ) -> str:
-    """The modelDescription.xml text for FMI 2.0 or 3.0 (``generated``: the generation time,
-    left out when None)."""
-    rows = variables(hardware)
+    """The drives' modelDescription.xml text for FMI 2.0 or 3.0 (``generated``: the generation
+    time, left out when None)."""
+    return spec_description(drive_spec(hardware), guid, fmi_version, generated)
+
+
+def spec_description(spec: FmuSpec, guid: str, fmi_version: str = "2.0", generated: datetime | None = None) -> str:
+    """The modelDescription.xml text of an FMU for FMI 2.0 or 3.0."""
+    rows = spec.rows
     outputs = [r for r in rows if r[2] == "output"]
     meta = project_metadata()
     # value references (3.0) or 1-based variable indices (2.0) of the knowns: the inputs, and for
@@ -257,7 +300,7 @@ def model_description(
     vr_inputs = [r[1] for r in rows if r[2] == "input"]
     vr_known = [r[1] for r in rows if r[2] == "parameter"] + vr_inputs + [r[1] for r in rows if r[2] == "local"]
     offset = 1 if fmi_version == "2.0" else 0
-    found = dependencies()
+    found = spec.dependencies
 
     def unknowns(tag, key, initial):
         lines = []
@@ -266,35 +309,35 @@ def model_description(
                 attributes = f'dependencies="{" ".join(str(vr_known[j] + offset) for j in known)}"'
             else:
                 attributes = f'dependencies="{" ".join(str(vr_inputs[j] + offset) for j in direct[0])}"'
-                attributes += f' dependenciesKind="{" ".join(direct[1])}"' if direct[0] else ""
+                attributes += f' dependenciesKind="{" ".join(direct[1])}"' if direct[0] and direct[1] else ""
             lines.append(f'{tag} {key}="{r[1] + offset}" {attributes}/>')
         return "\n".join(lines)
 
     def middle(body):
         return (
-            f"  <UnitDefinitions>\n{_unit_definitions()}\n  </UnitDefinitions>\n"
-            f'  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="{MAX_STEP!r}"/>\n'
+            f"  <UnitDefinitions>\n{_unit_definitions(rows)}\n  </UnitDefinitions>\n"
+            f'  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="{spec.step_size!r}"/>\n'
             f"  <ModelVariables>\n{body}\n  </ModelVariables>"
         )
 
     when = f'generationDateAndTime="{generated.strftime("%Y-%m-%dT%H:%M:%SZ")}" ' if generated else ""
     head = (
-        f'modelName="{MODEL_IDENTIFIER}" description={quoteattr(DESCRIPTION)}\n'
+        f'modelName="{spec.identifier}" description={quoteattr(spec.description)}\n'
         f"  author={quoteattr(meta['author'])} version={quoteattr(meta['version'])}\n"
         f"  copyright={quoteattr('Copyright (c) ' + meta['author'])} license={quoteattr(meta['license'])}\n"
         f'  generationTool="swingleg {meta["version"]} fmu.export" {when}variableNamingConvention="structured"'
     )
     if fmi_version == "2.0":
         body = "\n".join(
-            f'    <ScalarVariable {_attributes(*r[:5])}>\n      <Real unit="{r[5]}"'
+            f'    <ScalarVariable {_attributes(r)}>\n      <Real unit="{r[5]}"'
             + (f' start="{r[6]!r}"' if r[6] is not None else "")
             + "/>\n    </ScalarVariable>"
             for r in rows
         )
-        sources = "\n".join(f'        <File name="{f}"/>' for f in ("meta_hardware_step.c", "fmi2_cosimulation.c"))
+        sources = "\n".join(f'        <File name="{f}"/>' for f in (spec.c_file, "fmi2_cosimulation.c"))
         return f'''<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" guid="{guid}" {head} numberOfEventIndicators="0">
-  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true"
+  <CoSimulation modelIdentifier="{spec.identifier}" canHandleVariableCommunicationStepSize="true"
     canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true">
     <SourceFiles>
 {sources}
@@ -313,7 +356,7 @@ def model_description(
 '''
     time_vr = len(rows)  # the wrapper's reference for the independent variable
     body = "\n".join(
-        f'    <Float64 {_attributes(*r[:5])} unit="{r[5]}"' + (f' start="{r[6]!r}"' if r[6] is not None else "") + "/>"
+        f'    <Float64 {_attributes(r)} unit="{r[5]}"' + (f' start="{r[6]!r}"' if r[6] is not None else "") + "/>"
         for r in rows
     )
     body = (
@@ -327,7 +370,7 @@ def model_description(
     )
     return f'''<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="3.0" instantiationToken="{guid}" {head}>
-  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true"
+  <CoSimulation modelIdentifier="{spec.identifier}" canHandleVariableCommunicationStepSize="true"
     canBeInstantiatedOnlyOncePerProcess="false" providesIntermediateUpdate="false"
     canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false"/>
 {middle(body)}
@@ -375,13 +418,11 @@ def fmi3_stubs() -> str:
     return "\n".join(out) + "\n"
 
 
-def _build_description() -> str:
-    files = "\n".join(
-        f'      <SourceFile name="{f}"/>' for f in ("meta_hardware_step.c", "fmi3_cosimulation.c", "fmi3_stubs.c")
-    )
+def _build_description(spec: FmuSpec) -> str:
+    files = "\n".join(f'      <SourceFile name="{f}"/>' for f in (spec.c_file, "fmi3_cosimulation.c", "fmi3_stubs.c"))
     return f'''<?xml version="1.0" encoding="UTF-8"?>
 <fmiBuildDescription fmiVersion="3.0">
-  <BuildConfiguration modelIdentifier="{MODEL_IDENTIFIER}">
+  <BuildConfiguration modelIdentifier="{spec.identifier}">
     <SourceFileSet language="C99">
 {files}
     </SourceFileSet>
@@ -392,7 +433,9 @@ def _build_description() -> str:
 
 def c_condition(rule: Range, v: str = "v") -> str:
     """The C test of a parameter range, on a value named ``v``."""
-    terms = [f"isfinite({v})", f"{v} {'>=' if rule.lower_closed else '>'} {rule.lower!r}"]
+    terms = [f"isfinite({v})"]
+    if rule.lower != -math.inf:
+        terms.append(f"{v} {'>=' if rule.lower_closed else '>'} {rule.lower!r}")
     if rule.upper != math.inf:
         terms.append(f"{v} {'<=' if rule.upper_closed else '<'} {rule.upper!r}")
     return " && ".join(terms)
@@ -439,41 +482,52 @@ VERSIONS = {
 }
 
 
-def _sources(hardware: MetaHardware, fmi_version: str, guid: str) -> dict:
+def _sources(spec: FmuSpec, fmi_version: str, guid: str) -> dict:
     """The archive's text and sources but the binary, by their paths in it, with this GUID."""
     wrapper, headers, _ = VERSIONS[fmi_version]
-    model = _model()
     with tempfile.TemporaryDirectory() as tmp:
-        generator = ca.CodeGenerator("meta_hardware_step.c", {"with_header": True})
-        generator.add(dense(model.step))
-        generator.add(dense(model.output))
+        generator = ca.CodeGenerator(spec.c_file, {"with_header": True})
+        for function in spec.functions:
+            generator.add(function)
         generator.generate(tmp + "/")
         files = {f"sources/{f.name}": f.read_bytes() for f in Path(tmp).iterdir()}
-    files["sources/model_config.h"] = _config_header(hardware, guid).encode()
-    for name in (wrapper, "drive_core.h"):
+    files["sources/model_config.h"] = spec.config(guid).encode()
+    for name in (wrapper, "fmu_core.h"):
         files[f"sources/{name}"] = (C_SOURCES / name).read_bytes()
     for header in headers:
         files[f"sources/{header}"] = (_fmi_headers() / header).read_bytes()
     if fmi_version == "3.0":
         files["sources/fmi3_stubs.c"] = fmi3_stubs().encode()
-        files["sources/buildDescription.xml"] = _build_description().encode()
+        files["sources/buildDescription.xml"] = _build_description(spec).encode()
     return files
 
 
-def fmu_guid(hardware: MetaHardware, fmi_version: str = "2.0") -> str:
+def spec_guid(spec: FmuSpec, fmi_version: str = "2.0") -> str:
     """The GUID (2.0) or instantiation token (3.0): a hash of the model description and of every
     source the binary is compiled from, so that it changes whenever the model or its sources do
     (but not with the generation time)."""
-    files = _sources(hardware, fmi_version, "")
-    files["modelDescription.xml"] = model_description(hardware, "", fmi_version).encode()
+    files = _sources(spec, fmi_version, "")
+    files["modelDescription.xml"] = spec_description(spec, "", fmi_version).encode()
     digest = hashlib.md5()
     for name in sorted(files):
         digest.update(name.encode() + b"\0" + files[name] + b"\0")
     return "{" + str(uuid.UUID(digest.hexdigest())) + "}"
 
 
+def fmu_guid(hardware: MetaHardware, fmi_version: str = "2.0") -> str:
+    """The drives' FMU's GUID (:func:`spec_guid`)."""
+    return spec_guid(drive_spec(hardware), fmi_version)
+
+
 def build_fmu(out: Path, hardware: MetaHardware | None = None, fmi_version: str = "2.0") -> Path:
-    """Write ``out/MetaHardware.fmu`` (FMI 2.0 or 3.0 co-simulation) and return its path.
+    """Write ``out/MetaHardware.fmu`` (FMI 2.0 or 3.0 co-simulation) and return its path
+    (:func:`write_fmu`)."""
+    out = Path(out)
+    return write_fmu(drive_spec(hardware or MetaHardware()), out / f"{MODEL_IDENTIFIER}.fmu", fmi_version)
+
+
+def write_fmu(spec: FmuSpec, target: Path, fmi_version: str = "2.0") -> Path:
+    """Write the FMU of ``spec`` to the file ``target`` (FMI 2.0 or 3.0 co-simulation).
 
     The same sources give the same archive: its entries carry the generation time
     (:func:`generation_time`) and the binary is compiled from paths inside the archive's tree.
@@ -482,24 +536,23 @@ def build_fmu(out: Path, hardware: MetaHardware | None = None, fmi_version: str 
     if fmi_version not in VERSIONS:
         raise ValueError(f"fmi_version must be one of {sorted(VERSIONS)}, got {fmi_version!r}")
     wrapper, _, platform = VERSIONS[fmi_version]
-    hardware = hardware or MetaHardware()
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None:
         raise RuntimeError("no C compiler (cc or gcc) on PATH: the FMU's binary cannot be built")
-    guid = fmu_guid(hardware, fmi_version)
+    guid = spec_guid(spec, fmi_version)
     generated = generation_time()
-    files = _sources(hardware, fmi_version, guid)
-    files["modelDescription.xml"] = model_description(hardware, guid, fmi_version, generated).encode()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    files = _sources(spec, fmi_version, guid)
+    files["modelDescription.xml"] = spec_description(spec, guid, fmi_version, generated).encode()
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         for name, data in files.items():
             (root / name).parent.mkdir(parents=True, exist_ok=True)
             (root / name).write_bytes(data)
-        binary = f"binaries/{platform}/{MODEL_IDENTIFIER}.so"
+        binary = f"binaries/{platform}/{spec.identifier}.so"
         (root / binary).parent.mkdir(parents=True)
-        c_files = ["sources/meta_hardware_step.c", f"sources/{wrapper}"]
+        c_files = [f"sources/{spec.c_file}", f"sources/{wrapper}"]
         c_files += ["sources/fmi3_stubs.c"] if fmi_version == "3.0" else []
         cmd = [compiler, "-shared", "-fPIC", "-O2", "-std=c99", "-I", "sources", *c_files, "-o", binary, "-lm"]
         done = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
@@ -508,7 +561,6 @@ def build_fmu(out: Path, hardware: MetaHardware | None = None, fmi_version: str 
         files[binary] = (root / binary).read_bytes()
     # zip's timestamps start in 1980
     stamp = max(generated, datetime(1980, 1, 1, tzinfo=timezone.utc)).timetuple()[:6]
-    target = out / f"{MODEL_IDENTIFIER}.fmu"
     with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
         for name in sorted(files):
             info = zipfile.ZipInfo(name, date_time=stamp)
@@ -530,27 +582,67 @@ def _assignment(text: str):
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m fmu.export", description="Build Meta's drives as an FMI co-simulation FMU for external tools."
+        prog="python -m fmu.export",
+        description="Build Meta's drives (--out), its controller (--controller) or the SSP system of both "
+        "(--system) as FMI co-simulation FMUs for external tools.",
     )
-    p.add_argument("--out", type=Path, required=True, help="folder for MetaHardware.fmu")
-    p.add_argument("--fmi-version", choices=tuple(VERSIONS), default="2.0", help="FMI version (2.0)")
+    p.add_argument("--out", type=Path, help="folder for the drives' MetaHardware.fmu")
+    p.add_argument("--controller", type=Path, metavar="FILE.fmu", help="the controller's FMU, to this file")
+    p.add_argument(
+        "--system",
+        type=Path,
+        metavar="DIR",
+        help="folder for MetaSystem.ssp: both FMUs (FMI 2.0) and their connections",
+    )
+    p.add_argument("--fmi-version", choices=tuple(VERSIONS), default="2.0", help="FMI version of the FMUs (2.0)")
     p.add_argument(
         "--set",
         type=_assignment,
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="change a hardware parameter's start value, e.g. --set ankle.stiffness=25 "
-        "(names as in the model description)",
+        help="change a parameter's start value, e.g. --set ankle.stiffness=25 or --set control.push_off_torque=3.2 "
+        "(names as in the model descriptions; a hardware name sets the drives and the controller's knowledge of them)",
     )
     args = p.parse_args(argv)
+    if args.out is None and args.controller is None and args.system is None:
+        p.exit(2, "python -m fmu.export: error: give --out DIR, --controller FILE.fmu or --system DIR\n")
     try:
-        hardware = MetaHardware.from_flat(dict(args.set))
-        path = build_fmu(args.out, hardware, args.fmi_version)
+        values = dict(args.set)
+        hardware_names = set(MetaHardware().flat())
+        paths = []
+        if args.controller is None and args.system is None:
+            hardware = MetaHardware.from_flat(values)
+        else:
+            from .controller_fmu import build_controller_fmu, from_values, parameter_values
+
+            known = set(parameter_values(_default_control()))
+            unknown = sorted(set(values) - hardware_names - known)
+            if unknown:
+                raise ValueError(f"unknown hardware parameter(s) or controller parameter(s) {unknown}")
+            hardware = MetaHardware.from_flat({k: v for k, v in values.items() if k in hardware_names})
+            control, _, controller = from_values({k: v for k, v in values.items() if k in known}, _default_control())
+        if args.out is not None:
+            paths.append(build_fmu(args.out, hardware, args.fmi_version))
+        if args.controller is not None:
+            paths.append(build_controller_fmu(args.controller, control, hardware, controller, args.fmi_version))
+        if args.system is not None:
+            from .ssp import write_system
+
+            paths.append(write_system(args.system, control, hardware, controller))
     except (ValueError, RuntimeError) as exc:
         p.exit(2, f"python -m fmu.export: error: {exc}\n")
-    print(path)
+    for path in paths:
+        print(path)
     return 0
+
+
+@functools.lru_cache(maxsize=1)
+def _default_control():
+    """The designed gait's controller (the co-simulation's)."""
+    from symbolic.realistic_walker import RealisticSetup, designed_walker
+
+    return designed_walker(RealisticSetup()).control
 
 
 if __name__ == "__main__":

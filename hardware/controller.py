@@ -37,7 +37,32 @@ from symbolic.realistic_walker import (
     torque_law,
 )
 
-from .parameters import ENCODER_RESOLUTION, KNEE_ENCODER_RESOLUTION, SEA_TORQUE_RESOLUTION, MetaHardware
+from .parameters import (
+    ENCODER_RESOLUTION,
+    KNEE_ENCODER_RESOLUTION,
+    NON_NEGATIVE,
+    POSITIVE,
+    SEA_TORQUE_RESOLUTION,
+    MetaHardware,
+)
+
+#: the admissible range of every number of the controller's parameters, by its field's name:
+#: the one statement of the rules, used by the dataclasses below and the controller FMU's C checks
+CONTROLLER_RANGES = {
+    "sample_time": POSITIVE,
+    "encoder": POSITIVE,
+    "knee_encoder": POSITIVE,
+    "sea_torque": POSITIVE,
+    "hip": NON_NEGATIVE,
+    "ankle": NON_NEGATIVE,
+    "damping": NON_NEGATIVE,
+}
+
+
+def _check(owner, instance):
+    for name, rule in CONTROLLER_RANGES.items():
+        if hasattr(instance, name) and not rule.admits(getattr(instance, name)):
+            raise ValueError(f"{owner}.{name} must be {rule.describe()}, got {getattr(instance, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -49,6 +74,9 @@ class SensorParameters:
     sea_torque: float = SEA_TORQUE_RESOLUTION
     quantize: bool = True
 
+    def __post_init__(self):
+        _check("sensors", self)
+
 
 @dataclass(frozen=True)
 class DriveGains:
@@ -58,6 +86,9 @@ class DriveGains:
     ankle: float = 250.0
     damping: float = 5.0  #: [V s/rad] on the rate error, both drives
 
+    def __post_init__(self):
+        _check("gains", self)
+
 
 @dataclass(frozen=True)
 class ControllerParameters:
@@ -66,6 +97,9 @@ class ControllerParameters:
     sample_time: float = 1e-3
     sensors: SensorParameters = field(default_factory=SensorParameters)
     gains: DriveGains = field(default_factory=DriveGains)
+
+    def __post_init__(self):
+        _check("controller", self)
 
 
 @functools.lru_cache(maxsize=None)

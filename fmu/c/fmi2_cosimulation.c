@@ -1,13 +1,14 @@
-/* The FMI 2.0 co-simulation interface of the drives' FMU, on the shared core (drive_core.h).
+/* The FMI 2.0 co-simulation interface of the project's FMUs (the drives, the controller), on the
+ * shared core (fmu_core.h).
  * It holds no equations: the CasADi-generated step function does the work.
  */
 #include <stdio.h>
 
 #include "fmi2Functions.h"
-#include "drive_core.h"
+#include "fmu_core.h"
 
 typedef struct {
-    DriveCore core;
+    FmuCore core;
     char* name;
     fmi2CallbackFunctions callbacks;
     int logging;

@@ -1,13 +1,14 @@
-/* The FMI 3.0 co-simulation interface of the drives' FMU, on the shared core (drive_core.h).
+/* The FMI 3.0 co-simulation interface of the project's FMUs (the drives, the controller), on the
+ * shared core (fmu_core.h).
  * It holds no equations.  The functions this FMU does not offer are in fmi3_stubs.c, which
  * fmu/export.py writes from the FMI 3.0 header.  The independent variable (time) has the
  * value reference N_REALS.
  */
 #include "fmi3Functions.h"
-#include "drive_core.h"
+#include "fmu_core.h"
 
 typedef struct {
-    DriveCore core;
+    FmuCore core;
     fmi3InstanceEnvironment environment;
     fmi3LogMessageCallback log;
     int logging;

@@ -184,9 +184,10 @@ def after_terminate(d):
 
 
 def out_of_order(d):
+    output = next(v.name for v in d.md.modelVariables if v.causality == "output")
     out = {
         "step_before_initialization": d.do_step(0.0, 1e-3),
-        "get_before_initialization": d.get(["hip.torque"]) is None,
+        "get_before_initialization": d.get([output]) is None,
         "exit_before_enter": d.exit(),
         "terminate_before_initialization": d.terminate(),
     }
@@ -201,7 +202,7 @@ def out_of_order(d):
         out["setup_after_initialization"] = d.setup(1.0)
     else:
         out["enter_step_mode"] = d.call("enterStepMode", d.fmu.enterStepMode)[0]
-    out["set_parameter_in_step_mode"] = d.set({"hip.stiffness": 1000.0})
+    out["set_parameter_in_step_mode"] = d.set({"hip.stiffness": 1000.0})  # a parameter of every FMU here
     out["step"] = d.do_step(0.0, 1e-3)
     return out
 
@@ -256,6 +257,17 @@ def finite_values(d):
     return out
 
 
+def sample_steps(d, *steps):
+    """A sampled FMU: each step's status and the FMU's time after it, from 0."""
+    d.initialize()
+    out, t = [], 0.0
+    for h in map(float, steps):
+        status = d.do_step(t, h)
+        t = d.time()
+        out.append([status, t])
+    return out
+
+
 def direct_feedthrough(d):
     """For each input: which outputs change, without a step, when it changes."""
     d.initialize()
@@ -284,6 +296,7 @@ SCENARIOS = {
         initial_outputs,
         finite_values,
         direct_feedthrough,
+        sample_steps,
     )
 }
 

@@ -308,7 +308,7 @@ def test_the_guid_changes_with_the_model_and_its_sources(tmp_path, monkeypatch):
     sources.mkdir()
     for f in export.C_SOURCES.iterdir():
         (sources / f.name).write_bytes(f.read_bytes())
-    with (sources / "drive_core.h").open("a") as f:
+    with (sources / "fmu_core.h").open("a") as f:
         f.write("/* a changed source */\n")
     monkeypatch.setattr(export, "C_SOURCES", sources)
     assert fmu_guid(hardware) != guid

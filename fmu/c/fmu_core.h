@@ -1,11 +1,22 @@
-/* The part of the FMU that both FMI wrappers share: the variables, the state machine, the
- * checks of steps and values, and the calls of the CasADi-generated functions.  It holds no
- * equations.  model_config.h (written by fmu/export.py) gives the sizes, the start values,
- * the GUID and the parameters' admissible ranges; value references index one array of reals
- * laid out as [parameters | inputs | outputs | states].
+/* The part of an FMU that both FMI wrappers share, for every FMU of the project (the drives,
+ * the controller): the variables, the state machine, the checks of steps and values, and the
+ * calls of the CasADi-generated functions.  It holds no equations.  model_config.h (written by
+ * fmu/export.py) gives the sizes, the start values, the GUID and the parameters' admissible
+ * ranges; value references index one array of reals laid out as
+ * [parameters | inputs | outputs | states].
+ *
+ * The generated functions are STEP_FUNCTION(x, u, p, h, t) -> (x after h, y) and
+ * OUTPUT_FUNCTION(x, u, p, t) -> y, t the time at the start of the call: a model whose
+ * functions take fewer inputs (the drives' take no time) never reads the pointers after its
+ * own.  Optional, from model_config.h:
+ *   SAMPLE_PERIOD(r)          a sampled model: a step is a whole number of samples of this
+ *                             period [s] (otherwise equal substeps of at most MAX_STEP);
+ *   OUTPUTS_FOLLOW_TIME       the outputs depend on the time: they are computed at the FMU's
+ *                             time on the next read after a step, not taken from the step;
+ *   PARAMETERS_CONSISTENT(r)  NULL, or the message of a rule that joins several parameters.
  */
-#ifndef DRIVE_CORE_H
-#define DRIVE_CORE_H
+#ifndef FMU_CORE_H
+#define FMU_CORE_H
 
 #include <math.h>
 #include <stdarg.h>
@@ -52,9 +63,9 @@ typedef struct {
     double* w;
     const double** arg;
     double** res;
-} DriveCore;
+} FmuCore;
 
-static void core_start_values(DriveCore* core) {
+static void core_start_values(FmuCore* core) {
     static const double parameters[] = PARAMETER_START;
     static const double inputs[] = INPUT_START;
     static const double states[] = STATE_START;
@@ -69,12 +80,12 @@ static void core_start_values(DriveCore* core) {
 
 static casadi_int larger(casadi_int a, casadi_int b) { return a > b ? a : b; }
 
-static int core_init(DriveCore* core) {
+static int core_init(FmuCore* core) {
     casadi_int arg, res, iw, w, arg2, res2, iw2, w2;
     CAT(STEP_FUNCTION, _work)(&arg, &res, &iw, &w);
     CAT(OUTPUT_FUNCTION, _work)(&arg2, &res2, &iw2, &w2);
     /* one work space serves both functions: they are never called at once */
-    core->arg = (const double**)calloc(larger(larger(arg, arg2), 4), sizeof(double*));
+    core->arg = (const double**)calloc(larger(larger(arg, arg2), 5), sizeof(double*));
     core->res = (double**)calloc(larger(larger(res, res2), 2), sizeof(double*));
     core->iw = (casadi_int*)calloc(larger(larger(iw, iw2), 1), sizeof(casadi_int));
     core->w = (double*)calloc(larger(larger(w, w2), 1), sizeof(double));
@@ -82,7 +93,7 @@ static int core_init(DriveCore* core) {
     return core->arg && core->res && core->iw && core->w;
 }
 
-static void core_free(DriveCore* core) {
+static void core_free(FmuCore* core) {
     free(core->arg); free(core->res); free(core->iw); free(core->w);
 }
 
@@ -93,7 +104,7 @@ static int core_finite(const double* v, size_t n) {
 }
 
 /* a formatted error message, kept in the core until the wrapper has logged it */
-static const char* core_error(DriveCore* core, const char* format, ...) {
+static const char* core_error(FmuCore* core, const char* format, ...) {
     va_list args;
     va_start(args, format);
     vsnprintf(core->message, sizeof(core->message), format, args);
@@ -108,7 +119,7 @@ static const char* state_name(CoreState state) {
 }
 
 /* NULL if the current state is one of the allowed, else the error */
-static const char* core_allowed(DriveCore* core, const char* function, unsigned allowed) {
+static const char* core_allowed(FmuCore* core, const char* function, unsigned allowed) {
     if (allowed & (1u << core->state)) return NULL;
     return core_error(core, "%s is not allowed when the FMU is %s", function, state_name(core->state));
 }
@@ -117,23 +128,25 @@ static const char* core_allowed(DriveCore* core, const char* function, unsigned 
 #define CORE_GET_STATES (IN(CORE_INITIALIZATION) | IN(CORE_STEPPING) | IN(CORE_FAILED) | IN(CORE_TERMINATED))
 
 /* the outputs from the states, inputs and parameters as they are now (no time passes) */
-static int core_refresh_outputs(DriveCore* core) {
+static int core_refresh_outputs(FmuCore* core) {
     core->arg[0] = core->r + VR_STATES;
     core->arg[1] = core->r + VR_INPUTS;
     core->arg[2] = core->r;
+    core->arg[3] = &core->time;
     core->res[0] = core->r + VR_OUTPUTS;
     if (OUTPUT_FUNCTION(core->arg, core->res, core->iw, core->w, 0) != 0) return 0;
     core->outputs_stale = 0;
     return 1;
 }
 
-/* one call of the generated step function over h > 0, inputs held */
-static int core_advance(DriveCore* core, double h) {
+/* one call of the generated step function from t over h > 0, inputs held */
+static int core_advance(FmuCore* core, double t, double h) {
     double x_next[N_STATES];
     core->arg[0] = core->r + VR_STATES;
     core->arg[1] = core->r + VR_INPUTS;
     core->arg[2] = core->r;
     core->arg[3] = &h;
+    core->arg[4] = &t;
     core->res[0] = x_next;
     core->res[1] = core->r + VR_OUTPUTS;
     if (STEP_FUNCTION(core->arg, core->res, core->iw, core->w, 0) != 0) return 0;
@@ -142,7 +155,7 @@ static int core_advance(DriveCore* core, double h) {
     return 1;
 }
 
-static const char* core_enter_initialization(DriveCore* core) {
+static const char* core_enter_initialization(FmuCore* core) {
     const char* error = core_allowed(core, "enterInitializationMode", IN(CORE_INSTANTIATED));
     if (error) return error;
     core->state = CORE_INITIALIZATION;
@@ -151,7 +164,7 @@ static const char* core_enter_initialization(DriveCore* core) {
 
 /* the end of initialization: every parameter in its range (hardware/parameters.py's rules),
  * every start value finite; returns an error message or NULL */
-static const char* core_exit_initialization(DriveCore* core) {
+static const char* core_exit_initialization(FmuCore* core) {
     static const char* names[] = PARAMETER_NAMES;
     static const char* rules[] = PARAMETER_RULES;
     int k;
@@ -160,6 +173,10 @@ static const char* core_exit_initialization(DriveCore* core) {
     for (k = 0; k < N_PARAMETERS; k++)
         if (!parameter_admissible(k, core->r[k]))
             return core_error(core, "parameter %s must be %s, got %.17g", names[k], rules[k], core->r[k]);
+#ifdef PARAMETERS_CONSISTENT
+    error = PARAMETERS_CONSISTENT(core->r);
+    if (error) return core_error(core, "%s", error);
+#endif
     if (!core_finite(core->r, VR_OUTPUTS) || !core_finite(core->r + VR_STATES, N_STATES))
         return "an input or state start value is not finite";
     if (!core_refresh_outputs(core)) return "the output function failed";
@@ -167,14 +184,14 @@ static const char* core_exit_initialization(DriveCore* core) {
     return NULL;
 }
 
-static const char* core_terminate(DriveCore* core) {
+static const char* core_terminate(FmuCore* core) {
     const char* error = core_allowed(core, "terminate", IN(CORE_STEPPING) | IN(CORE_FAILED));
     if (error) return error;
     core->state = CORE_TERMINATED;
     return NULL;
 }
 
-static const char* core_set_start_time(DriveCore* core, const char* function, double start) {
+static const char* core_set_start_time(FmuCore* core, const char* function, double start) {
     const char* error = core_allowed(core, function, IN(CORE_INSTANTIATED));
     if (error) return error;
     if (!isfinite(start)) return core_error(core, "the start time must be finite, got %g", start);
@@ -182,7 +199,7 @@ static const char* core_set_start_time(DriveCore* core, const char* function, do
     return NULL;
 }
 
-static const char* core_get(DriveCore* core, const unsigned int vr[], size_t n, double value[]) {
+static const char* core_get(FmuCore* core, const unsigned int vr[], size_t n, double value[]) {
     size_t i;
     const char* error = core_allowed(core, "get", CORE_GET_STATES);
     if (error) return error;
@@ -196,7 +213,7 @@ static const char* core_get(DriveCore* core, const unsigned int vr[], size_t n, 
     return NULL;
 }
 
-static const char* core_set(DriveCore* core, const unsigned int vr[], size_t n, const double value[]) {
+static const char* core_set(FmuCore* core, const unsigned int vr[], size_t n, const double value[]) {
     size_t i;
     const char* error = core_allowed(core, "set", IN(CORE_INSTANTIATED) | IN(CORE_INITIALIZATION)
                                                   | IN(CORE_STEPPING));
@@ -218,13 +235,24 @@ static const char* core_set(DriveCore* core, const unsigned int vr[], size_t n, 
     return NULL;
 }
 
+#ifdef SAMPLE_PERIOD
+/* a sampled model: the number of whole samples that make the step, or 0 if it is none */
+static long long substeps(FmuCore* core, double step) {
+    double period = SAMPLE_PERIOD(core->r), n = nearbyint(step / period);
+    return n >= 1 && fabs(n * period - step) <= 1e-9 * step ? (long long)n : 0;
+}
+#define LONGEST_STEP(core) (MAX_SUBSTEPS * SAMPLE_PERIOD((core)->r))
+#else
 /* the number of substeps of at most MAX_STEP (up to rounding) that cover the step */
-static long long substeps(double step) {
+static long long substeps(FmuCore* core, double step) {
     long long n = (long long)ceil(step / MAX_STEP * (1.0 - 1e-9));
+    (void)core;
     return n < 1 ? 1 : n;
 }
+#define LONGEST_STEP(core) (MAX_SUBSTEPS * MAX_STEP)
+#endif
 
-static const char* core_do_step(DriveCore* core, double t, double step) {
+static const char* core_do_step(FmuCore* core, double t, double step) {
     long long n, k;
     double h;
     const char* error = core_allowed(core, "doStep", IN(CORE_STEPPING));
@@ -234,23 +262,31 @@ static const char* core_do_step(DriveCore* core, double t, double step) {
                           t, core->time);
     if (!isfinite(step) || step < 0)
         return core_error(core, "doStep: the step size must be finite and not negative, got %g s", step);
-    if (step > MAX_SUBSTEPS * MAX_STEP)
+    if (step > LONGEST_STEP(core))
         return core_error(core, "doStep: a step of %g s is longer than the longest this FMU takes, %g s",
-                          step, MAX_SUBSTEPS * MAX_STEP);
+                          step, LONGEST_STEP(core));
     if (step == 0) return NULL;
-    n = substeps(step);
+    n = substeps(core, step);
+#ifdef SAMPLE_PERIOD
+    if (n == 0)
+        return core_error(core, "doStep: a step of %.17g s is not a whole number of samples of %.17g s",
+                          step, SAMPLE_PERIOD(core->r));
+#endif
     h = step / (double)n;
     for (k = 0; k < n; k++) {
-        if (!core_advance(core, h)) {
+        if (!core_advance(core, t + (double)k * h, h)) {
             core->state = CORE_FAILED;
             return "the step function failed";
         }
     }
     if (!core_finite(core->r + VR_STATES, N_STATES)) {
         core->state = CORE_FAILED;
-        return "the drive states diverged";
+        return "the states diverged";
     }
     core->time = t + step;
+#ifdef OUTPUTS_FOLLOW_TIME
+    core->outputs_stale = 1;
+#endif
     return NULL;
 }
 
