@@ -540,9 +540,10 @@ def replay(trace, control: RealisticControl, hardware=None, parameters=None) -> 
     return {"voltages": np.array(volts), "stance": np.array(stances), "phase": np.array(phases)}
 
 
-def fmu_replay(path, times, inputs, step: float, start_values: dict | None = None, read_first: bool = True) -> dict:
+def fmu_replay(path, times, inputs, step, start_values: dict | None = None, read_first: bool = True) -> dict:
     """The controller's FMU (FMI 2.0 or 3.0, through fmpy) on a trace's inputs, one doStep of
-    ``step`` per sample from ``times[0]``: per sample the outputs (:data:`OUTPUTS`, by name).
+    ``step`` (a number, or one per sample) per sample from ``times[0]``: per sample the
+    outputs (:data:`OUTPUTS`, by name).
     ``read_first``: outputs read after the inputs are set and before the step (the in-house
     master's order); else after the step (a master that transfers values after stepping)."""
     import numpy as np
@@ -576,11 +577,11 @@ def fmu_replay(path, times, inputs, step: float, start_values: dict | None = Non
             fmu.enterInitializationMode(startTime=float(times[0]))
         fmu.exitInitializationMode()
         rows = []
-        for t, u in zip(times, inputs):
+        for t, u, h in zip(times, inputs, np.broadcast_to(step, len(times))):
             set_real(in_vr, list(u))
             if read_first:
                 rows.append(get_real(out_vr))
-            fmu.doStep(currentCommunicationPoint=float(t), communicationStepSize=step)
+            fmu.doStep(currentCommunicationPoint=float(t), communicationStepSize=float(h))
             if not read_first:
                 rows.append(get_real(out_vr))
         fmu.terminate()

@@ -101,7 +101,8 @@ def test_the_fmu_reproduces_the_in_house_controller_bit_for_bit(controller_fmu, 
 
 def test_libcosim_runs_the_controller_as_fmpy_does(controller_fmus, recorded_trace, tmp_path):
     """The FMI 2.0 FMU under libcosim, the trace's inputs overridden every step, outputs read
-    after each step; fmpy in the same order and at libcosim's times (integer nanoseconds)."""
+    after each step; fmpy in the same order and at libcosim's times (integer nanoseconds, a
+    step the difference of its ends in seconds): the same numbers to the bit."""
     trace, _ = recorded_trace
     _, inputs = trace_inputs(trace)
     inputs = inputs[:1000]
@@ -113,11 +114,10 @@ def test_libcosim_runs_the_controller_as_fmpy_does(controller_fmus, recorded_tra
     )
     assert done.returncode == 0, done.stderr[-3000:]
     cosim = json.loads(done.stdout.strip().splitlines()[-1])
-    times = np.arange(len(inputs)) * 1_000_000 / 1e9
-    reference = fmu_replay(controller_fmus["2.0"], times, inputs, 1e-3, read_first=False)
+    ends = np.arange(len(inputs) + 1) * 1_000_000 / 1e9
+    reference = fmu_replay(controller_fmus["2.0"], ends[:-1], inputs, np.diff(ends), read_first=False)
     for name in outputs:
-        difference = np.max(np.abs(np.array(cosim[name]) - reference[name.partition(".")[2]]))
-        assert difference <= 1e-12, (name, difference)
+        assert np.array_equal(cosim[name], reference[name.partition(".")[2]]), name
     assert set(cosim["controller.phase"]) == {1.0, 2.0}
 
 

@@ -1,0 +1,352 @@
+"""The virtual Meta as an SSP 1.0 system: the FMUs, their connections and parameters in one archive.
+
+``python -m fmu.export --system DIR`` writes ``DIR/MetaSystem.ssp`` (:func:`write_system`), a
+zip of
+
+* ``SystemStructure.ssd``: the system ``Meta`` with the components ``controller``
+  (``resources/MetaController.fmu``) and ``drives`` (``resources/MetaHardware.fmu``), both FMI
+  2.0 co-simulation; every input and output as a connector with its unit (the units with
+  their SI base units); the connections of :data:`CONNECTIONS` (the controller's voltages to
+  the drives, the drives' encoders and rates to the controller); a default experiment with
+  libcosim's fixed-step annotation at the controller's sample time;
+* ``resources/controller.ssv`` and ``resources/drives.ssv``: every parameter's value, bound
+  to its component (``ssd:ParameterBinding``).
+
+The seven-link mechanics have no FMU yet (their hybrid step map in C is not written): the
+mechanics' connectors, the open slot, are the inputs left unconnected and the outputs no one
+reads (:data:`MECHANICS_SLOT`), listed in the SSD's annotation of type
+:data:`SLOT_ANNOTATION` so that a tool (or the mechanics' FMU when it comes) can fill them.
+
+:func:`read_system` reads an archive back (components, connectors, connections, parameter
+values, the open slot), and :func:`simulate_system` is a master on fmpy that takes its
+connections from the archive: the fixed-step algorithm of libcosim (every component steps
+from the values transferred after the last step; at initialization one pass of transfers
+per component), so that the two give the same numbers.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from hardware.controller import ControllerParameters
+from hardware.dynamics import INPUT_NAMES, INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS
+from hardware.parameters import PARAMETER_UNITS, MetaHardware
+from symbolic.realistic_walker import RealisticControl
+
+from . import controller_fmu
+from .export import MODEL_IDENTIFIER as DRIVES_IDENTIFIER
+from .export import base_unit, build_fmu, generation_time
+
+SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+SWINGLEG = "urn:swingleg:ssp"
+#: the type of the SSD's annotation that lists the mechanics' open connectors
+SLOT_ANNOTATION = "org.swingleg.mechanics-slot"
+SYSTEM_NAME = "MetaSystem"
+DRIVE_NAMES = ("hip", "ankle_1", "ankle_2")
+
+#: ``(start element, start connector, end element, end connector)``: output to input
+CONNECTIONS = tuple(("controller", f"{d}.voltage", "drives", f"{d}.voltage") for d in DRIVE_NAMES) + tuple(
+    ("drives", f"{d}.{kind}", "controller", f"{d}.{kind}")
+    for kind in ("drive_angle", "drive_rate")
+    for d in DRIVE_NAMES
+)
+
+
+def _slot() -> tuple:
+    """``(element, connector, kind, what the mechanics give or take)`` of every connector left open."""
+    connected = {(a, b) for a, b, _, _ in CONNECTIONS} | {(c, d) for _, _, c, d in CONNECTIONS}
+    rows = []
+    for name, _, description in controller_fmu.INPUTS:
+        if ("controller", name) not in connected:
+            rows.append(("controller", name, "input", f"from the mechanics: {description}"))
+    for name, _, description in controller_fmu.OUTPUTS:
+        if ("controller", name) not in connected and name.startswith("knee_"):
+            rows.append(("controller", name, "output", f"to the mechanics: {description}"))
+    for name in INPUT_NAMES:
+        if ("drives", name) not in connected:
+            rows.append(("drives", name, "input", "from the mechanics: the joint's angle or rate"))
+    for name in OUTPUT_NAMES:
+        if name.endswith((".torque", ".drive_angle", ".drive_rate")):
+            rows.append(("drives", name, "output", "to the mechanics: the coupling's torque, or the drive's motion"))
+    return tuple(rows)
+
+
+#: the connectors the seven-link mechanics' FMU will take: the leg links' angles and rates and
+#: the switches into the controller, the joints' angles and rates into the drives; the knee
+#: latches' release from the controller, the drives' torques and motion (the in-house master
+#: keeps the couplings' springs on the mechanics' side: it reads the drives' angles and rates)
+MECHANICS_SLOT = _slot()
+
+
+def _connectors(kind_units) -> str:
+    return "\n".join(
+        f'          <ssd:Connector name={quoteattr(n)} kind="{kind}"><ssc:Real unit="{unit}"/></ssd:Connector>'
+        for n, kind, unit in kind_units
+    )
+
+
+def _units(units) -> str:
+    def unit(name):
+        exponents = " ".join(f'{base}="{k}"' for base, k in base_unit(name).items())
+        return f'    <ssc:Unit name="{name}"><ssc:BaseUnit{" " + exponents if exponents else ""}/></ssc:Unit>'
+
+    return "\n".join(unit(u) for u in sorted(units))
+
+
+def parameter_set(name: str, values: dict, units: dict) -> str:
+    """The text of an SSP 1.0 parameter set (``.ssv``) of these real values."""
+    params = "\n".join(
+        f'    <ssv:Parameter name={quoteattr(n)}><ssv:Real value="{v!r}" unit="{units[n]}"/></ssv:Parameter>'
+        for n, v in values.items()
+    )
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<ssv:ParameterSet xmlns:ssv="{SSV}" xmlns:ssc="{SSC}" version="1.0" name="{name}">
+  <ssv:Parameters>
+{params}
+  </ssv:Parameters>
+  <ssv:Units>
+{_units(set(units[n] for n in values))}
+  </ssv:Units>
+</ssv:ParameterSet>
+"""
+
+
+def system_description(step_size: float, generated=None) -> str:
+    """The text of ``SystemStructure.ssd``."""
+    controller = [(n, "input", u) for n, u, _ in controller_fmu.INPUTS]
+    controller += [(n, "output", u) for n, u, _ in controller_fmu.OUTPUTS]
+    drives = [(n, "input", u) for n, u in zip(INPUT_NAMES, INPUT_UNITS)]
+    drives += [(n, "output", u) for n, u in zip(OUTPUT_NAMES, OUTPUT_UNITS)]
+    units = {u for *_, u in controller + drives}
+    connections = "\n".join(
+        f'      <ssd:Connection startElement="{a}" startConnector="{b}" endElement="{c}" endConnector="{d}"/>'
+        for a, b, c, d in CONNECTIONS
+    )
+    slot = "\n".join(
+        f'          <swingleg:OpenConnector element="{e}" connector="{n}" kind="{k}" description={quoteattr(text)}/>'
+        for e, n, k, text in MECHANICS_SLOT
+    )
+    when = f' generationDateAndTime="{generated.strftime("%Y-%m-%dT%H:%M:%SZ")}"' if generated else ""
+
+    def component(name, identifier, connectors):
+        kind = "application/x-fmu-sharedlibrary"
+        return f"""      <ssd:Component name="{name}" type="{kind}" source="resources/{identifier}.fmu">
+        <ssd:Connectors>
+{_connectors(connectors)}
+        </ssd:Connectors>
+        <ssd:ParameterBindings>
+          <ssd:ParameterBinding source="resources/{name}.ssv"/>
+        </ssd:ParameterBindings>
+      </ssd:Component>"""
+
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription xmlns:ssd="{SSD}" xmlns:ssc="{SSC}" xmlns:osp="{OSP}" xmlns:swingleg="{SWINGLEG}"
+  version="1.0" name="{SYSTEM_NAME}" generationTool="swingleg fmu.ssp"{when}>
+  <ssd:System name="Meta" description="Meta's controller and drives; the seven-link mechanics are the open slot">
+    <ssd:Elements>
+{component("controller", controller_fmu.MODEL_IDENTIFIER, controller)}
+{component("drives", DRIVES_IDENTIFIER, drives)}
+    </ssd:Elements>
+    <ssd:Connections>
+{connections}
+    </ssd:Connections>
+    <ssd:Annotations>
+      <ssc:Annotation type="{SLOT_ANNOTATION}">
+        <swingleg:Slot name="mechanics">
+{slot}
+        </swingleg:Slot>
+      </ssc:Annotation>
+    </ssd:Annotations>
+  </ssd:System>
+  <ssd:Units>
+{_units(units)}
+  </ssd:Units>
+  <ssd:DefaultExperiment startTime="0.0">
+    <ssd:Annotations>
+      <ssc:Annotation type="com.opensimulationplatform">
+        <osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="{step_size!r}"/></osp:Algorithm>
+      </ssc:Annotation>
+    </ssd:Annotations>
+  </ssd:DefaultExperiment>
+</ssd:SystemStructureDescription>
+"""
+
+
+def write_system(
+    out,
+    control: RealisticControl | None = None,
+    hardware: MetaHardware | None = None,
+    parameters: ControllerParameters | None = None,
+    bindings: dict | None = None,
+) -> Path:
+    """Write ``out/MetaSystem.ssp`` and return its path: both FMUs (FMI 2.0) built with these
+    parameters, which the parameter sets bind too; ``bindings``: ``{component: {name: value}}``
+    that change the bound values only (not the FMUs' start values)."""
+    hardware, parameters = hardware or MetaHardware(), parameters or ControllerParameters()
+    if control is None:
+        from .export import _default_control
+
+        control = _default_control()
+    controller_values = controller_fmu.parameter_values(control, hardware, parameters)
+    drive_values = hardware.flat()
+    for component, values in (bindings or {}).items():
+        target = {"controller": controller_values, "drives": drive_values}[component]
+        unknown = sorted(set(values) - set(target))
+        if unknown:
+            raise ValueError(f"{component} has no parameter(s) {unknown}")
+        target.update({k: float(v) for k, v in values.items()})
+    units = {p.name: p.unit for p in controller_fmu.PARAMETERS}
+    drive_units = {n: PARAMETER_UNITS[n.rpartition(".")[2]] for n in drive_values}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    generated = generation_time()
+    stamp = max(generated.timetuple()[:6], (1980, 1, 1, 0, 0, 0))
+    with tempfile.TemporaryDirectory() as tmp:
+        files = {
+            f"resources/{controller_fmu.MODEL_IDENTIFIER}.fmu": controller_fmu.build_controller_fmu(
+                Path(tmp) / f"{controller_fmu.MODEL_IDENTIFIER}.fmu", control, hardware, parameters
+            ).read_bytes(),
+            f"resources/{DRIVES_IDENTIFIER}.fmu": build_fmu(Path(tmp), hardware).read_bytes(),
+        }
+    files["resources/controller.ssv"] = parameter_set("controller", controller_values, units).encode()
+    files["resources/drives.ssv"] = parameter_set("drives", drive_values, drive_units).encode()
+    files["SystemStructure.ssd"] = system_description(parameters.sample_time, generated).encode()
+    target = out / f"{SYSTEM_NAME}.ssp"
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name in sorted(files):
+            info = zipfile.ZipInfo(name, date_time=stamp)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, files[name])
+    return target
+
+
+@dataclass(frozen=True)
+class System:
+    """An SSP archive as read back: per component its FMU's path in the archive and its
+    connectors ``{name: (kind, unit)}``, the connections, the bound parameter values per
+    component, the open slot's connectors and the fixed step [s] (None if not given)."""
+
+    sources: dict
+    connectors: dict
+    connections: tuple
+    parameters: dict
+    slot: tuple
+    step_size: float | None
+
+
+def read_system(path) -> System:
+    """Read an SSP archive written by :func:`write_system` (or any SSP 1.0 archive of FMU
+    components with parameter sets in files or inline)."""
+    ns = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP, "swingleg": SWINGLEG}
+    with zipfile.ZipFile(path) as zf:
+        root = ElementTree.fromstring(zf.read("SystemStructure.ssd"))
+        system = root.find("ssd:System", ns)
+        sources, connectors, parameters = {}, {}, {}
+        for c in system.find("ssd:Elements", ns).findall("ssd:Component", ns):
+            name = c.get("name")
+            sources[name] = c.get("source")
+            connectors[name] = {
+                k.get("name"): (k.get("kind"), next(iter(k), ElementTree.Element("x")).get("unit"))
+                for k in c.iterfind("ssd:Connectors/ssd:Connector", ns)
+            }
+            values = {}
+            for binding in c.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", ns):
+                if binding.get("source"):
+                    sets = [ElementTree.fromstring(zf.read(binding.get("source")))]
+                else:
+                    sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", ns)
+                for s in sets:
+                    for p in s.iterfind("ssv:Parameters/ssv:Parameter", ns):
+                        real = p.find("ssv:Real", ns)
+                        if real is not None:
+                            values[p.get("name")] = float(real.get("value"))
+            parameters[name] = values
+    connections = tuple(
+        (c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+        for c in system.iterfind("ssd:Connections/ssd:Connection", ns)
+    )
+    slot = tuple(
+        (o.get("element"), o.get("connector"), o.get("kind"), o.get("description"))
+        for o in system.iterfind(f"ssd:Annotations/ssc:Annotation[@type='{SLOT_ANNOTATION}']/swingleg:Slot/*", ns)
+    )
+    fixed = root.find("ssd:DefaultExperiment//osp:FixedStepAlgorithm", ns)
+    step = float(fixed.get("baseStepSize")) if fixed is not None else None
+    return System(sources, connectors, connections, parameters, slot, step)
+
+
+def simulate_system(path, inputs: dict, steps: int, outputs, step: float | None = None) -> dict:
+    """Run the archive's components through fmpy with the archive's connections and parameter
+    values, as libcosim's fixed-step algorithm does (integer-nanosecond times): the open inputs
+    ``inputs`` (``{"element.connector": values per step}``) set before each step, the
+    connections' values transferred after it; at initialization one pass of transfers per
+    component.  Returns ``{"element.connector": values after each step}`` for ``outputs``."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    system = read_system(path)
+    step = step or system.step_size
+    nanoseconds = round(step * 1e9)
+    with tempfile.TemporaryDirectory() as tmp, zipfile.ZipFile(path) as zf:
+        zf.extractall(tmp)
+        slaves, refs = {}, {}
+        for name, source in system.sources.items():
+            fmu_path = str(Path(tmp) / source)
+            md = read_model_description(fmu_path)
+            slave = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=extract(fmu_path, unzipdir=str(Path(tmp) / f"{name}.d")),
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=name,
+            )
+            slave.instantiate()
+            slave.setupExperiment(startTime=0.0)
+            vr = {v.name: v.valueReference for v in md.modelVariables}
+            values = system.parameters.get(name, {})
+            if values:
+                slave.setReal([vr[n] for n in values], list(values.values()))
+            slaves[name] = slave
+            refs.update({f"{name}.{n}": (name, r) for n, r in vr.items()})
+        pending: dict = {}
+
+        def transfer():
+            for a, b, c, d in system.connections:
+                pending[f"{c}.{d}"] = slaves[a].getReal([refs[f"{a}.{b}"][1]])[0]
+
+        def apply(extra):
+            for key, value in {**pending, **extra}.items():
+                name, ref = refs[key]
+                slaves[name].setReal([ref], [float(value)])
+
+        for slave in slaves.values():
+            slave.enterInitializationMode()
+        for _ in slaves:
+            apply({})
+            transfer()
+        for slave in slaves.values():
+            slave.exitInitializationMode()
+        result = {name: [] for name in outputs}
+        for k in range(steps):
+            apply({key: values[k] for key, values in inputs.items()})
+            # libcosim's times are integer nanoseconds; a step is the difference of its ends in seconds
+            t, t_next = k * nanoseconds / 1e9, (k + 1) * nanoseconds / 1e9
+            for slave in slaves.values():
+                slave.doStep(currentCommunicationPoint=t, communicationStepSize=t_next - t)
+            transfer()
+            for name in outputs:
+                owner, ref = refs[name]
+                result[name].append(slaves[owner].getReal([ref])[0])
+        for slave in slaves.values():
+            slave.terminate()
+            slave.freeInstance()
+    return {name: np.array(v) for name, v in result.items()}

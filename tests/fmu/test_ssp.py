@@ -1,0 +1,133 @@
+"""The SSP system: the controller's and the drives' FMUs connected in one SSP 1.0 archive,
+run by libcosim as written and by the in-house master on fmpy with the archive's connections.
+
+The mechanics' inputs, the open slot, come from half a second of a recorded co-simulation.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fmu.controller_fmu import INPUTS, parameter_values, trace_inputs
+from fmu.ssp import CONNECTIONS, MECHANICS_SLOT, read_system, simulate_system, write_system
+from hardware.dynamics import INPUT_NAMES
+from hardware.parameters import MetaHardware
+
+HERE = Path(__file__).parent
+TIMEOUT = 120
+STEPS = 500  # 0.5 s: the push-off and the swing's start
+OUTPUTS = [
+    "controller.hip.voltage",
+    "controller.ankle_2.voltage",
+    "controller.phase",
+    "drives.ankle_2.torque",
+    "drives.hip.motor_current",
+    "drives.hip.drive_angle",
+]
+
+
+@pytest.fixture(scope="session")
+def system(tmp_path_factory):
+    """The archive as ``python -m fmu.export --system DIR`` writes it."""
+    out = tmp_path_factory.mktemp("system")
+    done = subprocess.run(
+        [sys.executable, "-m", "fmu.export", "--system", str(out)], capture_output=True, text=True, timeout=TIMEOUT
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return Path(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="session")
+def open_inputs(recorded_trace):
+    """The open slot's inputs, step by step: the legs and switches the controller read, the
+    joints' angles and rates the drives were given."""
+    trace, _ = recorded_trace
+    _, inputs = trace_inputs(trace[:STEPS])
+    joints = np.array([fmu_inputs[3:9] for _, _, fmu_inputs, *_ in trace[:STEPS]])
+    columns = {f"controller.{n}": inputs[:, j] for j, (n, *_) in enumerate(INPUTS) if "drive_" not in n}
+    columns.update({f"drives.{n}": joints[:, j] for j, n in enumerate(INPUT_NAMES[3:])})
+    return columns
+
+
+def libcosim(path, inputs, tmp_path):
+    np.savez(tmp_path / "trace.npz", names=np.array(list(inputs)), inputs=np.column_stack(list(inputs.values())))
+    command = [sys.executable, str(HERE / "libcosim_replay.py"), str(path), "1e-3", str(tmp_path / "trace.npz")]
+    done = subprocess.run([*command, *OUTPUTS], capture_output=True, text=True, timeout=TIMEOUT)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return {k: np.array(v) for k, v in json.loads(done.stdout.strip().splitlines()[-1]).items()}
+
+
+def test_the_archive_holds_the_fmus_the_connections_and_the_parameters(system, walker):
+    names = set(zipfile.ZipFile(system).namelist())
+    assert names == {
+        "SystemStructure.ssd",
+        "resources/MetaController.fmu",
+        "resources/MetaHardware.fmu",
+        "resources/controller.ssv",
+        "resources/drives.ssv",
+    }
+    read = read_system(system)
+    assert read.connections == CONNECTIONS and len(CONNECTIONS) == 9
+    assert read.sources == {"controller": "resources/MetaController.fmu", "drives": "resources/MetaHardware.fmu"}
+    assert read.parameters["controller"] == parameter_values(walker.control)
+    assert read.parameters["drives"] == MetaHardware().flat()
+    assert read.step_size == 1e-3
+    assert read.connectors["controller"]["hip.voltage"] == ("output", "V")
+    assert read.connectors["drives"]["hip.voltage"] == ("input", "V")
+    # the open slot: every input no connection feeds, and the outputs for the mechanics
+    assert read.slot == MECHANICS_SLOT and len(read.slot) == 33
+    fed = {(c, d) for _, _, c, d in CONNECTIONS}
+    unfed = {(e, n) for e, conn in read.connectors.items() for n, (kind, _) in conn.items() if kind == "input"} - fed
+    assert unfed == {(e, n) for e, n, kind, _ in read.slot if kind == "input"}
+
+
+@pytest.mark.skipif(not os.environ.get("SSP_SCHEMA_DIR"), reason="SSP_SCHEMA_DIR: the SSP 1.0 schema's folder")
+def test_the_archive_is_valid_under_the_ssp_1_0_schema(system):
+    from lxml import etree
+
+    folder = Path(os.environ["SSP_SCHEMA_DIR"])
+    archive = zipfile.ZipFile(system)
+    for schema, member in (
+        ("SystemStructureDescription.xsd", "SystemStructure.ssd"),
+        ("SystemStructureParameterValues.xsd", "resources/controller.ssv"),
+        ("SystemStructureParameterValues.xsd", "resources/drives.ssv"),
+    ):
+        checker = etree.XMLSchema(etree.parse(str(folder / schema)))
+        assert checker.validate(etree.fromstring(archive.read(member))), (member, checker.error_log)
+
+
+def test_libcosim_runs_the_archive_as_the_in_house_master_does(system, open_inputs, tmp_path):
+    """libcosim loads the archive as written (from_ssp_file) and runs it with the open inputs
+    from the trace; fmpy, with the connections and parameters read from the archive, gives the
+    same numbers to the bit."""
+    cosim = libcosim(system, open_inputs, tmp_path)
+    reference = simulate_system(system, open_inputs, STEPS, OUTPUTS)
+    for name in OUTPUTS:
+        assert len(cosim[name]) == STEPS and np.array_equal(cosim[name], reference[name]), name
+    # the loop is closed: the controller drives the hip motor at its current limit, then
+    # follows its encoder; the swing has started
+    assert np.max(reference["drives.hip.motor_current"]) > 29.0 and set(reference["controller.phase"]) == {1.0, 2.0}
+    assert np.ptp(reference["drives.hip.drive_angle"]) > 0.3
+
+
+def test_the_parameter_bindings_are_applied(system, open_inputs, tmp_path, walker):
+    """A push-off torque bound in the archive (the FMU's start value unchanged) changes the
+    ankle's command the same way under both masters."""
+    bound = write_system(tmp_path / "bound", walker.control, bindings={"controller": {"control.push_off_torque": 2.0}})
+    assert read_system(bound).parameters["controller"]["control.push_off_torque"] == 2.0
+    cosim = libcosim(bound, open_inputs, tmp_path)
+    reference = simulate_system(bound, open_inputs, STEPS, OUTPUTS)
+    assert np.array_equal(cosim["controller.ankle_2.voltage"], reference["controller.ankle_2.voltage"])
+    # the SEA winds up to the bound torque in the push-off, not to the default's 3.1 N m
+    default = simulate_system(system, open_inputs, STEPS, OUTPUTS)
+    push_off = reference["controller.phase"] == 1
+    assert np.median(reference["drives.ankle_2.torque"][push_off][100:]) == pytest.approx(-2.0, abs=0.2)
+    assert np.median(default["drives.ankle_2.torque"][push_off][100:]) == pytest.approx(-3.1, abs=0.2)
+    with pytest.raises(ValueError, match="no parameter"):
+        write_system(tmp_path / "bad", walker.control, bindings={"drives": {"control.push_off_torque": 2.0}})
