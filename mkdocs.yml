@@ -59,6 +59,7 @@ nav:
   - Bad input and failures: bad_input.md
   - Meta's hardware and its FMU: hardware.md
   - The co-simulation: cosimulation.md
+  - FMI tools, the FMUs and the SSP system: fmi.md
   - Reproduction:
       - reproduction/index.md
       - Report: reproduction/report.md

@@ -580,9 +580,21 @@ def _assignment(text: str):
         raise argparse.ArgumentTypeError(f"--set {name}: the value must be a number, got {value!r}") from None
 
 
+PROG = "python -m fmu.export"
+
+
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m fmu.export",
+    """The command line; bad input exits 2 with one line naming the value (:mod:`linsys.cli`)."""
+    from linsys.cli import run
+
+    return run(PROG, _main, argv)
+
+
+def _main(argv) -> int:
+    from linsys.cli import BadInput, Parser
+
+    p = Parser(
+        prog=PROG,
         description="Build Meta's drives (--out), its controller (--controller) or the SSP system of both "
         "(--system) as FMI co-simulation FMUs for external tools.",
     )
@@ -606,7 +618,15 @@ def main(argv=None) -> int:
     )
     args = p.parse_args(argv)
     if args.out is None and args.controller is None and args.system is None:
-        p.exit(2, "python -m fmu.export: error: give --out DIR, --controller FILE.fmu or --system DIR\n")
+        p.error("give --out DIR, --controller FILE.fmu or --system DIR")
+    from linsys.cli import check_out_file, check_out_folder
+
+    if args.out is not None:
+        check_out_folder(args.out)
+    if args.controller is not None:
+        check_out_file(args.controller, "--controller")
+    if args.system is not None:
+        check_out_folder(args.system, "--system")
     try:
         values = dict(args.set)
         hardware_names = set(MetaHardware().flat())
@@ -630,8 +650,8 @@ def main(argv=None) -> int:
             from .ssp import write_system
 
             paths.append(write_system(args.system, control, hardware, controller))
-    except (ValueError, RuntimeError) as exc:
-        p.exit(2, f"python -m fmu.export: error: {exc}\n")
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
     for path in paths:
         print(path)
     return 0
