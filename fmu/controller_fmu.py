@@ -84,7 +84,6 @@ STATES = (
     ("push_off_start", "rad", "trailing ankle's angle at the push-off's start", 0.0),
 ) + tuple((f"law.{n}", "1", f"torque law's parameter {n}", 0.0) for n in LAW_PARAMETERS)
 _N_IN, _N_STATE = len(INPUTS), len(STATES)
-_INDEX = {name: k for k, (name, *_) in enumerate(INPUTS)}
 
 FINITE = Range(lower=-math.inf)
 BOOLEAN = "0 (exact readings) or 1 (quantized)"
@@ -92,6 +91,9 @@ BOOLEAN = "0 (exact readings) or 1 (quantized)"
 
 @dataclass(frozen=True)
 class Parameter:
+    """One of the FMU's parameters: its name, unit, description and admissible values (a
+    range, or the text of a rule that is not one)."""
+
     name: str
     unit: str
     description: str
@@ -589,3 +591,26 @@ def fmu_replay(path, times, inputs, step, start_values: dict | None = None, read
         fmu.freeInstance()
     values = np.array(rows)
     return {name: values[:, k] for k, (name, *_) in enumerate(OUTPUTS)}
+
+
+__all__ = [
+    "CONSISTENCY",
+    "DESCRIPTION",
+    "INPUTS",
+    "MODEL_IDENTIFIER",
+    "OUTPUTS",
+    "PARAMETERS",
+    "STATES",
+    "Parameter",
+    "build_controller_fmu",
+    "constants_function",
+    "controller_functions",
+    "controller_spec",
+    "decision_function",
+    "dependencies",
+    "fmu_replay",
+    "from_values",
+    "parameter_values",
+    "replay",
+    "trace_inputs",
+]

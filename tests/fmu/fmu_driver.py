@@ -245,14 +245,16 @@ def initial_outputs(d):
 
 
 def finite_values(d):
+    """The FMU's last, second last and first inputs: huge values are accepted, NaN and infinity not."""
+    inputs = [v.name for v in d.md.modelVariables if v.causality == "input"]
     d.initialize()
     out = {
-        "large": d.set({"ankle_1.joint_rate": 1e301}),
-        "read": d.get(["ankle_1.joint_rate"]),
-        "largest": d.set({"hip.joint_angle": -sys.float_info.max}),
-        "nan": d.set({"hip.voltage": math.nan}),
-        "inf": d.set({"hip.voltage": math.inf}),
-        "voltage": d.get(["hip.voltage"]),
+        "large": d.set({inputs[-1]: 1e301}),
+        "read": d.get([inputs[-1]]),
+        "largest": d.set({inputs[-2]: -sys.float_info.max}),
+        "nan": d.set({inputs[0]: math.nan}),
+        "inf": d.set({inputs[0]: math.inf}),
+        "voltage": d.get([inputs[0]]),
     }
     return out
 

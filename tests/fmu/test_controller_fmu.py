@@ -150,6 +150,28 @@ def test_calls_out_of_order_and_a_wrong_communication_point_are_refused(controll
     assert wrong["result"]["first"] == 0
 
 
+def test_every_finite_input_is_accepted_and_no_other(controller_fmu):
+    out = run(controller_fmu, "finite_values")
+    r = out["result"]
+    assert r["large"] == 0 and r["read"] == [1e301] and r["largest"] == 0
+    assert r["nan"] == ERROR and r["inf"] == ERROR and r["voltage"] == [0.0]
+    assert sum("values must be finite" in line for line in out["log"]) == 2
+
+
+def test_an_input_changes_only_the_outputs_declared_on_it(controller_fmus):
+    """Without a step: a drive's encoder moves its own voltage, and nothing changes that the
+    model description does not declare."""
+    md = read_model_description(str(controller_fmus["2.0"]))
+    declared = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+    changed = run(controller_fmus["2.0"], "direct_feedthrough")["result"]
+    for name, outputs in changed.items():
+        assert all(name in declared[o] for o in outputs), name
+    # ankle 2 pushes off at the supply's limit, which a moved encoder leaves where it is
+    for drive in ("hip", "ankle_1"):
+        assert changed[f"{drive}.drive_angle"] == [f"{drive}.voltage"]
+    assert changed["ankle_2.drive_angle"] == []
+
+
 @pytest.mark.parametrize(
     "name, value, message",
     [
