@@ -99,6 +99,21 @@ def test_the_fmu_reproduces_the_in_house_controller_bit_for_bit(controller_fmu, 
     assert np.array_equal(out["knee_1.release"] == 1, swing_1) and swing_1.any()
 
 
+def test_other_parameters_too_exact_readings_and_other_gains(controller_fmus, recorded_trace, walker):
+    """The same trace with unquantized readings, other loop gains and another push-off, set as
+    the FMU's start values and in the Python objects: still the in-house numbers to the bit."""
+    trace, _ = recorded_trace
+    changes = {"sensors.quantize": 0.0, "gains.hip": 500.0, "gains.damping": 4.0, "control.push_off_torque": 2.5}
+    control, hardware, parameters = from_values(changes, walker.control)
+    reference = replay(trace, control, hardware, parameters)
+    times, inputs = trace_inputs(trace)
+    out = fmu_replay(controller_fmus["2.0"], times, inputs, 1e-3, start_values=changes)
+    assert np.array_equal(np.column_stack([out[n] for n in VOLTAGES]), reference["voltages"])
+    assert np.array_equal(out["phase"], reference["phase"])
+    recorded = np.array([fmu_inputs[:3] for _, _, fmu_inputs, *_ in trace])
+    assert not np.array_equal(reference["voltages"], recorded)
+
+
 def test_libcosim_runs_the_controller_as_fmpy_does(controller_fmus, recorded_trace, tmp_path):
     """The FMI 2.0 FMU under libcosim, the trace's inputs overridden every step, outputs read
     after each step; fmpy in the same order and at libcosim's times (integer nanoseconds, a
