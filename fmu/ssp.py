@@ -103,8 +103,11 @@ def _units(units) -> str:
     return "\n".join(unit(u) for u in sorted(units))
 
 
-def parameter_set(name: str, values: dict, units: dict) -> str:
-    """The text of an SSP 1.0 parameter set (``.ssv``) of these real values."""
+def parameter_set(name: str, values: dict) -> str:
+    """The text of an SSP 1.0 parameter set (``.ssv``) of these real values of the controller's
+    or the drives' parameters (their units from the FMUs')."""
+    units = {p.name: p.unit for p in controller_fmu.PARAMETERS}
+    units.update({n: PARAMETER_UNITS[n.rpartition(".")[2]] for n in MetaHardware().flat()})
     params = "\n".join(
         f'    <ssv:Parameter name={quoteattr(n)}><ssv:Real value="{v!r}" unit="{units[n]}"/></ssv:Parameter>'
         for n, v in values.items()
@@ -187,11 +190,9 @@ def write_system(
     control: RealisticControl | None = None,
     hardware: MetaHardware | None = None,
     parameters: ControllerParameters | None = None,
-    bindings: dict | None = None,
 ) -> Path:
     """Write ``out/MetaSystem.ssp`` and return its path: both FMUs (FMI 2.0) built with these
-    parameters, which the parameter sets bind too; ``bindings``: ``{component: {name: value}}``
-    that change the bound values only (not the FMUs' start values)."""
+    parameters, which the parameter sets bind too."""
     hardware, parameters = hardware or MetaHardware(), parameters or ControllerParameters()
     if control is None:
         from .export import _default_control
@@ -199,14 +200,6 @@ def write_system(
         control = _default_control()
     controller_values = controller_fmu.parameter_values(control, hardware, parameters)
     drive_values = hardware.flat()
-    for component, values in (bindings or {}).items():
-        target = {"controller": controller_values, "drives": drive_values}[component]
-        unknown = sorted(set(values) - set(target))
-        if unknown:
-            raise ValueError(f"{component} has no parameter(s) {unknown}")
-        target.update({k: float(v) for k, v in values.items()})
-    units = {p.name: p.unit for p in controller_fmu.PARAMETERS}
-    drive_units = {n: PARAMETER_UNITS[n.rpartition(".")[2]] for n in drive_values}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     generated = generation_time()
@@ -218,8 +211,8 @@ def write_system(
             ).read_bytes(),
             f"resources/{DRIVES_IDENTIFIER}.fmu": build_fmu(Path(tmp), hardware).read_bytes(),
         }
-    files["resources/controller.ssv"] = parameter_set("controller", controller_values, units).encode()
-    files["resources/drives.ssv"] = parameter_set("drives", drive_values, drive_units).encode()
+    files["resources/controller.ssv"] = parameter_set("controller", controller_values).encode()
+    files["resources/drives.ssv"] = parameter_set("drives", drive_values).encode()
     files["SystemStructure.ssd"] = system_description(parameters.sample_time, generated).encode()
     target = out / f"{SYSTEM_NAME}.ssp"
     with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:

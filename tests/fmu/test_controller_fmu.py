@@ -241,14 +241,3 @@ def test_the_parameters_round_trip(walker):
     control, hardware, parameters = from_values(values, walker.control)
     assert control == walker.control and parameter_values(control, hardware, parameters) == values
     assert math.isclose(values["ankle.stiffness"], 20.0)
-
-
-def test_cli_builds_the_controller_and_names_a_bad_value(tmp_path):
-    target = tmp_path / "c.fmu"
-    command = [sys.executable, "-m", "fmu.export", "--controller", str(target)]
-    done = subprocess.run([*command, "--set", "control.push_off_torque=3.2"], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    md = read_model_description(str(target))
-    assert next(v for v in md.modelVariables if v.name == "control.push_off_torque").start == "3.2"
-    bad = subprocess.run([*command, "--set", "control.knot_fraction=2"], capture_output=True, text=True)
-    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "knot_fraction" in bad.stderr

@@ -9,13 +9,14 @@ import os
 import subprocess
 import sys
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fmu.controller_fmu import INPUTS, parameter_values, trace_inputs
-from fmu.ssp import CONNECTIONS, MECHANICS_SLOT, read_system, simulate_system, write_system
+from fmu.ssp import CONNECTIONS, MECHANICS_SLOT, parameter_set, read_system, simulate_system
 from hardware.dynamics import INPUT_NAMES
 from hardware.parameters import MetaHardware
 
@@ -32,15 +33,26 @@ OUTPUTS = [
 ]
 
 
+#: a start value other than the designed gait's 3.1 N m, set on the command line
+PUSH_OFF = 3.25
+
+
 @pytest.fixture(scope="session")
-def system(tmp_path_factory):
-    """The archive as ``python -m fmu.export --system DIR`` writes it."""
+def built(tmp_path_factory):
+    """The archive and the controller's FMU as one ``python -m fmu.export --system DIR
+    --controller FILE.fmu --set ...`` writes them: their paths."""
     out = tmp_path_factory.mktemp("system")
+    command = [sys.executable, "-m", "fmu.export", "--system", str(out), "--controller", str(out / "c.fmu")]
     done = subprocess.run(
-        [sys.executable, "-m", "fmu.export", "--system", str(out)], capture_output=True, text=True, timeout=TIMEOUT
+        [*command, "--set", f"control.push_off_torque={PUSH_OFF}"], capture_output=True, text=True, timeout=TIMEOUT
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    return Path(done.stdout.strip().splitlines()[-1])
+    return [Path(line) for line in done.stdout.strip().splitlines()]
+
+
+@pytest.fixture(scope="session")
+def system(built):
+    return built[1]
 
 
 @pytest.fixture(scope="session")
@@ -63,6 +75,22 @@ def libcosim(path, inputs, tmp_path):
     return {k: np.array(v) for k, v in json.loads(done.stdout.strip().splitlines()[-1]).items()}
 
 
+def test_the_command_line_sets_the_fmus_start_values(built):
+    from fmpy import read_model_description
+
+    controller, system = built
+    assert controller.name == "c.fmu" and system.name == "MetaSystem.ssp"
+    md = read_model_description(str(controller))
+    assert float(next(v.start for v in md.modelVariables if v.name == "control.push_off_torque")) == PUSH_OFF
+    bad = subprocess.run(
+        [sys.executable, "-m", "fmu.export", "--controller", str(controller), "--set", "control.knot_fraction=2"],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+    )
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "knot_fraction" in bad.stderr
+
+
 def test_the_archive_holds_the_fmus_the_connections_and_the_parameters(system, walker):
     names = set(zipfile.ZipFile(system).namelist())
     assert names == {
@@ -75,7 +103,7 @@ def test_the_archive_holds_the_fmus_the_connections_and_the_parameters(system, w
     read = read_system(system)
     assert read.connections == CONNECTIONS and len(CONNECTIONS) == 9
     assert read.sources == {"controller": "resources/MetaController.fmu", "drives": "resources/MetaHardware.fmu"}
-    assert read.parameters["controller"] == parameter_values(walker.control)
+    assert read.parameters["controller"] == parameter_values(replace(walker.control, push_off_torque=PUSH_OFF))
     assert read.parameters["drives"] == MetaHardware().flat()
     assert read.step_size == 1e-3
     assert read.connectors["controller"]["hip.voltage"] == ("output", "V")
@@ -116,18 +144,24 @@ def test_libcosim_runs_the_archive_as_the_in_house_master_does(system, open_inpu
     assert np.ptp(reference["drives.hip.drive_angle"]) > 0.3
 
 
-def test_the_parameter_bindings_are_applied(system, open_inputs, tmp_path, walker):
+def test_the_parameter_bindings_are_applied(system, open_inputs, tmp_path):
     """A push-off torque bound in the archive (the FMU's start value unchanged) changes the
-    ankle's command the same way under both masters."""
-    bound = write_system(tmp_path / "bound", walker.control, bindings={"controller": {"control.push_off_torque": 2.0}})
+    ankle's torque the same way under both masters."""
+    bound = tmp_path / "bound.ssp"
+    values = read_system(system).parameters["controller"]
+    with zipfile.ZipFile(system) as source, zipfile.ZipFile(bound, "w") as target:
+        for item in source.infolist():
+            data = source.read(item)
+            if item.filename == "resources/controller.ssv":
+                data = parameter_set("controller", {**values, "control.push_off_torque": 2.0}).encode()
+            target.writestr(item, data)
     assert read_system(bound).parameters["controller"]["control.push_off_torque"] == 2.0
     cosim = libcosim(bound, open_inputs, tmp_path)
     reference = simulate_system(bound, open_inputs, STEPS, OUTPUTS)
-    assert np.array_equal(cosim["controller.ankle_2.voltage"], reference["controller.ankle_2.voltage"])
-    # the SEA winds up to the bound torque in the push-off, not to the default's 3.1 N m
+    for name in OUTPUTS:
+        assert np.array_equal(cosim[name], reference[name]), name
+    # the SEA winds up to the bound torque in the push-off, not to the FMU's start value
     default = simulate_system(system, open_inputs, STEPS, OUTPUTS)
     push_off = reference["controller.phase"] == 1
     assert np.median(reference["drives.ankle_2.torque"][push_off][100:]) == pytest.approx(-2.0, abs=0.2)
-    assert np.median(default["drives.ankle_2.torque"][push_off][100:]) == pytest.approx(-3.1, abs=0.2)
-    with pytest.raises(ValueError, match="no parameter"):
-        write_system(tmp_path / "bad", walker.control, bindings={"drives": {"control.push_off_torque": 2.0}})
+    assert np.median(default["drives.ankle_2.torque"][push_off][100:]) == pytest.approx(-PUSH_OFF, abs=0.2)
