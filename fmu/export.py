@@ -1,9 +1,13 @@
-"""Meta's drives as an FMI 2.0 co-simulation FMU: ``python -m fmu.export --out DIR``.
+"""Meta's drives as an FMI 2.0 co-simulation FMU: ``python -m fmu.export --out DIR``; the
+writer of every FMU of the project (:class:`FmuSpec`, :func:`write_fmu`: the controller's,
+``--controller FILE.fmu``, in :mod:`fmu.controller_fmu`) and the command line of the SSP
+system (``--system DIR``, :mod:`fmu.ssp`).
 
 The FMU is generated from the CasADi derivation in :mod:`hardware.dynamics`: CasADi's code
-generator writes the step function (RK4 over each call, inputs held), a generic FMI 2.0
-wrapper (``fmu/c/fmi2_cosimulation.c``, no equations) stores the variables and calls it, and
-``model_config.h`` gives the wrapper the sizes and start values.  The archive holds:
+generator writes the step function (RK4 over each call, inputs held), the shared core
+(``fmu/c/fmu_core.h``) and a generic FMI 2.0 wrapper (``fmu/c/fmi2_cosimulation.c``, no
+equations) store the variables and call it, and ``model_config.h`` gives the core the sizes
+and start values.  The archive holds:
 
 * ``modelDescription.xml``: every variable with its unit (and the unit's SI base units),
   description, start value, causality and variability (parameters are ``fixed``: set them
