@@ -278,21 +278,41 @@ def read_system(path) -> System:
     return System(sources, connectors, connections, parameters, slot, step)
 
 
-def simulate_system(path, inputs: dict, steps: int, outputs, step: float | None = None) -> dict:
+def simulate_system(
+    path,
+    inputs: dict,
+    steps: int,
+    outputs,
+    step: float | None = None,
+    order: str = "jacobi",
+    start_values: dict | None = None,
+    times=None,
+) -> dict:
     """Run the archive's components through fmpy with the archive's connections and parameter
-    values, as libcosim's fixed-step algorithm does (integer-nanosecond times): the open inputs
-    ``inputs`` (``{"element.connector": values per step}``) set before each step, the
-    connections' values transferred after it; at initialization one pass of transfers per
-    component.  Returns ``{"element.connector": values after each step}`` for ``outputs``."""
+    values; the open inputs ``inputs`` (``{"element.connector": values per step}``) are set
+    before each step, ``start_values`` (``{"element.variable": value}``, e.g. the drives'
+    states) before initialization.  Returns ``{"element.connector": values per step}`` for
+    ``outputs``.
+
+    ``order="jacobi"``: as libcosim's fixed-step algorithm (integer-nanosecond times, a step
+    the difference of its ends): every component steps, then the connections' values are
+    transferred; at initialization one pass of transfers per component; ``outputs`` are read
+    after each step.  ``order="gauss-seidel"``: as the in-house master, before each step the
+    connections are transferred from the components whose connected outputs do not depend
+    on their inputs (the drives) first, then from the others (the controller, on the values
+    just given to it); ``outputs`` are read then, before the step; the steps start at
+    ``times`` (default ``k * step``)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
+    if order not in ("jacobi", "gauss-seidel"):
+        raise ValueError(f"order must be 'jacobi' or 'gauss-seidel', got {order!r}")
     system = read_system(path)
     step = step or system.step_size
     nanoseconds = round(step * 1e9)
     with tempfile.TemporaryDirectory() as tmp, zipfile.ZipFile(path) as zf:
         zf.extractall(tmp)
-        slaves, refs = {}, {}
+        slaves, refs, feedthrough = {}, {}, set()
         for name, source in system.sources.items():
             fmu_path = str(Path(tmp) / source)
             md = read_model_description(fmu_path)
@@ -305,40 +325,56 @@ def simulate_system(path, inputs: dict, steps: int, outputs, step: float | None 
             slave.instantiate()
             slave.setupExperiment(startTime=0.0)
             vr = {v.name: v.valueReference for v in md.modelVariables}
-            values = system.parameters.get(name, {})
+            values = {**system.parameters.get(name, {})}
+            values.update({k.partition(".")[2]: v for k, v in (start_values or {}).items() if k.startswith(f"{name}.")})
             if values:
-                slave.setReal([vr[n] for n in values], list(values.values()))
+                slave.setReal([vr[n] for n in values], [float(v) for v in values.values()])
             slaves[name] = slave
             refs.update({f"{name}.{n}": (name, r) for n, r in vr.items()})
+            feedthrough |= {(name, u.variable.name) for u in md.outputs if u.dependencies}
+        # the components whose connected outputs are known before their inputs go first
+        first = {a for a, b, _, _ in system.connections if (a, b) not in feedthrough}
+        ordered = sorted(system.connections, key=lambda c: c[0] not in first or (c[0], c[1]) in feedthrough)
         pending: dict = {}
 
-        def transfer():
-            for a, b, c, d in system.connections:
+        def transfer(connections, now):
+            for a, b, c, d in connections:
                 pending[f"{c}.{d}"] = slaves[a].getReal([refs[f"{a}.{b}"][1]])[0]
+                if now:
+                    apply({})
 
         def apply(extra):
             for key, value in {**pending, **extra}.items():
                 name, ref = refs[key]
                 slaves[name].setReal([ref], [float(value)])
 
+        def read():
+            for name in outputs:
+                owner, ref = refs[name]
+                result[name].append(slaves[owner].getReal([ref])[0])
+
         for slave in slaves.values():
             slave.enterInitializationMode()
         for _ in slaves:
             apply({})
-            transfer()
+            transfer(system.connections, False)
         for slave in slaves.values():
             slave.exitInitializationMode()
         result = {name: [] for name in outputs}
         for k in range(steps):
             apply({key: values[k] for key, values in inputs.items()})
-            # libcosim's times are integer nanoseconds; a step is the difference of its ends in seconds
-            t, t_next = k * nanoseconds / 1e9, (k + 1) * nanoseconds / 1e9
+            if order == "jacobi":
+                # libcosim's times are integer nanoseconds; a step is the difference of its ends in seconds
+                t, h = k * nanoseconds / 1e9, (k + 1) * nanoseconds / 1e9 - k * nanoseconds / 1e9
+            else:
+                t, h = (k * step if times is None else float(times[k])), step
+                transfer(ordered, True)
+                read()
             for slave in slaves.values():
-                slave.doStep(currentCommunicationPoint=t, communicationStepSize=t_next - t)
-            transfer()
-            for name in outputs:
-                owner, ref = refs[name]
-                result[name].append(slaves[owner].getReal([ref])[0])
+                slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            if order == "jacobi":
+                transfer(system.connections, False)
+                read()
         for slave in slaves.values():
             slave.terminate()
             slave.freeInstance()

@@ -165,3 +165,55 @@ def test_the_parameter_bindings_are_applied(system, open_inputs, tmp_path):
     push_off = reference["controller.phase"] == 1
     assert np.median(reference["drives.ankle_2.torque"][push_off][100:]) == pytest.approx(-2.0, abs=0.2)
     assert np.median(default["drives.ankle_2.torque"][push_off][100:]) == pytest.approx(-PUSH_OFF, abs=0.2)
+
+
+def test_in_the_in_house_order_the_archive_is_the_virtual_metas_controller_and_drives(
+    system, recorded_trace, walker, tmp_path
+):
+    """Run in the in-house master's order (the drives' encoders to the controller, its
+    voltages to the drives, then both step), the mechanics from the trace and the drives
+    started as co_simulate starts them: the archive's two FMUs give the co-simulation's
+    voltages and drive outputs, to the bit, at every millisecond of its three steps."""
+    from hardware.controller import ControllerParameters, MetaController, joint_angles
+    from hardware.dynamics import STATE_NAMES
+
+    trace, _ = recorded_trace
+    designed = tmp_path / "designed.ssp"  # the trace's push-off torque, bound
+    with zipfile.ZipFile(system) as source, zipfile.ZipFile(designed, "w") as target:
+        for item in source.infolist():
+            data = source.read(item)
+            if item.filename == "resources/controller.ssv":
+                data = parameter_set("controller", parameter_values(walker.control)).encode()
+            target.writestr(item, data)
+    hardware = MetaHardware()
+    q, qd = trace[0][1][1:10], trace[0][1][10:19]
+    ctrl = MetaController(walker.control, hardware, ControllerParameters())
+    ctrl.stance = "B"
+    ctrl.heel_strike(0.0, q)
+    angles, rates = joint_angles(q, qd)
+    start = []
+    for d, a, r, tau in zip(
+        (hardware.hip, hardware.ankle, hardware.ankle), angles, rates, ctrl.desired_torques(0, q, qd)
+    ):
+        start += [
+            tau / (d.efficiency * d.ratio * d.motor.torque_constant),
+            d.ratio * (a + tau / d.stiffness),
+            d.ratio * r,
+        ]
+    _, inputs = trace_inputs(trace)
+    joints = np.array([fmu_inputs[3:9] for _, _, fmu_inputs, *_ in trace])
+    columns = {f"controller.{n}": inputs[:, j] for j, (n, *_) in enumerate(INPUTS) if "drive_" not in n}
+    columns.update({f"drives.{n}": joints[:, j] for j, n in enumerate(INPUT_NAMES[3:])})
+    voltages = [f"controller.{d}.voltage" for d in ("hip", "ankle_1", "ankle_2")]
+    drives = [f"drives.{d}.{k}" for k in ("drive_angle", "drive_rate") for d in ("hip", "ankle_1", "ankle_2")]
+    run = simulate_system(
+        designed,
+        columns,
+        len(trace),
+        voltages + drives,
+        order="gauss-seidel",
+        start_values={f"drives.{n}": v for n, v in zip(STATE_NAMES, start)},
+        times=[t for t, *_ in trace],
+    )
+    assert np.array_equal(np.column_stack([run[n] for n in voltages]), np.array([v[:3] for _, _, v, *_ in trace]))
+    assert np.array_equal(np.column_stack([run[n] for n in drives]), np.array([x[25:31] for _, x, *_ in trace]))
