@@ -72,30 +72,35 @@ def dense(function: ca.Function) -> ca.Function:
     return ca.Function(function.name(), args, [ca.densify(o) for o in outs], function.name_in(), function.name_out())
 
 
-def compile_library(functions, name: str) -> dict:
-    """Compile several Functions into one shared library; return ``{name: CompiledFunction}``."""
+def compile_library(functions, name: str, sources=()) -> dict:
+    """Compile several Functions into one shared library; return ``{name: CompiledFunction}``.
+
+    ``sources``: paths of hand-written C files compiled into the same library, which may
+    call the generated Functions by name (``CompiledFunction.library`` reaches their own
+    exported symbols); the cache key covers their text too."""
     functions = [dense(f) for f in functions]
     lib = None
     compiler = _compiler()
     if compiler is not None:
-        lib = _build(functions, name, compiler)
+        lib = _build(functions, name, compiler, tuple(Path(s) for s in sources))
     return {f.name(): CompiledFunction(f, _lib=lib) for f in functions}
 
 
-def _build(functions, name, compiler):
+def _build(functions, name, compiler, sources=()):
     with tempfile.TemporaryDirectory() as tmp:
         src_name = f"{name}.c"
         cg = ca.CodeGenerator(src_name, {"with_header": False})
         for f in functions:
             cg.add(f)
         cg.generate(tmp + os.sep)
-        source = Path(tmp, src_name).read_bytes()
+        source = Path(tmp, src_name).read_bytes() + b"".join(s.read_bytes() for s in sources)
         flags = _cflags()
         digest = hashlib.sha256(source + compiler.encode() + " ".join(flags).encode() + _cpu()).hexdigest()[:16]
         target = cache_dir() / f"{name}_{digest}.so"
         if not target.exists():
             partial = target.with_suffix(f".{os.getpid()}.tmp")
-            cmd = [compiler, *flags, "-fPIC", "-shared", str(Path(tmp, src_name)), "-o", str(partial), "-lm"]
+            cmd = [compiler, *flags, "-fPIC", "-shared", str(Path(tmp, src_name)), *map(str, sources)]
+            cmd += ["-o", str(partial), "-lm"]
             done = subprocess.run(cmd, capture_output=True, text=True)
             if done.returncode != 0:
                 raise RuntimeError(f"compiling {name} failed:\n{done.stderr[-2000:]}")
@@ -141,6 +146,11 @@ class CompiledFunction:
         self._w = (ctypes.c_double * max(n_w, 1))()
         self._call = getattr(lib, self.name)
         self._call.restype = ctypes.c_int
+
+    @property
+    def library(self):
+        """The shared library (a ``ctypes.CDLL``) the calls go to, None on the CasADi fallback."""
+        return self._lib
 
     @property
     def compiled(self) -> bool:

@@ -54,6 +54,8 @@ import numpy as np
 from .contacts import accelerations
 from .push_off import PushOffPolicy
 from .seven_link import (
+    END_GAPS,
+    END_Q,
     HEEL,
     HIP,
     KNEE_FLEXION,
@@ -61,7 +63,9 @@ from .seven_link import (
     KNEE_STOP,
     N_ANCHORS,
     TOE,
+    Affine,
     RealisticWalkerParameters,
+    Witness,
     shared_mechanics,
 )
 from .swing_leg import interleg_rate, spline_interleg_angle
@@ -492,7 +496,8 @@ class RealisticWalker:
                 anchors,
                 max_time,
                 law_parameters=push,
-                witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end,
+                # the trailing ankle's angle (q[8] - q[7]) past the end of its range
+                witness=Witness.affine(((END_Q + 8, 1.0), (END_Q + 7, -1.0)), (-ankle_end,)),
                 **options,
             )
         except (RuntimeError, np.linalg.LinAlgError) as exc:
@@ -527,18 +532,26 @@ class RealisticWalker:
             gaps = m.terms(q_, qd_, np.zeros(3), anchors)[4][[8, 10]]
             return landing_floor - (min(gaps) + anchors[5])
 
+        # the same two as witnesses of the compiled step's end, which the compiled loop
+        # evaluates itself; above the landing floor is the larger of the heel's and the
+        # toe's height above it (the swing foot's floor, anchors[5], is fixed within a phase)
+        hip_witness = Witness.affine(((END_Q + 1, 1.0),), (-0.3,))
+        landing_witness = hip_witness.smallest(
+            Witness.largest(*(Affine(((END_GAPS + row, -1.0),), (-anchors[5], landing_floor)) for row in (8, 10)))
+        )
+
         # the swing foot moves to its landing floor once it has left the old one and is
         # above the new one (it never meets the edge of a floor step)
         phases = []  # (witness, stop)
         if on_floor(active):
-            phases.append((hip_low, left_floor))
+            phases.append((hip_witness, left_floor))
         if landing_floor != anchors[5]:
-            phases.append((lambda q_, qd_: min(hip_low(q_, qd_), above_landing(q_, qd_)), None))
-        phases.append((hip_low, None))
+            phases.append((landing_witness, None))
+        phases.append((hip_witness, None))
         ev = []
         try:
             for witness, stop in phases:
-                if witness is not hip_low and above_landing(q, qd) <= 0:
+                if witness is not hip_witness and above_landing(q, qd) <= 0:
                     anchors[5] = landing_floor  # already above the landing floor
                     continue
                 q, qd, active, anchors, ev, t = m.simulate_until(
@@ -557,7 +570,7 @@ class RealisticWalker:
                 events += ev
                 if not ev or ev[-1][1] == "pending" or hip_low(q, qd) <= 0:
                     break
-                if witness is not hip_low:
+                if witness is not hip_witness:
                     anchors[5] = landing_floor
         except (RuntimeError, np.linalg.LinAlgError) as exc:
             return failure(exc, t)

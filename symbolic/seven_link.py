@@ -32,9 +32,11 @@ down; positive angles turn counter-clockwise, with the walker walking towards +x
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import math
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import NamedTuple
 
 import casadi as ca
@@ -286,6 +288,82 @@ _RATES = slice(_GAPS.stop, _GAPS.stop + MAX_FLOOR_CONTACTS)
 _FORCES = slice(_RATES.stop, _RATES.stop + N_ROWS)
 _U = slice(_FORCES.stop, _FORCES.stop + 3)
 _RELEASE_FORCES = slice(_U.stop, _U.stop + N_ROWS * MAX_FLOOR_CONTACTS)
+#: where a compiled end holds q and the gaps of the candidate rows (indices for :class:`Affine`)
+END_Q, END_GAPS = _Q.start, _GAPS.start
+
+#: True runs every :meth:`SevenLinkMechanics.simulate_until` on the Python loop, the baseline
+#: the compiled loop (``symbolic/c/step_loop.c``) is measured and tested against
+PYTHON_LOOP = False
+
+#: the compiled loop's return codes
+_RUN_END, _RUN_RELEASE, _RUN_EVENT, _RUN_WITNESS, _RUN_DIVERGED = range(5)
+_STEP_LOOP_SOURCE = Path(__file__).with_name("c") / "step_loop.c"
+
+
+@dataclass(frozen=True)
+class Affine:
+    """``sum(weight * end[index]) + sum(constants)`` of a compiled step's flat end, summed in
+    this order (so that Python and the compiled loop round alike)."""
+
+    terms: tuple  #: ``((index, weight), ...)``, indices from :data:`END_Q`, :data:`END_GAPS`
+    constants: tuple = ()
+
+    def value(self, end) -> float:
+        acc = 0.0
+        for index, weight in self.terms:
+            acc += weight * end[index]
+        for constant in self.constants:
+            acc += constant
+        return acc
+
+
+@dataclass(frozen=True)
+class Witness:
+    """A witness for :meth:`SevenLinkMechanics.simulate_until` as data, which the compiled loop
+    evaluates itself: the smallest over ``groups`` of the largest of each group's
+    :class:`Affine` values, of a compiled step's flat end."""
+
+    groups: tuple  #: ``((Affine, ...), ...)``
+
+    @classmethod
+    def affine(cls, terms, constants=()) -> "Witness":
+        return cls(((Affine(tuple(terms), tuple(constants)),),))
+
+    @classmethod
+    def largest(cls, *affines: Affine) -> "Witness":
+        return cls((tuple(affines),))
+
+    def smallest(self, other: "Witness") -> "Witness":
+        """The smaller of the two witnesses."""
+        return Witness(self.groups + other.groups)
+
+    def value(self, end) -> float:
+        best = math.inf
+        for group in self.groups:
+            largest = -math.inf
+            for row in group:
+                value = row.value(end)
+                if value > largest:
+                    largest = value
+            if largest < best:
+                best = largest
+        return best
+
+    @functools.cached_property
+    def packed(self) -> np.ndarray:
+        """The layout ``step_loop.c`` reads: the number of groups, per group its number of rows,
+        per row its number of terms, their (index, weight) pairs, its number of constants and
+        the constants."""
+        flat = [len(self.groups)]
+        for group in self.groups:
+            flat.append(len(group))
+            for row in group:
+                flat.append(len(row.terms))
+                for index, weight in row.terms:
+                    flat += [index, weight]
+                flat.append(len(row.constants))
+                flat += list(row.constants)
+        return np.array(flat, dtype=float)
 
 
 def spd_solve(A, b):
@@ -350,8 +428,14 @@ class SevenLinkMechanics:
             ]
         self._points = ca.Function("seven_link_points", [mb.q], [ca.horzcat(*drawn)])
         step, begin = self._step_function(terms)
-        compiled = compile_library([step, begin], "seven_link_step")
+        compiled = compile_library([step, begin], "seven_link_step", sources=[_STEP_LOOP_SOURCE])
         self._step, self._start = compiled[step.name()], compiled[begin.name()]
+        self._run = None  # the compiled loop, when there is a compiler
+        if self._step.library is not None:
+            self._run = self._step.library.seven_link_run
+            self._run.restype = ctypes.c_int
+            self._run.argtypes = [ctypes.c_void_p] * 5
+        self._n_end = self._step.function.size1_out(0)
         self.n = mb.n
         self.n_law_parameters = self.torque_law.size1_in(3)
         self._mask_cache = {}
@@ -599,7 +683,8 @@ class SevenLinkMechanics:
     ):
         """:meth:`simulate` that may end early; returns ``(..., events, time)``.
 
-        ``witness(q, qd) -> float``: the run ends where it first becomes <= 0, located
+        ``witness``: a :class:`Witness` of the compiled step's end, or a callable
+        ``witness(q, qd) -> float``; the run ends where it first becomes <= 0, located
         to ``event_tolerance`` (a ``"witness"`` event).  ``stop(q, qd, active, event)``:
         checked after every contact event; the run ends there when it returns True.
         ``start_time``: the clock at the start (the torque law's ``t``, and event times).
@@ -609,6 +694,11 @@ class SevenLinkMechanics:
         their rolling constants).  ``record``: a list that receives ``(t, q, qd, active,
         anchors)`` after every time step, for drawing.  ``consistent=True`` skips the
         projection of the start state onto the constraints (a state this method returned).
+
+        The time steps between the events run in the compiled loop of ``step_loop.c``
+        (:meth:`_run_python` is the same loop in Python, taken without a compiler, with
+        ``record``, with a callable witness, or with :data:`PYTHON_LOOP`; both give the
+        same numbers); each event's handling is Python's.
 
         Every event is located in time to ``event_tolerance``: a gap closing, the
         witness, and a floor contact that starts to pull or whose point would lift
@@ -646,22 +736,125 @@ class SevenLinkMechanics:
         mode = mode_vector()
         Q, QD, GAPS = _Q, _QD, _GAPS  # of the compiled step's flat output
         buffer = np.empty(29)  # the start (q, qd, qdd, h, t), refilled for every call
-        step_call, start_call = self._step.call_flat, self._start.call_flat
+        start_call = self._start.call_flat
+        if isinstance(witness, Witness):
+            witness_of = witness.value
+        elif witness is not None:
+            witness_of = lambda end: witness(end[Q], end[QD])  # noqa: E731
+        else:
+            witness_of = None
+        compiled = self._run is not None and record is None and not PYTHON_LOOP
+        compiled = compiled and (witness is None or isinstance(witness, Witness))
+        if compiled:
+            settings = np.array([end_time, dt, event_tolerance, RELEASE_TOLERANCE, 0.0, self._n_end])
+            clock = np.zeros(1)
+            packed = witness.packed.ctypes.data if witness is not None else None
 
-        def checked(out):
-            if not math.isfinite(out[:27].sum()):  # a NaN or an infinity anywhere makes the sum one
-                raise SimulationFailure("the integration diverged (a non-finite state)", t)
-            return out
+            def run(now, t, skip):
+                now = now.copy()  # the loop writes its end into it
+                clock[0], settings[4] = t, 1.0 if skip else 0.0
+                code = self._run(now.ctypes.data, mode.ctypes.data, clock.ctypes.data, settings.ctypes.data, packed)
+                if code == _RUN_DIVERGED:
+                    raise SimulationFailure("the integration diverged (a non-finite state)", clock[0])
+                if code > _RUN_DIVERGED:
+                    raise RuntimeError("seven_link_step returned an error code")
+                return code, now, float(clock[0])
 
-        def advance(end, h):
-            buffer[:27] = end[:27]
-            buffer[27], buffer[28] = h, t
-            return checked(step_call(buffer, mode))
+        else:
+
+            def run(now, t, skip):
+                return self._run_python(
+                    now, t, skip, mode, end_time, dt, event_tolerance, witness_of, record, active, anchors
+                )
 
         def fresh(q_, qd_):
             buffer[:9], buffer[9:18], buffer[18:27] = q_, qd_, 0.0
             buffer[27], buffer[28] = 0.0, t
-            return checked(start_call(buffer, mode))
+            out = start_call(buffer, mode)
+            if not math.isfinite(out[:27].sum()):  # a NaN or an infinity anywhere makes the sum one
+                raise SimulationFailure("the integration diverged (a non-finite state)", t)
+            return out
+
+        try:
+            now, skip = fresh(q, qd), False
+            while True:
+                code, now, t = run(now, t, skip)
+                skip = False
+                if code == _RUN_END:
+                    return now[Q].copy(), now[QD].copy(), active, anchors, events, t
+                if code == _RUN_WITNESS:
+                    events.append((t, "witness", (), 0.0))
+                    return now[Q], now[QD], active, anchors, events, t
+                if code == _RUN_RELEASE:
+                    q, qd = now[Q], now[QD]
+                    kept = self._release_at(now, active, anchors, masks)
+                    if len(kept) == len(active):
+                        # the quick test is stricter than the exact one here (redundant contacts
+                        # share a load): test again at the next step
+                        skip = True
+                        continue
+                    events.append((t, "release", tuple(c.name for c in active if c not in kept), 0.0))
+                    active = kept
+                    masks = self.masks(q, active, anchors)
+                    mode = mode_vector()
+                    if stop is not None and stop(q, qd, active, events[-1]):
+                        return q, qd, active, anchors, events, t
+                    now = fresh(q, qd)
+                    continue
+                # a located event at t, its end in now
+                hits = self._violations(now[GAPS], active)
+                if not hits:  # a release: handled at the start of the next step
+                    continue
+                q1, qd1 = now[Q], now[QD]
+                new = []
+                rolled = None
+                for c in hits:
+                    if c.name in CIRCLES:
+                        if rolled is None:
+                            rolled = self.terms(q1, qd1, np.zeros(3), anchors)[6]
+                        new.append(c)
+                        k = CIRCLES.index(c.name)
+                        anchors[k] = rolled[k]
+                    elif c is KNEE_STOP[c.name[-1]]:  # full extension: the knee latches
+                        new.append(KNEE_LATCH[c.name[-1]])
+                    else:  # the flexion stop
+                        new.append(c)
+                if before_contact is not None and before_contact(q1, qd1, active, new):
+                    events.append((t, "pending", tuple(c.name for c in new), 0.0))
+                    return q1, qd1, active, anchors, events, t
+                qd1, active, event = self.make_contacts(q1, qd1, active, new, anchors, t)
+                events.append(event)
+                masks = self.masks(q1, active, anchors)
+                mode = mode_vector()
+                # the compiled step of zero length projects onto the new contacts (the impact
+                # left the velocities on them; the positions penetrate by the gap tolerance)
+                now = fresh(q1, qd1)
+                q1, qd1 = now[Q].copy(), now[QD].copy()
+                if stop is not None and stop(q1, qd1, active, events[-1]):
+                    return q1, qd1, active, anchors, events, t
+                if record is not None:
+                    record.append((t, now[Q].copy(), now[QD].copy(), tuple(active), anchors.copy()))
+        except SimulationFailure:
+            raise
+        except (RuntimeError, np.linalg.LinAlgError) as exc:  # an impact with no admissible set, a singular one
+            raise SimulationFailure(str(exc), t) from exc
+
+    def _run_python(self, now, t, skip, mode, end_time, dt, event_tolerance, witness_of, record, active, anchors):
+        """The time-stepping loop of :meth:`simulate_until` in Python, as ``step_loop.c`` runs it:
+        from the end ``now`` at time ``t`` to the next thing the caller decides,
+        ``(code, end, time)``.  ``skip``: the first step goes without the quick release test
+        (the exact one has just kept every contact)."""
+        Q, QD = _Q, _QD
+        buffer = np.empty(29)
+        step_call = self._step.call_flat
+
+        def advance(end, h):
+            buffer[:27] = end[:27]
+            buffer[27], buffer[28] = h, t
+            out = step_call(buffer, mode)
+            if not math.isfinite(out[:27].sum()):  # a NaN or an infinity anywhere makes the sum one
+                raise SimulationFailure("the integration diverged (a non-finite state)", t)
+            return out
 
         def event_value(out, with_release):
             if not with_release:
@@ -670,87 +863,34 @@ class SevenLinkMechanics:
             # (the same threshold on slightly different rounding) agrees there
             return min(out[-2], out[-1] + RELEASE_TOLERANCE)
 
-        try:
-            now = fresh(q, qd)
-            while t < end_time - 1e-12:
-                q, qd = now[Q], now[QD]
-                with_release = now[-1] >= 0
-                if not with_release:
-                    kept = self._release_at(now, active, anchors, masks)
-                    if len(kept) != len(active):
-                        events.append((t, "release", tuple(c.name for c in active if c not in kept), 0.0))
-                        active = kept
-                        masks = self.masks(q, active, anchors)
-                        mode = mode_vector()
-                        if stop is not None and stop(q, qd, active, events[-1]):
-                            return q, qd, active, anchors, events, t
-                        now = fresh(q, qd)
-                        continue
-                    # the quick test is stricter than the exact one here (redundant contacts
-                    # share a load): test again at the next step
-                h = min(dt, end_time - t)
-                out = advance(now, h)
-                value = event_value(out, with_release)
-                if value < 0:
-                    start = now
-                    h = _locate(
-                        lambda s: event_value(advance(start, s), with_release),
-                        h,
-                        event_tolerance,
-                        event_value(now, with_release),
-                        value,
-                    )
-                    out = advance(now, h)
-                    hits = self._violations(out[GAPS], active)
-                    if not hits:  # a release: handled at the start of the next step
-                        now, t = out, t + h
-                        continue
-                    q1, qd1 = out[Q], out[QD]
-                    new = []
-                    rolled = self.terms(q1, qd1, np.zeros(3), anchors)[6]
-                    for c in hits:
-                        if c.name in CIRCLES:
-                            new.append(c)
-                            k = CIRCLES.index(c.name)
-                            anchors[k] = rolled[k]
-                        elif c is KNEE_STOP[c.name[-1]]:  # full extension: the knee latches
-                            new.append(KNEE_LATCH[c.name[-1]])
-                        else:  # the flexion stop
-                            new.append(c)
-                    if before_contact is not None and before_contact(q1, qd1, active, new):
-                        events.append((t + h, "pending", tuple(c.name for c in new), 0.0))
-                        return q1, qd1, active, anchors, events, t + h
-                    qd1, active, event = self.make_contacts(q1, qd1, active, new, anchors, t + h)
-                    events.append(event)
-                    masks = self.masks(q1, active, anchors)
-                    mode = mode_vector()
-                    t += h
-                    # the compiled step of zero length projects onto the new contacts (the impact
-                    # left the velocities on them; the positions penetrate by the gap tolerance)
-                    now = fresh(q1, qd1)
-                    q1, qd1 = now[Q].copy(), now[QD].copy()
-                    if stop is not None and stop(q1, qd1, active, events[-1]):
-                        return q1, qd1, active, anchors, events, t
-                elif witness is not None and witness(out[Q], out[QD]) <= 0:
-                    start = now
-
-                    def witnessed(s):
-                        end = advance(start, s)
-                        return witness(end[Q], end[QD])
-
-                    h = _locate(witnessed, h, event_tolerance, witness(now[Q], now[QD]), witness(out[Q], out[QD]))
-                    out = advance(now, h)
-                    events.append((t + h, "witness", (), 0.0))
-                    return out[Q], out[QD], active, anchors, events, t + h
-                else:
-                    now, t = out, t + h
-                if record is not None:
-                    record.append((t, now[Q].copy(), now[QD].copy(), tuple(active), anchors.copy()))
-            return now[Q].copy(), now[QD].copy(), active, anchors, events, t
-        except SimulationFailure:
-            raise
-        except (RuntimeError, np.linalg.LinAlgError) as exc:  # an impact with no admissible set, a singular one
-            raise SimulationFailure(str(exc), t) from exc
+        while t < end_time - 1e-12:
+            with_release = now[-1] >= 0
+            if not with_release and not skip:
+                return _RUN_RELEASE, now, t
+            skip = False
+            h = min(dt, end_time - t)
+            out = advance(now, h)
+            value = event_value(out, with_release)
+            if value < 0:
+                start = now
+                h = _locate(
+                    lambda s: event_value(advance(start, s), with_release),
+                    h,
+                    event_tolerance,
+                    event_value(now, with_release),
+                    value,
+                )
+                return _RUN_EVENT, advance(now, h), t + h
+            if witness_of is not None and witness_of(out) <= 0:
+                start = now
+                h = _locate(
+                    lambda s: witness_of(advance(start, s)), h, event_tolerance, witness_of(now), witness_of(out)
+                )
+                return _RUN_WITNESS, advance(now, h), t + h
+            now, t = out, t + h
+            if record is not None:
+                record.append((t, now[Q].copy(), now[QD].copy(), tuple(active), anchors.copy()))
+        return _RUN_END, now, t
 
     @property
     def step_functions(self) -> tuple:

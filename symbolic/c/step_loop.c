@@ -1,0 +1,200 @@
+/* The seven-link walker's time-stepping loop, in C beside the CasADi-generated step.
+ *
+ * seven_link_run advances a compiled step's flat end vector `now` by steps of dt until
+ * the next thing the Python side must decide: the end time, a negative quick release
+ * margin (the exact release test is Python's), a located event value (a gap closing or
+ * the quick release test failing within the step), or a located witness.  Every branch
+ * and every floating-point operation follows SevenLinkMechanics._run_python and
+ * symbolic.roots.bracket_root, so that both give the same numbers: the C loop removes
+ * Python's per-step cost, not a digit of the result.
+ */
+#include <math.h>
+#include <string.h>
+
+typedef long long int casadi_int;
+
+int seven_link_step(const double **arg, double **res, casadi_int *iw, double *w, int mem);
+int seven_link_step_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+
+enum { RUN_END = 0, RUN_RELEASE = 1, RUN_EVENT = 2, RUN_WITNESS = 3, RUN_DIVERGED = 4, RUN_ERROR = 5 };
+
+#define N_START 29
+#define N_STATE 27 /* q, qd, qdd: the part of an end that starts the next step */
+#define MAX_OUT 256
+#define MAX_WORK 8192
+
+typedef struct {
+    const double *mode;
+    const double *witness; /* packed Witness, or NULL */
+    double release_tolerance;
+    int n_out;
+    casadi_int iw[64];
+    double w[MAX_WORK];
+    double start[N_START];
+} Context;
+
+/* one compiled step of length h from the end `from` at time t into `end` */
+static int advance(Context *c, const double *from, double h, double t, double *end) {
+    const double *arg[8];
+    double *res[8];
+    double total = 0.0;
+    int i;
+    memcpy(c->start, from, N_STATE * sizeof(double));
+    c->start[27] = h;
+    c->start[28] = t;
+    arg[0] = c->start;
+    arg[1] = c->mode;
+    res[0] = end;
+    if (seven_link_step(arg, res, c->iw, c->w, 0) != 0) return RUN_ERROR;
+    for (i = 0; i < N_STATE; i++) total += end[i];
+    return isfinite(total) ? 0 : RUN_DIVERGED;
+}
+
+static double event_value(const Context *c, const double *out, int with_release) {
+    double gap = out[c->n_out - 2], margin = out[c->n_out - 1] + c->release_tolerance;
+    if (!with_release) return gap;
+    return margin < gap ? margin : gap; /* Python's min(gap, margin) */
+}
+
+/* min over groups of max over rows of (sum of weight * out[index], then the constants) */
+static double witness_value(const double *packed, const double *out) {
+    int k = 0, n_groups = (int)packed[k++], g, r, j;
+    double best = INFINITY;
+    for (g = 0; g < n_groups; g++) {
+        int n_rows = (int)packed[k++];
+        double group = -INFINITY;
+        for (r = 0; r < n_rows; r++) {
+            int n_terms = (int)packed[k++], n_constants;
+            double acc = 0.0;
+            for (j = 0; j < n_terms; j++, k += 2) acc += packed[k + 1] * out[(int)packed[k]];
+            n_constants = (int)packed[k++];
+            for (j = 0; j < n_constants; j++) acc += packed[k++];
+            if (acc > group) group = acc;
+        }
+        if (group < best) best = group;
+    }
+    return best;
+}
+
+static int evaluate(Context *c, int kind, int with_release, const double *from, double s, double t, double *end,
+                    double *value) {
+    int rc = advance(c, from, s, t, end);
+    if (rc) return rc;
+    *value = kind ? witness_value(c->witness, end) : event_value(c, end, with_release);
+    return 0;
+}
+
+/* symbolic.roots.bracket_root on [0, h] (ITP with the Illinois weighting), as _locate calls it */
+static int locate(Context *c, int kind, int with_release, const double *from, double t, double h, double tolerance,
+                  double f_lo, double f_hi, double *trial, double *located) {
+    double lo = 0.0, hi = h, epsilon, k1;
+    int n_max, side = 0, j = 0;
+    if (!(f_lo > 0)) {
+        *located = 0.0;
+        return 0;
+    }
+    if (!(hi - lo > tolerance)) {
+        *located = hi;
+        return 0;
+    }
+    epsilon = 0.5 * tolerance;
+    n_max = (int)ceil(log2((hi - lo) / tolerance)) + 3;
+    k1 = 0.02 / (hi - lo);
+    while (hi - lo > tolerance) {
+        double middle = 0.5 * (lo + hi), width = hi - lo;
+        double radius = epsilon * ldexp(1.0, n_max - j) - 0.5 * width;
+        double s, towards, delta, f_s;
+        int rc;
+        if (isfinite(f_hi) && f_hi != f_lo)
+            s = (hi * f_lo - lo * f_hi) / (f_lo - f_hi);
+        else
+            s = middle;
+        towards = copysign(1.0, middle - s);
+        delta = k1 * width * width;
+        s = delta <= fabs(middle - s) ? s + towards * delta : middle;
+        if (fabs(s - middle) > radius) s = middle - towards * radius;
+        /* min(max(s, lo + epsilon), hi - epsilon) as Python evaluates it */
+        if (lo + epsilon > s) s = lo + epsilon;
+        if (hi - epsilon < s) s = hi - epsilon;
+        rc = evaluate(c, kind, with_release, from, s, t, trial, &f_s);
+        if (rc) return rc;
+        j += 1;
+        if (f_s <= 0) {
+            hi = s;
+            f_hi = f_s;
+            if (side == -1) f_lo *= 0.5;
+            side = -1;
+        } else {
+            lo = s;
+            f_lo = f_s;
+            if (side == 1) f_hi *= 0.5;
+            side = 1;
+        }
+    }
+    *located = hi;
+    return 0;
+}
+
+/* now: the end vector to start from, overwritten with the end reached; clock[0]: its time,
+ * overwritten likewise; settings: end time, dt, event tolerance, release tolerance, whether
+ * the first step skips the quick release test (the exact one has just kept every contact),
+ * the length of an end vector; witness: a packed Witness or NULL. */
+int seven_link_run(double *now, const double *mode, double *clock, const double *settings, const double *witness) {
+    static __thread Context context;
+    Context *c = &context;
+    double buffers[3][MAX_OUT];
+    double *cur = buffers[0], *out = buffers[1], *trial = buffers[2], *swap;
+    double t = clock[0], end_time = settings[0], dt = settings[1], tolerance = settings[2];
+    int skip = settings[4] != 0.0, rc;
+    casadi_int sz_arg, sz_res, sz_iw, sz_w;
+    c->n_out = (int)settings[5];
+    seven_link_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (c->n_out > MAX_OUT || sz_w > MAX_WORK || sz_iw > 64 || sz_arg > 8 || sz_res > 8) return RUN_ERROR;
+    c->mode = mode;
+    c->witness = witness;
+    c->release_tolerance = settings[3];
+    memcpy(cur, now, c->n_out * sizeof(double));
+    for (;;) {
+        int with_release;
+        double h, value;
+        if (!(t < end_time - 1e-12)) {
+            rc = RUN_END;
+            break;
+        }
+        with_release = cur[c->n_out - 1] >= 0;
+        if (!with_release && !skip) {
+            rc = RUN_RELEASE;
+            break;
+        }
+        skip = 0;
+        h = end_time - t < dt ? end_time - t : dt; /* Python's min(dt, end_time - t) */
+        rc = evaluate(c, 0, with_release, cur, h, t, out, &value);
+        if (rc) break;
+        if (value < 0) {
+            rc = locate(c, 0, with_release, cur, t, h, tolerance, event_value(c, cur, with_release), value, trial, &h);
+            if (!rc) rc = advance(c, cur, h, t, out);
+            if (rc) break;
+            cur = out;
+            t = t + h;
+            rc = RUN_EVENT;
+            break;
+        }
+        if (witness != NULL && witness_value(witness, out) <= 0) {
+            rc = locate(c, 1, with_release, cur, t, h, tolerance, witness_value(witness, cur), witness_value(witness, out),
+                        trial, &h);
+            if (!rc) rc = advance(c, cur, h, t, out);
+            if (rc) break;
+            cur = out;
+            t = t + h;
+            rc = RUN_WITNESS;
+            break;
+        }
+        swap = cur;
+        cur = out;
+        out = swap;
+        t = t + h;
+    }
+    memcpy(now, cur, c->n_out * sizeof(double));
+    clock[0] = t;
+    return rc;
+}

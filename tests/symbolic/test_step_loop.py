@@ -1,0 +1,196 @@
+"""The compiled time-stepping loop (symbolic/c/step_loop.c) against the Python loop it replaces.
+
+The stored values were computed with the Python loop before the compiled one existed (the
+designed walker at its default retraction speed and time step), so that both loops are
+held to the same numbers, not only to each other."""
+
+import numpy as np
+import pytest
+
+from symbolic import seven_link
+from symbolic.realistic_walker import designed_walker
+from symbolic.seven_link import END_GAPS, END_Q, Affine, Witness
+from symbolic.walker import Fall, FallKind
+
+NOMINAL = [
+    0.3217090498262509,
+    -0.5585447974556546,
+    -1.0494050343883583,
+    0.32564197315093524,
+    -1.08282558923066,
+    1.2160503374516463e-20,
+]
+#: (coordinate, sign of a 1e-3 change, or None for the floor height [m]) -> (next state, step time)
+STORED = {
+    (None, 0.0): (
+        [0.32170904983436127, -0.5585447974724962, -1.0494050346815242, 0.32564197342997414, -1.0828255894532148, 0.0],
+        0.8484673175405721,
+    ),
+    (0, 1.0): (
+        [0.32174800722801505, -0.5586279976877132, -1.051019547900454, 0.3261619955634312, -1.0847020393309286, 0.0],
+        0.8482374815686408,
+    ),
+    (1, -1.0): (
+        [0.32107314603934817, -0.55716008603355, -1.0437643758324113, 0.3234670937510927, -1.0758210244982411, 0.0],
+        0.8525822931660667,
+    ),
+    (3, 1.0): (
+        [0.32152080669625305, -0.5581344003725903, -1.047939544409668, 0.32508228858937827, -1.081038019582651, 0.0],
+        0.8496895873896159,
+    ),
+    (5, -1.0): (
+        [0.31704948157500196, -0.5483605810692598, -1.015786799983998, 0.317270404462656, -1.0393967271084106, 0.0],
+        0.8791991652998862,
+    ),
+    (None, 0.005): (
+        [0.30276554491735774, -0.5528374155181769, -1.087551700818237, 0.31868341809889533, -1.1155611612702288, 0.005],
+        0.8662073745588229,
+    ),
+    (None, -0.005): (
+        [0.3404493146534748, -0.564565756945038, -1.0201406200466676, 0.34030562096714356, -1.0568614396811291, -0.005],
+        0.8303395418386045,
+    ),
+}
+#: floor heights of a first and a second step [m, step-down positive] -> the fall's kind and time
+FALLS = {
+    (0.03, 0.0): (FallKind.FORWARD, 0.7243702148361981),  # a 30 mm step-down
+    (-0.02, 0.0): (FallKind.BACKWARD, 1.1226123697716948),  # a 20 mm step-up
+    (-0.05, None): (FallKind.FORWARD, 1.4335800556805658),  # a 50 mm step-up, within the step
+}
+
+
+@pytest.fixture(scope="module")
+def walker():
+    return designed_walker()
+
+
+def _step(walker, python_loop, v, floor_height=0.0):
+    seven_link.PYTHON_LOOP = python_loop
+    try:
+        return walker.step(v, floor_height=floor_height)
+    finally:
+        seven_link.PYTHON_LOOP = False
+
+
+def _perturbed(key):
+    v = np.array(NOMINAL)
+    coordinate, change = key
+    if coordinate is None:
+        return v, change
+    v[coordinate] += change * 1e-3
+    return v, 0.0
+
+
+def test_the_mechanics_runs_the_compiled_loop(walker):
+    # without it every comparison below would compare the Python loop with itself
+    assert walker.mechanics._run is not None
+
+
+@pytest.mark.parametrize("python_loop", [False, True], ids=["compiled", "python"])
+@pytest.mark.parametrize("key", list(STORED), ids=str)
+def test_both_loops_give_the_stored_steps(walker, key, python_loop):
+    state, step_time = STORED[key]
+    step = _step(walker, python_loop, *_perturbed(key))
+    assert np.max(np.abs(step.next_state - state)) < 1e-10
+    assert abs(step.step_time - step_time) < 1e-10
+
+
+def test_the_loops_agree_at_every_perturbed_state(walker):
+    cases = [(i, s) for i in range(6) for s in (1.0, -1.0)] + [(None, 0.005), (None, -0.005), (None, 0.0)]
+    for key in cases:
+        compiled, python = (_step(walker, flag, *_perturbed(key)) for flag in (False, True))
+        assert np.max(np.abs(compiled.next_state - python.next_state)) < 1e-10, key
+        assert abs(compiled.step_time - python.step_time) < 1e-10, key
+        assert compiled.impact_energy_loss == pytest.approx(python.impact_energy_loss, abs=1e-10)
+
+
+@pytest.mark.parametrize("python_loop", [False, True], ids=["compiled", "python"])
+@pytest.mark.parametrize("heights", list(FALLS), ids=str)
+def test_falls_keep_their_kind_and_time(walker, heights, python_loop):
+    kind, time = FALLS[heights]
+    first, second = heights
+    result = _step(walker, python_loop, np.array(NOMINAL), first)
+    if second is not None:
+        assert not isinstance(result, Fall)
+        result = _step(walker, python_loop, result.next_state, second)
+    assert isinstance(result, Fall) and result.kind is kind and "hip dropped" in result.reason
+    assert abs(result.time - time) < 1e-9
+
+
+def test_a_numerical_failure_is_dated_at_its_located_event_on_both_loops(walker):
+    """A 50 mm step-down, then a step whose impact has no admissible contact set: both loops
+    date it at the impact's located time, which lies off the 4 ms grid."""
+    before = _step(walker, False, np.array(NOMINAL), 0.05)
+    failures = [_step(walker, flag, before.next_state) for flag in (False, True)]
+    for failed in failures:
+        assert failed.kind is FallKind.NUMERICAL and "no admissible set" in failed.reason
+    assert failures[0].time == failures[1].time
+    assert abs(failures[0].time / walker.dt - round(failures[0].time / walker.dt)) > 1e-3
+
+
+def test_a_recorded_step_takes_the_python_loop_and_walks_alike(walker):
+    start = walker.section_state(np.array(NOMINAL))
+    record = []
+    recorded = walker.walk_step(*start, record=record)
+    plain = walker.walk_step(*start)
+    assert len(record) > 200  # every 4 ms time step of a 0.85 s step, and its events
+    assert np.max(np.abs(recorded.q - plain.q)) < 1e-12 and abs(recorded.step_time - plain.step_time) < 1e-12
+
+
+def test_a_witness_as_data_and_as_a_callable_end_the_run_alike(walker):
+    """The hip's height as a Witness runs in the compiled loop, as a lambda in Python's."""
+    m = walker.mechanics
+    q, qd, active, anchors, pending = walker.section_state(np.array(NOMINAL))
+    qd, active, _ = m.make_contacts(q, qd, active, list(pending), anchors)
+    # the hip rising through 0.606 m, about 0.2 s into the step, between contact events
+    target = 0.606
+    data = Witness.affine(((END_Q + 1, -1.0),), (target,))
+    runs = [
+        m.simulate_until(q, qd, active, anchors, 1.0, dt=4e-3, witness=w, event_tolerance=1e-12, hold=False)
+        for w in (data, lambda q_, qd_: target - q_[1])
+    ]
+    (q_a, _, _, _, ev_a, t_a), (q_b, _, _, _, ev_b, t_b) = runs
+    assert ev_a[-1][1] == ev_b[-1][1] == "witness"
+    assert abs(t_a - t_b) < 1e-12 and 0.0 < t_a < 1.0
+    assert abs(q_a[1] - target) < 1e-9 and np.max(np.abs(q_a - q_b)) < 1e-12
+
+
+def test_a_witness_is_the_smallest_of_its_groups_largest_affine_values():
+    end = np.zeros(60)
+    end[END_Q + 1], end[END_GAPS + 8], end[END_GAPS + 10] = 0.9, 0.02, -0.01
+    hip = Witness.affine(((END_Q + 1, 1.0),), (-0.3,))
+    above = Witness.largest(*(Affine(((END_GAPS + r, -1.0),), (-0.0, 0.005)) for r in (8, 10)))
+    assert hip.value(end) == 0.9 - 0.3
+    assert above.value(end) == 0.005 - (-0.01)  # the lower of the two circles decides
+    assert hip.smallest(above).value(end) == pytest.approx(0.015)
+    assert hip.smallest(above).packed.tolist() == [
+        *(2, 1, 1, 1, 1.0, 1, -0.3),  # two groups; the hip: one row, one term, one constant
+        *(2, 1, 35, -1.0, 2, -0.0, 0.005, 1, 37, -1.0, 2, -0.0, 0.005),  # heel and toe: two rows
+    ]
+
+
+def test_without_a_compiler_the_python_loop_gives_the_compiled_loops_numbers(walker, monkeypatch):
+    """SWINGLEG_NO_COMPILE: CasADi's virtual machine and the Python loop, 0.1 s of push-off
+    with seven contact events, against the compiled library and loop."""
+    from symbolic.realistic_walker import _law, push_off_parameters
+    from symbolic.seven_link import SevenLinkMechanics
+
+    m = walker.mechanics
+    q, qd, active, anchors, pending = walker.section_state(np.array(NOMINAL))
+    qd, active, _ = m.make_contacts(q, qd, active, list(pending), anchors)
+    monkeypatch.setenv("SWINGLEG_NO_COMPILE", "1")
+    fallback = SevenLinkMechanics(walker.parameters, _law())
+    monkeypatch.delenv("SWINGLEG_NO_COMPILE")
+    assert fallback._run is None
+    push = push_off_parameters(walker.control)
+    runs = [
+        mech.simulate_until(
+            q, qd, active, anchors, 0.1, dt=4e-3, law_parameters=push, hold=False, event_tolerance=1e-12
+        )
+        for mech in (m, fallback)
+    ]
+    (q_a, qd_a, active_a, _, ev_a, _), (q_b, qd_b, active_b, _, ev_b, _) = runs
+    assert len(ev_a) == len(ev_b) >= 7 and [e[1:3] for e in ev_a] == [e[1:3] for e in ev_b]
+    assert max(abs(a[0] - b[0]) for a, b in zip(ev_a, ev_b)) < 1e-12
+    assert np.max(np.abs(q_a - q_b)) < 1e-12 and np.max(np.abs(qd_a - qd_b)) < 1e-10
+    assert [c.name for c in active_a] == [c.name for c in active_b]
