@@ -469,7 +469,9 @@ class SevenLinkMechanics:
             # masked rows get a unit diagonal and zero right-hand side: their force is zero
             Minv_f, Minv_JT = inverted or inverse_mass(M, f, J)
             D = ca.diag(row_mask)
-            schur = D @ J @ Minv_JT @ D + ca.diag(1 - row_mask)
+            # J M^-1 J^T once, shared by the release sets: a 0/1 mask scales rows exactly, so
+            # this gives the same numbers as masking J first
+            schur = D @ (J @ Minv_JT) @ D + ca.diag(1 - row_mask)
             force = row_mask * spd_solve(schur, row_mask * (-Jd - J @ Minv_f))
             return Minv_f + Minv_JT @ force, force
 
@@ -580,11 +582,12 @@ class SevenLinkMechanics:
         (the release test then decides whether it holds); otherwise the impact
         iteration of :meth:`impact` runs.  ``anchors`` must hold the new contacts'
         rolling constants."""
-        J = self.terms(q, qd, np.zeros(3), anchors)[2]
+        # the energy does not depend on the anchors: one evaluation serves both
+        _, _, J, _, _, energy = self.terms(q, qd, np.zeros(3), anchors)[:6]
         if max(abs(J[c.rows[-1]] @ qd) for c in new) < CONTACT_SPEED:
             return qd, list(active) + list(new), (time, "contact", tuple(c.name for c in new), 0.0)
         result = self.impact(q, qd, active, new, anchors)
-        loss = self.energy(q, qd) - self.energy(q, result.qd)
+        loss = energy - self.energy(q, result.qd)
         names = tuple(c.name for c in new) + tuple(f"-{n}" for n in result.released)
         return result.qd, list(result.active), (time, "impact", names, loss)
 
