@@ -35,6 +35,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
+import os
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import NamedTuple
@@ -292,8 +293,9 @@ _RELEASE_FORCES = slice(_U.stop, _U.stop + N_ROWS * MAX_FLOOR_CONTACTS)
 END_Q, END_GAPS = _Q.start, _GAPS.start
 
 #: True runs every :meth:`SevenLinkMechanics.simulate_until` on the Python loop, the baseline
-#: the compiled loop (``symbolic/c/step_loop.c``) is measured and tested against
-PYTHON_LOOP = False
+#: the compiled loop (``symbolic/c/step_loop.c``) is measured and tested against;
+#: ``SWINGLEG_PYTHON_LOOP=1`` sets it in every process (a sweep's workers too)
+PYTHON_LOOP = os.environ.get("SWINGLEG_PYTHON_LOOP", "") not in ("", "0")
 
 #: the compiled loop's return codes
 _RUN_END, _RUN_RELEASE, _RUN_EVENT, _RUN_WITNESS, _RUN_DIVERGED = range(5)

@@ -4,24 +4,31 @@
 
 (a) one step map ``RealisticWalker.step(v)`` (a full step with its heel strike,
     push-off, swing, knee impact and every contact event) at the default time step
-    of 4 ms and at 2 ms, with the change of step time between them;
-(b) the baseline: the same 0.3 s of single support integrated with the same RK4,
-    projection and release test per time step, but evaluated in numpy from the
-    compiled model terms (the numpy baseline), against the compiled step
+    of 4 ms and at 2 ms, with the change of step time between them, each on the
+    compiled loop (``symbolic/c/step_loop.c``) and on the Python loop it replaced
+    (``seven_link.PYTHON_LOOP``, the baseline), alternating in this one run; prints
+    their ratio, the wall and the process's CPU time (a machine shared with other
+    work varies less in CPU time), and the step map's compiled work on its own;
+(b) the baseline of the compiled step: the same 0.3 s of single support integrated with
+    the same RK4, projection and release test per time step, but evaluated in numpy
+    from the compiled model terms (the numpy baseline), against the compiled step
     (one C call per time step); prints the ratio;
 (c) one nominal-gait design (push-off torque and phi*) and one fixed point with its
-    finite-difference Jacobian;
+    finite-difference Jacobian, on both loops;
 (d) with ``--sweep``: ``python -m linsys.gsn --model realistic --workers 2`` over
-    its default 31 speeds (about two minutes).
-Targets: (a) < 20 ms, (d) < 2 minutes on two cores.
+    its default 31 speeds, on both loops (``SWINGLEG_PYTHON_LOOP=1`` for the baseline).
+Targets: (a) <= 1 ms and >= 7 times the Python loop, (c) fixed point <= 20 ms,
+(d) < 10 s on two cores.
 """
 
+import os
 import subprocess
 import sys
 import time
 
 import numpy as np
 
+from symbolic import seven_link
 from symbolic.fixed_point import fixed_point
 from symbolic.realistic_walker import RealisticSetup, designed_walker, swing_parameters
 
@@ -33,6 +40,60 @@ def best_of(fn, repeat=5):
         out = fn()
         times.append(time.perf_counter() - t0)
     return min(times), out
+
+
+def on_loop(python_loop, fn):
+    """``fn()`` on the Python loop (the baseline) or on the compiled one."""
+    seven_link.PYTHON_LOOP = python_loop
+    try:
+        return fn()
+    finally:
+        seven_link.PYTHON_LOOP = False
+
+
+def alternating(fn, rounds=8, calls=10):
+    """Best per-call wall and CPU times of ``fn`` on the compiled and the Python loop, in
+    alternating rounds (so that both see the same load): ``{python_loop: (wall, cpu)}``."""
+    best = {False: [np.inf, np.inf], True: [np.inf, np.inf]}
+    for _ in range(rounds):
+        for python_loop in (False, True):
+            wall, cpu = time.perf_counter(), time.process_time()
+            on_loop(python_loop, lambda: [fn() for _ in range(calls)])
+            wall, cpu = (time.perf_counter() - wall) / calls, (time.process_time() - cpu) / calls
+            best[python_loop] = [min(best[python_loop][0], wall), min(best[python_loop][1], cpu)]
+    return best
+
+
+def compiled_work(walker, v):
+    """The step map's time in the compiled step and start functions alone: every call it
+    makes, replayed (the same inputs) without Python around it."""
+    m = walker.mechanics
+    calls = []
+    for f in (m._step, m._start):
+        inputs = [np.zeros(r * c) for r, c in f._in_sizes]
+        call = f.bind(inputs, [np.zeros(r * c) for r, c in f._out_sizes])
+        original = f.call_flat
+
+        def recording(*args, original=original, inputs=inputs, call=call):
+            calls.append((inputs, call, [np.array(a, dtype=float) for a in args]))
+            return original(*args)
+
+        f.call_flat = recording
+    try:
+        on_loop(True, lambda: walker.step(v))  # the Python loop makes each call through call_flat
+    finally:
+        del m._step.call_flat, m._start.call_flat
+    best = np.inf
+    for _ in range(5):
+        total = 0.0
+        for inputs, call, args in calls:
+            for buffer, a in zip(inputs, args):
+                buffer[:] = a
+            t0 = time.perf_counter()
+            call()
+            total += time.perf_counter() - t0
+        best = min(best, total)
+    return best, len(calls)
 
 
 def numpy_baseline(mechanics, q, qd, active, anchors, law, duration, dt):
@@ -61,12 +122,24 @@ def numpy_baseline(mechanics, q, qd, active, anchors, law, duration, dt):
 def main():
     walker = designed_walker(RealisticSetup(retraction_speed=-0.5))
     v = fixed_point(walker).state
-    step_4ms, step4 = best_of(lambda: walker.step(v))
     fine = designed_walker(RealisticSetup(retraction_speed=-0.5, dt=2e-3))
-    step_2ms, step = best_of(lambda: fine.step(v))
+    step4, step = walker.step(v), fine.step(v)
+    for python_loop in (False, True):
+        other = on_loop(python_loop, lambda: walker.step(v))
+        if np.max(np.abs(other.next_state - step4.next_state)) > 1e-10:
+            raise SystemExit("the compiled and the Python loop give different steps")
+    for label, w in (("4 ms (the default)", walker), ("2 ms", fine)):
+        best = alternating(lambda w=w: w.step(v))
+        (wall, cpu), (base_wall, base_cpu) = best[False], best[True]
+        print(
+            f"(a) one step map, dt = {label}: compiled loop {1e3 * wall:.2f} ms (CPU {1e3 * cpu:.2f}), "
+            f"Python loop {1e3 * base_wall:.2f} ms (CPU {1e3 * base_cpu:.2f}), ratio {base_wall / wall:.2f} "
+            f"(CPU {base_cpu / cpu:.2f}); target <= 1 ms and >= 7x"
+        )
+    work, n_calls = compiled_work(walker, v)
     print(
-        f"(a) one step map: {1e3 * step_4ms:.1f} ms at the default dt = 4 ms, {1e3 * step_2ms:.1f} ms at 2 ms "
-        f"(step time differs by {abs(step.step_time - step4.step_time):.1e} s); target < 20 ms"
+        f"    its compiled work alone: {1e3 * work:.2f} ms in {n_calls} calls of the compiled step and start; "
+        f"step time differs by {abs(step.step_time - step4.step_time):.1e} s between 4 and 2 ms"
     )
 
     # the longest stretch of the step without a contact event
@@ -95,25 +168,37 @@ def main():
     )
 
     design, _ = best_of(lambda: designed_walker(RealisticSetup(retraction_speed=-0.5)), repeat=2)
-    fp_time, fp = best_of(lambda: fixed_point(walker), repeat=2)
+    fp_time, fp = best_of(lambda: fixed_point(walker), repeat=3)
+    fp_base, _ = best_of(lambda: on_loop(True, lambda: fixed_point(walker)), repeat=3)
     print(
-        f"(c) nominal-gait design {design:.2f} s; fixed point with its Jacobian {fp_time:.2f} s "
-        f"({fp.iterations} Newton iterations, residual {fp.residual:.1e})"
+        f"(c) nominal-gait design {design:.2f} s; fixed point with its Jacobian {1e3 * fp_time:.0f} ms "
+        f"(Python loop {1e3 * fp_base:.0f} ms; {fp.iterations} Newton iterations, residual {fp.residual:.1e}); "
+        "target <= 20 ms"
     )
 
     if "--sweep" in sys.argv:
-        t0 = time.perf_counter()
-        done = subprocess.run(
-            [sys.executable, "-m", "linsys.gsn", "--model", "realistic", "--workers", "2", "--no-figures", "--json"],
-            capture_output=True,
-            text=True,
-        )
-        wall = time.perf_counter() - t0
-        if done.returncode != 0:
-            raise SystemExit(done.stderr)
+        command = [
+            sys.executable,
+            "-m",
+            "linsys.gsn",
+            "--model",
+            "realistic",
+            "--workers",
+            "2",
+            "--no-figures",
+            "--json",
+        ]
+        walls = {}
+        for python_loop in (False, True):
+            env = dict(os.environ, SWINGLEG_PYTHON_LOOP="1" if python_loop else "0")
+            t0 = time.perf_counter()
+            done = subprocess.run(command, capture_output=True, text=True, env=env)
+            walls[python_loop] = time.perf_counter() - t0
+            if done.returncode != 0:
+                raise SystemExit(done.stderr)
         print(
-            f"(d) the whole realistic sweep (31 speeds, edges and optimum refined) on 2 workers: {wall:.0f} s; "
-            "target < 120 s"
+            f"(d) the whole realistic sweep (31 speeds, edges and optimum refined) on 2 workers: "
+            f"{walls[False]:.1f} s (Python loop {walls[True]:.1f} s); target < 10 s"
         )
 
 
