@@ -84,14 +84,16 @@ static int evaluate(Context *c, int kind, int with_release, const double *from, 
     return 0;
 }
 
-/* symbolic.roots.bracket_root on [0, h] (ITP with the Illinois weighting), as _locate calls it */
+/* symbolic.roots.bracket_root on [0, h] (ITP with the Illinois weighting), as _locate calls it.
+ * *end holds the step's end at h on entry and at the located time on return (the buffers
+ * are swapped, not copied: a step at the same length gives the same end bit for bit). */
 static int locate(Context *c, int kind, int with_release, const double *from, double t, double h, double tolerance,
-                  double f_lo, double f_hi, double *trial, double *located) {
-    double lo = 0.0, hi = h, epsilon, k1;
+                  double f_lo, double f_hi, double **end, double **trial, double *located) {
+    double lo = 0.0, hi = h, epsilon, k1, *swap;
     int n_max, side = 0, j = 0;
     if (!(f_lo > 0)) {
         *located = 0.0;
-        return 0;
+        return advance(c, from, 0.0, t, *end);
     }
     if (!(hi - lo > tolerance)) {
         *located = hi;
@@ -116,12 +118,15 @@ static int locate(Context *c, int kind, int with_release, const double *from, do
         /* min(max(s, lo + epsilon), hi - epsilon) as Python evaluates it */
         if (lo + epsilon > s) s = lo + epsilon;
         if (hi - epsilon < s) s = hi - epsilon;
-        rc = evaluate(c, kind, with_release, from, s, t, trial, &f_s);
+        rc = evaluate(c, kind, with_release, from, s, t, *trial, &f_s);
         if (rc) return rc;
         j += 1;
         if (f_s <= 0) {
             hi = s;
             f_hi = f_s;
+            swap = *end;
+            *end = *trial;
+            *trial = swap;
             if (side == -1) f_lo *= 0.5;
             side = -1;
         } else {
@@ -171,8 +176,8 @@ int seven_link_run(double *now, const double *mode, double *clock, const double 
         rc = evaluate(c, 0, with_release, cur, h, t, out, &value);
         if (rc) break;
         if (value < 0) {
-            rc = locate(c, 0, with_release, cur, t, h, tolerance, event_value(c, cur, with_release), value, trial, &h);
-            if (!rc) rc = advance(c, cur, h, t, out);
+            rc = locate(c, 0, with_release, cur, t, h, tolerance, event_value(c, cur, with_release), value, &out, &trial,
+                        &h);
             if (rc) break;
             cur = out;
             t = t + h;
@@ -181,8 +186,7 @@ int seven_link_run(double *now, const double *mode, double *clock, const double 
         }
         if (witness != NULL && witness_value(witness, out) <= 0) {
             rc = locate(c, 1, with_release, cur, t, h, tolerance, witness_value(witness, cur), witness_value(witness, out),
-                        trial, &h);
-            if (!rc) rc = advance(c, cur, h, t, out);
+                        &out, &trial, &h);
             if (rc) break;
             cur = out;
             t = t + h;
