@@ -498,7 +498,6 @@ class RealisticWalker:
                 law_parameters=push,
                 # the trailing ankle's angle (q[8] - q[7]) past the end of its range
                 witness=Witness.affine(((END_Q + 8, 1.0), (END_Q + 7, -1.0)), (-ankle_end,)),
-                consistent=bool(pending),  # projected just above
                 **options,
             )
         except (RuntimeError, np.linalg.LinAlgError) as exc:
@@ -566,8 +565,6 @@ class RealisticWalker:
                     witness=witness,
                     stop=stop,
                     before_contact=landing,
-                    # as the last phase left it, on constraints that only lost the knee's latch
-                    consistent=True,
                     **options,
                 )
                 events += ev

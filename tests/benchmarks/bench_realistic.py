@@ -168,12 +168,13 @@ def main():
     )
 
     design, _ = best_of(lambda: designed_walker(RealisticSetup(retraction_speed=-0.5)), repeat=2)
-    fp_time, fp = best_of(lambda: fixed_point(walker), repeat=3)
-    fp_base, _ = best_of(lambda: on_loop(True, lambda: fixed_point(walker)), repeat=3)
+    fp = fixed_point(walker)
+    best = alternating(lambda: fixed_point(walker), rounds=3, calls=2)
+    (fp_wall, fp_cpu), (base_wall, base_cpu) = best[False], best[True]
     print(
-        f"(c) nominal-gait design {design:.2f} s; fixed point with its Jacobian {1e3 * fp_time:.0f} ms "
-        f"(Python loop {1e3 * fp_base:.0f} ms; {fp.iterations} Newton iterations, residual {fp.residual:.1e}); "
-        "target <= 20 ms"
+        f"(c) nominal-gait design {design:.2f} s; fixed point with its Jacobian {1e3 * fp_wall:.0f} ms "
+        f"(CPU {1e3 * fp_cpu:.0f}; Python loop {1e3 * base_wall:.0f} ms, CPU {1e3 * base_cpu:.0f}; "
+        f"{fp.iterations} Newton iterations, residual {fp.residual:.1e}); target <= 20 ms"
     )
 
     if "--sweep" in sys.argv:
