@@ -22,6 +22,7 @@ Targets: (a) <= 1 ms and >= 7 times the Python loop, (c) fixed point <= 20 ms,
 """
 
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -189,17 +190,22 @@ def main():
             "--no-figures",
             "--json",
         ]
-        walls = {}
+        walls, cpus = {}, {}
         for python_loop in (False, True):
             env = dict(os.environ, SWINGLEG_PYTHON_LOOP="1" if python_loop else "0")
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.perf_counter()
             done = subprocess.run(command, capture_output=True, text=True, env=env)
             walls[python_loop] = time.perf_counter() - t0
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            # the command, its workers and their nannies: every process it waited for
+            cpus[python_loop] = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
             if done.returncode != 0:
                 raise SystemExit(done.stderr)
         print(
             f"(d) the whole realistic sweep (31 speeds, edges and optimum refined) on 2 workers: "
-            f"{walls[False]:.1f} s (Python loop {walls[True]:.1f} s); target < 10 s"
+            f"{walls[False]:.1f} s, CPU {cpus[False]:.1f} s (Python loop {walls[True]:.1f} s, CPU {cpus[True]:.1f} s); "
+            "target < 10 s"
         )
 
 
