@@ -36,6 +36,7 @@ from .realistic_walker import (
     design_gait,
     push_off_parameters,
 )
+from .seven_link import END_Q, Witness
 
 #: the swing-start quantities :func:`swing_start` returns, in order, and their units
 SWING_START_NAMES = (
@@ -125,7 +126,8 @@ def swing_start(walker: RealisticWalker, v) -> np.ndarray:
         anchors,
         2.0,
         law_parameters=push,
-        witness=lambda q_, qd_: (q_[8] - q_[7]) - ankle_end,
+        # as walk_step's push-off: evaluated in the compiled loop
+        witness=Witness.affine(((END_Q + 8, 1.0), (END_Q + 7, -1.0)), (-ankle_end,)),
         dt=walker.dt,
         hold=walker.hold,
         event_tolerance=walker.event_tolerance,
