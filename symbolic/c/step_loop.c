@@ -21,7 +21,7 @@ enum { RUN_END = 0, RUN_RELEASE = 1, RUN_EVENT = 2, RUN_WITNESS = 3, RUN_DIVERGE
 #define N_START 29
 #define N_STATE 27 /* q, qd, qdd: the part of an end that starts the next step */
 #define MAX_OUT 256
-#define MAX_WORK 8192
+#define MAX_WORK 2048 /* the step needs 451 doubles of work; checked at every call */
 
 typedef struct {
     const double *mode;
@@ -145,7 +145,7 @@ static int locate(Context *c, int kind, int with_release, const double *from, do
  * the first step skips the quick release test (the exact one has just kept every contact),
  * the length of an end vector; witness: a packed Witness or NULL. */
 int seven_link_run(double *now, const double *mode, double *clock, const double *settings, const double *witness) {
-    static __thread Context context;
+    Context context; /* on the stack (about 17 kB): re-entrant, no thread-local storage */
     Context *c = &context;
     double buffers[3][MAX_OUT];
     double *cur = buffers[0], *out = buffers[1], *trial = buffers[2], *swap;
