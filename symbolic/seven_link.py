@@ -329,10 +329,12 @@ class Witness:
 
     @classmethod
     def affine(cls, terms, constants=()) -> "Witness":
+        """One :class:`Affine` function as the witness."""
         return cls(((Affine(tuple(terms), tuple(constants)),),))
 
     @classmethod
     def largest(cls, *affines: Affine) -> "Witness":
+        """The largest of several :class:`Affine` functions."""
         return cls((tuple(affines),))
 
     def smallest(self, other: "Witness") -> "Witness":

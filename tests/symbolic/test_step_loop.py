@@ -4,6 +4,8 @@ The stored values were computed with the Python loop before the compiled one exi
 designed walker at its default retraction speed and time step), so that both loops are
 held to the same numbers, not only to each other."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -194,3 +196,32 @@ def test_without_a_compiler_the_python_loop_gives_the_compiled_loops_numbers(wal
     assert max(abs(a[0] - b[0]) for a, b in zip(ev_a, ev_b)) < 1e-12
     assert np.max(np.abs(q_a - q_b)) < 1e-12 and np.max(np.abs(qd_a - qd_b)) < 1e-10
     assert [c.name for c in active_a] == [c.name for c in active_b]
+
+
+def test_a_hand_written_source_joins_the_library_and_its_text_keys_the_cache(tmp_path, monkeypatch):
+    import ctypes
+
+    import casadi as ca
+
+    from symbolic.compiled import compile_library
+
+    if os.environ.get("SWINGLEG_NO_COMPILE"):
+        pytest.skip("no compiler")
+    monkeypatch.setenv("SWINGLEG_CACHE", str(tmp_path))
+    x = ca.SX.sym("x")
+    square = ca.Function("square_for_loop", [x], [x * x])
+    source = tmp_path / "twice.c"
+    libraries = []
+    for factor in (2.0, 3.0):
+        # calls the generated function by name, as step_loop.c calls seven_link_step
+        source.write_text(
+            "typedef long long int casadi_int;\n"
+            "int square_for_loop(const double **arg, double **res, casadi_int *iw, double *w, int mem);\n"
+            f"double scaled_square(double x) {{ double y; const double *a[1] = {{&x}}; double *r[1] = {{&y}};\n"
+            f"  casadi_int iw[1]; double w[4]; square_for_loop(a, r, iw, w, 0); return {factor} * y; }}\n"
+        )
+        lib = compile_library([square], "loop_source_check", sources=[source])["square_for_loop"].library
+        lib.scaled_square.restype, lib.scaled_square.argtypes = ctypes.c_double, [ctypes.c_double]
+        assert lib.scaled_square(1.5) == factor * 2.25
+        libraries.append(lib._name)
+    assert libraries[0] != libraries[1]  # a changed source is a new library, never the cached one
