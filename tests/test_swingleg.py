@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from swingleg.main import SUBCOMMANDS, main
+from linsys.swingleg import SUBCOMMANDS, main
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -36,12 +36,13 @@ def test_the_console_script_is_the_dispatcher():
 def test_every_entry_point_is_a_subcommand():
     points = entry_points()
     assert {"linsys.gsn", "linsys.rejection", "fmu.export", "fmu.experiments"} <= points
-    assert {c.module for c in SUBCOMMANDS.values()} == points
+    # the dispatcher itself runs as python -m linsys.swingleg too
+    assert {c.module for c in SUBCOMMANDS.values()} == points - {"linsys.swingleg"}
 
 
 def test_help_lists_every_subcommand_with_an_example():
     done = subprocess.run(
-        [sys.executable, "-m", "swingleg", "--help"], capture_output=True, text=True, env=ENV, timeout=60
+        [sys.executable, "-m", "linsys.swingleg", "--help"], capture_output=True, text=True, env=ENV, timeout=60
     )
     assert done.returncode == 0, done.stderr
     listed = re.findall(r"^  (\S+) {2,}", done.stdout, re.MULTILINE)
@@ -73,7 +74,7 @@ def test_a_subcommand_prints_the_json_of_its_module():
         [sys.executable, "-m", "linsys.gsn", *args], capture_output=True, text=True, env=ENV, timeout=300
     )
     by_name = subprocess.run(
-        [sys.executable, "-m", "swingleg", "gsn", *args], capture_output=True, text=True, env=ENV, timeout=300
+        [sys.executable, "-m", "linsys.swingleg", "gsn", *args], capture_output=True, text=True, env=ENV, timeout=300
     )
     assert by_module.returncode == by_name.returncode == 0, by_name.stderr
     report = json.loads(by_name.stdout)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from swingleg.main import main
+from linsys.swingleg import main
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -205,3 +205,7 @@ def main(argv=None) -> int:
         if asks_help and exc.code in (0, None):
             print(f"\nexample:\n  {command.example}")
         raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())
