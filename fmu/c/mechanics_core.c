@@ -1,0 +1,692 @@
+/* The seven-link mechanics' decisions in C: the twins of the Python that runs between the
+ * compiled steps (symbolic/seven_link.py, symbolic/contacts.py), so that an FMU can walk
+ * without Python.
+ *
+ * Every function mirrors its Python twin branch for branch and in the same order (an active
+ * set is an ordered list, and the order decides which rows a mask keeps, which contact the
+ * impact iteration releases first, the order of a released set): the decisions are the
+ * same, and the numbers agree to rounding, not bit for bit, since numpy's LAPACK (LU
+ * solves, a symmetric eigensolver for the pseudo-inverse, an SVD for the rank) is not here:
+ * Cholesky solves, Jacobi rotations and a one-sided Jacobi SVD stand in.  On the calls
+ * recorded from real walks the decisions are Python's (tests/fmu/test_mechanics_fmu.py).
+ *
+ * An active set is a list of constraint ids (MC_HIP ... MC_FLEXION_2); a knee's
+ * hyperextension stop and its latch are distinct constraints on the same row and name.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "mechanics_core.h"
+
+typedef long long int casadi_int;
+
+int seven_link_terms(const double **arg, double **res, casadi_int *iw, double *w, int mem);
+int seven_link_terms_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+
+typedef struct {
+    int n_rows;
+    int rows[2];
+    int normal; /* the normal row of a unilateral constraint, -1 for a bilateral one */
+    int name;   /* the stop and the latch of a knee share their name */
+} Constraint;
+
+static const Constraint C[MC_N_CONSTRAINTS] = {
+    {1, {0, 0}, -1, 0},   /* hip */
+    {1, {1, 0}, 1, 1},    /* knee_1 (the hyperextension stop) */
+    {1, {2, 0}, 2, 2},    /* knee_2 */
+    {1, {1, 0}, -1, 1},   /* knee_1 (latched) */
+    {1, {2, 0}, -1, 2},   /* knee_2 */
+    {2, {3, 4}, 4, 3},    /* heel_1 */
+    {2, {5, 6}, 6, 4},    /* toe_1 */
+    {2, {7, 8}, 8, 5},    /* heel_2 */
+    {2, {9, 10}, 10, 6},  /* toe_2 */
+    {1, {11, 0}, 11, 7},  /* flexion_1 */
+    {1, {12, 0}, 12, 8},  /* flexion_2 */
+};
+
+/* IMPACT_ORDER's rank of a constraint (toe_1, toe_2, heel_1, heel_2; any other last) */
+static int impact_rank(int id) {
+    switch (id) {
+        case MC_TOE_1: return 0;
+        case MC_TOE_2: return 1;
+        case MC_HEEL_1: return 2;
+        case MC_HEEL_2: return 3;
+        default: return 4;
+    }
+}
+
+int mc_unilateral(int id) { return C[id].normal >= 0; }
+int mc_normal_row(int id) { return C[id].normal; }
+
+static int contains(const int *set, int n, int id) {
+    int i;
+    for (i = 0; i < n; i++)
+        if (set[i] == id) return 1;
+    return 0;
+}
+
+/* Python's `c in list` for these frozen dataclasses is equality of (name, rows, normal row):
+ * distinct ids are distinct constraints */
+static int rows_of(const int *set, int n, int *rows) {
+    int i, j, k = 0;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < C[set[i]].n_rows; j++) rows[k++] = C[set[i]].rows[j];
+    return k;
+}
+
+/* ------------------------------------------------------------------ the model's terms */
+
+int mc_terms(const double *q, const double *qd, const double *u, const double *anchors, MC_Terms *out) {
+    static __thread casadi_int iw[64];
+    static __thread double w[MC_TERMS_WORK];
+    /* the generated function may use the slots past its inputs and outputs as scratch */
+    const double *arg[32] = {0};
+    double *res[32] = {0};
+    casadi_int sz_arg, sz_res, sz_iw, sz_w;
+    seven_link_terms_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (sz_arg > 32 || sz_res > 32 || sz_iw > 64 || sz_w > MC_TERMS_WORK) return MC_ERROR;
+    arg[0] = q;
+    arg[1] = qd;
+    arg[2] = u;
+    arg[3] = anchors;
+    res[0] = out->M;     /* column-major; M is symmetric */
+    res[1] = out->f;
+    res[2] = out->J;     /* column-major, 13 x 9 */
+    res[3] = out->Jdqd;
+    res[4] = out->phi;
+    res[5] = &out->energy;
+    res[6] = out->rolled;
+    return seven_link_terms(arg, res, iw, w, 0) ? MC_ERROR : MC_OK;
+}
+
+#define J_AT(t, r, j) ((t)->J[(r) + MC_ROWS * (j)])
+
+/* ------------------------------------------------------------------ linear algebra */
+
+/* the Cholesky factor of the symmetric positive definite M (lower, row-major in L) */
+static int cholesky(const double *M, double *L) {
+    int i, j, k;
+    for (i = 0; i < MC_N; i++)
+        for (j = 0; j <= i; j++) {
+            double s = M[i + MC_N * j];
+            for (k = 0; k < j; k++) s -= L[i * MC_N + k] * L[j * MC_N + k];
+            if (i == j) {
+                if (!(s > 0)) return MC_SINGULAR;
+                L[i * MC_N + i] = sqrt(s);
+            } else {
+                L[i * MC_N + j] = s / L[j * MC_N + j];
+            }
+        }
+    return MC_OK;
+}
+
+static void cholesky_solve(const double *L, const double *b, double *x) {
+    int i, k;
+    double y[MC_N];
+    for (i = 0; i < MC_N; i++) {
+        double s = b[i];
+        for (k = 0; k < i; k++) s -= L[i * MC_N + k] * y[k];
+        y[i] = s / L[i * MC_N + i];
+    }
+    for (i = MC_N - 1; i >= 0; i--) {
+        double s = y[i];
+        for (k = i + 1; k < MC_N; k++) s -= L[k * MC_N + i] * x[k];
+        x[i] = s / L[i * MC_N + i];
+    }
+}
+
+/* eigenvalues and vectors of the symmetric n x n matrix A (row-major, destroyed) by cyclic
+ * Jacobi rotations: V's columns (row-major V[i * n + k]) are the vectors */
+static void jacobi_eigen(int n, double *A, double *values, double *V) {
+    int i, j, k, sweep;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) V[i * n + j] = i == j ? 1.0 : 0.0;
+    for (sweep = 0; sweep < 100; sweep++) {
+        double off = 0.0, total = 0.0;
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++) {
+                total += A[i * n + j] * A[i * n + j];
+                if (i != j) off += A[i * n + j] * A[i * n + j];
+            }
+        if (off <= 1e-32 * total || off == 0.0) break;
+        for (i = 0; i < n - 1; i++)
+            for (j = i + 1; j < n; j++) {
+                double a_ij = A[i * n + j], theta, t, c, s;
+                if (a_ij == 0.0) continue;
+                theta = (A[j * n + j] - A[i * n + i]) / (2.0 * a_ij);
+                t = copysign(1.0, theta) / (fabs(theta) + sqrt(theta * theta + 1.0));
+                c = 1.0 / sqrt(t * t + 1.0);
+                s = t * c;
+                for (k = 0; k < n; k++) { /* A <- A G */
+                    double x = A[k * n + i], y = A[k * n + j];
+                    A[k * n + i] = c * x - s * y;
+                    A[k * n + j] = s * x + c * y;
+                }
+                for (k = 0; k < n; k++) { /* A <- G^T A */
+                    double x = A[i * n + k], y = A[j * n + k];
+                    A[i * n + k] = c * x - s * y;
+                    A[j * n + k] = s * x + c * y;
+                }
+                for (k = 0; k < n; k++) {
+                    double x = V[k * n + i], y = V[k * n + j];
+                    V[k * n + i] = c * x - s * y;
+                    V[k * n + j] = s * x + c * y;
+                }
+            }
+    }
+    for (i = 0; i < n; i++) values[i] = A[i * n + i];
+}
+
+/* np.linalg.pinv(S, rcond, hermitian=True) @ b: eigenvalues of magnitude up to rcond times
+ * the largest are cut */
+static void pinv_solve(int n, const double *S, const double *b, double rcond, double *x) {
+    double A[MC_ROWS * MC_ROWS], V[MC_ROWS * MC_ROWS], values[MC_ROWS], largest = 0.0;
+    int i, k;
+    memcpy(A, S, (size_t)(n * n) * sizeof(double));
+    jacobi_eigen(n, A, values, V);
+    for (i = 0; i < n; i++)
+        if (fabs(values[i]) > largest) largest = fabs(values[i]);
+    for (i = 0; i < n; i++) x[i] = 0.0;
+    for (k = 0; k < n; k++) {
+        double proj = 0.0;
+        if (!(fabs(values[k]) > rcond * largest)) continue;
+        for (i = 0; i < n; i++) proj += V[i * n + k] * b[i];
+        proj /= values[k];
+        for (i = 0; i < n; i++) x[i] += V[i * n + k] * proj;
+    }
+}
+
+/* contacts._solve_kkt: M x = top + Ja^T force with Ja x = bottom, minimum-norm forces */
+static int solve_kkt(const MC_Terms *t, const int *rows, int m, const double *top, const double *bottom, double *x,
+                     double *force) {
+    double L[MC_N * MC_N], Minv_top[MC_N], Minv_JT[MC_ROWS][MC_N], col[MC_N];
+    double schur[MC_ROWS * MC_ROWS], rhs[MC_ROWS];
+    int i, j, k;
+    if (cholesky(t->M, L)) return MC_SINGULAR;
+    cholesky_solve(L, top, Minv_top);
+    for (i = 0; i < m; i++) {
+        for (j = 0; j < MC_N; j++) col[j] = J_AT(t, rows[i], j);
+        cholesky_solve(L, col, Minv_JT[i]);
+    }
+    for (i = 0; i < m; i++) {
+        double s = bottom[i];
+        for (j = 0; j < m; j++) {
+            double d = 0.0;
+            for (k = 0; k < MC_N; k++) d += J_AT(t, rows[i], k) * Minv_JT[j][k];
+            schur[i * m + j] = d;
+        }
+        for (k = 0; k < MC_N; k++) s -= J_AT(t, rows[i], k) * Minv_top[k];
+        rhs[i] = s;
+    }
+    /* symmetrize: the rounding of the two triangles differs, the eigensolver reads one matrix */
+    for (i = 0; i < m; i++)
+        for (j = 0; j < i; j++) schur[i * m + j] = schur[j * m + i] = 0.5 * (schur[i * m + j] + schur[j * m + i]);
+    pinv_solve(m, schur, rhs, 1e-10, force);
+    for (k = 0; k < MC_N; k++) {
+        double s = Minv_top[k];
+        for (i = 0; i < m; i++) s += Minv_JT[i][k] * force[i];
+        x[k] = s;
+    }
+    for (k = 0; k < MC_N; k++)
+        if (!isfinite(x[k])) return MC_SINGULAR;
+    return MC_OK;
+}
+
+/* contacts.accelerations */
+static int accelerations(const MC_Terms *t, const int *set, int n, double *qdd, double *force) {
+    int rows[MC_ROWS], m = rows_of(set, n, rows), i;
+    double bottom[MC_ROWS];
+    if (m == 0) {
+        double L[MC_N * MC_N];
+        if (cholesky(t->M, L)) return MC_SINGULAR;
+        cholesky_solve(L, t->f, qdd);
+        return MC_OK;
+    }
+    for (i = 0; i < m; i++) bottom[i] = -t->Jdqd[rows[i]];
+    return solve_kkt(t, rows, m, t->f, bottom, qdd, force);
+}
+
+/* the singular values of the k x 9 rows A (row-major, destroyed) by one-sided Jacobi, for
+ * np.linalg.matrix_rank: the rows end orthogonal, their norms the singular values */
+static int rank_of(int k, double *A, double tolerance) {
+    int i, j, c, sweep, rank = 0;
+    for (sweep = 0; sweep < 60; sweep++) {
+        int rotated = 0;
+        for (i = 0; i < k - 1; i++)
+            for (j = i + 1; j < k; j++) {
+                double a = 0.0, b = 0.0, g = 0.0, zeta, t, cs, sn;
+                for (c = 0; c < MC_N; c++) {
+                    a += A[i * MC_N + c] * A[i * MC_N + c];
+                    b += A[j * MC_N + c] * A[j * MC_N + c];
+                    g += A[i * MC_N + c] * A[j * MC_N + c];
+                }
+                if (g == 0.0 || fabs(g) <= 1e-15 * sqrt(a * b)) continue;
+                rotated = 1;
+                zeta = (b - a) / (2.0 * g);
+                t = copysign(1.0, zeta) / (fabs(zeta) + sqrt(1.0 + zeta * zeta));
+                cs = 1.0 / sqrt(1.0 + t * t);
+                sn = cs * t;
+                for (c = 0; c < MC_N; c++) {
+                    double x = A[i * MC_N + c], y = A[j * MC_N + c];
+                    A[i * MC_N + c] = cs * x - sn * y;
+                    A[j * MC_N + c] = sn * x + cs * y;
+                }
+            }
+        if (!rotated) break;
+    }
+    for (i = 0; i < k; i++) {
+        double s = 0.0;
+        for (c = 0; c < MC_N; c++) s += A[i * MC_N + c] * A[i * MC_N + c];
+        if (sqrt(s) > tolerance) rank++;
+    }
+    return rank;
+}
+
+/* ------------------------------------------------------------------ the mode view */
+
+/* masks' independent(): the rows of `set` in order, each kept if it raises the rank at q */
+static void independent(const MC_Terms *t, const int *set, int n, double *mask) {
+    int rows[MC_ROWS], m = rows_of(set, n, rows), kept[MC_ROWS], n_kept = 0, i, j, c;
+    double A[MC_ROWS * MC_N];
+    for (i = 0; i < MC_ROWS; i++) mask[i] = 0.0;
+    for (i = 0; i < m; i++) {
+        for (j = 0; j < n_kept; j++)
+            for (c = 0; c < MC_N; c++) A[j * MC_N + c] = J_AT(t, kept[j], c);
+        for (c = 0; c < MC_N; c++) A[n_kept * MC_N + c] = J_AT(t, rows[i], c);
+        if (rank_of(n_kept + 1, A, 1e-8) > n_kept) kept[n_kept++] = rows[i];
+    }
+    for (j = 0; j < n_kept; j++) mask[kept[j]] = 1.0;
+}
+
+int mc_masks(const MC_Terms *t, const int *active, int n, MC_View *v) {
+    static const int closing_candidates[8] = {MC_HEEL_1, MC_TOE_1, MC_KNEE_STOP_1, MC_FLEXION_1,
+                                              MC_HEEL_2, MC_TOE_2, MC_KNEE_STOP_2, MC_FLEXION_2};
+    int floor[MC_MAX_FLOOR], n_floor = 0, i, j, r, others[MC_N_CONSTRAINTS];
+    double *mask = v->packed, *release_masks = v->packed + MC_ROWS;
+    double *release_rows = release_masks + MC_ROWS * MC_MAX_FLOOR;
+    double *closing = release_rows + MC_ROWS * MC_MAX_FLOOR, *floor_mask = closing + MC_ROWS;
+    double *used = floor_mask + MC_ROWS;
+    for (i = 0; i < n; i++)
+        if (mc_unilateral(active[i])) {
+            if (n_floor == MC_MAX_FLOOR) return MC_TOO_MANY;
+            floor[n_floor++] = active[i];
+        }
+    memset(v->packed, 0, sizeof v->packed);
+    independent(t, active, n, mask);
+    for (i = 0; i < MC_MAX_FLOOR; i++) memcpy(release_masks + MC_ROWS * i, mask, MC_ROWS * sizeof(double));
+    for (i = 0; i < n_floor; i++) {
+        int k = 0;
+        for (j = 0; j < n; j++)
+            if (active[j] != floor[i]) others[k++] = active[j];
+        independent(t, others, k, release_masks + MC_ROWS * i);
+        release_rows[MC_ROWS * i + C[floor[i]].normal] = 1.0;
+    }
+    for (i = 0; i < 8; i++) {
+        int named = 0;
+        for (j = 0; j < n; j++)
+            if (C[active[j]].name == C[closing_candidates[i]].name) named = 1;
+        if (!named) closing[C[closing_candidates[i]].normal] = 1.0;
+    }
+    for (i = 0; i < n_floor; i++) {
+        floor_mask[C[floor[i]].normal] = 1.0;
+        used[i] = 1.0;
+    }
+    v->n_floor = n_floor;
+    for (i = 0; i < n_floor; i++) v->floor[i] = floor[i];
+    v->exact[0] = 1;
+    for (i = 0; i < n_floor; i++)
+        if (mask[C[floor[i]].normal] != 1.0) v->exact[0] = 0;
+    for (i = 0; i < n_floor; i++) {
+        v->exact[1 + i] = 1;
+        for (r = 0; r < n_floor; r++)
+            if (r != i && release_masks[MC_ROWS * i + C[floor[r]].normal] != 1.0) v->exact[1 + i] = 0;
+    }
+    return MC_OK;
+}
+
+/* ------------------------------------------------------------------ release */
+
+/* contacts._subsets: the k-th subset of n items, largest first, each size's combinations in
+ * lexicographic order; returns its size, its members' indices in `pick`, or -1 past the end */
+static int subset(int n, int index, int *pick) {
+    int size, i;
+    for (size = n; size >= 0; size--) {
+        /* combinations of `size` out of n in itertools' order */
+        int c[MC_N_CONSTRAINTS], count = 0;
+        for (i = 0; i < size; i++) c[i] = i;
+        for (;;) {
+            if (count == index) {
+                for (i = 0; i < size; i++) pick[i] = c[i];
+                return size;
+            }
+            count++;
+            /* the next combination */
+            for (i = size - 1; i >= 0 && c[i] == i + n - size; i--)
+                ;
+            if (i < 0) break;
+            c[i]++;
+            for (i = i + 1; i < size; i++) c[i] = c[i - 1] + 1;
+        }
+        index -= count;
+    }
+    return -1;
+}
+
+/* what choose_release asks of a kept set: the normal force on each kept unilateral
+ * constraint and the normal acceleration of any constraint's point */
+typedef struct {
+    const MC_Terms *terms; /* the model at the end's state, or NULL until first needed */
+    const double *end;     /* a compiled step's flat end */
+    const MC_View *view;
+    const int *active;
+    int n_active;
+    MC_Terms solved;
+    int have_terms;
+    const double *anchors;
+} ReleaseContext;
+
+typedef struct {
+    double qdd[MC_N];
+    double force[MC_ROWS]; /* by the kept set's rows */
+    const int *kept;
+    int n_kept;
+    int have_qdd;
+    /* served from the end: the forces by candidate row, and the one release rate */
+    const double *end_forces;
+    int rate_of; /* the constraint whose rate is end_rate, or -1 */
+    double end_rate;
+} Answer;
+
+static int need_terms(ReleaseContext *r) {
+    if (!r->have_terms) {
+        int rc = mc_terms(r->end + MC_END_Q, r->end + MC_END_QD, r->end + MC_END_U, r->anchors, &r->solved);
+        if (rc) return rc;
+        r->have_terms = 1;
+    }
+    return MC_OK;
+}
+
+static int kkt(ReleaseContext *r, Answer *a) {
+    int rc = need_terms(r);
+    if (rc) return rc;
+    a->have_qdd = 1;
+    return accelerations(&r->solved, a->kept, a->n_kept, a->qdd, a->force);
+}
+
+/* kkt_solver's normal force of a kept unilateral constraint */
+static double normal_force(const Answer *a, int id) {
+    int i, offset = 0;
+    if (a->end_forces) return a->end_forces[C[id].normal];
+    for (i = 0; i < a->n_kept; i++) {
+        if (a->kept[i] == id) return a->force[offset + (C[id].n_rows == 2 ? 1 : 0)];
+        offset += C[a->kept[i]].n_rows;
+    }
+    return NAN;
+}
+
+static int normal_rate(ReleaseContext *r, Answer *a, int id, double *rate) {
+    int k, row = C[id].normal, rc;
+    double s = 0.0;
+    if (a->rate_of == id) {
+        *rate = a->end_rate;
+        return MC_OK;
+    }
+    if (!a->have_qdd && (rc = kkt(r, a))) return rc;
+    for (k = 0; k < MC_N; k++) s += J_AT(&r->solved, row, k) * a->qdd[k];
+    *rate = s + r->solved.Jdqd[row];
+    return MC_OK;
+}
+
+/* _release_at's exact_or_kkt: the whole set and the sets without one floor contact from the
+ * step's own forces and rates where the view allows, any other set solved */
+static int answer(ReleaseContext *r, const int *kept, int n_kept, Answer *a) {
+    int missing = -1, n_missing = 0, i, j;
+    memset(a, 0, sizeof *a);
+    a->kept = kept;
+    a->n_kept = n_kept;
+    a->rate_of = -1;
+    for (i = 0; i < r->n_active; i++) {
+        int present = 0;
+        for (j = 0; j < n_kept; j++)
+            if (C[kept[j]].name == C[r->active[i]].name) present = 1;
+        if (!present) {
+            /* names - {kept names}: a name counted once */
+            int seen = 0;
+            for (j = 0; j < i; j++)
+                if (C[r->active[j]].name == C[r->active[i]].name) seen = 1;
+            if (!seen) {
+                missing = r->active[i];
+                n_missing++;
+            }
+        }
+    }
+    if (n_missing == 0 && r->view->exact[0]) {
+        a->end_forces = r->end + MC_END_FORCES;
+        return MC_OK;
+    }
+    if (n_missing == 1 && n_kept == r->n_active - 1) {
+        for (i = 0; i < r->view->n_floor; i++)
+            if (C[r->view->floor[i]].name == C[missing].name) break;
+        if (i < r->view->n_floor && r->view->exact[1 + i]) {
+            a->end_forces = r->end + MC_END_RELEASE_FORCES + MC_ROWS * i;
+            a->rate_of = r->view->floor[i];
+            a->end_rate = r->end[MC_END_RATES + i];
+            return MC_OK;
+        }
+    }
+    return kkt(r, a);
+}
+
+static int admissible(ReleaseContext *r, Answer *a, const int *kept, int n_kept, const int *released, int n_released,
+                      double tolerance, int *ok) {
+    int i, rc;
+    for (i = 0; i < n_kept; i++)
+        if (mc_unilateral(kept[i]) && normal_force(a, kept[i]) < -tolerance) {
+            *ok = 0;
+            return MC_OK;
+        }
+    for (i = 0; i < n_released; i++) {
+        double rate;
+        if ((rc = normal_rate(r, a, released[i], &rate))) return rc;
+        if (!(rate >= -tolerance)) {
+            *ok = 0;
+            return MC_OK;
+        }
+    }
+    *ok = 1;
+    return MC_OK;
+}
+
+int mc_release_at(const double *end, const int *active, int n, const double *anchors, const MC_View *view, int *kept,
+                  int *n_kept) {
+    ReleaseContext r;
+    Answer a;
+    int unilateral[MC_N_CONSTRAINTS], bilateral[MC_N_CONSTRAINTS], leaving[MC_N_CONSTRAINTS];
+    int n_uni = 0, n_bi = 0, first[MC_N_CONSTRAINTS], n_first = 0, set[MC_N_CONSTRAINTS], i, j, k, rc, index;
+    memset(&r, 0, sizeof r);
+    r.end = end;
+    r.view = view;
+    r.active = active;
+    r.n_active = n;
+    r.anchors = anchors;
+    for (i = 0; i < n; i++) {
+        if (mc_unilateral(active[i]))
+            unilateral[n_uni++] = active[i];
+        else
+            bilateral[n_bi++] = active[i];
+    }
+    for (i = 0; i < n_uni; i++) {
+        double rate;
+        k = 0;
+        for (j = 0; j < n; j++)
+            if (active[j] != unilateral[i]) set[k++] = active[j];
+        if ((rc = answer(&r, set, k, &a))) return rc;
+        if ((rc = normal_rate(&r, &a, unilateral[i], &rate))) return rc;
+        leaving[i] = rate > MC_RELEASE_TOLERANCE;
+    }
+    for (i = 0; i < n_uni; i++)
+        if (!leaving[i]) first[n_first++] = unilateral[i];
+    for (index = -1;; index++) {
+        int pick[MC_N_CONSTRAINTS], size, released[MC_N_CONSTRAINTS], n_released = 0, ok;
+        k = 0;
+        for (j = 0; j < n_bi; j++) set[k++] = bilateral[j];
+        if (index < 0) {
+            for (j = 0; j < n_first; j++) set[k++] = first[j];
+        } else {
+            size = subset(n_uni, index, pick);
+            if (size < 0) break;
+            for (j = 0; j < size; j++) set[k++] = unilateral[pick[j]];
+        }
+        for (j = 0; j < n_uni; j++)
+            if (!contains(set, k, unilateral[j])) released[n_released++] = unilateral[j];
+        if ((rc = answer(&r, set, k, &a))) return rc;
+        if ((rc = admissible(&r, &a, set, k, released, n_released, MC_RELEASE_TOLERANCE, &ok))) return rc;
+        if (ok) {
+            memcpy(kept, set, (size_t)k * sizeof(int));
+            *n_kept = k;
+            return MC_OK;
+        }
+    }
+    k = 0;
+    for (j = 0; j < n_bi; j++) kept[k++] = bilateral[j];
+    for (j = 0; j < n_first; j++) kept[k++] = first[j];
+    *n_kept = k;
+    return MC_OK;
+}
+
+/* ------------------------------------------------------------------ impacts */
+
+typedef struct {
+    double qd[MC_N];
+    double impulse[MC_ROWS];
+} ImpactSolve;
+
+static int impact_solve(const MC_Terms *t, const double *qd_minus, const int *set, int n, ImpactSolve *s) {
+    int rows[MC_ROWS], m = rows_of(set, n, rows), i, k;
+    double top[MC_N], zero[MC_ROWS] = {0};
+    for (i = 0; i < MC_N; i++) {
+        double acc = 0.0;
+        for (k = 0; k < MC_N; k++) acc += t->M[i + MC_N * k] * qd_minus[k];
+        top[i] = acc;
+    }
+    return solve_kkt(t, rows, m, top, zero, s->qd, s->impulse);
+}
+
+static double impulse_of(const ImpactSolve *s, const int *set, int n, int id) {
+    int i, offset = 0;
+    for (i = 0; i < n; i++) {
+        if (set[i] == id) return s->impulse[offset + (C[id].n_rows == 2 ? 1 : 0)];
+        offset += C[set[i]].n_rows;
+    }
+    return NAN;
+}
+
+static double separation(const MC_Terms *t, const double *qd, int id) {
+    int k;
+    double s = 0.0;
+    for (k = 0; k < MC_N; k++) s += J_AT(t, C[id].normal, k) * qd[k];
+    return s;
+}
+
+int mc_impact(const MC_Terms *t, const double *qd_minus, const int *existing, int n_existing, const int *new_, int n_new,
+              MC_Impact *out) {
+    int active[MC_N_CONSTRAINTS], n = 0, check[MC_N_CONSTRAINTS], n_check = 0, released[MC_N_CONSTRAINTS];
+    int n_released = 0, touching[MC_N_CONSTRAINTS], n_touching = 0, bilateral[MC_N_CONSTRAINTS], n_bi = 0;
+    int i, j, rc, index;
+    ImpactSolve s;
+    for (i = 0; i < n_existing; i++) active[n++] = existing[i];
+    for (i = 0; i < n_new; i++)
+        if (!contains(existing, n_existing, new_[i])) active[n++] = new_[i];
+    for (i = 0; i < n_existing; i++)
+        if (mc_unilateral(existing[i])) check[n_check++] = existing[i];
+    for (i = 1; i < n_check; i++) { /* a stable sort by IMPACT_ORDER */
+        int c = check[i];
+        for (j = i - 1; j >= 0 && impact_rank(check[j]) > impact_rank(c); j--) check[j + 1] = check[j];
+        check[j + 1] = c;
+    }
+    for (;;) {
+        int wrong = -1;
+        if ((rc = impact_solve(t, qd_minus, active, n, &s))) return rc;
+        for (i = 0; i < n_check; i++)
+            if (contains(active, n, check[i]) && impulse_of(&s, active, n, check[i]) < -MC_IMPACT_TOLERANCE) {
+                wrong = check[i];
+                break;
+            }
+        if (wrong < 0) break;
+        for (i = 0, j = 0; i < n; i++)
+            if (active[i] != wrong) active[j++] = active[i];
+        n = j;
+        released[n_released++] = wrong;
+    }
+    for (i = 0; i < n; i++)
+        if (mc_unilateral(active[i])) touching[n_touching++] = active[i];
+    for (i = 0; i < n_released; i++)
+        if (mc_unilateral(released[i])) touching[n_touching++] = released[i];
+    {
+        int separating = 1;
+        for (i = 0; i < n_released; i++)
+            if (!(separation(t, s.qd, released[i]) >= -MC_IMPACT_TOLERANCE)) separating = 0;
+        if (separating) {
+            memcpy(out->qd, s.qd, sizeof s.qd);
+            memcpy(out->active, active, (size_t)n * sizeof(int));
+            out->n_active = n;
+            memcpy(out->released, released, (size_t)n_released * sizeof(int));
+            out->n_released = n_released;
+            return MC_OK;
+        }
+    }
+    for (i = 0; i < n; i++)
+        if (!mc_unilateral(active[i])) bilateral[n_bi++] = active[i];
+    for (index = 0;; index++) {
+        int pick[MC_N_CONSTRAINTS], size = subset(n_touching, index, pick), set[MC_N_CONSTRAINTS], k = 0, ok = 1;
+        if (size < 0) break;
+        for (j = 0; j < n_bi; j++) set[k++] = bilateral[j];
+        for (j = 0; j < size; j++) set[k++] = touching[pick[j]];
+        if ((rc = impact_solve(t, qd_minus, set, k, &s))) return rc;
+        for (j = 0; j < k; j++)
+            if (mc_unilateral(set[j]) && impulse_of(&s, set, k, set[j]) < -MC_IMPACT_TOLERANCE) ok = 0;
+        for (j = 0; ok && j < n_touching; j++)
+            if (!contains(set, k, touching[j]) && !(separation(t, s.qd, touching[j]) >= -MC_IMPACT_TOLERANCE)) ok = 0;
+        if (ok) {
+            memcpy(out->qd, s.qd, sizeof s.qd);
+            memcpy(out->active, set, (size_t)k * sizeof(int));
+            out->n_active = k;
+            out->n_released = 0;
+            for (j = 0; j < n_touching; j++)
+                if (!contains(set, k, touching[j]) && contains(existing, n_existing, touching[j]))
+                    out->released[out->n_released++] = touching[j];
+            return MC_OK;
+        }
+    }
+    return MC_NO_ADMISSIBLE_SET;
+}
+
+int mc_make_contacts(const double *q, const double *qd, const int *active, int n, const int *new_, int n_new,
+                     const double *anchors, MC_Impact *out, int *impacted, double *loss) {
+    static const double zero_u[3] = {0.0, 0.0, 0.0};
+    MC_Terms t, after;
+    double fastest = 0.0;
+    int i, rc;
+    if ((rc = mc_terms(q, qd, zero_u, anchors, &t))) return rc;
+    for (i = 0; i < n_new; i++) { /* the speed of each new constraint's last row */
+        int row = C[new_[i]].rows[C[new_[i]].n_rows - 1], k;
+        double s = 0.0;
+        for (k = 0; k < MC_N; k++) s += J_AT(&t, row, k) * qd[k];
+        if (fabs(s) > fastest) fastest = fabs(s);
+    }
+    if (fastest < MC_CONTACT_SPEED) {
+        memcpy(out->qd, qd, MC_N * sizeof(double));
+        memcpy(out->active, active, (size_t)n * sizeof(int));
+        memcpy(out->active + n, new_, (size_t)n_new * sizeof(int));
+        out->n_active = n + n_new;
+        out->n_released = 0;
+        *impacted = 0;
+        *loss = 0.0;
+        return MC_OK;
+    }
+    if ((rc = mc_impact(&t, qd, active, n, new_, n_new, out))) return rc;
+    if ((rc = mc_terms(q, out->qd, zero_u, anchors, &after))) return rc;
+    *impacted = 1;
+    *loss = t.energy - after.energy;
+    return MC_OK;
+}

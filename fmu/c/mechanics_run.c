@@ -1,0 +1,229 @@
+/* The seven-link mechanics' run in C: SevenLinkMechanics.simulate_until (the compiled
+ * branch, with hold = False, as fmu.cosimulation.co_simulate calls it every communication
+ * step) around step_loop.c's seven_link_run, and co_simulate's own part of the mechanics
+ * (the knee latch released for a swing, the swing foot moved to its landing floor).
+ *
+ * Every branch follows the Python in the same order; mechanics_core.c's decisions stand in
+ * for the Python ones between the compiled calls.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "mechanics_run.h"
+
+typedef long long int casadi_int;
+
+int seven_link_start(const double **arg, double **res, casadi_int *iw, double *w, int mem);
+int seven_link_start_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int seven_link_run(double *now, const double *mode, double *clock, const double *settings, const double *witness);
+
+enum { RUN_END = 0, RUN_RELEASE = 1, RUN_EVENT = 2, RUN_WITNESS = 3, RUN_DIVERGED = 4 };
+
+#define HEAD (2 * MC_ROWS * MC_MAX_FLOOR + MC_ROWS) /* the mode's masks before the anchors */
+#define N_LAW 13                                    /* fmu.cosimulation.coupling_law's parameters */
+
+/* SevenLinkMechanics.fill_mode with hold = False */
+static void fill_mode(MR_Mechanics *m) {
+    double *mode = m->mode;
+    memcpy(mode, m->view.packed, HEAD * sizeof(double));
+    memcpy(mode + HEAD, m->anchors, MC_N_ANCHORS * sizeof(double));
+    memcpy(mode + HEAD + MC_N_ANCHORS, m->law, N_LAW * sizeof(double));
+    mode[HEAD + MC_N_ANCHORS + N_LAW] = 0.0;
+    memcpy(mode + HEAD + MC_N_ANCHORS + N_LAW + 1, m->view.packed + HEAD, (MC_PACKED - HEAD) * sizeof(double));
+}
+
+static int view_at(MR_Mechanics *m, const double *q) {
+    static const double zero[MC_N] = {0}, zero_u[3] = {0};
+    MC_Terms t;
+    int rc = mc_terms(q, zero, zero_u, m->anchors, &t);
+    if (rc) return rc;
+    return mc_masks(&t, m->active, m->n_active, &m->view);
+}
+
+/* simulate_until's fresh(): the compiled start at (q, qd) at time t */
+static int fresh(MR_Mechanics *m, const double *q, const double *qd, double t, double *out) {
+    static __thread casadi_int iw[64];
+    static __thread double w[MR_START_WORK];
+    double start[29], total = 0.0;
+    const double *arg[8];
+    double *res[8];
+    casadi_int sz_arg, sz_res, sz_iw, sz_w;
+    int i;
+    seven_link_start_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (sz_arg > 8 || sz_res > 8 || sz_iw > 64 || sz_w > MR_START_WORK) return MC_ERROR;
+    memcpy(start, q, MC_N * sizeof(double));
+    memcpy(start + MC_N, qd, MC_N * sizeof(double));
+    memset(start + 2 * MC_N, 0, MC_N * sizeof(double));
+    start[27] = 0.0;
+    start[28] = t;
+    arg[0] = start;
+    arg[1] = m->mode;
+    res[0] = out;
+    if (seven_link_start(arg, res, iw, w, 0)) return MC_ERROR;
+    for (i = 0; i < 27; i++) total += out[i];
+    return isfinite(total) ? MC_OK : MC_DIVERGED;
+}
+
+/* SevenLinkMechanics._violations: the inactive candidates whose gap is negative, by side
+ * (heel, toe, hyperextension stop, flexion stop) */
+static int violations(const MR_Mechanics *m, const double *gaps, int *hits) {
+    static const int candidates[8] = {MC_HEEL_1, MC_TOE_1, MC_KNEE_STOP_1, MC_FLEXION_1,
+                                      MC_HEEL_2, MC_TOE_2, MC_KNEE_STOP_2, MC_FLEXION_2};
+    int i, n = 0;
+    for (i = 0; i < 8; i++) {
+        int c = candidates[i], named = 0, j;
+        for (j = 0; j < m->n_active; j++) named |= mr_same_name(m->active[j], c);
+        if (!named && gaps[mc_normal_row(c)] < -MC_GAP_TOLERANCE) hits[n++] = c;
+    }
+    return n;
+}
+
+int mr_same_name(int a, int b) {
+    static const int name[MC_N_CONSTRAINTS] = {0, 1, 2, 1, 2, 3, 4, 5, 6, 7, 8};
+    return name[a] == name[b];
+}
+
+int mr_set_active(MR_Mechanics *m, const int *active, int n, const double *q) {
+    if (n > MC_N_CONSTRAINTS) return MC_TOO_MANY;
+    memcpy(m->active, active, (size_t)n * sizeof(int));
+    m->n_active = n;
+    return view_at(m, q);
+}
+
+static void log_event(MR_Mechanics *m, int kind, double t) {
+    m->n_events++;
+    m->last_event = kind;
+    m->last_event_time = t;
+}
+
+int mr_simulate(MR_Mechanics *m, double *q, double *qd, double t, double duration, double dt) {
+    double now[MR_MAX_END], clock[1], settings[6], end_time = t + duration;
+    int skip = 0, rc, code, i;
+    if ((rc = view_at(m, q))) return m->failure_time = t, rc;
+    fill_mode(m);
+    if ((rc = fresh(m, q, qd, t, now))) return m->failure_time = t, rc;
+    settings[0] = end_time;
+    settings[1] = dt;
+    settings[2] = m->event_tolerance;
+    settings[3] = MC_RELEASE_TOLERANCE;
+    settings[5] = (double)m->n_end;
+    for (;;) {
+        clock[0] = t;
+        settings[4] = skip ? 1.0 : 0.0;
+        code = seven_link_run(now, m->mode, clock, settings, NULL);
+        t = clock[0];
+        if (code == RUN_DIVERGED) return m->failure_time = t, MC_DIVERGED;
+        if (code > RUN_DIVERGED) return m->failure_time = t, MC_ERROR;
+        skip = 0;
+        if (code == RUN_END) {
+            memcpy(q, now + MC_END_Q, MC_N * sizeof(double));
+            memcpy(qd, now + MC_END_QD, MC_N * sizeof(double));
+            return MC_OK;
+        }
+        if (code == RUN_RELEASE) {
+            int kept[MC_N_CONSTRAINTS], n_kept;
+            if ((rc = mc_release_at(now, m->active, m->n_active, m->anchors, &m->view, kept, &n_kept)))
+                return m->failure_time = t, rc;
+            if (n_kept == m->n_active) { /* the quick test is stricter here: test again next step */
+                skip = 1;
+                continue;
+            }
+            log_event(m, MR_EVENT_RELEASE, t);
+            memcpy(m->active, kept, (size_t)n_kept * sizeof(int));
+            m->n_active = n_kept;
+            if ((rc = view_at(m, now + MC_END_Q))) return m->failure_time = t, rc;
+            fill_mode(m);
+            {
+                double q1[MC_N], qd1[MC_N];
+                memcpy(q1, now + MC_END_Q, sizeof q1);
+                memcpy(qd1, now + MC_END_QD, sizeof qd1);
+                if ((rc = fresh(m, q1, qd1, t, now))) return m->failure_time = t, rc;
+            }
+            continue;
+        }
+        /* a located event at t, its end in now */
+        {
+            int hits[8], n_hits = violations(m, now + MC_END_GAPS, hits), new_[8], rolled_done = 0, impacted;
+            double q1[MC_N], qd1[MC_N], loss;
+            MC_Terms rolled;
+            MC_Impact result;
+            if (n_hits == 0) continue; /* a release: handled at the start of the next step */
+            memcpy(q1, now + MC_END_Q, sizeof q1);
+            memcpy(qd1, now + MC_END_QD, sizeof qd1);
+            for (i = 0; i < n_hits; i++) {
+                int c = hits[i], k = -1;
+                if (c == MC_HEEL_1) k = 0;
+                if (c == MC_TOE_1) k = 1;
+                if (c == MC_HEEL_2) k = 2;
+                if (c == MC_TOE_2) k = 3;
+                if (k >= 0) {
+                    if (!rolled_done) {
+                        static const double zero_u[3] = {0};
+                        if ((rc = mc_terms(q1, qd1, zero_u, m->anchors, &rolled))) return m->failure_time = t, rc;
+                        rolled_done = 1;
+                    }
+                    new_[i] = c;
+                    m->anchors[k] = rolled.rolled[k];
+                } else if (c == MC_KNEE_STOP_1 || c == MC_KNEE_STOP_2) { /* full extension: the knee latches */
+                    new_[i] = c == MC_KNEE_STOP_1 ? MC_KNEE_LATCH_1 : MC_KNEE_LATCH_2;
+                } else {
+                    new_[i] = c;
+                }
+            }
+            rc = mc_make_contacts(q1, qd1, m->active, m->n_active, new_, n_hits, m->anchors, &result, &impacted, &loss);
+            if (rc) return m->failure_time = t, rc;
+            log_event(m, impacted ? MR_EVENT_IMPACT : MR_EVENT_CONTACT, t);
+            m->dissipated += loss;
+            memcpy(m->active, result.active, (size_t)result.n_active * sizeof(int));
+            m->n_active = result.n_active;
+            memcpy(qd1, result.qd, sizeof qd1);
+            if ((rc = view_at(m, q1))) return m->failure_time = t, rc;
+            fill_mode(m);
+            /* the start of zero length projects onto the new contacts */
+            if ((rc = fresh(m, q1, qd1, t, now))) return m->failure_time = t, rc;
+        }
+    }
+}
+
+/* ------------------------------------------------------------------ co_simulate's part */
+
+static int find(const MR_Mechanics *m, int id) {
+    int i;
+    for (i = 0; i < m->n_active; i++)
+        if (m->active[i] == id) return i;
+    return -1;
+}
+
+int mr_heel(const MR_Mechanics *m, int side) { return find(m, side == 1 ? MC_HEEL_1 : MC_HEEL_2) >= 0; }
+int mr_latched(const MR_Mechanics *m, int side) { return find(m, side == 1 ? MC_KNEE_LATCH_1 : MC_KNEE_LATCH_2) >= 0; }
+
+int mr_release_knee(MR_Mechanics *m, int side, const double *q) {
+    int latch = find(m, side == 1 ? MC_KNEE_LATCH_1 : MC_KNEE_LATCH_2);
+    m->swing_side = side;
+    m->level_set = 0;
+    m->swings++;
+    if (latch < 0) return MC_OK;
+    /* co_simulate swaps the latch for the stop in place: the set keeps its order */
+    m->active[latch] = side == 1 ? MC_KNEE_STOP_1 : MC_KNEE_STOP_2;
+    return view_at(m, q);
+}
+
+int mr_landing_floor(MR_Mechanics *m, const double *q, const double *qd) {
+    static const double zero_u[3] = {0};
+    int side = m->swing_side, own = side == 1 ? 4 : 5, other = side == 1 ? 5 : 4, rc;
+    int heel = side == 1 ? MC_HEEL_1 : MC_HEEL_2, toe = side == 1 ? MC_TOE_1 : MC_TOE_2;
+    double landing, lowest, height;
+    MC_Terms t;
+    if (side == 0 || m->level_set || find(m, heel) >= 0 || find(m, toe) >= 0) return MC_OK;
+    height = m->swings - 1 < m->n_floor_heights ? m->floor_heights[m->swings - 1] : 0.0;
+    landing = m->anchors[other] - height;
+    if ((rc = mc_terms(q, qd, zero_u, m->anchors, &t))) return rc;
+    lowest = t.phi[mc_normal_row(heel)];
+    if (t.phi[mc_normal_row(toe)] < lowest) lowest = t.phi[mc_normal_row(toe)];
+    lowest += m->anchors[own];
+    if (lowest > (landing > m->anchors[own] ? landing : m->anchors[own])) {
+        m->anchors[own] = landing;
+        m->level_set = 1;
+    }
+    return MC_OK;
+}
