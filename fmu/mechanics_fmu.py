@@ -230,3 +230,78 @@ class CoreLibrary:
         self._check(code)
         kind = "impact" if impacted.value else "contact"
         return np.array(out.qd[:]), constraints(out.active[: out.n_active]), kind, loss.value
+
+
+class Mechanics(ctypes.Structure):
+    """``MR_Mechanics`` of ``fmu/c/mechanics_run.h``."""
+
+    _fields_ = [
+        ("active", ctypes.c_int * len(CONSTRAINTS)),
+        ("n_active", ctypes.c_int),
+        ("anchors", ctypes.c_double * sl.N_ANCHORS),
+        ("law", ctypes.c_double * 13),
+        ("view", View),
+        ("mode", ctypes.c_double * 256),
+        ("n_end", ctypes.c_int),
+        ("event_tolerance", ctypes.c_double),
+        ("swing_side", ctypes.c_int),
+        ("level_set", ctypes.c_int),
+        ("swings", ctypes.c_int),
+        ("n_floor_heights", ctypes.c_int),
+        ("floor_heights", ctypes.c_double * 4096),
+        ("n_events", ctypes.c_long),
+        ("last_event", ctypes.c_int),
+        ("last_event_time", ctypes.c_double),
+        ("dissipated", ctypes.c_double),
+        ("failure_time", ctypes.c_double),
+    ]
+
+
+class CoreRun:
+    """``mechanics_run.c`` on one state: :meth:`simulate` is ``simulate_until`` as
+    :func:`fmu.cosimulation.co_simulate` calls it (``hold=False``, ``consistent=True``, one
+    step of ``dt`` per communication step), :meth:`release_knee` and :meth:`landing_floor`
+    its swing logic."""
+
+    def __init__(self, core: CoreLibrary, q, qd, active, anchors, stiffness, damping, floor_heights=()):
+        self.lib = lib = core.lib
+        for name in ("mr_set_active", "mr_simulate", "mr_release_knee", "mr_landing_floor"):
+            getattr(lib, name).restype = ctypes.c_int
+        lib.mr_simulate.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p] + [ctypes.c_double] * 3
+        lib.mr_set_active.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+        lib.mr_release_knee.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+        lib.mr_landing_floor.argtypes = [ctypes.c_void_p] * 3
+        self.m = m = Mechanics()
+        self.q, self.qd = np.array(q, float), np.array(qd, float)
+        m.anchors[:] = list(map(float, anchors))
+        m.law[6:9], m.law[9:12] = list(stiffness), list(damping)
+        m.n_end = core.mech.step_functions[1].size1_out(0)
+        m.event_tolerance = 1e-9
+        heights = list(map(float, floor_heights))
+        m.floor_heights[: len(heights)] = heights
+        m.n_floor_heights = len(heights)
+        numbers = _ints(ids(active))
+        self._call(lib.mr_set_active(ctypes.addressof(m), ctypes.addressof(numbers), len(active), self.q.ctypes.data))
+
+    def _call(self, code):
+        if code:
+            raise CoreFailure(code)
+
+    @property
+    def active(self) -> list:
+        return constraints(self.m.active[: self.m.n_active])
+
+    @property
+    def anchors(self) -> np.ndarray:
+        return np.array(self.m.anchors[:])
+
+    def simulate(self, t, h, drive_angles, drive_rates):
+        self.m.law[0:3], self.m.law[3:6], self.m.law[12] = list(drive_angles), list(drive_rates), t
+        code = self.lib.mr_simulate(ctypes.addressof(self.m), self.q.ctypes.data, self.qd.ctypes.data, t, h, h)
+        self._call(code)
+
+    def release_knee(self, side: int):
+        self._call(self.lib.mr_release_knee(ctypes.addressof(self.m), side, self.q.ctypes.data))
+
+    def landing_floor(self):
+        self._call(self.lib.mr_landing_floor(ctypes.addressof(self.m), self.q.ctypes.data, self.qd.ctypes.data))

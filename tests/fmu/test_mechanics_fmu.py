@@ -112,3 +112,44 @@ def test_too_many_contacts_is_a_typed_failure(core, mech, recorded):
     assert failure.value.code == 3
     with pytest.raises(RuntimeError, match="more than the compiled"):
         mech.masks(q, too_many, anchors)
+
+
+def _replay(run, trace, sample_drives, sample_state):
+    """Drive the C run with a co-simulation's recorded drive outputs and knee releases, as
+    co_simulate's mechanics take them; per millisecond the largest state difference from the
+    trace's next state, and whether the switches (heels, latches) were the trace's."""
+    errors, switches = [], []
+    for k in range(len(trace) - 1):
+        t, x, _, heels, latches = trace[k]
+        for side in (1, 2):
+            if not latches[side - 1] and sl.KNEE_LATCH[str(side)] in run.active:
+                run.release_knee(side)
+        run.landing_floor()
+        names = {c.name for c in run.active}
+        mine = ([f"heel_{s}" in names for s in "12"], [sl.KNEE_LATCH[s] in run.active for s in "12"])
+        switches.append(mine == (list(heels), list(latches)))
+        run.simulate(t, 1e-3, x[sample_drives][6:9], x[sample_drives][9:12])
+        errors.append(np.max(np.abs(np.r_[run.q, run.qd] - trace[k + 1][1][sample_state])))
+    return np.array(errors), np.array(switches)
+
+
+def test_run_follows_the_cosimulation(core, mech, walker, recorded_trace):
+    from fmu.mechanics_fmu import CoreRun
+    from hardware.controller import SAMPLE_DRIVES, SAMPLE_STATE
+    from hardware.parameters import MetaHardware
+
+    trace, result = recorded_trace
+    q, qd, active, anchors, pending = walker.section_state(fixed_point(walker).state)
+    qd, active, _ = mech.make_contacts(q, qd, active, list(pending), anchors)
+    q, qd = mech.project(q, qd, active, anchors)
+    assert np.array_equal(trace[0][1][SAMPLE_STATE], np.r_[q, qd])
+    hw = MetaHardware()
+    drives = (hw.hip, hw.ankle, hw.ankle)
+    run = CoreRun(core, q, qd, active, anchors, [d.stiffness for d in drives], [d.damping for d in drives])
+    errors, switches = _replay(run, trace, SAMPLE_DRIVES, SAMPLE_STATE)
+    assert switches.all()  # heel switches and latches the in-house run's, every millisecond
+    assert run.m.n_events >= 30  # releases, impacts and contacts of three steps
+    # impacts solved by Cholesky and Jacobi rotations (numpy's LU and eigensolver in Python)
+    # leave rounding from the first millisecond's events on (5e-15), which three steps grow
+    # to 5e-11
+    assert errors.max() < 1e-9
