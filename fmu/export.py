@@ -1,6 +1,7 @@
 """Meta's drives as an FMI 2.0 co-simulation FMU: ``python -m fmu.export --out DIR``; the
 writer of every FMU of the project (:class:`FmuSpec`, :func:`write_fmu`: the controller's,
-``--controller FILE.fmu``, in :mod:`fmu.controller_fmu`) and the command line of the SSP
+``--controller FILE.fmu``, in :mod:`fmu.controller_fmu`; the seven-link mechanics',
+``--mechanics FILE.fmu``, in :mod:`fmu.mechanics_fmu`) and the command line of the SSP
 system (``--system DIR``, :mod:`fmu.ssp`).
 
 The FMU is generated from the CasADi derivation in :mod:`hardware.dynamics`: CasADi's code
@@ -217,6 +218,9 @@ class FmuSpec:
     dependencies: dict
     config: Callable
     step_size: float
+    #: hand-written files beside the generated one, ``{name: text}``: the ``.c`` among them
+    #: are compiled into the binary too
+    extra_sources: tuple = ()
 
 
 def drive_spec(hardware: MetaHardware) -> FmuSpec:
@@ -338,7 +342,8 @@ def spec_description(spec: FmuSpec, guid: str, fmi_version: str = "2.0", generat
             + "/>\n    </ScalarVariable>"
             for r in rows
         )
-        sources = "\n".join(f'        <File name="{f}"/>' for f in (spec.c_file, "fmi2_cosimulation.c"))
+        compiled = (spec.c_file, "fmi2_cosimulation.c", *(n for n, _ in spec.extra_sources if n.endswith(".c")))
+        sources = "\n".join(f'        <File name="{f}"/>' for f in compiled)
         return f'''<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" guid="{guid}" {head} numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="{spec.identifier}" canHandleVariableCommunicationStepSize="true"
@@ -498,6 +503,8 @@ def _sources(spec: FmuSpec, fmi_version: str, guid: str) -> dict:
     files["sources/model_config.h"] = spec.config(guid).encode()
     for name in (wrapper, "fmu_core.h"):
         files[f"sources/{name}"] = (C_SOURCES / name).read_bytes()
+    for name, text in spec.extra_sources:
+        files[f"sources/{name}"] = text
     for header in headers:
         files[f"sources/{header}"] = (_fmi_headers() / header).read_bytes()
     if fmi_version == "3.0":
@@ -558,6 +565,7 @@ def write_fmu(spec: FmuSpec, target: Path, fmi_version: str = "2.0") -> Path:
         (root / binary).parent.mkdir(parents=True)
         c_files = [f"sources/{spec.c_file}", f"sources/{wrapper}"]
         c_files += ["sources/fmi3_stubs.c"] if fmi_version == "3.0" else []
+        c_files += [f"sources/{n}" for n, _ in spec.extra_sources if n.endswith(".c")]
         cmd = [compiler, "-shared", "-fPIC", "-O2", "-std=c99", "-I", "sources", *c_files, "-o", binary, "-lm"]
         done = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
         if done.returncode != 0:
@@ -610,6 +618,12 @@ def _main(argv) -> int:
         metavar="DIR",
         help="folder for MetaSystem.ssp: both FMUs (FMI 2.0) and their connections",
     )
+    p.add_argument(
+        "--mechanics",
+        type=Path,
+        metavar="FILE.fmu",
+        help="the seven-link mechanics' FMU (FMI 2.0), starting at the designed gait's fixed point, to this file",
+    )
     p.add_argument("--fmi-version", choices=tuple(VERSIONS), default="2.0", help="FMI version of the FMUs (2.0)")
     p.add_argument(
         "--set",
@@ -621,8 +635,10 @@ def _main(argv) -> int:
         "(names as in the model descriptions; a hardware name sets the drives and the controller's knowledge of them)",
     )
     args = p.parse_args(argv)
-    if args.out is None and args.controller is None and args.system is None:
-        p.error("give --out DIR, --controller FILE.fmu or --system DIR")
+    if args.out is None and args.controller is None and args.system is None and args.mechanics is None:
+        p.error("give --out DIR, --controller FILE.fmu, --mechanics FILE.fmu or --system DIR")
+    if args.mechanics is not None and args.fmi_version != "2.0":
+        p.error("--mechanics: the mechanics' FMU is FMI 2.0 only")
     from linsys.cli import check_out_file, check_out_folder
 
     if args.out is not None:
@@ -631,6 +647,8 @@ def _main(argv) -> int:
         check_out_file(args.controller, "--controller")
     if args.system is not None:
         check_out_folder(args.system, "--system")
+    if args.mechanics is not None:
+        check_out_file(args.mechanics, "--mechanics")
     try:
         values = dict(args.set)
         hardware_names = set(MetaHardware().flat())
@@ -654,6 +672,10 @@ def _main(argv) -> int:
             from .ssp import write_system
 
             paths.append(write_system(args.system, control, hardware, controller))
+        if args.mechanics is not None:
+            from .mechanics_fmu import build_mechanics_fmu
+
+            paths.append(build_mechanics_fmu(args.mechanics, hardware=hardware))
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     for path in paths:

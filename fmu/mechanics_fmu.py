@@ -305,3 +305,220 @@ class CoreRun:
 
     def landing_floor(self):
         self._call(self.lib.mr_landing_floor(ctypes.addressof(self.m), self.q.ctypes.data, self.qd.ctypes.data))
+
+
+# --------------------------------------------------------------------------- the FMU
+
+MODEL_IDENTIFIER = "SevenLinkMechanics"
+DESCRIPTION = (
+    "The seven-link walker's mechanics (Table I of Hobbelen & Wisse 2008, with Meta's couplings): "
+    "rigid unilateral contacts, impacts and knee latches handled inside, generated from swingleg's "
+    "symbolic.seven_link and its C twins"
+)
+#: how many steps' landing floors the FMU's floor profile holds (floor.height[1] ... [N])
+N_FLOORS = 64
+LINKS = ("upper_leg_1", "lower_leg_1", "foot_1", "upper_leg_2", "lower_leg_2", "foot_2")
+DRIVES = ("hip", "ankle_1", "ankle_2")
+#: ``(name, unit, description)`` in the glue's layout (``fmu/c/mechanics_fmu.c``)
+INPUTS = (
+    tuple((f"{d}.drive_angle", "rad", f"{d.replace('_', ' ')}: the drive's position, at the joint") for d in DRIVES)
+    + tuple((f"{d}.drive_rate", "rad/s", f"{d.replace('_', ' ')}: the drive's rate, at the joint") for d in DRIVES)
+    + tuple((f"knee_{k}.release", "1", f"leg {k}: the knee latch released (a rising edge above 0.5)") for k in "12")
+)
+OUTPUTS = (
+    tuple((f"{link}.angle", "rad", f"{link.replace('_', ' ')}: absolute angle") for link in LINKS)
+    + tuple((f"{link}.rate", "rad/s", f"{link.replace('_', ' ')}: absolute rate") for link in LINKS)
+    + tuple((f"heel_{k}.contact", "1", f"leg {k}: heel on the floor (1 or 0)") for k in "12")
+    + tuple((f"knee_{k}.latched", "1", f"leg {k}: knee latch engaged (1 or 0)") for k in "12")
+    + tuple((f"{d}.joint_angle", "rad", f"{d.replace('_', ' ')}: the joint's angle") for d in DRIVES)
+    + tuple((f"{d}.joint_rate", "rad/s", f"{d.replace('_', ' ')}: the joint's rate") for d in DRIVES)
+    + (
+        ("hip.x", "m", "the hip's horizontal position"),
+        ("hip.y", "m", "the hip's height above the first stance foot's floor"),
+        ("body.angle", "rad", "the upper body's absolute angle"),
+        ("mechanics.events", "1", "contact events handled so far (releases, impacts, contacts)"),
+        ("mechanics.dissipated_energy", "N.m", "energy lost in impacts so far"),
+    )
+)
+_Q_NAMES = ("hip_x", "hip_y", "body", *LINKS)
+_Q_UNITS = ("m", "m") + ("rad",) * 7
+#: the state's rows ``(name, unit, description)``, in the glue's layout
+STATES = (
+    tuple((f"q.{n}", u, f"generalized coordinate {n}") for n, u in zip(_Q_NAMES, _Q_UNITS))
+    + tuple((f"qd.{n}", f"{u}/s", f"generalized velocity {n}") for n, u in zip(_Q_NAMES, _Q_UNITS))
+    + tuple(
+        (f"active[{k + 1}]", "1", "the active constraints in their order: id + 1 (0 past the end)")
+        for k in range(len(CONSTRAINTS))
+    )
+    + tuple(
+        (f"anchor.{n}", "m", f"contact constant {n}")
+        for n in ("heel_1", "toe_1", "heel_2", "toe_2", "floor_1", "floor_2")
+    )
+    + (
+        ("swing", "1", "the swinging leg (0 between a heel strike and the next release)"),
+        ("level_set", "1", "the swing foot has moved to its landing floor"),
+        ("swings", "1", "swings begun"),
+        ("release_1", "1", "knee_1.release at the last step"),
+        ("release_2", "1", "knee_2.release at the last step"),
+        ("events", "1", "contact events handled"),
+        ("dissipated", "N.m", "energy lost in impacts"),
+    )
+)
+
+
+def _parameter_rows(hardware, sample_time: float, floor_heights) -> list:
+    drives = (hardware.hip, hardware.ankle, hardware.ankle)
+    rows = [
+        (f"{d}.stiffness", "N.m/rad", drive.stiffness, f"{d.replace('_', ' ')}: the coupling's stiffness")
+        for d, drive in zip(DRIVES, drives)
+    ]
+    rows += [
+        (f"{d}.damping", "N.m.s/rad", drive.damping, f"{d.replace('_', ' ')}: the coupling's damping")
+        for d, drive in zip(DRIVES, drives)
+    ]
+    rows += [
+        ("sample_time", "s", sample_time, "the integration step: one RK4 step per sample, as co_simulate's"),
+        ("event_tolerance", "s", 1e-9, "events are located in time to this"),
+    ]
+    heights = list(floor_heights) + [0.0] * (N_FLOORS - len(floor_heights))
+    rows += [
+        (f"floor.height[{k + 1}]", "m", float(h), f"step {k + 1}: the landing floor below the stance floor")
+        for k, h in enumerate(heights)
+    ]
+    return rows
+
+
+def start_state(mech: sl.SevenLinkMechanics, walker, state) -> tuple:
+    """``(q, qd, active, anchors)`` at the start of :func:`fmu.cosimulation.co_simulate` from the
+    section state ``state``: the landing heel's impact made, the state projected."""
+    q, qd, active, anchors, pending = walker.section_state(state)
+    qd, active, _ = mech.make_contacts(q, qd, active, list(pending), anchors)
+    q, qd = mech.project(q, qd, active, anchors)
+    return q, qd, active, anchors
+
+
+def _state_start(q, qd, active, anchors) -> list:
+    numbers = [i + 1.0 for i in ids(active)]
+    numbers += [0.0] * (len(CONSTRAINTS) - len(numbers))
+    return [*map(float, q), *map(float, qd), *numbers, *map(float, anchors), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+
+def _rows(parameters, start) -> tuple:
+    rows = [(n, "parameter", "fixed", "exact", u, v, d) for n, u, v, d in parameters]
+    rows += [(n, "input", "continuous", None, u, 0.0, d) for n, u, d in INPUTS]
+    rows += [(n, "output", "continuous", "calculated", u, None, d) for n, u, d in OUTPUTS]
+    rows += [(f"state.{n}", "local", "continuous", "exact", u, v, d) for (n, u, d), v in zip(STATES, start)]
+    return tuple((name, vr, *rest) for vr, (name, *rest) in enumerate(rows))
+
+
+#: what each output reads of the state (indices into STATES)
+def _reads() -> list:
+    q, qd, active = 0, 9, 18
+    reads = [[q + 3 + k] for k in range(6)] + [[qd + 3 + k] for k in range(6)]
+    reads += [list(range(active, active + len(CONSTRAINTS)))] * 4
+    pairs = ((6, 3), (5, 4), (8, 7))
+    reads += [[q + a, q + b] for a, b in pairs] + [[qd + a, qd + b] for a, b in pairs]
+    reads += [[q], [q + 1], [q + 2], [len(STATES) - 2], [len(STATES) - 1]]
+    return reads
+
+
+def dependencies(n_parameters: int) -> dict:
+    """The outputs read the state only (no direct feedthrough); their initial dependencies are
+    the states they read, as :func:`fmu.export.dependencies` lays them out."""
+    offset = n_parameters + len(INPUTS)
+    return {"direct": [([], [])] * len(OUTPUTS), "initial": [[offset + j for j in r] for r in _reads()]}
+
+
+def _config_header(parameters, n_end: int, start, guid: str) -> str:
+    from .export import MAX_SUBSTEPS
+
+    def array(values):
+        return "{" + ", ".join(repr(float(v)) for v in values) + "}"
+
+    rules = []
+    for name, *_ in parameters:
+        if name.endswith(".stiffness") or name in ("sample_time", "event_tolerance"):
+            rules.append(("isfinite(v) && v > 0.0", "a positive finite number"))
+        elif name.endswith(".damping"):
+            rules.append(("isfinite(v) && v >= 0.0", "a non-negative finite number"))
+        else:
+            rules.append(("isfinite(v)", "a finite number"))
+    cases = "\n".join(f"        case {k}: return {c};" for k, (c, _) in enumerate(rules))
+    return f'''/* written by swingleg's fmu/mechanics_fmu.py: sizes, start values, the GUID of the mechanics'
+ * FMU and the parameters' rules */
+#include <math.h>
+#define MODEL_GUID "{guid}"
+#define STEP_FUNCTION mechanics_fmu_step
+#define OUTPUT_FUNCTION mechanics_fmu_output
+#define N_PARAMETERS {len(parameters)}
+#define N_INPUTS {len(INPUTS)}
+#define N_OUTPUTS {len(OUTPUTS)}
+#define N_STATES {len(STATES)}
+#define N_FLOORS {N_FLOORS}
+#define N_END {n_end}
+#define MAX_STEP 1e-3
+#define MAX_SUBSTEPS {MAX_SUBSTEPS}LL
+#define SAMPLE_PERIOD(r) ((r)[6])
+const char *mechanics_fmu_failure(void);
+#define STEP_FAILURE_MESSAGE() mechanics_fmu_failure()
+#define PARAMETER_START {array(v for _, _, v, _ in parameters)}
+#define INPUT_START {array([0.0] * len(INPUTS))}
+#define STATE_START {array(start)}
+#define PARAMETER_NAMES {{{", ".join(f'"{n}"' for n, *_ in parameters)}}}
+#define PARAMETER_RULES {{{", ".join(f'"{r}"' for _, r in rules)}}}
+
+static int parameter_admissible(int k, double v) {{
+    switch (k) {{
+{cases}
+        default: return 0;
+    }}
+}}
+'''
+
+
+def mechanics_spec(walker, state, hardware=None, sample_time: float = 1e-3, floor_heights=()):
+    """The mechanics' FMU for :func:`fmu.export.write_fmu`: the realistic walker ``walker``'s
+    mechanics with Meta's couplings (:func:`fmu.cosimulation.coupling_law`), starting where
+    :func:`fmu.cosimulation.co_simulate` starts from the section state ``state``."""
+    from hardware.parameters import MetaHardware
+
+    from .cosimulation import coupling_law
+    from .export import FmuSpec
+
+    if len(floor_heights) > N_FLOORS:
+        raise ValueError(f"the floor profile holds {N_FLOORS} steps, got {len(floor_heights)}")
+    hardware = hardware or MetaHardware()
+    mech = sl.shared_mechanics(walker.parameters, coupling_law)
+    start = _state_start(*start_state(mech, walker, state))
+    parameters = _parameter_rows(hardware, sample_time, floor_heights)
+    rows = _rows(parameters, start)
+    n_end = mech.step_functions[1].size1_out(0)
+    extra = tuple((p.name, p.read_bytes()) for p in (*HAND_WRITTEN, *HEADERS, C_SOURCES / "mechanics_fmu.c"))
+    return FmuSpec(
+        MODEL_IDENTIFIER,
+        DESCRIPTION,
+        rows,
+        GENERATED,
+        tuple(generated_functions(mech)),
+        dependencies(len(parameters)),
+        functools.partial(_config_header, parameters, n_end, start),
+        sample_time,
+        extra,
+    )
+
+
+def build_mechanics_fmu(target, walker=None, state=None, hardware=None, floor_heights=()) -> Path:
+    """Write the mechanics' FMU to the file ``target``; ``walker`` and ``state`` default to the
+    designed gait's walker and its fixed point (co_simulate's start)."""
+    from .export import write_fmu
+
+    if walker is None:
+        from symbolic.realistic_walker import RealisticSetup, designed_walker
+
+        walker = designed_walker(RealisticSetup())
+    if state is None:
+        from symbolic.fixed_point import fixed_point
+
+        state = fixed_point(walker).state
+    spec = mechanics_spec(walker, state, hardware, floor_heights=floor_heights)
+    return write_fmu(spec, Path(target))

@@ -13,7 +13,9 @@
  *                             period [s] (otherwise equal substeps of at most MAX_STEP);
  *   OUTPUTS_FOLLOW_TIME       the outputs depend on the time: they are computed at the FMU's
  *                             time on the next read after a step, not taken from the step;
- *   PARAMETERS_CONSISTENT(r)  NULL, or the message of a rule that joins several parameters.
+ *   PARAMETERS_CONSISTENT(r)  NULL, or the message of a rule that joins several parameters;
+ *   STEP_FAILURE_MESSAGE()    why the step function failed, for the logger (otherwise a
+ *                             generic message).
  */
 #ifndef FMU_CORE_H
 #define FMU_CORE_H
@@ -276,7 +278,11 @@ static const char* core_do_step(FmuCore* core, double t, double step) {
     for (k = 0; k < n; k++) {
         if (!core_advance(core, t + (double)k * h, h)) {
             core->state = CORE_FAILED;
+#ifdef STEP_FAILURE_MESSAGE
+            return core_error(core, "%s", STEP_FAILURE_MESSAGE());
+#else
             return "the step function failed";
+#endif
         }
     }
     if (!core_finite(core->r + VR_STATES, N_STATES)) {

@@ -54,8 +54,12 @@ def recorded(walker, drives_fmu, mech):
     """Three steps of the virtual Meta with the mechanics' Python decisions recorded (the mask
     cache emptied first, so that every set's view is computed in the run)."""
     mech._mask_cache.clear()
-    calls, result = _record(mech, lambda: co_simulate(drives_fmu, walker, fixed_point(walker).state, steps=3))
+    trace = []
+    calls, result = _record(
+        mech, lambda: co_simulate(drives_fmu, walker, fixed_point(walker).state, steps=3, trace=trace)
+    )
     assert result.fall is None
+    calls["trace"], calls["result"] = trace, result
     return calls
 
 
@@ -133,12 +137,12 @@ def _replay(run, trace, sample_drives, sample_state):
     return np.array(errors), np.array(switches)
 
 
-def test_run_follows_the_cosimulation(core, mech, walker, recorded_trace):
+def test_run_follows_the_cosimulation(core, mech, walker, recorded):
     from fmu.mechanics_fmu import CoreRun
     from hardware.controller import SAMPLE_DRIVES, SAMPLE_STATE
     from hardware.parameters import MetaHardware
 
-    trace, result = recorded_trace
+    trace = recorded["trace"]
     q, qd, active, anchors, pending = walker.section_state(fixed_point(walker).state)
     qd, active, _ = mech.make_contacts(q, qd, active, list(pending), anchors)
     q, qd = mech.project(q, qd, active, anchors)
@@ -153,3 +157,104 @@ def test_run_follows_the_cosimulation(core, mech, walker, recorded_trace):
     # leave rounding from the first millisecond's events on (5e-15), which three steps grow
     # to 5e-11
     assert errors.max() < 1e-9
+
+
+# --------------------------------------------------------------------------- the FMU
+
+
+@pytest.fixture(scope="module")
+def mechanics_fmu(tmp_path_factory):
+    from fmu.mechanics_fmu import build_mechanics_fmu
+
+    return build_mechanics_fmu(tmp_path_factory.mktemp("mechanics") / "SevenLinkMechanics.fmu")
+
+
+def test_fmu_validates_and_fills_the_slot(mechanics_fmu):
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    from fmu.ssp import MECHANICS_SLOT
+
+    assert validate_fmu(str(mechanics_fmu)) == []
+    md = read_model_description(str(mechanics_fmu))
+    causality = {v.name: v.causality for v in md.modelVariables}
+    for element, connector, kind, _ in MECHANICS_SLOT:
+        if connector.endswith(".torque"):  # the drives' motion is taken, not their torque
+            continue
+        # a connector into the controller or the drives is the mechanics' output, and back
+        assert causality[connector] == ("output" if kind == "input" else "input"), (element, connector)
+    units = {u.name: u for u in md.unitDefinitions}
+    assert units["N.m.s/rad"].baseUnit.kg == 1 and units["N.m.s/rad"].baseUnit.s == -1
+    assert md.guid == md.guid.strip() and len(md.guid) == 38
+
+
+def _driver(path):
+    from fmu_driver import Driver
+
+    return Driver(str(path))
+
+
+def _heel_strikes(times, heels, latches, early):
+    """The controller's heel strikes from the switches: in a swing (its knee released), the swing
+    leg's heel closed with its knee latched, later than ``early`` after the last one; leg 1
+    lands at the start, so leg 2 swings first, as in co_simulate."""
+    strikes, swing, released = [0.0], 1, False
+    for t, heel, latch in zip(times, heels, latches):
+        released = released or not latch[swing]
+        if released and heel[swing] and latch[swing] and t - strikes[-1] > early:
+            strikes.append(t)
+            swing, released = 1 - swing, False
+    return np.array(strikes)
+
+
+def test_fmu_follows_the_cosimulation(mechanics_fmu, walker, recorded):
+    """Driven by a real co-simulation's drive outputs and knee releases, the FMU's outputs are
+    the in-house mechanics' to rounding, its switches theirs every millisecond, and so the
+    heel strikes the controller sees."""
+    from fmu.mechanics_fmu import INPUTS, OUTPUTS
+    from hardware.controller import SAMPLE_DRIVES, SAMPLE_STATE
+
+    trace, result = recorded["trace"], recorded["result"]
+    d = _driver(mechanics_fmu)
+    assert d.initialize() == 0
+    inputs, outputs = [n for n, _, _ in INPUTS], [n for n, _, _ in OUTPUTS]
+    y = np.array(d.get(outputs))
+    assert np.array_equal(y[:6], trace[0][1][SAMPLE_STATE][3:9])
+    errors, switches, times = [], [], []
+    for k in range(len(trace) - 1):
+        t, x, _, _, latches = trace[k]
+        values = [*x[SAMPLE_DRIVES][6:12], float(not latches[0]), float(not latches[1])]
+        assert d.set(dict(zip(inputs, values))) == 0
+        assert d.do_step(t, 1e-3) == 0
+        y = np.array(d.get(outputs))
+        state = trace[k + 1][1][SAMPLE_STATE]
+        errors.append(max(np.max(np.abs(y[:6] - state[3:9])), np.max(np.abs(y[6:12] - state[12:18]))))
+        switches.append(((y[12:14] > 0.5).tolist(), (y[14:16] > 0.5).tolist()))
+        times.append(trace[k + 1][0])
+    recorded_switches = [(list(h), list(la)) for _, _, _, h, la in trace[1:]]
+    # the trace holds the latches after the controller's release, the FMU releases in doStep:
+    # the milliseconds that differ are the three swings' first
+    differ = [k for k, (a, b) in enumerate(zip(switches, recorded_switches)) if a != b]
+    assert len(differ) == 3
+    assert all(switches[k][0] == recorded_switches[k][0] for k in differ)  # the heels agree there too
+    assert max(errors) < 1e-9  # the C run's rounding (test_run_follows_the_cosimulation)
+    early = 0.3 * walker.control.step_time
+    strikes = _heel_strikes(times, [h for h, _ in switches], [la for _, la in switches], early)
+    assert np.array_equal(strikes, result.heel_strikes)
+    assert y[OUTPUTS.index(("mechanics.events", "1", OUTPUTS[25][2]))] >= 30
+
+
+def test_fmu_failure_is_typed(mechanics_fmu):
+    """A contact set the mechanics cannot take: doStep returns fmi2Error with the reason logged,
+    and the outputs stay the last finite state."""
+    from fmu.mechanics_fmu import CONSTRAINTS
+
+    d = _driver(mechanics_fmu)
+    too_many = [sl.HIP, sl.HEEL["1"], sl.TOE["1"], sl.HEEL["2"], sl.TOE["2"], sl.KNEE_FLEXION["1"]]
+    slots = {f"state.active[{k + 1}]": float(CONSTRAINTS.index(c) + 1) for k, c in enumerate(too_many)}
+    assert d.initialize(**slots) == 0
+    assert d.do_step(0.0, 1e-3) == 3  # fmi2Error
+    assert any("more unilateral contacts than the compiled step's four (at t = 0 s)" in m for m in d.log)
+    values = d.get(["hip.y", "upper_leg_1.angle"])
+    assert values is not None and all(np.isfinite(values))
+    assert d.do_step(1e-3, 1e-3) == 3  # failed stays failed
