@@ -624,6 +624,11 @@ def _main(argv) -> int:
         metavar="FILE.fmu",
         help="the seven-link mechanics' FMU (FMI 2.0), starting at the designed gait's fixed point, to this file",
     )
+    p.add_argument(
+        "--with-mechanics",
+        action="store_true",
+        help="with --system: the mechanics' FMU in the archive too, connected (the whole virtual Meta)",
+    )
     p.add_argument("--fmi-version", choices=tuple(VERSIONS), default="2.0", help="FMI version of the FMUs (2.0)")
     p.add_argument(
         "--set",
@@ -637,6 +642,8 @@ def _main(argv) -> int:
     args = p.parse_args(argv)
     if args.out is None and args.controller is None and args.system is None and args.mechanics is None:
         p.error("give --out DIR, --controller FILE.fmu, --mechanics FILE.fmu or --system DIR")
+    if args.with_mechanics and args.system is None:
+        p.error("--with-mechanics goes with --system DIR")
     if args.mechanics is not None and args.fmi_version != "2.0":
         p.error("--mechanics: the mechanics' FMU is FMI 2.0 only")
     from linsys.cli import check_out_file, check_out_folder
@@ -671,7 +678,7 @@ def _main(argv) -> int:
         if args.system is not None:
             from .ssp import write_system
 
-            paths.append(write_system(args.system, control, hardware, controller))
+            paths.append(write_system(args.system, control, hardware, controller, mechanics=args.with_mechanics))
         if args.mechanics is not None:
             from .mechanics_fmu import build_mechanics_fmu
 

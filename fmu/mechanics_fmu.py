@@ -163,11 +163,13 @@ def _ints(values):
 
 
 class CoreLibrary:
-    """The C pieces of :data:`HAND_WRITTEN` on a mechanics, one Python call each."""
+    """The C pieces of :data:`HAND_WRITTEN` on a mechanics, one Python call each; ``binary``: a
+    shared library that holds them (the mechanics' FMU's own binary exports them too), by
+    default :func:`library`."""
 
-    def __init__(self, mech: sl.SevenLinkMechanics):
+    def __init__(self, mech: sl.SevenLinkMechanics, binary=None):
         self.mech = mech
-        self.lib = lib = library(mech)
+        self.lib = lib = library(mech) if binary is None else ctypes.CDLL(str(binary))
         for name in ("mc_terms", "mc_masks", "mc_release_at", "mc_impact", "mc_make_contacts"):
             getattr(lib, name).restype = ctypes.c_int
 
@@ -366,7 +368,8 @@ STATES = (
 )
 
 
-def _parameter_rows(hardware, sample_time: float, floor_heights) -> list:
+def parameter_rows(hardware, sample_time: float, floor_heights) -> list:
+    """The FMU's parameters ``(name, unit, value, description)``."""
     drives = (hardware.hip, hardware.ankle, hardware.ankle)
     rows = [
         (f"{d}.stiffness", "N.m/rad", drive.stiffness, f"{d.replace('_', ' ')}: the coupling's stiffness")
@@ -490,7 +493,7 @@ def mechanics_spec(walker, state, hardware=None, sample_time: float = 1e-3, floo
     hardware = hardware or MetaHardware()
     mech = sl.shared_mechanics(walker.parameters, coupling_law)
     start = _state_start(*start_state(mech, walker, state))
-    parameters = _parameter_rows(hardware, sample_time, floor_heights)
+    parameters = parameter_rows(hardware, sample_time, floor_heights)
     rows = _rows(parameters, start)
     n_end = mech.step_functions[1].size1_out(0)
     extra = tuple((p.name, p.read_bytes()) for p in (*HAND_WRITTEN, *HEADERS, C_SOURCES / "mechanics_fmu.c"))
@@ -512,13 +515,46 @@ def build_mechanics_fmu(target, walker=None, state=None, hardware=None, floor_he
     designed gait's walker and its fixed point (co_simulate's start)."""
     from .export import write_fmu
 
-    if walker is None:
-        from symbolic.realistic_walker import RealisticSetup, designed_walker
-
-        walker = designed_walker(RealisticSetup())
-    if state is None:
-        from symbolic.fixed_point import fixed_point
-
-        state = fixed_point(walker).state
+    if walker is None or state is None:
+        walker, state = designed_start()
     spec = mechanics_spec(walker, state, hardware, floor_heights=floor_heights)
     return write_fmu(spec, Path(target))
+
+
+def parameter_values(hardware, sample_time: float = 1e-3, floor_heights=()) -> dict:
+    """The FMU's parameter values by name (for a parameter set)."""
+    return {n: v for n, _, v, _ in parameter_rows(hardware, sample_time, floor_heights)}
+
+
+@functools.lru_cache(maxsize=1)
+def designed_start() -> tuple:
+    """The designed gait's walker and its fixed point's section state: where co_simulate starts."""
+    from symbolic.fixed_point import fixed_point
+    from symbolic.realistic_walker import RealisticSetup, designed_walker
+
+    walker = designed_walker(RealisticSetup())
+    return walker, fixed_point(walker).state
+
+
+def drive_start(walker, state, hardware=None, parameters=None) -> dict:
+    """The drives' start state as :func:`fmu.cosimulation.co_simulate` sets it (each drive in
+    equilibrium with the torque the controller asks for at the start), by the drives' FMU's
+    state names."""
+    from hardware.controller import ControllerParameters, MetaController, joint_angles
+    from hardware.dynamics import STATE_NAMES
+    from hardware.parameters import MetaHardware
+
+    from .cosimulation import coupling_law
+
+    hardware = hardware or MetaHardware()
+    mech = sl.shared_mechanics(walker.parameters, coupling_law)
+    q, qd, _, _ = start_state(mech, walker, state)
+    ctrl = MetaController(walker.control, hardware, parameters or ControllerParameters())
+    ctrl.stance = "B"
+    ctrl.heel_strike(0.0, q)
+    angles, rates = joint_angles(q, qd)
+    torques = ctrl.desired_torques(0.0, q, qd)
+    x0 = []
+    for d, a, r, tau in zip((hardware.hip, hardware.ankle, hardware.ankle), angles, rates, torques):
+        x0 += [tau / (d.efficiency * d.ratio * d.motor.torque_constant), d.ratio * (a + tau / d.stiffness), d.ratio * r]
+    return dict(zip(STATE_NAMES, map(float, x0)))

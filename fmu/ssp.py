@@ -36,7 +36,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from hardware.controller import ControllerParameters
-from hardware.dynamics import INPUT_NAMES, INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS
+from hardware.dynamics import INPUT_NAMES, INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS, STATE_NAMES, STATE_UNITS
 from hardware.parameters import PARAMETER_UNITS, MetaHardware
 from symbolic.realistic_walker import RealisticControl
 
@@ -88,6 +88,24 @@ def _slot() -> tuple:
 MECHANICS_SLOT = _slot()
 
 
+def _mechanics_connections() -> tuple:
+    """The slot's connectors joined to the mechanics' FMU (:mod:`fmu.mechanics_fmu`): every one
+    but the drives' torques (the mechanics take the drives' motion, as the in-house master)."""
+    rows = []
+    for element, connector, kind, _ in MECHANICS_SLOT:
+        if connector.endswith(".torque"):
+            continue
+        if kind == "input":
+            rows.append(("mechanics", connector, element, connector))
+        else:
+            rows.append((element, connector, "mechanics", connector))
+    return tuple(rows)
+
+
+#: with the mechanics in the system (``write_system(..., mechanics=True)``): the slot filled
+MECHANICS_CONNECTIONS = _mechanics_connections()
+
+
 def _connectors(kind_units) -> str:
     return "\n".join(
         f'          <ssd:Connector name={quoteattr(n)} kind="{kind}"><ssc:Real unit="{unit}"/></ssd:Connector>'
@@ -106,8 +124,12 @@ def _units(units) -> str:
 def parameter_set(name: str, values: dict) -> str:
     """The text of an SSP 1.0 parameter set (``.ssv``) of these real values of the controller's
     or the drives' parameters (their units from the FMUs')."""
+    from . import mechanics_fmu
+
     units = {p.name: p.unit for p in controller_fmu.PARAMETERS}
     units.update({n: PARAMETER_UNITS[n.rpartition(".")[2]] for n in MetaHardware().flat()})
+    units.update(dict(zip(STATE_NAMES, STATE_UNITS)))  # the drives' start state
+    units.update({n: u for n, u, *_ in mechanics_fmu.parameter_rows(MetaHardware(), 1e-3, ())})
     params = "\n".join(
         f'    <ssv:Parameter name={quoteattr(n)}><ssv:Real value="{v!r}" unit="{units[n]}"/></ssv:Parameter>'
         for n, v in values.items()
@@ -124,20 +146,39 @@ def parameter_set(name: str, values: dict) -> str:
 """
 
 
-def system_description(step_size: float, generated=None) -> str:
-    """The text of ``SystemStructure.ssd``."""
+def system_description(step_size: float, generated=None, mechanics: bool = False) -> str:
+    """The text of ``SystemStructure.ssd``; with ``mechanics`` the mechanics' FMU fills the slot."""
+    from . import mechanics_fmu
+
     controller = [(n, "input", u) for n, u, _ in controller_fmu.INPUTS]
     controller += [(n, "output", u) for n, u, _ in controller_fmu.OUTPUTS]
     drives = [(n, "input", u) for n, u in zip(INPUT_NAMES, INPUT_UNITS)]
     drives += [(n, "output", u) for n, u in zip(OUTPUT_NAMES, OUTPUT_UNITS)]
-    units = {u for *_, u in controller + drives}
+    mechanics_connectors = [(n, "input", u) for n, u, _ in mechanics_fmu.INPUTS]
+    mechanics_connectors += [(n, "output", u) for n, u, _ in mechanics_fmu.OUTPUTS]
+    units = {u for *_, u in controller + drives + (mechanics_connectors if mechanics else [])}
     connections = "\n".join(
         f'      <ssd:Connection startElement="{a}" startConnector="{b}" endElement="{c}" endConnector="{d}"/>'
-        for a, b, c, d in CONNECTIONS
+        for a, b, c, d in CONNECTIONS + (MECHANICS_CONNECTIONS if mechanics else ())
     )
     slot = "\n".join(
         f'          <swingleg:OpenConnector element="{e}" connector="{n}" kind="{k}" description={quoteattr(text)}/>'
         for e, n, k, text in MECHANICS_SLOT
+    )
+    annotations = f"""    <ssd:Annotations>
+      <ssc:Annotation type="{SLOT_ANNOTATION}">
+        <swingleg:Slot name="mechanics">
+{slot}
+        </swingleg:Slot>
+      </ssc:Annotation>
+    </ssd:Annotations>
+"""
+    if mechanics:
+        annotations = ""
+    what = (
+        "Meta's controller, drives and seven-link mechanics"
+        if mechanics
+        else ("Meta's controller and drives; the seven-link mechanics are the open slot")
     )
     when = f' generationDateAndTime="{generated.strftime("%Y-%m-%dT%H:%M:%SZ")}"' if generated else ""
 
@@ -155,22 +196,16 @@ def system_description(step_size: float, generated=None) -> str:
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <ssd:SystemStructureDescription xmlns:ssd="{SSD}" xmlns:ssc="{SSC}" xmlns:osp="{OSP}" xmlns:swingleg="{SWINGLEG}"
   version="1.0" name="{SYSTEM_NAME}" generationTool="swingleg fmu.ssp"{when}>
-  <ssd:System name="Meta" description="Meta's controller and drives; the seven-link mechanics are the open slot">
+  <ssd:System name="Meta" description="{what}">
     <ssd:Elements>
 {component("controller", controller_fmu.MODEL_IDENTIFIER, controller)}
 {component("drives", DRIVES_IDENTIFIER, drives)}
+{component("mechanics", mechanics_fmu.MODEL_IDENTIFIER, mechanics_connectors) if mechanics else ""}
     </ssd:Elements>
     <ssd:Connections>
 {connections}
     </ssd:Connections>
-    <ssd:Annotations>
-      <ssc:Annotation type="{SLOT_ANNOTATION}">
-        <swingleg:Slot name="mechanics">
-{slot}
-        </swingleg:Slot>
-      </ssc:Annotation>
-    </ssd:Annotations>
-  </ssd:System>
+{annotations}  </ssd:System>
   <ssd:Units>
 {_units(units)}
   </ssd:Units>
@@ -190,9 +225,14 @@ def write_system(
     control: RealisticControl | None = None,
     hardware: MetaHardware | None = None,
     parameters: ControllerParameters | None = None,
+    mechanics: bool = False,
 ) -> Path:
     """Write ``out/MetaSystem.ssp`` and return its path: both FMUs (FMI 2.0) built with these
-    parameters, which the parameter sets bind too."""
+    parameters, which the parameter sets bind too.  With ``mechanics`` the seven-link mechanics'
+    FMU (:mod:`fmu.mechanics_fmu`) fills the slot, starting where
+    :func:`fmu.cosimulation.co_simulate` starts the designed gait (its walker's state at the
+    fixed point), and the drives' parameter set holds their start state there too: the whole
+    virtual Meta."""
     hardware, parameters = hardware or MetaHardware(), parameters or ControllerParameters()
     if control is None:
         from .export import _default_control
@@ -211,9 +251,25 @@ def write_system(
             ).read_bytes(),
             f"resources/{DRIVES_IDENTIFIER}.fmu": build_fmu(Path(tmp), hardware).read_bytes(),
         }
+        if mechanics:
+            from . import mechanics_fmu
+
+            walker, state = mechanics_fmu.designed_start()
+            if walker.control != control:
+                raise ValueError("the mechanics in the system start on the designed gait: give its control")
+            path = Path(tmp) / f"{mechanics_fmu.MODEL_IDENTIFIER}.fmu"
+            files[f"resources/{mechanics_fmu.MODEL_IDENTIFIER}.fmu"] = mechanics_fmu.build_mechanics_fmu(
+                path, walker, state, hardware
+            ).read_bytes()
+            drive_states = mechanics_fmu.drive_start(walker, state, hardware, parameters)
+            mechanics_values = mechanics_fmu.parameter_values(hardware, parameters.sample_time)
     files["resources/controller.ssv"] = parameter_set("controller", controller_values).encode()
-    files["resources/drives.ssv"] = parameter_set("drives", drive_values).encode()
-    files["SystemStructure.ssd"] = system_description(parameters.sample_time, generated).encode()
+    if mechanics:
+        files["resources/drives.ssv"] = parameter_set("drives", {**drive_values, **drive_states}).encode()
+        files["resources/mechanics.ssv"] = parameter_set("mechanics", mechanics_values).encode()
+    else:
+        files["resources/drives.ssv"] = parameter_set("drives", drive_values).encode()
+    files["SystemStructure.ssd"] = system_description(parameters.sample_time, generated, mechanics).encode()
     target = out / f"{SYSTEM_NAME}.ssp"
     with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
         for name in sorted(files):
@@ -339,9 +395,10 @@ def simulate_system(
 
         def transfer(connections, now):
             for a, b, c, d in connections:
-                pending[f"{c}.{d}"] = slaves[a].getReal([refs[f"{a}.{b}"][1]])[0]
-                if now:
-                    apply({})
+                pending[f"{c}.{d}"] = value = slaves[a].getReal([refs[f"{a}.{b}"][1]])[0]
+                if now:  # the others pending hold what they were last set to
+                    name, ref = refs[f"{c}.{d}"]
+                    slaves[name].setReal([ref], [float(value)])
 
         def apply(extra):
             for key, value in {**pending, **extra}.items():

@@ -1,6 +1,12 @@
 """The seven-link mechanics in C (fmu/mechanics_fmu.py, fmu/c/mechanics_*.c) against its
 Python twins, on the calls a real co-simulation makes."""
 
+import json
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -45,8 +51,35 @@ def mech(walker):
 
 
 @pytest.fixture(scope="module")
-def core(mech):
-    return CoreLibrary(mech)
+def system_archive(tmp_path_factory):
+    """The whole virtual Meta as one SSP archive: controller, drives and mechanics (built once;
+    the mechanics' FMU of the tests is the archive's)."""
+    from fmu.ssp import write_system
+
+    return write_system(tmp_path_factory.mktemp("system"), mechanics=True)
+
+
+@pytest.fixture(scope="module")
+def mechanics_fmu(system_archive, tmp_path_factory):
+    from fmu.mechanics_fmu import MODEL_IDENTIFIER
+
+    out = tmp_path_factory.mktemp("mechanics")
+    with zipfile.ZipFile(system_archive) as zf:
+        zf.extract(f"resources/{MODEL_IDENTIFIER}.fmu", out)
+    return out / "resources" / f"{MODEL_IDENTIFIER}.fmu"
+
+
+@pytest.fixture(scope="module")
+def core(mech, mechanics_fmu, tmp_path_factory):
+    """The C pieces through ctypes, from the FMU's own binary (the same sources as
+    :func:`fmu.mechanics_fmu.library` compiles, and one compilation less)."""
+    from fmu.mechanics_fmu import MODEL_IDENTIFIER
+
+    out = tmp_path_factory.mktemp("binary")
+    binary = f"binaries/linux64/{MODEL_IDENTIFIER}.so"
+    with zipfile.ZipFile(mechanics_fmu) as zf:
+        zf.extract(binary, out)
+    return CoreLibrary(mech, out / binary)
 
 
 @pytest.fixture(scope="module")
@@ -162,13 +195,6 @@ def test_run_follows_the_cosimulation(core, mech, walker, recorded):
 # --------------------------------------------------------------------------- the FMU
 
 
-@pytest.fixture(scope="module")
-def mechanics_fmu(tmp_path_factory):
-    from fmu.mechanics_fmu import build_mechanics_fmu
-
-    return build_mechanics_fmu(tmp_path_factory.mktemp("mechanics") / "SevenLinkMechanics.fmu")
-
-
 def test_fmu_validates_and_fills_the_slot(mechanics_fmu):
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
@@ -258,3 +284,64 @@ def test_fmu_failure_is_typed(mechanics_fmu):
     values = d.get(["hip.y", "upper_leg_1.angle"])
     assert values is not None and all(np.isfinite(values))
     assert d.do_step(1e-3, 1e-3) == 3  # failed stays failed
+
+
+# --------------------------------------------------------------------------- the SSP system
+
+
+def _strikes(stance, times):
+    """Heel strikes [s] where the controller's stance output changes (the start counts as one)."""
+    changes = np.nonzero(np.diff(stance))[0] + 1
+    return np.r_[0.0, np.asarray(times)[changes]]
+
+
+def test_system_is_the_cosimulation_in_its_order(system_archive, recorded):
+    """The archive's three FMUs run in the in-house master's order (fmu.ssp.simulate_system,
+    gauss-seidel: the mechanics and drives give their outputs, the controller samples on them,
+    then every FMU steps) walk co_simulate's three steps: the same heel strikes to the
+    millisecond, the mechanics' state to rounding."""
+    from fmu.ssp import MECHANICS_CONNECTIONS, read_system
+    from hardware.controller import SAMPLE_STATE
+
+    assert read_system(system_archive).slot == ()
+    assert len(MECHANICS_CONNECTIONS) == 30  # the 33 open connectors but the drives' torques
+    trace, result = recorded["trace"], recorded["result"]
+    times = [t for t, *_ in trace]
+    names = ["mechanics.hip.y", "mechanics.upper_leg_1.angle", "mechanics.foot_2.rate"]
+    out = simulate_system(system_archive, {}, len(trace), ["controller.stance", *names], times=times)
+    assert np.array_equal(_strikes(out["controller.stance"], times), result.heel_strikes)
+    states = np.array([x[SAMPLE_STATE] for _, x, *_ in trace])
+    for name, column in zip(names, (1, 3, 17)):
+        assert np.max(np.abs(out[name] - states[:, column])) < 1e-9, name
+
+
+def simulate_system(*args, **kwargs):
+    from fmu.ssp import simulate_system as simulate
+
+    return simulate(*args, order="gauss-seidel", **kwargs)
+
+
+def test_libcosim_walks_the_system(system_archive, recorded):
+    """libcosim runs the archive as written (from_ssp_file; the drives' start state set as
+    initial values): the virtual Meta walks its three steps.  libcosim transfers every value
+    after the step, so the controller's voltages and releases reach the drives and the
+    mechanics a millisecond later than in co_simulate: the heel strikes come within a few
+    milliseconds of co_simulate's, not at them."""
+    from fmu.mechanics_fmu import designed_start, drive_start
+
+    walker, state = designed_start()
+    starts = [f"drives.{k}={v!r}" for k, v in drive_start(walker, state).items()]
+    steps = round(recorded["result"].heel_strikes[-1] / 1e-3) + 100
+    outputs = ["controller.stance", "mechanics.hip.y"]
+    command = [sys.executable, str(Path(__file__).with_name("libcosim_system.py")), str(system_archive), "1e-3"]
+    done = subprocess.run([*command, str(steps), *starts, "--", *outputs], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert out["stopped"] is None
+    times = (np.arange(steps) + 1) * 1e-3  # the values after each step
+    strikes = _strikes(out["controller.stance"], times)
+    expected = recorded["result"].heel_strikes
+    assert len(strikes) == len(expected)
+    # measured: 0.774, 1.607 and 2.415 s against 0.772, 1.606 and 2.393 s
+    assert np.max(np.abs(strikes - expected)) < 0.03
+    assert min(out["mechanics.hip.y"]) > 0.55  # walking: the hip never drops towards a fall
