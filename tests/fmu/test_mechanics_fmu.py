@@ -233,16 +233,15 @@ def _heel_strikes(times, heels, latches, early):
     return np.array(strikes)
 
 
-def test_fmu_follows_the_cosimulation(mechanics_fmu, walker, recorded):
-    """Driven by a real co-simulation's drive outputs and knee releases, the FMU's outputs are
-    the in-house mechanics' to rounding, its switches theirs every millisecond, and so the
-    heel strikes the controller sees."""
+def _fmu_replay(path, trace, start_values=None):
+    """The FMU through fmpy, driven by a trace's drive outputs and knee releases: per
+    millisecond after its step the largest difference of the links' angles and rates from the
+    trace's next state, the switches (heels, latches) and the time; and the last outputs."""
     from fmu.mechanics_fmu import INPUTS, OUTPUTS
     from hardware.controller import SAMPLE_DRIVES, SAMPLE_STATE
 
-    trace, result = recorded["trace"], recorded["result"]
-    d = _driver(mechanics_fmu)
-    assert d.initialize() == 0
+    d = _driver(path)
+    assert d.initialize(**(start_values or {})) == 0
     inputs, outputs = [n for n, _, _ in INPUTS], [n for n, _, _ in OUTPUTS]
     y = np.array(d.get(outputs))
     assert np.array_equal(y[:6], trace[0][1][SAMPLE_STATE][3:9])
@@ -257,6 +256,12 @@ def test_fmu_follows_the_cosimulation(mechanics_fmu, walker, recorded):
         errors.append(max(np.max(np.abs(y[:6] - state[3:9])), np.max(np.abs(y[6:12] - state[12:18]))))
         switches.append(((y[12:14] > 0.5).tolist(), (y[14:16] > 0.5).tolist()))
         times.append(trace[k + 1][0])
+    floors = d.get(["state.anchor.floor_1", "state.anchor.floor_2"])
+    return np.array(errors), switches, times, {**dict(zip(outputs, y)), "floors": floors}
+
+
+def _check_replay(path, trace, result, early, start_values=None):
+    errors, switches, times, last = _fmu_replay(path, trace, start_values)
     recorded_switches = [(list(h), list(la)) for _, _, _, h, la in trace[1:]]
     # the trace holds the latches after the controller's release, the FMU releases in doStep:
     # the milliseconds that differ are the three swings' first
@@ -264,10 +269,34 @@ def test_fmu_follows_the_cosimulation(mechanics_fmu, walker, recorded):
     assert len(differ) == 3
     assert all(switches[k][0] == recorded_switches[k][0] for k in differ)  # the heels agree there too
     assert max(errors) < 1e-9  # the C run's rounding (test_run_follows_the_cosimulation)
-    early = 0.3 * walker.control.step_time
     strikes = _heel_strikes(times, [h for h, _ in switches], [la for _, la in switches], early)
     assert np.array_equal(strikes, result.heel_strikes)
-    assert y[OUTPUTS.index(("mechanics.events", "1", OUTPUTS[25][2]))] >= 30
+    return last
+
+
+def test_fmu_follows_the_cosimulation(mechanics_fmu, walker, recorded):
+    """Driven by a real co-simulation's drive outputs and knee releases, the FMU's outputs are
+    the in-house mechanics' to rounding, its switches theirs every millisecond, and so the
+    heel strikes the controller sees."""
+    early = 0.3 * walker.control.step_time
+    last = _check_replay(mechanics_fmu, recorded["trace"], recorded["result"], early)
+    assert last["mechanics.events"] >= 30
+    assert last["hip.y"] > 0.55
+
+
+def test_fmu_steps_down_as_the_cosimulation(mechanics_fmu, walker, drives_fmu, recorded):
+    """A 5 mm step down at the second step (a centimetre throws the designed gait forwards),
+    given as the FMU's floor profile: the swing foot moves to the lower floor where co_simulate
+    moves it, and the FMU follows the in-house run."""
+    heights = [0.0, 0.005, 0.0]
+    trace = []
+    result = co_simulate(drives_fmu, walker, fixed_point(walker).state, steps=3, floor_heights=heights, trace=trace)
+    assert result.fall is None
+    assert not np.array_equal(result.heel_strikes, recorded["result"].heel_strikes)  # the step down shows
+    floors = {f"floor.height[{k + 1}]": h for k, h in enumerate(heights)}
+    last = _check_replay(mechanics_fmu, trace, result, 0.3 * walker.control.step_time, floors)
+    # both feet on the lower floor at the end: 5 mm below the first stance floor
+    assert last["floors"] == [-0.005, -0.005]
 
 
 def test_fmu_failure_is_typed(mechanics_fmu):
