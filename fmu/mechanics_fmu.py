@@ -3,26 +3,22 @@ takes in Python between its compiled steps, written again in ``fmu/c/mechanics_c
 mode view, the exact release test, impacts and contacts) and ``fmu/c/mechanics_run.c``
 (``simulate_until`` around ``symbolic/c/step_loop.c``), for the mechanics' FMU.
 
-:func:`library` compiles them with the CasADi-generated step, start and terms of a
-mechanics into one shared library; :class:`CoreLibrary` calls the pieces through ctypes, so
-that each is tested against its Python twin on states recorded from real walks.
+:func:`build_mechanics_fmu` compiles them with the CasADi-generated step, start and terms
+of a mechanics into the FMU's binary (``fmu/c/mechanics_fmu.c`` is the FMU's step), which
+exports the pieces too: :class:`CoreLibrary` calls them through ctypes, so that each is
+tested against its Python twin on states recorded from real walks.
 """
 
 from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
-import os
-import subprocess
-import tempfile
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from symbolic import seven_link as sl
-from symbolic.compiled import cache_dir, dense
+from symbolic.compiled import dense
 
 C_SOURCES = Path(__file__).with_name("c")
 STEP_LOOP = Path(sl.__file__).with_name("c") / "step_loop.c"
@@ -31,9 +27,6 @@ HAND_WRITTEN = (STEP_LOOP, C_SOURCES / "mechanics_core.c", C_SOURCES / "mechanic
 HEADERS = (C_SOURCES / "mechanics_core.h", C_SOURCES / "mechanics_run.h")
 #: the generated C's file name
 GENERATED = "seven_link_mechanics.c"
-#: portable flags that keep the generated step's numbers the in-house library's: no fused
-#: multiply-adds (the in-house build adds -march=native, which changes no operation then)
-CFLAGS = ("-O2", "-ffp-contract=off")
 
 #: every candidate constraint in the C core's numbering (``MC_HIP`` ... ``MC_FLEXION_2``)
 CONSTRAINTS = (
@@ -73,42 +66,6 @@ def generated_functions(mech: sl.SevenLinkMechanics) -> list:
     ``seven_link_start``) and the model's terms (``seven_link_terms``), dense."""
     start, step = mech.step_functions
     return [dense(f) for f in (step, start, mech._terms.function)]
-
-
-def generate(mech: sl.SevenLinkMechanics, directory: Path) -> Path:
-    """Write the generated C into ``directory``; its path."""
-    cg = ca.CodeGenerator(GENERATED, {"with_header": False})
-    for f in generated_functions(mech):
-        cg.add(f)
-    cg.generate(str(directory) + os.sep)
-    return Path(directory, GENERATED)
-
-
-def sources_digest(generated: bytes, extra: bytes = b"") -> str:
-    """A hash of every source the mechanics' C is built from."""
-    text = generated + b"".join(p.read_bytes() for p in HAND_WRITTEN + HEADERS) + extra
-    return hashlib.sha256(text).hexdigest()
-
-
-def compile_shared(sources, target: Path, include: Path, flags=CFLAGS):
-    cmd = ["cc", *flags, "-fPIC", "-shared", f"-I{include}", *map(str, sources), "-o", str(target), "-lm"]
-    done = subprocess.run(cmd, capture_output=True, text=True)
-    if done.returncode != 0:
-        raise RuntimeError(f"compiling the mechanics failed:\n{done.stderr[-3000:]}")
-
-
-@functools.lru_cache(maxsize=None)
-def library(mech: sl.SevenLinkMechanics) -> ctypes.CDLL:
-    """The shared library of the mechanics' C (cached on disk by its sources)."""
-    with tempfile.TemporaryDirectory() as tmp:
-        generated = generate(mech, Path(tmp))
-        digest = sources_digest(generated.read_bytes())[:16]
-        target = cache_dir() / f"seven_link_mechanics_{digest}.so"
-        if not target.exists():
-            partial = target.with_suffix(f".{os.getpid()}.tmp")
-            compile_shared([generated, *HAND_WRITTEN], partial, C_SOURCES)
-            os.replace(partial, target)
-    return ctypes.CDLL(str(target))
 
 
 class Terms(ctypes.Structure):
@@ -163,13 +120,13 @@ def _ints(values):
 
 
 class CoreLibrary:
-    """The C pieces of :data:`HAND_WRITTEN` on a mechanics, one Python call each; ``binary``: a
-    shared library that holds them (the mechanics' FMU's own binary exports them too), by
-    default :func:`library`."""
+    """The C pieces of :data:`HAND_WRITTEN` on a mechanics, one Python call each, from
+    ``binary``, a shared library that holds them compiled with that mechanics' generated
+    functions: the binary of its FMU (``binaries/linux64/SevenLinkMechanics.so``)."""
 
-    def __init__(self, mech: sl.SevenLinkMechanics, binary=None):
+    def __init__(self, mech: sl.SevenLinkMechanics, binary):
         self.mech = mech
-        self.lib = lib = library(mech) if binary is None else ctypes.CDLL(str(binary))
+        self.lib = lib = ctypes.CDLL(str(binary))
         for name in ("mc_terms", "mc_masks", "mc_release_at", "mc_impact", "mc_make_contacts"):
             getattr(lib, name).restype = ctypes.c_int
 
