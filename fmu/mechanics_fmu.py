@@ -211,6 +211,7 @@ class Mechanics(ctypes.Structure):
         ("n_events", ctypes.c_long),
         ("last_event", ctypes.c_int),
         ("last_event_time", ctypes.c_double),
+        ("last_impact_time", ctypes.c_double),
         ("dissipated", ctypes.c_double),
         ("failure_time", ctypes.c_double),
     ]
@@ -297,6 +298,7 @@ OUTPUTS = (
         ("body.angle", "rad", "the upper body's absolute angle"),
         ("mechanics.events", "1", "contact events handled so far (releases, impacts, contacts)"),
         ("mechanics.dissipated_energy", "N.m", "energy lost in impacts so far"),
+        ("mechanics.last_impact_time", "s", "when the last impact happened, located to event_tolerance (-1: none yet)"),
     )
 )
 _Q_NAMES = ("hip_x", "hip_y", "body", *LINKS)
@@ -321,6 +323,7 @@ STATES = (
         ("release_2", "1", "knee_2.release at the last step"),
         ("events", "1", "contact events handled"),
         ("dissipated", "N.m", "energy lost in impacts"),
+        ("last_impact", "s", "the time of the last impact (-1: none yet)"),
     )
 )
 
@@ -360,7 +363,7 @@ def start_state(mech: sl.SevenLinkMechanics, walker, state) -> tuple:
 def _state_start(q, qd, active, anchors) -> list:
     numbers = [i + 1.0 for i in ids(active)]
     numbers += [0.0] * (len(CONSTRAINTS) - len(numbers))
-    return [*map(float, q), *map(float, qd), *numbers, *map(float, anchors), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    return [*map(float, q), *map(float, qd), *numbers, *map(float, anchors), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]
 
 
 def _rows(parameters, start) -> tuple:
@@ -378,7 +381,7 @@ def _reads() -> list:
     reads += [list(range(active, active + len(CONSTRAINTS)))] * 4
     pairs = ((6, 3), (5, 4), (8, 7))
     reads += [[q + a, q + b] for a, b in pairs] + [[qd + a, qd + b] for a, b in pairs]
-    reads += [[q], [q + 1], [q + 2], [len(STATES) - 2], [len(STATES) - 1]]
+    reads += [[q], [q + 1], [q + 2], [len(STATES) - 3], [len(STATES) - 2], [len(STATES) - 1]]
     return reads
 
 

@@ -39,7 +39,8 @@ typedef long long int casadi_int;
 #define X_RELEASE (X_SWING + 3)
 #define X_EVENTS (X_SWING + 5)
 #define X_DISSIPATED (X_SWING + 6)
-#define X_SIZE (X_SWING + 7)
+#define X_LAST_IMPACT (X_SWING + 7)
+#define X_SIZE (X_SWING + 8)
 /* outputs */
 #define Y_ANGLES 0
 #define Y_RATES 6
@@ -51,7 +52,8 @@ typedef long long int casadi_int;
 #define Y_BODY 24
 #define Y_EVENTS 25
 #define Y_DISSIPATED 26
-#define Y_SIZE 27
+#define Y_LAST_IMPACT 27
+#define Y_SIZE 28
 
 #if X_SIZE != N_STATES || Y_SIZE != N_OUTPUTS || P_FLOORS + N_FLOORS != N_PARAMETERS || N_FLOORS > MR_MAX_FLOORS
 #error "model_config.h does not describe this FMU's layout"
@@ -93,6 +95,7 @@ static int load(MR_Mechanics *m, const double *x, const double *p) {
     memcpy(m->floor_heights, p + P_FLOORS, N_FLOORS * sizeof(double));
     m->n_events = (long)nearbyint(x[X_EVENTS]);
     m->dissipated = x[X_DISSIPATED];
+    m->last_impact_time = x[X_LAST_IMPACT];
     return MC_OK;
 }
 
@@ -105,6 +108,7 @@ static void store(const MR_Mechanics *m, double *x) {
     x[X_SWINGS] = m->swings;
     x[X_EVENTS] = (double)m->n_events;
     x[X_DISSIPATED] = m->dissipated;
+    x[X_LAST_IMPACT] = m->last_impact_time;
 }
 
 static void outputs(const double *x, double *y) {
@@ -134,6 +138,7 @@ static void outputs(const double *x, double *y) {
     y[Y_BODY] = x[X_Q + 2];
     y[Y_EVENTS] = x[X_EVENTS];
     y[Y_DISSIPATED] = x[X_DISSIPATED];
+    y[Y_LAST_IMPACT] = x[X_LAST_IMPACT];
 }
 
 /* (x, u, p, h, t) -> (x after h, y) */

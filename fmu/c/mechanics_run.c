@@ -94,6 +94,7 @@ static void log_event(MR_Mechanics *m, int kind, double t) {
     m->n_events++;
     m->last_event = kind;
     m->last_event_time = t;
+    if (kind == MR_EVENT_IMPACT) m->last_impact_time = t;
 }
 
 int mr_simulate(MR_Mechanics *m, double *q, double *qd, double t, double duration, double dt) {

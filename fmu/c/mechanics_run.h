@@ -27,11 +27,12 @@ typedef struct {
     int swings;
     int n_floor_heights;
     double floor_heights[MR_MAX_FLOORS];
-    /* what happened: events handled, the last one's kind and time, energy lost in impacts,
-     * the time of a failure */
+    /* what happened: events handled, the last one's kind and time, the last impact's time,
+     * energy lost in impacts, the time of a failure */
     long n_events;
     int last_event;
     double last_event_time;
+    double last_impact_time;
     double dissipated;
     double failure_time;
 } MR_Mechanics;

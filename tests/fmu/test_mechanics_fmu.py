@@ -19,7 +19,7 @@ from symbolic.fixed_point import fixed_point
 def _record(mech, run):
     """Run ``run()`` with ``mech``'s masks, make_contacts and _release_at recorded: per kind
     the list of ``(arguments, Python's answer)``."""
-    calls = {"masks": [], "contacts": [], "release": []}
+    calls = {"masks": [], "contacts": [], "release": [], "impact_times": []}
     masks, make_contacts, release_at = mech.masks, mech.make_contacts, mech._release_at
 
     def masks_recorded(q, active, anchors):
@@ -31,6 +31,8 @@ def _record(mech, run):
         out = make_contacts(q, qd, active, new, anchors, time)
         args = (np.array(q, float), np.array(qd, float), ids(active), ids(new), np.array(anchors, float))
         calls["contacts"].append((args, (np.array(out[0]), ids(out[1]), out[2][1], out[2][3])))
+        if out[2][1] == "impact":
+            calls["impact_times"].append(time)
         return out
 
     def release_recorded(out, active, anchors, view):
@@ -245,7 +247,7 @@ def _fmu_replay(path, trace, start_values=None):
     inputs, outputs = [n for n, _, _ in INPUTS], [n for n, _, _ in OUTPUTS]
     y = np.array(d.get(outputs))
     assert np.array_equal(y[:6], trace[0][1][SAMPLE_STATE][3:9])
-    errors, switches, times = [], [], []
+    errors, switches, times, impacts = [], [], [], []
     for k in range(len(trace) - 1):
         t, x, _, _, latches = trace[k]
         values = [*x[SAMPLE_DRIVES][6:12], float(not latches[0]), float(not latches[1])]
@@ -256,8 +258,10 @@ def _fmu_replay(path, trace, start_values=None):
         errors.append(max(np.max(np.abs(y[:6] - state[3:9])), np.max(np.abs(y[6:12] - state[12:18]))))
         switches.append(((y[12:14] > 0.5).tolist(), (y[14:16] > 0.5).tolist()))
         times.append(trace[k + 1][0])
+        impacts.append(y[OUTPUTS.index(next(o for o in OUTPUTS if o[0] == "mechanics.last_impact_time"))])
     floors = d.get(["state.anchor.floor_1", "state.anchor.floor_2"])
-    return np.array(errors), switches, times, {**dict(zip(outputs, y)), "floors": floors}
+    last = {**dict(zip(outputs, y)), "floors": floors, "impacts": np.array(impacts)}
+    return np.array(errors), switches, times, last
 
 
 def _check_replay(path, trace, result, early, start_values=None):
@@ -282,6 +286,13 @@ def test_fmu_follows_the_cosimulation(mechanics_fmu, walker, recorded):
     last = _check_replay(mechanics_fmu, recorded["trace"], recorded["result"], early)
     assert last["mechanics.events"] >= 30
     assert last["hip.y"] > 0.55
+    # the impacts inside the milliseconds, located to 1e-9 s: the heel strikes, the knees'
+    # latching, the toes' landings at the in-house times (the FMU tells a millisecond's last)
+    python = np.array(recorded["impact_times"][1:])  # the first is co_simulate's start
+    fmu = np.unique(last["impacts"][last["impacts"] >= 0])
+    last_in_each_ms = np.array([g[-1] for g in np.split(python, np.nonzero(np.diff(np.floor(python / 1e-3)))[0] + 1)])
+    assert len(fmu) == len(last_in_each_ms) >= 20
+    assert np.max(np.abs(fmu - last_in_each_ms)) < 1e-9
 
 
 def test_fmu_steps_down_as_the_cosimulation(mechanics_fmu, walker, drives_fmu, recorded):
