@@ -385,3 +385,28 @@ def test_libcosim_walks_the_system(system_archive, recorded):
     # measured: 0.774, 1.607 and 2.415 s against 0.772, 1.606 and 2.393 s
     assert np.max(np.abs(strikes - expected)) < 0.03
     assert min(out["mechanics.hip.y"]) > 0.55  # walking: the hip never drops towards a fall
+
+
+def test_generated_step_is_the_in_house_one(core, mech, walker):
+    """The FMU's binary's compiled step (portable flags) gives the in-house library's numbers
+    to the bit (its flags add -march=native, which changes no operation without contraction):
+    the FMU's numbers part from Python's only at the events."""
+    import ctypes
+
+    from fmu.mechanics_fmu import start_state
+
+    q, qd, active, anchors = start_state(mech, walker, fixed_point(walker).state)
+    view = mech.masks(q, active, anchors)
+    mode = np.zeros(mech.step_functions[0].size1_in(1))
+    rng = np.random.default_rng(1)
+    law = np.r_[np.zeros(6), 2000.0, 20.0, 20.0, 1.0, 0.01, 0.01, 0.0]
+    iw, work = (ctypes.c_longlong * 64)(), (ctypes.c_double * 8192)()
+    for _ in range(50):
+        law[0:6] = rng.normal(0.0, 0.3, 6)
+        mech.fill_mode(mode, view, anchors, law, hold=False)
+        start = np.r_[q + rng.normal(0.0, 1e-3, 9), qd + rng.normal(0.0, 0.1, 9), rng.normal(0.0, 1.0, 9), 1e-3, 0.0]
+        expected = mech._step.call_flat(start, mode)
+        out = np.zeros(len(expected))
+        arg, res = (ctypes.c_void_p * 8)(start.ctypes.data, mode.ctypes.data), (ctypes.c_void_p * 8)(out.ctypes.data)
+        assert core.lib.seven_link_step(arg, res, iw, work, 0) == 0
+        assert np.array_equal(out, expected)
