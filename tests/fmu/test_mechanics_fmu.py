@@ -355,10 +355,10 @@ def test_system_is_the_cosimulation_in_its_order(system_archive, recorded):
         assert np.max(np.abs(out[name] - states[:, column])) < 1e-9, name
 
 
-def simulate_system(*args, **kwargs):
+def simulate_system(*args, order="gauss-seidel", **kwargs):
     from fmu.ssp import simulate_system as simulate
 
-    return simulate(*args, order="gauss-seidel", **kwargs)
+    return simulate(*args, order=order, **kwargs)
 
 
 def test_libcosim_walks_the_system(system_archive, recorded):
@@ -385,6 +385,11 @@ def test_libcosim_walks_the_system(system_archive, recorded):
     # measured: 0.774, 1.607 and 2.415 s against 0.772, 1.606 and 2.393 s
     assert np.max(np.abs(strikes - expected)) < 0.03
     assert min(out["mechanics.hip.y"]) > 0.55  # walking: the hip never drops towards a fall
+    # and libcosim is the in-house master on fmpy in its order (the drives' start state from
+    # the archive's parameter set), to the bit
+    jacobi = simulate_system(system_archive, {}, steps, outputs, order="jacobi")
+    for name in outputs:
+        assert np.array_equal(jacobi[name], out[name]), name
 
 
 def test_generated_step_is_the_in_house_one(core, mech, walker):
