@@ -415,3 +415,20 @@ def test_generated_step_is_the_in_house_one(core, mech, walker):
         arg, res = (ctypes.c_void_p * 8)(start.ctypes.data, mode.ctypes.data), (ctypes.c_void_p * 8)(out.ctypes.data)
         assert core.lib.seven_link_step(arg, res, iw, work, 0) == 0
         assert np.array_equal(out, expected)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--mechanics", "m.fmu", "--fmi-version", "3.0"], "the mechanics' FMU is FMI 2.0 only"),
+        (["--with-mechanics", "--controller", "m.fmu"], "--with-mechanics goes with --system DIR"),
+    ],
+)
+def test_export_refuses_what_the_mechanics_cannot_be(args, message, tmp_path, capsys):
+    from fmu.export import main
+
+    with pytest.raises(SystemExit) as code:
+        main([a if a != "m.fmu" else str(tmp_path / a) for a in args])
+    assert code.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "m.fmu").exists()
