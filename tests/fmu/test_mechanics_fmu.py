@@ -216,10 +216,53 @@ def test_fmu_validates_and_fills_the_slot(mechanics_fmu):
     assert md.guid == md.guid.strip() and len(md.guid) == 38
 
 
-def _driver(path):
-    from fmu_driver import Driver
+class _Slave:
+    """The FMU through fmpy's FMI 2.0 slave with fmpy's own callbacks, in this process (a logger
+    of fmu_driver.Driver would be left behind in fmpy's logger proxy for the next FMU to call:
+    its scenarios run in processes of their own); each call returns its status or values."""
 
-    return Driver(str(path))
+    def __init__(self, path):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.fmu = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=extract(str(path)),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName="mechanics",
+        )
+        self.fmu.instantiate()
+
+    def _status(self, function, *args):
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            function(*args)
+        except FMICallException as exc:
+            return exc.status
+        return 0
+
+    def initialize(self, **values):
+        self.fmu.setupExperiment(startTime=0.0)
+        if values:
+            self.set(values)
+        self.fmu.enterInitializationMode()
+        return self._status(self.fmu.exitInitializationMode)
+
+    def set(self, values: dict):
+        return self._status(self.fmu.setReal, [self.vr[n] for n in values], list(values.values()))
+
+    def do_step(self, t, h):
+        return self._status(self.fmu.doStep, t, h)
+
+    def get(self, names):
+        return list(self.fmu.getReal([self.vr[n] for n in names]))
+
+
+def _driver(path):
+    return _Slave(path)
 
 
 def _heel_strikes(times, heels, latches, early):
@@ -260,6 +303,8 @@ def _fmu_replay(path, trace, start_values=None):
         times.append(trace[k + 1][0])
         impacts.append(y[OUTPUTS.index(next(o for o in OUTPUTS if o[0] == "mechanics.last_impact_time"))])
     floors = d.get(["state.anchor.floor_1", "state.anchor.floor_2"])
+    d.fmu.terminate()
+    d.fmu.freeInstance()
     last = {**dict(zip(outputs, y)), "floors": floors, "impacts": np.array(impacts)}
     return np.array(errors), switches, times, last
 
@@ -312,18 +357,27 @@ def test_fmu_steps_down_as_the_cosimulation(mechanics_fmu, walker, drives_fmu, r
 
 def test_fmu_failure_is_typed(mechanics_fmu):
     """A contact set the mechanics cannot take: doStep returns fmi2Error with the reason logged,
-    and the outputs stay the last finite state."""
+    the outputs stay the last finite state (fmu_driver.Driver, which keeps the log, in a
+    process of its own)."""
     from fmu.mechanics_fmu import CONSTRAINTS
 
-    d = _driver(mechanics_fmu)
     too_many = [sl.HIP, sl.HEEL["1"], sl.TOE["1"], sl.HEEL["2"], sl.TOE["2"], sl.KNEE_FLEXION["1"]]
     slots = {f"state.active[{k + 1}]": float(CONSTRAINTS.index(c) + 1) for k, c in enumerate(too_many)}
-    assert d.initialize(**slots) == 0
-    assert d.do_step(0.0, 1e-3) == 3  # fmi2Error
-    assert any("more unilateral contacts than the compiled step's four (at t = 0 s)" in m for m in d.log)
-    values = d.get(["hip.y", "upper_leg_1.angle"])
-    assert values is not None and all(np.isfinite(values))
-    assert d.do_step(1e-3, 1e-3) == 3  # failed stays failed
+    script = f"""
+import json, sys
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+from fmu_driver import Driver
+d = Driver({str(mechanics_fmu)!r})
+out = {{"init": d.initialize(**{slots!r}), "step": d.do_step(0.0, 1e-3)}}
+out.update(values=d.get(["hip.y", "upper_leg_1.angle"]), again=d.do_step(1e-3, 1e-3), log=d.log)
+print(json.dumps(out))
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert (out["init"], out["step"], out["again"]) == (0, 3, 3)  # fmi2Error, and failed stays failed
+    assert any("more unilateral contacts than the compiled step's four (at t = 0 s)" in m for m in out["log"])
+    assert out["values"] is not None and all(np.isfinite(out["values"]))
 
 
 # --------------------------------------------------------------------------- the SSP system
