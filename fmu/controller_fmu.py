@@ -29,6 +29,7 @@ array of reals holds every variable of the shared C core (``fmu/c/fmu_core.h``).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -233,7 +234,7 @@ def from_values(values: dict, control: RealisticControl | None = None):
 
 def c_checks() -> tuple:
     """The C text of the parameters' checks: ``(per-parameter conditions on v, the joint rule)``."""
-    from .export import c_condition
+    from .writer import c_condition
 
     conditions = []
     for p in PARAMETERS:
@@ -416,7 +417,7 @@ def _rows(values: dict) -> tuple:
 
 
 def _config_header(values: dict, guid: str) -> str:
-    from .export import MAX_SUBSTEPS
+    from .writer import MAX_SUBSTEPS
 
     def array(v):
         return "{" + ", ".join(repr(float(x)) for x in v) + "}"
@@ -460,7 +461,7 @@ def controller_spec(
     """The controller's FMU for :func:`fmu.export.write_fmu`, with these start values."""
     from symbolic.compiled import dense
 
-    from .export import FmuSpec
+    from .writer import FmuSpec
 
     values = parameter_values(control, hardware, parameters)
     step, output = controller_functions()
@@ -487,7 +488,7 @@ def build_controller_fmu(
     gait's (:func:`symbolic.realistic_walker.designed_walker` at its defaults)."""
     from pathlib import Path
 
-    from .export import write_fmu
+    from .writer import write_fmu
 
     if control is None:
         from symbolic.realistic_walker import RealisticSetup, designed_walker
@@ -614,3 +615,11 @@ __all__ = [
     "replay",
     "trace_inputs",
 ]
+
+
+@functools.lru_cache(maxsize=1)
+def default_control():
+    """The designed gait's controller (the co-simulation's)."""
+    from symbolic.realistic_walker import RealisticSetup, designed_walker
+
+    return designed_walker(RealisticSetup()).control

@@ -80,7 +80,7 @@ def _run_on_prototype(kind, task, tasks, out, runner, label) -> list:
     finished one kept in ``out/tasks`` under a key of its arguments."""
     from linsys.execution import ResultStore, Runner, task_key
 
-    from .export import build_fmu
+    from .writer import build_fmu
 
     out = Path(out)
     fmu = str(build_fmu(out).resolve())

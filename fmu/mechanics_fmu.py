@@ -393,7 +393,7 @@ def dependencies(n_parameters: int) -> dict:
 
 
 def _config_header(parameters, n_end: int, start, guid: str) -> str:
-    from .export import MAX_SUBSTEPS
+    from .writer import MAX_SUBSTEPS
 
     def array(values):
         return "{" + ", ".join(repr(float(v)) for v in values) + "}"
@@ -446,7 +446,7 @@ def mechanics_spec(walker, state, hardware=None, sample_time: float = 1e-3, floo
     from hardware.parameters import MetaHardware
 
     from .cosimulation import coupling_law
-    from .export import FmuSpec
+    from .writer import FmuSpec
 
     if len(floor_heights) > N_FLOORS:
         raise ValueError(f"the floor profile holds {N_FLOORS} steps, got {len(floor_heights)}")
@@ -473,7 +473,7 @@ def mechanics_spec(walker, state, hardware=None, sample_time: float = 1e-3, floo
 def build_mechanics_fmu(target, walker=None, state=None, hardware=None, floor_heights=()) -> Path:
     """Write the mechanics' FMU to the file ``target``; ``walker`` and ``state`` default to the
     designed gait's walker and its fixed point (co_simulate's start)."""
-    from .export import write_fmu
+    from .writer import write_fmu
 
     if walker is None or state is None:
         walker, state = designed_start()

@@ -41,8 +41,8 @@ from hardware.parameters import PARAMETER_UNITS, MetaHardware
 from symbolic.realistic_walker import RealisticControl
 
 from . import controller_fmu
-from .export import MODEL_IDENTIFIER as DRIVES_IDENTIFIER
-from .export import base_unit, build_fmu, generation_time
+from .writer import MODEL_IDENTIFIER as DRIVES_IDENTIFIER
+from .writer import base_unit, build_fmu, generation_time
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -235,9 +235,7 @@ def write_system(
     virtual Meta."""
     hardware, parameters = hardware or MetaHardware(), parameters or ControllerParameters()
     if control is None:
-        from .export import _default_control
-
-        control = _default_control()
+        control = controller_fmu.default_control()
     controller_values = controller_fmu.parameter_values(control, hardware, parameters)
     drive_values = hardware.flat()
     out = Path(out)

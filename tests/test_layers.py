@@ -91,10 +91,9 @@ def test_lint_imports_keeps_the_contract():
     assert "1 kept, 0 broken" in done.stdout
 
 
-#: the one circle left: fmu.export's command line builds the controller's FMU and the SSP
-#: system, whose modules use the export's helpers; it goes when that command line moves to a
-#: module of its own.  Listed exactly, so that a new circle fails, and so does this one's end
-KNOWN_CYCLES = [["fmu.controller_fmu", "fmu.export", "fmu.ssp"]]
+#: circles allowed: none (the FMU writer sits below the FMUs that use it, and the export's
+#: command line above them)
+KNOWN_CYCLES = []
 
 
 def test_no_module_imports_another_in_a_circle(graph):
