@@ -20,7 +20,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu, validate_model_description
 
-from fmu import export
+from fmu import writer
 from fmu.export import base_unit, build_fmu, fmu_guid
 from hardware.dynamics import DRIVES, INPUT_NAMES, OUTPUT_NAMES, hardware_model
 from hardware.parameters import PARAMETER_RANGES, MetaHardware
@@ -299,21 +299,21 @@ def test_the_guid_changes_with_the_model_and_its_sources(tmp_path, monkeypatch):
     assert fmu_guid(hardware, "3.0") != guid
     assert fmu_guid(MetaHardware.from_flat({"ankle.stiffness": 25.0})) != guid
     with monkeypatch.context() as m:
-        m.setattr(export, "MAX_STEP", 5e-4)
+        m.setattr(writer, "MAX_STEP", 5e-4)
         assert fmu_guid(hardware) != guid
     with monkeypatch.context() as m:
-        m.setattr(export, "MAX_SUBSTEPS", 1000)
+        m.setattr(writer, "MAX_SUBSTEPS", 1000)
         assert fmu_guid(hardware) != guid
     sources = tmp_path / "c"
     sources.mkdir()
-    for f in export.C_SOURCES.iterdir():
+    for f in writer.C_SOURCES.iterdir():
         (sources / f.name).write_bytes(f.read_bytes())
     with (sources / "fmu_core.h").open("a") as f:
         f.write("/* a changed source */\n")
-    monkeypatch.setattr(export, "C_SOURCES", sources)
+    monkeypatch.setattr(writer, "C_SOURCES", sources)
     assert fmu_guid(hardware) != guid
     # the generation time is not part of the model
-    monkeypatch.setattr(export, "C_SOURCES", HERE.parent.parent / "fmu" / "c")
+    monkeypatch.setattr(writer, "C_SOURCES", HERE.parent.parent / "fmu" / "c")
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "0")
     assert fmu_guid(hardware) == guid
 
