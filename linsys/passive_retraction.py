@@ -198,6 +198,8 @@ def _grid(text: str) -> np.ndarray:
         ) from None
     if not 0 < values.size <= MAX_STIFFNESSES:
         raise argparse.ArgumentTypeError(f"stiffnesses {text!r}: give 1 to {MAX_STIFFNESSES} values")
+    if not np.all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(f"stiffnesses must be finite numbers, got {text!r}")
     return values
 
 
