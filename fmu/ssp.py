@@ -42,7 +42,7 @@ from symbolic.realistic_walker import RealisticControl
 
 from . import controller_fmu
 from .writer import MODEL_IDENTIFIER as DRIVES_IDENTIFIER
-from .writer import base_unit, build_fmu, generation_time
+from .writer import base_unit, build_fmu, generation_time, write_archive
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -241,7 +241,6 @@ def write_system(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     generated = generation_time()
-    stamp = max(generated.timetuple()[:6], (1980, 1, 1, 0, 0, 0))
     with tempfile.TemporaryDirectory() as tmp:
         files = {
             f"resources/{controller_fmu.MODEL_IDENTIFIER}.fmu": controller_fmu.build_controller_fmu(
@@ -268,14 +267,7 @@ def write_system(
     else:
         files["resources/drives.ssv"] = parameter_set("drives", drive_values).encode()
     files["SystemStructure.ssd"] = system_description(parameters.sample_time, generated, mechanics).encode()
-    target = out / f"{SYSTEM_NAME}.ssp"
-    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
-        for name in sorted(files):
-            info = zipfile.ZipInfo(name, date_time=stamp)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, files[name])
-    return target
+    return write_archive(out / f"{SYSTEM_NAME}.ssp", files, generated)
 
 
 @dataclass(frozen=True)

@@ -568,6 +568,12 @@ def write_fmu(spec: FmuSpec, target: Path, fmi_version: str = "2.0") -> Path:
         if done.returncode != 0:
             raise RuntimeError(f"compiling the FMU failed:\n{done.stderr[-2000:]}")
         files[binary] = (root / binary).read_bytes()
+    return write_archive(target, files, generated)
+
+
+def write_archive(target: Path, files: dict, generated: datetime) -> Path:
+    """A zip archive of ``files`` (name -> bytes) whose bytes depend only on them and on
+    ``generated``: sorted names, one timestamp, fixed permissions (FMUs and SSP archives)."""
     # zip's timestamps start in 1980
     stamp = max(generated, datetime(1980, 1, 1, tzinfo=timezone.utc)).timetuple()[:6]
     with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
