@@ -222,9 +222,14 @@ REALISTIC_MODES = (
 MODES_BY_NAME = {m.name: m for m in CANDIDATE_MODES + REALISTIC_MODES}
 
 
+def model_modes(model: str) -> tuple:
+    """The failure modes the validation chose for the walker model called ``model``."""
+    return REALISTIC_MODES if model == "realistic" else DEFAULT_MODES
+
+
 def default_modes(walker) -> tuple:
     """The failure modes the validation chose for this walker's model."""
-    return REALISTIC_MODES if walker.name == "realistic" else DEFAULT_MODES
+    return model_modes(walker.name)
 
 
 def parse_modes(text: str) -> tuple:
@@ -622,6 +627,7 @@ __all__ = [
     "REALISTIC_MODES",
     "DESIGN_MODELS",
     "default_modes",
+    "model_modes",
     "INDICATORS",
     "Calibration",
     "CalibratedNorm",

@@ -222,7 +222,7 @@ def validate(
     ``designs`` default: :data:`DEFAULT_DESIGNS` (simple) or :data:`REALISTIC_DESIGNS`;
     ``modes`` (names) default: the model's (:func:`linsys.calibrated_gsn.default_modes`);
     ``trials`` default: :data:`DEFAULT_TRIALS`."""
-    from .calibrated_gsn import DEFAULT_MODES, DESIGN_MODELS, REALISTIC_MODES
+    from .calibrated_gsn import DESIGN_MODELS, model_modes
     from .execution import ResultStore, Runner, task_key
 
     if model not in DESIGN_MODELS:
@@ -230,7 +230,7 @@ def validate(
     if designs is None:
         designs = REALISTIC_DESIGNS if model == "realistic" else DEFAULT_DESIGNS
     if modes is None:
-        modes = tuple(m.name for m in (REALISTIC_MODES if model == "realistic" else DEFAULT_MODES))
+        modes = tuple(m.name for m in model_modes(model))
     if trials is None:
         trials = DEFAULT_TRIALS[model]
     tasks = [
