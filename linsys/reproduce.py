@@ -33,11 +33,13 @@ EXPLANATIONS = {
     "realistic_stable_low": "The paper gives no controller gains, knot points or push-off details, and the "
     "totter multiplier moves about 0.9 per unit retraction speed, so a small difference "
     "in the controller moves the fast-retraction edge (README, realistic walker).",
-    "realistic_r2": "With retraction the realistic walker falls forward on random floors before 1/GSN predicts "
-    "(the swing foot meets a raised floor late), so the actual rejection follows 1/GSN without "
-    "retraction and falls below it with retraction (README, Fig. 19 right).",
-    "realistic_rejection_at_optimum": "Our best actual rejection is at zero retraction, not at the GSN optimum, "
-    "for the reason of the R2 row; the paper computed three speeds only.",
+    "realistic_r2": "1/GSN assumes the paper's symmetric failure threshold, 20 % of T*; measured on this walker, "
+    "the late step after a step-up fails at 0.33 T* without retraction but 0.22 T* at -0.7 and 0.09 T* at -1.2 "
+    "(it lands with the leg already retracted), so 1/GSN credits fast retraction with rejection that step-ups "
+    "take away; the same norm with the measured thresholds ranks the speeds as the walker does "
+    "(docs: calibrated_gsn.md, the realistic walker).",
+    "realistic_rejection_at_optimum": "The best actual rejection lies at milder retraction than the GSN optimum, "
+    "for the reason of the R2 row (docs: walkers/realistic.md, what limits it).",
     "prototype_optimum": "The virtual Meta's eq. (8) estimate rises all the way to no retraction, and so does the "
     "realistic model's own eq. (8) on a 4 mm step-down (its linear 1/GSN peaks at -0.43): the "
     "step-down is not small for this walker, and the difference lies in the realistic model, "
@@ -373,15 +375,30 @@ def _format(value, unit=""):
     return "-" if value is None else str(value)
 
 
-def write_report(rows, out: Path, seconds: float, quick: bool, figures, rejections: dict | None = None) -> tuple:
+def write_report(
+    rows, out: Path, seconds: float, quick: bool, figures, rejections: dict | None = None, realistic_source=None
+) -> tuple:
     """``report.md`` and ``report.json`` in ``out``; ``rejections`` (walker model -> its
-    random-floor report) adds the table of every criterion (:func:`criteria_table`)."""
+    random-floor report) adds the table of every criterion (:func:`criteria_table`);
+    ``realistic_source`` names the file the realistic random-floor report was read from."""
     lines = [
         "# Reproduction report",
         "",
         f"`python -m linsys.reproduce{' --quick' if quick else ''}` in {seconds / 60:.1f} minutes"
         f"{' (quick: coarse grids and few trials)' if quick else ''}.",
         "",
+    ]
+    realistic = (rejections or {}).get("realistic")
+    if realistic_source is not None and realistic is not None:
+        speeds = [r["retraction_speed"] for r in realistic["sweep"]]
+        lines += [
+            f"Fig. 19 (right) is read from `{realistic_source}`, a run of `python -m linsys.rejection "
+            f"--model realistic --json` ({realistic['trials']} trials x {realistic['steps']} steps, "
+            f"criterion {realistic['criterion']}, {len(speeds)} speeds from {min(speeds):+.2f} to "
+            f"{max(speeds):+.2f}), not computed by this run.",
+            "",
+        ]
+    lines += [
         "| quantity | paper | ours | difference | tolerance | status | command |",
         "|---|---|---|---|---|---|---|",
     ]
@@ -421,17 +438,47 @@ def write_report(rows, out: Path, seconds: float, quick: bool, figures, rejectio
     return md, js
 
 
-def reproduce(out: Path, quick: bool = False, runner=None) -> dict:
-    """Every figure and the report (see the module docstring); returns the report's dict."""
+def load_rejection(path) -> dict:
+    """A realistic random-floor report as ``python -m linsys.rejection --model realistic --json``
+    writes it, checked to be one before the report relies on it."""
+    path = Path(path)
+    from .cli import BadInput
+
+    try:
+        report = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise BadInput(f"--realistic-rejection {str(path)!r} is not a readable JSON file: {exc}") from None
+    if not isinstance(report, dict) or report.get("model") != "realistic" or not isinstance(report.get("sweep"), list):
+        raise BadInput(
+            f"--realistic-rejection {str(path)!r} is not the JSON of "
+            "'python -m linsys.rejection --model realistic --json' (its model must be 'realistic', with a sweep)"
+        )
+    missing = {"steps", "trials", "criterion", "r2"} - set(report)
+    if missing:
+        raise BadInput(f"--realistic-rejection {str(path)!r} lacks {', '.join(sorted(missing))}")
+    return report
+
+
+def reproduce(out: Path, quick: bool = False, runner=None, realistic_rejection: dict | None = None) -> dict:
+    """Every figure and the report (see the module docstring); returns the report's dict.
+
+    ``realistic_rejection``, a report of :func:`load_rejection`, stands in for the realistic
+    walker's random-floor trials (hours at the paper's 80 steps): the report then says so."""
     from fmu.experiments import disturbance_response, effective_retraction, response_figures, retraction_figure
 
     from .figures import make_all
+    from .plots import rejection_figure
 
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     results = {}
     plan = {"speeds": np.array([-0.45, 0.0]), "trials": 8, "steps": 20} if quick else True
+    if realistic_rejection is not None:
+        plan = False
     figures = make_all(out, quick, runner, ("simple", "realistic"), realistic_rejection=plan, results=results)
+    if realistic_rejection is not None:
+        results["realistic_rejection"] = realistic_rejection
+        figures.append(rejection_figure(realistic_rejection, out / "fig19_rejection_realistic.png"))
     proto = out / "prototype"
     effective = effective_retraction(
         [-0.5] if quick else [-1.0, -0.5, 0.0], steps=40 if quick else 300, out=proto, runner=runner
@@ -454,6 +501,7 @@ def reproduce(out: Path, quick: bool = False, runner=None) -> dict:
         quick,
         figures,
         {"simple": results["simple_rejection"], "realistic": results.get("realistic_rejection")},
+        realistic_source=realistic_rejection.get("source") if realistic_rejection is not None else None,
     )
     return json.loads((out / "report.json").read_text())
 
@@ -471,6 +519,13 @@ def build_parser():
     parser = Parser(prog="python -m linsys.reproduce", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("reproduction"), help="folder for everything (reproduction/)")
     parser.add_argument("--quick", action="store_true", help="coarse grids and few trials (about three minutes)")
+    parser.add_argument(
+        "--realistic-rejection",
+        type=Path,
+        metavar="FILE",
+        help="read Fig. 19 (right) from the JSON of 'python -m linsys.rejection --model realistic --json' "
+        "instead of walking it here (hours at the paper's 80 steps); the report names the file",
+    )
     from .cli import add_execution_options
 
     add_execution_options(parser, "default: a local cluster with one worker per CPU")
@@ -483,8 +538,11 @@ def _main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     check_out_folder(args.out)
+    realistic = None
+    if args.realistic_rejection is not None:
+        realistic = dict(load_rejection(args.realistic_rejection), source=str(args.realistic_rejection))
     with make_runner(args, progress=True, auto_workers=os.cpu_count()) as runner:
-        report = reproduce(args.out, args.quick, runner)
+        report = reproduce(args.out, args.quick, runner, realistic_rejection=realistic)
     print((args.out / "report.md").read_text())
     print(f"report: {args.out / 'report.md'}, {len(report['figures'])} figures in {args.out}/")
     return 0

@@ -203,3 +203,32 @@ def test_the_report_tables_every_criterion(tmp_path):
     assert "| per-step (default) | 0.900 | 1.30 to 1.20 | 6.50 mm at -0.36 |" in text
     assert "| all-trials | - |" in text and "realistic (" not in text
     assert json.loads(js.read_text())["criteria"]["simple"]["per-step"]["best_mm"] == 6.5
+
+
+def test_a_stored_realistic_run_is_checked_and_named_in_the_report(tmp_path):
+    from linsys.cli import BadInput
+    from linsys.reproduce import Row, load_rejection, write_report
+
+    rows = [
+        {"retraction_speed": s, "stable": True, "actual_rejection_mm": mm, "ci_mm": [mm - 0.1, mm + 0.1]}
+        for s, mm in ((-0.4, 4.19), (-0.2, 4.83), (0.0, 4.70))
+    ]
+    good = {"model": "realistic", "steps": 80, "trials": 50, "criterion": "per-step", "r2": 0.08, "sweep": rows}
+    path = tmp_path / "realistic.json"
+    path.write_text(json.dumps(good))
+    assert load_rejection(path)["sweep"][1]["actual_rejection_mm"] == 4.83
+    for bad, message in (
+        ({**good, "model": "simple"}, "model must be 'realistic'"),
+        ({k: v for k, v in good.items() if k != "steps"}, "lacks steps"),
+    ):
+        path.write_text(json.dumps(bad))
+        with pytest.raises(BadInput, match=message):
+            load_rejection(path)
+    path.write_text("{not json")
+    with pytest.raises(BadInput, match="not a readable JSON file"):
+        load_rejection(path)
+    md, _ = write_report(
+        [Row("r", "R2", 0.93, 0.08, 0.1, "cmd")], tmp_path, 1.0, False, [], {"realistic": good}, "F.json"
+    )
+    assert "read from `F.json`" in md.read_text()
+    assert "(50 trials x 80 steps, criterion per-step, 3 speeds from -0.40 to +0.00)" in md.read_text()
