@@ -12,16 +12,18 @@ zip of
 * ``resources/controller.ssv`` and ``resources/drives.ssv``: every parameter's value, bound
   to its component (``ssd:ParameterBinding``).
 
-The seven-link mechanics have no FMU yet (their hybrid step map in C is not written): the
-mechanics' connectors, the open slot, are the inputs left unconnected and the outputs no one
-reads (:data:`MECHANICS_SLOT`), listed in the SSD's annotation of type
-:data:`SLOT_ANNOTATION` so that a tool (or the mechanics' FMU when it comes) can fill them.
+Without the mechanics the seven-link mechanics' connectors, the open slot, are the inputs
+left unconnected and the outputs no one reads (:data:`MECHANICS_SLOT`), listed in the SSD's
+annotation of type :data:`SLOT_ANNOTATION` so that a tool can fill them; with
+``mechanics=True`` the mechanics' FMU (:mod:`fmu.mechanics_fmu`) fills the slot.
 
 :func:`read_system` reads an archive back (components, connectors, connections, parameter
 values, the open slot), and :func:`simulate_system` is a master on fmpy that takes its
-connections from the archive: the fixed-step algorithm of libcosim (every component steps
-from the values transferred after the last step; at initialization one pass of transfers
-per component), so that the two give the same numbers.
+connections from the archive, in one of two orders: libcosim's fixed-step algorithm
+(every component steps from the values transferred after the last step, so the
+controller's outputs reach the drives a step late: a controller with a sample of output
+delay), or the in-house one (the controller samples on the values of the step's start and
+its outputs act in the same step, as Meta's 1 kHz controller and co_simulate's).
 """
 
 from __future__ import annotations
