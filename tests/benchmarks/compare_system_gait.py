@@ -6,8 +6,9 @@ Builds the archive with the mechanics (``write_system(..., mechanics=True)``), w
 (default 20) steps from the designed gait's fixed point with ``co_simulate``, with the
 archive's three FMUs in the in-house order on fmpy (``simulate_system(order="gauss-seidel")``)
 and with libcosim (``from_ssp_file``, in ``tests/fmu/libcosim_system.py``), and prints each
-master's heel strikes, their differences from co_simulate's, the mean step time and the mean
-difference of successive steps (the limp; the table of docs/fmi.md).
+master's heel strikes, their differences from co_simulate's, the mean step time, the mean
+difference of successive steps and how often the long step changes legs (the limp; the table
+of docs/fmi.md).
 
 Then why the in-house order parts from co_simulate: the first sample where the mechanics'
 states differ and by how much, and per step the state difference at its heel strike and the
@@ -68,9 +69,14 @@ def parting(strikes, times, states, other, ctrl, drives, other_drives):
 def summary(name, strikes, reference):
     k = min(len(strikes), len(reference))
     steps = np.diff(strikes)
-    # the limp: successive steps' difference, whichever leg takes the long step
-    limp = np.abs(np.diff(steps)).mean()
-    print(f"{name}: mean step time {steps.mean():.4f} s, successive steps {limp:.4f} s apart on average")
+    # the limp: successive steps' difference, whichever leg takes the long step, and how often
+    # the long step changes legs (two long or two short steps in a row)
+    limp, turns = np.abs(np.diff(steps)).mean(), np.sign(np.diff(steps))
+    changes = int(np.sum(turns[1:] == turns[:-1]))
+    print(
+        f"{name}: mean step time {steps.mean():.4f} s, successive steps {limp:.4f} s apart on average,"
+        f" the long step changing legs {changes} times"
+    )
     print("  heel strikes", strikes)
     print("  minus co_simulate's", strikes[:k] - reference[:k])
 
