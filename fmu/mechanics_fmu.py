@@ -1,7 +1,8 @@
-"""The seven-link mechanics in C: the decisions that :class:`~symbolic.seven_link.SevenLinkMechanics`
-takes in Python between its compiled steps, written again in ``fmu/c/mechanics_core.c`` (the
-mode view, the exact release test, impacts and contacts) and ``fmu/c/mechanics_run.c``
-(``simulate_until`` around ``symbolic/c/step_loop.c``), for the mechanics' FMU.
+"""The seven-link mechanics in C for the mechanics' FMU: the decisions that
+:class:`~symbolic.seven_link.SevenLinkMechanics` takes between its compiled steps, in
+``symbolic/c/mechanics_core.c`` (the mode view, the exact release test, impacts and contacts)
+and ``symbolic/c/mechanics_run.c`` (``simulate_until`` around ``symbolic/c/step_loop.c``), the
+same sources the step library is built from.
 
 :func:`build_mechanics_fmu` compiles them with the CasADi-generated step, start and terms
 of a mechanics into the FMU's binary (``fmu/c/mechanics_fmu.c`` is the FMU's step), which
@@ -21,35 +22,16 @@ from symbolic import seven_link as sl
 from symbolic.compiled import dense
 
 C_SOURCES = Path(__file__).with_name("c")
-STEP_LOOP = Path(sl.__file__).with_name("c") / "step_loop.c"
-#: hand-written C of the mechanics, in the order they are compiled
-HAND_WRITTEN = (STEP_LOOP, C_SOURCES / "mechanics_core.c", C_SOURCES / "mechanics_run.c")
-HEADERS = (C_SOURCES / "mechanics_core.h", C_SOURCES / "mechanics_run.h")
+#: hand-written C of the mechanics, in the order they are compiled (the step library's)
+HAND_WRITTEN = sl.C_SOURCES
+HEADERS = sl.C_HEADERS
 #: the generated C's file name
 GENERATED = "seven_link_mechanics.c"
 
 #: every candidate constraint in the C core's numbering (``MC_HIP`` ... ``MC_FLEXION_2``)
-CONSTRAINTS = (
-    sl.HIP,
-    sl.KNEE_STOP["1"],
-    sl.KNEE_STOP["2"],
-    sl.KNEE_LATCH["1"],
-    sl.KNEE_LATCH["2"],
-    sl.HEEL["1"],
-    sl.TOE["1"],
-    sl.HEEL["2"],
-    sl.TOE["2"],
-    sl.KNEE_FLEXION["1"],
-    sl.KNEE_FLEXION["2"],
-)
+CONSTRAINTS = sl.C_CONSTRAINTS
 #: the C core's return codes, for messages
-FAILURES = {
-    1: "a generated function failed",
-    2: "a singular contact set",
-    3: "more unilateral contacts than the compiled step's four",
-    4: "no admissible set of contacts for this impact",
-    5: "the integration diverged (a non-finite state)",
-}
+FAILURES = sl.C_FAILURES
 
 
 def ids(active) -> list:
@@ -80,16 +62,7 @@ class Terms(ctypes.Structure):
     ]
 
 
-N_PACKED = sl.N_ROWS + 2 * sl.N_ROWS * sl.MAX_FLOOR_CONTACTS + 2 * sl.N_ROWS + sl.MAX_FLOOR_CONTACTS
-
-
-class View(ctypes.Structure):
-    _fields_ = [
-        ("packed", ctypes.c_double * N_PACKED),
-        ("exact", ctypes.c_int * (1 + sl.MAX_FLOOR_CONTACTS)),
-        ("floor", ctypes.c_int * sl.MAX_FLOOR_CONTACTS),
-        ("n_floor", ctypes.c_int),
-    ]
+View = sl.CView
 
 
 class Impact(ctypes.Structure):
@@ -191,30 +164,7 @@ class CoreLibrary:
         return np.array(out.qd[:]), constraints(out.active[: out.n_active]), kind, loss.value
 
 
-class Mechanics(ctypes.Structure):
-    """``MR_Mechanics`` of ``fmu/c/mechanics_run.h``."""
-
-    _fields_ = [
-        ("active", ctypes.c_int * len(CONSTRAINTS)),
-        ("n_active", ctypes.c_int),
-        ("anchors", ctypes.c_double * sl.N_ANCHORS),
-        ("law", ctypes.c_double * 13),
-        ("view", View),
-        ("mode", ctypes.c_double * 256),
-        ("n_end", ctypes.c_int),
-        ("event_tolerance", ctypes.c_double),
-        ("swing_side", ctypes.c_int),
-        ("level_set", ctypes.c_int),
-        ("swings", ctypes.c_int),
-        ("n_floor_heights", ctypes.c_int),
-        ("floor_heights", ctypes.c_double * 4096),
-        ("n_events", ctypes.c_long),
-        ("last_event", ctypes.c_int),
-        ("last_event_time", ctypes.c_double),
-        ("last_impact_time", ctypes.c_double),
-        ("dissipated", ctypes.c_double),
-        ("failure_time", ctypes.c_double),
-    ]
+Mechanics = sl.CMechanics
 
 
 class CoreRun:

@@ -77,7 +77,8 @@ def compile_library(functions, name: str, sources=()) -> dict:
 
     ``sources``: paths of hand-written C files compiled into the same library, which may
     call the generated Functions by name (``CompiledFunction.library`` reaches their own
-    exported symbols); the cache key covers their text too."""
+    exported symbols), and the headers they include (``.h``, not compiled on their own);
+    the cache key covers their text too."""
     functions = [dense(f) for f in functions]
     lib = None
     compiler = _compiler()
@@ -99,7 +100,8 @@ def _build(functions, name, compiler, sources=()):
         target = cache_dir() / f"{name}_{digest}.so"
         if not target.exists():
             partial = target.with_suffix(f".{os.getpid()}.tmp")
-            cmd = [compiler, *flags, "-fPIC", "-shared", str(Path(tmp, src_name)), *map(str, sources)]
+            compiled = [str(s) for s in sources if s.suffix != ".h"]
+            cmd = [compiler, *flags, "-fPIC", "-shared", str(Path(tmp, src_name)), *compiled]
             cmd += ["-o", str(partial), "-lm"]
             done = subprocess.run(cmd, capture_output=True, text=True)
             if done.returncode != 0:

@@ -64,6 +64,8 @@ from .seven_link import (
     N_ANCHORS,
     TOE,
     Affine,
+    FootOffFloor,
+    Landing,
     RealisticWalkerParameters,
     Witness,
     shared_mechanics,
@@ -515,15 +517,12 @@ class RealisticWalker(Walker):
         def on_floor(active_):
             return bool({"heel_2", "toe_2"} & {k.name for k in active_})
 
-        def landing(q_, qd_, active_, new):
-            return (
-                bool({"heel_2", "toe_2"} & {k.name for k in new})
-                and KNEE_LATCH["2"] in active_
-                and self._swing_ahead(q_)
-            )
-
-        def left_floor(q_, qd_, active_, event):
-            return not on_floor(active_)
+        # heel strike ends the step only with the swing ankle ahead of the stance ankle; the
+        # swing ends early once its foot has left the floor: both rules as data, which the
+        # compiled run applies itself
+        p = self.parameters
+        landing = Landing(2, p.upper_leg_length, p.lower_leg_length)
+        left_floor = FootOffFloor(2)
 
         def hip_low(q_, qd_):
             return q_[1] - 0.3
@@ -603,16 +602,6 @@ class RealisticWalker(Walker):
         q[1] -= anchors[4]  # the new stance floor becomes height 0
         anchors[4:] -= anchors[4]
         return WalkingStep(q, qd, tuple(active), anchors, tuple(pending), t, length, interleg, loss, tuple(events))
-
-    def _swing_ahead(self, q) -> bool:
-        """Heel strike ends the step only with the swing ankle ahead of the stance ankle (a foot
-        that meets the floor earlier, with its knee still bent, is a scuff, not a step)."""
-        p = self.parameters
-
-        def ankle_ahead_of_hip(upper, lower):
-            return p.upper_leg_length * math.sin(q[upper]) + p.lower_leg_length * math.sin(q[lower])
-
-        return ankle_ahead_of_hip(6, 7) > ankle_ahead_of_hip(3, 4)
 
     # -- the Poincare section ----------------------------------------------------------
     def _checked_state(self, v) -> np.ndarray:

@@ -36,6 +36,7 @@ import ctypes
 import functools
 import math
 import os
+import threading
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import NamedTuple
@@ -43,7 +44,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from .compiled import CompiledFunction, compile_library
+from .compiled import compile_library
 from .contacts import RELEASE_TOLERANCE, Constraint, accelerations, choose_release, impact, kkt_solver, release
 from .multibody import Body, PlanarMultibody
 from .roots import bracket_root
@@ -296,10 +297,22 @@ END_Q, END_GAPS = _Q.start, _GAPS.start
 #: the compiled loop (``symbolic/c/step_loop.c``) is measured and tested against;
 #: ``SWINGLEG_PYTHON_LOOP=1`` sets it in every process (a sweep's workers too)
 PYTHON_LOOP = os.environ.get("SWINGLEG_PYTHON_LOOP", "") not in ("", "0")
+#: True keeps the compiled time steps but handles every event in Python (the loop of
+#: ``step_loop.c`` returning to Python at each release, contact and impact): the
+#: configuration before the events moved to C (``mechanics_run.c``), for the benchmark;
+#: ``SWINGLEG_PYTHON_EVENTS=1`` sets it in every process
+PYTHON_EVENTS = os.environ.get("SWINGLEG_PYTHON_EVENTS", "") not in ("", "0")
 
 #: the compiled loop's return codes
 _RUN_END, _RUN_RELEASE, _RUN_EVENT, _RUN_WITNESS, _RUN_DIVERGED = range(5)
-_STEP_LOOP_SOURCE = Path(__file__).with_name("c") / "step_loop.c"
+_C = Path(__file__).with_name("c")
+#: the hand-written C of the step library, in the order they are compiled, and their headers:
+#: the time steps (``step_loop.c``), the decisions between them (``mechanics_core.c``: mode
+#: views, the exact release test, impacts and contacts) and the run around both
+#: (``mechanics_run.c``: ``simulate_until`` with its events); the mechanics' FMU builds from
+#: the same files
+C_SOURCES = (_C / "step_loop.c", _C / "mechanics_core.c", _C / "mechanics_run.c")
+C_HEADERS = (_C / "mechanics_core.h", _C / "mechanics_run.h")
 
 
 @dataclass(frozen=True)
@@ -370,6 +383,174 @@ class Witness:
         return np.array(flat, dtype=float)
 
 
+#: every candidate constraint in the C core's numbering (``MC_HIP`` ... ``MC_FLEXION_2``)
+C_CONSTRAINTS = (
+    HIP,
+    KNEE_STOP["1"],
+    KNEE_STOP["2"],
+    KNEE_LATCH["1"],
+    KNEE_LATCH["2"],
+    HEEL["1"],
+    TOE["1"],
+    HEEL["2"],
+    TOE["2"],
+    KNEE_FLEXION["1"],
+    KNEE_FLEXION["2"],
+)
+# by equality: a knee's stop and its latch differ in their normal row
+_C_ID = {c: i for i, c in enumerate(C_CONSTRAINTS)}
+#: the C core's failure codes (``mechanics_core.h``), as the reasons of a SimulationFailure
+C_FAILURES = {
+    1: "a generated function failed",
+    2: "a singular contact set",
+    3: "more unilateral contacts than the compiled step's four",
+    4: "no admissible set of contacts for this impact",
+    5: "the integration diverged (a non-finite state)",
+    6: "more contact events in one run than its event list holds",
+}
+#: the C run's event kinds (``MR_EVENT_*``), as simulate_until names them
+_C_EVENTS = {1: "release", 2: "impact", 3: "contact", 4: "witness", 5: "pending"}
+_N_PACKED = N_ROWS + 2 * N_ROWS * MAX_FLOOR_CONTACTS + 2 * N_ROWS + MAX_FLOOR_CONTACTS
+#: how many events one compiled run may log (a step has about 15)
+MAX_RUN_EVENTS = 1024
+
+
+class CView(ctypes.Structure):
+    """``MC_View`` of ``symbolic/c/mechanics_core.h``: a :class:`ModeView` as the C core keeps it."""
+
+    _fields_ = [
+        ("packed", ctypes.c_double * _N_PACKED),
+        ("exact", ctypes.c_int * (1 + MAX_FLOOR_CONTACTS)),
+        ("floor", ctypes.c_int * MAX_FLOOR_CONTACTS),
+        ("n_floor", ctypes.c_int),
+    ]
+
+
+class CMechanics(ctypes.Structure):
+    """``MR_Mechanics`` of ``symbolic/c/mechanics_run.h``: the state of a compiled run."""
+
+    _fields_ = [
+        ("active", ctypes.c_int * len(C_CONSTRAINTS)),
+        ("n_active", ctypes.c_int),
+        ("anchors", ctypes.c_double * N_ANCHORS),
+        ("law", ctypes.c_double * 13),
+        ("view", CView),
+        ("mode", ctypes.c_double * 256),
+        ("n_end", ctypes.c_int),
+        ("event_tolerance", ctypes.c_double),
+        ("swing_side", ctypes.c_int),
+        ("level_set", ctypes.c_int),
+        ("swings", ctypes.c_int),
+        ("n_floor_heights", ctypes.c_int),
+        ("floor_heights", ctypes.c_double * 4096),
+        ("n_events", ctypes.c_long),
+        ("last_event", ctypes.c_int),
+        ("last_event_time", ctypes.c_double),
+        ("last_impact_time", ctypes.c_double),
+        ("dissipated", ctypes.c_double),
+        ("failure_time", ctypes.c_double),
+    ]
+
+
+class _CEvent(ctypes.Structure):
+    _fields_ = [
+        ("time", ctypes.c_double),
+        ("loss", ctypes.c_double),
+        ("kind", ctypes.c_int),
+        ("n_names", ctypes.c_int),
+        ("names", ctypes.c_int * (2 * len(C_CONSTRAINTS))),
+    ]
+
+
+class _CUntil(ctypes.Structure):
+    _fields_ = [
+        ("law", ctypes.c_void_p),
+        ("n_law", ctypes.c_int),
+        ("hold", ctypes.c_int),
+        ("witness", ctypes.c_void_p),
+        ("stop_off_floor", ctypes.c_int),
+        ("landing", ctypes.c_int),
+        ("upper_leg_length", ctypes.c_double),
+        ("lower_leg_length", ctypes.c_double),
+        ("dt", ctypes.c_double),
+        ("events", ctypes.POINTER(_CEvent)),
+        ("max_events", ctypes.c_int),
+        ("n_events", ctypes.c_int),
+        ("outcome", ctypes.c_int),
+        ("time", ctypes.c_double),
+    ]
+
+
+@functools.lru_cache(maxsize=1)
+def _numpy_lapack():
+    """The addresses of cblas dgemm and dgemv and LAPACK dgesv and dsyevd in the BLAS numpy
+    itself calls (its bundled scipy-openblas), or None when numpy is built otherwise: with
+    them the compiled impacts use numpy's arithmetic, and give :func:`~symbolic.contacts.impact`'s
+    numbers bit for bit."""
+    try:
+        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]["name"]
+    except (KeyError, TypeError):
+        return None
+    folder = Path(np.__file__).parent.parent / "numpy.libs"
+    found = sorted(folder.glob("libscipy_openblas64_*.so"))
+    if blas != "scipy-openblas" or len(found) != 1 or _lapack_missing():
+        return None
+    lib = ctypes.CDLL(str(found[0]))  # numpy's _umath_linalg has it loaded: the same copy
+    names = ("scipy_cblas_dgemm64_", "scipy_cblas_dgemv64_", "scipy_dgesv_64_", "scipy_dsyevd_64_")
+    try:
+        return tuple(ctypes.cast(getattr(lib, n), ctypes.c_void_p).value for n in names)
+    except AttributeError:
+        return None
+
+
+def _lapack_missing() -> bool:
+    from . import contacts
+
+    return contacts._lapack is None
+
+
+def _event_of(e: _CEvent) -> tuple:
+    names = tuple(C_CONSTRAINTS[i].name if i >= 0 else f"-{C_CONSTRAINTS[-1 - i].name}" for i in e.names[: e.n_names])
+    return (e.time, _C_EVENTS[e.kind], names, e.loss)
+
+
+@dataclass(frozen=True)
+class FootOffFloor:
+    """A ``stop`` rule of :meth:`SevenLinkMechanics.simulate_until` as data, which the compiled
+    run applies itself: the run ends after an event that leaves leg ``side``'s foot (its heel
+    and its toe) off the floor."""
+
+    side: int = 2
+
+    def __call__(self, q, qd, active, event) -> bool:
+        return not ({f"heel_{self.side}", f"toe_{self.side}"} & {c.name for c in active})
+
+
+@dataclass(frozen=True)
+class Landing:
+    """A ``before_contact`` rule of :meth:`SevenLinkMechanics.simulate_until` as data, which the
+    compiled run applies itself: the heel strike of leg ``side``, its heel or toe among the new
+    contacts with its knee latched and its ankle ahead of the other leg's (a foot that meets the
+    floor earlier, with its knee still bent, is a scuff, not a step)."""
+
+    side: int
+    upper_leg_length: float
+    lower_leg_length: float
+
+    def ankle_ahead(self, q, side: int) -> float:
+        """Leg ``side``'s ankle ahead of the hip [m], as the compiled run rounds it."""
+        upper = 3 if side == 1 else 6
+        return self.upper_leg_length * math.sin(q[upper]) + self.lower_leg_length * math.sin(q[upper + 1])
+
+    def __call__(self, q, qd, active, new) -> bool:
+        s = self.side
+        return (
+            bool({f"heel_{s}", f"toe_{s}"} & {c.name for c in new})
+            and KNEE_LATCH[str(s)] in active
+            and self.ankle_ahead(q, s) > self.ankle_ahead(q, 3 - s)
+        )
+
+
 def spd_solve(A, b):
     """``A \\ b`` for a symmetric positive definite ``A`` by a symbolic LDL^T factorization
     (half the operations of the QR that ``casadi.solve`` expands to, and no square roots)."""
@@ -421,7 +602,6 @@ class SevenLinkMechanics:
         terms = ca.Function(
             "seven_link_terms", [mb.q, mb.qd, u, anchors], [mb.mass_matrix, Q - mb.bias, J, Jd, phi, energy, rolled]
         )
-        self._terms = CompiledFunction(terms)
         # joint and contact-circle positions, for drawing
         drawn = [mb.point("body", -2 * p.body_com_height, 0.0), mb.point("body", 0.0)]
         for side in ("1", "2"):
@@ -432,13 +612,23 @@ class SevenLinkMechanics:
             ]
         self._points = ca.Function("seven_link_points", [mb.q], [ca.horzcat(*drawn)])
         step, begin = self._step_function(terms)
-        compiled = compile_library([step, begin], "seven_link_step", sources=[_STEP_LOOP_SOURCE])
+        compiled = compile_library([step, begin, terms], "seven_link_step", sources=C_SOURCES + C_HEADERS)
         self._step, self._start = compiled[step.name()], compiled[begin.name()]
-        self._run = None  # the compiled loop, when there is a compiler
-        if self._step.library is not None:
-            self._run = self._step.library.seven_link_run
+        self._terms = compiled[terms.name()]
+        self._run = self._until = None  # the compiled loop and run, when there is a compiler
+        lib = self._step.library
+        if lib is not None:
+            self._run = lib.seven_link_run
             self._run.restype = ctypes.c_int
             self._run.argtypes = [ctypes.c_void_p] * 5
+            numpy_lapack = _numpy_lapack()
+            if numpy_lapack is not None:
+                lib.mc_use_numpy_lapack.argtypes = [ctypes.c_void_p] * 4
+                lib.mc_use_numpy_lapack(*numpy_lapack)
+            self._until = lib.mr_simulate_until
+            self._until.restype = ctypes.c_int
+            self._until.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_double] * 2 + [ctypes.c_void_p]
+        self._c_state = threading.local()  # a compiled run's structures, one set per thread
         self._n_end = self._step.function.size1_out(0)
         self.n = mb.n
         self.n_law_parameters = self.torque_law.size1_in(3)
@@ -732,6 +922,12 @@ class SevenLinkMechanics:
         if not consistent:
             q, qd = self.project(q, qd, active, anchors)
         t, events = float(start_time), []
+        whole = self._until is not None and record is None and not (PYTHON_LOOP or PYTHON_EVENTS)
+        if whole and isinstance(witness, (Witness, type(None))) and isinstance(stop, (FootOffFloor, type(None))):
+            if isinstance(before_contact, (Landing, type(None))):
+                return self._simulate_in_c(
+                    q, qd, active, anchors, t, duration, dt, p, hold, event_tolerance, witness, stop, before_contact
+                )
         end_time = t + duration
         masks = self.masks(q, active, anchors)
 
@@ -845,6 +1041,36 @@ class SevenLinkMechanics:
             raise
         except (RuntimeError, np.linalg.LinAlgError) as exc:  # an impact with no admissible set, a singular one
             raise SimulationFailure(str(exc), t) from exc
+
+    def _simulate_in_c(self, q, qd, active, anchors, t, duration, dt, law, hold, tolerance, witness, stop, before):
+        """:meth:`simulate_until` as one call of ``mechanics_run.c``: the time steps, every event
+        and the rules given as data, with the C core's decisions (the same as Python's; its
+        numbers agree to rounding)."""
+        state = self._c_state
+        if not hasattr(state, "mechanics"):
+            state.mechanics, state.until = CMechanics(), _CUntil()
+            state.events = (_CEvent * MAX_RUN_EVENTS)()
+            state.until.events = ctypes.cast(state.events, ctypes.POINTER(_CEvent))
+            state.until.max_events = MAX_RUN_EVENTS
+        m, u = state.mechanics, state.until
+        m.active[: len(active)] = [_C_ID[c] for c in active]
+        m.n_active = len(active)
+        m.anchors[:] = anchors.tolist()
+        m.n_end, m.event_tolerance = self._n_end, tolerance
+        law = np.ascontiguousarray(law, dtype=float)
+        u.law, u.n_law, u.hold, u.dt = law.ctypes.data, len(law), int(bool(hold)), dt
+        u.witness = None if witness is None else witness.packed.ctypes.data
+        u.stop_off_floor = 0 if stop is None else stop.side
+        u.landing = 0 if before is None else before.side
+        if before is not None:
+            u.upper_leg_length, u.lower_leg_length = before.upper_leg_length, before.lower_leg_length
+        q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)  # the run's end overwrites them
+        code = self._until(ctypes.addressof(m), q.ctypes.data, qd.ctypes.data, t, duration, ctypes.addressof(u))
+        if code:
+            raise SimulationFailure(C_FAILURES.get(code, f"the compiled run failed (code {code})"), m.failure_time)
+        events = [_event_of(e) for e in state.events[: u.n_events]]
+        active = [C_CONSTRAINTS[i] for i in m.active[: m.n_active]]
+        return q, qd, active, np.array(m.anchors[:]), events, u.time
 
     def _run_python(self, now, t, skip, mode, end_time, dt, event_tolerance, witness_of, record, active, anchors):
         """The time-stepping loop of :meth:`simulate_until` in Python, as ``step_loop.c`` runs it:

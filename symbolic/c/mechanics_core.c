@@ -561,9 +561,133 @@ typedef struct {
     double impulse[MC_ROWS];
 } ImpactSolve;
 
+/* ------------------------------------------------------------------ numpy's own arithmetic */
+
+/* numpy's BLAS and LAPACK (the same library numpy calls, handed over by mc_use_numpy_lapack):
+ * with them an impact's velocities are contacts._solve_kkt's bit for bit, operation for
+ * operation, as numpy dispatches each of its products and solves; without them (the FMU)
+ * the Cholesky and Jacobi solves above, which agree to rounding */
+typedef long long lp_int;
+typedef void (*Gemm)(int, int, int, lp_int, lp_int, lp_int, double, const double *, lp_int, const double *, lp_int,
+                     double, double *, lp_int);
+typedef void (*Gemv)(int, int, lp_int, lp_int, double, const double *, lp_int, const double *, lp_int, double, double *,
+                     lp_int);
+typedef void (*Gesv)(lp_int *, lp_int *, double *, lp_int *, lp_int *, double *, lp_int *, lp_int *);
+typedef void (*Syevd)(char *, char *, lp_int *, double *, lp_int *, double *, double *, lp_int *, lp_int *, lp_int *,
+                      lp_int *, size_t, size_t);
+static Gemm np_gemm;
+static Gemv np_gemv;
+static Gesv np_gesv;
+static Syevd np_syevd;
+enum { ROW_MAJOR = 101, COL_MAJOR = 102, NO_TRANS = 111, TRANS = 112 };
+
+void mc_use_numpy_lapack(void *gemm, void *gemv, void *gesv, void *syevd) {
+    np_gemm = (Gemm)gemm;
+    np_gemv = (Gemv)gemv;
+    np_gesv = (Gesv)gesv;
+    np_syevd = (Syevd)syevd;
+}
+
+/* numpy's matmul of a C-ordered rows x cols matrix and a vector: cblas gemv, column-major, transposed */
+static void np_matvec(const double *a, int rows, int cols, const double *x, double *y) {
+    np_gemv(COL_MAJOR, TRANS, cols, rows, 1.0, a, cols, x, 1, 0.0, y, 1);
+}
+
+/* _umath_linalg.solve(A, B) for the C-ordered n x n A and n x nrhs B: gesv on the column-major
+ * copies, X C-ordered */
+static int np_solve(const double *a, const double *b, int nrhs, double *x) {
+    double fa[MC_N * MC_N], fb[MC_N * MC_ROWS];
+    lp_int n = MC_N, k = nrhs, lda = MC_N, ipiv[MC_N], info = 0;
+    int i, j;
+    for (i = 0; i < MC_N; i++)
+        for (j = 0; j < MC_N; j++) fa[j * MC_N + i] = a[i * MC_N + j];
+    for (i = 0; i < MC_N; i++)
+        for (j = 0; j < nrhs; j++) fb[j * MC_N + i] = b[i * nrhs + j];
+    np_gesv(&n, &k, fa, &lda, ipiv, fb, &lda, &info);
+    if (info != 0) return MC_SINGULAR;
+    for (i = 0; i < MC_N; i++)
+        for (j = 0; j < nrhs; j++) x[i * nrhs + j] = fb[j * MC_N + i];
+    return MC_OK;
+}
+
+/* contacts._hermitian_pinv(a, rcond) for the C-ordered m x m a: the eigendecomposition of its
+ * lower triangle, the magnitudes sorted descending (numpy's argsort, stable on these sizes),
+ * and the product in the layouts numpy gives its operands */
+static int np_pinv(int m, const double *a, double rcond, double *out) {
+    double fa[MC_ROWS * MC_ROWS], w[MC_ROWS], u[MC_ROWS * MC_ROWS], s[MC_ROWS], sign[MC_ROWS];
+    double left[MC_ROWS * MC_ROWS], right[MC_ROWS * MC_ROWS], largest = 0.0, query, work[2048];
+    lp_int n = m, lwork = -1, liwork = -1, iquery, iwork[512], info = 0;
+    char jobz = 'V', uplo = 'L';
+    int order[MC_ROWS], i, j, k;
+    for (i = 0; i < m; i++)
+        for (j = 0; j < m; j++) fa[j * m + i] = a[i * m + j];
+    np_syevd(&jobz, &uplo, &n, fa, &n, w, &query, &lwork, &iquery, &liwork, &info, 1, 1);
+    if (info != 0) return MC_SINGULAR;
+    lwork = (lp_int)query;
+    liwork = iquery;
+    if (lwork > 2048 || liwork > 512) return MC_ERROR;
+    np_syevd(&jobz, &uplo, &n, fa, &n, w, work, &lwork, iwork, &liwork, &info, 1, 1);
+    if (info != 0) return MC_SINGULAR;
+    for (i = 0; i < m; i++)
+        for (k = 0; k < m; k++) u[i * m + k] = fa[k * m + i];
+    /* argsort ascending by magnitude (insertion: stable), then reversed */
+    for (i = 0; i < m; i++) {
+        int v = i;
+        for (j = i - 1; j >= 0 && fabs(w[order[j]]) > fabs(w[v]); j--) order[j + 1] = order[j];
+        order[j + 1] = v;
+    }
+    for (k = 0; k < m; k++) {
+        int o = order[m - 1 - k];
+        sign[k] = copysign(1.0, w[o]);
+        s[k] = fabs(w[o]);
+        if (s[k] > largest) largest = s[k];
+    }
+    for (k = 0; k < m; k++) s[k] = s[k] > rcond * largest ? 1.0 / s[k] : 0.0;
+    /* transpose(vt) = u[:, order] * sign, Fortran-ordered; s[:, None] * transpose(u[:, order]), C-ordered */
+    for (k = 0; k < m; k++) {
+        int o = order[m - 1 - k];
+        for (i = 0; i < m; i++) {
+            left[k * m + i] = u[i * m + o] * sign[k];
+            right[k * m + i] = s[k] * u[i * m + o];
+        }
+    }
+    np_gemm(ROW_MAJOR, TRANS, NO_TRANS, m, m, m, 1.0, left, m, right, m, 0.0, out, m);
+    return MC_OK;
+}
+
+/* contacts._solve_kkt with numpy's arithmetic (its LAPACK branch) */
+static int np_solve_kkt(const MC_Terms *t, const int *rows, int m, const double *top, const double *bottom, double *x,
+                        double *force) {
+    double Mc[MC_N * MC_N], Ja[MC_ROWS * MC_N], JaT[MC_N * MC_ROWS], Minv_top[MC_N], Minv_JT[MC_N * MC_ROWS];
+    double schur[MC_ROWS * MC_ROWS], pinv[MC_ROWS * MC_ROWS], y[MC_ROWS], r[MC_ROWS], z[MC_N];
+    int i, k, rc;
+    for (i = 0; i < MC_N; i++)
+        for (k = 0; k < MC_N; k++) Mc[i * MC_N + k] = t->M[i + MC_N * k];
+    for (i = 0; i < m; i++)
+        for (k = 0; k < MC_N; k++) Ja[i * MC_N + k] = JaT[k * m + i] = J_AT(t, rows[i], k);
+    if ((rc = np_solve(Mc, top, 1, Minv_top)) || (rc = np_solve(Mc, JaT, m, Minv_JT))) return rc;
+    np_gemm(ROW_MAJOR, NO_TRANS, NO_TRANS, m, m, MC_N, 1.0, Ja, MC_N, Minv_JT, m, 0.0, schur, m);
+    if ((rc = np_pinv(m, schur, 1e-10, pinv))) return rc;
+    np_matvec(Ja, m, MC_N, Minv_top, y);
+    for (i = 0; i < m; i++) r[i] = bottom[i] - y[i];
+    np_matvec(pinv, m, m, r, force);
+    np_matvec(Minv_JT, MC_N, m, force, z);
+    for (k = 0; k < MC_N; k++) x[k] = Minv_top[k] + z[k];
+    for (k = 0; k < MC_N; k++)
+        if (!isfinite(x[k])) return MC_SINGULAR;
+    return MC_OK;
+}
+
 static int impact_solve(const MC_Terms *t, const double *qd_minus, const int *set, int n, ImpactSolve *s) {
     int rows[MC_ROWS], m = rows_of(set, n, rows), i, k;
     double top[MC_N], zero[MC_ROWS] = {0};
+    if (np_gemm && m >= 2) { /* numpy's M @ qd_minus, then its solve (a row vector is numpy's special case) */
+        double Mc[MC_N * MC_N];
+        for (i = 0; i < MC_N; i++)
+            for (k = 0; k < MC_N; k++) Mc[i * MC_N + k] = t->M[i + MC_N * k];
+        np_matvec(Mc, MC_N, MC_N, qd_minus, top);
+        return np_solve_kkt(t, rows, m, top, zero, s->qd, s->impulse);
+    }
     for (i = 0; i < MC_N; i++) {
         double acc = 0.0;
         for (k = 0; k < MC_N; k++) acc += t->M[i + MC_N * k] * qd_minus[k];

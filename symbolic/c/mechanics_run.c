@@ -22,14 +22,18 @@ enum { RUN_END = 0, RUN_RELEASE = 1, RUN_EVENT = 2, RUN_WITNESS = 3, RUN_DIVERGE
 #define HEAD (2 * MC_ROWS * MC_MAX_FLOOR + MC_ROWS) /* the mode's masks before the anchors */
 #define N_LAW 13                                    /* fmu.cosimulation.coupling_law's parameters */
 
-/* SevenLinkMechanics.fill_mode with hold = False */
-static void fill_mode(MR_Mechanics *m) {
+/* SevenLinkMechanics.fill_mode: the view's masks, the anchors, the law's parameters, the hold
+ * flag, the view's event rows */
+static int fill_mode(MR_Mechanics *m, const MR_Until *u) {
     double *mode = m->mode;
+    int law = HEAD + MC_N_ANCHORS, hold = law + u->n_law;
+    if (hold + 1 + (MC_PACKED - HEAD) > MR_MAX_MODE) return MC_ERROR;
     memcpy(mode, m->view.packed, HEAD * sizeof(double));
     memcpy(mode + HEAD, m->anchors, MC_N_ANCHORS * sizeof(double));
-    memcpy(mode + HEAD + MC_N_ANCHORS, m->law, N_LAW * sizeof(double));
-    mode[HEAD + MC_N_ANCHORS + N_LAW] = 0.0;
-    memcpy(mode + HEAD + MC_N_ANCHORS + N_LAW + 1, m->view.packed + HEAD, (MC_PACKED - HEAD) * sizeof(double));
+    memcpy(mode + law, u->law, (size_t)u->n_law * sizeof(double));
+    mode[hold] = u->hold ? 1.0 : 0.0;
+    memcpy(mode + hold + 1, m->view.packed + HEAD, (MC_PACKED - HEAD) * sizeof(double));
+    return MC_OK;
 }
 
 static int view_at(MR_Mechanics *m, const double *q) {
@@ -97,48 +101,117 @@ static void log_event(MR_Mechanics *m, int kind, double t) {
     if (kind == MR_EVENT_IMPACT) m->last_impact_time = t;
 }
 
-int mr_simulate(MR_Mechanics *m, double *q, double *qd, double t, double duration, double dt) {
+static int find(const MR_Mechanics *m, int id) {
+    int i;
+    for (i = 0; i < m->n_active; i++)
+        if (m->active[i] == id) return i;
+    return -1;
+}
+
+static int has(const MR_Mechanics *m, int id) { return find(m, id) >= 0; }
+
+static int foot_on_floor(const MR_Mechanics *m, int side) {
+    return has(m, side == 1 ? MC_HEEL_1 : MC_HEEL_2) || has(m, side == 1 ? MC_TOE_1 : MC_TOE_2);
+}
+
+/* the landing rule (RealisticWalker's before_contact): the leg's heel or toe among the new
+ * contacts, its knee latched, its ankle ahead of the other leg's */
+static int landing(const MR_Mechanics *m, const MR_Until *u, const double *q, const int *new_, int n_new) {
+    int side = u->landing, i, touches = 0, upper = side == 1 ? 3 : 6, lower = upper + 1;
+    int other_upper = side == 1 ? 6 : 3, other_lower = other_upper + 1;
+    double ahead, other;
+    for (i = 0; i < n_new; i++)
+        touches |= new_[i] == (side == 1 ? MC_HEEL_1 : MC_HEEL_2) || new_[i] == (side == 1 ? MC_TOE_1 : MC_TOE_2);
+    if (!touches || !has(m, side == 1 ? MC_KNEE_LATCH_1 : MC_KNEE_LATCH_2)) return 0;
+    ahead = u->upper_leg_length * sin(q[upper]) + u->lower_leg_length * sin(q[lower]);
+    other = u->upper_leg_length * sin(q[other_upper]) + u->lower_leg_length * sin(q[other_lower]);
+    return ahead > other;
+}
+
+static MR_Event *add_event(MR_Until *u, int kind, double t, double loss) {
+    MR_Event *e;
+    if (u->events == NULL) return NULL;
+    if (u->n_events == u->max_events) return NULL;
+    e = &u->events[u->n_events++];
+    e->time = t;
+    e->loss = loss;
+    e->kind = kind;
+    e->n_names = 0;
+    return e;
+}
+
+/* the end of a run: the state it returns, how and when it ended */
+static int finish(MR_Until *u, double *q, double *qd, const double *q_end, const double *qd_end, int outcome,
+                  double t) {
+    memmove(q, q_end, MC_N * sizeof(double));
+    memmove(qd, qd_end, MC_N * sizeof(double));
+    u->outcome = outcome;
+    u->time = t;
+    return MC_OK;
+}
+
+#define FAIL(rc_) return (m->failure_time = t, (rc_))
+#define EVENT(e_, kind_, t_, loss_)                                              \
+    do {                                                                         \
+        if (u->events && !((e_) = add_event(u, (kind_), (t_), (loss_)))) FAIL(MC_TOO_MANY_EVENTS); \
+    } while (0)
+#define NAME(e_, id_)                                      \
+    do {                                                   \
+        if (e_) (e_)->names[(e_)->n_names++] = (id_);      \
+    } while (0)
+
+/* SevenLinkMechanics.simulate_until's compiled branch (consistent start, no record): from
+ * (q, qd) at time t to the end time, the witness, the stop rule after an event or the landing
+ * rule before a contact; q and qd are overwritten with the run's end state */
+int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double duration, MR_Until *u) {
     double now[MR_MAX_END], clock[1], settings[6], end_time = t + duration;
     int skip = 0, rc, code, i;
-    if ((rc = view_at(m, q))) return m->failure_time = t, rc;
-    fill_mode(m);
-    if ((rc = fresh(m, q, qd, t, now))) return m->failure_time = t, rc;
+    MR_Event *e = NULL;
+    u->n_events = 0;
+    if (m->n_end > MR_MAX_END) FAIL(MC_ERROR);
+    if ((rc = view_at(m, q)) || (rc = fill_mode(m, u)) || (rc = fresh(m, q, qd, t, now))) FAIL(rc);
     settings[0] = end_time;
-    settings[1] = dt;
+    settings[1] = u->dt;
     settings[2] = m->event_tolerance;
     settings[3] = MC_RELEASE_TOLERANCE;
     settings[5] = (double)m->n_end;
     for (;;) {
         clock[0] = t;
         settings[4] = skip ? 1.0 : 0.0;
-        code = seven_link_run(now, m->mode, clock, settings, NULL);
+        code = seven_link_run(now, m->mode, clock, settings, u->witness);
         t = clock[0];
-        if (code == RUN_DIVERGED) return m->failure_time = t, MC_DIVERGED;
-        if (code > RUN_DIVERGED) return m->failure_time = t, MC_ERROR;
+        if (code == RUN_DIVERGED) FAIL(MC_DIVERGED);
+        if (code > RUN_DIVERGED) FAIL(MC_ERROR);
         skip = 0;
-        if (code == RUN_END) {
-            memcpy(q, now + MC_END_Q, MC_N * sizeof(double));
-            memcpy(qd, now + MC_END_QD, MC_N * sizeof(double));
-            return MC_OK;
+        if (code == RUN_END) return finish(u, q, qd, now + MC_END_Q, now + MC_END_QD, MR_END, t);
+        if (code == RUN_WITNESS) {
+            EVENT(e, MR_EVENT_WITNESS, t, 0.0);
+            return finish(u, q, qd, now + MC_END_Q, now + MC_END_QD, MR_WITNESS, t);
         }
         if (code == RUN_RELEASE) {
-            int kept[MC_N_CONSTRAINTS], n_kept;
-            if ((rc = mc_release_at(now, m->active, m->n_active, m->anchors, &m->view, kept, &n_kept)))
-                return m->failure_time = t, rc;
+            int kept[MC_N_CONSTRAINTS], n_kept, j;
+            if ((rc = mc_release_at(now, m->active, m->n_active, m->anchors, &m->view, kept, &n_kept))) FAIL(rc);
             if (n_kept == m->n_active) { /* the quick test is stricter here: test again next step */
                 skip = 1;
                 continue;
             }
             log_event(m, MR_EVENT_RELEASE, t);
+            EVENT(e, MR_EVENT_RELEASE, t, 0.0);
+            for (i = 0; i < m->n_active; i++) {
+                int kept_it = 0;
+                for (j = 0; j < n_kept; j++) kept_it |= kept[j] == m->active[i];
+                if (!kept_it) NAME(e, m->active[i]);
+            }
             memcpy(m->active, kept, (size_t)n_kept * sizeof(int));
             m->n_active = n_kept;
-            if ((rc = view_at(m, now + MC_END_Q))) return m->failure_time = t, rc;
-            fill_mode(m);
+            if ((rc = view_at(m, now + MC_END_Q)) || (rc = fill_mode(m, u))) FAIL(rc);
+            if (u->stop_off_floor && !foot_on_floor(m, u->stop_off_floor))
+                return finish(u, q, qd, now + MC_END_Q, now + MC_END_QD, MR_STOPPED, t);
             {
                 double q1[MC_N], qd1[MC_N];
                 memcpy(q1, now + MC_END_Q, sizeof q1);
                 memcpy(qd1, now + MC_END_QD, sizeof qd1);
-                if ((rc = fresh(m, q1, qd1, t, now))) return m->failure_time = t, rc;
+                if ((rc = fresh(m, q1, qd1, t, now))) FAIL(rc);
             }
             continue;
         }
@@ -160,7 +233,7 @@ int mr_simulate(MR_Mechanics *m, double *q, double *qd, double t, double duratio
                 if (k >= 0) {
                     if (!rolled_done) {
                         static const double zero_u[3] = {0};
-                        if ((rc = mc_terms(q1, qd1, zero_u, m->anchors, &rolled))) return m->failure_time = t, rc;
+                        if ((rc = mc_terms(q1, qd1, zero_u, m->anchors, &rolled))) FAIL(rc);
                         rolled_done = 1;
                     }
                     new_[i] = c;
@@ -171,29 +244,41 @@ int mr_simulate(MR_Mechanics *m, double *q, double *qd, double t, double duratio
                     new_[i] = c;
                 }
             }
+            if (u->landing && landing(m, u, q1, new_, n_hits)) {
+                EVENT(e, MR_EVENT_PENDING, t, 0.0);
+                for (i = 0; i < n_hits; i++) NAME(e, new_[i]);
+                return finish(u, q, qd, q1, qd1, MR_PENDING, t);
+            }
             rc = mc_make_contacts(q1, qd1, m->active, m->n_active, new_, n_hits, m->anchors, &result, &impacted, &loss);
-            if (rc) return m->failure_time = t, rc;
+            if (rc) FAIL(rc);
             log_event(m, impacted ? MR_EVENT_IMPACT : MR_EVENT_CONTACT, t);
             m->dissipated += loss;
+            EVENT(e, impacted ? MR_EVENT_IMPACT : MR_EVENT_CONTACT, t, loss);
+            for (i = 0; i < n_hits; i++) NAME(e, new_[i]);
+            for (i = 0; i < result.n_released; i++) NAME(e, -1 - result.released[i]);
             memcpy(m->active, result.active, (size_t)result.n_active * sizeof(int));
             m->n_active = result.n_active;
             memcpy(qd1, result.qd, sizeof qd1);
-            if ((rc = view_at(m, q1))) return m->failure_time = t, rc;
-            fill_mode(m);
+            if ((rc = view_at(m, q1)) || (rc = fill_mode(m, u))) FAIL(rc);
             /* the start of zero length projects onto the new contacts */
-            if ((rc = fresh(m, q1, qd1, t, now))) return m->failure_time = t, rc;
+            if ((rc = fresh(m, q1, qd1, t, now))) FAIL(rc);
+            if (u->stop_off_floor && !foot_on_floor(m, u->stop_off_floor))
+                return finish(u, q, qd, now + MC_END_Q, now + MC_END_QD, MR_STOPPED, t);
         }
     }
 }
 
-/* ------------------------------------------------------------------ co_simulate's part */
-
-static int find(const MR_Mechanics *m, int id) {
-    int i;
-    for (i = 0; i < m->n_active; i++)
-        if (m->active[i] == id) return i;
-    return -1;
+/* co_simulate's call: Meta's coupling law (m->law), torques evaluated at every stage */
+int mr_simulate(MR_Mechanics *m, double *q, double *qd, double t, double duration, double dt) {
+    MR_Until u;
+    memset(&u, 0, sizeof u);
+    u.law = m->law;
+    u.n_law = N_LAW;
+    u.dt = dt;
+    return mr_simulate_until(m, q, qd, t, duration, &u);
 }
+
+/* ------------------------------------------------------------------ co_simulate's part */
 
 int mr_heel(const MR_Mechanics *m, int side) { return find(m, side == 1 ? MC_HEEL_1 : MC_HEEL_2) >= 0; }
 int mr_latched(const MR_Mechanics *m, int side) { return find(m, side == 1 ? MC_KNEE_LATCH_1 : MC_KNEE_LATCH_2) >= 0; }

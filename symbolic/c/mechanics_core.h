@@ -43,7 +43,8 @@ enum {
 };
 
 /* return codes: failures are typed, never a NaN state */
-enum { MC_OK = 0, MC_ERROR = 1, MC_SINGULAR = 2, MC_TOO_MANY = 3, MC_NO_ADMISSIBLE_SET = 4, MC_DIVERGED = 5 };
+enum { MC_OK = 0, MC_ERROR = 1, MC_SINGULAR = 2, MC_TOO_MANY = 3, MC_NO_ADMISSIBLE_SET = 4, MC_DIVERGED = 5,
+       MC_TOO_MANY_EVENTS = 6 };
 
 typedef struct {
     double M[MC_N * MC_N];
@@ -70,6 +71,7 @@ typedef struct {
     int n_released;
 } MC_Impact;
 
+void mc_use_numpy_lapack(void *gemm, void *gemv, void *gesv, void *syevd);
 int mc_unilateral(int id);
 int mc_normal_row(int id);
 int mc_terms(const double *q, const double *qd, const double *u, const double *anchors, MC_Terms *out);
