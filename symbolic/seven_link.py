@@ -509,9 +509,23 @@ def _lapack_missing() -> bool:
     return contacts._lapack is None
 
 
-def _event_of(e: _CEvent) -> tuple:
-    names = tuple(C_CONSTRAINTS[i].name if i >= 0 else f"-{C_CONSTRAINTS[-1 - i].name}" for i in e.names[: e.n_names])
-    return (e.time, _C_EVENTS[e.kind], names, e.loss)
+#: a constraint id in an event of the C run: its name, an impact's released one as ``-name``
+_C_NAMES = {
+    **{i: c.name for i, c in enumerate(C_CONSTRAINTS)},
+    **{-1 - i: f"-{c.name}" for i, c in enumerate(C_CONSTRAINTS)},
+}
+#: ``_CEvent`` as numpy reads it, for an event list read in one piece (ctypes reads fields one by one)
+_EVENT_DTYPE = np.dtype(
+    [("time", "f8"), ("loss", "f8"), ("kind", "i4"), ("n_names", "i4"), ("names", "i4", (2 * len(C_CONSTRAINTS),))]
+)
+
+
+def _events_of(buffer, n: int) -> list:
+    """The first ``n`` events of a C run's event list, as simulate_until lists them."""
+    return [
+        (time, _C_EVENTS[kind], tuple(_C_NAMES[i] for i in names[:count]), loss)
+        for time, loss, kind, count, names in np.frombuffer(buffer, _EVENT_DTYPE, count=n).tolist()
+    ]
 
 
 @dataclass(frozen=True)
@@ -1068,7 +1082,7 @@ class SevenLinkMechanics:
         code = self._until(ctypes.addressof(m), q.ctypes.data, qd.ctypes.data, t, duration, ctypes.addressof(u))
         if code:
             raise SimulationFailure(C_FAILURES.get(code, f"the compiled run failed (code {code})"), m.failure_time)
-        events = [_event_of(e) for e in state.events[: u.n_events]]
+        events = _events_of(state.events, u.n_events)
         active = [C_CONSTRAINTS[i] for i in m.active[: m.n_active]]
         return q, qd, active, np.array(m.anchors[:]), events, u.time
 

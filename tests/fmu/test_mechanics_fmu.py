@@ -1,4 +1,4 @@
-"""The seven-link mechanics in C (fmu/mechanics_fmu.py, fmu/c/mechanics_*.c) against its
+"""The seven-link mechanics in C (fmu/mechanics_fmu.py, symbolic/c/mechanics_*.c) against its
 Python twins, on the calls a real co-simulation makes."""
 
 import json
@@ -90,9 +90,13 @@ def recorded(walker, drives_fmu, mech):
     cache emptied first, so that every set's view is computed in the run)."""
     mech._mask_cache.clear()
     trace = []
-    calls, result = _record(
-        mech, lambda: co_simulate(drives_fmu, walker, fixed_point(walker).state, steps=3, trace=trace)
-    )
+    sl.PYTHON_EVENTS = True  # the events in Python, where they can be recorded (not in mechanics_run.c)
+    try:
+        calls, result = _record(
+            mech, lambda: co_simulate(drives_fmu, walker, fixed_point(walker).state, steps=3, trace=trace)
+        )
+    finally:
+        sl.PYTHON_EVENTS = False
     assert result.fall is None
     calls["trace"], calls["result"] = trace, result
     return calls

@@ -1,4 +1,5 @@
-"""The compiled time-stepping loop (symbolic/c/step_loop.c) against the Python loop it replaces.
+"""The compiled time-stepping loop (symbolic/c/step_loop.c) and the compiled events around it
+(symbolic/c/mechanics_run.c) against the Python loop they replace.
 
 The stored values were computed with the Python loop before the compiled one existed (the
 designed walker at its default retraction speed and time step), so that both loops are
@@ -85,7 +86,49 @@ def _perturbed(key):
 
 def test_the_mechanics_runs_the_compiled_loop(walker):
     # without it every comparison below would compare the Python loop with itself
-    assert walker.mechanics._run is not None
+    assert walker.mechanics._run is not None and walker.mechanics._until is not None
+
+
+def _walk(walker, python_events, v, floor_height=0.0):
+    seven_link.PYTHON_EVENTS = python_events
+    try:
+        return walker.walk_step(*walker.section_state(v), floor_height=floor_height)
+    finally:
+        seven_link.PYTHON_EVENTS = False
+
+
+@pytest.mark.parametrize("key", list(STORED) + [(2, 1.0), (4, -1.0)], ids=str)
+def test_events_in_c_are_the_python_events_bit_for_bit(walker, key):
+    """Each phase in one C call (mechanics_run.c: releases, contacts, impacts on numpy's own
+    BLAS and LAPACK, the stop and landing rules) against the same compiled time steps with
+    every event handled in Python: the same events at the same times, the same state."""
+    if seven_link._numpy_lapack() is None:
+        pytest.skip("numpy is not built on scipy-openblas: the compiled impacts agree to rounding only")
+    in_c, in_python = (_walk(walker, flag, *_perturbed(key)) for flag in (False, True))
+    assert len(in_c.events) >= 15 and in_c.events == in_python.events
+    assert np.array_equal(in_c.q, in_python.q) and np.array_equal(in_c.qd, in_python.qd)
+    assert in_c.step_time == in_python.step_time and in_c.active == in_python.active
+
+
+def test_the_c_event_list_is_read_as_it_is_laid_out():
+    import ctypes
+
+    assert ctypes.sizeof(seven_link._CEvent) == seven_link._EVENT_DTYPE.itemsize
+    events = (seven_link._CEvent * 2)()
+    events[0].kind = 4  # a witness, naming nothing
+    events[1].time, events[1].loss, events[1].kind, events[1].n_names = 0.25, 0.5, 2, 2
+    events[1].names[0], events[1].names[1] = 7, -1 - 6  # heel_2 made, toe_1 released
+    assert seven_link._events_of(events, 2) == [(0.0, "witness", (), 0.0), (0.25, "impact", ("heel_2", "-toe_1"), 0.5)]
+
+
+def test_a_c_run_with_more_events_than_its_list_holds_is_a_typed_failure(walker, monkeypatch):
+    m = walker.mechanics
+    q, qd, active, anchors, pending = walker.section_state(np.array(NOMINAL))
+    qd, active, _ = m.make_contacts(q, qd, active, list(pending), anchors)
+    monkeypatch.setattr(m, "_c_state", __import__("threading").local())
+    monkeypatch.setattr(seven_link, "MAX_RUN_EVENTS", 3)
+    with pytest.raises(seven_link.SimulationFailure, match="more contact events"):
+        m.simulate_until(q, qd, active, anchors, 0.1, dt=4e-3, hold=False, event_tolerance=1e-12)
 
 
 @pytest.mark.parametrize("python_loop", [False, True], ids=["compiled", "python"])
