@@ -6,6 +6,7 @@ import pytest
 from linsys.floquet import floquet_analysis
 from linsys.gait_sensitivity import gait_sensitivity_norm, gsn_by_sum
 from linsys.step_to_step import step_to_step_system
+from symbolic import seven_link
 from symbolic.fixed_point import fixed_point
 from symbolic.realistic_walker import (
     GaitTarget,
@@ -258,6 +259,9 @@ def test_a_numerical_failure_is_its_own_outcome_at_the_time_it_happens(designed,
         return real_impact(q, qd, active, new, anchors)
 
     monkeypatch.setattr(mechanics, "impact", no_admissible_knee_impact)
+    # the events in Python, whose impact is patched here (the C run meets a real one in
+    # tests/symbolic/test_step_loop.py)
+    monkeypatch.setattr(seven_link, "PYTHON_EVENTS", True)
     failed = designed.walk_step(*start)
     assert isinstance(failed, Fall) and failed.kind is FallKind.NUMERICAL
     assert "no admissible set" in failed.reason
