@@ -482,10 +482,9 @@ class RealisticWalker(Walker):
         events, loss = [], 0.0
         if pending:
             try:
-                qd, active, event = m.make_contacts(q, qd, active, list(pending), anchors)
+                q, qd, active, event = m.strike(q, qd, active, list(pending), anchors)
             except (RuntimeError, np.linalg.LinAlgError) as exc:  # the heel strike has no admissible contact set
                 return failure(exc, 0.0)
-            q, qd = m.project(q, qd, active, anchors)
             events.append(event)
             loss = event[3]
         ankle_end = q[8] - q[7] - c.push_off_range

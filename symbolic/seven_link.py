@@ -473,6 +473,7 @@ class _CUntil(ctypes.Structure):
         ("upper_leg_length", ctypes.c_double),
         ("lower_leg_length", ctypes.c_double),
         ("dt", ctypes.c_double),
+        ("project", ctypes.c_int),
         ("events", ctypes.POINTER(_CEvent)),
         ("max_events", ctypes.c_int),
         ("n_events", ctypes.c_int),
@@ -483,10 +484,11 @@ class _CUntil(ctypes.Structure):
 
 @functools.lru_cache(maxsize=1)
 def _numpy_lapack():
-    """The addresses of cblas dgemm and dgemv and LAPACK dgesv and dsyevd in the BLAS numpy
-    itself calls (its bundled scipy-openblas), or None when numpy is built otherwise: with
-    them the compiled impacts use numpy's arithmetic, and give :func:`~symbolic.contacts.impact`'s
-    numbers bit for bit."""
+    """The addresses of cblas dgemm, dgemv and ddot and LAPACK dgesv, dsyevd and dgelsd in the
+    BLAS numpy itself calls (its bundled scipy-openblas), or None when numpy is built
+    otherwise: with them the compiled impacts and projections use numpy's arithmetic, and give
+    :func:`~symbolic.contacts.impact`'s and :meth:`SevenLinkMechanics.project`'s numbers bit
+    for bit."""
     try:
         blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]["name"]
     except (KeyError, TypeError):
@@ -496,7 +498,14 @@ def _numpy_lapack():
     if blas != "scipy-openblas" or len(found) != 1 or _lapack_missing():
         return None
     lib = ctypes.CDLL(str(found[0]))  # numpy's _umath_linalg has it loaded: the same copy
-    names = ("scipy_cblas_dgemm64_", "scipy_cblas_dgemv64_", "scipy_dgesv_64_", "scipy_dsyevd_64_")
+    names = (
+        "scipy_cblas_dgemm64_",
+        "scipy_cblas_dgemv64_",
+        "scipy_dgesv_64_",
+        "scipy_dsyevd_64_",
+        "scipy_cblas_ddot64_",
+        "scipy_dgelsd_64_",
+    )
     try:
         return tuple(ctypes.cast(getattr(lib, n), ctypes.c_void_p).value for n in names)
     except AttributeError:
@@ -630,6 +639,7 @@ class SevenLinkMechanics:
         self._step, self._start = compiled[step.name()], compiled[begin.name()]
         self._terms = compiled[terms.name()]
         self._run = self._until = None  # the compiled loop and run, when there is a compiler
+        self._c_project = False  # whether the C core projects with numpy's arithmetic
         lib = self._step.library
         if lib is not None:
             self._run = lib.seven_link_run
@@ -637,8 +647,12 @@ class SevenLinkMechanics:
             self._run.argtypes = [ctypes.c_void_p] * 5
             numpy_lapack = _numpy_lapack()
             if numpy_lapack is not None:
-                lib.mc_use_numpy_lapack.argtypes = [ctypes.c_void_p] * 4
+                lib.mc_use_numpy_lapack.argtypes = [ctypes.c_void_p] * 6
                 lib.mc_use_numpy_lapack(*numpy_lapack)
+            self._c_project = bool(lib.mc_has_numpy_lapack())
+            self._strike = lib.mr_strike
+            self._strike.restype = ctypes.c_int
+            self._strike.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p]
             self._until = lib.mr_simulate_until
             self._until.restype = ctypes.c_int
             self._until.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_double] * 2 + [ctypes.c_void_p]
@@ -933,15 +947,30 @@ class SevenLinkMechanics:
             raise ValueError(f"law_parameters must have {self.n_law_parameters} entries, got shape {p.shape}")
         hold_flag = 1.0 if hold else 0.0
         q, qd = np.asarray(q, float), np.asarray(qd, float)
-        if not consistent:
-            q, qd = self.project(q, qd, active, anchors)
         t, events = float(start_time), []
-        whole = self._until is not None and record is None and not (PYTHON_LOOP or PYTHON_EVENTS)
+        whole = self._in_c and record is None
         if whole and isinstance(witness, (Witness, type(None))) and isinstance(stop, (FootOffFloor, type(None))):
             if isinstance(before_contact, (Landing, type(None))):
+                if not (consistent or self._c_project):
+                    q, qd = self.project(q, qd, active, anchors)
                 return self._simulate_in_c(
-                    q, qd, active, anchors, t, duration, dt, p, hold, event_tolerance, witness, stop, before_contact
+                    q,
+                    qd,
+                    active,
+                    anchors,
+                    t,
+                    duration,
+                    dt,
+                    p,
+                    hold,
+                    event_tolerance,
+                    witness,
+                    stop,
+                    before_contact,
+                    project=not consistent,
                 )
+        if not consistent:
+            q, qd = self.project(q, qd, active, anchors)
         end_time = t + duration
         masks = self.masks(q, active, anchors)
 
@@ -1056,20 +1085,60 @@ class SevenLinkMechanics:
         except (RuntimeError, np.linalg.LinAlgError) as exc:  # an impact with no admissible set, a singular one
             raise SimulationFailure(str(exc), t) from exc
 
-    def _simulate_in_c(self, q, qd, active, anchors, t, duration, dt, law, hold, tolerance, witness, stop, before):
-        """:meth:`simulate_until` as one call of ``mechanics_run.c``: the time steps, every event
-        and the rules given as data, with the C core's decisions (the same as Python's; its
-        numbers agree to rounding)."""
+    @property
+    def _in_c(self) -> bool:
+        """Whether runs and heel strikes go to ``mechanics_run.c`` (a compiler, and neither
+        :data:`PYTHON_LOOP` nor :data:`PYTHON_EVENTS`)."""
+        return self._until is not None and not (PYTHON_LOOP or PYTHON_EVENTS)
+
+    def _c_run(self, active, anchors):
+        """This thread's structures of a C run, holding ``active`` and ``anchors``."""
         state = self._c_state
         if not hasattr(state, "mechanics"):
             state.mechanics, state.until = CMechanics(), _CUntil()
             state.events = (_CEvent * MAX_RUN_EVENTS)()
             state.until.events = ctypes.cast(state.events, ctypes.POINTER(_CEvent))
             state.until.max_events = MAX_RUN_EVENTS
-        m, u = state.mechanics, state.until
+        m = state.mechanics
         m.active[: len(active)] = [_C_ID[c] for c in active]
         m.n_active = len(active)
-        m.anchors[:] = anchors.tolist()
+        m.anchors[:] = np.asarray(anchors, dtype=float).tolist()
+        return state
+
+    def strike(self, q, qd, active, new, anchors):
+        """:meth:`make_contacts` of ``new`` at ``(q, qd)`` (at time 0), then :meth:`project` onto
+        the contacts it leaves: ``(q, qd, active, event)``, in one C call where the C core has
+        numpy's arithmetic (the same numbers bit for bit), else in Python."""
+        if not (self._in_c and self._c_project):
+            qd, active, event = self.make_contacts(q, qd, active, new, anchors)
+            q, qd = self.project(q, qd, active, anchors)
+            return q, qd, active, event
+        state = self._c_run(active, anchors)
+        m = state.mechanics
+        q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)
+        numbers = (ctypes.c_int * len(new))(*[_C_ID[c] for c in new])
+        code = self._strike(
+            ctypes.addressof(m),
+            q.ctypes.data,
+            qd.ctypes.data,
+            ctypes.addressof(numbers),
+            len(new),
+            ctypes.addressof(state.events),
+        )
+        if code:
+            raise SimulationFailure(C_FAILURES.get(code, f"the compiled heel strike failed (code {code})"), 0.0)
+        return q, qd, [C_CONSTRAINTS[i] for i in m.active[: m.n_active]], _events_of(state.events, 1)[0]
+
+    def _simulate_in_c(
+        self, q, qd, active, anchors, t, duration, dt, law, hold, tolerance, witness, stop, before, project=False
+    ):
+        """:meth:`simulate_until` as one call of ``mechanics_run.c``: the start's projection
+        (``project``), the time steps, every event and the rules given as data, with the C
+        core's decisions, which are Python's (and its numbers too where it has numpy's
+        arithmetic)."""
+        state = self._c_run(active, anchors)
+        m, u = state.mechanics, state.until
+        u.project = int(bool(project) and self._c_project)
         m.n_end, m.event_tolerance = self._n_end, tolerance
         law = np.ascontiguousarray(law, dtype=float)
         u.law, u.n_law, u.hold, u.dt = law.ctypes.data, len(law), int(bool(hold)), dt

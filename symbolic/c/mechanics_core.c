@@ -575,18 +575,27 @@ typedef void (*Gemv)(int, int, lp_int, lp_int, double, const double *, lp_int, c
 typedef void (*Gesv)(lp_int *, lp_int *, double *, lp_int *, lp_int *, double *, lp_int *, lp_int *);
 typedef void (*Syevd)(char *, char *, lp_int *, double *, lp_int *, double *, double *, lp_int *, lp_int *, lp_int *,
                       lp_int *, size_t, size_t);
+typedef double (*Dot)(lp_int, const double *, lp_int, const double *, lp_int);
+typedef void (*Gelsd)(lp_int *, lp_int *, lp_int *, double *, lp_int *, double *, lp_int *, double *, double *,
+                      lp_int *, double *, lp_int *, lp_int *, lp_int *);
 static Gemm np_gemm;
 static Gemv np_gemv;
 static Gesv np_gesv;
 static Syevd np_syevd;
+static Dot np_dot;
+static Gelsd np_gelsd;
 enum { ROW_MAJOR = 101, COL_MAJOR = 102, NO_TRANS = 111, TRANS = 112 };
 
-void mc_use_numpy_lapack(void *gemm, void *gemv, void *gesv, void *syevd) {
+void mc_use_numpy_lapack(void *gemm, void *gemv, void *gesv, void *syevd, void *dot, void *gelsd) {
     np_gemm = (Gemm)gemm;
     np_gemv = (Gemv)gemv;
     np_gesv = (Gesv)gesv;
     np_syevd = (Syevd)syevd;
+    np_dot = (Dot)dot;
+    np_gelsd = (Gelsd)gelsd;
 }
+
+int mc_has_numpy_lapack(void) { return np_gemm && np_gemv && np_gesv && np_syevd && np_dot && np_gelsd; }
 
 /* numpy's matmul of a C-ordered rows x cols matrix and a vector: cblas gemv, column-major, transposed */
 static void np_matvec(const double *a, int rows, int cols, const double *x, double *y) {
@@ -652,6 +661,67 @@ static int np_pinv(int m, const double *a, double rcond, double *out) {
         }
     }
     np_gemm(ROW_MAJOR, TRANS, NO_TRANS, m, m, m, 1.0, left, m, right, m, 0.0, out, m);
+    return MC_OK;
+}
+
+/* numpy's matmul of C-ordered rows x 9 rows and a vector (a single row: numpy's dot) */
+static void np_rows_times(const double *a, int rows, const double *x, double *y) {
+    if (rows == 1)
+        y[0] = np_dot(MC_N, a, 1, x, 1);
+    else
+        np_matvec(a, rows, MC_N, x, y);
+}
+
+/* np.linalg.lstsq(a, b, rcond=None)[0] for the C-ordered m x 9 a and a vector b: gelsd on the
+ * column-major copies, rcond eps max(m, 9) */
+static int np_lstsq(const double *a, int m, const double *b, double *x) {
+    double fa[MC_ROWS * MC_N], fb[MC_ROWS], sv[MC_N], query, work[4096], rcond;
+    lp_int rows = m, cols = MC_N, nrhs = 1, lda = m, ldb = m > MC_N ? m : MC_N, rank, lwork = -1, iquery;
+    lp_int iwork[1024], info = 0;
+    int i, j;
+    rcond = 2.220446049250313e-16 * (double)(m > MC_N ? m : MC_N);
+    for (j = 0; j < MC_N; j++)
+        for (i = 0; i < m; i++) fa[j * m + i] = a[i * MC_N + j];
+    for (i = 0; i < (int)ldb; i++) fb[i] = i < m ? b[i] : 0.0;
+    np_gelsd(&rows, &cols, &nrhs, fa, &lda, fb, &ldb, sv, &rcond, &rank, &query, &lwork, &iquery, &info);
+    if (info != 0) return MC_SINGULAR;
+    lwork = (lp_int)query;
+    if (lwork > 4096 || iquery > 1024) return MC_ERROR;
+    np_gelsd(&rows, &cols, &nrhs, fa, &lda, fb, &ldb, sv, &rcond, &rank, work, &lwork, iwork, &info);
+    if (info != 0) return MC_SINGULAR;
+    for (i = 0; i < MC_N; i++) x[i] = fb[i];
+    return MC_OK;
+}
+
+/* SevenLinkMechanics.project with numpy's arithmetic: Gauss-Newton steps onto the active
+ * constraints until every gap is below 1e-12, then the velocity's projection on their null
+ * space; q and qd are overwritten */
+int mc_project(const double *anchors, const int *active, int n, double *q, double *qd, int iterations) {
+    static const double zero_u[3] = {0.0, 0.0, 0.0};
+    int rows[MC_ROWS], m = rows_of(active, n, rows), i, k, it, rc;
+    double Ja[MC_ROWS * MC_N], b[MC_ROWS], x[MC_N];
+    MC_Terms t;
+    if (!mc_has_numpy_lapack()) return MC_ERROR;
+    if (m == 0) return MC_OK;
+    for (it = 0; it < iterations; it++) {
+        double largest = 0.0;
+        if ((rc = mc_terms(q, qd, zero_u, anchors, &t))) return rc;
+        for (i = 0; i < m; i++)
+            if (fabs(t.phi[rows[i]]) > largest || isnan(t.phi[rows[i]])) largest = fabs(t.phi[rows[i]]);
+        if (largest < 1e-12) break;
+        for (i = 0; i < m; i++) {
+            for (k = 0; k < MC_N; k++) Ja[i * MC_N + k] = J_AT(&t, rows[i], k);
+            b[i] = t.phi[rows[i]];
+        }
+        if ((rc = np_lstsq(Ja, m, b, x))) return rc;
+        for (k = 0; k < MC_N; k++) q[k] = q[k] - x[k];
+    }
+    if ((rc = mc_terms(q, qd, zero_u, anchors, &t))) return rc;
+    for (i = 0; i < m; i++)
+        for (k = 0; k < MC_N; k++) Ja[i * MC_N + k] = J_AT(&t, rows[i], k);
+    np_rows_times(Ja, m, qd, b);
+    if ((rc = np_lstsq(Ja, m, b, x))) return rc;
+    for (k = 0; k < MC_N; k++) qd[k] = qd[k] - x[k];
     return MC_OK;
 }
 

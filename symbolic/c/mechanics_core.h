@@ -71,7 +71,9 @@ typedef struct {
     int n_released;
 } MC_Impact;
 
-void mc_use_numpy_lapack(void *gemm, void *gemv, void *gesv, void *syevd);
+void mc_use_numpy_lapack(void *gemm, void *gemv, void *gesv, void *syevd, void *dot, void *gelsd);
+int mc_has_numpy_lapack(void);
+int mc_project(const double *anchors, const int *active, int n, double *q, double *qd, int iterations);
 int mc_unilateral(int id);
 int mc_normal_row(int id);
 int mc_terms(const double *q, const double *qd, const double *u, const double *anchors, MC_Terms *out);

@@ -169,6 +169,7 @@ int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double d
     MR_Event *e = NULL;
     u->n_events = 0;
     if (m->n_end > MR_MAX_END) FAIL(MC_ERROR);
+    if (u->project && (rc = mc_project(m->anchors, m->active, m->n_active, q, qd, 5))) FAIL(rc);
     if ((rc = view_at(m, q)) || (rc = fill_mode(m, u)) || (rc = fresh(m, q, qd, t, now))) FAIL(rc);
     settings[0] = end_time;
     settings[1] = u->dt;
@@ -266,6 +267,35 @@ int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double d
                 return finish(u, q, qd, now + MC_END_Q, now + MC_END_QD, MR_STOPPED, t);
         }
     }
+}
+
+/* a heel strike as RealisticWalker.walk_step makes it: SevenLinkMechanics.make_contacts of the
+ * constraints new_ at (q, qd), then the projection onto the contacts it leaves; q, qd, the
+ * active set and the event are overwritten */
+int mr_strike(MR_Mechanics *m, double *q, double *qd, const int *new_, int n_new, MR_Event *event) {
+    MC_Impact result;
+    int impacted, rc, i;
+    double loss;
+    rc = mc_make_contacts(q, qd, m->active, m->n_active, new_, n_new, m->anchors, &result, &impacted, &loss);
+    if (rc) return rc;
+    memcpy(m->active, result.active, (size_t)result.n_active * sizeof(int));
+    m->n_active = result.n_active;
+    memcpy(qd, result.qd, MC_N * sizeof(double));
+    event->time = 0.0;
+    event->loss = loss;
+    event->kind = impacted ? MR_EVENT_IMPACT : MR_EVENT_CONTACT;
+    event->n_names = 0;
+    for (i = 0; i < n_new; i++) event->names[event->n_names++] = new_[i];
+    for (i = 0; i < result.n_released; i++) event->names[event->n_names++] = -1 - result.released[i];
+    return mc_project(m->anchors, m->active, m->n_active, q, qd, 5);
+}
+
+/* the sizes of the structures a caller lays out again (symbolic.seven_link's ctypes mirrors) */
+void mr_sizes(long *out) {
+    out[0] = (long)sizeof(MR_Mechanics);
+    out[1] = (long)sizeof(MR_Until);
+    out[2] = (long)sizeof(MR_Event);
+    out[3] = (long)sizeof(MC_View);
 }
 
 /* co_simulate's call: Meta's coupling law (m->law), torques evaluated at every stage */

@@ -38,6 +38,7 @@ typedef struct {
                          * ankle ahead of the stance ankle, ends the run before the contact */
     double upper_leg_length, lower_leg_length;
     double dt;
+    int project; /* project the start onto the active constraints first (SevenLinkMechanics.project) */
     MR_Event *events;
     int max_events;
     int n_events;
@@ -75,6 +76,8 @@ int mr_same_name(int a, int b);
 int mr_set_active(MR_Mechanics *m, const int *active, int n, const double *q);
 int mr_simulate(MR_Mechanics *m, double *q, double *qd, double t, double duration, double dt);
 int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double duration, MR_Until *u);
+void mr_sizes(long *out);
+int mr_strike(MR_Mechanics *m, double *q, double *qd, const int *new_, int n_new, MR_Event *event);
 int mr_heel(const MR_Mechanics *m, int side);
 int mr_latched(const MR_Mechanics *m, int side);
 int mr_release_knee(MR_Mechanics *m, int side, const double *q);

@@ -141,6 +141,7 @@ def test_release_decisions_from_the_compiled_step_match_the_kkt_solves(setup, mo
         return kept
 
     monkeypatch.setattr(seven_link.SevenLinkMechanics, "_release_at", checked)
+    monkeypatch.setattr(seven_link, "PYTHON_EVENTS", True)  # the Python events, which call it
     co_simulate(path, walker, gait.state, steps=3)
     assert len(compared) > 50
     assert all(a == b for a, b in compared)

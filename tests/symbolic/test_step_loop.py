@@ -110,6 +110,15 @@ def test_events_in_c_are_the_python_events_bit_for_bit(walker, key):
     assert in_c.step_time == in_python.step_time and in_c.active == in_python.active
 
 
+def test_the_c_structures_are_laid_out_as_python_mirrors_them(walker):
+    import ctypes
+
+    sizes = (ctypes.c_long * 4)()
+    walker.mechanics._step.library.mr_sizes(sizes)
+    mirrors = (seven_link.CMechanics, seven_link._CUntil, seven_link._CEvent, seven_link.CView)
+    assert list(sizes) == [ctypes.sizeof(m) for m in mirrors]
+
+
 def test_the_c_event_list_is_read_as_it_is_laid_out():
     import ctypes
 
