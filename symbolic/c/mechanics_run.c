@@ -36,12 +36,39 @@ static int fill_mode(MR_Mechanics *m, const MR_Until *u) {
     return MC_OK;
 }
 
+/* the views of the active sets met so far, as SevenLinkMechanics.masks caches them: the rank
+ * pattern of a contact set does not change within it, so a set's view is computed at the
+ * first state it is met in (per thread, the oldest entry replaced when full) */
+#define VIEW_CACHE 32
+typedef struct {
+    int n_active;
+    int active[MC_N_CONSTRAINTS];
+    MC_View view;
+} CachedView;
+static __thread CachedView view_cache[VIEW_CACHE];
+static __thread int n_cached, next_slot;
+
 static int view_at(MR_Mechanics *m, const double *q) {
     static const double zero[MC_N] = {0}, zero_u[3] = {0};
     MC_Terms t;
-    int rc = mc_terms(q, zero, zero_u, m->anchors, &t);
-    if (rc) return rc;
-    return mc_masks(&t, m->active, m->n_active, &m->view);
+    CachedView *c;
+    int rc, i;
+    for (i = 0; i < n_cached; i++) {
+        c = &view_cache[i];
+        if (c->n_active == m->n_active && !memcmp(c->active, m->active, (size_t)m->n_active * sizeof(int))) {
+            m->view = c->view;
+            return MC_OK;
+        }
+    }
+    if ((rc = mc_terms(q, zero, zero_u, m->anchors, &t)) || (rc = mc_masks(&t, m->active, m->n_active, &m->view)))
+        return rc;
+    c = &view_cache[next_slot];
+    next_slot = (next_slot + 1) % VIEW_CACHE;
+    if (n_cached < VIEW_CACHE) n_cached++;
+    c->n_active = m->n_active;
+    memcpy(c->active, m->active, (size_t)m->n_active * sizeof(int));
+    c->view = m->view;
+    return MC_OK;
 }
 
 /* simulate_until's fresh(): the compiled start at (q, qd) at time t */
