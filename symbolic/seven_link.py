@@ -920,10 +920,13 @@ class SevenLinkMechanics:
         anchors)`` after every time step, for drawing.  ``consistent=True`` skips the
         projection of the start state onto the constraints (a state this method returned).
 
-        The time steps between the events run in the compiled loop of ``step_loop.c``
-        (:meth:`_run_python` is the same loop in Python, taken without a compiler, with
-        ``record``, with a callable witness, or with :data:`PYTHON_LOOP`; both give the
-        same numbers); each event's handling is Python's.
+        With a compiler the whole run is one C call (``mechanics_run.c``: the time steps of
+        ``step_loop.c`` and every event's handling) when ``witness`` is None or a
+        :class:`Witness`, ``stop`` None or a :class:`FootOffFloor` and ``before_contact``
+        None or a :class:`Landing`. With callables, with ``record`` or with
+        :data:`PYTHON_EVENTS` the events are Python's between calls of the compiled loop;
+        without a compiler, or with :data:`PYTHON_LOOP`, the loop is Python's too
+        (:meth:`_run_python`). All give the same numbers.
 
         Every event is located in time to ``event_tolerance``: a gap closing, the
         witness, and a floor contact that starts to pull or whose point would lift
