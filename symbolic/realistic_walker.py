@@ -622,6 +622,10 @@ class RealisticWalker(Walker):
         for both feet to reach their floors)."""
         theta, phi, thetadot, phidot, foot_rate, offset = v = self._checked_state(v)
         m = self.mechanics
+        active = [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["2"], TOE["2"]]
+        in_c = m.section_state_in_c(v, self.parameters.leg_length)
+        if in_c is not None:  # the same iteration in C, bit for bit
+            return in_c[0], in_c[1], active, in_c[2], (HEEL["1"],)
         q = np.zeros(9)
         q[3] = q[4] = theta
         q[6] = q[7] = theta + phi
@@ -639,7 +643,6 @@ class RealisticWalker(Walker):
         else:
             raise ValueError(f"no configuration on the section for v = {v.tolist()}")
         anchors[:4] = m.terms(q, np.zeros(9), np.zeros(3), anchors)[6]
-        active = [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["2"], TOE["2"]]
         J = m.terms(q, np.zeros(9), np.zeros(3), anchors)[2][[0, 1, 2, 7, 8, 10]]  # toe's x row is redundant
         known, unknown = [3, 5, 6], [0, 1, 2, 4, 7, 8]
         qd = np.zeros(9)

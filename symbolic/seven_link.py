@@ -407,6 +407,7 @@ C_FAILURES = {
     4: "no admissible set of contacts for this impact",
     5: "the integration diverged (a non-finite state)",
     6: "more contact events in one run than its event list holds",
+    7: "no configuration on the section",
 }
 #: the C run's event kinds (``MR_EVENT_*``), as simulate_until names them
 _C_EVENTS = {1: "release", 2: "impact", 3: "contact", 4: "witness", 5: "pending"}
@@ -651,6 +652,9 @@ class SevenLinkMechanics:
                 lib.mc_use_numpy_lapack(*numpy_lapack)
             self._c_project = bool(lib.mc_has_numpy_lapack())
             self._strike = lib.mr_strike
+            self._section = lib.mc_section_state
+            self._section.restype = ctypes.c_int
+            self._section.argtypes = [ctypes.c_void_p, ctypes.c_double] + [ctypes.c_void_p] * 3
             self._strike.restype = ctypes.c_int
             self._strike.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p]
             self._until = lib.mr_simulate_until
@@ -1107,6 +1111,24 @@ class SevenLinkMechanics:
         m.n_active = len(active)
         m.anchors[:] = np.asarray(anchors, dtype=float).tolist()
         return state
+
+    def section_state_in_c(self, v, leg_length: float):
+        """``(q, qd, anchors)`` of :meth:`RealisticWalker.section_state
+        <symbolic.realistic_walker.RealisticWalker.section_state>` at ``v`` in one C call with
+        numpy's arithmetic (the same numbers bit for bit), or None where the C core has no numpy
+        LAPACK. Raises ValueError when no configuration exists, LinAlgError for a singular solve."""
+        if not (self._in_c and self._c_project):
+            return None
+        v = np.ascontiguousarray(v, dtype=float)
+        q, qd, anchors = np.empty(9), np.empty(9), np.empty(N_ANCHORS)
+        code = self._section(v.ctypes.data, leg_length, q.ctypes.data, qd.ctypes.data, anchors.ctypes.data)
+        if code == 7:
+            raise ValueError(f"no configuration on the section for v = {v.tolist()}")
+        if code == 2:
+            raise np.linalg.LinAlgError("Singular matrix")
+        if code:
+            raise SimulationFailure(C_FAILURES.get(code, f"the compiled section state failed (code {code})"), 0.0)
+        return q, qd, anchors
 
     def strike(self, q, qd, active, new, anchors):
         """:meth:`make_contacts` of ``new`` at ``(q, qd)`` (at time 0), then :meth:`project` onto

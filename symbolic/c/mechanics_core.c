@@ -604,18 +604,18 @@ static void np_matvec(const double *a, int rows, int cols, const double *x, doub
 
 /* _umath_linalg.solve(A, B) for the C-ordered n x n A and n x nrhs B: gesv on the column-major
  * copies, X C-ordered */
-static int np_solve(const double *a, const double *b, int nrhs, double *x) {
+static int np_solve(int n, const double *a, const double *b, int nrhs, double *x) {
     double fa[MC_N * MC_N], fb[MC_N * MC_ROWS];
-    lp_int n = MC_N, k = nrhs, lda = MC_N, ipiv[MC_N], info = 0;
+    lp_int order = n, k = nrhs, lda = n, ipiv[MC_N], info = 0;
     int i, j;
-    for (i = 0; i < MC_N; i++)
-        for (j = 0; j < MC_N; j++) fa[j * MC_N + i] = a[i * MC_N + j];
-    for (i = 0; i < MC_N; i++)
-        for (j = 0; j < nrhs; j++) fb[j * MC_N + i] = b[i * nrhs + j];
-    np_gesv(&n, &k, fa, &lda, ipiv, fb, &lda, &info);
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) fa[j * n + i] = a[i * n + j];
+    for (i = 0; i < n; i++)
+        for (j = 0; j < nrhs; j++) fb[j * n + i] = b[i * nrhs + j];
+    np_gesv(&order, &k, fa, &lda, ipiv, fb, &lda, &info);
     if (info != 0) return MC_SINGULAR;
-    for (i = 0; i < MC_N; i++)
-        for (j = 0; j < nrhs; j++) x[i * nrhs + j] = fb[j * MC_N + i];
+    for (i = 0; i < n; i++)
+        for (j = 0; j < nrhs; j++) x[i * nrhs + j] = fb[j * n + i];
     return MC_OK;
 }
 
@@ -693,6 +693,62 @@ static int np_lstsq(const double *a, int m, const double *b, double *x) {
     return MC_OK;
 }
 
+/* RealisticWalker.section_state with numpy's arithmetic: the full state on the Poincare section
+ * at v = (theta, phi, thetadot, phidot, foot_rate, floor_offset), the trailing foot flat on its
+ * floor (heel_2, toe_2), the leading heel touching its floor; MC_ERROR without numpy's LAPACK,
+ * MC_NO_SECTION when the Newton iteration finds no configuration, MC_SINGULAR for a singular
+ * solve (numpy's LinAlgError) */
+int mc_section_state(const double *v, double leg_length, double *q, double *qd, double *anchors) {
+    static const double zero[MC_N] = {0}, zero_u[3] = {0};
+    static const int free_[2] = {1, 5}, gap_rows[2] = {4, 8}, rows[6] = {0, 1, 2, 7, 8, 10};
+    static const int known[3] = {3, 5, 6}, unknown[6] = {0, 1, 2, 4, 7, 8};
+    double theta = v[0], phi = v[1], a[36], b[6], x[6], known_qd[3];
+    MC_Terms t;
+    int i, j, it, rc, found = 0;
+    if (!mc_has_numpy_lapack()) return MC_ERROR;
+    memset(q, 0, MC_N * sizeof(double));
+    memset(qd, 0, MC_N * sizeof(double));
+    memset(anchors, 0, MC_N_ANCHORS * sizeof(double));
+    q[3] = q[4] = theta;
+    q[6] = q[7] = theta + phi;
+    q[2] = theta + 0.5 * phi;
+    q[1] = leg_length + v[5];
+    anchors[5] = v[5];
+    for (it = 0; it < 30; it++) {
+        double largest = 0.0;
+        if ((rc = mc_terms(q, zero, zero_u, anchors, &t))) return rc;
+        for (i = 0; i < 2; i++) {
+            double g = fabs(t.phi[gap_rows[i]]);
+            if (g > largest || isnan(g)) largest = g;
+        }
+        if (largest < 1e-14) {
+            found = 1;
+            break;
+        }
+        for (i = 0; i < 2; i++)
+            for (j = 0; j < 2; j++) a[i * 2 + j] = J_AT(&t, gap_rows[i], free_[j]);
+        for (i = 0; i < 2; i++) b[i] = t.phi[gap_rows[i]];
+        if ((rc = np_solve(2, a, b, 1, x))) return rc;
+        for (j = 0; j < 2; j++) q[free_[j]] = q[free_[j]] - x[j];
+    }
+    if (!found) return MC_NO_SECTION;
+    if ((rc = mc_terms(q, zero, zero_u, anchors, &t))) return rc;
+    memcpy(anchors, t.rolled, 4 * sizeof(double));
+    if ((rc = mc_terms(q, zero, zero_u, anchors, &t))) return rc;
+    qd[3] = v[2];
+    qd[5] = v[4];
+    qd[6] = v[2] + v[3];
+    for (j = 0; j < 3; j++) known_qd[j] = qd[known[j]];
+    for (i = 0; i < 6; i++)
+        for (j = 0; j < 3; j++) a[i * 3 + j] = -J_AT(&t, rows[i], known[j]);
+    np_gemv(COL_MAJOR, TRANS, 3, 6, 1.0, a, 3, known_qd, 1, 0.0, b, 1); /* numpy's (-J[:, known]) @ qd[known] */
+    for (i = 0; i < 6; i++)
+        for (j = 0; j < 6; j++) a[i * 6 + j] = J_AT(&t, rows[i], unknown[j]);
+    if ((rc = np_solve(6, a, b, 1, x))) return rc;
+    for (j = 0; j < 6; j++) qd[unknown[j]] = x[j];
+    return MC_OK;
+}
+
 /* SevenLinkMechanics.project with numpy's arithmetic: Gauss-Newton steps onto the active
  * constraints until every gap is below 1e-12, then the velocity's projection on their null
  * space; q and qd are overwritten */
@@ -735,7 +791,7 @@ static int np_solve_kkt(const MC_Terms *t, const int *rows, int m, const double 
         for (k = 0; k < MC_N; k++) Mc[i * MC_N + k] = t->M[i + MC_N * k];
     for (i = 0; i < m; i++)
         for (k = 0; k < MC_N; k++) Ja[i * MC_N + k] = JaT[k * m + i] = J_AT(t, rows[i], k);
-    if ((rc = np_solve(Mc, top, 1, Minv_top)) || (rc = np_solve(Mc, JaT, m, Minv_JT))) return rc;
+    if ((rc = np_solve(MC_N, Mc, top, 1, Minv_top)) || (rc = np_solve(MC_N, Mc, JaT, m, Minv_JT))) return rc;
     np_gemm(ROW_MAJOR, NO_TRANS, NO_TRANS, m, m, MC_N, 1.0, Ja, MC_N, Minv_JT, m, 0.0, schur, m);
     if ((rc = np_pinv(m, schur, 1e-10, pinv))) return rc;
     np_matvec(Ja, m, MC_N, Minv_top, y);

@@ -44,7 +44,7 @@ enum {
 
 /* return codes: failures are typed, never a NaN state */
 enum { MC_OK = 0, MC_ERROR = 1, MC_SINGULAR = 2, MC_TOO_MANY = 3, MC_NO_ADMISSIBLE_SET = 4, MC_DIVERGED = 5,
-       MC_TOO_MANY_EVENTS = 6 };
+       MC_TOO_MANY_EVENTS = 6, MC_NO_SECTION = 7 };
 
 typedef struct {
     double M[MC_N * MC_N];
@@ -73,6 +73,7 @@ typedef struct {
 
 void mc_use_numpy_lapack(void *gemm, void *gemv, void *gesv, void *syevd, void *dot, void *gelsd);
 int mc_has_numpy_lapack(void);
+int mc_section_state(const double *v, double leg_length, double *q, double *qd, double *anchors);
 int mc_project(const double *anchors, const int *active, int n, double *q, double *qd, int iterations);
 int mc_unilateral(int id);
 int mc_normal_row(int id);

@@ -110,6 +110,36 @@ def test_events_in_c_are_the_python_events_bit_for_bit(walker, key):
     assert in_c.step_time == in_python.step_time and in_c.active == in_python.active
 
 
+def test_the_section_state_in_c_is_pythons_bit_for_bit(walker):
+    """Random states about the nominal one, some far enough off for no configuration to exist:
+    the same state, or the same error."""
+    if seven_link._numpy_lapack() is None:
+        pytest.skip("numpy is not built on scipy-openblas")
+    rng = np.random.default_rng(7)
+    scale = np.array([0.05, 0.05, 0.3, 0.3, 0.3, 0.01])
+    outcomes = {"state": 0, "error": 0}
+    for k in range(60):
+        v = np.array(NOMINAL) + (rng.normal(size=6) * scale * (1 + 4 * (k % 4 == 3)))
+        seen = []
+        for flag in (False, True):
+            seven_link.PYTHON_EVENTS = flag
+            try:
+                seen.append(walker.section_state(v))
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                seen.append(f"{type(exc).__name__}: {exc}")
+            finally:
+                seven_link.PYTHON_EVENTS = False
+        in_c, in_python = seen
+        if isinstance(in_python, str):
+            outcomes["error"] += 1
+            assert in_c == in_python
+            continue
+        outcomes["state"] += 1
+        for a, b in zip(in_c, in_python):
+            assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b
+    assert outcomes["state"] >= 30 and outcomes["error"] >= 10
+
+
 def test_the_c_structures_are_laid_out_as_python_mirrors_them(walker):
     import ctypes
 
