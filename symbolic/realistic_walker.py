@@ -489,7 +489,8 @@ class RealisticWalker(Walker):
             loss = event[3]
         ankle_end = q[8] - q[7] - c.push_off_range
         push = push_off_parameters(c)
-        push[0] = c.push_off_torque_for(self.kinetic_energy(q, qd))
+        # the constant push-off (no policy) needs no kinetic energy
+        push[0] = c.push_off_torque_for(self.kinetic_energy(q, qd)) if c.push_off_gain else c.push_off_torque
         try:
             q, qd, active, anchors, ev, t = m.simulate_until(
                 q,

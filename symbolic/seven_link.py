@@ -640,7 +640,7 @@ class SevenLinkMechanics:
         self._step, self._start = compiled[step.name()], compiled[begin.name()]
         self._terms = compiled[terms.name()]
         self._run = self._until = None  # the compiled loop and run, when there is a compiler
-        self._c_project = False  # whether the C core projects with numpy's arithmetic
+        self._numpy_arithmetic = False  # whether the C core has numpy's BLAS and LAPACK
         lib = self._step.library
         if lib is not None:
             self._run = lib.seven_link_run
@@ -650,7 +650,7 @@ class SevenLinkMechanics:
             if numpy_lapack is not None:
                 lib.mc_use_numpy_lapack.argtypes = [ctypes.c_void_p] * 6
                 lib.mc_use_numpy_lapack(*numpy_lapack)
-            self._c_project = bool(lib.mc_has_numpy_lapack())
+            self._numpy_arithmetic = bool(lib.mc_has_numpy_lapack())
             self._strike = lib.mr_strike
             self._section = lib.mc_section_state
             self._section.restype = ctypes.c_int
@@ -958,8 +958,6 @@ class SevenLinkMechanics:
         whole = self._in_c and record is None
         if whole and isinstance(witness, (Witness, type(None))) and isinstance(stop, (FootOffFloor, type(None))):
             if isinstance(before_contact, (Landing, type(None))):
-                if not (consistent or self._c_project):
-                    q, qd = self.project(q, qd, active, anchors)
                 return self._simulate_in_c(
                     q,
                     qd,
@@ -1094,9 +1092,10 @@ class SevenLinkMechanics:
 
     @property
     def _in_c(self) -> bool:
-        """Whether runs and heel strikes go to ``mechanics_run.c`` (a compiler, and neither
-        :data:`PYTHON_LOOP` nor :data:`PYTHON_EVENTS`)."""
-        return self._until is not None and not (PYTHON_LOOP or PYTHON_EVENTS)
+        """Whether runs and heel strikes go to ``mechanics_run.c``: with a compiler, with numpy's
+        own BLAS and LAPACK for the C core (without them its solves agree to rounding only, and
+        the events stay Python's), and neither :data:`PYTHON_LOOP` nor :data:`PYTHON_EVENTS`."""
+        return self._until is not None and self._numpy_arithmetic and not (PYTHON_LOOP or PYTHON_EVENTS)
 
     def _c_run(self, active, anchors):
         """This thread's structures of a C run, holding ``active`` and ``anchors``."""
@@ -1117,7 +1116,7 @@ class SevenLinkMechanics:
         <symbolic.realistic_walker.RealisticWalker.section_state>` at ``v`` in one C call with
         numpy's arithmetic (the same numbers bit for bit), or None where the C core has no numpy
         LAPACK. Raises ValueError when no configuration exists, LinAlgError for a singular solve."""
-        if not (self._in_c and self._c_project):
+        if not self._in_c:
             return None
         v = np.ascontiguousarray(v, dtype=float)
         q, qd, anchors = np.empty(9), np.empty(9), np.empty(N_ANCHORS)
@@ -1134,7 +1133,7 @@ class SevenLinkMechanics:
         """:meth:`make_contacts` of ``new`` at ``(q, qd)`` (at time 0), then :meth:`project` onto
         the contacts it leaves: ``(q, qd, active, event)``, in one C call where the C core has
         numpy's arithmetic (the same numbers bit for bit), else in Python."""
-        if not (self._in_c and self._c_project):
+        if not self._in_c:
             qd, active, event = self.make_contacts(q, qd, active, new, anchors)
             q, qd = self.project(q, qd, active, anchors)
             return q, qd, active, event
@@ -1163,7 +1162,7 @@ class SevenLinkMechanics:
         arithmetic)."""
         state = self._c_run(active, anchors)
         m, u = state.mechanics, state.until
-        u.project = int(bool(project) and self._c_project)
+        u.project = int(bool(project))
         m.n_end, m.event_tolerance = self._n_end, tolerance
         law = np.ascontiguousarray(law, dtype=float)
         u.law, u.n_law, u.hold, u.dt = law.ctypes.data, len(law), int(bool(hold)), dt

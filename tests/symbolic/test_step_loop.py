@@ -140,6 +140,22 @@ def test_the_section_state_in_c_is_pythons_bit_for_bit(walker):
     assert outcomes["state"] >= 30 and outcomes["error"] >= 10
 
 
+def test_without_numpys_lapack_the_events_stay_pythons(walker, monkeypatch):
+    """The C core's own solves agree with numpy's to rounding only: without numpy's BLAS and
+    LAPACK for it, the events run in Python on the compiled loop, and the step is the stored one."""
+    m = walker.mechanics
+
+    def refused(*args):
+        raise AssertionError("the C run was called")
+
+    monkeypatch.setattr(m, "_numpy_arithmetic", False)
+    monkeypatch.setattr(m, "_until", refused)
+    monkeypatch.setattr(m, "_strike", refused)
+    state, step_time = STORED[(None, 0.0)]
+    step = walker.step(np.array(NOMINAL))
+    assert np.max(np.abs(step.next_state - state)) < 1e-10 and abs(step.step_time - step_time) < 1e-10
+
+
 def test_the_c_structures_are_laid_out_as_python_mirrors_them(walker):
     import ctypes
 
