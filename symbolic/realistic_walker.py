@@ -64,6 +64,8 @@ from .seven_link import (
     N_ANCHORS,
     TOE,
     Affine,
+    FootOffFloor,
+    Landing,
     RealisticWalkerParameters,
     Witness,
     shared_mechanics,
@@ -480,15 +482,15 @@ class RealisticWalker(Walker):
         events, loss = [], 0.0
         if pending:
             try:
-                qd, active, event = m.make_contacts(q, qd, active, list(pending), anchors)
+                q, qd, active, event = m.strike(q, qd, active, list(pending), anchors)
             except (RuntimeError, np.linalg.LinAlgError) as exc:  # the heel strike has no admissible contact set
                 return failure(exc, 0.0)
-            q, qd = m.project(q, qd, active, anchors)
             events.append(event)
             loss = event[3]
         ankle_end = q[8] - q[7] - c.push_off_range
         push = push_off_parameters(c)
-        push[0] = c.push_off_torque_for(self.kinetic_energy(q, qd))
+        # the constant push-off (no policy) needs no kinetic energy
+        push[0] = c.push_off_torque_for(self.kinetic_energy(q, qd)) if c.push_off_gain else c.push_off_torque
         try:
             q, qd, active, anchors, ev, t = m.simulate_until(
                 q,
@@ -515,15 +517,12 @@ class RealisticWalker(Walker):
         def on_floor(active_):
             return bool({"heel_2", "toe_2"} & {k.name for k in active_})
 
-        def landing(q_, qd_, active_, new):
-            return (
-                bool({"heel_2", "toe_2"} & {k.name for k in new})
-                and KNEE_LATCH["2"] in active_
-                and self._swing_ahead(q_)
-            )
-
-        def left_floor(q_, qd_, active_, event):
-            return not on_floor(active_)
+        # heel strike ends the step only with the swing ankle ahead of the stance ankle; the
+        # swing ends early once its foot has left the floor: both rules as data, which the
+        # compiled run applies itself
+        p = self.parameters
+        landing = Landing(2, p.upper_leg_length, p.lower_leg_length)
+        left_floor = FootOffFloor(2)
 
         def hip_low(q_, qd_):
             return q_[1] - 0.3
@@ -604,16 +603,6 @@ class RealisticWalker(Walker):
         anchors[4:] -= anchors[4]
         return WalkingStep(q, qd, tuple(active), anchors, tuple(pending), t, length, interleg, loss, tuple(events))
 
-    def _swing_ahead(self, q) -> bool:
-        """Heel strike ends the step only with the swing ankle ahead of the stance ankle (a foot
-        that meets the floor earlier, with its knee still bent, is a scuff, not a step)."""
-        p = self.parameters
-
-        def ankle_ahead_of_hip(upper, lower):
-            return p.upper_leg_length * math.sin(q[upper]) + p.lower_leg_length * math.sin(q[lower])
-
-        return ankle_ahead_of_hip(6, 7) > ankle_ahead_of_hip(3, 4)
-
     # -- the Poincare section ----------------------------------------------------------
     def _checked_state(self, v) -> np.ndarray:
         """``v`` as an array; ValueError for a wrong shape or a non-finite entry (bad input,
@@ -634,6 +623,10 @@ class RealisticWalker(Walker):
         for both feet to reach their floors)."""
         theta, phi, thetadot, phidot, foot_rate, offset = v = self._checked_state(v)
         m = self.mechanics
+        active = [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["2"], TOE["2"]]
+        in_c = m.section_state_in_c(v, self.parameters.leg_length)
+        if in_c is not None:  # the same iteration in C, bit for bit
+            return in_c[0], in_c[1], active, in_c[2], (HEEL["1"],)
         q = np.zeros(9)
         q[3] = q[4] = theta
         q[6] = q[7] = theta + phi
@@ -651,7 +644,6 @@ class RealisticWalker(Walker):
         else:
             raise ValueError(f"no configuration on the section for v = {v.tolist()}")
         anchors[:4] = m.terms(q, np.zeros(9), np.zeros(3), anchors)[6]
-        active = [HIP, KNEE_LATCH["1"], KNEE_LATCH["2"], HEEL["2"], TOE["2"]]
         J = m.terms(q, np.zeros(9), np.zeros(3), anchors)[2][[0, 1, 2, 7, 8, 10]]  # toe's x row is redundant
         known, unknown = [3, 5, 6], [0, 1, 2, 4, 7, 8]
         qd = np.zeros(9)

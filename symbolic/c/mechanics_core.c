@@ -561,9 +561,259 @@ typedef struct {
     double impulse[MC_ROWS];
 } ImpactSolve;
 
+/* ------------------------------------------------------------------ numpy's own arithmetic */
+
+/* numpy's BLAS and LAPACK (the same library numpy calls, handed over by mc_use_numpy_lapack):
+ * with them an impact's velocities are contacts._solve_kkt's bit for bit, operation for
+ * operation, as numpy dispatches each of its products and solves; without them (the FMU)
+ * the Cholesky and Jacobi solves above, which agree to rounding */
+typedef long long lp_int;
+typedef void (*Gemm)(int, int, int, lp_int, lp_int, lp_int, double, const double *, lp_int, const double *, lp_int,
+                     double, double *, lp_int);
+typedef void (*Gemv)(int, int, lp_int, lp_int, double, const double *, lp_int, const double *, lp_int, double, double *,
+                     lp_int);
+typedef void (*Gesv)(lp_int *, lp_int *, double *, lp_int *, lp_int *, double *, lp_int *, lp_int *);
+typedef void (*Syevd)(char *, char *, lp_int *, double *, lp_int *, double *, double *, lp_int *, lp_int *, lp_int *,
+                      lp_int *, size_t, size_t);
+typedef double (*Dot)(lp_int, const double *, lp_int, const double *, lp_int);
+typedef void (*Gelsd)(lp_int *, lp_int *, lp_int *, double *, lp_int *, double *, lp_int *, double *, double *,
+                      lp_int *, double *, lp_int *, lp_int *, lp_int *);
+static Gemm np_gemm;
+static Gemv np_gemv;
+static Gesv np_gesv;
+static Syevd np_syevd;
+static Dot np_dot;
+static Gelsd np_gelsd;
+enum { ROW_MAJOR = 101, COL_MAJOR = 102, NO_TRANS = 111, TRANS = 112 };
+
+void mc_use_numpy_lapack(void *gemm, void *gemv, void *gesv, void *syevd, void *dot, void *gelsd) {
+    np_gemm = (Gemm)gemm;
+    np_gemv = (Gemv)gemv;
+    np_gesv = (Gesv)gesv;
+    np_syevd = (Syevd)syevd;
+    np_dot = (Dot)dot;
+    np_gelsd = (Gelsd)gelsd;
+}
+
+int mc_has_numpy_lapack(void) { return np_gemm && np_gemv && np_gesv && np_syevd && np_dot && np_gelsd; }
+
+/* numpy's matmul of a C-ordered rows x cols matrix and a vector: cblas gemv, column-major, transposed */
+static void np_matvec(const double *a, int rows, int cols, const double *x, double *y) {
+    np_gemv(COL_MAJOR, TRANS, cols, rows, 1.0, a, cols, x, 1, 0.0, y, 1);
+}
+
+/* _umath_linalg.solve(A, B) for the C-ordered n x n A and n x nrhs B: gesv on the column-major
+ * copies, X C-ordered */
+static int np_solve(int n, const double *a, const double *b, int nrhs, double *x) {
+    double fa[MC_N * MC_N], fb[MC_N * MC_ROWS];
+    lp_int order = n, k = nrhs, lda = n, ipiv[MC_N], info = 0;
+    int i, j;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) fa[j * n + i] = a[i * n + j];
+    for (i = 0; i < n; i++)
+        for (j = 0; j < nrhs; j++) fb[j * n + i] = b[i * nrhs + j];
+    np_gesv(&order, &k, fa, &lda, ipiv, fb, &lda, &info);
+    if (info != 0) return MC_SINGULAR;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < nrhs; j++) x[i * nrhs + j] = fb[j * n + i];
+    return MC_OK;
+}
+
+/* contacts._hermitian_pinv(a, rcond) for the C-ordered m x m a: the eigendecomposition of its
+ * lower triangle, the magnitudes sorted descending (numpy's argsort, stable on these sizes),
+ * and the product in the layouts numpy gives its operands */
+static int np_pinv(int m, const double *a, double rcond, double *out) {
+    double fa[MC_ROWS * MC_ROWS], w[MC_ROWS], u[MC_ROWS * MC_ROWS], s[MC_ROWS], sign[MC_ROWS];
+    double left[MC_ROWS * MC_ROWS], right[MC_ROWS * MC_ROWS], largest = 0.0, query, work[2048];
+    lp_int n = m, lwork = -1, liwork = -1, iquery, iwork[512], info = 0;
+    char jobz = 'V', uplo = 'L';
+    int order[MC_ROWS], i, j, k;
+    for (i = 0; i < m; i++)
+        for (j = 0; j < m; j++) fa[j * m + i] = a[i * m + j];
+    np_syevd(&jobz, &uplo, &n, fa, &n, w, &query, &lwork, &iquery, &liwork, &info, 1, 1);
+    if (info != 0) return MC_SINGULAR;
+    lwork = (lp_int)query;
+    liwork = iquery;
+    if (lwork > 2048 || liwork > 512) return MC_ERROR;
+    np_syevd(&jobz, &uplo, &n, fa, &n, w, work, &lwork, iwork, &liwork, &info, 1, 1);
+    if (info != 0) return MC_SINGULAR;
+    for (i = 0; i < m; i++)
+        for (k = 0; k < m; k++) u[i * m + k] = fa[k * m + i];
+    /* argsort ascending by magnitude (insertion: stable), then reversed */
+    for (i = 0; i < m; i++) {
+        int v = i;
+        for (j = i - 1; j >= 0 && fabs(w[order[j]]) > fabs(w[v]); j--) order[j + 1] = order[j];
+        order[j + 1] = v;
+    }
+    for (k = 0; k < m; k++) {
+        int o = order[m - 1 - k];
+        sign[k] = copysign(1.0, w[o]);
+        s[k] = fabs(w[o]);
+        if (s[k] > largest) largest = s[k];
+    }
+    for (k = 0; k < m; k++) s[k] = s[k] > rcond * largest ? 1.0 / s[k] : 0.0;
+    /* transpose(vt) = u[:, order] * sign, Fortran-ordered; s[:, None] * transpose(u[:, order]), C-ordered */
+    for (k = 0; k < m; k++) {
+        int o = order[m - 1 - k];
+        for (i = 0; i < m; i++) {
+            left[k * m + i] = u[i * m + o] * sign[k];
+            right[k * m + i] = s[k] * u[i * m + o];
+        }
+    }
+    np_gemm(ROW_MAJOR, TRANS, NO_TRANS, m, m, m, 1.0, left, m, right, m, 0.0, out, m);
+    return MC_OK;
+}
+
+/* numpy's matmul of C-ordered rows x 9 rows and a vector (a single row: numpy's dot) */
+static void np_rows_times(const double *a, int rows, const double *x, double *y) {
+    if (rows == 1)
+        y[0] = np_dot(MC_N, a, 1, x, 1);
+    else
+        np_matvec(a, rows, MC_N, x, y);
+}
+
+/* np.linalg.lstsq(a, b, rcond=None)[0] for the C-ordered m x 9 a and a vector b: gelsd on the
+ * column-major copies, rcond eps max(m, 9) */
+static int np_lstsq(const double *a, int m, const double *b, double *x) {
+    double fa[MC_ROWS * MC_N], fb[MC_ROWS], sv[MC_N], query, work[4096], rcond;
+    lp_int rows = m, cols = MC_N, nrhs = 1, lda = m, ldb = m > MC_N ? m : MC_N, rank, lwork = -1, iquery;
+    lp_int iwork[1024], info = 0;
+    int i, j;
+    rcond = 2.220446049250313e-16 * (double)(m > MC_N ? m : MC_N);
+    for (j = 0; j < MC_N; j++)
+        for (i = 0; i < m; i++) fa[j * m + i] = a[i * MC_N + j];
+    for (i = 0; i < (int)ldb; i++) fb[i] = i < m ? b[i] : 0.0;
+    np_gelsd(&rows, &cols, &nrhs, fa, &lda, fb, &ldb, sv, &rcond, &rank, &query, &lwork, &iquery, &info);
+    if (info != 0) return MC_SINGULAR;
+    lwork = (lp_int)query;
+    if (lwork > 4096 || iquery > 1024) return MC_ERROR;
+    np_gelsd(&rows, &cols, &nrhs, fa, &lda, fb, &ldb, sv, &rcond, &rank, work, &lwork, iwork, &info);
+    if (info != 0) return MC_SINGULAR;
+    for (i = 0; i < MC_N; i++) x[i] = fb[i];
+    return MC_OK;
+}
+
+/* RealisticWalker.section_state with numpy's arithmetic: the full state on the Poincare section
+ * at v = (theta, phi, thetadot, phidot, foot_rate, floor_offset), the trailing foot flat on its
+ * floor (heel_2, toe_2), the leading heel touching its floor; MC_ERROR without numpy's LAPACK,
+ * MC_NO_SECTION when the Newton iteration finds no configuration, MC_SINGULAR for a singular
+ * solve (numpy's LinAlgError) */
+int mc_section_state(const double *v, double leg_length, double *q, double *qd, double *anchors) {
+    static const double zero[MC_N] = {0}, zero_u[3] = {0};
+    static const int free_[2] = {1, 5}, gap_rows[2] = {4, 8}, rows[6] = {0, 1, 2, 7, 8, 10};
+    static const int known[3] = {3, 5, 6}, unknown[6] = {0, 1, 2, 4, 7, 8};
+    double theta = v[0], phi = v[1], a[36], b[6], x[6], known_qd[3];
+    MC_Terms t;
+    int i, j, it, rc, found = 0;
+    if (!mc_has_numpy_lapack()) return MC_ERROR;
+    memset(q, 0, MC_N * sizeof(double));
+    memset(qd, 0, MC_N * sizeof(double));
+    memset(anchors, 0, MC_N_ANCHORS * sizeof(double));
+    q[3] = q[4] = theta;
+    q[6] = q[7] = theta + phi;
+    q[2] = theta + 0.5 * phi;
+    q[1] = leg_length + v[5];
+    anchors[5] = v[5];
+    for (it = 0; it < 30; it++) {
+        double largest = 0.0;
+        if ((rc = mc_terms(q, zero, zero_u, anchors, &t))) return rc;
+        for (i = 0; i < 2; i++) {
+            double g = fabs(t.phi[gap_rows[i]]);
+            if (g > largest || isnan(g)) largest = g;
+        }
+        if (largest < 1e-14) {
+            found = 1;
+            break;
+        }
+        for (i = 0; i < 2; i++)
+            for (j = 0; j < 2; j++) a[i * 2 + j] = J_AT(&t, gap_rows[i], free_[j]);
+        for (i = 0; i < 2; i++) b[i] = t.phi[gap_rows[i]];
+        if ((rc = np_solve(2, a, b, 1, x))) return rc;
+        for (j = 0; j < 2; j++) q[free_[j]] = q[free_[j]] - x[j];
+    }
+    if (!found) return MC_NO_SECTION;
+    if ((rc = mc_terms(q, zero, zero_u, anchors, &t))) return rc;
+    memcpy(anchors, t.rolled, 4 * sizeof(double));
+    if ((rc = mc_terms(q, zero, zero_u, anchors, &t))) return rc;
+    qd[3] = v[2];
+    qd[5] = v[4];
+    qd[6] = v[2] + v[3];
+    for (j = 0; j < 3; j++) known_qd[j] = qd[known[j]];
+    for (i = 0; i < 6; i++)
+        for (j = 0; j < 3; j++) a[i * 3 + j] = -J_AT(&t, rows[i], known[j]);
+    np_gemv(COL_MAJOR, TRANS, 3, 6, 1.0, a, 3, known_qd, 1, 0.0, b, 1); /* numpy's (-J[:, known]) @ qd[known] */
+    for (i = 0; i < 6; i++)
+        for (j = 0; j < 6; j++) a[i * 6 + j] = J_AT(&t, rows[i], unknown[j]);
+    if ((rc = np_solve(6, a, b, 1, x))) return rc;
+    for (j = 0; j < 6; j++) qd[unknown[j]] = x[j];
+    return MC_OK;
+}
+
+/* SevenLinkMechanics.project with numpy's arithmetic: Gauss-Newton steps onto the active
+ * constraints until every gap is below 1e-12, then the velocity's projection on their null
+ * space; q and qd are overwritten */
+int mc_project(const double *anchors, const int *active, int n, double *q, double *qd, int iterations) {
+    static const double zero_u[3] = {0.0, 0.0, 0.0};
+    int rows[MC_ROWS], m = rows_of(active, n, rows), i, k, it, rc;
+    double Ja[MC_ROWS * MC_N], b[MC_ROWS], x[MC_N];
+    MC_Terms t;
+    if (!mc_has_numpy_lapack()) return MC_ERROR;
+    if (m == 0) return MC_OK;
+    for (it = 0; it < iterations; it++) {
+        double largest = 0.0;
+        if ((rc = mc_terms(q, qd, zero_u, anchors, &t))) return rc;
+        for (i = 0; i < m; i++)
+            if (fabs(t.phi[rows[i]]) > largest || isnan(t.phi[rows[i]])) largest = fabs(t.phi[rows[i]]);
+        if (largest < 1e-12) break;
+        for (i = 0; i < m; i++) {
+            for (k = 0; k < MC_N; k++) Ja[i * MC_N + k] = J_AT(&t, rows[i], k);
+            b[i] = t.phi[rows[i]];
+        }
+        if ((rc = np_lstsq(Ja, m, b, x))) return rc;
+        for (k = 0; k < MC_N; k++) q[k] = q[k] - x[k];
+    }
+    if ((rc = mc_terms(q, qd, zero_u, anchors, &t))) return rc;
+    for (i = 0; i < m; i++)
+        for (k = 0; k < MC_N; k++) Ja[i * MC_N + k] = J_AT(&t, rows[i], k);
+    np_rows_times(Ja, m, qd, b);
+    if ((rc = np_lstsq(Ja, m, b, x))) return rc;
+    for (k = 0; k < MC_N; k++) qd[k] = qd[k] - x[k];
+    return MC_OK;
+}
+
+/* contacts._solve_kkt with numpy's arithmetic (its LAPACK branch) */
+static int np_solve_kkt(const MC_Terms *t, const int *rows, int m, const double *top, const double *bottom, double *x,
+                        double *force) {
+    double Mc[MC_N * MC_N], Ja[MC_ROWS * MC_N], JaT[MC_N * MC_ROWS], Minv_top[MC_N], Minv_JT[MC_N * MC_ROWS];
+    double schur[MC_ROWS * MC_ROWS], pinv[MC_ROWS * MC_ROWS], y[MC_ROWS], r[MC_ROWS], z[MC_N];
+    int i, k, rc;
+    for (i = 0; i < MC_N; i++)
+        for (k = 0; k < MC_N; k++) Mc[i * MC_N + k] = t->M[i + MC_N * k];
+    for (i = 0; i < m; i++)
+        for (k = 0; k < MC_N; k++) Ja[i * MC_N + k] = JaT[k * m + i] = J_AT(t, rows[i], k);
+    if ((rc = np_solve(MC_N, Mc, top, 1, Minv_top)) || (rc = np_solve(MC_N, Mc, JaT, m, Minv_JT))) return rc;
+    np_gemm(ROW_MAJOR, NO_TRANS, NO_TRANS, m, m, MC_N, 1.0, Ja, MC_N, Minv_JT, m, 0.0, schur, m);
+    if ((rc = np_pinv(m, schur, 1e-10, pinv))) return rc;
+    np_matvec(Ja, m, MC_N, Minv_top, y);
+    for (i = 0; i < m; i++) r[i] = bottom[i] - y[i];
+    np_matvec(pinv, m, m, r, force);
+    np_matvec(Minv_JT, MC_N, m, force, z);
+    for (k = 0; k < MC_N; k++) x[k] = Minv_top[k] + z[k];
+    for (k = 0; k < MC_N; k++)
+        if (!isfinite(x[k])) return MC_SINGULAR;
+    return MC_OK;
+}
+
 static int impact_solve(const MC_Terms *t, const double *qd_minus, const int *set, int n, ImpactSolve *s) {
     int rows[MC_ROWS], m = rows_of(set, n, rows), i, k;
     double top[MC_N], zero[MC_ROWS] = {0};
+    if (np_gemm && m >= 2) { /* numpy's M @ qd_minus, then its solve (a row vector is numpy's special case) */
+        double Mc[MC_N * MC_N];
+        for (i = 0; i < MC_N; i++)
+            for (k = 0; k < MC_N; k++) Mc[i * MC_N + k] = t->M[i + MC_N * k];
+        np_matvec(Mc, MC_N, MC_N, qd_minus, top);
+        return np_solve_kkt(t, rows, m, top, zero, s->qd, s->impulse);
+    }
     for (i = 0; i < MC_N; i++) {
         double acc = 0.0;
         for (k = 0; k < MC_N; k++) acc += t->M[i + MC_N * k] * qd_minus[k];
