@@ -155,6 +155,7 @@ def generation_time() -> datetime:
                     "--",
                     "fmu",
                     "hardware",
+                    "symbolic",  # the mechanics FMU's C and its CasADi model live there
                     "pyproject.toml",
                 ],
                 capture_output=True,
@@ -165,7 +166,12 @@ def generation_time() -> datetime:
         except (OSError, subprocess.TimeoutExpired):
             epoch = None
     if not epoch:
-        files = [*C_SOURCES.iterdir(), Path(__file__), *(PROJECT_ROOT / "hardware").glob("*.py")]
+        files = [
+            *C_SOURCES.iterdir(),
+            *(PROJECT_ROOT / "symbolic" / "c").iterdir(),
+            Path(__file__),
+            *(PROJECT_ROOT / "hardware").glob("*.py"),
+        ]
         epoch = max(f.stat().st_mtime for f in files)
     return datetime.fromtimestamp(int(float(epoch)), tz=timezone.utc)
 
