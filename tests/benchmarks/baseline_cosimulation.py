@@ -19,7 +19,7 @@ from hardware.controller import ControllerParameters, MetaController, joint_angl
 from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
 from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, shared_mechanics
-from symbolic.walker import FallKind
+from symbolic.walker import Fall, FallKind
 
 
 class BaselineDriveFMU:
@@ -189,4 +189,5 @@ def baseline_co_simulate(
         fmu.close()
     if timings is not None:
         timings.update(clock)
-    return CoSimulationResult(np.array(strikes), np.array(interleg), fall, t, kind)
+    ended_in = Fall(kind, fall, t - strikes[-1]) if fall is not None else None  # as co_simulate reports it
+    return CoSimulationResult(np.array(strikes), np.array(interleg), ended_in, t)
