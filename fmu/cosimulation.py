@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,8 +47,9 @@ from hardware.controller import (
 from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
 from symbolic.compiled import compile_library
+from symbolic.realistic_walker import SECTION_CONTACTS, relabel
 from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, quiet_end, shared_mechanics
-from symbolic.walker import Fall, FallKind, Walker
+from symbolic.walker import Fall, FallKind, Step, Walker
 
 
 def coupling_law() -> ca.Function:
@@ -195,6 +197,15 @@ class DriveFMU:
         (co_simulate reports it as a NUMERICAL fall)."""
         return RuntimeError(f"the drives' FMU: {exc}")
 
+    def states_now(self) -> np.ndarray:
+        """The nine drive states (:data:`~hardware.dynamics.STATE_NAMES`), a copy."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return np.array(self.fmu.getReal(self.states))
+        except FMICallException as exc:
+            raise self._failed(exc) from None
+
     def outputs_now(self) -> np.ndarray:
         """The twelve outputs (:data:`~hardware.dynamics.OUTPUT_NAMES`) in a buffer that the
         next call overwrites."""
@@ -266,6 +277,98 @@ class DriveFMU:
         self.close()
 
 
+#: the nine drive states, the nine inputs the FMU holds and the six drive angles and rates of
+#: the coupling law in the order of :class:`MetaSection`'s vector: leg-indexed entries, the
+#: hip's (leg 2's thigh against leg 1's) changing sign and the ankles trading places when the
+#: legs are relabelled
+_DRIVE_STATES_SWAP = np.array([0, 1, 2, 6, 7, 8, 3, 4, 5]), np.array([-1.0] * 3 + [1.0] * 6)
+_PER_DRIVE_SWAP = np.array([0, 2, 1, 3, 5, 4, 6, 8, 7]), np.array([-1.0, 1.0, 1.0] * 3)
+
+
+def _swap_drives(values, layout) -> np.ndarray:
+    order, sign = layout
+    values = np.asarray(values, dtype=float)
+    return sign[: len(values)] * values[order[: len(values)]]
+
+
+@dataclass(frozen=True)
+class MetaSection:
+    """The virtual Meta's state on the section: just before a heel impact, legs relabelled
+    so that the landing leg is leg 1 (the realistic walker's section, extended by what the
+    hardware and the 1 kHz controller carry across it).
+
+    ``mechanics``: the realistic walker's section coordinates (theta, phi, thetadot,
+    phidot, foot_rate, floor_offset); ``drives``: the FMU's nine states at the end of the
+    millisecond of the impact (the drives step a whole millisecond at its start);
+    ``inputs``: the nine inputs the FMU holds over that millisecond (its outputs at the next
+    sample depend on them); ``coupling``: the drives' angles and rates at that
+    millisecond's start, which the coupling springs follow; ``phase``: the impact's time
+    into its millisecond [s], in (0, sample time].  The controller carries nothing else
+    over a heel strike: the heel switch closes at the next sample, which resets its law
+    (the push-off's) and its clock."""
+
+    mechanics: np.ndarray
+    drives: np.ndarray
+    inputs: np.ndarray
+    coupling: np.ndarray
+    phase: float
+
+    @property
+    def vector(self) -> np.ndarray:
+        return np.concatenate([self.mechanics, self.drives, self.inputs, self.coupling, [self.phase]])
+
+    @classmethod
+    def from_vector(cls, v) -> "MetaSection":
+        v = np.asarray(v, dtype=float)
+        return cls(v[:6].copy(), v[6:15].copy(), v[15:24].copy(), v[24:30].copy(), float(v[30]))
+
+
+#: the names of :attr:`MetaSection.vector`'s entries
+SECTION_NAMES = (
+    ("theta", "phi", "thetadot", "phidot", "foot_rate", "floor_offset")
+    + tuple(f"drive.{n}" for n in STATE_NAMES)
+    + tuple(f"held.{n}" for n in INPUT_NAMES)
+    + tuple(f"coupling.{d}.{n}" for n in ("drive_angle", "drive_rate") for d in ("hip", "ankle_1", "ankle_2"))
+    + ("clock_phase",)
+)
+
+
+def _landing(swing_side: str):
+    """The master's stop just before the swing heel's impact with the swing knee latched."""
+    heel, latch = HEEL[swing_side].name, KNEE_LATCH[swing_side]
+
+    def landing(q, qd, active, new) -> bool:
+        return any(c.name == heel for c in new) and latch in active
+
+    return landing
+
+
+def _section_at_impact(walker, mech, q, qd, active, anchors, stance, phase, drives, coupling, inputs):
+    """``(MetaSection, step length [m], interleg angle [rad])`` just before the swing heel's
+    impact, or the reason why the state is not on the section."""
+    swing = "1" if stance == "B" else "2"
+    rolled = mech.terms(q, qd, np.zeros(3), anchors)[6]
+    r = walker.parameters.foot_radius
+
+    def heel_x(leg):  # contact points lie below the heel circles' centres
+        return rolled[0] - r * q[5] if leg == "1" else rolled[2] - r * q[8]
+
+    length, interleg = float(heel_x(swing) - heel_x("2" if swing == "1" else "1")), float(abs(q[6] - q[3]))
+    drives, inputs, coupling = np.array(drives, float), np.array(inputs, float), np.array(coupling, float)
+    if stance == "A":  # leg 2 lands: relabel
+        q, qd, active, anchors = relabel(q, qd, active, anchors)
+        drives = _swap_drives(drives, _DRIVE_STATES_SWAP)
+        inputs, coupling = _swap_drives(inputs, _PER_DRIVE_SWAP), _swap_drives(coupling, _PER_DRIVE_SWAP)
+    names = {c.name for c in active}
+    if names != set(SECTION_CONTACTS) or KNEE_LATCH["2"] not in active:
+        return (
+            f"the heel landed with contacts {sorted(names)}, off the section (both knees latched, the "
+            "trailing foot flat)"
+        )
+    section = MetaSection(walker.coordinates(q, qd, anchors), drives, inputs, coupling, float(phase))
+    return section, length, interleg
+
+
 def co_simulate(
     fmu_path,
     walker,
@@ -303,25 +406,86 @@ def co_simulate(
     the step's end is the next state, as
     :meth:`~symbolic.seven_link.SevenLinkMechanics.simulate_until` would give it; otherwise
     that general integration runs the millisecond from the same start."""
-    in_fmu = in_mechanics = in_controller = in_compiled = 0.0
     heights = np.zeros(steps) if floor_heights is None else np.asarray(floor_heights, dtype=float)
     if heights.shape != (steps,) or not np.all(np.isfinite(heights)):
         raise ValueError(f"floor_heights must hold {steps} finite heights, got shape {heights.shape}")
+    return _master(fmu_path, walker, state, heights, hardware, controller, step, max_time, timings, trace)[0]
+
+
+def _master(
+    fmu_path,
+    walker,
+    state,
+    heights,
+    hardware=None,
+    controller=None,
+    step=1e-3,
+    max_time=None,
+    timings=None,
+    trace=None,
+    resume: "MetaSection | None" = None,
+    stop_at_impact: bool = False,
+):
+    """The master loop of :func:`co_simulate`: ``(result, section, the start's impact loss [J])``.
+
+    It starts from the realistic walker's section state ``state`` as :func:`co_simulate`
+    does, or, with ``resume``, from the virtual Meta's own section (:class:`MetaSection`;
+    ``state`` unused).  With ``stop_at_impact`` it ends just before the heel impact that
+    would end the last step and returns the section there (None when it fell or ended
+    elsewhere)."""
+    in_fmu = in_mechanics = in_controller = in_compiled = 0.0
+    steps = len(heights)
     hardware = hardware or MetaHardware()
     controller = controller or ControllerParameters(sample_time=step)
     mech = shared_mechanics(walker.parameters, coupling_law)
     ctrl = MetaController(walker.control, hardware, controller)
-    q, qd, active, anchors, pending = walker.section_state(state)
-    qd, active, _ = mech.make_contacts(q, qd, active, list(pending), anchors)
-    q, qd = mech.project(q, qd, active, anchors)
-    ctrl.stance = "B"
-    ctrl.heel_strike(0.0, q)
     drives = [hardware.hip, hardware.ankle, hardware.ankle]
-    angles, rates = joint_angles(q, qd)
-    torques = ctrl.desired_torques(0.0, q, qd)
-    x0 = []
-    for d, a, r, tau in zip(drives, angles, rates, torques):
-        x0 += [tau / (d.efficiency * d.ratio * d.motor.torque_constant), d.ratio * (a + tau / d.stiffness), d.ratio * r]
+    # the coupling law's parameters: the springs and dampers stay, the drives' angles and rates
+    # and the step's start the compiled millisecond takes from x and the clock
+    coupling = np.zeros(13)
+    coupling[6:9] = [d.stiffness for d in drives]
+    coupling[9:12] = [d.damping for d in drives]
+    q, qd, active, anchors, pending = walker.section_state(state if resume is None else resume.mechanics)
+    qd, active, landed = mech.make_contacts(q, qd, active, list(pending), anchors)
+    q, qd = mech.project(q, qd, active, anchors)
+    if resume is None:
+        ctrl.stance = "B"
+        ctrl.heel_strike(0.0, q)
+        angles, rates = joint_angles(q, qd)
+        torques = ctrl.desired_torques(0.0, q, qd)
+        x0 = []
+        for d, a, r, tau in zip(drives, angles, rates, torques):
+            x0 += [
+                tau / (d.efficiency * d.ratio * d.motor.torque_constant),
+                d.ratio * (a + tau / d.stiffness),
+                d.ratio * r,
+            ]
+        inputs0, strikes = [0.0, 0.0, 0.0, *angles, *rates], [0.0]
+    else:
+        # the heel landed at ``impact`` into the millisecond that ends at t = 0; the drives are
+        # already at t = 0 and the mechanics follow them to it, coupled to the drives' state
+        # at the millisecond's start, as the master's millisecond with that event does
+        impact = resume.phase - step
+        if impact < 0:
+            law = coupling.copy()
+            law[0:6], law[12] = resume.coupling, -step
+            q, qd, active, anchors = mech.simulate_until(
+                q,
+                qd,
+                active,
+                anchors,
+                -impact,
+                dt=step,
+                law_parameters=law,
+                hold=False,
+                start_time=impact,
+                consistent=True,
+            )[:4]
+        # the controller between its last sample in the swing and the heel switch's closing:
+        # nothing of the swing's law survives the heel strike it is about to see
+        ctrl.stance, ctrl.phase = "B", "swing"
+        ctrl.heel_strike_time = impact - walker.control.step_time
+        x0, inputs0, strikes = list(resume.drives), list(resume.inputs), []
     # the buffers of the compiled millisecond: the sample's input x (with the state (q, qd),
     # the drives' outputs and the law's parameters in it), the mechanics' mode and clock
     # (t, h); its outputs, the sample's (with the FMU's inputs in it) and the mechanics' ends
@@ -339,12 +503,7 @@ def co_simulate(
     state = x[SAMPLE_STATE]  # (q, qd), in place
     state[:9], state[9:] = q, qd
     q, qd = state[:9], state[9:]
-    # the coupling law's parameters: the springs and dampers stay, the drives' angles and rates
-    # and the step's start the compiled millisecond takes from x and the clock
-    coupling = np.zeros(13)
-    coupling[6:9] = [d.stiffness for d in drives]
-    coupling[9:12] = [d.damping for d in drives]
-    strikes, interleg, t, fall, kind = [0.0], [], 0.0, None, None
+    interleg, t, fall, kind, section = [], 0.0, None, None, None
     level_set = False  # has this step's swing foot moved to its landing floor?
     horizon = max_time if max_time is not None else 2.0 * steps * walker.control.step_time
     early = 0.3 * walker.control.step_time  # no heel strike this soon after the last one
@@ -371,7 +530,7 @@ def co_simulate(
 
     fmu = DriveFMU(Path(fmu_path), hardware)
     try:
-        fmu.start(x0, [0.0, 0.0, 0.0, *angles, *rates])
+        fmu.start(x0, inputs0)
         get_drives, advance_drives = fmu.bind(x[SAMPLE_DRIVES], sampled[SAMPLE_INPUTS])
     except BaseException:
         fmu.close()
@@ -405,6 +564,10 @@ def co_simulate(
                     interleg.append(abs(q[6] - q[3]))
                     x[SAMPLE_TIME] = t - ctrl.heel_strike_time
                     refresh()  # the new stance's push-off
+                elif not strikes:
+                    fall = "the heel switch did not close in the first sample after the heel's impact"
+                    kind = FallKind.OFF_SECTION
+                    break
                 elif not level_set and f"heel_{swing_side}" not in names and f"toe_{swing_side}" not in names:
                     # the floor levels are anchors 4 (foot 1) and 5 (foot 2)
                     own, other = (4, 5) if swing_side == "1" else (5, 4)
@@ -427,7 +590,15 @@ def co_simulate(
             else:  # an event in this millisecond: the general integration, from the same start
                 law = coupling.copy()
                 law[0:6], law[12] = x[SAMPLE_DRIVES][6:12], t
-                q_end, qd_end, active, anchors, _ = mech.simulate_until(
+                landing = None
+                if (
+                    stop_at_impact
+                    and len(strikes) == steps
+                    and ctrl.phase == "swing"
+                    and t - ctrl.heel_strike_time > early
+                ):
+                    landing = _landing(swing_side)
+                q_end, qd_end, active, anchors, events, ended_at = mech.simulate_until(
                     q.copy(),
                     qd.copy(),
                     active,
@@ -438,8 +609,29 @@ def co_simulate(
                     hold=False,
                     start_time=t,
                     consistent=True,
-                )[:5]
+                    before_contact=landing,
+                )
                 q[:], qd[:] = q_end, qd_end
+                if events and events[-1][1] == "pending":
+                    t, section = (
+                        ended_at,
+                        _section_at_impact(
+                            walker,
+                            mech,
+                            q,
+                            qd,
+                            active,
+                            anchors,
+                            ctrl.stance,
+                            ended_at - t,
+                            fmu.states_now(),
+                            law[0:6],
+                            sampled[SAMPLE_INPUTS],
+                        ),
+                    )
+                    if isinstance(section, str):  # an impact off the section: why
+                        fall, kind, section = section, FallKind.OFF_SECTION, None
+                    break
             in_fmu += tock - tick + got - start_of_sample
             in_mechanics += perf_counter() - tock
             in_controller += tick - got
@@ -454,49 +646,176 @@ def co_simulate(
     if timings is not None:
         # the compiled millisecond ran inside the controller's part of the clock
         timings.update(fmu=in_fmu, compiled=in_compiled, mechanics=in_mechanics, controller=in_controller - in_compiled)
-    ended_in = Fall(kind, fall, t - strikes[-1]) if fall is not None else None
-    return CoSimulationResult(np.array(strikes), np.array(interleg), ended_in, t)
+    since = t - strikes[-1] if strikes else t - resume.phase + step
+    ended_in = Fall(kind, fall, since) if fall is not None else None
+    return CoSimulationResult(np.array(strikes), np.array(interleg), ended_in, t), section, landed[3]
 
 
 class VirtualMeta(Walker):
-    """The co-simulated prototype as a walker on random floors: the realistic ``walker``'s
-    section, start and controller gains, Meta's drives in the FMU at ``fmu_path``.
+    """The co-simulated prototype as a walker: the realistic ``walker``'s mechanics, section
+    and controller gains, Meta's drives in the FMU at ``fmu_path``, its 1 kHz controller.
 
-    It walks (:meth:`walk`, what the random-floor trials of :mod:`linsys.rejection` use)
-    and reports falls as every walker does; it has no step map: the co-simulation does not
-    end a step on the realistic walker's Poincare section, so :meth:`step` refuses (the
-    fixed point, the Floquet modes and the GSN are the realistic walker's)."""
+    Its state is a :class:`MetaSection` vector (:data:`SECTION_NAMES`: the realistic
+    walker's six section coordinates, then the drives, the FMU's held inputs, the coupling's
+    drive angles and rates and the impact's clock phase); :meth:`step` goes from one heel
+    impact to the next, so fixed points, Floquet modes and the GSN run on it as on every
+    walker.  The map is piecewise smooth: the controller samples every millisecond and
+    quantizes its sensors, so a state that moves an event (the heel switch, the end of the
+    push-off) across a sample, or a reading across an encoder count, makes it jump.  Its
+    Jacobian is therefore a central difference with steps (:attr:`difference_steps`) large
+    against the quantization's jumps and small against the map's curvature.
+
+    :meth:`walk` and :meth:`trial` also start from the realistic walker's six section
+    coordinates (a start on the ideal gait, as the random-floor trials and the experiments
+    use)."""
 
     name = "virtual_meta"
     section_before_impact = True
     length_unit = 1.0
     disturbance_states = ("floor_offset",)
+    state_names = SECTION_NAMES
+    #: the Newton residual a fixed point needs, and the map is not accurate below it
+    fixed_point_tolerance = 1e-6
+    fixed_point_polish = False
+    #: central-difference steps of the Jacobian: relative to each coordinate's scale at the
+    #: fixed point (a floor of the absolute values below), and for the floor height [m]
+    difference_step = 1e-4
+    difference_floor = (1e-2,) * 6 + (1.0, 10.0, 10.0) * 3 + (1.0,) * 9 + (1e-1,) * 6 + (1e-3,)
+    floor_difference_step = 1e-5
+    #: even, so that a period-two gait is met in the same phase of its alternation
+    settling_steps = 20
 
-    def __init__(self, fmu_path, walker, hardware: MetaHardware | None = None):
+    def __init__(self, fmu_path, walker, hardware: MetaHardware | None = None, controller=None):
         self.fmu_path, self.walker, self.hardware = Path(fmu_path), walker, hardware or MetaHardware()
-        self.state_names = walker.state_names
+        self.controller = controller
         self.weight = walker.weight
         self.nominal_step_time = walker.nominal_step_time
+        self._nominal_state = None
+
+    @property
+    def sample_time(self) -> float:
+        return self.controller.sample_time if self.controller is not None else 1e-3
+
+    def _run(self, start, heights, **options):
+        return _master(
+            self.fmu_path,
+            self.walker,
+            start,
+            np.asarray(heights, dtype=float),
+            self.hardware,
+            self.controller,
+            self.sample_time,
+            **options,
+        )
 
     @property
     def nominal_state(self) -> np.ndarray:
-        return self.walker.nominal_state
+        """The section after :attr:`settling_steps` steps from the realistic walker's
+        fixed point (its own gait, as the virtual Meta walks it)."""
+        if self._nominal_state is None:
+            from symbolic.fixed_point import fixed_point
 
-    def step(self, v, floor_height: float = 0.0, jacobian: bool = False):
-        raise NotImplementedError(
-            "the virtual Meta has no step map: the co-simulation does not stop on the section; "
-            "walk it (VirtualMeta.walk) or analyse the realistic walker"
+            result, section, _ = self._run(
+                fixed_point(self.walker).state, np.zeros(self.settling_steps), stop_at_impact=True
+            )
+            if section is None:
+                raise RuntimeError(f"the virtual Meta does not settle into a gait: {result.fall}")
+            self._nominal_state = section[0].vector
+        return self._nominal_state.copy()
+
+    def _checked_state(self, v) -> np.ndarray:
+        v = np.asarray(v, dtype=float)
+        if v.shape != (len(SECTION_NAMES),) or not np.all(np.isfinite(v)):
+            raise ValueError(f"a virtual-Meta state is {len(SECTION_NAMES)} finite numbers {SECTION_NAMES}, got {v!r}")
+        return v
+
+    def _step_values(self, v, floor_height) -> Step | Fall:
+        start = MetaSection.from_vector(v)
+        if not 0.0 < start.phase <= self.sample_time:
+            return Fall(FallKind.OFF_SECTION, f"clock_phase {start.phase!r} outside (0, {self.sample_time}] s", 0.0)
+        try:
+            result, section, loss = self._run(None, [floor_height], resume=start, stop_at_impact=True)
+        except (ValueError, np.linalg.LinAlgError) as exc:  # no configuration on the section
+            return Fall(FallKind.OFF_SECTION, str(exc), 0.0)
+        if result.fall is not None:
+            return result.fall
+        if section is None:
+            return Fall(FallKind.OFF_SECTION, "no heel impact ended the step", result.time)
+        nxt, length, interleg = section
+        step_time = result.time - (start.phase - self.sample_time)
+        values = np.concatenate([nxt.vector, [step_time, loss, length, interleg]])
+        n = len(SECTION_NAMES)
+        index = {
+            "next_state": slice(0, n),
+            "step_time": slice(n, n + 1),
+            "impact_energy_loss": slice(n + 1, n + 2),
+            "step_length": slice(n + 2, n + 3),
+            "interleg_angle": slice(n + 3, n + 4),
+        }
+        return Step(values[:n].copy(), step_time, loss, values, index)
+
+    def difference_steps(self, v) -> np.ndarray:
+        """The Jacobian's central-difference steps at ``v``, per coordinate and for the floor."""
+        return np.append(
+            self.difference_step * np.maximum(np.abs(v), self.difference_floor), self.floor_difference_step
+        )
+
+    def step(self, v, floor_height: float = 0.0, jacobian: bool = False) -> Step | Fall:
+        """From just before one heel impact to just before the next, over a floor
+        ``floor_height`` lower [m].  ValueError for a state of the wrong shape or not
+        finite, or a floor height that is not finite."""
+        v = self._checked_state(v)
+        if not math.isfinite(floor_height):
+            raise ValueError(f"floor_height must be finite [m], got {floor_height!r}")
+        result = self._step_values(v, floor_height)
+        if isinstance(result, Fall) or not jacobian:
+            return result
+        base = np.append(v, float(floor_height))
+        steps = self.difference_steps(v)
+        # the phase's step stays inside (0, sample time]
+        steps[30] = min(steps[30], 0.5 * min(v[30], self.sample_time - v[30]) or steps[30])
+        columns = []
+        for i, eps in enumerate(steps):
+            sides = []
+            for sign in (1.0, -1.0):
+                x = base.copy()
+                x[i] += sign * eps
+                side = self._step_values(x[:-1], x[-1])
+                if isinstance(side, Fall):
+                    return Fall(side.kind, f"a finite-difference neighbour falls: {side.reason}", side.time)
+                sides.append(side.values)
+            columns.append((sides[0] - sides[1]) / (2 * eps))
+        return Step(
+            result.next_state,
+            result.step_time,
+            result.impact_energy_loss,
+            result.values,
+            result.index,
+            np.column_stack(columns),
         )
 
     def energy(self, v) -> float:
-        return self.walker.energy(v)
+        """The mechanics' energy on the section [J] (the drives' is not counted)."""
+        return self.walker.energy(self._checked_state(v)[:6])
 
     def energy_gradient(self, v) -> np.ndarray:
-        return self.walker.energy_gradient(v)
+        return np.concatenate([self.walker.energy_gradient(self._checked_state(v)[:6]), np.zeros(25)])
+
+    def hip_impulse_direction(self, v) -> np.ndarray:
+        """The realistic walker's jump of the mechanics; the drives do not move in an impulse."""
+        return np.concatenate([self.walker.hip_impulse_direction(self._checked_state(v)[:6]), np.zeros(25)])
+
+    def trial(self, start, heights) -> CoSimulationResult:
+        """The co-simulation's record (heel strikes, interleg angles, the fall) of a walk over
+        the floor ``heights`` [m] from the realistic walker's section coordinates ``start``."""
+        return self._run(start, heights)[0]
 
     def walk(self, start, heights) -> tuple:
         """``(steps completed, the Fall or None)`` over the floor ``heights`` [m] from the
-        realistic walker's section state ``start``."""
+        realistic walker's section coordinates ``start`` (a start on the ideal gait) or
+        from a virtual-Meta state."""
         heights = np.asarray(heights, dtype=float)
-        result = co_simulate(self.fmu_path, self.walker, start, len(heights), self.hardware, floor_heights=heights)
+        if np.shape(start) == (len(SECTION_NAMES),):
+            return Walker.walk(self, start, heights)
+        result = self.trial(start, heights)
         return len(result.step_times), result.fall

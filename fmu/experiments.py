@@ -27,7 +27,7 @@ def effective_retraction_task(arguments: dict) -> dict:
     from symbolic.models import NO_GAIT
     from symbolic.realistic_walker import RealisticSetup, designed_walker
 
-    from .cosimulation import co_simulate
+    from .cosimulation import VirtualMeta
 
     speed, steps = float(arguments["retraction_speed"]), int(arguments["steps"])
     try:
@@ -50,7 +50,7 @@ def effective_retraction_task(arguments: dict) -> dict:
         }
     sigma = arguments["roughness_mm"] / 2 / 1000
     heights = next(iter(floor_heights(floor_normals(arguments["seed"], 1, steps), sigma, "differences")))
-    result = co_simulate(Path(arguments["fmu"]), walker, gait.state, steps, floor_heights=heights)
+    result = VirtualMeta(Path(arguments["fmu"]), walker).trial(gait.state, heights)
     times, angles = result.step_times, result.interleg_angles
     row = {
         "retraction_speed": speed,
@@ -123,7 +123,7 @@ def response_task(arguments: dict) -> dict:
     from symbolic.models import NO_GAIT
     from symbolic.realistic_walker import RealisticSetup, designed_walker
 
-    from .cosimulation import co_simulate
+    from .cosimulation import VirtualMeta
 
     speed, trial = float(arguments["retraction_speed"]), int(arguments["trial"])
     try:
@@ -148,7 +148,7 @@ def response_task(arguments: dict) -> dict:
     sigma = arguments["roughness_mm"] / 2 / 1000
     rough = next(iter(floor_heights(floor_normals(arguments["seed"] * 100_003 + trial, 1, warm), sigma, "differences")))
     heights = np.concatenate([rough, [STEP_DOWN_MM / 1000], np.zeros(RECORDED_STEPS - 1)])
-    result = co_simulate(Path(arguments["fmu"]), walker, gait.state, warm + RECORDED_STEPS, floor_heights=heights)
+    result = VirtualMeta(Path(arguments["fmu"]), walker).trial(gait.state, heights)
     times, angles = result.step_times, result.interleg_angles
     row = {
         "retraction_speed": speed,

@@ -1,0 +1,72 @@
+"""The virtual prototype's experiments give the numbers they gave before they walked through
+:class:`fmu.cosimulation.VirtualMeta` (they called the master loop directly then)."""
+
+from fmu.experiments import effective_retraction_task, response_task
+
+#: rows of ``effective_retraction_task`` (desired -0.5, 8 steps, 0.5 mm, seed 0) and of
+#: ``response_task`` (desired -0.5, trial 1, 4 warm-up steps) at commit d6a9920, each float
+#: written out with ``float.hex``
+BEFORE = {
+    "retraction": {
+        "step_times": [
+            "0x1.8b43958106253p-1",
+            "0x1.a8f5c28f5c03bp-1",
+            "0x1.95810624dcfe2p-1",
+            "0x1.a76c8b43954dcp-1",
+            "0x1.8fdf3b6459eccp-1",
+            "0x1.a1cac08313080p-1",
+            "0x1.926e978d50730p-1",
+            "0x1.a666666667018p-1",
+        ],
+        "interleg_angles": [
+            "0x1.2d0f70ea96022p-1",
+            "0x1.21b8e85db6fb1p-1",
+            "0x1.28fd4ea1bc370p-1",
+            "0x1.22214f5b0c72ap-1",
+            "0x1.2aadf672e47bdp-1",
+            "0x1.241f57aafaf59p-1",
+            "0x1.2a0a1ad514d7bp-1",
+            "0x1.22790767a0284p-1",
+        ],
+        "fit_slope": "-0x1.85a7eb9685a1fp-2",
+        "fit_offset": "0x1.c32924d0d0977p-1",
+        "effective_retraction_speed": "-0x1.29a4b94afe6e3p-1",
+    },
+    "response": {
+        "warmup_step_times": [
+            "0x1.8b43958106253p-1",
+            "0x1.a666666666417p-1",
+            "0x1.90624dd2f179ap-1",
+            "0x1.a2d0e56041568p-1",
+        ],
+        "deviations": [
+            "-0x1.0624dd2f1a100p-7",
+            "-0x1.9db22d0e50380p-4",
+            "0x1.ba5e353f83f40p-4",
+            "-0x1.cac083123c200p-7",
+            "0x1.fbe76c8b5de00p-6",
+            "-0x1.374bc6a7dcf00p-6",
+            "-0x1.0624dd2fe6800p-9",
+        ],
+        "gsn": "0x1.d405f0e804ca1p+7",
+    },
+}
+
+
+def _hex(value):
+    return [float(v).hex() for v in value] if isinstance(value, list) else float(value).hex()
+
+
+def test_the_experiments_numbers_are_unchanged(drives_fmu):
+    fmu = str(drives_fmu)
+    rows = {
+        "retraction": effective_retraction_task(
+            {"retraction_speed": -0.5, "steps": 8, "roughness_mm": 0.5, "seed": 0, "fmu": fmu}
+        ),
+        "response": response_task(
+            {"retraction_speed": -0.5, "trial": 1, "warmup": 4, "roughness_mm": 0.5, "seed": 0, "fmu": fmu}
+        ),
+    }
+    for name, expected in BEFORE.items():
+        assert rows[name]["fall"] is None
+        assert {key: _hex(rows[name][key]) for key in expected} == expected
