@@ -361,7 +361,7 @@ def main(argv=None) -> int:
 
 def build_parser():
     """The command line's parser (no work done)."""
-    from linsys.cli import Parser, add_execution_options, parse_speeds, positive, whole
+    from linsys.cli import Parser, add_count_option, add_execution_options, add_speeds_option, positive, whole
 
     p = Parser(
         prog="python -m fmu.experiments",
@@ -371,18 +371,8 @@ def build_parser():
 
     def experiment(name, help_text, speeds, count, roughness_help):
         e = sub.add_parser(name, help=help_text)
-        e.add_argument(
-            "--speeds",
-            type=parse_speeds,
-            default=parse_speeds(speeds),
-            help=f"desired normalized retraction speeds (default {speeds})",
-        )
-        e.add_argument(
-            f"--{count[0]}",
-            type=whole(count[0], 1, count[3]),
-            default=count[1],
-            help=f"{count[2]} ({count[1]}; at most {count[3]})",
-        )
+        add_speeds_option(e, speeds)
+        add_count_option(e, count[0], count[1], f"{count[2]} ({count[1]}; at most {count[3]})", 1, count[3])
         e.add_argument(
             "--roughness-mm",
             type=positive("roughness"),

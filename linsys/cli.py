@@ -338,3 +338,51 @@ def add_push_off_options(p):
         default=None,
         help="largest push-off energy (M g l for simple, J for realistic; default: no limit)",
     )
+
+
+# -- the options the commands share, each defined once --------------------------------------
+def add_model_option(p: argparse.ArgumentParser, choices, help_text: str | None = None):
+    """``--model``: one of ``choices``, the first the default."""
+    p.add_argument(
+        "--model", choices=tuple(choices), default=choices[0], help=help_text or f"walker model (default: {choices[0]})"
+    )
+
+
+def add_speeds_option(p: argparse.ArgumentParser, defaults):
+    """``--speeds``: normalized retraction speeds; ``defaults`` a text (parsed as the default) or
+    ``{model: text}`` (default None: each model's own)."""
+    per_model = isinstance(defaults, dict)
+    shown = ", ".join(f"{m} {s}" for m, s in defaults.items()) if per_model else defaults
+    p.add_argument(
+        "--speeds",
+        type=parse_speeds,
+        default=None if per_model else parse_speeds(defaults),
+        help=f"normalized retraction speeds, START:STOP:STEP or a comma list (default {shown})",
+    )
+
+
+def add_gait_options(p: argparse.ArgumentParser):
+    """``--step-length``, ``--froude`` and ``--leg-length``: the simple walkers' nominal gait."""
+    p.add_argument("--step-length", type=step_length, default=0.54, help="nominal step length [leg lengths] (0.54)")
+    p.add_argument("--froude", type=finite("Froude number"), default=0.16, help="nominal Froude number (0.16)")
+    p.add_argument(
+        "--leg-length",
+        type=finite("leg length"),
+        default=1.0,
+        help="simple and passive models: leg length [m], converts floor heights to metres (1.0); "
+        "the realistic model's is Table I's 0.62 m",
+    )
+
+
+def add_count_option(p: argparse.ArgumentParser, name: str, default, help_text: str, minimum=1, maximum=None):
+    """``--NAME``: a whole number within [minimum, maximum]; ``default`` None means the model's own."""
+    p.add_argument(f"--{name}", type=whole(name, minimum, maximum), default=default, help=help_text)
+
+
+def add_output_options(p: argparse.ArgumentParser, out: Path, out_help: str, figures: str | None = None):
+    """``--out`` (default ``out``), ``--no-figures`` (when ``figures`` says what it leaves out)
+    and ``--json``."""
+    p.add_argument("--out", type=Path, default=out, help=out_help)
+    if figures is not None:
+        p.add_argument("--no-figures", action="store_true", help=f"do not write {figures}")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")

@@ -22,7 +22,11 @@ from .cli import (  # noqa: F401  (MAX_SPEEDS, MAX_ABS_SPEED, parse_speeds: the 
     BadInput,
     Parser,
     add_execution_options,
+    add_gait_options,
+    add_model_option,
+    add_output_options,
     add_push_off_options,
+    add_speeds_option,
     add_time_step_option,
     bad_input,
     check_out_folder,
@@ -58,15 +62,8 @@ def gsn_parser() -> argparse.ArgumentParser:
         description="Sweep a walker over swing-leg retraction speeds: fixed points, Floquet multipliers, "
         "the step-to-step system and the Gait Sensitivity Norm (Hobbelen & Wisse 2008).",
     )
-    p.add_argument("--model", choices=MODELS, default="simple", help="walker model (default: simple)")
-    p.add_argument(
-        "--speeds",
-        type=parse_speeds,
-        default=None,
-        help="normalized retraction speeds, START:STOP:STEP or a comma list (default "
-        + ", ".join(f"{m} {s}" for m, s in DEFAULT_SPEEDS.items())
-        + ")",
-    )
+    add_model_option(p, MODELS)
+    add_speeds_option(p, DEFAULT_SPEEDS)
     p.add_argument(
         "--tolerance",
         type=positive("tolerance"),
@@ -75,20 +72,12 @@ def gsn_parser() -> argparse.ArgumentParser:
         + ", ".join(f"{m} {t:g}" for m, t in DEFAULT_TOLERANCE.items())
         + ")",
     )
-    p.add_argument("--step-length", type=step_length, default=0.54, help="nominal step length [leg lengths] (0.54)")
-    p.add_argument("--froude", type=finite("Froude number"), default=0.16, help="nominal Froude number (0.16)")
+    add_gait_options(p)
     p.add_argument(
         "--slope",
         type=slope,
         default=None,
         help="floor slope [rad], downhill positive (0 for simple, 0.009 for passive)",
-    )
-    p.add_argument(
-        "--leg-length",
-        type=finite("leg length"),
-        default=1.0,
-        help="simple and passive models: leg length [m], converts floor heights to metres (1.0); "
-        "the realistic model's is Table I's 0.62 m",
     )
     add_time_step_option(p)
     add_push_off_options(p)
@@ -105,9 +94,7 @@ def gsn_parser() -> argparse.ArgumentParser:
         help="the GSN's gait indicators NAME[:FAILURE],...: step_time, step_length, each weighted by "
         "FAILURE times its nominal value (step_time:0.2, the paper's)",
     )
-    p.add_argument("--out", type=Path, default=Path("figures"), help="folder for the figures (figures/)")
-    p.add_argument("--no-figures", action="store_true", help="do not write figures")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    add_output_options(p, Path("figures"), "folder for the figures (figures/)", figures="figures")
     add_execution_options(p, "default: in this process, the sweep takes seconds")
     return p
 

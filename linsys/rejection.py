@@ -92,19 +92,22 @@ from symbolic.walker import FallKind
 from .cli import (
     BadInput,
     Parser,
+    add_count_option,
     add_execution_options,
+    add_gait_options,
+    add_model_option,
+    add_output_options,
     add_push_off_options,
+    add_speeds_option,
     add_time_step_option,
     bad_input,
     check_out_folder,
     dump_json,
-    finite,
     join_negative_values,
     make_runner,
     parse_speeds,
     positive,
     run,
-    step_length,
     whole,
 )
 from .gait_sensitivity import UnstableGait, inverse_gsn_mm
@@ -656,27 +659,12 @@ def build_parser() -> argparse.ArgumentParser:
         "floor disturbance (2 sigma) at which the walker completes 97.5 % of its steps, in one of "
         "four readings (--criterion).",
     )
-    p.add_argument("--model", choices=("simple", "realistic"), default="simple", help="walker model (default: simple)")
-    p.add_argument(
-        "--speeds",
-        type=parse_speeds,
-        default=None,
-        help="normalized retraction speeds (default "
-        + ", ".join(f"{m} {s}" for m, s in DEFAULT_REJECTION_SPEEDS.items())
-        + ")",
+    add_model_option(p, ("simple", "realistic"))
+    add_speeds_option(p, DEFAULT_REJECTION_SPEEDS)
+    add_count_option(
+        p, "trials", None, "trials per size (" + ", ".join(f"{m} {n}" for m, n in DEFAULT_TRIALS.items()) + ")"
     )
-    p.add_argument(
-        "--trials",
-        type=whole("trials"),
-        default=None,
-        help="trials per size (" + ", ".join(f"{m} {n}" for m, n in DEFAULT_TRIALS.items()) + ")",
-    )
-    p.add_argument(
-        "--steps",
-        type=whole("steps"),
-        default=None,
-        help=f"steps per trial (the paper's {PAPER_STEPS} for every model)",
-    )
+    add_count_option(p, "steps", None, f"steps per trial (the paper's {PAPER_STEPS} for every model)")
     p.add_argument("--seed", type=whole("seed", 0), default=0, help="seed of the floor sequences (0)")
     p.add_argument(
         "--tolerance-mm",
@@ -711,19 +699,15 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also estimate every other criterion from the same trials, with R^2 and actual/(1/GSN) per criterion",
     )
-    p.add_argument("--step-length", type=step_length, default=0.54, help="nominal step length [leg lengths]")
-    p.add_argument("--froude", type=finite("Froude number"), default=0.16, help="nominal Froude number")
-    p.add_argument("--leg-length", type=finite("leg length"), default=1.0, help="leg length [m] (1.0)")
+    add_gait_options(p)
     add_time_step_option(p)
     add_push_off_options(p)
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=Path("rejection"),
-        help="folder for finished results (reused by reruns) and the figure (rejection/)",
+    add_output_options(
+        p,
+        Path("rejection"),
+        "folder for finished results (reused by reruns) and the figure (rejection/)",
+        figures="the figure",
     )
-    p.add_argument("--no-figures", action="store_true", help="do not write the figure")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     add_execution_options(p, "default: a local cluster with one worker per CPU")
     return p
 

@@ -486,10 +486,13 @@ def _main(argv=None) -> int:
     from .cli import (
         BadInput,
         Parser,
+        add_count_option,
+        add_execution_options,
         check_out_file,
         check_out_folder,
         dump_json,
         join_negative_values,
+        make_runner,
         positive,
         whole,
     )
@@ -525,13 +528,8 @@ def _main(argv=None) -> int:
         help=f"failure modes, comma-separated, from {', '.join(MODES_BY_NAME)} (the model's: simple "
         "forward,backward; realistic short_step_after_step_down,long_step_after_step_up)",
     )
-    parser.add_argument(
-        "--trials",
-        type=whole("trials", 1, 100_000),
-        default=None,
-        help="random-floor trials per design (simple 100, realistic 50)",
-    )
-    parser.add_argument("--steps", type=whole("steps", 1, 100_000), default=80, help="steps per trial (80)")
+    add_count_option(parser, "trials", None, "random-floor trials per design (simple 100, realistic 50)", 1, 100_000)
+    add_count_option(parser, "steps", 80, "steps per trial (80)", 1, 100_000)
     parser.add_argument("--seed", type=whole("seed", 0), default=5, help="seed of the floors (5)")
     parser.add_argument(
         "--bootstrap", type=whole("bootstrap", 1, 100_000), default=400, help="bootstrap resamples of the CI (400)"
@@ -546,9 +544,7 @@ def _main(argv=None) -> int:
         help="the reading of the paper's 97.5 %% that the actual rejection is measured under and "
         f"the prediction is made for (linsys.rejection) ({DEFAULT_CRITERION})",
     )
-    parser.add_argument(
-        "--workers", type=whole("workers", 0, 1024), default=None, help="local Dask workers (in this process)"
-    )
+    add_execution_options(parser, "default: in this process")
     parser.add_argument("--out", type=Path, default=None, help="result store folder (finished designs are kept)")
     parser.add_argument("--figure", type=Path, default=None, help="figure of predicted against actual (PNG)")
     parser.add_argument(
@@ -600,19 +596,20 @@ def _main(argv=None) -> int:
     try:
         modes = None if args.modes is None else tuple(m.name for m in parse_modes(args.modes))
         designs = args.designs or (search_designs(args.search) if args.search else None)
-        result = validate(
-            designs,
-            model=args.model,
-            modes=modes,
-            steps=args.steps,
-            trials=args.trials,
-            seed=args.seed,
-            tolerance_mm=args.tolerance,
-            bootstrap=args.bootstrap,
-            criterion=args.criterion,
-            store=args.out,
-            workers=args.workers,
-        )
+        with make_runner(args, progress=False) as runner:
+            result = validate(
+                designs,
+                model=args.model,
+                modes=modes,
+                steps=args.steps,
+                trials=args.trials,
+                seed=args.seed,
+                tolerance_mm=args.tolerance,
+                bootstrap=args.bootstrap,
+                criterion=args.criterion,
+                store=args.out,
+                runner=runner,
+            )
     except ValueError as exc:
         parser.error(str(exc))
     if args.figure is not None and len(result["designs"]) >= 1:

@@ -336,3 +336,28 @@ def test_a_run_leaves_no_unpacked_fmu_behind(setup, tmp_path, monkeypatch):
             raise RuntimeError("a failing user")
     assert list(tmp_path.iterdir()) == []
     drives.close()  # a second close does nothing
+
+
+def test_the_step_map_continues_the_walk(setup):
+    """Two steps of the virtual Meta's step map from its section after 20 steps walk as the
+    co-simulation walks steps 21 and 22: step times from impact to impact within the
+    millisecond by which the controller's heel switch follows the impact, each next state
+    on the section (a clock phase inside its millisecond)."""
+    from symbolic.walker import Fall, FallKind
+
+    path, walker, gait = setup
+    meta = VirtualMeta(path, walker)
+    v = meta.nominal_state
+    assert v.shape == (len(meta.state_names),) == (31,)
+    walked = meta.trial(gait.state, np.zeros(meta.settling_steps + 2)).step_times[meta.settling_steps :]
+    for expected in walked:
+        step = meta.step(v)
+        assert not step.fell and abs(step.step_time - expected) < 1e-3
+        assert 0 < step.next_state[-1] <= 1e-3 and step.output("interleg_angle") == pytest.approx(abs(v[1]), abs=0.03)
+        v = step.next_state
+    # a phase outside its millisecond is no state on the section: a typed result, not a NaN
+    off = v.copy()
+    off[-1] = 2e-3
+    assert isinstance(meta.step(off), Fall) and meta.step(off).kind is FallKind.OFF_SECTION
+    with pytest.raises(ValueError, match="31 finite numbers"):
+        meta.step(v[:6])
