@@ -715,13 +715,16 @@ class VirtualMeta(Walker):
         if self._nominal_state is None:
             from symbolic.fixed_point import fixed_point
 
-            result, section, _ = self._run(
-                fixed_point(self.walker).state, np.zeros(self.settling_steps), stop_at_impact=True
-            )
-            if section is None:
-                raise RuntimeError(f"the virtual Meta does not settle into a gait: {result.fall}")
-            self._nominal_state = section[0].vector
+            self._nominal_state = self.settle(fixed_point(self.walker).state)
         return self._nominal_state.copy()
+
+    def settle(self, start) -> np.ndarray:
+        """The section after :attr:`settling_steps` steps from the realistic walker's section
+        coordinates ``start``; RuntimeError if it falls on the way."""
+        result, section, _ = self._run(start, np.zeros(self.settling_steps), stop_at_impact=True)
+        if section is None:
+            raise RuntimeError(f"the virtual Meta does not settle into a gait: {result.fall}")
+        return section[0].vector
 
     def _checked_state(self, v) -> np.ndarray:
         v = np.asarray(v, dtype=float)
@@ -819,3 +822,126 @@ class VirtualMeta(Walker):
             return Walker.walk(self, start, heights)
         result = self.trial(start, heights)
         return len(result.step_times), result.fall
+
+
+class AtClockPhase(Walker):
+    """The virtual Meta's step map with every heel impact at ``phase`` [s] into its
+    millisecond: the gait of :class:`VirtualMeta` for one phase of the controller's clock.
+
+    The clock's phase is the one direction in which the virtual Meta's map expands (about
+    twenty times a step): on its circle of one sample time that makes the phase chaotic, and
+    a fixed point of the full map a saddle.  Held, the phase is a parameter: the other 30
+    coordinates (:attr:`state_names`) have a fixed point whose multipliers and GSN are those
+    of the mechanics and the drives.  The phase each step would end on is the output
+    ``clock_phase``."""
+
+    name = "virtual_meta_at_phase"
+    section_before_impact = True
+    length_unit = 1.0
+    disturbance_states = ("floor_offset",)
+    state_names = SECTION_NAMES[:-1]
+    fixed_point_polish = False
+
+    def __init__(self, meta: VirtualMeta, phase: float):
+        if not 0.0 < phase <= meta.sample_time:
+            raise ValueError(f"phase must lie in (0, {meta.sample_time}] s, got {phase!r}")
+        self.meta, self.phase = meta, float(phase)
+        self.weight, self.nominal_step_time = meta.weight, meta.nominal_step_time
+        self.fixed_point_tolerance = meta.fixed_point_tolerance
+
+    @property
+    def nominal_state(self) -> np.ndarray:
+        return self.meta.nominal_state[:-1]
+
+    def step(self, v, floor_height: float = 0.0, jacobian: bool = False) -> Step | Fall:
+        v = np.asarray(v, dtype=float)
+        if v.shape != (len(self.state_names),):
+            raise ValueError(f"a state at one clock phase is {len(self.state_names)} numbers, got shape {v.shape}")
+        full = self.meta.step(np.append(v, self.phase), floor_height, jacobian)
+        if isinstance(full, Fall):
+            return full
+        n = len(self.state_names)
+        # the next phase becomes an output, the phase's column of the Jacobian goes
+        rows = np.r_[0:n, n + 1 : len(full.values), n]
+        index = {name: slice(s.start - 1, s.stop - 1) for name, s in full.index.items() if name != "next_state"}
+        index["next_state"], index["clock_phase"] = slice(0, n), slice(len(full.values) - 1, len(full.values))
+        J = None if full.jacobian is None else full.jacobian[rows][:, np.r_[0:n, n + 1]]
+        values = full.values[rows]
+        return Step(values[:n].copy(), full.step_time, full.impact_energy_loss, values, index, J)
+
+    def energy(self, v) -> float:
+        return self.meta.energy(np.append(v, self.phase))
+
+    def energy_gradient(self, v) -> np.ndarray:
+        return self.meta.energy_gradient(np.append(v, self.phase))[:-1]
+
+    def hip_impulse_direction(self, v) -> np.ndarray:
+        return self.meta.hip_impulse_direction(np.append(v, self.phase))[:-1]
+
+
+class Cycle(Walker):
+    """``steps`` steps of ``walker`` as one map: the analysis of a gait of period ``steps``
+    (a fixed point of the cycle, its multipliers, the GSN over the cycle's steps).
+
+    Its outputs are the cycle's: ``step_time`` its duration, ``impact_energy_loss`` the sum
+    of its impacts' losses, ``step_length`` its length, and each step's ``step_time_K`` and
+    ``step_length_K`` (K = 1 .. steps), the indicators of a GSN over every step of the cycle
+    (:meth:`spec`).  A floor height lowers the floor under the cycle's first landing only."""
+
+    def __init__(self, walker, steps: int):
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+            raise ValueError(f"steps must be a whole number >= 1, got {steps!r}")
+        self.walker, self.steps = walker, steps
+        self.name = f"{walker.name}_cycle_{steps}"
+        for attribute in ("state_names", "length_unit", "weight", "disturbance_states", "section_before_impact"):
+            setattr(self, attribute, getattr(walker, attribute))
+        self.fixed_point_tolerance, self.fixed_point_polish = walker.fixed_point_tolerance, walker.fixed_point_polish
+        self.nominal_step_time = steps * walker.nominal_step_time
+
+    @property
+    def nominal_state(self) -> np.ndarray:
+        return self.walker.nominal_state
+
+    def step(self, v, floor_height: float = 0.0, jacobian: bool = False) -> Step | Fall:
+        v = np.asarray(v, dtype=float)
+        n = len(v)
+        chain, x, time = [], v, 0.0
+        total = np.eye(n + 1)  # d (state, h) / d (start, h)
+        rows = {"step_time": [], "impact_energy_loss": [], "step_length": []}
+        for k in range(self.steps):
+            s = self.walker.step(x, floor_height if k == 0 else 0.0, jacobian)
+            if isinstance(s, Fall):
+                return Fall(s.kind, f"step {k + 1} of the cycle: {s.reason}", time + s.time)
+            chain.append(s)
+            time += s.step_time
+            if jacobian:
+                for name in rows:
+                    rows[name].append(s.derivative(name) @ total)
+                # the later steps' floors are level: h reaches them only through the state
+                total = np.vstack([s.derivative("next_state") @ total, np.zeros((1, n + 1))])
+            x = s.next_state
+        per_step = {
+            f"{name}_{k + 1}": s.output(name) for k, s in enumerate(chain) for name in ("step_time", "step_length")
+        }
+        values = [x, [time], [sum(s.impact_energy_loss for s in chain)], [sum(s.output("step_length") for s in chain)]]
+        names = ["next_state", "step_time", "impact_energy_loss", "step_length", *per_step]
+        values += [[value] for value in per_step.values()]
+        index, start = {}, 0
+        for name, value in zip(names, values):
+            index[name] = slice(start, start + len(value))
+            start += len(value)
+        J = None
+        if jacobian:
+            blocks = [total[:-1], sum(rows["step_time"]), sum(rows["impact_energy_loss"]), sum(rows["step_length"])]
+            blocks += [rows[name][k] for k in range(self.steps) for name in ("step_time", "step_length")]
+            J = np.vstack(blocks)
+        return Step(x, time, float(values[2][0]), np.concatenate(values), index, J)
+
+    def energy(self, v) -> float:
+        return self.walker.energy(v)
+
+    def energy_gradient(self, v) -> np.ndarray:
+        return self.walker.energy_gradient(v)
+
+    def hip_impulse_direction(self, v) -> np.ndarray:
+        return self.walker.hip_impulse_direction(v)

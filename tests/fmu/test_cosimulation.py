@@ -361,3 +361,55 @@ def test_the_step_map_continues_the_walk(setup):
     assert isinstance(meta.step(off), Fall) and meta.step(off).kind is FallKind.OFF_SECTION
     with pytest.raises(ValueError, match="31 finite numbers"):
         meta.step(v[:6])
+
+
+def test_a_cycle_of_two_steps_is_the_step_map_twice():
+    """:class:`~fmu.cosimulation.Cycle` on the simple walker: the fixed point of its two-step
+    map is the walker's, its multipliers are theirs squared, its chained Jacobian matches a
+    finite difference, and its outputs are each step's."""
+    from fmu.cosimulation import Cycle
+    from linsys.floquet import floquet_analysis
+    from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
+
+    walker = SimpleWalker(SimpleWalkerParameters(retraction_speed=-0.35))
+    one = fixed_point(walker)
+    cycle = Cycle(walker, 2)
+    two = fixed_point(cycle, guess=one.state)
+    assert np.max(np.abs(two.state - one.state)) < 1e-9
+    assert two.step_time == pytest.approx(2 * one.step_time, rel=1e-10)
+    assert two.step.output("step_time_2") == pytest.approx(one.step_time, rel=1e-10)
+    squared = sorted(abs(m.multiplier) ** 2 for m in floquet_analysis(walker, one).modes)
+    assert sorted(abs(m.multiplier) for m in floquet_analysis(cycle, two).modes) == pytest.approx(squared, abs=1e-9)
+    v, h, eps = one.state + 1e-3, 1e-3, 1e-6
+    J = cycle.step(v, h, jacobian=True).jacobian
+    for i in range(len(v) + 1):
+        x = np.append(v, h)
+        x[i] += eps
+        up = cycle.step(x[:-1], x[-1]).values
+        x[i] -= 2 * eps
+        down = cycle.step(x[:-1], x[-1]).values
+        # the step map's events are located to about 1e-11: a difference of 1e-6 is good to about 1e-5
+        assert np.max(np.abs((up - down) / (2 * eps) - J[:, i])) < 1e-5 * max(1.0, np.max(np.abs(J[:, i])))
+
+
+def test_with_its_clock_phase_held_the_virtual_meta_locks_onto_a_cycle(setup):
+    """The virtual Meta's step map expands along its clock phase; held, the rest of its state
+    (exact sensors, desired -0.45) settles onto a cycle whose length depends on the phase: one
+    step at 0.5 ms, four at 0.25 ms (repeating to 1e-6 after 40 steps, not after one or two).
+    tests/benchmarks/virtual_meta_gait.py takes the cycles' fixed points and multipliers."""
+    from fmu.cosimulation import AtClockPhase
+
+    path, walker, gait = setup
+    meta = VirtualMeta(path, walker, controller=ControllerParameters(sensors=SensorParameters(quantize=False)))
+    start = meta.settle(gait.state)[:-1]
+    repeats = {}
+    for phase in (5e-4, 2.5e-4):
+        held = AtClockPhase(meta, phase)
+        states = [start]
+        for _ in range(40):
+            states.append(held.step(states[-1]).next_state)
+        repeats[phase] = [np.max(np.abs(states[-1] - states[-1 - p])) for p in (1, 2, 4)]
+    assert repeats[5e-4][0] < 1e-6
+    assert min(repeats[2.5e-4][:2]) > 1e-3 and repeats[2.5e-4][2] < 1e-6
+    with pytest.raises(ValueError, match="phase must lie"):
+        AtClockPhase(meta, 0.0)
