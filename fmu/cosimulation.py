@@ -24,7 +24,7 @@ import ctypes
 import functools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import casadi as ca
@@ -331,6 +331,17 @@ SECTION_NAMES = (
     + tuple(f"coupling.{d}.{n}" for n in ("drive_angle", "drive_rate") for d in ("hip", "ankle_1", "ankle_2"))
     + ("clock_phase",)
 )
+
+
+def _stacked(**outputs) -> tuple:
+    """``(values, index)`` of a :class:`~symbolic.walker.Step`: the named outputs (numbers or
+    arrays) stacked in the order given, and each name's slice of them."""
+    index, parts, start = {}, [], 0
+    for name, value in outputs.items():
+        part = np.atleast_1d(np.asarray(value, dtype=float))
+        index[name], start = slice(start, start + len(part)), start + len(part)
+        parts.append(part)
+    return np.concatenate(parts), index
 
 
 def _landing(swing_side: str):
@@ -746,16 +757,14 @@ class VirtualMeta(Walker):
             return Fall(FallKind.OFF_SECTION, "no heel impact ended the step", result.time)
         nxt, length, interleg = section
         step_time = result.time - (start.phase - self.sample_time)
-        values = np.concatenate([nxt.vector, [step_time, loss, length, interleg]])
-        n = len(SECTION_NAMES)
-        index = {
-            "next_state": slice(0, n),
-            "step_time": slice(n, n + 1),
-            "impact_energy_loss": slice(n + 1, n + 2),
-            "step_length": slice(n + 2, n + 3),
-            "interleg_angle": slice(n + 3, n + 4),
-        }
-        return Step(values[:n].copy(), step_time, loss, values, index)
+        values, index = _stacked(
+            next_state=nxt.vector,
+            step_time=step_time,
+            impact_energy_loss=loss,
+            step_length=length,
+            interleg_angle=interleg,
+        )
+        return Step(nxt.vector, step_time, loss, values, index)
 
     def difference_steps(self, v) -> np.ndarray:
         """The Jacobian's central-difference steps at ``v``, per coordinate and for the floor."""
@@ -788,14 +797,7 @@ class VirtualMeta(Walker):
                     return Fall(side.kind, f"a finite-difference neighbour falls: {side.reason}", side.time)
                 sides.append(side.values)
             columns.append((sides[0] - sides[1]) / (2 * eps))
-        return Step(
-            result.next_state,
-            result.step_time,
-            result.impact_energy_loss,
-            result.values,
-            result.index,
-            np.column_stack(columns),
-        )
+        return replace(result, jacobian=np.column_stack(columns))
 
     def energy(self, v) -> float:
         """The mechanics' energy on the section [J] (the drives' is not counted)."""
@@ -923,19 +925,20 @@ class Cycle(Walker):
         per_step = {
             f"{name}_{k + 1}": s.output(name) for k, s in enumerate(chain) for name in ("step_time", "step_length")
         }
-        values = [x, [time], [sum(s.impact_energy_loss for s in chain)], [sum(s.output("step_length") for s in chain)]]
-        names = ["next_state", "step_time", "impact_energy_loss", "step_length", *per_step]
-        values += [[value] for value in per_step.values()]
-        index, start = {}, 0
-        for name, value in zip(names, values):
-            index[name] = slice(start, start + len(value))
-            start += len(value)
+        loss = sum(s.impact_energy_loss for s in chain)
+        values, index = _stacked(
+            next_state=x,
+            step_time=time,
+            impact_energy_loss=loss,
+            step_length=sum(s.output("step_length") for s in chain),
+            **per_step,
+        )
         J = None
         if jacobian:
             blocks = [total[:-1], sum(rows["step_time"]), sum(rows["impact_energy_loss"]), sum(rows["step_length"])]
             blocks += [rows[name][k] for k in range(self.steps) for name in ("step_time", "step_length")]
             J = np.vstack(blocks)
-        return Step(x, time, float(values[2][0]), np.concatenate(values), index, J)
+        return Step(x, time, float(loss), values, index, J)
 
     def energy(self, v) -> float:
         return self.walker.energy(v)
