@@ -20,6 +20,34 @@ from linsys.gait_sensitivity import gsn_estimate
 from symbolic.swing_leg import fitted_retraction_speed
 
 
+def cycle_inverse_gsn_mm(cycle, fp) -> float:
+    """1/GSN [mm] of a :class:`~fmu.cosimulation.Cycle` at its fixed point ``fp``: a floor step
+    before the cycle's first step, every step's time an indicator weighted by 0.2 of its
+    nominal (the paper's GSN for a cycle of one step, and for a one-step gait taken k steps at
+    a time); NaN where the cycle is unstable."""
+    from linsys.gait_sensitivity import UnstableGait, inverse_gsn_mm
+    from linsys.step_to_step import Disturbance, Indicator, StepToStepSystem
+
+    step, keep = fp.step, [i for i, n in enumerate(cycle.state_names) if n not in cycle.disturbance_states]
+    rows = [step.derivative(f"step_time_{k}") for k in range(1, cycle.steps + 1)]
+    nominal = tuple(step.output(f"step_time_{k}") for k in range(1, cycle.steps + 1))
+    J = step.derivative("next_state")
+    system = StepToStepSystem(
+        A=J[np.ix_(keep, keep)],
+        B=J[keep, -1:],
+        C=np.vstack([r[:, keep] for r in rows]),
+        D=np.vstack([r[:, -1:] for r in rows]),
+        step_time=float(np.mean(nominal)),
+        disturbances=(Disturbance("floor_height"),),
+        indicators=(Indicator("step_time", 0.2),) * cycle.steps,
+        nominal=nominal,
+    )
+    try:
+        return inverse_gsn_mm(system)
+    except UnstableGait:
+        return float("nan")
+
+
 def effective_retraction_task(arguments: dict) -> dict:
     """One desired retraction speed on the virtual prototype, as a JSON-ready dict."""
     from symbolic.fixed_point import fixed_point

@@ -1,6 +1,6 @@
 """The virtual Meta's gait through the analysis core, beside the realistic walker's.
 
-    python tests/benchmarks/virtual_meta_gait.py [--speeds -0.5,0] [--phase 5e-4]
+    python tests/benchmarks/virtual_meta_gait.py [--speeds=-0.5,0] [--phase 5e-4]
 
 Per desired retraction speed (a few minutes in all on one core):
 
@@ -29,11 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from fmu.cosimulation import SECTION_NAMES, AtClockPhase, Cycle, VirtualMeta
+from fmu.experiments import cycle_inverse_gsn_mm
 from fmu.export import build_fmu
 from hardware.controller import ControllerParameters, SensorParameters
 from linsys.floquet import floquet_analysis
-from linsys.gait_sensitivity import UnstableGait, inverse_gsn_mm
-from linsys.step_to_step import Disturbance, Indicator, StepToStepSystem
 from linsys.sweep import analyse_gait
 from symbolic.fixed_point import FixedPointNotFound, fixed_point
 from symbolic.realistic_walker import RealisticSetup, designed_walker
@@ -56,28 +55,6 @@ def orbit_period(walker, start, steps=60, longest=8, tolerance=1e-6):
         if r < tolerance:
             return p, states[-1], np.array(times)
     return -(int(np.argmin(repeats)) + 1), states[-1], np.array(times)
-
-
-def cycle_gsn(cycle, fp) -> float:
-    """1/GSN [mm] of a floor step before the cycle's first step, every step's time an indicator."""
-    step, keep = fp.step, [i for i, n in enumerate(cycle.state_names) if n not in cycle.disturbance_states]
-    rows = [step.derivative(f"step_time_{k}") for k in range(1, cycle.steps + 1)]
-    nominal = tuple(step.output(f"step_time_{k}") for k in range(1, cycle.steps + 1))
-    J = step.derivative("next_state")
-    system = StepToStepSystem(
-        A=J[np.ix_(keep, keep)],
-        B=J[keep, -1:],
-        C=np.vstack([r[:, keep] for r in rows]),
-        D=np.vstack([r[:, -1:] for r in rows]),
-        step_time=float(np.mean(nominal)),
-        disturbances=(Disturbance("floor_height"),),
-        indicators=(Indicator("step_time", 0.2),) * cycle.steps,
-        nominal=nominal,
-    )
-    try:
-        return inverse_gsn_mm(system)
-    except UnstableGait:
-        return float("nan")
 
 
 def main(argv=None) -> int:
@@ -125,7 +102,7 @@ def main(argv=None) -> int:
                 print(
                     f"  {period}-step map: residual {fp.residual:.1e}, cycle {fp.step_time:.4f} s, "
                     f"multipliers {', '.join(f'{abs(m.multiplier):.3g}' for m in modes[:3])} (moduli), "
-                    f"1/GSN {cycle_gsn(cycle, fp):.2f} mm"
+                    f"1/GSN {cycle_inverse_gsn_mm(cycle, fp):.2f} mm"
                 )
                 print(
                     f"  realistic walker: T* {realistic.fixed_point.step_time:.4f} s, multipliers^{period} "

@@ -1,6 +1,8 @@
 """The virtual prototype's experiments give the numbers they gave before they walked through
 :class:`fmu.cosimulation.VirtualMeta` (they called the master loop directly then)."""
 
+import pytest
+
 from fmu.experiments import effective_retraction_task, response_task
 
 #: rows of ``effective_retraction_task`` (desired -0.5, 8 steps, 0.5 mm, seed 0) and of
@@ -70,3 +72,21 @@ def test_the_experiments_numbers_are_unchanged(drives_fmu):
     for name, expected in BEFORE.items():
         assert rows[name]["fall"] is None
         assert {key: _hex(rows[name][key]) for key in expected} == expected
+
+
+def test_the_gsn_over_a_cycle_of_a_one_step_gait_is_the_gsn():
+    """The simple walker's gait taken one, two and three steps at a time: the GSN of a floor step
+    before a cycle, over every step of it, is the walker's own."""
+    from fmu.cosimulation import Cycle
+    from fmu.experiments import cycle_inverse_gsn_mm
+    from linsys.sweep import analyse_gait
+    from symbolic.fixed_point import fixed_point
+    from symbolic.simple_walker import SimpleWalker, SimpleWalkerParameters
+
+    walker = SimpleWalker(SimpleWalkerParameters(retraction_speed=-0.35))
+    gait = analyse_gait(walker)
+    for steps in (1, 2, 3):
+        cycle = Cycle(walker, steps)
+        assert cycle_inverse_gsn_mm(cycle, fixed_point(cycle, guess=gait.fixed_point.state)) == pytest.approx(
+            gait.inverse_gsn_mm, rel=1e-12
+        )
