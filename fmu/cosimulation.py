@@ -672,9 +672,14 @@ class VirtualMeta(Walker):
     impact to the next, so fixed points, Floquet modes and the GSN run on it as on every
     walker.  The map is piecewise smooth: the controller samples every millisecond and
     quantizes its sensors, so a state that moves an event (the heel switch, the end of the
-    push-off) across a sample, or a reading across an encoder count, makes it jump.  Its
-    Jacobian is therefore a central difference with steps (:attr:`difference_steps`) large
-    against the quantization's jumps and small against the map's curvature.
+    push-off) across a sample, or a reading across an encoder count, makes it jump.  With
+    exact sensors (``SensorParameters(quantize=False)``) it is smooth between the samples'
+    jumps, and its Jacobian is a central difference with steps of :attr:`difference_step`
+    of each coordinate's scale: 1e-6 of theta moves the next impact by about 0.01 ms, so a
+    difference rarely takes an event across a sample, while the differences agree from 1e-9
+    to 1e-5 (docs/cosimulation.md).  With quantized sensors a reading crosses a count at far
+    smaller changes (1e-7 of theta moves the next step by 0.35 ms): no difference step gives
+    a derivative there.
 
     :meth:`walk` and :meth:`trial` also start from the realistic walker's six section
     coordinates (a start on the ideal gait, as the random-floor trials and the experiments
@@ -685,12 +690,12 @@ class VirtualMeta(Walker):
     length_unit = 1.0
     disturbance_states = ("floor_offset",)
     state_names = SECTION_NAMES
-    #: the Newton residual a fixed point needs, and the map is not accurate below it
+    #: the Newton residual a fixed point needs (max over mixed units: motor speeds are tens of rad/s)
     fixed_point_tolerance = 1e-6
     fixed_point_polish = False
     #: central-difference steps of the Jacobian: relative to each coordinate's scale at the
     #: fixed point (a floor of the absolute values below), and for the floor height [m]
-    difference_step = 1e-4
+    difference_step = 1e-6
     difference_floor = (1e-2,) * 6 + (1.0, 10.0, 10.0) * 3 + (1.0,) * 9 + (1e-1,) * 6 + (1e-3,)
     floor_difference_step = 1e-5
     #: even, so that a period-two gait is met in the same phase of its alternation

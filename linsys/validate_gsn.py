@@ -1,7 +1,8 @@
 """Validation of the paper's GSN and the calibrated norm against the actual rejection.
 
     python -m linsys.validate_gsn [--model simple|realistic] [--designs SPEED:GAIN,...] [--json]
-                                  [--trials 100] [--seed 5] [--workers N] [--out DIR] [--figure PNG]
+                                  [--trials 100] [--seed 5] [--workers N | --scheduler ADDRESS]
+                                  [--out DIR] [--figure PNG]
     python -m linsys.validate_gsn --search N [--json]     (the Monte Carlo search of the design space)
 
 For every design (normalized retraction speed, push-off gain) of the simple walker, or of
