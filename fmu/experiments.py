@@ -20,6 +20,34 @@ from linsys.gait_sensitivity import gsn_estimate
 from symbolic.swing_leg import fitted_retraction_speed
 
 
+def cycle_inverse_gsn_mm(cycle, fp) -> float:
+    """1/GSN [mm] of a :class:`~fmu.cosimulation.Cycle` at its fixed point ``fp``: a floor step
+    before the cycle's first step, every step's time an indicator weighted by 0.2 of its
+    nominal (the paper's GSN for a cycle of one step, and for a one-step gait taken k steps at
+    a time); NaN where the cycle is unstable."""
+    from linsys.gait_sensitivity import UnstableGait, inverse_gsn_mm
+    from linsys.step_to_step import Disturbance, Indicator, StepToStepSystem
+
+    step, keep = fp.step, [i for i, n in enumerate(cycle.state_names) if n not in cycle.disturbance_states]
+    rows = [step.derivative(f"step_time_{k}") for k in range(1, cycle.steps + 1)]
+    nominal = tuple(step.output(f"step_time_{k}") for k in range(1, cycle.steps + 1))
+    J = step.derivative("next_state")
+    system = StepToStepSystem(
+        A=J[np.ix_(keep, keep)],
+        B=J[keep, -1:],
+        C=np.vstack([r[:, keep] for r in rows]),
+        D=np.vstack([r[:, -1:] for r in rows]),
+        step_time=float(np.mean(nominal)),
+        disturbances=(Disturbance("floor_height"),),
+        indicators=(Indicator("step_time", 0.2),) * cycle.steps,
+        nominal=nominal,
+    )
+    try:
+        return inverse_gsn_mm(system)
+    except UnstableGait:
+        return float("nan")
+
+
 def effective_retraction_task(arguments: dict) -> dict:
     """One desired retraction speed on the virtual prototype, as a JSON-ready dict."""
     from symbolic.fixed_point import fixed_point
@@ -27,7 +55,7 @@ def effective_retraction_task(arguments: dict) -> dict:
     from symbolic.models import NO_GAIT
     from symbolic.realistic_walker import RealisticSetup, designed_walker
 
-    from .cosimulation import co_simulate
+    from .cosimulation import VirtualMeta
 
     speed, steps = float(arguments["retraction_speed"]), int(arguments["steps"])
     try:
@@ -50,7 +78,7 @@ def effective_retraction_task(arguments: dict) -> dict:
         }
     sigma = arguments["roughness_mm"] / 2 / 1000
     heights = next(iter(floor_heights(floor_normals(arguments["seed"], 1, steps), sigma, "differences")))
-    result = co_simulate(Path(arguments["fmu"]), walker, gait.state, steps, floor_heights=heights)
+    result = VirtualMeta(Path(arguments["fmu"]), walker).trial(gait.state, heights)
     times, angles = result.step_times, result.interleg_angles
     row = {
         "retraction_speed": speed,
@@ -123,7 +151,7 @@ def response_task(arguments: dict) -> dict:
     from symbolic.models import NO_GAIT
     from symbolic.realistic_walker import RealisticSetup, designed_walker
 
-    from .cosimulation import co_simulate
+    from .cosimulation import VirtualMeta
 
     speed, trial = float(arguments["retraction_speed"]), int(arguments["trial"])
     try:
@@ -148,7 +176,7 @@ def response_task(arguments: dict) -> dict:
     sigma = arguments["roughness_mm"] / 2 / 1000
     rough = next(iter(floor_heights(floor_normals(arguments["seed"] * 100_003 + trial, 1, warm), sigma, "differences")))
     heights = np.concatenate([rough, [STEP_DOWN_MM / 1000], np.zeros(RECORDED_STEPS - 1)])
-    result = co_simulate(Path(arguments["fmu"]), walker, gait.state, warm + RECORDED_STEPS, floor_heights=heights)
+    result = VirtualMeta(Path(arguments["fmu"]), walker).trial(gait.state, heights)
     times, angles = result.step_times, result.interleg_angles
     row = {
         "retraction_speed": speed,
@@ -361,7 +389,7 @@ def main(argv=None) -> int:
 
 def build_parser():
     """The command line's parser (no work done)."""
-    from linsys.cli import Parser, add_execution_options, parse_speeds, positive, whole
+    from linsys.cli import Parser, add_count_option, add_execution_options, add_speeds_option, positive, whole
 
     p = Parser(
         prog="python -m fmu.experiments",
@@ -371,18 +399,8 @@ def build_parser():
 
     def experiment(name, help_text, speeds, count, roughness_help):
         e = sub.add_parser(name, help=help_text)
-        e.add_argument(
-            "--speeds",
-            type=parse_speeds,
-            default=parse_speeds(speeds),
-            help=f"desired normalized retraction speeds (default {speeds})",
-        )
-        e.add_argument(
-            f"--{count[0]}",
-            type=whole(count[0], 1, count[3]),
-            default=count[1],
-            help=f"{count[2]} ({count[1]}; at most {count[3]})",
-        )
+        add_speeds_option(e, speeds)
+        add_count_option(e, count[0], count[1], f"{count[2]} ({count[1]}; at most {count[3]})", 1, count[3])
         e.add_argument(
             "--roughness-mm",
             type=positive("roughness"),
