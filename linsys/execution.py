@@ -207,7 +207,8 @@ class Runner:
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://host:port``).
     workers : int, optional
-        Start a local cluster with this many worker processes.  Ignored with
+        Start a local cluster with this many worker processes; 0 runs in this
+        process, as the command lines' ``--workers 0`` does.  Ignored with
         ``scheduler``.  Neither given: run in this process.
     progress : bool
         Show a progress bar on a terminal.
@@ -218,8 +219,8 @@ class Runner:
     def __init__(
         self, scheduler: str | None = None, workers: int | None = None, progress: bool = False, retries: int = 3
     ):
-        if workers is not None and (not isinstance(workers, int) or workers < 1):
-            raise ValueError(f"workers must be a positive whole number, got {workers!r}")
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+            raise ValueError(f"workers must be a whole number >= 0 (0: in this process), got {workers!r}")
         self.scheduler, self.workers, self.progress, self.retries = scheduler, workers, progress, retries
         self._client = None
         self._cluster = None

@@ -278,3 +278,16 @@ def test_a_run_cut_short_ends_in_one_line_that_says_what_was_saved(how, tmp_path
     assert 0 < saved < 40
     assert lines[0].startswith("prog: error: ") and f"{saved} new and 0 reused of 40 results (slow)" in lines[0]
     assert ("interrupted" if how == "ctrl-c" else "went away") in lines[0]
+
+
+@pytest.mark.parametrize("workers", [-1, 1.5, True, "2"])
+def test_a_runner_names_a_bad_worker_count(workers):
+    with pytest.raises(ValueError, match=r"workers must be a whole number >= 0 \(0: in this process\), got"):
+        Runner(workers=workers)
+
+
+def test_zero_workers_run_in_this_process():
+    with Runner(workers=0) as runner:
+        assert runner.kind == "in-process"
+        assert runner.map(abs, [-1, -2]) == [1, 2]
+        assert runner._client is None
