@@ -423,7 +423,8 @@ class _PointMassWalker(Walker):
         gamma = self.parameters.slope
         if v[1] >= 0:
             return Fall(FallKind.BACKWARD, "the stance leg starts the step rotating backwards", 0.0)
-        if v[0] > gamma and 0.5 * v[1] ** 2 + math.cos(v[0] - gamma) <= 1.0:
+        # 0.5 v1^2 + cos(v0 - gamma) <= 1, written so that a huge rate cannot overflow
+        if v[0] > gamma and abs(v[1]) <= math.sqrt(2.0 * (1.0 - math.cos(v[0] - gamma))):
             return Fall(FallKind.BACKWARD, "the stance leg does not have the energy to pass vertical", 0.0)
         try:
             raw = self._map.evaluate(v, h, self._p, self._time_guess, jacobian)
