@@ -47,8 +47,9 @@ def main(argv=None) -> int:
 def _main(argv) -> int:
     p = Parser(
         prog=PROG,
-        description="Build Meta's drives (--out), its controller (--controller) or the SSP system of both "
-        "(--system) as FMI co-simulation FMUs for external tools.",
+        description="Build Meta's drives (--out), its controller (--controller), the seven-link mechanics "
+        "(--mechanics) or the SSP system of them (--system, with --with-mechanics the whole virtual Meta) as FMI "
+        "co-simulation FMUs for external tools.",
     )
     p.add_argument("--out", type=Path, help="folder for the drives' MetaHardware.fmu")
     p.add_argument("--controller", type=Path, metavar="FILE.fmu", help="the controller's FMU, to this file")

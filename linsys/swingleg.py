@@ -159,8 +159,8 @@ SUBCOMMANDS = {
     "export-fmu": Subcommand(
         _export_fmu,
         "fmu.export",
-        "Meta's drives as an FMI 2.0 or 3.0 co-simulation FMU",
-        "swingleg export-fmu --out build/ --fmi-version 3.0",
+        "Meta's drives, controller and mechanics as FMUs, and the SSP system of the virtual Meta",
+        "swingleg export-fmu --system build/ --with-mechanics",
     ),
     "prototype": Subcommand(
         _prototype,
