@@ -22,12 +22,34 @@ The rules, in the paper's words made exact:
   normal impulse (pulling on the floor) is released and the impact solved again,
   until every impulse is admissible.  Continuous forces are left out of the
   impact, as in the paper.
+
+That is rigid no-slip contact, the paper's.  A friction-limited (Coulomb) option with a
+coefficient ``mu`` keeps these rules and adds the cone (see the section "Friction" of
+``docs/walkers/realistic.md``):
+
+* a floor contact **sticks** (its tangential row is a constraint) while the tangential
+  force of its group (the contacts of one foot: a flat foot's heel and toe share their
+  tangential direction, so only their sum is defined) stays within ``mu`` times the
+  group's normal force; beyond it the group **slides** (:func:`sliding`): the tangential
+  row is dropped and the floor's force on each contact is ``lambda_n (n - mu s t)``, its
+  tangential part ``-mu lambda_n s`` against the slip direction ``s``.  A sliding group
+  sticks again where its slip velocity reaches zero with the sticking force inside the
+  cone (:func:`friction_release`);
+* an **impact** (:func:`friction_impact`) is first the rigid one; if an impulse of it
+  lies outside its cone, the contact states are enumerated (each touching contact kept
+  or released, each group of kept floor contacts sticking or sliding either way) and the
+  first admissible one taken: normal impulses >= 0, released contacts separating,
+  sticking impulses inside the cone, a sliding impulse on the cone's edge against its
+  contact's *post-impact* slip.  That is the plastic velocity-level Coulomb law
+  (Moreau's, as in Glocker and Pfeiffer), and it never adds energy (the proof is in the
+  docs).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
-from itertools import combinations
+from itertools import combinations, product
 
 import casadi as ca
 import numpy as np
@@ -50,10 +72,25 @@ class Constraint:
     name: str
     rows: tuple
     normal_row: int | None = None
+    #: a sliding floor contact (:func:`sliding`): the sign of its slip velocity, +1 or -1;
+    #: 0 for every other constraint
+    sliding: int = 0
+    #: a sliding contact's rows when it sticks (its tangential row is not a constraint now)
+    sticking_rows: tuple = ()
 
     @property
     def unilateral(self) -> bool:
         return self.normal_row is not None
+
+    @property
+    def floor(self) -> bool:
+        """A floor contact: unilateral with a tangential row (sticking or sliding)."""
+        return self.normal_row is not None and (self.sliding != 0 or len(self.rows) == 2)
+
+    @property
+    def tangential_row(self) -> int:
+        rows = self.sticking_rows if self.sliding else self.rows
+        return next(r for r in rows if r != self.normal_row)
 
 
 def constraint_terms(multibody, constraints, generalized_force=None, inputs=()):
@@ -278,3 +315,218 @@ def impact(M, J, qd_minus, existing, new, order=None) -> ImpactResult:
         ):
             return ImpactResult(qd, tuple(bilateral + kept), by_name, tuple(c.name for c in gone if c in existing))
     raise RuntimeError("no admissible set of contacts for this impact")
+
+
+# --------------------------------------------------------------------------- friction
+
+
+def check_friction(mu) -> float | None:
+    """The Coulomb coefficient ``mu`` [-] as a float, or None for rigid no-slip contact
+    (``mu`` None or infinite); a ValueError naming the value for anything else."""
+    if mu is None:
+        return None
+    if isinstance(mu, bool) or not isinstance(mu, (int, float)) or not mu > 0:
+        raise ValueError(f"friction (the Coulomb coefficient mu) must be a positive number or None, got {mu!r}")
+    return None if mu == float("inf") else float(mu)
+
+
+@functools.lru_cache(maxsize=None)
+def sticking(c: Constraint) -> Constraint:
+    """The contact ``c`` sticking (itself unless it slides); one object per contact."""
+    return Constraint(c.name, c.sticking_rows, c.normal_row) if c.sliding else c
+
+
+@functools.lru_cache(maxsize=None)
+def sliding(c: Constraint, sign: int) -> Constraint:
+    """The floor contact ``c`` sliding with its slip velocity of sign ``sign`` (+1 or -1): its
+    normal row only, the floor's tangential force ``-mu lambda_n sign`` carried with it."""
+    base = sticking(c)
+    if not base.floor:
+        raise ValueError(f"{c.name!r} is not a floor contact (a tangential and a normal row): it cannot slide")
+    if sign not in (1, -1):
+        raise ValueError(f"a sliding contact's sign must be +1 or -1, got {sign!r}")
+    return Constraint(base.name, (base.normal_row,), base.normal_row, int(sign), base.rows)
+
+
+def force_directions(J, active, mu):
+    """``J`` with each sliding contact's normal row turned into its force's direction,
+    ``n - mu s t``: the floor's force on the body is ``B^T force`` (``B = J`` without sliding)."""
+    sliders = [c for c in active if c.sliding]
+    if not sliders:
+        return J
+    B = np.array(J, dtype=float)
+    for c in sliders:
+        B[c.normal_row] = J[c.normal_row] - mu * c.sliding * J[c.tangential_row]
+    return B
+
+
+def _solve_friction_kkt(M, Ja, Ba, top, bottom):
+    """Solve M x = top + Baᵀ force with Ja x = bottom: :func:`_solve_kkt` with forces along
+    ``Ba`` (no longer ``Ja``: the system is not symmetric), minimum-norm forces again."""
+    Minv_top = np.linalg.solve(M, top)
+    Minv_BT = np.linalg.solve(M, Ba.T)
+    force = np.linalg.pinv(Ja @ Minv_BT, rcond=1e-10) @ (bottom - Ja @ Minv_top)
+    return Minv_top + Minv_BT @ force, force
+
+
+def friction_accelerations(M, f, J, Jdqd, active, mu):
+    """:func:`accelerations` with sliding contacts (their friction in the force); with none,
+    :func:`accelerations` itself."""
+    if not any(c.sliding for c in active):
+        return accelerations(M, f, J, Jdqd, active)
+    rows = _rows(active)
+    B = force_directions(J, active, mu)
+    return _solve_friction_kkt(M, J[rows], B[rows], f, -Jdqd[rows])
+
+
+def floor_forces(active, force, mu) -> dict:
+    """``name -> (tangential, normal)`` force (or impulse) of each floor contact in ``active``,
+    from the stacked force rows of ``active`` (a sliding contact's tangential one is
+    ``-mu s lambda_n``)."""
+    out, i = {}, 0
+    for c in active:
+        if c.floor:
+            normal = force[i + c.rows.index(c.normal_row)]
+            tangential = -mu * c.sliding * normal if c.sliding else force[i + c.rows.index(c.tangential_row)]
+            out[c.name] = (tangential, normal)
+        i += len(c.rows)
+    return out
+
+
+def _groups(active, group):
+    """Floor contacts of ``active`` by friction group, in order of appearance."""
+    out = {}
+    for c in active:
+        if c.floor:
+            out.setdefault(group(c), []).append(c.name)
+    return out
+
+
+def cone_margins(active, force, mu, group=None) -> dict:
+    """``group -> mu * |normal force| - |tangential force|`` summed over each group of floor
+    contacts (``group(c)``, default one group per contact): >= 0 inside the friction cone.
+
+    The normal force's magnitude: friction changes the tangential law only, so a contact
+    that the rigid rules keep while it pulls (a new contact in the paper's impact
+    iteration, or a set without a consistent subset) keeps its rigid tangential force
+    while that lies within ``mu`` times its pull."""
+    group = group or (lambda c: c.name)
+    pairs = floor_forces(active, force, mu)
+    margins = {}
+    for key, names in _groups(active, group).items():
+        t = sum(pairs[n][0] for n in names)
+        n = sum(pairs[n][1] for n in names)
+        margins[key] = mu * abs(n) - abs(t)
+    return margins
+
+
+#: slip velocities [m/s] of a sliding contact within this of zero (against its sign) still
+#: count as sliding: a contact that has just started to slide has none yet
+SLIP_TOLERANCE = 1e-9
+
+
+def friction_release(M, f, J, Jdqd, qd, active, mu, group=None) -> list:
+    """:func:`release` with Coulomb friction: the active set the floor can hold this
+    instant, each floor contact sticking or sliding.
+
+    The release decision of :func:`choose_release` (with the current contact states'
+    forces), then each group of floor contacts (``group(c)``, default one per contact):
+    a sliding group whose slip velocity has not reversed slides on; any other group
+    sticks if its sticking force lies inside the cone, and else slides against that
+    force (``s = -sign`` of the tangential force it would need).  Repeated (at most four
+    times) while a change of states changes the release decision."""
+    group = group or (lambda c: c.name)
+
+    def solve(kept):
+        qdd, force = friction_accelerations(M, f, J, Jdqd, kept, mu)
+        normal, i = {}, 0
+        for c in kept:
+            if c.unilateral:
+                normal[c.name] = force[i + c.rows.index(c.normal_row)]
+            i += len(c.rows)
+        return (lambda c: normal[c.name]), (lambda c: J[c.normal_row] @ qdd + Jdqd[c.normal_row])
+
+    state = list(active)
+    for _ in range(4):
+        kept = choose_release(state, solve)
+        for key, names in _groups(kept, group).items():
+            members = [c for c in kept if c.floor and group(c) == key]
+            s = members[0].sliding
+            if s and s * (J[members[0].tangential_row] @ qd) + SLIP_TOLERANCE >= 0:
+                continue  # still sliding the same way
+            trial = [sticking(c) if c in members else c for c in kept]
+            force = friction_accelerations(M, f, J, Jdqd, trial, mu)[1]
+            if cone_margins(trial, force, mu, group)[key] >= 0:
+                kept = trial
+            else:
+                pairs = floor_forces(trial, force, mu)
+                sign = -1 if sum(pairs[n][0] for n in names) > 0 else 1
+                kept = [sliding(c, sign) if c in members else c for c in kept]
+        if kept == state:
+            return kept
+        state = kept
+    return state
+
+
+def _friction_impulses(M, J, qd_minus, constraints, mu):
+    """Post-impact velocities and ``name -> impulse rows`` (a sliding contact's in its sticking
+    rows' order, its tangential impulse ``-mu s lambda_n``) with ``constraints`` kept."""
+    rows = _rows(constraints)
+    B = force_directions(J, constraints, mu)
+    qd, impulse = _solve_friction_kkt(M, J[rows], B[rows], M @ qd_minus, np.zeros(len(rows)))
+    by_name, i = {}, 0
+    for c in constraints:
+        values = impulse[i : i + len(c.rows)]
+        if c.sliding:
+            pair = {c.normal_row: values[0], c.tangential_row: -mu * c.sliding * values[0]}
+            values = np.array([pair[r] for r in c.sticking_rows])
+        by_name[c.name] = values
+        i += len(c.rows)
+    return qd, impulse, by_name
+
+
+def friction_impact(M, J, qd_minus, existing, new, mu, order=None, group=None) -> ImpactResult:
+    """:func:`impact` with Coulomb friction of coefficient ``mu``.
+
+    The rigid impact first (sliding contacts made to stick), taken when the impulses of
+    every group of floor contacts (``group(c)``, default one per contact) lie inside the
+    cone, so that a large ``mu`` gives the rigid numbers.  Otherwise the states of the
+    touching contacts are enumerated, the largest kept sets first and, within one, every
+    group sticking before any slides: the first admissible one is taken (kept normal
+    impulses >= 0, released contacts separating, a sticking group's impulse inside the
+    cone, a sliding group's on the cone's edge with its post-impact slip velocity of the
+    group's sign or zero).  A sliding group leaves the impact sliding.  Its impulses
+    never add energy (see the module's docstring)."""
+    group = group or (lambda c: c.name)
+    existing = [sticking(c) for c in existing]
+    try:
+        result = impact(M, J, qd_minus, existing, new, order)
+    except RuntimeError:
+        result = None
+    if result is not None:
+        force = np.concatenate([result.impulses[c.name] for c in result.active]) if result.active else np.zeros(0)
+        if all(m >= -IMPACT_TOLERANCE for m in cone_margins(result.active, force, mu, group).values()):
+            return result
+    active = existing + [c for c in new if c not in existing]
+    bilateral = [c for c in active if not c.unilateral]
+    touching = [c for c in active if c.unilateral]
+    for kept in _subsets(touching):
+        gone = [c for c in touching if c not in kept]
+        keys = list(_groups(kept, group))
+        for states in product((0, 1, -1), repeat=len(keys)):
+            sign = dict(zip(keys, states))
+            trial = bilateral + [sliding(c, sign[group(c)]) if c.floor and sign[group(c)] else c for c in kept]
+            qd, impulse, by_name = _friction_impulses(M, J, qd_minus, trial, mu)
+            if not all(J[c.normal_row] @ qd >= -IMPACT_TOLERANCE for c in gone):
+                continue
+            normal = [by_name[c.name][sticking(c).rows.index(c.normal_row)] for c in trial if c.unilateral]
+            if min(normal, default=0.0) < -IMPACT_TOLERANCE:
+                continue
+            margins = cone_margins(trial, impulse, mu, group)
+            if any(s == 0 and margins[k] < -IMPACT_TOLERANCE for k, s in sign.items()):
+                continue
+            slips = {group(c): J[c.tangential_row] @ qd for c in trial if c.floor}
+            if any(s != 0 and s * slips[k] < -IMPACT_TOLERANCE for k, s in sign.items()):
+                continue
+            return ImpactResult(qd, tuple(trial), by_name, tuple(c.name for c in gone if c in existing))
+    raise RuntimeError("no admissible set of contacts for this impact, with friction")

@@ -51,7 +51,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from .contacts import accelerations
+from .contacts import accelerations, check_friction, sliding
 from .push_off import PushOffPolicy
 from .seven_link import (
     END_GAPS,
@@ -324,8 +324,8 @@ def swap_legs(constraints) -> list:
         if name.startswith("knee"):
             side = name[-1]
             out.append(KNEE_LATCH[side] if c.normal_row is None else KNEE_STOP[side])
-        else:
-            out.append(lookup[name])
+        else:  # a sliding contact slides on, on the other leg
+            out.append(sliding(lookup[name], c.sliding) if c.sliding else lookup[name])
     return out
 
 
@@ -993,6 +993,8 @@ class RealisticSetup:
     hip_stiffness : float or None      a hip spring in swing instead of the trajectory [N m/rad]
                                (passive retraction by design; its rest angle is solved)
     hip_damping : float        the hip spring's damping [N m s/rad]
+    friction : float or None   the feet's Coulomb coefficient mu [-]; None, rigid no-slip contact
+                               (:attr:`RealisticWalkerParameters.friction`)
     """
 
     retraction_speed: float = -0.5
@@ -1003,8 +1005,10 @@ class RealisticSetup:
     push_off_maximum: float | None = None
     hip_stiffness: float | None = None
     hip_damping: float = 0.0
+    friction: float | None = None
 
     def __post_init__(self):
+        check_friction(self.friction)
         if self.hip_stiffness is not None and not (
             isinstance(self.hip_stiffness, (int, float)) and self.hip_stiffness > 0
         ):
@@ -1034,7 +1038,7 @@ def designed_walker(setup: RealisticSetup = RealisticSetup()) -> RealisticWalker
             hip_spring_damping=float(setup.hip_damping),
             hip_spring_rest=control.interleg_angle,
         )
-    walker = RealisticWalker(control=control, dt=setup.dt)
+    walker = RealisticWalker(RealisticWalkerParameters(friction=setup.friction), control=control, dt=setup.dt)
     designed, state = design_gait(walker, GaitTarget(setup.step_length, setup.froude))
     if setup.push_off_gain or setup.push_off_maximum is not None:
         c = designed.control

@@ -44,7 +44,19 @@ import casadi as ca
 import numpy as np
 
 from .compiled import CompiledFunction, compile_library
-from .contacts import RELEASE_TOLERANCE, Constraint, accelerations, choose_release, impact, kkt_solver, release
+from .contacts import (
+    RELEASE_TOLERANCE,
+    SLIP_TOLERANCE,
+    Constraint,
+    accelerations,
+    check_friction,
+    choose_release,
+    friction_impact,
+    friction_release,
+    impact,
+    kkt_solver,
+    release,
+)
 from .multibody import Body, PlanarMultibody
 from .roots import bracket_root
 
@@ -61,6 +73,9 @@ class SimulationFailure(RuntimeError):
 
 #: the knees' flexion stop: the largest angle between the upper and lower leg [rad]
 KNEE_FLEXION_LIMIT = 1.75
+#: a Coulomb coefficient for rubber soles on a dry hard floor [-] (a rubber-on-concrete or
+#: -wood value of 0.6 to 1.0 in engineering tables; the low end taken), for the friction option
+FRICTION_RUBBER = 0.6
 #: Table I's parameters that may be negative or zero (centre-of-mass offsets)
 SIGNED_PARAMETERS = ("body_com_offset", "foot_com_offset")
 #: distances of a centre of mass from its joint along the body (zero allowed)
@@ -87,6 +102,13 @@ class RealisticWalkerParameters:
     gravity : float                            [m/s^2]
     knee_flexion_limit : float                 the knees' flexion stop [rad] (not in Table I;
                                                :data:`KNEE_FLEXION_LIMIT`)
+    friction : float or None                   the Coulomb coefficient mu [-] of the feet on the
+                                               floor (not in Table I): the largest ratio of the
+                                               tangential to the normal floor force before a foot
+                                               slides.  None (or inf), the default, is the paper's
+                                               rigid no-slip contact; a finite value is the
+                                               friction-limited option (:mod:`symbolic.contacts`;
+                                               :data:`FRICTION_RUBBER` for rubber soles)
     """
 
     body_mass: float = 8.0
@@ -109,9 +131,13 @@ class RealisticWalkerParameters:
     heel_ankle: float = 0.025
     gravity: float = 9.81
     knee_flexion_limit: float = KNEE_FLEXION_LIMIT
+    friction: float | None = None
 
     def __post_init__(self):
+        check_friction(self.friction)
         for f in fields(self):
+            if f.name == "friction":
+                continue
             value = getattr(self, f.name)
             finite = isinstance(value, (int, float)) and math.isfinite(value)
             # offsets may take either sign, a centre of mass may sit at its joint; every mass,
@@ -402,6 +428,9 @@ class SevenLinkMechanics:
     def __init__(self, parameters: RealisticWalkerParameters | None = None, torque_law: ca.Function | None = None):
         self.parameters = p = parameters or RealisticWalkerParameters()
         self.torque_law = torque_law or held_torque_law()
+        #: the Coulomb coefficient, None for rigid no-slip contact (the compiled step then has
+        #: no friction inputs at all, so that its numbers are the rigid model's to the bit)
+        self.friction = check_friction(p.friction)
         mb = self.mb = multibody(p)
         u = ca.SX.sym("u", 3)
         anchors = ca.SX.sym("x0", N_ANCHORS)
@@ -464,6 +493,12 @@ class SevenLinkMechanics:
         mask, anchors = ca.SX.sym("mask", m), ca.SX.sym("anchors", N_ANCHORS)
         release_masks, release_rows = ca.SX.sym("release_masks", m, k), ca.SX.sym("release_rows", m, k)
         p = ca.SX.sym("p", self.torque_law.size1_in(3))
+        # with friction: per normal row, -mu s of a sliding contact there (its tangential row
+        # is the row before); per foot, 1 while it sticks; per row, the weight s of the slip
+        # velocity of a sliding foot; mu
+        friction = self.friction is not None
+        slide, stick, slip = ca.SX.sym("slide", m), ca.SX.sym("stick", 2), ca.SX.sym("slip", m)
+        mu = ca.SX.sym("mu")
 
         def inverse_mass(M, f, J):
             solved = spd_solve(M, ca.horzcat(f, J.T))
@@ -473,6 +508,12 @@ class SevenLinkMechanics:
             # masked rows get a unit diagonal and zero right-hand side: their force is zero
             Minv_f, Minv_JT = inverted or inverse_mass(M, f, J)
             D = ca.diag(row_mask)
+            if friction:
+                # M^-1 B^T for the forces' directions B = J + diag(slide) (J shifted down a row)
+                Minv_BT = Minv_JT + ca.horzcat(ca.SX.zeros(n, 1), Minv_JT[:, :-1]) @ ca.diag(slide)
+                schur = D @ (J @ Minv_BT) @ D + ca.diag(1 - row_mask)
+                force = row_mask * ca.solve(schur, row_mask * (-Jd - J @ Minv_f))
+                return Minv_f + Minv_BT @ force, force
             # J M^-1 J^T once, shared by the release sets: a 0/1 mask scales rows exactly, so
             # this gives the same numbers as masking J first
             schur = D @ (J @ Minv_JT) @ D + ca.diag(1 - row_mask)
@@ -497,6 +538,8 @@ class SevenLinkMechanics:
         closing, floor, used = ca.SX.sym("closing", m), ca.SX.sym("floor", m), ca.SX.sym("used", k)
         start = ca.vertcat(q0, qd0, qdd0, h, t0)
         mode = ca.vertcat(mask, ca.vec(release_masks), ca.vec(release_rows), anchors, p, hold, closing, floor, used)
+        if friction:
+            mode = ca.vertcat(mode, slide, stick, slip, mu)
 
         def finish(q1, qd1, t1):
             """Projection onto the active constraints, then everything the next step needs."""
@@ -525,12 +568,22 @@ class SevenLinkMechanics:
             # margin (negative when an active floor contact pulls or would lift off on its own)
             big = 1e10
             closing_gap = ca.mmin(phi1 + big * (1 - closing)) + GAP_TOLERANCE
-            margin = ca.mmin(
-                ca.vertcat(
-                    RELEASE_TOLERANCE - ca.vertcat(*rates) + big * (1 - used),
-                    force1 + RELEASE_TOLERANCE + big * (1 - floor),
-                )
-            )
+            margins = [
+                RELEASE_TOLERANCE - ca.vertcat(*rates) + big * (1 - used),
+                force1 + RELEASE_TOLERANCE + big * (1 - floor),
+            ]
+            if friction:
+                # a sticking foot at its cone's edge (the sum over its heel and toe: a flat
+                # foot's tangential force is shared), a sliding one whose slip turns back
+                rates1 = J @ qd1
+                for k_, (heel, toe) in enumerate(((3, 5), (7, 9))):
+                    tangential = force1[heel] + force1[toe]
+                    normal = force1[heel + 1] + force1[toe + 1]
+                    margins.append(mu * ca.fabs(normal) - ca.fabs(tangential) + big * (1 - stick[k_]))
+                    rows_ = slice(heel, toe + 2)
+                    sliding_ = ca.sum1(ca.fabs(slip[rows_]))
+                    margins.append(ca.dot(slip[rows_], rates1[rows_]) + SLIP_TOLERANCE + big * (1 - sliding_))
+            margin = ca.mmin(ca.vertcat(*margins))
             # one flat output: a call then costs about 3 us of Python
             return ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1, *release_forces, closing_gap, margin)
 
@@ -577,7 +630,25 @@ class SevenLinkMechanics:
 
     def impact(self, q, qd, active, new, anchors):
         M, _, J = self.terms(q, qd, np.zeros(3), anchors)[:3]
+        if self.friction is not None:
+            return friction_impact(M, J, qd, list(active), list(new), self.friction, IMPACT_ORDER, _foot)
         return impact(M, J, qd, list(active), list(new), IMPACT_ORDER)
+
+    def friction_release(self, q, qd, u, active, anchors):
+        """:func:`~symbolic.contacts.friction_release` at ``(q, qd)`` with the torques ``u``:
+        the active set the floor holds, each foot sticking or sliding."""
+        M, f, J, Jd = self.terms(q, qd, u, anchors)[:4]
+        return friction_release(M, f, J, Jd, qd, active, self.friction, _foot)
+
+    def restick(self, q, qd, before, after, anchors):
+        """Set the rolling anchors of the contacts that slid in ``before`` and stick in
+        ``after`` where their circles are now (in place): a sliding contact has moved."""
+        slid = {c.name for c in before if c.sliding}
+        again = [c.name for c in after if c.floor and not c.sliding and c.name in slid]
+        if again:
+            rolled = self.terms(q, qd, np.zeros(3), anchors)[6]
+            for name in again:
+                anchors[CIRCLES.index(name)] = rolled[CIRCLES.index(name)]
 
     def make_contacts(self, q, qd, active, new, anchors, time=0.0):
         """Create the constraints ``new`` at ``(q, qd)``: ``(qd after, active after, event)``.
@@ -591,6 +662,8 @@ class SevenLinkMechanics:
         if max(abs(J[c.rows[-1]] @ qd) for c in new) < CONTACT_SPEED:
             return qd, list(active) + list(new), (time, "contact", tuple(c.name for c in new), 0.0)
         result = self.impact(q, qd, active, new, anchors)
+        if self.friction is not None:
+            self.restick(q, qd, active, result.active, anchors)
         loss = energy - self.energy(q, result.qd)
         names = tuple(c.name for c in new) + tuple(f"-{n}" for n in result.released)
         return result.qd, list(result.active), (time, "impact", names, loss)
@@ -643,17 +716,31 @@ class SevenLinkMechanics:
         exact = (bool(np.all(mask[floor] == 1.0)),) + tuple(
             bool(np.all(release_masks[[r for r in floor if r != floor[i]], i] == 1.0)) for i in range(len(floor))
         )
-        view = ModeView(
-            mask,
-            release_masks,
-            release_rows,
-            closing,
-            floor,
-            _pack(mask, release_masks, release_rows, closing, floor),
-            exact,
-        )
+        packed = _pack(mask, release_masks, release_rows, closing, floor)
+        if self.friction is not None:
+            packed = np.concatenate([packed, self._friction_mode(active)])
+        view = ModeView(mask, release_masks, release_rows, closing, floor, packed, exact)
         self._mask_cache[key] = (tuple(active), view)
         return view
+
+    def _friction_mode(self, active) -> np.ndarray:
+        """The compiled step's friction inputs for an active set: ``slide`` (-mu s at a sliding
+        contact's normal row), ``stick`` (per foot), ``slip`` (s at the tangential row of one
+        sliding contact per foot) and mu."""
+        slide, stick, slip = np.zeros(N_ROWS), np.zeros(2), np.zeros(N_ROWS)
+        for c in active:
+            if not c.floor:
+                continue
+            if c.tangential_row != c.normal_row - 1:  # the compiled step's layout (HEEL, TOE)
+                raise ValueError(f"{c.name}: a tangential row must precede its normal row")
+            foot = _foot(c)
+            if c.sliding:
+                slide[c.normal_row] = -self.friction * c.sliding
+                if not slip[4 * foot + 3 : 4 * foot + 7].any():
+                    slip[c.tangential_row] = c.sliding
+            else:
+                stick[foot] = 1.0
+        return np.concatenate([slide, stick, slip, [self.friction]])
 
     def simulate(self, q, qd, active, anchors, duration, dt=1e-3, law_parameters=None, event_tolerance=1e-9, hold=True):
         """Integrate with contact release, creation and impacts (section II-B).
@@ -794,13 +881,22 @@ class SevenLinkMechanics:
                     return now[Q], now[QD], active, anchors, events, t
                 if code == _RUN_RELEASE:
                     q, qd = now[Q], now[QD]
-                    kept = self._release_at(now, active, anchors, masks)
-                    if len(kept) == len(active):
+                    if self.friction is None:
+                        kept = self._release_at(now, active, anchors, masks)
+                        unchanged = len(kept) == len(active)
+                    else:
+                        kept = self.friction_release(q, qd, now[_U], active, anchors)
+                        unchanged = kept == active
+                    if unchanged:
                         # the quick test is stricter than the exact one here (redundant contacts
                         # share a load): test again at the next step
                         skip = True
                         continue
-                    events.append((t, "release", tuple(c.name for c in active if c not in kept), 0.0))
+                    if self.friction is None:
+                        events.append((t, "release", tuple(c.name for c in active if c not in kept), 0.0))
+                    else:
+                        events += _friction_events(t, active, kept)
+                        self.restick(q, qd, active, kept, anchors)
                     active = kept
                     masks = self.masks(q, active, anchors)
                     mode = mode_vector()
@@ -966,6 +1062,22 @@ class SevenLinkMechanics:
             for c in (HEEL[side], TOE[side], KNEE_STOP[side], KNEE_FLEXION[side])
             if c.name not in names and gaps[c.normal_row] < -GAP_TOLERANCE
         ]
+
+
+def _foot(c) -> int:
+    """The foot of a floor contact (0 or 1): its heel and toe form one friction group."""
+    return int(c.name[-1]) - 1
+
+
+def _friction_events(t, before, after) -> list:
+    """The events of a friction release decision: ``"release"`` with the contacts that left,
+    ``"slide"`` and ``"stick"`` with those that changed state (each only if any)."""
+    was, now = {c.name: c.sliding for c in before}, {c.name for c in after}
+    released = tuple(c.name for c in before if c.name not in now)
+    slide = tuple(c.name for c in after if c.sliding and was.get(c.name) != c.sliding)
+    stick = tuple(c.name for c in after if c.floor and not c.sliding and was.get(c.name, 0) != 0)
+    changes = (("release", released), ("slide", slide), ("stick", stick))
+    return [(t, kind, names, 0.0) for kind, names in changes if names]
 
 
 def quiet_end(start, end):

@@ -1,0 +1,176 @@
+"""Coulomb friction at the floor contacts: the cone, the impact law, its energy, and the rigid limit."""
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+import symbolic.seven_link as seven_link
+from symbolic.contacts import (
+    IMPACT_TOLERANCE,
+    Constraint,
+    check_friction,
+    cone_margins,
+    friction_accelerations,
+    friction_impact,
+    friction_release,
+    sliding,
+    sticking,
+)
+from symbolic.realistic_walker import RealisticSetup, RealisticWalker, RealisticWalkerParameters, designed_walker
+from symbolic.seven_link import _FORCES, _U
+
+G = 9.81
+POINT = Constraint("point", (0, 1), normal_row=1)
+
+
+def point_mass(mass=2.0, push=0.0):
+    """A point mass on the floor: q = (x, y), row 0 the tangential, row 1 the normal one."""
+    return np.diag([mass, mass]), np.array([push, -mass * G]), np.eye(2), np.zeros(2)
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.5, float("nan"), "0.6", True])
+def test_the_coefficient_is_positive_and_a_bad_one_is_named(bad):
+    for build in (RealisticWalkerParameters, RealisticSetup):
+        with pytest.raises(ValueError, match=f"friction .*got {re.escape(repr(bad))}"):
+            build(friction=bad)
+    # None, the default, and infinity are rigid no-slip contact
+    assert RealisticWalkerParameters(friction=None) == RealisticWalkerParameters()
+    assert check_friction(math.inf) is None and check_friction(0.6) == 0.6
+
+
+@pytest.mark.parametrize(
+    ("before", "after", "impulse"),
+    [
+        ((1.0, -3.0), (0.0, 0.0), (-2.0, 6.0)),  # inside the cone (|1| <= 0.5 |-3|): it sticks
+        ((3.0, -1.0), (2.5, 0.0), (-1.0, 2.0)),  # steep: slides on, slowed by mu |vy| = 0.5
+        ((-3.0, -1.0), (-2.5, 0.0), (1.0, 2.0)),
+    ],
+)
+def test_a_point_mass_hitting_the_floor_sticks_or_slides_with_the_analytic_velocity(before, after, impulse):
+    """Plastic Coulomb impact of a mass m: P_n = -m vy; it sticks when |vx| <= mu |vy|, else it
+    slides with vx+ = vx - mu |vy| sign(vx), the impulse on the cone's edge."""
+    M, _, J, _ = point_mass()
+    out = friction_impact(M, J, np.array(before), [], [POINT], 0.5)
+    assert out.qd == pytest.approx(after, abs=1e-12)
+    assert out.impulses["point"] == pytest.approx(impulse, abs=1e-12)
+    assert out.active[0].sliding == int(np.sign(after[0]))
+
+
+def test_a_sliding_mass_decelerates_at_mu_g_then_sticks_and_a_strong_push_slides_it():
+    mu = 0.5
+    M, f, J, Jd = point_mass()
+    sliding_right = sliding(POINT, 1)
+    # sliding: friction -mu m g against the slip, the normal row kept
+    assert friction_release(M, f, J, Jd, np.array([1.0, 0.0]), [sliding_right], mu) == [sliding_right]
+    qdd, force = friction_accelerations(M, f, J, Jd, [sliding_right], mu)
+    assert qdd == pytest.approx([-mu * G, 0.0]) and force == pytest.approx([2.0 * G])
+    # its slip has just turned back: with no push the sticking force (zero) is inside the cone
+    assert friction_release(M, f, J, Jd, np.array([-1e-6, 0.0]), [sliding_right], mu) == [POINT]
+    # from rest, a push below mu m g is held, one above it slides the mass along the push
+    for push, expected in ((0.9 * mu * 2 * G, [POINT]), (1.1 * mu * 2 * G, [sliding_right])):
+        M, f, J, Jd = point_mass(push=push)
+        assert friction_release(M, f, J, Jd, np.zeros(2), [POINT], mu) == expected
+    qdd = friction_accelerations(M, f, J, Jd, [sliding_right], mu)[0]
+    assert qdd[0] == pytest.approx((1.1 - 1.0) * mu * G)
+    assert sticking(sliding_right) == POINT and sliding(POINT, 1) is sliding_right
+
+
+def _rod(angle):
+    """A rod (mass 1, length 1) at ``angle`` from the vertical with its lower end on the floor:
+    q = (x, y, angle) of its centre, rows: the end's horizontal and vertical positions."""
+    M = np.diag([1.0, 1.0, 1.0 / 12])
+    # end = centre + 0.5 (sin angle, -cos angle)
+    J = np.array([[1.0, 0.0, 0.5 * math.cos(angle)], [0.0, 1.0, 0.5 * math.sin(angle)]])
+    return M, J
+
+
+def test_every_friction_impact_lies_in_the_cone_and_never_adds_energy():
+    """A tilted rod striking the floor with its end, over angles, velocities and coefficients:
+    the impulse lies in the cone (on its edge when sliding, against the post-impact slip),
+    the end stops vertically, and the kinetic energy never grows."""
+    rng = np.random.default_rng(3)
+    end = Constraint("end", (0, 1), normal_row=1)
+    slid = 0
+    for _ in range(300):
+        M, J = _rod(rng.uniform(-1.2, 1.2))
+        qd = rng.normal(size=3)
+        if J[1] @ qd > -0.05:  # the end must strike
+            qd[1] -= J[1] @ qd + rng.uniform(0.05, 2.0)
+        mu = rng.choice([0.1, 0.4, 0.8, 2.0])
+        out = friction_impact(M, J, qd, [], [end], mu)
+        t, n = out.impulses["end"]
+        assert n >= -IMPACT_TOLERANCE and abs(t) <= mu * n + 1e-12
+        assert J[1] @ out.qd == pytest.approx(0.0, abs=1e-12)
+        contact = out.active[0]
+        if contact.sliding:
+            slid += 1
+            assert t == pytest.approx(-mu * contact.sliding * n)
+            assert contact.sliding * (J[0] @ out.qd) >= -1e-12  # friction opposes the slip after
+        else:
+            assert J[0] @ out.qd == pytest.approx(0.0, abs=1e-12)
+        assert 0.5 * out.qd @ M @ out.qd <= 0.5 * qd @ M @ qd + 1e-12
+    assert 50 < slid < 250  # both laws were exercised
+
+
+@pytest.fixture(scope="module")
+def rigid():
+    return designed_walker(RealisticSetup(retraction_speed=-0.4))
+
+
+def _walk_step(walker, rigid):
+    return walker.walk_step(*walker.section_state(rigid._nominal_state))
+
+
+def test_a_very_large_coefficient_walks_the_rigid_step(rigid):
+    """With mu = 1e6 no contact slides: the step is the rigid one (the continuous phases
+    differ only by the general solve in place of the symmetric one)."""
+    frictional = RealisticWalker(RealisticWalkerParameters(friction=1e6), rigid.control, dt=rigid.dt)
+    a, b = _walk_step(rigid, rigid), _walk_step(frictional, rigid)
+    assert not any(e[1] in ("slide", "stick") for e in b.events)
+    assert np.max(np.abs(a.q - b.q)) < 1e-9 and np.max(np.abs(a.qd - b.qd)) < 1e-9
+    assert b.step_time == pytest.approx(a.step_time, abs=1e-9)
+    assert [e[1:3] for e in a.events if e[1] == "impact"] == [e[1:3] for e in b.events if e[1] == "impact"]
+
+
+def test_a_frictional_step_keeps_its_forces_in_the_cone_and_both_loops_agree(rigid, monkeypatch):
+    """mu = 2 on the rigid gait's first step (its impacts slide): every sticking foot's force at
+    every time step lies within the cone (to the event location's tolerance), every impact
+    dissipates, and the compiled loop gives the Python loop's numbers to the bit."""
+    mu = 2.0
+    walker = RealisticWalker(RealisticWalkerParameters(friction=mu), rigid.control, dt=rigid.dt)
+    compiled = _walk_step(walker, rigid)
+    assert {"slide", "stick"} & {e[1] for e in compiled.events}
+    assert all(e[3] >= -1e-12 for e in compiled.events if e[1] == "impact")
+    m = walker.mechanics
+    margins = []
+
+    class Spy:
+        def __init__(self, inner):
+            self.inner = inner
+
+        def call_flat(self, start, mode):
+            out = self.inner.call_flat(start, mode)
+            stick = mode[-16:-14]  # the friction inputs end the mode: slide (13), stick (2), slip (13), mu
+            forces = out[_FORCES]
+            for foot, (heel, toe) in enumerate(((3, 5), (7, 9))):
+                if stick[foot]:
+                    margins.append(mu * abs(forces[heel + 1] + forces[toe + 1]) - abs(forces[heel] + forces[toe]))
+            assert np.all(np.isfinite(out[_U]))
+            return out
+
+    monkeypatch.setattr(seven_link, "PYTHON_LOOP", True)
+    monkeypatch.setattr(m, "_step", Spy(m._step))
+    python = _walk_step(walker, rigid)
+    assert np.array_equal(python.q, compiled.q) and np.array_equal(python.qd, compiled.qd)
+    assert len(margins) > 100 and min(margins) > -1e-6
+
+
+def test_cone_margins_sum_a_flat_foot_and_use_the_normal_force_magnitude():
+    heel, toe = Constraint("heel_1", (3, 4), normal_row=4), Constraint("toe_1", (5, 6), normal_row=6)
+    # a flat foot's tangential force sits on one row (the rows are dependent): only the sum counts
+    margins = cone_margins([heel, toe], np.array([3.0, 2.0, 0.0, 2.0]), 0.5, lambda c: c.name[-1])
+    assert margins == {"1": pytest.approx(0.5 * 4.0 - 3.0)}
+    with pytest.raises(ValueError, match="not a floor contact"):
+        sliding(Constraint("knee_1", (1,), normal_row=1), 1)
