@@ -36,6 +36,7 @@ from .cli import (  # noqa: F401  (MAX_SPEEDS, MAX_ABS_SPEED, parse_speeds: the 
     step_length,
 )
 from .cli import join_negative_values as _join_negative_values
+from .rejection import add_friction_option, check_friction_option
 from .step_to_step import PAPER_DISTURBANCES, PAPER_INDICATORS, AnalysisSpec, parse_disturbances, parse_indicators
 from .sweep import analyse_gait, retraction_sweep
 
@@ -92,6 +93,7 @@ def gsn_parser() -> argparse.ArgumentParser:
     )
     add_time_step_option(p)
     add_push_off_options(p)
+    add_friction_option(p)
     p.add_argument(
         "--disturbances",
         type=_disturbances,
@@ -176,6 +178,7 @@ def _realistic_factory(args):
                 dt=args.dt,
                 push_off_gain=getattr(args, "push_off_gain", 0.0),
                 push_off_maximum=getattr(args, "push_off_maximum", None),
+                friction=getattr(args, "friction", None),
             )
         )
     except ValueError as exc:
@@ -184,6 +187,7 @@ def _realistic_factory(args):
 
 def run_gsn(args) -> dict:
     """The whole ``linsys.gsn`` job as a JSON-ready dict (figures written if asked)."""
+    check_friction_option(args)
     if not args.no_figures:
         check_out_folder(args.out)
     if args.model == "passive":

@@ -648,6 +648,24 @@ PAPER_STEPS = 80
 DEFAULT_STEPS = {"simple": PAPER_STEPS, "realistic": PAPER_STEPS}
 
 
+def add_friction_option(p):
+    """``--friction MU``: the realistic walker's Coulomb friction at the feet (rigid without it)."""
+    p.add_argument(
+        "--friction",
+        type=positive("friction"),
+        default=None,
+        metavar="MU",
+        help="realistic model: the feet's Coulomb friction coefficient on the floor (default: rigid "
+        "no-slip contact, the paper's)",
+    )
+
+
+def check_friction_option(args):
+    """``--friction`` belongs to the realistic model (its parameters carry it by name)."""
+    if getattr(args, "friction", None) is not None and args.model != "realistic":
+        raise BadInput("--friction applies to the realistic model only")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line's parser (no work done)."""
     p = Parser(
@@ -716,6 +734,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--leg-length", type=finite("leg length"), default=1.0, help="leg length [m] (1.0)")
     add_time_step_option(p)
     add_push_off_options(p)
+    add_friction_option(p)
     p.add_argument(
         "--out",
         type=Path,
@@ -750,6 +769,7 @@ def run_rejection(args) -> dict:
     trials = args.trials if args.trials is not None else DEFAULT_TRIALS[args.model]
     steps = args.steps if args.steps is not None else DEFAULT_STEPS[args.model]
     _check_rejection_size(trials, steps, args.bootstrap)
+    check_friction_option(args)
     check_out_folder(args.out)
     try:
         if args.model == "realistic":
@@ -761,6 +781,8 @@ def run_rejection(args) -> dict:
             parameters["push_off_gain"] = args.push_off_gain
         if args.push_off_maximum is not None:
             parameters["push_off_maximum"] = args.push_off_maximum
+        if args.friction is not None:
+            parameters["friction"] = args.friction
         if args.model == "realistic":
             RealisticSetup(**parameters)
         else:

@@ -705,6 +705,11 @@ class RealisticWalker(Walker):
             self._nominal_state = _settled_state(self)
             if self._nominal_state is None and self.control != RealisticControl():
                 self._nominal_state = _settled_state(RealisticWalker(self.parameters, dt=self.dt))
+            if self._nominal_state is None and self.parameters.friction is not None:
+                # a walker with friction may not settle from the initial state: the rigid gait's
+                # state is then where a design starts (and fails, typed, if it falls)
+                rigid = RealisticWalker(replace(self.parameters, friction=None), self.control, dt=self.dt)
+                self._nominal_state = rigid.nominal_state
             if self._nominal_state is None:
                 raise RuntimeError("the default realistic walker does not settle into a gait")
         return self._nominal_state.copy()

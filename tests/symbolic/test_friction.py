@@ -174,3 +174,22 @@ def test_cone_margins_sum_a_flat_foot_and_use_the_normal_force_magnitude():
     assert margins == {"1": pytest.approx(0.5 * 4.0 - 3.0)}
     with pytest.raises(ValueError, match="not a floor contact"):
         sliding(Constraint("knee_1", (1,), normal_row=1), 1)
+
+
+def test_the_commands_take_a_coefficient_for_the_realistic_walker_only(tmp_path):
+    from linsys.cli import BadInput
+    from linsys.commands import gsn_parser, run_gsn
+    from linsys.rejection import build_parser, run_rejection
+    from symbolic.models import build_walker, parameters_of
+
+    args = build_parser().parse_args(["--model", "simple", "--friction", "0.8", "--out", str(tmp_path)])
+    assert args.friction == 0.8
+    with pytest.raises(BadInput, match="--friction applies to the realistic model only"):
+        run_rejection(args)
+    with pytest.raises(BadInput, match="--friction applies to the realistic model only"):
+        run_gsn(gsn_parser().parse_args(["--friction", "0.8", "--no-figures"]))
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["--friction", "0"])
+    # the coefficient travels by name, as every parameter of a task
+    walker = build_walker("realistic", {"retraction_speed": -0.4, "friction": 5.0})
+    assert parameters_of(walker)["friction"] == 5.0 and walker.mechanics.friction == 5.0
