@@ -402,6 +402,18 @@ def _groups(active, group):
     return out
 
 
+def group_forces(active, force, mu, group=None) -> dict:
+    """``group -> (tangential, normal)`` force (or impulse) summed over each group of floor
+    contacts in ``active`` (``group(c)``, default one group per contact), from the stacked
+    force rows of ``active``."""
+    group = group or (lambda c: c.name)
+    pairs = floor_forces(active, force, mu)
+    return {
+        key: (sum(pairs[n][0] for n in names), sum(pairs[n][1] for n in names))
+        for key, names in _groups(active, group).items()
+    }
+
+
 def cone_margins(active, force, mu, group=None) -> dict:
     """``group -> mu * |normal force| - |tangential force|`` summed over each group of floor
     contacts (``group(c)``, default one group per contact): >= 0 inside the friction cone.
@@ -410,14 +422,7 @@ def cone_margins(active, force, mu, group=None) -> dict:
     that the rigid rules keep while it pulls (a new contact in the paper's impact
     iteration, or a set without a consistent subset) keeps its rigid tangential force
     while that lies within ``mu`` times its pull."""
-    group = group or (lambda c: c.name)
-    pairs = floor_forces(active, force, mu)
-    margins = {}
-    for key, names in _groups(active, group).items():
-        t = sum(pairs[n][0] for n in names)
-        n = sum(pairs[n][1] for n in names)
-        margins[key] = mu * abs(n) - abs(t)
-    return margins
+    return {key: mu * abs(n) - abs(t) for key, (t, n) in group_forces(active, force, mu, group).items()}
 
 
 #: slip velocities [m/s] of a sliding contact within this of zero (against its sign) still
@@ -449,7 +454,7 @@ def friction_release(M, f, J, Jdqd, qd, active, mu, group=None) -> list:
     state = list(active)
     for _ in range(4):
         kept = choose_release(state, solve)
-        for key, names in _groups(kept, group).items():
+        for key in _groups(kept, group):
             members = [c for c in kept if c.floor and group(c) == key]
             s = members[0].sliding
             if s and s * (J[members[0].tangential_row] @ qd) + SLIP_TOLERANCE >= 0:
@@ -459,8 +464,7 @@ def friction_release(M, f, J, Jdqd, qd, active, mu, group=None) -> list:
             if cone_margins(trial, force, mu, group)[key] >= 0:
                 kept = trial
             else:
-                pairs = floor_forces(trial, force, mu)
-                sign = -1 if sum(pairs[n][0] for n in names) > 0 else 1
+                sign = -1 if group_forces(trial, force, mu, group)[key][0] > 0 else 1
                 kept = [sliding(c, sign) if c in members else c for c in kept]
         if kept == state:
             return kept

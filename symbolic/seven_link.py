@@ -26,6 +26,14 @@ more), which the links of a knee like Meta's, the lower leg folding behind the
 upper leg, cannot; 100 degrees is a stop well short of that fold and of a human
 knee's 140 degrees.
 
+Also not in Table I: ``friction``, the feet's Coulomb coefficient.  The default (None) is the
+paper's rigid no-slip contact, and its numbers are unchanged.  With a coefficient, a foot slides
+when its tangential force would leave the cone, and impacts follow the Coulomb law of
+:mod:`symbolic.contacts`.  That step is compiled apart, with the friction inputs at the end of
+its mode.  Sliding and sticking are located events of the compiled step's release margin, so
+the compiled loop runs them too, with the Python loop's numbers.  The decisions themselves
+(:func:`~symbolic.contacts.friction_release`) are made in Python, as the release test's are.
+
 Angles are absolute (see :mod:`symbolic.multibody`): a leg at angle 0 hangs straight
 down; positive angles turn counter-clockwise, with the walker walking towards +x.
 """
@@ -472,6 +480,9 @@ class SevenLinkMechanics:
         self.n = mb.n
         self.n_law_parameters = self.torque_law.size1_in(3)
         self._mask_cache = {}
+        #: a list to receive ``(time, names of the contacts made, ImpactResult or None)`` for
+        #: every impact (None: no admissible contact set), for studies of the contact laws
+        self.impact_log = None
 
     def _step_function(self, terms: ca.Function) -> tuple:
         """The compiled step and start: ``(start, mode) -> end``, flat vectors.
@@ -661,7 +672,14 @@ class SevenLinkMechanics:
         _, _, J, _, _, energy = self.terms(q, qd, np.zeros(3), anchors)[:6]
         if max(abs(J[c.rows[-1]] @ qd) for c in new) < CONTACT_SPEED:
             return qd, list(active) + list(new), (time, "contact", tuple(c.name for c in new), 0.0)
-        result = self.impact(q, qd, active, new, anchors)
+        try:
+            result = self.impact(q, qd, active, new, anchors)
+        except RuntimeError:
+            if self.impact_log is not None:
+                self.impact_log.append((time, tuple(c.name for c in new), None))
+            raise
+        if self.impact_log is not None:
+            self.impact_log.append((time, tuple(c.name for c in new), result))
         if self.friction is not None:
             self.restick(q, qd, active, result.active, anchors)
         loss = energy - self.energy(q, result.qd)
