@@ -200,13 +200,17 @@ def release(M, f, J, Jdqd, active):
     return choose_release(active, kkt_solver(M, f, J, Jdqd))
 
 
-def kkt_solver(M, f, J, Jdqd):
+def kkt_solver(M, f, J, Jdqd, mu=None):
     """The solver :func:`choose_release` asks, from the model terms at one instant:
     ``solve(kept) -> (normal_force, normal_rate)``, the normal force [N] on a kept
-    unilateral contact and the normal acceleration [m/s^2] of any contact's point."""
+    unilateral contact and the normal acceleration [m/s^2] of any contact's point.
+    ``mu``: the Coulomb coefficient of sliding contacts in ``kept`` (None: rigid)."""
 
     def solve(kept):
-        qdd, force = accelerations(M, f, J, Jdqd, kept)
+        if mu is None:
+            qdd, force = accelerations(M, f, J, Jdqd, kept)
+        else:
+            qdd, force = friction_accelerations(M, f, J, Jdqd, kept, mu)
         normal, i = {}, 0
         for c in kept:
             if c.unilateral:
@@ -441,16 +445,7 @@ def friction_release(M, f, J, Jdqd, qd, active, mu, group=None) -> list:
     force (``s = -sign`` of the tangential force it would need).  Repeated (at most four
     times) while a change of states changes the release decision."""
     group = group or (lambda c: c.name)
-
-    def solve(kept):
-        qdd, force = friction_accelerations(M, f, J, Jdqd, kept, mu)
-        normal, i = {}, 0
-        for c in kept:
-            if c.unilateral:
-                normal[c.name] = force[i + c.rows.index(c.normal_row)]
-            i += len(c.rows)
-        return (lambda c: normal[c.name]), (lambda c: J[c.normal_row] @ qdd + Jdqd[c.normal_row])
-
+    solve = kkt_solver(M, f, J, Jdqd, mu)
     state = list(active)
     for _ in range(4):
         kept = choose_release(state, solve)
