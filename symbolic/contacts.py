@@ -484,6 +484,19 @@ def _friction_impulses(M, J, qd_minus, constraints, mu):
     return qd, impulse, by_name
 
 
+def impulse_groups(result: ImpactResult, group=None) -> dict:
+    """``group -> (tangential, normal)`` impulse [N s] of an impact's result, summed over each
+    group of its floor contacts (``group(c)``, default one group per contact)."""
+    group = group or (lambda c: c.name)
+    out = {}
+    for c in result.active:
+        if c.floor:
+            rows, values = sticking(c).rows, result.impulses[c.name]
+            t, n = out.get(group(c), (0.0, 0.0))
+            out[group(c)] = (t + values[rows.index(c.tangential_row)], n + values[rows.index(c.normal_row)])
+    return out
+
+
 def friction_impact(M, J, qd_minus, existing, new, mu, order=None, group=None) -> ImpactResult:
     """:func:`impact` with Coulomb friction of coefficient ``mu``.
 

@@ -15,6 +15,7 @@ from symbolic.contacts import (
     friction_accelerations,
     friction_impact,
     friction_release,
+    impulse_groups,
     sliding,
     sticking,
 )
@@ -140,10 +141,15 @@ def test_a_frictional_step_keeps_its_forces_in_the_cone_and_both_loops_agree(rig
     dissipates, and the compiled loop gives the Python loop's numbers to the bit."""
     mu = 2.0
     walker = RealisticWalker(RealisticWalkerParameters(friction=mu), rigid.control, dt=rigid.dt)
+    m = walker.mechanics
+    monkeypatch.setattr(m, "impact_log", [])
     compiled = _walk_step(walker, rigid)
     assert {"slide", "stick"} & {e[1] for e in compiled.events}
     assert all(e[3] >= -1e-12 for e in compiled.events if e[1] == "impact")
-    m = walker.mechanics
+    # every impact's foot impulses lie in the cone, and some on its edge (a foot slid)
+    feet = [impulse_groups(r, lambda c: c.name[-1]) for _, _, r in m.impact_log]
+    assert len(feet) >= 5 and all(mu * abs(n) - abs(t) >= -1e-9 for f in feet for t, n in f.values())
+    assert any(abs(mu * abs(n) - abs(t)) < 1e-12 for f in feet for t, n in f.values())
     margins = []
 
     class Spy:
