@@ -361,6 +361,24 @@ def add_speeds_option(p: argparse.ArgumentParser, defaults):
     )
 
 
+def add_friction_option(p):
+    """``--friction MU``: the realistic walker's Coulomb friction at the feet (rigid without it)."""
+    p.add_argument(
+        "--friction",
+        type=positive("friction"),
+        default=None,
+        metavar="MU",
+        help="realistic model: the feet's Coulomb friction coefficient on the floor (default: rigid "
+        "no-slip contact, the paper's)",
+    )
+
+
+def check_friction_option(args):
+    """``--friction`` belongs to the realistic model (its parameters carry it by name)."""
+    if getattr(args, "friction", None) is not None and args.model != "realistic":
+        raise BadInput("--friction applies to the realistic model only")
+
+
 def add_gait_options(p: argparse.ArgumentParser):
     """``--step-length``, ``--froude`` and ``--leg-length``: the simple walkers' nominal gait."""
     p.add_argument("--step-length", type=step_length, default=0.54, help="nominal step length [leg lengths] (0.54)")

@@ -22,6 +22,7 @@ from .cli import (  # noqa: F401  (MAX_SPEEDS, MAX_ABS_SPEED, parse_speeds: the 
     BadInput,
     Parser,
     add_execution_options,
+    add_friction_option,
     add_gait_options,
     add_model_option,
     add_output_options,
@@ -29,6 +30,7 @@ from .cli import (  # noqa: F401  (MAX_SPEEDS, MAX_ABS_SPEED, parse_speeds: the 
     add_speeds_option,
     add_time_step_option,
     bad_input,
+    check_friction_option,
     check_out_folder,
     dump_json,
     finite,
@@ -81,6 +83,7 @@ def gsn_parser() -> argparse.ArgumentParser:
     )
     add_time_step_option(p)
     add_push_off_options(p)
+    add_friction_option(p)
     p.add_argument(
         "--disturbances",
         type=_disturbances,
@@ -163,6 +166,7 @@ def _realistic_factory(args):
                 dt=args.dt,
                 push_off_gain=getattr(args, "push_off_gain", 0.0),
                 push_off_maximum=getattr(args, "push_off_maximum", None),
+                friction=getattr(args, "friction", None),
             )
         )
     except ValueError as exc:
@@ -171,6 +175,7 @@ def _realistic_factory(args):
 
 def run_gsn(args) -> dict:
     """The whole ``linsys.gsn`` job as a JSON-ready dict (figures written if asked)."""
+    check_friction_option(args)
     if not args.no_figures:
         check_out_folder(args.out)
     if args.model == "passive":

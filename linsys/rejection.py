@@ -94,6 +94,7 @@ from .cli import (
     Parser,
     add_count_option,
     add_execution_options,
+    add_friction_option,
     add_gait_options,
     add_model_option,
     add_output_options,
@@ -101,6 +102,7 @@ from .cli import (
     add_speeds_option,
     add_time_step_option,
     bad_input,
+    check_friction_option,
     check_out_folder,
     dump_json,
     join_negative_values,
@@ -702,6 +704,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_gait_options(p)
     add_time_step_option(p)
     add_push_off_options(p)
+    add_friction_option(p)
     add_output_options(
         p,
         Path("rejection"),
@@ -734,6 +737,7 @@ def run_rejection(args) -> dict:
     trials = args.trials if args.trials is not None else DEFAULT_TRIALS[args.model]
     steps = args.steps if args.steps is not None else DEFAULT_STEPS[args.model]
     _check_rejection_size(trials, steps, args.bootstrap)
+    check_friction_option(args)
     check_out_folder(args.out)
     try:
         if args.model == "realistic":
@@ -745,6 +749,8 @@ def run_rejection(args) -> dict:
             parameters["push_off_gain"] = args.push_off_gain
         if args.push_off_maximum is not None:
             parameters["push_off_maximum"] = args.push_off_maximum
+        if args.friction is not None:
+            parameters["friction"] = args.friction
         if args.model == "realistic":
             RealisticSetup(**parameters)
         else:
