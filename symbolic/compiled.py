@@ -18,9 +18,11 @@ import ctypes
 import hashlib
 import os
 import platform
+import shlex
 import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -89,25 +91,121 @@ def compile_library(functions, name: str, sources=()) -> dict:
 
 def _build(functions, name, compiler, sources=()):
     with tempfile.TemporaryDirectory() as tmp:
-        src_name = f"{name}.c"
-        cg = ca.CodeGenerator(src_name, {"with_header": False})
-        for f in functions:
-            cg.add(f)
-        cg.generate(tmp + os.sep)
-        source = Path(tmp, src_name).read_bytes() + b"".join(s.read_bytes() for s in sources)
-        flags = _cflags()
-        digest = hashlib.sha256(source + compiler.encode() + " ".join(flags).encode() + _cpu()).hexdigest()[:16]
-        target = cache_dir() / f"{name}_{digest}.so"
+        target, generated = _generate(functions, name, compiler, sources, tmp)
         if not target.exists():
-            partial = target.with_suffix(f".{os.getpid()}.tmp")
-            compiled = [str(s) for s in sources if s.suffix != ".h"]
-            cmd = [compiler, *flags, "-fPIC", "-shared", str(Path(tmp, src_name)), *compiled]
-            cmd += ["-o", str(partial), "-lm"]
-            done = subprocess.run(cmd, capture_output=True, text=True)
-            if done.returncode != 0:
-                raise RuntimeError(f"compiling {name} failed:\n{done.stderr[-2000:]}")
-            os.replace(partial, target)  # atomic: parallel processes never load half a file
+            _gcc(compiler, name, generated, sources, target)
     return ctypes.CDLL(str(target))
+
+
+def _generate(functions, name, compiler, sources, folder) -> tuple:
+    """The C generated into ``folder`` and the cached library it compiles to: ``(target, source)``."""
+    src_name = f"{name}.c"
+    cg = ca.CodeGenerator(src_name, {"with_header": False})
+    for f in functions:
+        cg.add(f)
+    cg.generate(str(folder) + os.sep)
+    generated = Path(folder, src_name)
+    source = generated.read_bytes() + b"".join(s.read_bytes() for s in sources)
+    flags = " ".join(_cflags()).encode()
+    digest = hashlib.sha256(source + compiler.encode() + flags + _cpu()).hexdigest()[:16]
+    return cache_dir() / f"{name}_{digest}.so", generated
+
+
+def _gcc_command(compiler, generated, sources, output) -> list:
+    compiled = [str(s) for s in sources if s.suffix != ".h"]
+    return [compiler, *_cflags(), "-fPIC", "-shared", str(generated), *compiled, "-o", str(output), "-lm"]
+
+
+def _gcc(compiler, name, generated, sources, target):
+    partial = target.with_suffix(f".{os.getpid()}.tmp")
+    done = subprocess.run(_gcc_command(compiler, generated, sources, partial), capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"compiling {name} failed:\n{done.stderr[-2000:]}")
+    os.replace(partial, target)  # atomic: parallel processes never load half a file
+
+
+def compile_library_later(make_functions, name: str, key: bytes, placeholders) -> "Later":
+    """:func:`compile_library` with the compiler run in the background: a :class:`Later`
+    whose ``done()`` tells whether the compile has ended and whose ``result()`` loads the
+    library, the ``{name: CompiledFunction}`` (raising RuntimeError with the compiler's
+    message where it failed).  Done at once when the library is cached or there is no compiler.
+
+    ``key`` determines the Functions ``make_functions()`` returns and names the cached
+    library, so that a cached one loads without them being built (CasADi's expansion and
+    code generation cost more than the load): its CompiledFunctions then hold
+    ``placeholders``, Functions of the same names and sizes.  The compiler runs niced as a
+    process of its own, one at a time across every process that shares the cache (a lock
+    file in it), so that the caller keeps the machine's other core and a run that ends first
+    still fills the cache."""
+    compiler = _compiler()
+    if compiler is None:
+        return Later(lambda: {f.name(): CompiledFunction(f, _lib=None) for f in make_functions()})
+    flags = " ".join(_cflags()).encode()
+    digest = hashlib.sha256(key + compiler.encode() + flags + _cpu() + ca.__version__.encode()).hexdigest()[:16]
+    target = cache_dir() / f"{name}_{digest}.so"
+
+    def load():
+        lib = ctypes.CDLL(str(target))
+        return {f.name(): CompiledFunction(f, _lib=lib) for f in placeholders}
+
+    if target.exists():
+        return Later(load)
+    functions = [dense(f) for f in make_functions()]
+    if shutil.which("flock") is None:  # no queue to wait in: compile now
+        with tempfile.TemporaryDirectory() as folder:
+            _gcc(compiler, name, _generate(functions, name, compiler, (), folder)[1], (), target)
+        return Later(load)
+    folder = Path(tempfile.mkdtemp(prefix=f"{name}_", dir=cache_dir()))
+    generated = _generate(functions, name, compiler, (), folder)[1]
+    partial, log = folder / "library.so", folder / "compiler.log"
+
+    def q(*words):
+        return " ".join(shlex.quote(str(w)) for w in words)
+
+    # another process may have compiled it while this one waited for the lock; the rename is
+    # atomic (no process loads half a file); a failure leaves the folder with the log
+    script = (
+        f"if [ ! -e {q(target)} ]; then {q(*_gcc_command(compiler, generated, (), partial))} 2>{q(log)} "
+        f"&& mv -f {q(partial, target)}; fi && rm -rf {q(folder)} || touch {q(folder / 'failed')}"
+    )
+    nice = ["nice", "-n", "10"] if shutil.which("nice") else []
+    subprocess.Popen(
+        ["flock", str(cache_dir() / ".compiling.lock"), *nice, "sh", "-c", script],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # outlives this process: a run that ends first still fills the cache
+    )
+
+    def ended() -> bool:
+        return target.exists() or (folder / "failed").exists()
+
+    def finish():
+        if not target.exists():
+            message = log.read_text(errors="replace")[-2000:] if log.exists() else "no compiler output"
+            shutil.rmtree(folder, ignore_errors=True)
+            raise RuntimeError(f"compiling {name} in the background failed:\n{message}")
+        return load()
+
+    return Later(finish, ended)
+
+
+class Later:
+    """A library that :func:`compile_library_later` compiles: ``done()`` whether its compile
+    has ended, ``result()`` (waiting for that) the ``{name: CompiledFunction}`` it loads."""
+
+    def __init__(self, load, ended=None):
+        self._load, self._ended, self._result = load, ended, None
+
+    def done(self) -> bool:
+        return self._result is not None or self._ended is None or self._ended()
+
+    def result(self) -> dict:
+        if self._result is None:
+            while not self.done():
+                time.sleep(0.01)
+            self._result = self._load()
+        return self._result
 
 
 class CompiledFunction:

@@ -34,9 +34,12 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import hashlib
+import logging
 import math
 import os
 import threading
+import time
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import NamedTuple
@@ -44,7 +47,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from .compiled import compile_library
+from .compiled import compile_library, compile_library_later
 from .contacts import RELEASE_TOLERANCE, Constraint, accelerations, choose_release, impact, kkt_solver, release
 from .multibody import Body, PlanarMultibody
 from .roots import bracket_root
@@ -302,6 +305,20 @@ PYTHON_LOOP = os.environ.get("SWINGLEG_PYTHON_LOOP", "") not in ("", "0")
 #: configuration before the events moved to C (``mechanics_run.c``), for the benchmark;
 #: ``SWINGLEG_PYTHON_EVENTS=1`` sets it in every process
 PYTHON_EVENTS = os.environ.get("SWINGLEG_PYTHON_EVENTS", "") not in ("", "0")
+#: True runs :meth:`SevenLinkMechanics.simulate_until` on the generic step (every active set
+#: by its masks over all candidate rows) instead of the step specialized to each set, the
+#: baseline the specialized steps are measured and tested against; ``SWINGLEG_GENERIC_STEP=1``
+#: sets it in every process
+GENERIC_STEP = os.environ.get("SWINGLEG_GENERIC_STEP", "") not in ("", "0")
+#: a set gets a step of its own (compiled in the background) once the C runs have entered it
+#: this often: the sets a walk keeps meeting, not those of a single fall, which would cost more
+#: compiling than they save; 0 never specializes (``SWINGLEG_SPECIALIZE_AFTER`` sets it)
+SPECIALIZE_AFTER = int(os.environ.get("SWINGLEG_SPECIALIZE_AFTER", "10"))
+#: True waits for a set's specialized step to be compiled instead of running the generic one
+#: meanwhile (the numbers are the same; a benchmark or a test of the specialized steps wants them)
+WAIT_FOR_STEPS = os.environ.get("SWINGLEG_WAIT_FOR_STEPS", "") not in ("", "0")
+_log = logging.getLogger(__name__)
+_FAILURE_LOGGED = False
 
 #: the compiled loop's return codes
 _RUN_END, _RUN_RELEASE, _RUN_EVENT, _RUN_WITNESS, _RUN_DIVERGED = range(5)
@@ -575,6 +592,27 @@ class Landing:
         )
 
 
+def _unpack(packed) -> ModeView:
+    """The :class:`ModeView` of a packed one (its ``closing`` sorted, ``exact`` left out):
+    what the step specialized to its set is built from."""
+    m, k = N_ROWS, MAX_FLOOR_CONTACTS
+    packed = np.asarray(packed, dtype=float)
+    mask, at = packed[:m], m
+    release_masks = packed[at : at + m * k].reshape((m, k), order="F")
+    release_rows = packed[at + m * k : at + 2 * m * k].reshape((m, k), order="F")
+    at += 2 * m * k
+    closing, used = np.flatnonzero(packed[at : at + m]), int(packed[at + 2 * m :].sum())
+    floor = np.array([int(np.argmax(release_rows[:, i])) for i in range(used)], dtype=int)
+    return ModeView(mask, release_masks, release_rows, closing, floor, packed.copy())
+
+
+#: per step library (its path): the packed views of the sets with a specialized step -> its
+#: loaded functions (None where its compile failed), and those compiling -> their
+#: :class:`~symbolic.compiled.Later`; shared by the mechanics on one library, whose C table
+#: of specialized steps is one
+_SPECIALIZED: dict = {}
+
+
 def spd_solve(A, b):
     """``A \\ b`` for a symmetric positive definite ``A`` by a symbolic LDL^T factorization
     (half the operations of the QR that ``casadi.solve`` expands to, and no square roots)."""
@@ -635,6 +673,7 @@ class SevenLinkMechanics:
                 *foot_circle_centres(mb, p, side),
             ]
         self._points = ca.Function("seven_link_points", [mb.q], [ca.horzcat(*drawn)])
+        self._terms_function = terms
         step, begin = self._step_function(terms)
         compiled = compile_library([step, begin, terms], "seven_link_step", sources=C_SOURCES + C_HEADERS)
         self._step, self._start = compiled[step.name()], compiled[begin.name()]
@@ -660,6 +699,18 @@ class SevenLinkMechanics:
             self._until = lib.mr_simulate_until
             self._until.restype = ctypes.c_int
             self._until.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_double] * 2 + [ctypes.c_void_p]
+            self._add_variant = lib.mr_add_variant
+            self._add_variant.restype = ctypes.c_int
+            self._add_variant.argtypes = [ctypes.c_void_p] * 5
+            self._request = lib.mr_request
+            self._request.restype = ctypes.c_int
+            self._request.argtypes = [ctypes.c_int, ctypes.c_void_p]
+            self._n_requests = ctypes.c_int.in_dll(lib, "mr_n_requests")
+            self._generic_only = ctypes.c_int.in_dll(lib, "mr_generic_only")
+            self._specialize_after = ctypes.c_int.in_dll(lib, "mr_specialize_after")
+            self._specialized, self._pending = _SPECIALIZED.setdefault(lib._name, ({}, {}))
+        self._requests_seen = 0  # of the library's requests for specialized steps
+        self._next_poll = 0.0  # when to look at the background compiles again
         self._c_state = threading.local()  # a compiled run's structures, one set per thread
         self._n_end = self._step.function.size1_out(0)
         self.n = mb.n
@@ -762,6 +813,215 @@ class SevenLinkMechanics:
         # a start state (or one just after an impact): the same end evaluation, no integration
         begin = ca.Function("seven_link_start", [start, mode], [finish(q0, qd0, t0)], {"cse": True}).expand()
         return step, begin
+
+    def _specialized_functions(self, view: ModeView, suffix: str) -> tuple:
+        """The step and start of :meth:`_step_function` for the one active set ``view``: the
+        same inputs and the same end.
+
+        Only the set's independent rows enter the KKT solves and the projections, and only
+        its own release sets are solved, so a step costs a fraction of the generic one.  The
+        rows keep the generic order and are weighted by the mode's own mask entries (ones at
+        run time), as the generic step weights them: CasADi then builds the same operations on
+        them (with the rows as constants it simplifies them into other roundings), and a
+        dropped row's terms are exact zeros in the generic step.  Same numbers, bit for bit."""
+        terms = self._terms_function
+        n, m, k = 9, N_ROWS, MAX_FLOOR_CONTACTS
+        rows = [int(r) for r in np.flatnonzero(view.mask)]
+        n_floor = len(view.floor)
+        release_rows = [[int(r) for r in np.flatnonzero(view.release_masks[:, i])] for i in range(n_floor)]
+        normal_rows = [int(np.flatnonzero(view.release_rows[:, i])[0]) for i in range(n_floor)]
+        # M^-1 J^T is needed for every row any of the sets keeps, in the generic order
+        columns = sorted(set(rows).union(*release_rows))
+        q0, qd0, qdd0 = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
+        h, t0 = ca.SX.sym("h"), ca.SX.sym("t")
+        mode = ca.SX.sym("mode", self._step.function.size1_in(1))
+        head, law, hold_at = self.mode_layout()
+        anchors, p, hold = mode[head:law], mode[law:hold_at], mode[hold_at]
+        mask = mode[:m]
+        release_masks = ca.reshape(mode[m : m + m * k], m, k)
+        release_weights = ca.reshape(mode[m + m * k : head], m, k)
+        closing, floor = mode[hold_at + 1 : hold_at + 1 + m], mode[hold_at + 1 + m : hold_at + 1 + 2 * m]
+        used = mode[hold_at + 1 + 2 * m : hold_at + 1 + 2 * m + k]
+
+        def inverse_mass(M, f, J, wanted):
+            solved = spd_solve(M, ca.horzcat(f, J[wanted, :].T)) if wanted else spd_solve(M, f)
+            return solved[:, 0], solved[:, 1:]
+
+        def constrained(J, Jd, Minv_f, Minv_JT, wanted, kept, weights):
+            # the generic masked solve on the kept rows of the columns ``wanted`` of M^-1 J^T
+            if not kept:
+                return Minv_f, ca.DM.zeros(m)
+            index = [wanted.index(r) for r in kept]
+            Ja, Minv_JaT, w = J[kept, :], Minv_JT[:, index], weights[kept]
+            D = ca.diag(w)
+            schur = D @ (Ja @ Minv_JaT) @ D + ca.diag(1 - w)
+            force_a = w * spd_solve(schur, w * (-Jd[kept] - Ja @ Minv_f))
+            force = ca.SX.zeros(m)
+            force[kept] = force_a
+            return Minv_f + Minv_JaT @ force_a, force
+
+        def projected(q1, qd1):
+            zero_u = ca.DM.zeros(3)
+            if not rows:
+                return q1, qd1, terms(q1, qd1, zero_u, anchors)[4]
+            w = mask[rows]
+            for _ in range(2):
+                _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
+                Jm = ca.diag(w) @ J1[rows, :]
+                q1 = q1 - Jm.T @ spd_solve(Jm @ Jm.T + ca.diag(1 - w), w * phi1[rows])
+            _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
+            Jm = ca.diag(w) @ J1[rows, :]
+            return q1, qd1 - Jm.T @ spd_solve(Jm @ Jm.T + ca.diag(1 - w), Jm @ qd1), phi1
+
+        u_start = self.torque_law(t0, q0, qd0, p)
+
+        def torque(tau, q, qd):
+            return hold * u_start + (1 - hold) * self.torque_law(t0 + tau, q, qd, p)
+
+        def rhs(tau, q, qd):
+            M, f, J, Jd = terms(q, qd, torque(tau, q, qd), anchors)[:4]
+            Minv_f, Minv_JT = inverse_mass(M, f, J, rows)
+            return constrained(J, Jd, Minv_f, Minv_JT, rows, rows, mask)[0]
+
+        v2 = qd0 + h / 2 * qdd0
+        a2 = rhs(h / 2, q0 + h / 2 * qd0, v2)
+        v3 = qd0 + h / 2 * a2
+        a3 = rhs(h / 2, q0 + h / 2 * v2, v3)
+        v4 = qd0 + h * a3
+        a4 = rhs(h, q0 + h * v3, v4)
+        start = ca.vertcat(q0, qd0, qdd0, h, t0)
+
+        def finish(q1, qd1, t1):
+            q1, qd1, phi1 = projected(q1, qd1)
+            u1 = self.torque_law(t1, q1, qd1, p)
+            M, f, J, Jd = terms(q1, qd1, u1, anchors)[:4]
+            Minv_f, Minv_JT = inverse_mass(M, f, J, columns)
+            qdd1, force1 = constrained(J, Jd, Minv_f, Minv_JT, columns, rows, mask)
+            rates, release_forces = [], []
+            for i in range(k):
+                if i < n_floor:
+                    kept = release_rows[i]
+                    qdd_i, force_i = constrained(J, Jd, Minv_f, Minv_JT, columns, kept, release_masks[:, i])
+                    r = normal_rows[i]
+                    rates.append(release_weights[r, i] * (J[r, :] @ qdd_i + Jd[r]))
+                    release_forces.append(force_i)
+                else:  # an unused column: the generic step solves the whole set there
+                    rates.append(ca.SX(0.0))
+                    release_forces.append(force1)
+            big = 1e10
+            closing_gap = ca.mmin(phi1 + big * (1 - closing)) + GAP_TOLERANCE
+            margin = ca.mmin(
+                ca.vertcat(
+                    RELEASE_TOLERANCE - ca.vertcat(*rates) + big * (1 - used),
+                    force1 + RELEASE_TOLERANCE + big * (1 - floor),
+                )
+            )
+            return ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1, *release_forces, closing_gap, margin)
+
+        q1 = q0 + h / 6 * (qd0 + 2 * v2 + 2 * v3 + v4)
+        qd1 = qd0 + h / 6 * (qdd0 + 2 * a2 + 2 * a3 + a4)
+        step = ca.Function(f"seven_link_step_{suffix}", [start, mode], [finish(q1, qd1, t0 + h)], {"cse": True})
+        begin = ca.Function(f"seven_link_start_{suffix}", [start, mode], [finish(q0, qd0, t0)], {"cse": True})
+        return step.expand(), begin.expand()
+
+    @functools.cached_property
+    def _variant_key(self) -> bytes:
+        """What a specialized step depends on besides its set: the generic step's library (its
+        name holds the hash of the model, the torque law and the C sources) and the code that
+        specializes it."""
+        code = Path(__file__).read_bytes() + Path(__file__).with_name("compiled.py").read_bytes()
+        return Path(self._step.library._name).name.encode() + hashlib.sha256(code).digest()
+
+    @staticmethod
+    def _variant_names(key: bytes) -> tuple:
+        suffix = hashlib.sha256(key).hexdigest()[:12]
+        return suffix, f"seven_link_step_{suffix}", f"seven_link_start_{suffix}"
+
+    def _serve_requests(self):
+        """Start compiling the sets the C runs asked for, and register those compiled."""
+        n, packed = self._n_requests.value, np.empty(_N_PACKED)
+        for i in range(self._requests_seen, n):
+            if self._request(i, packed.ctypes.data) == 0:
+                self.specialize(packed, wait=WAIT_FOR_STEPS)
+        self._requests_seen = n
+        for key, later in list(self._pending.items()):
+            if WAIT_FOR_STEPS or later.done():
+                self._register(key)
+        self._next_poll = time.monotonic() + 0.05  # a look at the compiles costs a file test each
+
+    def specialize(self, view, wait: bool = False) -> bool:
+        """Compile the step specialized to the set of ``view`` (a :class:`ModeView`, or its
+        packed array) in the background, or now with ``wait``, and have the C runs take it
+        from then on: whether they take it now.  The C runs ask for the sets they enter
+        :data:`SPECIALIZE_AFTER` times on their own; a compile that fails leaves the set on
+        the generic step (the same numbers), logged once."""
+        if self._until is None:
+            return False
+        packed = np.ascontiguousarray(getattr(view, "packed", view), dtype=float)
+        key = packed.tobytes()
+        if key in self._specialized:
+            return self._specialized[key] is not None
+        if key not in self._pending:
+            suffix, *names = self._variant_names(key)
+            unpacked = _unpack(packed)
+            self._pending[key] = compile_library_later(
+                lambda: list(self._specialized_functions(unpacked, suffix)),
+                f"seven_link_set_{suffix}",
+                self._variant_key + key,
+                self._placeholders(names),
+            )
+        if wait or self._pending[key].done():
+            self._register(key)
+        return self._specialized.get(key) is not None
+
+    def wait_for_specialized_steps(self) -> int:
+        """Wait for every specialized step compiling, register them: how many the C runs take."""
+        if self._until is None:
+            return 0
+        self._serve_requests()
+        for key in list(self._pending):
+            self._register(key)
+        return sum(1 for v in self._specialized.values() if v is not None)
+
+    def _register(self, key: bytes):
+        later = self._pending.pop(key, None)
+        if later is None:  # another thread registered it
+            return
+        try:
+            compiled = later.result()
+        except RuntimeError as exc:
+            self._specialized[key] = None
+            global _FAILURE_LOGGED
+            if not _FAILURE_LOGGED:
+                _FAILURE_LOGGED = True
+                _log.warning("a specialized step failed to compile; its set keeps the generic step: %s", exc)
+            return
+        step, start = (compiled[name] for name in self._variant_names(key)[1:])
+        lib = step.library
+
+        def address(name):
+            return ctypes.cast(getattr(lib, name), ctypes.c_void_p).value
+
+        packed = np.frombuffer(key, dtype=float).copy()
+        code = self._add_variant(
+            packed.ctypes.data,
+            address(step.name),
+            address(f"{step.name}_work"),
+            address(start.name),
+            address(f"{start.name}_work"),
+        )
+        if code:
+            self._specialized[key] = None
+            _log.warning("the table of specialized steps is full; the set keeps the generic step")
+            return
+        self._specialized[key] = compiled  # keeps the library loaded
+
+    def _placeholders(self, names) -> list:
+        """Functions of the generic step's sizes named ``names``, for a library that loads from
+        the cache without its Functions built."""
+        f = self._step.function
+        args = [ca.MX.sym(f.name_in(i), *f.size_in(i)) for i in range(f.n_in())]
+        return [ca.Function(name, args, [ca.MX.zeros(*f.size_out(0))]) for name in names]
 
     def terms(self, q, qd, u, anchors):
         """``(M, f, J, Jdot qd, phi, energy, rolling anchors of the four circles now)``."""
@@ -1172,7 +1432,11 @@ class SevenLinkMechanics:
         if before is not None:
             u.upper_leg_length, u.lower_leg_length = before.upper_leg_length, before.lower_leg_length
         q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)  # the run's end overwrites them
+        if self._generic_only.value != GENERIC_STEP or self._specialize_after.value != SPECIALIZE_AFTER:
+            self._generic_only.value, self._specialize_after.value = GENERIC_STEP, SPECIALIZE_AFTER
         code = self._until(ctypes.addressof(m), q.ctypes.data, qd.ctypes.data, t, duration, ctypes.addressof(u))
+        if self._n_requests.value != self._requests_seen or (self._pending and time.monotonic() >= self._next_poll):
+            self._serve_requests()
         if code:
             raise SimulationFailure(C_FAILURES.get(code, f"the compiled run failed (code {code})"), m.failure_time)
         events = _events_of(state.events, u.n_events)

@@ -15,7 +15,13 @@ typedef long long int casadi_int;
 
 int seven_link_start(const double **arg, double **res, casadi_int *iw, double *w, int mem);
 int seven_link_start_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int seven_link_run(double *now, const double *mode, double *clock, const double *settings, const double *witness);
+int seven_link_step(const double **arg, double **res, casadi_int *iw, double *w, int mem);
+int seven_link_step_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+
+typedef int (*mr_function)(const double **arg, double **res, casadi_int *iw, double *w, int mem);
+typedef int (*mr_work)(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int seven_link_run_with(mr_function step, mr_work work, double *now, const double *mode, double *clock,
+                        const double *settings, const double *witness);
 
 enum { RUN_END = 0, RUN_RELEASE = 1, RUN_EVENT = 2, RUN_WITNESS = 3, RUN_DIVERGED = 4 };
 
@@ -36,6 +42,73 @@ static int fill_mode(MR_Mechanics *m, const MR_Until *u) {
     return MC_OK;
 }
 
+/* ------------------------------------------------------------------ steps specialized to a set
+ *
+ * A set's own step and start (symbolic.seven_link: only its independent rows in the solves, only
+ * its own release sets) give the generic step's numbers bit for bit at a fraction of its work.
+ * Python compiles them in libraries of their own and registers their addresses here
+ * (mr_add_variant), keyed by the set's packed view; a run takes the generic step for a set that
+ * has none yet, and asks for one (mr_request) once the set has been entered
+ * mr_specialize_after times. */
+typedef struct {
+    double packed[MC_PACKED];
+    mr_function step, start;
+    mr_work step_work, start_work;
+} Variant;
+
+#define MR_MAX_VARIANTS 128
+#define MR_MAX_REQUESTS 256
+static const Variant generic = {{0}, seven_link_step, seven_link_start, seven_link_step_work, seven_link_start_work};
+static Variant variants[MR_MAX_VARIANTS];
+static int n_variants; /* stored after its entry is written: a run on another thread reads whole entries */
+static double requests[MR_MAX_REQUESTS][MC_PACKED];
+static char table_lock;
+int mr_n_requests;           /* read by Python after a run */
+int mr_generic_only;         /* symbolic.seven_link.GENERIC_STEP */
+int mr_specialize_after = 0; /* 0: never ask (Python sets its SPECIALIZE_AFTER) */
+
+static void lock(void) {
+    while (__atomic_test_and_set(&table_lock, __ATOMIC_ACQUIRE)) {
+    }
+}
+static void unlock(void) { __atomic_clear(&table_lock, __ATOMIC_RELEASE); }
+
+int mr_add_variant(const double *packed, void *step, void *step_work, void *start, void *start_work) {
+    Variant *v;
+    int n;
+    lock();
+    n = n_variants;
+    if (n == MR_MAX_VARIANTS) {
+        unlock();
+        return MC_TOO_MANY;
+    }
+    v = &variants[n];
+    memcpy(v->packed, packed, sizeof v->packed);
+    v->step = (mr_function)step;
+    v->step_work = (mr_work)step_work;
+    v->start = (mr_function)start;
+    v->start_work = (mr_work)start_work;
+    __atomic_store_n(&n_variants, n + 1, __ATOMIC_RELEASE);
+    unlock();
+    return MC_OK;
+}
+
+/* the packed view of request i, MC_OK, or MC_ERROR past the last */
+int mr_request(int i, double *packed) {
+    if (i < 0 || i >= __atomic_load_n(&mr_n_requests, __ATOMIC_ACQUIRE)) return MC_ERROR;
+    memcpy(packed, requests[i], sizeof requests[i]);
+    return MC_OK;
+}
+
+static void ask(const double *packed) {
+    lock();
+    if (mr_n_requests < MR_MAX_REQUESTS) {
+        memcpy(requests[mr_n_requests], packed, sizeof requests[0]);
+        __atomic_store_n(&mr_n_requests, mr_n_requests + 1, __ATOMIC_RELEASE);
+    }
+    unlock();
+}
+
 /* the views of the active sets met so far, as SevenLinkMechanics.masks caches them: the rank
  * pattern of a contact set does not change within it, so a set's view is computed at the
  * first state it is met in (per thread, the oldest entry replaced when full) */
@@ -44,11 +117,33 @@ typedef struct {
     int n_active;
     int active[MC_N_CONSTRAINTS];
     MC_View view;
+    int entries;            /* how often a run entered it */
+    int asked;              /* whether its own step has been asked for */
+    int looked_up;          /* how many variants there were when `variant` was looked up */
+    const Variant *variant; /* its own step, or NULL */
 } CachedView;
 static __thread CachedView view_cache[VIEW_CACHE];
 static __thread int n_cached, next_slot;
 
-static int view_at(MR_Mechanics *m, const double *q) {
+/* the step a run takes in the cached set c: its own where registered, else the generic one */
+static const Variant *variant_of(CachedView *c) {
+    int n = __atomic_load_n(&n_variants, __ATOMIC_ACQUIRE), i;
+    c->entries++;
+    if (c->looked_up != n) {
+        c->variant = NULL;
+        for (i = 0; i < n && !c->variant; i++)
+            if (!memcmp(variants[i].packed, c->view.packed, sizeof c->view.packed)) c->variant = &variants[i];
+        c->looked_up = n;
+    }
+    if (!c->variant && !c->asked && mr_specialize_after > 0 && c->entries >= mr_specialize_after) {
+        c->asked = 1;
+        ask(c->view.packed);
+    }
+    return c->variant && !mr_generic_only ? c->variant : &generic;
+}
+
+/* m->view of m's active set; with `variant`, the step a run takes in it too (a run entering it) */
+static int view_at(MR_Mechanics *m, const double *q, const Variant **variant) {
     static const double zero[MC_N] = {0}, zero_u[3] = {0};
     MC_Terms t;
     CachedView *c;
@@ -57,6 +152,7 @@ static int view_at(MR_Mechanics *m, const double *q) {
         c = &view_cache[i];
         if (c->n_active == m->n_active && !memcmp(c->active, m->active, (size_t)m->n_active * sizeof(int))) {
             m->view = c->view;
+            if (variant) *variant = variant_of(c);
             return MC_OK;
         }
     }
@@ -65,14 +161,17 @@ static int view_at(MR_Mechanics *m, const double *q) {
     c = &view_cache[next_slot];
     next_slot = (next_slot + 1) % VIEW_CACHE;
     if (n_cached < VIEW_CACHE) n_cached++;
+    memset(c, 0, sizeof *c);
     c->n_active = m->n_active;
     memcpy(c->active, m->active, (size_t)m->n_active * sizeof(int));
     c->view = m->view;
+    c->looked_up = -1;
+    if (variant) *variant = variant_of(c);
     return MC_OK;
 }
 
 /* simulate_until's fresh(): the compiled start at (q, qd) at time t */
-static int fresh(MR_Mechanics *m, const double *q, const double *qd, double t, double *out) {
+static int fresh(MR_Mechanics *m, const Variant *v, const double *q, const double *qd, double t, double *out) {
     static __thread casadi_int iw[64];
     static __thread double w[MR_START_WORK];
     double start[29], total = 0.0;
@@ -80,7 +179,7 @@ static int fresh(MR_Mechanics *m, const double *q, const double *qd, double t, d
     double *res[8];
     casadi_int sz_arg, sz_res, sz_iw, sz_w;
     int i;
-    seven_link_start_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    v->start_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
     if (sz_arg > 8 || sz_res > 8 || sz_iw > 64 || sz_w > MR_START_WORK) return MC_ERROR;
     memcpy(start, q, MC_N * sizeof(double));
     memcpy(start + MC_N, qd, MC_N * sizeof(double));
@@ -90,7 +189,7 @@ static int fresh(MR_Mechanics *m, const double *q, const double *qd, double t, d
     arg[0] = start;
     arg[1] = m->mode;
     res[0] = out;
-    if (seven_link_start(arg, res, iw, w, 0)) return MC_ERROR;
+    if (v->start(arg, res, iw, w, 0)) return MC_ERROR;
     for (i = 0; i < 27; i++) total += out[i];
     return isfinite(total) ? MC_OK : MC_DIVERGED;
 }
@@ -118,7 +217,7 @@ int mr_set_active(MR_Mechanics *m, const int *active, int n, const double *q) {
     if (n > MC_N_CONSTRAINTS) return MC_TOO_MANY;
     memcpy(m->active, active, (size_t)n * sizeof(int));
     m->n_active = n;
-    return view_at(m, q);
+    return view_at(m, q, NULL);
 }
 
 static void log_event(MR_Mechanics *m, int kind, double t) {
@@ -194,10 +293,11 @@ int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double d
     double now[MR_MAX_END], clock[1], settings[6], end_time = t + duration;
     int skip = 0, rc, code, i;
     MR_Event *e = NULL;
+    const Variant *v = &generic;
     u->n_events = 0;
     if (m->n_end > MR_MAX_END) FAIL(MC_ERROR);
     if (u->project && (rc = mc_project(m->anchors, m->active, m->n_active, q, qd, 5))) FAIL(rc);
-    if ((rc = view_at(m, q)) || (rc = fill_mode(m, u)) || (rc = fresh(m, q, qd, t, now))) FAIL(rc);
+    if ((rc = view_at(m, q, &v)) || (rc = fill_mode(m, u)) || (rc = fresh(m, v, q, qd, t, now))) FAIL(rc);
     settings[0] = end_time;
     settings[1] = u->dt;
     settings[2] = m->event_tolerance;
@@ -206,7 +306,7 @@ int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double d
     for (;;) {
         clock[0] = t;
         settings[4] = skip ? 1.0 : 0.0;
-        code = seven_link_run(now, m->mode, clock, settings, u->witness);
+        code = seven_link_run_with(v->step, v->step_work, now, m->mode, clock, settings, u->witness);
         t = clock[0];
         if (code == RUN_DIVERGED) FAIL(MC_DIVERGED);
         if (code > RUN_DIVERGED) FAIL(MC_ERROR);
@@ -232,14 +332,14 @@ int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double d
             }
             memcpy(m->active, kept, (size_t)n_kept * sizeof(int));
             m->n_active = n_kept;
-            if ((rc = view_at(m, now + MC_END_Q)) || (rc = fill_mode(m, u))) FAIL(rc);
+            if ((rc = view_at(m, now + MC_END_Q, &v)) || (rc = fill_mode(m, u))) FAIL(rc);
             if (u->stop_off_floor && !foot_on_floor(m, u->stop_off_floor))
                 return finish(u, q, qd, now + MC_END_Q, now + MC_END_QD, MR_STOPPED, t);
             {
                 double q1[MC_N], qd1[MC_N];
                 memcpy(q1, now + MC_END_Q, sizeof q1);
                 memcpy(qd1, now + MC_END_QD, sizeof qd1);
-                if ((rc = fresh(m, q1, qd1, t, now))) FAIL(rc);
+                if ((rc = fresh(m, v, q1, qd1, t, now))) FAIL(rc);
             }
             continue;
         }
@@ -287,9 +387,9 @@ int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double d
             memcpy(m->active, result.active, (size_t)result.n_active * sizeof(int));
             m->n_active = result.n_active;
             memcpy(qd1, result.qd, sizeof qd1);
-            if ((rc = view_at(m, q1)) || (rc = fill_mode(m, u))) FAIL(rc);
+            if ((rc = view_at(m, q1, &v)) || (rc = fill_mode(m, u))) FAIL(rc);
             /* the start of zero length projects onto the new contacts */
-            if ((rc = fresh(m, q1, qd1, t, now))) FAIL(rc);
+            if ((rc = fresh(m, v, q1, qd1, t, now))) FAIL(rc);
             if (u->stop_off_floor && !foot_on_floor(m, u->stop_off_floor))
                 return finish(u, q, qd, now + MC_END_Q, now + MC_END_QD, MR_STOPPED, t);
         }
@@ -348,7 +448,7 @@ int mr_release_knee(MR_Mechanics *m, int side, const double *q) {
     if (latch < 0) return MC_OK;
     /* co_simulate swaps the latch for the stop in place: the set keeps its order */
     m->active[latch] = side == 1 ? MC_KNEE_STOP_1 : MC_KNEE_STOP_2;
-    return view_at(m, q);
+    return view_at(m, q, NULL);
 }
 
 int mr_landing_floor(MR_Mechanics *m, const double *q, const double *qd) {

@@ -16,6 +16,10 @@ typedef long long int casadi_int;
 int seven_link_step(const double **arg, double **res, casadi_int *iw, double *w, int mem);
 int seven_link_step_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 
+/* a compiled step and its work sizes: the generic one, or one specialized to an active set */
+typedef int (*step_function)(const double **arg, double **res, casadi_int *iw, double *w, int mem);
+typedef int (*work_function)(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+
 enum { RUN_END = 0, RUN_RELEASE = 1, RUN_EVENT = 2, RUN_WITNESS = 3, RUN_DIVERGED = 4, RUN_ERROR = 5 };
 
 #define N_START 29
@@ -24,6 +28,7 @@ enum { RUN_END = 0, RUN_RELEASE = 1, RUN_EVENT = 2, RUN_WITNESS = 3, RUN_DIVERGE
 #define MAX_WORK 2048 /* the step needs 451 doubles of work; checked at every call */
 
 typedef struct {
+    step_function step;
     const double *mode;
     const double *witness; /* packed Witness, or NULL */
     double release_tolerance;
@@ -45,7 +50,7 @@ static int advance(Context *c, const double *from, double h, double t, double *e
     arg[0] = c->start;
     arg[1] = c->mode;
     res[0] = end;
-    if (seven_link_step(arg, res, c->iw, c->w, 0) != 0) return RUN_ERROR;
+    if (c->step(arg, res, c->iw, c->w, 0) != 0) return RUN_ERROR;
     for (i = 0; i < N_STATE; i++) total += end[i];
     return isfinite(total) ? 0 : RUN_DIVERGED;
 }
@@ -140,11 +145,10 @@ static int locate(Context *c, int kind, int with_release, const double *from, do
     return 0;
 }
 
-/* now: the end vector to start from, overwritten with the end reached; clock[0]: its time,
- * overwritten likewise; settings: end time, dt, event tolerance, release tolerance, whether
- * the first step skips the quick release test (the exact one has just kept every contact),
- * the length of an end vector; witness: a packed Witness or NULL. */
-int seven_link_run(double *now, const double *mode, double *clock, const double *settings, const double *witness) {
+/* seven_link_run on the step `step` (the generic step's inputs and end, its work sizes from
+ * `work`): mechanics_run.c calls the step specialized to the active set where it is loaded */
+int seven_link_run_with(step_function step, work_function work, double *now, const double *mode, double *clock,
+                        const double *settings, const double *witness) {
     Context context; /* on the stack (about 17 kB): re-entrant, no thread-local storage */
     Context *c = &context;
     double buffers[3][MAX_OUT];
@@ -153,8 +157,9 @@ int seven_link_run(double *now, const double *mode, double *clock, const double 
     int skip = settings[4] != 0.0, rc;
     casadi_int sz_arg, sz_res, sz_iw, sz_w;
     c->n_out = (int)settings[5];
-    seven_link_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    work(&sz_arg, &sz_res, &sz_iw, &sz_w);
     if (c->n_out > MAX_OUT || sz_w > MAX_WORK || sz_iw > 64 || sz_arg > 8 || sz_res > 8) return RUN_ERROR;
+    c->step = step;
     c->mode = mode;
     c->witness = witness;
     c->release_tolerance = settings[3];
@@ -201,4 +206,12 @@ int seven_link_run(double *now, const double *mode, double *clock, const double 
     memcpy(now, cur, c->n_out * sizeof(double));
     clock[0] = t;
     return rc;
+}
+
+/* now: the end vector to start from, overwritten with the end reached; clock[0]: its time,
+ * overwritten likewise; settings: end time, dt, event tolerance, release tolerance, whether
+ * the first step skips the quick release test (the exact one has just kept every contact),
+ * the length of an end vector; witness: a packed Witness or NULL. */
+int seven_link_run(double *now, const double *mode, double *clock, const double *settings, const double *witness) {
+    return seven_link_run_with(seven_link_step, seven_link_step_work, now, mode, clock, settings, witness);
 }
