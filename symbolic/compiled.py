@@ -124,7 +124,7 @@ def _gcc(compiler, name, generated, sources, target):
     os.replace(partial, target)  # atomic: parallel processes never load half a file
 
 
-def compile_library_later(make_functions, name: str, key: bytes, placeholders) -> "Later":
+def compile_library_later(make_functions, name: str, key: bytes, placeholders, background: bool = True) -> "Later":
     """:func:`compile_library` with the compiler run in the background: a :class:`Later`
     whose ``done()`` tells whether the compile has ended and whose ``result()`` loads the
     library, the ``{name: CompiledFunction}`` (raising RuntimeError with the compiler's
@@ -136,7 +136,7 @@ def compile_library_later(make_functions, name: str, key: bytes, placeholders) -
     ``placeholders``, Functions of the same names and sizes.  The compiler runs niced as a
     process of its own, one at a time across every process that shares the cache (a lock
     file in it), so that the caller keeps the machine's other core and a run that ends first
-    still fills the cache."""
+    still fills the cache; with ``background=False`` it runs now, in this process's turn."""
     compiler = _compiler()
     if compiler is None:
         return Later(lambda: {f.name(): CompiledFunction(f, _lib=None) for f in make_functions()})
@@ -151,9 +151,17 @@ def compile_library_later(make_functions, name: str, key: bytes, placeholders) -
     if target.exists():
         return Later(load)
     functions = [dense(f) for f in make_functions()]
-    if shutil.which("flock") is None:  # no queue to wait in: compile now
-        with tempfile.TemporaryDirectory() as folder:
-            _gcc(compiler, name, _generate(functions, name, compiler, (), folder)[1], (), target)
+    if not background or shutil.which("flock") is None:  # now (no queue to wait in without flock)
+        try:
+            with tempfile.TemporaryDirectory() as folder:
+                _gcc(compiler, name, _generate(functions, name, compiler, (), folder)[1], (), target)
+        except RuntimeError as exc:  # raised by result(), as a background compile's failure is
+            failure = exc
+
+            def failed():
+                raise failure
+
+            return Later(failed)
         return Later(load)
     folder = Path(tempfile.mkdtemp(prefix=f"{name}_", dir=cache_dir()))
     generated = _generate(functions, name, compiler, (), folder)[1]
@@ -166,10 +174,10 @@ def compile_library_later(make_functions, name: str, key: bytes, placeholders) -
     # atomic (no process loads half a file); a failure leaves the folder with the log
     script = (
         f"if [ ! -e {q(target)} ]; then {q(*_gcc_command(compiler, generated, (), partial))} 2>{q(log)} "
-        f"&& mv -f {q(partial, target)}; fi && rm -rf {q(folder)} || touch {q(folder / 'failed')}"
+        f"&& mv -f {q(partial, target)}; fi && rm -rf {q(folder)}"
     )
     nice = ["nice", "-n", "10"] if shutil.which("nice") else []
-    subprocess.Popen(
+    process = subprocess.Popen(
         ["flock", str(cache_dir() / ".compiling.lock"), *nice, "sh", "-c", script],
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
@@ -178,7 +186,7 @@ def compile_library_later(make_functions, name: str, key: bytes, placeholders) -
     )
 
     def ended() -> bool:
-        return target.exists() or (folder / "failed").exists()
+        return process.poll() is not None
 
     def finish():
         if not target.exists():

@@ -708,6 +708,7 @@ class SevenLinkMechanics:
             self._n_requests = ctypes.c_int.in_dll(lib, "mr_n_requests")
             self._generic_only = ctypes.c_int.in_dll(lib, "mr_generic_only")
             self._specialize_after = ctypes.c_int.in_dll(lib, "mr_specialize_after")
+            self._specialized_runs = ctypes.c_long.in_dll(lib, "mr_specialized_runs")
             self._specialized, self._pending = _SPECIALIZED.setdefault(lib._name, ({}, {}))
         self._requests_seen = 0  # of the library's requests for specialized steps
         self._next_poll = 0.0  # when to look at the background compiles again
@@ -969,6 +970,7 @@ class SevenLinkMechanics:
                 f"seven_link_set_{suffix}",
                 self._variant_key + key,
                 self._placeholders(names),
+                background=not wait,
             )
         if wait or self._pending[key].done():
             self._register(key)

@@ -64,6 +64,7 @@ static int n_variants; /* stored after its entry is written: a run on another th
 static double requests[MR_MAX_REQUESTS][MC_PACKED];
 static char table_lock;
 int mr_n_requests;           /* read by Python after a run */
+long mr_specialized_runs;    /* loop calls on a specialized step (racy across threads: a count for tests) */
 int mr_generic_only;         /* symbolic.seven_link.GENERIC_STEP */
 int mr_specialize_after = 0; /* 0: never ask (Python sets its SPECIALIZE_AFTER) */
 
@@ -306,6 +307,7 @@ int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double d
     for (;;) {
         clock[0] = t;
         settings[4] = skip ? 1.0 : 0.0;
+        if (v != &generic) mr_specialized_runs++;
         code = seven_link_run_with(v->step, v->step_work, now, m->mode, clock, settings, u->witness);
         t = clock[0];
         if (code == RUN_DIVERGED) FAIL(MC_DIVERGED);

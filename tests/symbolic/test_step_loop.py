@@ -64,7 +64,14 @@ FALLS = {
 
 @pytest.fixture(scope="module")
 def walker():
-    return designed_walker()
+    # the generic step, and no set asked for: the specialized steps have a test of their own
+    # (test_the_nominal_gaits_own_steps_give_the_generic_steps_numbers_bit_for_bit)
+    saved = seven_link.GENERIC_STEP, seven_link.SPECIALIZE_AFTER
+    seven_link.GENERIC_STEP, seven_link.SPECIALIZE_AFTER = True, 0
+    try:
+        yield designed_walker()
+    finally:
+        seven_link.GENERIC_STEP, seven_link.SPECIALIZE_AFTER = saved
 
 
 def _step(walker, python_loop, v, floor_height=0.0):
@@ -323,3 +330,136 @@ def test_a_hand_written_source_joins_the_library_and_its_text_keys_the_cache(tmp
         assert lib.scaled_square(1.5) == factor * 2.25
         libraries.append(lib._name)
     assert libraries[0] != libraries[1]  # a changed source is a new library, never the cached one
+
+
+def _nominal_views(walker):
+    """The views of the sets the nominal step meets, from its Python events: ``(names, view)``
+    of each set entered (a set may come in more orders, each its own view)."""
+    m, views = walker.mechanics, []
+    masks = m.masks
+
+    def seen(q, active, anchors):
+        view = masks(q, active, anchors)
+        views.append((frozenset(c.name for c in active), view))
+        return view
+
+    m.masks = seen
+    try:
+        _walk(walker, True, np.array(NOMINAL))
+    finally:
+        del m.masks
+    return views
+
+
+def test_the_nominal_gaits_own_steps_give_the_generic_steps_numbers_bit_for_bit(walker, monkeypatch):
+    """The nominal step's two longest phases (the swing, 0.44 s, and the stance foot flat after
+    the knee latched, 0.18 s) on steps of their own, in the C runs, against the generic step:
+    the same events at the same times and the same state, to the last bit."""
+    if not walker.mechanics._in_c:
+        pytest.skip("no C runs")
+    m = walker.mechanics
+    views = dict(_nominal_views(walker))
+    own = [
+        views[frozenset(names)]
+        for names in (("hip", "knee_1", "toe_1", "heel_1"), ("hip", "knee_1", "knee_2", "heel_1", "toe_1"))
+    ]
+    assert all(m.specialize(view, wait=True) for view in own)
+    for key in [(None, 0.0), (0, 1.0), (5, -1.0), (None, 0.005)]:
+        runs = []
+        for generic in (True, False):
+            monkeypatch.setattr(seven_link, "GENERIC_STEP", generic)
+            before = m._specialized_runs.value
+            runs.append(_walk(walker, False, *_perturbed(key)))
+            assert (m._specialized_runs.value > before) is not generic  # the own steps ran
+        a, b = runs
+        assert len(a.events) >= 15 and a.events == b.events, key
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.qd, b.qd) and a.step_time == b.step_time
+    # the swing's own step does a third of the generic step's work
+    suffix = m._variant_names(own[0].packed.tobytes())[0]
+    swing = m._specialized_functions(seven_link._unpack(own[0].packed), suffix)[0]
+    assert swing.n_instructions() < 0.4 * m.step_functions[1].n_instructions()
+
+
+def test_a_set_entered_often_is_asked_for_once(walker, monkeypatch):
+    """The C runs ask for a set's own step once they have entered it SPECIALIZE_AFTER times,
+    by its packed view, and only once."""
+    m = walker.mechanics
+    if not m._in_c:
+        pytest.skip("no C runs")
+    asked = []
+    monkeypatch.setattr(m, "specialize", lambda packed, wait=False: asked.append(packed.copy()))
+    monkeypatch.setattr(seven_link, "SPECIALIZE_AFTER", 1_000_000)
+    _walk(walker, False, np.array(NOMINAL))  # entries so far stay below any threshold met here
+    monkeypatch.setattr(seven_link, "SPECIALIZE_AFTER", 1)
+    _walk(walker, False, np.array(NOMINAL))
+    first = len(asked)
+    _walk(walker, False, np.array(NOMINAL))  # asked once: nothing more
+    met = {v.packed.tobytes() for _, v in _nominal_views(walker)}
+    own = {key for key, compiled in m._specialized.items() if compiled is not None}
+    # every set the step meets that has no step of its own yet, once (C keeps a set in each order
+    # it comes in, and may ask for one view twice: Python compiles it once)
+    assert len(met - own) >= 5 and {p.tobytes() for p in asked} == met - own
+    assert len(asked) == first
+
+
+def test_a_library_compiled_in_the_background_loads_and_is_then_cached(tmp_path, monkeypatch):
+    import casadi as ca
+
+    from symbolic.compiled import compile_library_later
+
+    if os.environ.get("SWINGLEG_NO_COMPILE"):
+        pytest.skip("no compiler")
+    monkeypatch.setenv("SWINGLEG_CACHE", str(tmp_path))
+    x = ca.SX.sym("x")
+    cube = ca.Function("cube_later", [x], [x * x * x])
+    built = []
+
+    def functions():
+        built.append(1)
+        return [cube]
+
+    placeholder = ca.Function("cube_later", [x], [0 * x])
+    later = compile_library_later(functions, "cube_later", b"the cube", [placeholder])
+    compiled = later.result()["cube_later"]  # waits for the compiler
+    assert compiled.compiled and compiled(2.0)[0] == 8.0
+    assert later.done() and len(built) == 1
+    # cached under its key: it loads without the Functions being built
+    again = compile_library_later(functions, "cube_later", b"the cube", [placeholder])
+    assert again.done() and len(built) == 1
+    assert again.result()["cube_later"].library._name == compiled.library._name
+    assert again.result()["cube_later"](3.0)[0] == 27.0
+    # the compiler's folder is gone: only the library (and the queue's lock) stay in the cache
+    assert [p.name for p in tmp_path.iterdir() if p.is_dir()] == []
+
+
+def test_a_failed_background_compile_raises_its_message_and_leaves_the_set_generic(
+    walker, tmp_path, monkeypatch, caplog
+):
+    import casadi as ca
+
+    from symbolic.compiled import compile_library_later
+
+    if os.environ.get("SWINGLEG_NO_COMPILE"):
+        pytest.skip("no compiler")
+    monkeypatch.setenv("SWINGLEG_CACHE", str(tmp_path))
+    monkeypatch.setenv("SWINGLEG_CFLAGS", "-O2 --no-such-flag")
+    x = ca.SX.sym("x")
+    later = compile_library_later(lambda: [ca.Function("bad_flags", [x], [x])], "bad_flags", b"k", [])
+    with pytest.raises(RuntimeError, match="no-such-flag"):
+        later.result()
+    assert [p.name for p in tmp_path.iterdir() if p.is_dir()] == []  # the failed compile's folder too
+    # a set whose own step fails to compile keeps the generic one, with one warning for all
+    m = walker.mechanics
+    if not m._in_c:
+        return
+    monkeypatch.setattr(seven_link, "_FAILURE_LOGGED", False)
+    monkeypatch.setattr(m, "_specialized", {})
+    monkeypatch.setattr(m, "_pending", {})
+    monkeypatch.setattr(m, "_specialized_functions", lambda view, suffix: (ca.Function(f"f_{suffix}", [x], [x]),))
+    views = [v for _, v in _nominal_views(walker)][:2]
+    with caplog.at_level("WARNING", logger="symbolic.seven_link"):
+        assert not any([m.specialize(view, wait=True) for view in views])
+    assert len(caplog.records) == 1 and "keeps the generic step" in caplog.text
+    state, step_time = STORED[(None, 0.0)]
+    monkeypatch.setattr(seven_link, "GENERIC_STEP", False)
+    assert walker.step(np.array(NOMINAL)).step_time == step_time
