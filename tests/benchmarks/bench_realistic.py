@@ -4,22 +4,24 @@
 
 (a) one step map ``RealisticWalker.step(v)`` (a full step with its heel strike,
     push-off, swing, knee impact and every contact event) at the default time step
-    of 4 ms and at 2 ms, with the change of step time between them, in three
-    configurations alternating in this one run: every phase in one C call (the events
-    in ``symbolic/c/mechanics_run.c``, the default), the compiled time steps with the
-    events handled in Python (``seven_link.PYTHON_EVENTS``, the configuration before),
+    of 4 ms and at 2 ms, with the change of step time between them, in four
+    configurations alternating in this one run: every phase in one C call on the steps
+    specialized to each active set (the default; the warm-up waits for their compiles),
+    the same on the generic step (``seven_link.GENERIC_STEP``, the configuration before),
+    the compiled time steps with the events handled in Python (``seven_link.PYTHON_EVENTS``),
     and the Python loop (``seven_link.PYTHON_LOOP``, the baseline); prints the ratios,
     the wall and the process's CPU time (a machine shared with other work varies less in
-    CPU time), and the step map's compiled work on its own;
+    CPU time), and the step map's compiled work on its own, on both steps;
 (b) the baseline of the compiled step: the same 0.3 s of single support integrated with
     the same RK4, projection and release test per time step, but evaluated in numpy
     from the compiled model terms (the numpy baseline), against the compiled step
     (one C call per time step); prints the ratio;
 (c) one nominal-gait design (push-off torque and phi*) and one fixed point with its
-    finite-difference Jacobian, in the three configurations;
+    finite-difference Jacobian, in the four configurations;
 (d) with ``--sweep``: ``python -m linsys.gsn --model realistic --workers 2`` over
-    its default 31 speeds, in the three configurations (``SWINGLEG_PYTHON_EVENTS=1``,
-    ``SWINGLEG_PYTHON_LOOP=1``).
+    its default 31 speeds, in the four configurations (``SWINGLEG_GENERIC_STEP=1``,
+    ``SWINGLEG_PYTHON_EVENTS=1``, ``SWINGLEG_PYTHON_LOOP=1``), after a warm-up run that
+    compiles the sets the sweep meets (``SWINGLEG_WAIT_FOR_STEPS=1``).
 Targets: (a) <= 1 ms and >= 7 times the Python loop, (c) fixed point <= 20 ms,
 (d) < 10 s on two cores.
 """
@@ -48,11 +50,16 @@ def best_of(fn, repeat=5):
 
 #: the configurations timed against each other: the flags of symbolic.seven_link they set
 CONFIGURATIONS = {
-    "C events": {},
+    "specialized steps": {},
+    "generic step": {"GENERIC_STEP": True},
     "Python events": {"PYTHON_EVENTS": True},
     "Python loop": {"PYTHON_LOOP": True},
 }
-ENVIRONMENT = {"PYTHON_EVENTS": "SWINGLEG_PYTHON_EVENTS", "PYTHON_LOOP": "SWINGLEG_PYTHON_LOOP"}
+ENVIRONMENT = {
+    "GENERIC_STEP": "SWINGLEG_GENERIC_STEP",
+    "PYTHON_EVENTS": "SWINGLEG_PYTHON_EVENTS",
+    "PYTHON_LOOP": "SWINGLEG_PYTHON_LOOP",
+}
 
 
 def on(configuration, fn):
@@ -82,9 +89,9 @@ def alternating(fn, rounds=8, calls=10):
 
 def compared(best, unit=1e3, digits=2):
     """One line per configuration: wall and CPU time, and the ratios of the others' to it."""
-    (wall, cpu) = best["C events"]
-    parts = [f"C events {unit * wall:.{digits}f} ms (CPU {unit * cpu:.{digits}f})"]
-    for other in ("Python events", "Python loop"):
+    (wall, cpu) = best["specialized steps"]
+    parts = [f"specialized steps {unit * wall:.{digits}f} ms (CPU {unit * cpu:.{digits}f})"]
+    for other in list(CONFIGURATIONS)[1:]:
         o_wall, o_cpu = best[other]
         parts.append(
             f"{other} {unit * o_wall:.{digits}f} ms (CPU {unit * o_cpu:.{digits}f}), "
@@ -95,16 +102,21 @@ def compared(best, unit=1e3, digits=2):
 
 def compiled_work(walker, v):
     """The step map's time in the compiled step and start functions alone: every call it
-    makes, replayed (the same inputs) without Python around it."""
+    makes, replayed (the same inputs) without Python around it, on the generic step and on
+    each set's own step (the generic one where a set has none): ``(generic, specialized,
+    calls, calls on a set's own step)``."""
     m = walker.mechanics
-    calls = []
-    for f in (m._step, m._start):
-        inputs = [np.zeros(r * c) for r, c in f._in_sizes]
-        call = f.bind(inputs, [np.zeros(r * c) for r, c in f._out_sizes])
+    head, _, hold_at = m.mode_layout()
+    own = {}  # packed view -> (its step, its start)
+    for key, compiled in m._specialized.items():
+        if compiled is not None:
+            own[key] = tuple(compiled[name] for name in m._variant_names(key)[1:])
+    calls = []  # (0 for the step, 1 for the start; the inputs)
+    for which, f in enumerate((m._step, m._start)):
         original = f.call_flat
 
-        def recording(*args, original=original, inputs=inputs, call=call):
-            calls.append((inputs, call, [np.array(a, dtype=float) for a in args]))
+        def recording(*args, original=original, which=which):
+            calls.append((which, [np.array(a, dtype=float) for a in args]))
             return original(*args)
 
         f.call_flat = recording
@@ -112,8 +124,27 @@ def compiled_work(walker, v):
         on("Python loop", lambda: walker.step(v))  # the Python loop makes each call through call_flat
     finally:
         del m._step.call_flat, m._start.call_flat
+    bound = {}
+
+    def replay(f, args):
+        if f.name not in bound:
+            inputs = [np.zeros(r * c) for r, c in f._in_sizes]
+            bound[f.name] = inputs, f.bind(inputs, [np.zeros(r * c) for r, c in f._out_sizes])
+        return (*bound[f.name], args)
+
+    generic, special = [], []
+    for which, args in calls:
+        generic.append(replay((m._step, m._start)[which], args))
+        key = np.concatenate([args[1][:head], args[1][hold_at + 1 :]]).tobytes()
+        special.append(replay(own[key][which] if key in own else (m._step, m._start)[which], args))
+    on_own = sum(np.concatenate([a[1][:head], a[1][hold_at + 1 :]]).tobytes() in own for _, a in calls)
+    return _replayed(generic), _replayed(special), len(calls), on_own
+
+
+def _replayed(calls, repeat=5):
+    """The least total time of the calls ``(inputs, bound call, arguments)`` over ``repeat`` rounds."""
     best = np.inf
-    for _ in range(5):
+    for _ in range(repeat):
         total = 0.0
         for inputs, call, args in calls:
             for buffer, a in zip(inputs, args):
@@ -122,7 +153,7 @@ def compiled_work(walker, v):
             call()
             total += time.perf_counter() - t0
         best = min(best, total)
-    return best, len(calls)
+    return best
 
 
 def numpy_baseline(mechanics, q, qd, active, anchors, law, duration, dt):
@@ -149,21 +180,30 @@ def numpy_baseline(mechanics, q, qd, active, anchors, law, duration, dt):
 
 
 def main():
+    seven_link.WAIT_FOR_STEPS = True  # the warm-up compiles each set's own step as the C runs ask for it
     walker = designed_walker(RealisticSetup(retraction_speed=-0.5))
     v = fixed_point(walker).state
     fine = designed_walker(RealisticSetup(retraction_speed=-0.5, dt=2e-3))
-    step4, step = walker.step(v), fine.step(v)
+    for w in (walker, fine):
+        fixed_point(w)
+        n_own = w.mechanics.wait_for_specialized_steps()
+    seven_link.WAIT_FOR_STEPS = False
+    print(f"    warm-up: {n_own} active sets with a step of their own")
+    step4, step = on("generic step", lambda: walker.step(v)), fine.step(v)
     for configuration in CONFIGURATIONS:
         other = on(configuration, lambda: walker.step(v))
         if not np.array_equal(other.next_state, step4.next_state) or other.step_time != step4.step_time:
             difference = np.max(np.abs(other.next_state - step4.next_state))
-            print(f"    {configuration}: the step differs by {difference:.1e} from the C events' (not bit for bit)")
+            print(
+                f"    {configuration}: the step differs by {difference:.1e} from the generic step's (not bit for bit)"
+            )
     for label, w in (("4 ms (the default)", walker), ("2 ms", fine)):
         best = alternating(lambda w=w: w.step(v))
         print(f"(a) one step map, dt = {label}: {compared(best)}; target <= 1 ms and >= 7x the Python loop")
-    work, n_calls = compiled_work(walker, v)
+    generic, special, n_calls, n_own = compiled_work(walker, v)
     print(
-        f"    its compiled work alone: {1e3 * work:.2f} ms in {n_calls} calls of the compiled step and start; "
+        f"    its compiled work alone: {1e3 * special:.2f} ms on the specialized steps ({n_own} of {n_calls} "
+        f"calls on a set's own step), {1e3 * generic:.2f} ms on the generic step; "
         f"step time differs by {abs(step.step_time - step4.step_time):.1e} s between 4 and 2 ms"
     )
 
@@ -212,6 +252,8 @@ def main():
             "--no-figures",
             "--json",
         ]
+        warm = dict(os.environ, SWINGLEG_WAIT_FOR_STEPS="1")
+        subprocess.run(command, capture_output=True, text=True, env=warm, check=True)  # compiles its sets
         walls, cpus = {}, {}
         for configuration, flags in CONFIGURATIONS.items():
             env = dict(os.environ, **{v: "1" if k in flags else "0" for k, v in ENVIRONMENT.items()})
