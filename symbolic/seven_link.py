@@ -620,6 +620,42 @@ def spd_solve(A, b):
     return ca.ldl_solve(ca.densify(b), D, LT, p)
 
 
+def _flat_end(q1, qd1, qdd1, phi1, rates, force1, u1, release_forces, closing, floor, used):
+    """A compiled step's end as one flat vector (a call then costs about 3 us of Python), with
+    the two event values the loop needs, so that it reads two numbers per step: the smallest
+    gap of a constraint that may close, and the quick release test's margin (negative when an
+    active floor contact pulls or would lift off on its own)."""
+    big = 1e10
+    closing_gap = ca.mmin(phi1 + big * (1 - closing)) + GAP_TOLERANCE
+    margin = ca.mmin(
+        ca.vertcat(
+            RELEASE_TOLERANCE - ca.vertcat(*rates) + big * (1 - used),
+            force1 + RELEASE_TOLERANCE + big * (1 - floor),
+        )
+    )
+    return ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1, *release_forces, closing_gap, margin)
+
+
+def _step_and_start(suffix, start, mode, rhs, finish) -> tuple:
+    """The compiled step ``seven_link_step{suffix}`` (RK4 of the accelerations ``rhs(tau, q,
+    qd)`` from ``start = (q, qd, qdd, h, t)``, then ``finish(q1, qd1, t1)``) and the start
+    ``seven_link_start{suffix}``, the same end evaluation with no integration (a run's first
+    state, or one just after an impact)."""
+    q0, qd0, qdd0, h, t0 = start
+    v2 = qd0 + h / 2 * qdd0
+    a2 = rhs(h / 2, q0 + h / 2 * qd0, v2)
+    v3 = qd0 + h / 2 * a2
+    a3 = rhs(h / 2, q0 + h / 2 * v2, v3)
+    v4 = qd0 + h * a3
+    a4 = rhs(h, q0 + h * v3, v4)
+    q1 = q0 + h / 6 * (qd0 + 2 * v2 + 2 * v3 + v4)
+    qd1 = qd0 + h / 6 * (qdd0 + 2 * a2 + 2 * a3 + a4)
+    start = ca.vertcat(*start)
+    step = ca.Function(f"seven_link_step{suffix}", [start, mode], [finish(q1, qd1, t0 + h)], {"cse": True})
+    begin = ca.Function(f"seven_link_start{suffix}", [start, mode], [finish(q0, qd0, t0)], {"cse": True})
+    return step.expand(), begin.expand()
+
+
 def held_torque_law():
     """The default torque law: ``u = p``, torques given from outside and held over a step."""
     t, q, qd, p = ca.SX.sym("t"), ca.SX.sym("q", 9), ca.SX.sym("qd", 9), ca.SX.sym("p", 3)
@@ -762,14 +798,7 @@ class SevenLinkMechanics:
             M, f, J, Jd = terms(q, qd, torque(tau, q, qd), anchors)[:4]
             return constrained(M, f, J, Jd, mask)[0]
 
-        v2 = qd0 + h / 2 * qdd0
-        a2 = rhs(h / 2, q0 + h / 2 * qd0, v2)
-        v3 = qd0 + h / 2 * a2
-        a3 = rhs(h / 2, q0 + h / 2 * v2, v3)
-        v4 = qd0 + h * a3
-        a4 = rhs(h, q0 + h * v3, v4)
         closing, floor, used = ca.SX.sym("closing", m), ca.SX.sym("floor", m), ca.SX.sym("used", k)
-        start = ca.vertcat(q0, qd0, qdd0, h, t0)
         mode = ca.vertcat(mask, ca.vec(release_masks), ca.vec(release_rows), anchors, p, hold, closing, floor, used)
 
         def finish(q1, qd1, t1):
@@ -794,26 +823,10 @@ class SevenLinkMechanics:
                 qdd_i, force_i = constrained(M, f, J, Jd, release_masks[:, i], inverted)
                 rates.append(ca.dot(release_rows[:, i], J @ qdd_i + Jd))
                 release_forces.append(force_i)
-            # the two event values the loop needs, so that Python reads two numbers per step:
-            # the smallest gap of a constraint that may close, and the quick release test's
-            # margin (negative when an active floor contact pulls or would lift off on its own)
-            big = 1e10
-            closing_gap = ca.mmin(phi1 + big * (1 - closing)) + GAP_TOLERANCE
-            margin = ca.mmin(
-                ca.vertcat(
-                    RELEASE_TOLERANCE - ca.vertcat(*rates) + big * (1 - used),
-                    force1 + RELEASE_TOLERANCE + big * (1 - floor),
-                )
-            )
-            # one flat output: a call then costs about 3 us of Python
-            return ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1, *release_forces, closing_gap, margin)
+            ends = (q1, qd1, qdd1, phi1, rates, force1, u1, release_forces)
+            return _flat_end(*ends, closing, floor, used)
 
-        q1 = q0 + h / 6 * (qd0 + 2 * v2 + 2 * v3 + v4)
-        qd1 = qd0 + h / 6 * (qdd0 + 2 * a2 + 2 * a3 + a4)
-        step = ca.Function("seven_link_step", [start, mode], [finish(q1, qd1, t0 + h)], {"cse": True}).expand()
-        # a start state (or one just after an impact): the same end evaluation, no integration
-        begin = ca.Function("seven_link_start", [start, mode], [finish(q0, qd0, t0)], {"cse": True}).expand()
-        return step, begin
+        return _step_and_start("", (q0, qd0, qdd0, h, t0), mode, rhs, finish)
 
     def _specialized_functions(self, view: ModeView, suffix: str) -> tuple:
         """The step and start of :meth:`_step_function` for the one active set ``view``: the
@@ -884,14 +897,6 @@ class SevenLinkMechanics:
             Minv_f, Minv_JT = inverse_mass(M, f, J, rows)
             return constrained(J, Jd, Minv_f, Minv_JT, rows, rows, mask)[0]
 
-        v2 = qd0 + h / 2 * qdd0
-        a2 = rhs(h / 2, q0 + h / 2 * qd0, v2)
-        v3 = qd0 + h / 2 * a2
-        a3 = rhs(h / 2, q0 + h / 2 * v2, v3)
-        v4 = qd0 + h * a3
-        a4 = rhs(h, q0 + h * v3, v4)
-        start = ca.vertcat(q0, qd0, qdd0, h, t0)
-
         def finish(q1, qd1, t1):
             q1, qd1, phi1 = projected(q1, qd1)
             u1 = self.torque_law(t1, q1, qd1, p)
@@ -909,21 +914,10 @@ class SevenLinkMechanics:
                 else:  # an unused column: the generic step solves the whole set there
                     rates.append(ca.SX(0.0))
                     release_forces.append(force1)
-            big = 1e10
-            closing_gap = ca.mmin(phi1 + big * (1 - closing)) + GAP_TOLERANCE
-            margin = ca.mmin(
-                ca.vertcat(
-                    RELEASE_TOLERANCE - ca.vertcat(*rates) + big * (1 - used),
-                    force1 + RELEASE_TOLERANCE + big * (1 - floor),
-                )
-            )
-            return ca.vertcat(q1, qd1, qdd1, phi1, ca.vertcat(*rates), force1, u1, *release_forces, closing_gap, margin)
+            ends = (q1, qd1, qdd1, phi1, rates, force1, u1, release_forces)
+            return _flat_end(*ends, closing, floor, used)
 
-        q1 = q0 + h / 6 * (qd0 + 2 * v2 + 2 * v3 + v4)
-        qd1 = qd0 + h / 6 * (qdd0 + 2 * a2 + 2 * a3 + a4)
-        step = ca.Function(f"seven_link_step_{suffix}", [start, mode], [finish(q1, qd1, t0 + h)], {"cse": True})
-        begin = ca.Function(f"seven_link_start_{suffix}", [start, mode], [finish(q0, qd0, t0)], {"cse": True})
-        return step.expand(), begin.expand()
+        return _step_and_start(f"_{suffix}", (q0, qd0, qdd0, h, t0), mode, rhs, finish)
 
     @functools.cached_property
     def _variant_key(self) -> bytes:
