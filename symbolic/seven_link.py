@@ -959,13 +959,17 @@ class SevenLinkMechanics:
         if key not in self._pending:
             suffix, *names = self._variant_names(key)
             unpacked = _unpack(packed)
-            self._pending[key] = compile_library_later(
-                lambda: list(self._specialized_functions(unpacked, suffix)),
-                f"seven_link_set_{suffix}",
-                self._variant_key + key,
-                self._placeholders(names),
-                background=not wait,
-            )
+            try:
+                self._pending[key] = compile_library_later(
+                    lambda: list(self._specialized_functions(unpacked, suffix)),
+                    f"seven_link_set_{suffix}",
+                    self._variant_key + key,
+                    self._placeholders(names),
+                    background=not wait,
+                )
+            except (RuntimeError, OSError) as exc:  # CasADi's build, or the compiler not starting
+                self._failed(key, exc)
+                return False
         if wait or self._pending[key].done():
             self._register(key)
         return self._specialized.get(key) is not None
@@ -985,32 +989,26 @@ class SevenLinkMechanics:
             return
         try:
             compiled = later.result()
-        except RuntimeError as exc:
-            self._specialized[key] = None
-            global _FAILURE_LOGGED
-            if not _FAILURE_LOGGED:
-                _FAILURE_LOGGED = True
-                _log.warning("a specialized step failed to compile; its set keeps the generic step: %s", exc)
+            step, start = (compiled[name] for name in self._variant_names(key)[1:])
+            lib = step.library
+            names = (step.name, f"{step.name}_work", start.name, f"{start.name}_work")
+            addresses = [ctypes.cast(getattr(lib, name), ctypes.c_void_p).value for name in names]
+        except (RuntimeError, OSError, AttributeError) as exc:  # a failed compile, a library that does not load
+            self._failed(key, exc)
             return
-        step, start = (compiled[name] for name in self._variant_names(key)[1:])
-        lib = step.library
-
-        def address(name):
-            return ctypes.cast(getattr(lib, name), ctypes.c_void_p).value
-
         packed = np.frombuffer(key, dtype=float).copy()
-        code = self._add_variant(
-            packed.ctypes.data,
-            address(step.name),
-            address(f"{step.name}_work"),
-            address(start.name),
-            address(f"{start.name}_work"),
-        )
-        if code:
-            self._specialized[key] = None
-            _log.warning("the table of specialized steps is full; the set keeps the generic step")
+        if self._add_variant(packed.ctypes.data, *addresses):
+            self._failed(key, RuntimeError("the table of specialized steps is full"))
             return
         self._specialized[key] = compiled  # keeps the library loaded
+
+    def _failed(self, key: bytes, exc: Exception):
+        """The set ``key`` keeps the generic step (the same numbers); the first failure is logged."""
+        global _FAILURE_LOGGED
+        self._specialized[key] = None
+        if not _FAILURE_LOGGED:
+            _FAILURE_LOGGED = True
+            _log.warning("a specialized step failed to compile or load; its set keeps the generic step: %s", exc)
 
     def _placeholders(self, names) -> list:
         """Functions of the generic step's sizes named ``names``, for a library that loads from
