@@ -97,14 +97,18 @@ def _build(functions, name, compiler, sources=()):
     return ctypes.CDLL(str(target))
 
 
-def _generate(functions, name, compiler, sources, folder) -> tuple:
-    """The C generated into ``folder`` and the cached library it compiles to: ``(target, source)``."""
-    src_name = f"{name}.c"
-    cg = ca.CodeGenerator(src_name, {"with_header": False})
+def generate_source(functions, name: str, folder) -> Path:
+    """The C of the (dense) Functions ``functions`` generated into ``folder``: ``folder/name.c``."""
+    cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     for f in functions:
         cg.add(f)
     cg.generate(str(folder) + os.sep)
-    generated = Path(folder, src_name)
+    return Path(folder, f"{name}.c")
+
+
+def _generate(functions, name, compiler, sources, folder) -> tuple:
+    """The C generated into ``folder`` and the cached library it compiles to: ``(target, source)``."""
+    generated = generate_source(functions, name, folder)
     source = generated.read_bytes() + b"".join(s.read_bytes() for s in sources)
     flags = " ".join(_cflags()).encode()
     digest = hashlib.sha256(source + compiler.encode() + flags + _cpu()).hexdigest()[:16]
@@ -124,7 +128,9 @@ def _gcc(compiler, name, generated, sources, target):
     os.replace(partial, target)  # atomic: parallel processes never load half a file
 
 
-def compile_library_later(make_functions, name: str, key: bytes, placeholders, background: bool = True) -> "Later":
+def compile_library_later(
+    make_functions, name: str, key: bytes, placeholders, background: bool = True, generator=None
+) -> "Later":
     """:func:`compile_library` with the compiler run in the background: a :class:`Later`
     whose ``done()`` tells whether the compile has ended and whose ``result()`` loads the
     library, the ``{name: CompiledFunction}`` (raising RuntimeError with the compiler's
@@ -136,7 +142,10 @@ def compile_library_later(make_functions, name: str, key: bytes, placeholders, b
     ``placeholders``, Functions of the same names and sizes.  The compiler runs niced as a
     process of its own, one at a time across every process that shares the cache (a lock
     file in it), so that the caller keeps the machine's other core and a run that ends first
-    still fills the cache; with ``background=False`` it runs now, in this process's turn."""
+    still fills the cache; with ``background=False`` it runs now, in this process's turn.
+    ``generator(folder)``, where given, writes what a command needs into ``folder`` and returns
+    that command, which generates the C of ``make_functions()`` there (:func:`generate_source`),
+    so that the background process builds the Functions too, not the caller."""
     compiler = _compiler()
     if compiler is None:
         return Later(lambda: {f.name(): CompiledFunction(f, _lib=None) for f in make_functions()})
@@ -150,8 +159,8 @@ def compile_library_later(make_functions, name: str, key: bytes, placeholders, b
 
     if target.exists():
         return Later(load)
-    functions = [dense(f) for f in make_functions()]
     if not background or shutil.which("flock") is None:  # now (no queue to wait in without flock)
+        functions = [dense(f) for f in make_functions()]
         try:
             with tempfile.TemporaryDirectory() as folder:
                 _gcc(compiler, name, _generate(functions, name, compiler, (), folder)[1], (), target)
@@ -164,24 +173,31 @@ def compile_library_later(make_functions, name: str, key: bytes, placeholders, b
             return Later(failed)
         return Later(load)
     folder = Path(tempfile.mkdtemp(prefix=f"{name}_", dir=cache_dir()))
-    generated = _generate(functions, name, compiler, (), folder)[1]
     partial, log = folder / "library.so", folder / "compiler.log"
 
     def q(*words):
         return " ".join(shlex.quote(str(w)) for w in words)
 
+    if generator is None:
+        generated, generate = generate_source([dense(f) for f in make_functions()], name, folder), "true"
+    else:
+        generated, generate = folder / f"{name}.c", q(*generator(folder))
     # another process may have compiled it while this one waited for the lock; the rename is
     # atomic (no process loads half a file); a failure leaves the folder with the log
     script = (
-        f"if [ ! -e {q(target)} ]; then {q(*_gcc_command(compiler, generated, (), partial))} 2>{q(log)} "
+        f"if [ ! -e {q(target)} ]; then {generate} 2>{q(log)} && "
+        f"{q(*_gcc_command(compiler, generated, (), partial))} 2>>{q(log)} "
         f"&& mv -f {q(partial, target)}; fi && rm -rf {q(folder)}"
     )
+    # the generator imports this package as the caller does
+    paths = [str(Path(__file__).resolve().parent.parent), os.environ.get("PYTHONPATH", "")]
     nice = ["nice", "-n", "10"] if shutil.which("nice") else []
     process = subprocess.Popen(
         ["flock", str(cache_dir() / ".compiling.lock"), *nice, "sh", "-c", script],
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        env=dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in paths if p)),
         start_new_session=True,  # outlives this process: a run that ends first still fills the cache
     )
 

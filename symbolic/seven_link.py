@@ -35,9 +35,11 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
+import json
 import logging
 import math
 import os
+import sys
 import threading
 import time
 from dataclasses import dataclass, fields
@@ -47,7 +49,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from .compiled import compile_library, compile_library_later
+from .compiled import compile_library, compile_library_later, dense, generate_source
 from .contacts import RELEASE_TOLERANCE, Constraint, accelerations, choose_release, impact, kkt_solver, release
 from .multibody import Body, PlanarMultibody
 from .roots import bracket_root
@@ -656,6 +658,109 @@ def _step_and_start(suffix, start, mode, rhs, finish) -> tuple:
     return step.expand(), begin.expand()
 
 
+def _specialized_step(terms, torque_law, n_mode: int, layout: tuple, view: ModeView, suffix: str) -> tuple:
+    """The step and start of :meth:`SevenLinkMechanics._step_function` for the one active set
+    ``view``, from the mechanics' model terms, torque law, mode length and
+    :meth:`~SevenLinkMechanics.mode_layout`: the same inputs and the same end.
+
+    Only the set's independent rows enter the KKT solves and the projections, and only
+    its own release sets are solved, so a step costs a fraction of the generic one.  The
+    rows keep the generic order and are weighted by the mode's own mask entries (ones at
+    run time), as the generic step weights them: CasADi then builds the same operations on
+    them (with the rows as constants it simplifies them into other roundings), and a
+    dropped row's terms are exact zeros in the generic step.  Same numbers, bit for bit."""
+    n, m, k = 9, N_ROWS, MAX_FLOOR_CONTACTS
+    rows = [int(r) for r in np.flatnonzero(view.mask)]
+    n_floor = len(view.floor)
+    release_rows = [[int(r) for r in np.flatnonzero(view.release_masks[:, i])] for i in range(n_floor)]
+    normal_rows = [int(np.flatnonzero(view.release_rows[:, i])[0]) for i in range(n_floor)]
+    # M^-1 J^T is needed for every row any of the sets keeps, in the generic order
+    columns = sorted(set(rows).union(*release_rows))
+    q0, qd0, qdd0 = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
+    h, t0 = ca.SX.sym("h"), ca.SX.sym("t")
+    mode = ca.SX.sym("mode", n_mode)
+    head, law, hold_at = layout
+    anchors, p, hold = mode[head:law], mode[law:hold_at], mode[hold_at]
+    mask = mode[:m]
+    release_masks = ca.reshape(mode[m : m + m * k], m, k)
+    release_weights = ca.reshape(mode[m + m * k : head], m, k)
+    closing, floor = mode[hold_at + 1 : hold_at + 1 + m], mode[hold_at + 1 + m : hold_at + 1 + 2 * m]
+    used = mode[hold_at + 1 + 2 * m : hold_at + 1 + 2 * m + k]
+
+    def inverse_mass(M, f, J, wanted):
+        solved = spd_solve(M, ca.horzcat(f, J[wanted, :].T)) if wanted else spd_solve(M, f)
+        return solved[:, 0], solved[:, 1:]
+
+    def constrained(J, Jd, Minv_f, Minv_JT, wanted, kept, weights):
+        # the generic masked solve on the kept rows of the columns ``wanted`` of M^-1 J^T
+        if not kept:
+            return Minv_f, ca.DM.zeros(m)
+        index = [wanted.index(r) for r in kept]
+        Ja, Minv_JaT, w = J[kept, :], Minv_JT[:, index], weights[kept]
+        D = ca.diag(w)
+        schur = D @ (Ja @ Minv_JaT) @ D + ca.diag(1 - w)
+        force_a = w * spd_solve(schur, w * (-Jd[kept] - Ja @ Minv_f))
+        force = ca.SX.zeros(m)
+        force[kept] = force_a
+        return Minv_f + Minv_JaT @ force_a, force
+
+    def projected(q1, qd1):
+        zero_u = ca.DM.zeros(3)
+        if not rows:
+            return q1, qd1, terms(q1, qd1, zero_u, anchors)[4]
+        w = mask[rows]
+        for _ in range(2):
+            _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
+            Jm = ca.diag(w) @ J1[rows, :]
+            q1 = q1 - Jm.T @ spd_solve(Jm @ Jm.T + ca.diag(1 - w), w * phi1[rows])
+        _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
+        Jm = ca.diag(w) @ J1[rows, :]
+        return q1, qd1 - Jm.T @ spd_solve(Jm @ Jm.T + ca.diag(1 - w), Jm @ qd1), phi1
+
+    u_start = torque_law(t0, q0, qd0, p)
+
+    def torque(tau, q, qd):
+        return hold * u_start + (1 - hold) * torque_law(t0 + tau, q, qd, p)
+
+    def rhs(tau, q, qd):
+        M, f, J, Jd = terms(q, qd, torque(tau, q, qd), anchors)[:4]
+        Minv_f, Minv_JT = inverse_mass(M, f, J, rows)
+        return constrained(J, Jd, Minv_f, Minv_JT, rows, rows, mask)[0]
+
+    def finish(q1, qd1, t1):
+        q1, qd1, phi1 = projected(q1, qd1)
+        u1 = torque_law(t1, q1, qd1, p)
+        M, f, J, Jd = terms(q1, qd1, u1, anchors)[:4]
+        Minv_f, Minv_JT = inverse_mass(M, f, J, columns)
+        qdd1, force1 = constrained(J, Jd, Minv_f, Minv_JT, columns, rows, mask)
+        rates, release_forces = [], []
+        for i in range(k):
+            if i < n_floor:
+                kept = release_rows[i]
+                qdd_i, force_i = constrained(J, Jd, Minv_f, Minv_JT, columns, kept, release_masks[:, i])
+                r = normal_rows[i]
+                rates.append(release_weights[r, i] * (J[r, :] @ qdd_i + Jd[r]))
+                release_forces.append(force_i)
+            else:  # an unused column: the generic step solves the whole set there
+                rates.append(ca.SX(0.0))
+                release_forces.append(force1)
+        ends = (q1, qd1, qdd1, phi1, rates, force1, u1, release_forces)
+        return _flat_end(*ends, closing, floor, used)
+
+    return _step_and_start(f"_{suffix}", (q0, qd0, qdd0, h, t0), mode, rhs, finish)
+
+
+def _write_specialized(folder):
+    """The background half of :meth:`SevenLinkMechanics.specialize`: the C of a set's step and
+    start generated into ``folder`` from the request the mechanics wrote there."""
+    folder = Path(folder)
+    request = json.loads((folder / "request.json").read_text())
+    terms, law = (ca.Function.load(request[kind]) for kind in ("terms", "law"))
+    view = _unpack(np.array(request["packed"], dtype=float))
+    functions = _specialized_step(terms, law, request["n_mode"], tuple(request["layout"]), view, request["suffix"])
+    generate_source([dense(f) for f in functions], request["name"], folder)
+
+
 def held_torque_law():
     """The default torque law: ``u = p``, torques given from outside and held over a step."""
     t, q, qd, p = ca.SX.sym("t"), ca.SX.sym("q", 9), ca.SX.sym("qd", 9), ca.SX.sym("p", 3)
@@ -829,95 +934,9 @@ class SevenLinkMechanics:
         return _step_and_start("", (q0, qd0, qdd0, h, t0), mode, rhs, finish)
 
     def _specialized_functions(self, view: ModeView, suffix: str) -> tuple:
-        """The step and start of :meth:`_step_function` for the one active set ``view``: the
-        same inputs and the same end.
-
-        Only the set's independent rows enter the KKT solves and the projections, and only
-        its own release sets are solved, so a step costs a fraction of the generic one.  The
-        rows keep the generic order and are weighted by the mode's own mask entries (ones at
-        run time), as the generic step weights them: CasADi then builds the same operations on
-        them (with the rows as constants it simplifies them into other roundings), and a
-        dropped row's terms are exact zeros in the generic step.  Same numbers, bit for bit."""
-        terms = self._terms_function
-        n, m, k = 9, N_ROWS, MAX_FLOOR_CONTACTS
-        rows = [int(r) for r in np.flatnonzero(view.mask)]
-        n_floor = len(view.floor)
-        release_rows = [[int(r) for r in np.flatnonzero(view.release_masks[:, i])] for i in range(n_floor)]
-        normal_rows = [int(np.flatnonzero(view.release_rows[:, i])[0]) for i in range(n_floor)]
-        # M^-1 J^T is needed for every row any of the sets keeps, in the generic order
-        columns = sorted(set(rows).union(*release_rows))
-        q0, qd0, qdd0 = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
-        h, t0 = ca.SX.sym("h"), ca.SX.sym("t")
-        mode = ca.SX.sym("mode", self._step.function.size1_in(1))
-        head, law, hold_at = self.mode_layout()
-        anchors, p, hold = mode[head:law], mode[law:hold_at], mode[hold_at]
-        mask = mode[:m]
-        release_masks = ca.reshape(mode[m : m + m * k], m, k)
-        release_weights = ca.reshape(mode[m + m * k : head], m, k)
-        closing, floor = mode[hold_at + 1 : hold_at + 1 + m], mode[hold_at + 1 + m : hold_at + 1 + 2 * m]
-        used = mode[hold_at + 1 + 2 * m : hold_at + 1 + 2 * m + k]
-
-        def inverse_mass(M, f, J, wanted):
-            solved = spd_solve(M, ca.horzcat(f, J[wanted, :].T)) if wanted else spd_solve(M, f)
-            return solved[:, 0], solved[:, 1:]
-
-        def constrained(J, Jd, Minv_f, Minv_JT, wanted, kept, weights):
-            # the generic masked solve on the kept rows of the columns ``wanted`` of M^-1 J^T
-            if not kept:
-                return Minv_f, ca.DM.zeros(m)
-            index = [wanted.index(r) for r in kept]
-            Ja, Minv_JaT, w = J[kept, :], Minv_JT[:, index], weights[kept]
-            D = ca.diag(w)
-            schur = D @ (Ja @ Minv_JaT) @ D + ca.diag(1 - w)
-            force_a = w * spd_solve(schur, w * (-Jd[kept] - Ja @ Minv_f))
-            force = ca.SX.zeros(m)
-            force[kept] = force_a
-            return Minv_f + Minv_JaT @ force_a, force
-
-        def projected(q1, qd1):
-            zero_u = ca.DM.zeros(3)
-            if not rows:
-                return q1, qd1, terms(q1, qd1, zero_u, anchors)[4]
-            w = mask[rows]
-            for _ in range(2):
-                _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
-                Jm = ca.diag(w) @ J1[rows, :]
-                q1 = q1 - Jm.T @ spd_solve(Jm @ Jm.T + ca.diag(1 - w), w * phi1[rows])
-            _, _, J1, _, phi1 = terms(q1, qd1, zero_u, anchors)[:5]
-            Jm = ca.diag(w) @ J1[rows, :]
-            return q1, qd1 - Jm.T @ spd_solve(Jm @ Jm.T + ca.diag(1 - w), Jm @ qd1), phi1
-
-        u_start = self.torque_law(t0, q0, qd0, p)
-
-        def torque(tau, q, qd):
-            return hold * u_start + (1 - hold) * self.torque_law(t0 + tau, q, qd, p)
-
-        def rhs(tau, q, qd):
-            M, f, J, Jd = terms(q, qd, torque(tau, q, qd), anchors)[:4]
-            Minv_f, Minv_JT = inverse_mass(M, f, J, rows)
-            return constrained(J, Jd, Minv_f, Minv_JT, rows, rows, mask)[0]
-
-        def finish(q1, qd1, t1):
-            q1, qd1, phi1 = projected(q1, qd1)
-            u1 = self.torque_law(t1, q1, qd1, p)
-            M, f, J, Jd = terms(q1, qd1, u1, anchors)[:4]
-            Minv_f, Minv_JT = inverse_mass(M, f, J, columns)
-            qdd1, force1 = constrained(J, Jd, Minv_f, Minv_JT, columns, rows, mask)
-            rates, release_forces = [], []
-            for i in range(k):
-                if i < n_floor:
-                    kept = release_rows[i]
-                    qdd_i, force_i = constrained(J, Jd, Minv_f, Minv_JT, columns, kept, release_masks[:, i])
-                    r = normal_rows[i]
-                    rates.append(release_weights[r, i] * (J[r, :] @ qdd_i + Jd[r]))
-                    release_forces.append(force_i)
-                else:  # an unused column: the generic step solves the whole set there
-                    rates.append(ca.SX(0.0))
-                    release_forces.append(force1)
-            ends = (q1, qd1, qdd1, phi1, rates, force1, u1, release_forces)
-            return _flat_end(*ends, closing, floor, used)
-
-        return _step_and_start(f"_{suffix}", (q0, qd0, qdd0, h, t0), mode, rhs, finish)
+        """:func:`_specialized_step` of this mechanics for the one active set ``view``."""
+        n_mode = self._step.function.size1_in(1)
+        return _specialized_step(self._terms_function, self.torque_law, n_mode, self.mode_layout(), view, suffix)
 
     @functools.cached_property
     def _variant_key(self) -> bytes:
@@ -926,6 +945,20 @@ class SevenLinkMechanics:
         specializes it."""
         code = Path(__file__).read_bytes() + Path(__file__).with_name("compiled.py").read_bytes()
         return Path(self._step.library._name).name.encode() + hashlib.sha256(code).digest()
+
+    @functools.cached_property
+    def _saved_model(self) -> tuple:
+        """The model terms and the torque law saved beside the step library (once: saving the
+        terms costs a fifth of a second), for the background builds of the specialized steps."""
+        saved = []
+        for function, kind in ((self._terms_function, "terms"), (self.torque_law, "law")):
+            path = Path(f"{self._step.library._name}.{kind}.casadi")
+            if not path.exists():
+                partial = path.with_suffix(f".{os.getpid()}.tmp")
+                function.save(str(partial))
+                os.replace(partial, path)  # atomic: a build never reads half a file
+            saved.append(str(path))
+        return tuple(saved)
 
     @staticmethod
     def _variant_names(key: bytes) -> tuple:
@@ -959,13 +992,24 @@ class SevenLinkMechanics:
         if key not in self._pending:
             suffix, *names = self._variant_names(key)
             unpacked = _unpack(packed)
+            name = f"seven_link_set_{suffix}"
+
+            def generator(folder):  # the background process builds the Functions from these
+                n_mode, layout = self._step.function.size1_in(1), self.mode_layout()
+                request = {"packed": packed.tolist(), "n_mode": n_mode, "layout": layout, "suffix": suffix}
+                request["terms"], request["law"] = self._saved_model
+                (folder / "request.json").write_text(json.dumps({**request, "name": name}))
+                code = "import sys; from symbolic.seven_link import _write_specialized; _write_specialized(sys.argv[1])"
+                return [sys.executable, "-c", code, str(folder)]
+
             try:
                 self._pending[key] = compile_library_later(
                     lambda: list(self._specialized_functions(unpacked, suffix)),
-                    f"seven_link_set_{suffix}",
+                    name,
                     self._variant_key + key,
                     self._placeholders(names),
                     background=not wait,
+                    generator=generator,
                 )
             except (RuntimeError, OSError) as exc:  # CasADi's build, or the compiler not starting
                 self._failed(key, exc)

@@ -430,6 +430,22 @@ def test_a_library_compiled_in_the_background_loads_and_is_then_cached(tmp_path,
     assert again.result()["cube_later"](3.0)[0] == 27.0
     # the compiler's folder is gone: only the library (and the queue's lock) stay in the cache
     assert [p.name for p in tmp_path.iterdir() if p.is_dir()] == []
+    # a generator: the background process builds the Functions (here a square), not this one
+    import sys
+
+    square = ca.Function("square_later", [x], [x * x])
+    code = (
+        "import sys, casadi as ca; from symbolic.compiled import generate_source; x = ca.SX.sym('x'); "
+        "generate_source([ca.Function('square_later', [x], [x * x])], 'square_later', sys.argv[1])"
+    )
+    later = compile_library_later(
+        functions,
+        "square_later",
+        b"the square",
+        [square],
+        generator=lambda folder: [sys.executable, "-c", code, folder],
+    )
+    assert later.result()["square_later"](3.0)[0] == 9.0 and len(built) == 1
 
 
 def test_a_failed_background_compile_raises_its_message_and_leaves_the_set_generic(
