@@ -462,6 +462,15 @@ C_FAILURES = {
     6: "more contact events in one run than its event list holds",
     7: "no configuration on the section",
 }
+#: the C failure code of a run whose events outgrow its list (simulate_until then runs on
+#: Python's events)
+C_EVENT_LIST_FULL = 6
+
+
+class EventListFull(SimulationFailure):
+    """A compiled run logged more events than its list holds (:data:`MAX_RUN_EVENTS`)."""
+
+
 #: the C run's event kinds (``MR_EVENT_*``), as simulate_until names them
 _C_EVENTS = {1: "release", 2: "impact", 3: "contact", 4: "witness", 5: "pending"}
 _N_PACKED = N_ROWS + 2 * N_ROWS * MAX_FLOOR_CONTACTS + 2 * N_ROWS + MAX_FLOOR_CONTACTS
@@ -1366,22 +1375,28 @@ class SevenLinkMechanics:
         whole = self._in_c and record is None
         if whole and isinstance(witness, (Witness, type(None))) and isinstance(stop, (FootOffFloor, type(None))):
             if isinstance(before_contact, (Landing, type(None))):
-                return self._simulate_in_c(
-                    q,
-                    qd,
-                    active,
-                    anchors,
-                    t,
-                    duration,
-                    dt,
-                    p,
-                    hold,
-                    event_tolerance,
-                    witness,
-                    stop,
-                    before_contact,
-                    project=not consistent,
-                )
+                try:
+                    return self._simulate_in_c(
+                        q,
+                        qd,
+                        active,
+                        anchors,
+                        t,
+                        duration,
+                        dt,
+                        p,
+                        hold,
+                        event_tolerance,
+                        witness,
+                        stop,
+                        before_contact,
+                        project=not consistent,
+                    )
+                except EventListFull:
+                    # a run with more events than the C list holds (a falling walker's chattering
+                    # contacts): the run again on Python's events, which have no such limit and
+                    # give the same numbers, so that a fall keeps its kind and time
+                    pass
         if not consistent:
             q, qd = self.project(q, qd, active, anchors)
         end_time = t + duration
@@ -1601,6 +1616,8 @@ class SevenLinkMechanics:
         code = self._until(ctypes.addressof(m), q.ctypes.data, qd.ctypes.data, t, duration, ctypes.addressof(u))
         if self._n_requests.value != self._requests_seen or (self._pending and time.monotonic() >= self._next_poll):
             self._serve_requests()
+        if code == C_EVENT_LIST_FULL:
+            raise EventListFull(C_FAILURES[code], m.failure_time)
         if code:
             raise SimulationFailure(C_FAILURES.get(code, f"the compiled run failed (code {code})"), m.failure_time)
         events = _events_of(state.events, u.n_events)

@@ -187,14 +187,25 @@ def test_the_c_event_list_is_read_as_it_is_laid_out():
     assert seven_link._events_of(events, 2) == [(0.0, "witness", (), 0.0), (0.25, "impact", ("heel_2", "-toe_1"), 0.5)]
 
 
-def test_a_c_run_with_more_events_than_its_list_holds_is_a_typed_failure(walker, monkeypatch):
+def test_a_c_run_with_more_events_than_its_list_holds_goes_on_in_python(walker, monkeypatch):
+    """A falling walker's chattering contacts can outgrow the C run's event list: the run is
+    then Python's, with every event and the same numbers, not a numerical failure."""
     m = walker.mechanics
     q, qd, active, anchors, pending = walker.section_state(np.array(NOMINAL))
     qd, active, _ = m.make_contacts(q, qd, active, list(pending), anchors)
+    run = dict(dt=4e-3, hold=False, event_tolerance=1e-12)
+    monkeypatch.setattr(seven_link, "PYTHON_EVENTS", True)
+    python = m.simulate_until(q, qd, active, anchors, 0.3, **run)
+    monkeypatch.setattr(seven_link, "PYTHON_EVENTS", False)
     monkeypatch.setattr(m, "_c_state", __import__("threading").local())
     monkeypatch.setattr(seven_link, "MAX_RUN_EVENTS", 3)
-    with pytest.raises(seven_link.SimulationFailure, match="more contact events"):
-        m.simulate_until(q, qd, active, anchors, 0.1, dt=4e-3, hold=False, event_tolerance=1e-12)
+    calls = []
+    in_c = m._simulate_in_c
+    monkeypatch.setattr(m, "_simulate_in_c", lambda *a, **k: calls.append(1) or in_c(*a, **k))
+    fallen_back = m.simulate_until(q, qd, active, anchors, 0.3, **run)
+    assert calls and len(python[4]) > 3  # C was asked, and the run has more events than its list
+    assert np.array_equal(fallen_back[0], python[0]) and np.array_equal(fallen_back[1], python[1])
+    assert fallen_back[4] == python[4]
 
 
 @pytest.mark.parametrize("python_loop", [False, True], ids=["compiled", "python"])
