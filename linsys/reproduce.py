@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli import strict
+from .cli import BadInput, strict
 
 #: why a number differs from the paper's (the README's account, in one sentence each)
 EXPLANATIONS = {
@@ -442,8 +442,6 @@ def load_rejection(path) -> dict:
     """A realistic random-floor report as ``python -m linsys.rejection --model realistic --json``
     writes it, checked to be one before the report relies on it."""
     path = Path(path)
-    from .cli import BadInput
-
     try:
         report = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
