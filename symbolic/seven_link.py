@@ -462,20 +462,25 @@ C_FAILURES = {
     6: "more contact events in one run than its event list holds",
     7: "no configuration on the section",
 }
-#: the C failure code of a run whose events outgrow its list (simulate_until then runs on
-#: Python's events)
+#: the C failure code of a run whose events outgrow its list (simulate_until then runs it
+#: again on a longer list, and past the longest on Python's events)
 C_EVENT_LIST_FULL = 6
 
 
 class EventListFull(SimulationFailure):
-    """A compiled run logged more events than its list holds (:data:`MAX_RUN_EVENTS`)."""
+    """A compiled run logged more events than its list holds (:data:`MAX_RUN_EVENTS`, grown up
+    to :data:`LARGEST_RUN_EVENTS`)."""
 
 
 #: the C run's event kinds (``MR_EVENT_*``), as simulate_until names them
 _C_EVENTS = {1: "release", 2: "impact", 3: "contact", 4: "witness", 5: "pending"}
 _N_PACKED = N_ROWS + 2 * N_ROWS * MAX_FLOOR_CONTACTS + 2 * N_ROWS + MAX_FLOOR_CONTACTS
-#: how many events one compiled run may log (a step has about 15)
+#: how many events one compiled run may log at first (a step has about 15)
 MAX_RUN_EVENTS = 1024
+#: a run whose events outgrow its list runs again in C on a list this many times longer, up to
+#: :data:`LARGEST_RUN_EVENTS` (a falling walker's chattering contacts log thousands)
+EVENT_LIST_GROWTH = 16
+LARGEST_RUN_EVENTS = 1 << 16
 
 
 class CView(ctypes.Structure):
@@ -1375,28 +1380,32 @@ class SevenLinkMechanics:
         whole = self._in_c and record is None
         if whole and isinstance(witness, (Witness, type(None))) and isinstance(stop, (FootOffFloor, type(None))):
             if isinstance(before_contact, (Landing, type(None))):
-                try:
-                    return self._simulate_in_c(
-                        q,
-                        qd,
-                        active,
-                        anchors,
-                        t,
-                        duration,
-                        dt,
-                        p,
-                        hold,
-                        event_tolerance,
-                        witness,
-                        stop,
-                        before_contact,
-                        project=not consistent,
-                    )
-                except EventListFull:
-                    # a run with more events than the C list holds (a falling walker's chattering
-                    # contacts): the run again on Python's events, which have no such limit and
-                    # give the same numbers, so that a fall keeps its kind and time
-                    pass
+                room = MAX_RUN_EVENTS
+                while room <= LARGEST_RUN_EVENTS:
+                    try:
+                        return self._simulate_in_c(
+                            q,
+                            qd,
+                            active,
+                            anchors,
+                            t,
+                            duration,
+                            dt,
+                            p,
+                            hold,
+                            event_tolerance,
+                            witness,
+                            stop,
+                            before_contact,
+                            project=not consistent,
+                            events=room,
+                        )
+                    except EventListFull:
+                        # a run with more events than the C list holds (a falling walker's
+                        # chattering contacts) runs again from its start on a longer list; past
+                        # the longest, on Python's events, which have no limit and give the
+                        # same numbers, so that a fall keeps its kind and time
+                        room *= EVENT_LIST_GROWTH
         if not consistent:
             q, qd = self.project(q, qd, active, anchors)
         end_time = t + duration
@@ -1536,14 +1545,17 @@ class SevenLinkMechanics:
             and not (PYTHON_LOOP or PYTHON_EVENTS)
         )
 
-    def _c_run(self, active, anchors):
-        """This thread's structures of a C run, holding ``active`` and ``anchors``."""
+    def _c_run(self, active, anchors, events=MAX_RUN_EVENTS):
+        """This thread's structures of a C run, holding ``active`` and ``anchors``, with room
+        for at least ``events`` events."""
         state = self._c_state
         if not hasattr(state, "mechanics"):
             state.mechanics, state.until = CMechanics(), _CUntil()
-            state.events = (_CEvent * MAX_RUN_EVENTS)()
+            state.until.max_events = 0
+        if state.until.max_events < events:
+            state.events = (_CEvent * events)()
             state.until.events = ctypes.cast(state.events, ctypes.POINTER(_CEvent))
-            state.until.max_events = MAX_RUN_EVENTS
+            state.until.max_events = events
         m = state.mechanics
         m.active[: len(active)] = [_C_ID[c] for c in active]
         m.n_active = len(active)
@@ -1593,13 +1605,28 @@ class SevenLinkMechanics:
         return q, qd, [C_CONSTRAINTS[i] for i in m.active[: m.n_active]], _events_of(state.events, 1)[0]
 
     def _simulate_in_c(
-        self, q, qd, active, anchors, t, duration, dt, law, hold, tolerance, witness, stop, before, project=False
+        self,
+        q,
+        qd,
+        active,
+        anchors,
+        t,
+        duration,
+        dt,
+        law,
+        hold,
+        tolerance,
+        witness,
+        stop,
+        before,
+        project=False,
+        events=MAX_RUN_EVENTS,
     ):
         """:meth:`simulate_until` as one call of ``mechanics_run.c``: the start's projection
         (``project``), the time steps, every event and the rules given as data, with the C
         core's decisions, which are Python's (and its numbers too where it has numpy's
-        arithmetic)."""
-        state = self._c_run(active, anchors)
+        arithmetic), with room for ``events`` events."""
+        state = self._c_run(active, anchors, events)
         m, u = state.mechanics, state.until
         u.project = int(bool(project))
         m.n_end, m.event_tolerance = self._n_end, tolerance

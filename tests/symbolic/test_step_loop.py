@@ -187,9 +187,11 @@ def test_the_c_event_list_is_read_as_it_is_laid_out():
     assert seven_link._events_of(events, 2) == [(0.0, "witness", (), 0.0), (0.25, "impact", ("heel_2", "-toe_1"), 0.5)]
 
 
-def test_a_c_run_with_more_events_than_its_list_holds_goes_on_in_python(walker, monkeypatch):
+@pytest.mark.parametrize("largest", [48, 3], ids=["longer C list", "python events"])
+def test_a_c_run_with_more_events_than_its_list_holds_runs_again(walker, monkeypatch, largest):
     """A falling walker's chattering contacts can outgrow the C run's event list: the run is
-    then Python's, with every event and the same numbers, not a numerical failure."""
+    then run again on a longer list, and past the longest in Python, with every event and the
+    same numbers, not a numerical failure."""
     m = walker.mechanics
     q, qd, active, anchors, pending = walker.section_state(np.array(NOMINAL))
     qd, active, _ = m.make_contacts(q, qd, active, list(pending), anchors)
@@ -199,13 +201,16 @@ def test_a_c_run_with_more_events_than_its_list_holds_goes_on_in_python(walker, 
     monkeypatch.setattr(seven_link, "PYTHON_EVENTS", False)
     monkeypatch.setattr(m, "_c_state", __import__("threading").local())
     monkeypatch.setattr(seven_link, "MAX_RUN_EVENTS", 3)
+    monkeypatch.setattr(seven_link, "EVENT_LIST_GROWTH", 16)
+    monkeypatch.setattr(seven_link, "LARGEST_RUN_EVENTS", largest)
     calls = []
     in_c = m._simulate_in_c
-    monkeypatch.setattr(m, "_simulate_in_c", lambda *a, **k: calls.append(1) or in_c(*a, **k))
-    fallen_back = m.simulate_until(q, qd, active, anchors, 0.3, **run)
-    assert calls and len(python[4]) > 3  # C was asked, and the run has more events than its list
-    assert np.array_equal(fallen_back[0], python[0]) and np.array_equal(fallen_back[1], python[1])
-    assert fallen_back[4] == python[4]
+    monkeypatch.setattr(m, "_simulate_in_c", lambda *a, **k: calls.append(k["events"]) or in_c(*a, **k))
+    again = m.simulate_until(q, qd, active, anchors, 0.3, **run)
+    assert 3 < len(python[4]) <= 48  # more events than the first list holds, fewer than the second
+    assert calls == ([3, 48] if largest == 48 else [3])
+    assert np.array_equal(again[0], python[0]) and np.array_equal(again[1], python[1])
+    assert again[4] == python[4]
 
 
 @pytest.mark.parametrize("python_loop", [False, True], ids=["compiled", "python"])
