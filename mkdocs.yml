@@ -66,6 +66,7 @@ nav:
   - Beyond the paper:
       - beyond.md
       - A calibrated GSN: calibrated_gsn.md
+      - "The basin's edge: saddle gaits and the fold": basin_boundary.md
   - Benchmarks: benchmarks.md
   - Architecture: architecture.md
   - API:

@@ -163,7 +163,9 @@ def walk_on(walker, start, heights):
     return (len(heights) if first is None else first), kinds
 
 
-def _heights(walker, size_mm, normals, floor):
+def trial_heights(walker, size_mm: float, normals: np.ndarray, floor: str = "differences") -> np.ndarray:
+    """The floors of the trials at disturbance size ``size_mm`` [mm] (= 2 sigma), in the
+    walker's length unit: ``normals`` ``(trials, steps)`` scaled, as ``floor`` says."""
     return floor_heights(normals, size_mm / 2 / 1000 / walker.length_unit, floor)
 
 
@@ -232,7 +234,7 @@ def evaluate_level(
     its floor), as the per-step criterion needs; otherwise it ends at its first fall."""
     steps = normals.shape[1]
     completed, first, counts, every = [], [], [], []
-    for heights in _heights(walker, size_mm, normals, floor):
+    for heights in trial_heights(walker, size_mm, normals, floor):
         if restart:
             done, kinds = walk_on(walker, start, heights)
             counts.append(len(kinds))

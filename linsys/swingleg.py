@@ -57,6 +57,12 @@ def _mode_structure(argv):
     return main(argv)
 
 
+def _basin_boundary(argv):
+    from linsys.basin_boundary import main
+
+    return main(argv)
+
+
 def _controller_study(argv):
     from linsys.controller_study import main
 
@@ -137,6 +143,12 @@ SUBCOMMANDS = {
         "linsys.mode_structure",
         "eigenmodes by state, rank and column sensitivities of the step-to-step map",
         "swingleg mode-structure --speeds=-0.3,0.0 --json",
+    ),
+    "basin-boundary": Subcommand(
+        _basin_boundary,
+        "linsys.basin_boundary",
+        "the saddle gaits on the edge of a gait's basin, and the fold that ends its stable range",
+        "swingleg basin-boundary --model simple --speeds=0.1,0.12 --sides up",
     ),
     "controller-study": Subcommand(
         _controller_study,
