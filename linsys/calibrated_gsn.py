@@ -605,6 +605,61 @@ def design_walker(retraction_speed: float, push_off_gain: float, parameters: dic
     return build_walker(model, fields)
 
 
+def transient_channel_norms(A, B, C, D, steps: int) -> np.ndarray:
+    """``(steps, m)``: each output's standard deviation per unit white input in the ``k``-th
+    step after a start on the gait (``x_0 = 0``, ``P_k = sum_{j<k} A^j B B^T A^jT``), the
+    transient that :func:`channel_norms` leaves out by taking the stationary ``P``."""
+    P, out = np.zeros((A.shape[0], A.shape[0])), []
+    for _ in range(steps):
+        out.append(np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", C, P, C) + np.sum(D * D, axis=1), 0.0)))
+        P = A @ P @ A.T + B @ B.T
+    return np.array(out)
+
+
+def _reading(hazards, criterion: str) -> float:
+    """What ``criterion`` measures of trials whose k-th step after every (re)start fails with
+    probability ``hazards[k]``: the share of falling steps (per-step: a renewal process, the
+    walker restarting on its gait after each fall), or the mean completed fraction (the
+    other readings' prediction is the mean-fraction one's)."""
+    steps = len(hazards)
+    survive = np.cumprod(1.0 - hazards)
+    if criterion != "per-step":
+        return float(survive.sum() / steps)
+    first = hazards * np.concatenate([[1.0], survive[:-1]])  # the first fall's step, 1..N
+    renewals = np.zeros(steps + 1)
+    renewals[0] = 1.0
+    for n in range(1, steps + 1):
+        renewals[n] = float(first[:n] @ renewals[n - 1 :: -1][:n])
+    return float(renewals[1:].sum() / steps)
+
+
+def restart_transient_prediction(
+    system: ModeSystem, thresholds, steps: int = TRIAL_STEPS, criterion: str = "per-step"
+) -> float:
+    """The predicted rejection [mm] of :func:`calibrated_norm` with the variance built up from
+    each start and restart on the gait (:func:`transient_channel_norms`) instead of the
+    stationary one: per-step as a renewal process over those hazards, mean-fraction as the
+    mean completed fraction.  It measures what the norm's stationary assumption costs
+    (docs/calibrated_gsn.md); the norm itself, and its gradient, stay stationary."""
+    from .rejection import check_criterion
+
+    check_criterion(criterion)
+    if criterion not in ("per-step", "mean-fraction"):
+        raise ValueError(f"the restart transient is computed for per-step and mean-fraction, not {criterion!r}")
+    A, B, C, D = (np.asarray(m, dtype=float) for m in system.weighted(thresholds))
+    norms = transient_channel_norms(A, B, C, D, steps)
+    target = (1.0 - TARGET_FRACTION) if criterion == "per-step" else TARGET_FRACTION
+
+    def excess(log_sigma):
+        with np.errstate(divide="ignore"):
+            z = np.where(norms > 0, 1.0 / (math.exp(log_sigma) * np.where(norms > 0, norms, 1.0)), np.inf)
+        value = _reading(np.clip(gaussian.sf(z).sum(axis=1), 0.0, 1.0), criterion)
+        return value - target if criterion == "per-step" else target - value
+
+    sigma = math.exp(brentq(excess, math.log(1e-9), math.log(10.0), xtol=1e-13))
+    return 2000.0 * sigma
+
+
 def predict(
     walker,
     fixed_point,
@@ -642,4 +697,6 @@ __all__ = [
     "mode_system",
     "parse_modes",
     "predict",
+    "restart_transient_prediction",
+    "transient_channel_norms",
 ]

@@ -282,3 +282,57 @@ def test_the_failure_probability_of_each_criterion_meets_it_exactly():
     assert sum((1 - p) ** k for k in range(1, n + 1)) / n == pytest.approx(0.975, rel=1e-12)
     with pytest.raises(ValueError, match="criterion"):
         failure_probability(n, criterion="most-trials")
+
+
+def _two_mode_system(a):
+    from linsys.calibrated_gsn import REALISTIC_MODES, ModeSystem
+
+    A = np.array([[a]])
+    return ModeSystem(
+        A, np.array([[1.0]]), np.array([[1.0], [-0.5]]), np.array([[0.3], [0.2]]), REALISTIC_MODES, np.ones(2)
+    )
+
+
+@pytest.mark.parametrize("criterion", ["per-step", "mean-fraction"])
+def test_the_restart_transient_of_a_memoryless_walker_is_the_stationary_norm(criterion):
+    from linsys.calibrated_gsn import calibrated_norm, restart_transient_prediction
+
+    system = _two_mode_system(0.0)
+    system = type(system)(system.A, system.B, 0 * system.C, system.D, system.modes, system.nominal)
+    stationary = calibrated_norm(system, [1.0, 1.0], criterion=criterion).predicted_mm
+    assert restart_transient_prediction(system, [1.0, 1.0], criterion=criterion) == pytest.approx(stationary, rel=1e-8)
+
+
+def test_the_transient_builds_up_to_the_stationary_norms_and_raises_the_prediction():
+    from linsys.calibrated_gsn import (
+        calibrated_norm,
+        channel_norms,
+        restart_transient_prediction,
+        transient_channel_norms,
+    )
+
+    system = _two_mode_system(0.9)
+    norms = transient_channel_norms(*system.weighted([1.0, 1.0]), 400)
+    assert np.allclose(norms[0], np.abs(system.D[:, 0]))  # the first step sees only the floor's own step
+    assert np.all(np.diff(norms, axis=0) >= -1e-15)
+    assert np.allclose(norms[-1], channel_norms(*system.weighted([1.0, 1.0])), rtol=1e-12)
+    stationary = calibrated_norm(system, [1.0, 1.0], criterion="per-step").predicted_mm
+    assert restart_transient_prediction(system, [1.0, 1.0]) > 1.02 * stationary
+
+
+def test_the_per_step_renewal_rate_matches_a_simulated_renewal():
+    from linsys.calibrated_gsn import _reading
+
+    hazards = np.linspace(0.0, 0.08, 80)
+    rng = np.random.default_rng(3)
+    runs, falls = 20000, 0
+    for _ in range(runs):
+        k = 0  # steps since the last (re)start
+        for _step in range(80):
+            if rng.random() < hazards[k]:
+                falls += 1
+                k = 0
+            else:
+                k += 1
+    rate = falls / (runs * 80)
+    assert abs(_reading(hazards, "per-step") - rate) < 4 * np.sqrt(rate / (runs * 80))
