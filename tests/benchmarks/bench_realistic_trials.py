@@ -1,0 +1,74 @@
+"""Benchmark: the seven-link walker's random-floor trials near its critical floor size.
+
+    python tests/benchmarks/bench_realistic_trials.py [--speed S] [--size MM] [--trials N]
+
+Walks ``--trials`` trials of 80 steps at ``--size`` mm (default 10 at 5 mm, -0.2: near the
+critical size, where falls are common), restarting after every fall as the per-step reading
+does, twice in this one run and alternating:
+
+* the default: a C run whose events outgrow its list (a falling walker's chattering contacts)
+  runs again in C on a list 16 times longer (``seven_link.EVENT_LIST_GROWTH``);
+* the baseline: the list never grows (``LARGEST_RUN_EVENTS = MAX_RUN_EVENTS``), so such a run
+  runs again on Python's events, as before the longer lists.
+
+It checks that both give the same falls, at the same steps and times, and prints the ratio.
+The compiled steps are warmed up first (the specialized ones compiled and loaded).
+"""
+
+import argparse
+import time
+
+import symbolic.seven_link as seven_link
+from linsys.rejection import floor_normals, trial_heights
+from symbolic import fixed_point
+from symbolic.realistic_walker import RealisticSetup, designed_walker
+
+
+def walk_all(walker, start, floors):
+    out = []
+    for heights in floors:
+        k = 0
+        while k < len(heights):
+            done, fall = walker.walk(start, heights[k:])
+            if fall is None:
+                out.append((done, None, None))
+                break
+            out.append((done, fall.kind.value, round(fall.time, 9)))
+            k += done + 1
+    return out
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--speed", type=float, default=-0.2)
+    p.add_argument("--size", type=float, default=5.0)
+    p.add_argument("--trials", type=int, default=10)
+    p.add_argument("--repeats", type=int, default=2)
+    args = p.parse_args()
+    walker = designed_walker(RealisticSetup(retraction_speed=args.speed))
+    start = fixed_point(walker).state
+    floors = trial_heights(walker, args.size, floor_normals(0, args.trials, 80))
+    walk_all(walker, start, floors)  # warm-up: the sets these trials meet get their steps
+    walker.mechanics.wait_for_specialized_steps()
+    largest = seven_link.LARGEST_RUN_EVENTS
+    times, results = {"grown": [], "python": []}, {}
+    for _ in range(args.repeats):
+        for name, limit in (("grown", largest), ("python", seven_link.MAX_RUN_EVENTS)):
+            seven_link.LARGEST_RUN_EVENTS = limit
+            walker.mechanics._c_state.__dict__.clear()  # a fresh, short event list each time
+            t0 = time.perf_counter()
+            results[name] = walk_all(walker, start, floors)
+            times[name].append(time.perf_counter() - t0)
+    seven_link.LARGEST_RUN_EVENTS = largest
+    assert results["grown"] == results["python"], "the two event lists give different falls"
+    falls = sum(1 for r in results["grown"] if r[1] is not None)
+    best = {k: min(v) for k, v in times.items()}
+    print(
+        f"{args.trials} trials of 80 steps at {args.size:g} mm, speed {args.speed:+g}: {falls} falls, the same on both\n"
+        f"  longer C lists: {best['grown']:.2f} s; rerun on Python's events: {best['python']:.2f} s; "
+        f"ratio {best['python'] / best['grown']:.2f}"
+    )
+
+
+if __name__ == "__main__":
+    main()
