@@ -64,7 +64,8 @@ def main():
     falls = sum(1 for r in results["grown"] if r[1] is not None)
     best = {k: min(v) for k, v in times.items()}
     print(
-        f"{args.trials} trials of 80 steps at {args.size:g} mm, speed {args.speed:+g}: {falls} falls, the same on both\n"
+        f"{args.trials} trials of 80 steps at {args.size:g} mm, speed {args.speed:+g}: "
+        f"{falls} falls, the same on both\n"
         f"  longer C lists: {best['grown']:.2f} s; rerun on Python's events: {best['python']:.2f} s; "
         f"ratio {best['python'] / best['grown']:.2f}"
     )
