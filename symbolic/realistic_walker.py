@@ -70,6 +70,7 @@ from .seven_link import (
     Witness,
     shared_mechanics,
 )
+from .step_sensitivity import SensitivityUnavailable, walker_jacobian
 from .swing_leg import interleg_rate, spline_interleg_angle
 from .walker import Fall, FallKind, Step, Walker
 
@@ -303,6 +304,9 @@ def _law() -> ca.Function:
     return torque_law()
 
 
+#: the ways :meth:`RealisticWalker.step` forms its Jacobian (:attr:`RealisticWalker.jacobian_method`)
+JACOBIAN_METHODS = ("differences", "exact")
+
 SWAP = np.array([0, 1, 2, 6, 7, 8, 3, 4, 5])
 RENAME = {
     "heel_1": "heel_2",
@@ -386,13 +390,15 @@ class RealisticWalker(Walker):
     the contacts before it do not; each step begins with its own heel strike.  The
     nonzero Floquet multipliers do not depend on where the section lies.
 
-    The step map's Jacobian is a central finite difference (the mode switches and
-    exactly located events keep the map smooth on the section, but CasADi's
-    sensitivities do not pass through the Python event logic).  Its steps
+    The step map's Jacobian is by default a central finite difference (the mode switches
+    and exactly located events keep the map smooth on the section).  Its steps
     (:attr:`difference_steps`) sit between the map's rounding (about 1e-10) and its
     curvature; with ``verify_jacobian = True`` every Jacobian is computed again with
     steps four times larger and the step's ``jacobian_error`` says by how much the two
-    differ.
+    differ.  With ``jacobian_method = "exact"`` it is the derivative of the numerical
+    map itself, carried through every time step, located event and impact
+    (:mod:`symbolic.step_sensitivity`); ``verify_jacobian`` then gives its largest
+    distance from the differences.
     """
 
     name = "realistic"
@@ -411,6 +417,10 @@ class RealisticWalker(Walker):
     #: analysis leaves them out, the step-to-step system keeps them)
     disturbance_states = ("floor_offset",)
     verify_jacobian = False
+    #: how :meth:`step` forms its Jacobian: ``"differences"`` (central differences with
+    #: :attr:`difference_steps`, 13 more step maps) or ``"exact"`` (the forward sensitivities
+    #: of the numerical step map, :mod:`symbolic.step_sensitivity`; slower, no step size)
+    jacobian_method = "differences"
 
     def __init__(
         self,
@@ -449,7 +459,16 @@ class RealisticWalker(Walker):
 
     # -- one step of the full model ------------------------------------------------
     def walk_step(
-        self, q, qd, active, anchors, pending=(), floor_height: float = 0.0, max_time: float = 2.0, record=None
+        self,
+        q,
+        qd,
+        active,
+        anchors,
+        pending=(),
+        floor_height: float = 0.0,
+        max_time: float = 2.0,
+        record=None,
+        trace=None,
     ):
         """Simulate one step; return a :class:`WalkingStep` or a :class:`~symbolic.walker.Fall`.
 
@@ -461,7 +480,10 @@ class RealisticWalker(Walker):
         ``floor_height`` lower (step-down positive); it moves to that floor once it has
         left the old one and is above the new one.  The returned state is relabelled
         and shifted so that the new stance floor is at height 0.  ``record``: a list
-        that receives ``(t, q, qd, active, anchors)`` after every time step.
+        that receives ``(t, q, qd, active, anchors)`` after every time step; ``trace``: a list
+        that receives the step's smooth pieces for its exact Jacobian (the runs' of
+        :meth:`~symbolic.seven_link.SevenLinkMechanics.simulate_until`, and the heel strike,
+        the phases, the swing start and the swing foot's change of floor between them).
 
         A fall (the hip below 0.3 m, no heel strike in ``max_time``) is forward or
         backward by the hip's motion when it happens, at that time; a simulation that
@@ -470,7 +492,11 @@ class RealisticWalker(Walker):
         """
         m, c = self.mechanics, self.control
         active, anchors = list(active), np.array(anchors, dtype=float)
-        options = dict(dt=self.dt, hold=self.hold, event_tolerance=self.event_tolerance, record=record)
+        options = dict(dt=self.dt, hold=self.hold, event_tolerance=self.event_tolerance, record=record, trace=trace)
+
+        def traced(*entry):
+            if trace is not None:
+                trace.append(entry)
 
         def fall_of(reason, t, qd_):
             # a genuine fall, its direction that of the hip's motion when it happens
@@ -482,7 +508,9 @@ class RealisticWalker(Walker):
         events, loss = [], 0.0
         if pending:
             try:
+                q0, qd0 = q, qd
                 q, qd, active, event = m.strike(q, qd, active, list(pending), anchors)
+                traced("strike", np.array(q0, dtype=float), np.array(qd0, dtype=float), q, qd, tuple(active), event)
             except (RuntimeError, np.linalg.LinAlgError) as exc:  # the heel strike has no admissible contact set
                 return failure(exc, 0.0)
             events.append(event)
@@ -491,6 +519,7 @@ class RealisticWalker(Walker):
         push = push_off_parameters(c)
         # the constant push-off (no policy) needs no kinetic energy
         push[0] = c.push_off_torque_for(self.kinetic_energy(q, qd)) if c.push_off_gain else c.push_off_torque
+        traced("phase", "push_off")
         try:
             q, qd, active, anchors, ev, t = m.simulate_until(
                 q,
@@ -512,6 +541,7 @@ class RealisticWalker(Walker):
         events.append((t, "swing", (), 0.0))
         active = [KNEE_STOP["2"] if k.name == "knee_2" else k for k in active]
         law = swing_parameters(c, q[6] - q[3], qd[6] - qd[3], swing_start)
+        traced("swing", swing_start, q[6] - q[3], qd[6] - qd[3])
         landing_floor = -float(floor_height)
 
         def on_floor(active_):
@@ -547,13 +577,19 @@ class RealisticWalker(Walker):
             phases.append((hip_witness, left_floor))
         if landing_floor != anchors[5]:
             phases.append((landing_witness, None))
+        elif trace is not None:
+            # the floors agree: the change of floor moves nothing but its derivative, whose
+            # floor becomes the landing floor once the foot has left the old one
+            phases.append((None, None))
         phases.append((hip_witness, None))
         ev = []
         try:
             for witness, stop in phases:
-                if witness is not hip_witness and above_landing(q, qd) <= 0:
+                if witness is None or (witness is not hip_witness and above_landing(q, qd) <= 0):
                     anchors[5] = landing_floor  # already above the landing floor
+                    traced("floor")
                     continue
+                traced("phase", "landing" if witness is landing_witness else "hip")
                 q, qd, active, anchors, ev, t = m.simulate_until(
                     q,
                     qd,
@@ -572,6 +608,7 @@ class RealisticWalker(Walker):
                     break
                 if witness is not hip_witness:
                     anchors[5] = landing_floor
+                    traced("floor")
         except (RuntimeError, np.linalg.LinAlgError) as exc:
             return failure(exc, t)
         if hip_low(q, qd) <= 0:
@@ -709,17 +746,54 @@ class RealisticWalker(Walker):
     def step(self, v, floor_height: float = 0.0, jacobian: bool = False):
         """One step from section coordinates ``v`` over a floor ``floor_height`` lower [m].
 
+        With ``jacobian`` the Jacobian of its values with respect to ``(v, floor_height)``
+        comes by :attr:`jacobian_method`: central differences, or the exact forward
+        sensitivities of :mod:`symbolic.step_sensitivity` (central differences where those
+        do not cover the walker: friction, a push-off policy).
+
         Raises
         ------
         ValueError
             For a state of the wrong shape or with a non-finite entry, or a non-finite
-            floor height (a state off the section is a typed ``OFF_SECTION`` result)."""
+            floor height (a state off the section is a typed ``OFF_SECTION`` result), or an
+            unknown :attr:`jacobian_method`."""
         self._checked_state(v)
         if not math.isfinite(floor_height):
             raise ValueError(f"floor_height must be finite [m], got {floor_height!r}")
-        result = self._step_values(v, floor_height)
+        if self.jacobian_method not in JACOBIAN_METHODS:
+            raise ValueError(f"jacobian_method must be one of {JACOBIAN_METHODS}, got {self.jacobian_method!r}")
+        exact = jacobian and self.jacobian_method == "exact"
+        trace = [] if exact else None
+        result = self._step_values(v, floor_height, trace)
         if isinstance(result, Fall) or not jacobian:
             return result
+        matrix = error = None
+        if exact:
+            try:
+                matrix = walker_jacobian(self, v, floor_height, trace, result)
+            except SensitivityUnavailable:
+                matrix = None  # the walker has what the replay does not cover: differences
+        if matrix is None or self.verify_jacobian:
+            differences = self._difference_jacobian(v, floor_height)
+            if isinstance(differences, Fall):
+                return differences
+            if matrix is None:
+                matrix, error = differences
+            else:  # how far the exact Jacobian lies from the differences
+                error = float(np.max(np.abs(matrix - differences[0])))
+        return Step(
+            result.next_state,
+            result.step_time,
+            result.impact_energy_loss,
+            result.values,
+            result.index,
+            matrix,
+            jacobian_error=error,
+        )
+
+    def _difference_jacobian(self, v, floor_height):
+        """The central-difference Jacobian and, with :attr:`verify_jacobian`, its error
+        estimate (None without), or the Fall of a neighbour."""
         base = np.append(np.asarray(v, float), float(floor_height))
         columns, errors = [], []
         for i, eps in enumerate(self.difference_steps):
@@ -737,15 +811,7 @@ class RealisticWalker(Walker):
             columns.append(pair[0])
             if self.verify_jacobian:
                 errors.append(np.max(np.abs(pair[0] - pair[1])))
-        return Step(
-            result.next_state,
-            result.step_time,
-            result.impact_energy_loss,
-            result.values,
-            result.index,
-            np.column_stack(columns),
-            jacobian_error=float(max(errors)) if errors else None,
-        )
+        return np.column_stack(columns), (float(max(errors)) if errors else None)
 
     def with_control(self, control: RealisticControl) -> "RealisticWalker":
         """The same walker with other controller parameters."""
@@ -753,17 +819,22 @@ class RealisticWalker(Walker):
             self.parameters, control, dt=self.dt, hold=self.hold, event_tolerance=self.event_tolerance
         )
 
+    def swing_law(self, start_angle, start_rate, start_time) -> np.ndarray:
+        """The torque law's parameters of a swing that starts ``start_time`` after heel strike
+        from the interleg angle and rate ``(start_angle, start_rate)`` (:func:`swing_parameters`)."""
+        return swing_parameters(self.control, start_angle, start_rate, start_time)
+
     def kinetic_energy(self, q, qd) -> float:
         """``qd^T M qd / 2`` [J]."""
         M = self.mechanics.terms(q, qd, np.zeros(3), np.zeros(N_ANCHORS))[0]
         return float(0.5 * qd @ M @ qd)
 
-    def _step_values(self, v, floor_height):
+    def _step_values(self, v, floor_height, trace=None):
         try:
             start = self.section_state(v)
         except (ValueError, np.linalg.LinAlgError) as exc:
             return Fall(FallKind.OFF_SECTION, str(exc), 0.0)
-        walked = self.walk_step(*start, floor_height=floor_height)
+        walked = self.walk_step(*start, floor_height=floor_height, trace=trace)
         if isinstance(walked, Fall):
             return walked
         if not self.on_section(walked):

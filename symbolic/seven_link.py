@@ -1331,6 +1331,7 @@ class SevenLinkMechanics:
         before_contact=None,
         record=None,
         consistent=False,
+        trace=None,
     ):
         """:meth:`simulate` that may end early; returns ``(..., events, time)``.
 
@@ -1345,6 +1346,12 @@ class SevenLinkMechanics:
         their rolling constants).  ``record``: a list that receives ``(t, q, qd, active,
         anchors)`` after every time step, for drawing.  ``consistent=True`` skips the
         projection of the start state onto the constraints (a state this method returned).
+        ``trace``: a list that receives the run's smooth pieces in order, for the step map's
+        exact Jacobian (:mod:`symbolic.step_sensitivity`): ``("until", dt, end time,
+        witness)``, ``("start", t, q, qd, mode, end)`` per start evaluation, ``("run", t,
+        end, skip, code, t after, end after, mode)`` per call of the compiled loop and
+        ``("contact", q, qd before, qd after, rolled anchors set, kind, mask after)`` per
+        contact made; with it the events are Python's (the same numbers).
 
         With a compiler the whole run is one C call (``mechanics_run.c``: the time steps of
         ``step_loop.c`` and every event's handling) when ``witness`` is None or a
@@ -1377,7 +1384,7 @@ class SevenLinkMechanics:
         hold_flag = 1.0 if hold else 0.0
         q, qd = np.asarray(q, float), np.asarray(qd, float)
         t, events = float(start_time), []
-        whole = self._in_c and record is None
+        whole = self._in_c and record is None and trace is None
         if whole and isinstance(witness, (Witness, type(None))) and isinstance(stop, (FootOffFloor, type(None))):
             if isinstance(before_contact, (Landing, type(None))):
                 room = MAX_RUN_EVENTS
@@ -1456,12 +1463,19 @@ class SevenLinkMechanics:
             out = start_call(buffer, mode)
             if not math.isfinite(out[:27].sum()):  # a NaN or an infinity anywhere makes the sum one
                 raise SimulationFailure("the integration diverged (a non-finite state)", t)
+            if trace is not None:
+                trace.append(("start", t, np.array(q_), np.array(qd_), mode, out))
             return out
 
+        if trace is not None:
+            trace.append(("until", dt, end_time, witness))
         try:
             now, skip = fresh(q, qd), False
             while True:
+                before = (t, now, skip)
                 code, now, t = run(now, t, skip)
+                if trace is not None:
+                    trace.append(("run", *before, code, t, now, mode))
                 skip = False
                 if code == _RUN_END:
                     return now[Q].copy(), now[QD].copy(), active, anchors, events, t
@@ -1498,7 +1512,7 @@ class SevenLinkMechanics:
                 if not hits:  # a release: handled at the start of the next step
                     continue
                 q1, qd1 = now[Q], now[QD]
-                new = []
+                new, set_anchors = [], []
                 rolled = None
                 for c in hits:
                     if c.name in CIRCLES:
@@ -1507,6 +1521,7 @@ class SevenLinkMechanics:
                         new.append(c)
                         k = CIRCLES.index(c.name)
                         anchors[k] = rolled[k]
+                        set_anchors.append(k)
                     elif c is KNEE_STOP[c.name[-1]]:  # full extension: the knee latches
                         new.append(KNEE_LATCH[c.name[-1]])
                     else:  # the flexion stop
@@ -1514,9 +1529,12 @@ class SevenLinkMechanics:
                 if before_contact is not None and before_contact(q1, qd1, active, new):
                     events.append((t, "pending", tuple(c.name for c in new), 0.0))
                     return q1, qd1, active, anchors, events, t
+                qd_before = qd1
                 qd1, active, event = self.make_contacts(q1, qd1, active, new, anchors, t)
                 events.append(event)
                 masks = self.masks(q1, active, anchors)
+                if trace is not None:
+                    trace.append(("contact", np.array(q1), np.array(qd_before), qd1, set_anchors, event[1], masks.mask))
                 mode = mode_vector()
                 # the compiled step of zero length projects onto the new contacts (the impact
                 # left the velocities on them; the positions penetrate by the gap tolerance)
