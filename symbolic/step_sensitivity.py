@@ -219,9 +219,14 @@ class Replay:
                 with_release = not (first and skip and now[-1] < 0)
                 row = 41 if with_release and end[41] + RELEASE_TOLERANCE < end[40] else 40
                 dg = D[row]
-            if not abs(dg[-1]) > 0:
+            if h == 0.0:
+                # the event value is not positive at the step's start: the event is there, for
+                # every nearby state, not where the value crosses zero
+                ds = np.zeros(self.n)
+            elif abs(dg[-1]) > 0:
+                ds = -dg[:-1] / dg[-1]
+            else:
                 raise SensitivityUnavailable(f"an event at t = {t_out:.6g} s is met tangentially")
-            ds = -dg[:-1] / dg[-1]
             self.Sx = np.vstack([D[:27, :-1] + np.outer(D[:27, -1], ds), self.Sx[27] + ds])
             x = np.concatenate([end[:27], [t_out]])
         else:

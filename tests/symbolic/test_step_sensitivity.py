@@ -46,7 +46,9 @@ def gait(designed):
 @pytest.mark.parametrize(
     "offset, h",
     [
-        ((0.0,) * 6, None),  # the nominal gait, on its own floor (see below for its floor columns)
+        # the nominal gait, on its own floor: the trailing floor is the landing floor (to 1e-20
+        # m), so the swing foot's change of floor is located where it has already cleared it
+        ((0.0,) * 6, None),
         ((0.01, -0.01, 0.05, 0.05, 0.05, 0.002), 0.003),  # a step down after a raised trailing floor
         ((-0.005, 0.01, -0.05, 0.02, 0.0, -0.001), -0.001),  # a step up
     ],
@@ -57,13 +59,6 @@ def test_the_exact_jacobian_agrees_with_central_differences(designed, gait, offs
     reference = richardson(designed, v, h or 0.0)
     assert exact.jacobian.shape == reference.shape == (len(exact.values), 7)
     error = np.abs(exact.jacobian - reference) / np.maximum(1.0, np.abs(reference))
-    if h is None:
-        # at the nominal gait the trailing floor is the landing floor (to 1e-20 m): a floor
-        # offset or height of one sign restarts the time grid where the swing foot clears the
-        # landing floor and one of the other does not, a kink of the numerical map (1e-3 in
-        # these two columns) that the differences average and the exact Jacobian, of the
-        # nominal run's own structure, does not
-        error = error[:, :5]
     assert error.max() < TOLERANCE
     # the values themselves are those of the step without its trace
     assert np.array_equal(exact.values, designed.step(v, h or 0.0).values)
