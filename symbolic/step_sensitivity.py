@@ -36,10 +36,14 @@ limit where a perturbation would change it, as central differences average it.
 from __future__ import annotations
 
 import functools
+import hashlib
+import inspect
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from .compiled import compile_library_later
 from .contacts import RELEASE_TOLERANCE
 from .seven_link import _RUN_END, _RUN_EVENT, _RUN_RELEASE, _RUN_WITNESS, N_ANCHORS, N_ROWS
 
@@ -62,15 +66,75 @@ class SensitivityUnavailable(RuntimeError):
 
 class StepDerivatives:
     """The derivative functions of one mechanics' compiled step, start and impact map, for
-    ``n`` sensitivity columns (CasADi Functions on its virtual machine: built once per
-    mechanics, a few seconds)."""
+    ``n`` sensitivity columns, called by name (:meth:`__call__`).
+
+    They are compiled into one library in the background (niced, :func:`~symbolic.compiled.
+    compile_library_later`, cached like the step's own); until it is loaded they run on
+    CasADi's virtual machine (the same numbers to rounding, about ten times slower), and
+    without a compiler they always do."""
 
     def __init__(self, mechanics, n: int):
-        self.n = n
+        self.n, self._mechanics = n, mechanics
+        step = mechanics._step.function
+        self._n_mode, self._n_end = step.size1_in(1), step.size1_out(0)
+        self.layout = mechanics.mode_layout()
+        self._n_moving = N_ANCHORS + self.layout[2] - self.layout[1]
+        self._compiled = None
+        library = mechanics._step.library
+        key = b"" if library is None else Path(library._name).name.encode()
+        # the code that builds the functions, not the whole module: the replay may change
+        # without recompiling them
+        code = "".join(inspect.getsource(f) for f in (type(self).functions.func, type(self)._sizes))
+        key += hashlib.sha256(code.encode()).digest() + str(n).encode()
+        self._later = compile_library_later(
+            lambda: list(self.functions.values()), "seven_link_sensitivity", key, self._placeholders()
+        )
+
+    def __call__(self, name: str, *args) -> tuple:
+        """The outputs of the function ``name`` at ``args``, as float arrays."""
+        if self._compiled is None and self._later.done():
+            self.wait()
+        function = self._compiled[name] if self._compiled else self.functions[name]
+        out = function(*args)
+        return tuple(np.array(o, dtype=float) for o in (out if isinstance(out, tuple) else (out,)))
+
+    def wait(self) -> bool:
+        """Wait for the compiled library: whether the calls go to it from now on (not after a
+        failed compile, whose functions stay on the virtual machine)."""
+        try:
+            self._compiled = self._later.result()
+        except (RuntimeError, OSError):
+            self._compiled = {}
+        return bool(self._compiled)
+
+    def _sizes(self) -> dict:
+        """Each function's inputs and outputs ``(rows, columns)``, as :attr:`functions` builds them."""
+        n, n_mode, moving = self.n, self._n_mode, self._n_moving
+        step_in = [(28, 1), (1, 1), (n_mode, 1), (28, n), (moving, n)]
+        return {
+            "full_step_sensitivity": (step_in, [(28, 1), (28, n)]),
+            "located_step_sensitivity": (step_in, [(42, 1), (42, n + 1)]),
+            "start_sensitivity": ([(9, 1), (9, 1), (1, 1), (n_mode, 1), (19, n), (moving, n)], [(28, 1), (28, n)]),
+            "impact_sensitivity": ([(9, 1), (9, 1), (N_ROWS, 1), (9, n), (9, n)], [(9, 1), (9, n)]),
+            "rolled_jacobian": ([(9, 1)], [(4, 9)]),
+            "energy_gradient": ([(9, 1), (9, 1)], [(1, 18)]),
+        }
+
+    def _placeholders(self) -> list:
+        """Functions of :meth:`_sizes`, for a library that loads from the cache unbuilt."""
+        out = []
+        for name, (inputs, outputs) in self._sizes().items():
+            args = [ca.MX.sym(f"i{i}", *size) for i, size in enumerate(inputs)]
+            out.append(ca.Function(name, args, [ca.MX.zeros(*size) for size in outputs]))
+        return out
+
+    @functools.cached_property
+    def functions(self) -> dict:
+        """The CasADi Functions by name (built on first need: a few seconds)."""
+        mechanics, n = self._mechanics, self.n
         step, start = mechanics._step.function, mechanics._start.function
-        n_mode, n_end = step.size1_in(1), step.size1_out(0)
-        head, law, hold_at = mechanics.mode_layout()
-        self.layout = (head, law, hold_at)
+        n_mode, n_end = self._n_mode, self._n_end
+        head, law, hold_at = self.layout
         n_p = hold_at - law
         x, h = ca.SX.sym("x", 28), ca.SX.sym("h")  # x = (q, qd, qdd, t)
         anchors, p = ca.SX.sym("anchors", N_ANCHORS), ca.SX.sym("p", n_p)
@@ -79,11 +143,13 @@ class StepDerivatives:
         moving = ca.vertcat(anchors, p)
         end = step(ca.vertcat(x[:27], h, x[27]), mode)
         lean = ca.vertcat(end[:27], x[27] + h)
-        self.full_step = ca.Function(
-            "full_step_sensitivity",
-            [x, h, mode, Sx, Sm],
-            [lean, ca.jtimes(lean, ca.vertcat(x, moving), ca.vertcat(Sx, Sm))],
-        )
+        functions = [
+            ca.Function(
+                "full_step_sensitivity",
+                [x, h, mode, Sx, Sm],
+                [lean, ca.jtimes(lean, ca.vertcat(x, moving), ca.vertcat(Sx, Sm))],
+            )
+        ]
         # the located step: q, qd, qdd, the gaps, the closing gap and the release margin, and
         # their derivatives along S and, in the last column, along the step's length
         located = ca.vertcat(end[:40], end[n_end - 2], end[n_end - 1])
@@ -92,38 +158,45 @@ class StepDerivatives:
             ca.horzcat(ca.DM.zeros(1, n), ca.DM.ones(1, 1)),
             ca.horzcat(Sm, ca.DM.zeros(Sm.shape[0], 1)),
         )
-        self.located_step = ca.Function(
-            "located_step_sensitivity",
-            [x, h, mode, Sx, Sm],
-            [located, ca.jtimes(located, ca.vertcat(x, h, moving), seeds)],
+        functions.append(
+            ca.Function(
+                "located_step_sensitivity",
+                [x, h, mode, Sx, Sm],
+                [located, ca.jtimes(located, ca.vertcat(x, h, moving), seeds)],
+            )
         )
         q, qd, t = ca.SX.sym("q", 9), ca.SX.sym("qd", 9), ca.SX.sym("t")
         Sqt = ca.SX.sym("Sqt", 19, n)
         begun = start(ca.vertcat(q, qd, ca.DM.zeros(9), 0.0, t), mode)
         begun = ca.vertcat(begun[:27], t)
-        self.start = ca.Function(
-            "start_sensitivity",
-            [q, qd, t, mode, Sqt, Sm],
-            [begun, ca.jtimes(begun, ca.vertcat(q, qd, t, moving), ca.vertcat(Sqt, Sm))],
+        functions.append(
+            ca.Function(
+                "start_sensitivity",
+                [q, qd, t, mode, Sqt, Sm],
+                [begun, ca.jtimes(begun, ca.vertcat(q, qd, t, moving), ca.vertcat(Sqt, Sm))],
+            )
         )
-        terms = mechanics._terms_function
-        M, _, J, _, _, energy, rolled = terms(q, qd, ca.DM.zeros(3), anchors)
+        M, _, J, _, _, energy, rolled = mechanics._terms_function(q, qd, ca.DM.zeros(3), anchors)
         mask = ca.SX.sym("mask", N_ROWS)
         D = ca.diag(mask)
         Minv_JT = ca.solve(M, J.T)
         schur = D @ (J @ Minv_JT) @ D + ca.diag(1 - mask)
         after = qd - Minv_JT @ (mask * ca.solve(schur, mask * (J @ qd)))
         Sq, Sqd = ca.SX.sym("Sq", 9, n), ca.SX.sym("Sqd", 9, n)
-        self.impact = ca.Function(
-            "impact_sensitivity",
-            [q, qd, mask, Sq, Sqd],
-            [after, ca.jtimes(after, ca.vertcat(q, qd), ca.vertcat(Sq, Sqd))],
-        )
-        self.rolled = ca.Function("rolled_jacobian", [q], [ca.jacobian(rolled, q)])
-        self.energy = ca.Function("energy_gradient", [q, qd], [ca.jacobian(energy, ca.vertcat(q, qd))])
+        functions += [
+            ca.Function(
+                "impact_sensitivity",
+                [q, qd, mask, Sq, Sqd],
+                [after, ca.jtimes(after, ca.vertcat(q, qd), ca.vertcat(Sq, Sqd))],
+            ),
+            ca.Function("rolled_jacobian", [q], [ca.jacobian(rolled, q)]),
+            ca.Function("energy_gradient", [q, qd], [ca.jacobian(energy, ca.vertcat(q, qd))]),
+        ]
+        return {f.name(): f for f in functions}
 
-    def section(self, terms, leg_length: float) -> ca.Function:
-        """``(v, q) -> (dq/dv, dqd/dv, danchors/dv)`` of the section's map at its solution ``q``
+    @functools.cached_property
+    def section(self) -> ca.Function:
+        """``(v, (q[1], q[5])) -> (dq/dv, dqd/dv, danchors/dv)`` of the section's map at its solution ``q``
         (:meth:`~symbolic.realistic_walker.RealisticWalker.section_state`): the hip height
         and the landing foot's angle solve the two heel gaps (implicit function theorem),
         the rolling anchors are where the circles are, the velocities solve the contacts."""
@@ -131,7 +204,7 @@ class StepDerivatives:
         theta, phi, thetadot, phidot, foot_rate, offset = ca.vertsplit(v)
         q = ca.vertcat(0, free[0], theta + 0.5 * phi, theta, theta, free[1], theta + phi, theta + phi, 0)
         floors = ca.vertcat(0, 0, 0, 0, 0, offset)
-        _, _, J, _, rows, _, rolled = terms(q, ca.DM.zeros(9), ca.DM.zeros(3), floors)
+        _, _, J, _, rows, _, rolled = self._mechanics._terms_function(q, ca.DM.zeros(9), ca.DM.zeros(3), floors)
         gaps = rows[[4, 8]]
         dfree = -ca.solve(ca.jacobian(gaps, free), ca.jacobian(gaps, v))
         known, unknown = [3, 5, 6], [0, 1, 2, 4, 7, 8]
@@ -172,13 +245,13 @@ class Replay:
     # -- the mechanics' pieces ----------------------------------------------------------
     def start(self, t, q, qd, mode, out):
         Sqt = np.vstack([self.Sx[:18], self.Sx[27:28]])
-        x1, S1 = self.d.start(q, qd, t, mode, Sqt, np.vstack([self.Sa, self.Sp]))
+        x1, S1 = self.d("start_sensitivity", q, qd, t, mode, Sqt, np.vstack([self.Sa, self.Sp]))
         self._check(_dense(x1).ravel()[:27], out[:27], "a start")
         self.Sx = _dense(S1)
 
     def contact(self, q, qd_before, qd_after, set_anchors, kind, mask):
         if set_anchors:
-            rolled = _dense(self.d.rolled(q))
+            rolled = self.d("rolled_jacobian", q)[0]
             for k in set_anchors:
                 self.Sa[k] = rolled[k] @ self.Sx[:9]
         if kind == "impact":
@@ -186,7 +259,7 @@ class Replay:
 
     def impact(self, q, qd_before, qd_after, mask) -> np.ndarray:
         """``d qd+`` of the plastic impact onto the rows ``mask`` at ``(q, qd_before)``."""
-        after, S = self.d.impact(q, qd_before, mask, self.Sx[:9], self.Sx[9:18])
+        after, S = self.d("impact_sensitivity", q, qd_before, mask, self.Sx[:9], self.Sx[9:18])
         self._check(_dense(after).ravel(), qd_after, "an impact")
         return _dense(S)
 
@@ -199,17 +272,17 @@ class Replay:
             target = end_time - 1e-12 if code == _RUN_END else t_out
             while t < target:
                 h = min(dt, end_time - t)
-                x, S = self.d.full_step(x, h, mode, self.Sx, Sm)
+                x, S = self.d("full_step_sensitivity", x, h, mode, self.Sx, Sm)
                 x, self.Sx, t = _dense(x).ravel(), _dense(S), t + h
         elif code in (_RUN_EVENT, _RUN_WITNESS):
             while True:
                 h = min(dt, end_time - t)
                 if t + h >= t_out:
                     break
-                x, S = self.d.full_step(x, h, mode, self.Sx, Sm)
+                x, S = self.d("full_step_sensitivity", x, h, mode, self.Sx, Sm)
                 x, self.Sx, t, first = _dense(x).ravel(), _dense(S), t + h, False
             h = t_out - t
-            end, D = self.d.located_step(x, h, mode, self.Sx, Sm)
+            end, D = self.d("located_step_sensitivity", x, h, mode, self.Sx, Sm)
             end, D = _dense(end).ravel(), _dense(D)
             if code == _RUN_WITNESS:
                 dg = self._witness_derivative(witness, end, D)
@@ -284,7 +357,7 @@ def walker_jacobian(walker, v, floor_height: float, trace, step) -> np.ndarray:
     replay = Replay(m, n)
     d = replay.d
     q0 = walker.section_state(v)[0]
-    dq, dqd, da = (_dense(y) for y in d.section(m._terms_function, walker.parameters.leg_length)(v, q0[[1, 5]]))
+    dq, dqd, da = (_dense(y) for y in d.section(v, q0[[1, 5]]))
     replay.Sx[:9, :-1], replay.Sx[9:18, :-1], replay.Sa[:, :-1] = dq, dqd, da
     loss = np.zeros(n)
     floor = np.zeros(n)
@@ -292,12 +365,13 @@ def walker_jacobian(walker, v, floor_height: float, trace, step) -> np.ndarray:
     for entry in trace:
         kind, *data = entry
         if kind == "strike":
-            q_, qd_, _, qd1, active, _ = data
-            mask = m.masks(q_, list(active), np.zeros(N_ANCHORS)).mask
-            before = _dense(d.energy(q_, qd_)).ravel() @ replay.Sx[:18]
-            replay.Sx[9:18] = replay.impact(q_, qd_, qd1, mask)
+            q_, qd_, _, qd1, active, event = data
+            before = d("energy_gradient", q_, qd_)[0].ravel() @ replay.Sx[:18]
+            if event[1] == "impact":  # a heel met slowly only joins the contacts: qd stays
+                mask = m.masks(q_, list(active), np.zeros(N_ANCHORS)).mask
+                replay.Sx[9:18] = replay.impact(q_, qd_, qd1, mask)
             # the impact's energy loss, at the state before its projection (which moves it by rounding)
-            loss = before - _dense(d.energy(q_, qd1)).ravel() @ replay.Sx[:18]
+            loss = before - d("energy_gradient", q_, qd1)[0].ravel() @ replay.Sx[:18]
         elif kind == "phase":
             if data[0] == "push_off":
                 # the witness's constant is minus the ankle's angle at the push-off's start
@@ -319,7 +393,7 @@ def walker_jacobian(walker, v, floor_height: float, trace, step) -> np.ndarray:
     last = next(e for e in reversed(trace) if e[0] == "run")
     q = last[6][:9]
     r = walker.parameters.foot_radius
-    rolled = _dense(d.rolled(q))
+    rolled = d("rolled_jacobian", q)[0]
     length = (rolled[2] - rolled[0]) @ Sq - r * Sq[8] + r * Sq[5]
     rows = [
         Sq[6],

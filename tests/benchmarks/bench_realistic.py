@@ -17,7 +17,10 @@
     from the compiled model terms (the numpy baseline), against the compiled step
     (one C call per time step); prints the ratio;
 (c) one nominal-gait design (push-off torque and phi*) and one fixed point with its
-    finite-difference Jacobian, in the four configurations;
+    finite-difference Jacobian, in the four configurations; then a step with its Jacobian
+    and the fixed point with both Jacobian methods side by side (``jacobian_method``
+    ``"differences"`` and ``"exact"``, on the compiled sensitivities, waited for), with
+    their ratio and their largest difference;
 (d) with ``--sweep``: ``python -m linsys.gsn --model realistic --workers 2`` over
     its default 31 speeds, in the four configurations (``SWINGLEG_GENERIC_STEP=1``,
     ``SWINGLEG_PYTHON_EVENTS=1``, ``SWINGLEG_PYTHON_LOOP=1``), after a warm-up run that
@@ -37,6 +40,7 @@ import numpy as np
 from symbolic import seven_link
 from symbolic.fixed_point import fixed_point
 from symbolic.realistic_walker import RealisticSetup, designed_walker, swing_parameters
+from symbolic.step_sensitivity import derivatives_of
 
 
 def best_of(fn, repeat=5):
@@ -179,6 +183,33 @@ def numpy_baseline(mechanics, q, qd, active, anchors, law, duration, dt):
     return q, qd
 
 
+def jacobian_methods(walker):
+    """(c) continued: a step with its Jacobian and a fixed point with both Jacobian methods."""
+    n = len(walker.state_names) + 1
+    compiled = derivatives_of(walker.mechanics, n).wait()  # the exact one's compiled sensitivities
+    v = fixed_point(walker).state
+    timed, jacobians = {}, {}
+    for method in ("differences", "exact"):
+        walker.jacobian_method = method
+        try:
+            step_wall, step = best_of(lambda: walker.step(v, jacobian=True))
+            fp_wall, fp = best_of(lambda: fixed_point(walker))
+        finally:
+            walker.jacobian_method = "differences"
+        timed[method], jacobians[method] = (step_wall, fp_wall), (step.jacobian, fp)
+    (step_d, fp_d), (step_e, fp_e) = timed["differences"], timed["exact"]
+    difference = np.max(np.abs(jacobians["exact"][0] - jacobians["differences"][0]))
+    scale = np.max(np.abs(jacobians["differences"][0]))
+    multipliers = {m: np.sort(np.abs(np.linalg.eigvals(j[1].jacobian[:5, :5])))[-1] for m, j in jacobians.items()}
+    print(
+        f"    Jacobian methods (wall, best of 5): a step with its Jacobian {1e3 * step_d:.1f} ms by differences, "
+        f"{1e3 * step_e:.1f} ms exact ({'compiled' if compiled else 'virtual machine'}), ratio {step_e / step_d:.2f}; "
+        f"the fixed point with it {1e3 * fp_d:.1f} ms / {1e3 * fp_e:.1f} ms, ratio {fp_e / fp_d:.2f}; "
+        f"largest entry difference {difference:.1e} (of entries up to {scale:.0f}), dominant multiplier "
+        f"{multipliers['differences']:.7f} / {multipliers['exact']:.7f}"
+    )
+
+
 def main():
     seven_link.WAIT_FOR_STEPS = True  # the warm-up compiles each set's own step as the C runs ask for it
     walker = designed_walker(RealisticSetup(retraction_speed=-0.5))
@@ -239,6 +270,7 @@ def main():
         f"(c) nominal-gait design {design:.2f} s; fixed point with its Jacobian ({fp.iterations} Newton "
         f"iterations, residual {fp.residual:.1e}): {compared(best, digits=0)}; target <= 20 ms"
     )
+    jacobian_methods(walker)
 
     if "--sweep" in sys.argv:
         command = [
