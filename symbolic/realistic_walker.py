@@ -45,6 +45,7 @@ between the start angle and the join's angle ``phi_j``, and its rate below
 from __future__ import annotations
 
 import functools
+import logging
 import math
 from dataclasses import dataclass, replace
 
@@ -303,6 +304,8 @@ def desired_interleg(control: RealisticControl, t, start_angle, start_rate, star
 def _law() -> ca.Function:
     return torque_law()
 
+
+_log = logging.getLogger(__name__)
 
 #: the ways :meth:`RealisticWalker.step` forms its Jacobian (:attr:`RealisticWalker.jacobian_method`)
 JACOBIAN_METHODS = ("differences", "exact")
@@ -771,8 +774,8 @@ class RealisticWalker(Walker):
         if exact:
             try:
                 matrix = walker_jacobian(self, v, floor_height, trace, result)
-            except SensitivityUnavailable:
-                matrix = None  # the walker has what the replay does not cover: differences
+            except SensitivityUnavailable as exc:  # what the replay does not cover: differences
+                _log.info("the exact Jacobian falls back to central differences: %s", exc.reason)
         if matrix is None or self.verify_jacobian:
             differences = self._difference_jacobian(v, floor_height)
             if isinstance(differences, Fall):

@@ -60,8 +60,15 @@ def test_the_exact_jacobian_agrees_with_central_differences(designed, gait, offs
     assert exact.jacobian.shape == reference.shape == (len(exact.values), 7)
     error = np.abs(exact.jacobian - reference) / np.maximum(1.0, np.abs(reference))
     assert error.max() < TOLERANCE
-    # the values themselves are those of the step without its trace
-    assert np.array_equal(exact.values, designed.step(v, h or 0.0).values)
+    # the values themselves are those of the step without its trace, and the Jacobian is the
+    # exact one, not the differences' it falls back to
+    designed.jacobian_method = "differences"
+    try:
+        differences = designed.step(v, h or 0.0, jacobian=True)
+    finally:
+        designed.jacobian_method = "exact"
+    assert np.array_equal(exact.values, differences.values)
+    assert not np.array_equal(exact.jacobian, differences.jacobian)
 
 
 @pytest.mark.parametrize("speed", [-0.5, 0.0])
