@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from linsys.floquet import floquet_analysis
+from linsys.gait_sensitivity import gait_sensitivity_norm
+from linsys.step_to_step import step_to_step_system
 from symbolic.fixed_point import fixed_point
 from symbolic.realistic_walker import RealisticSetup, designed_walker
 
@@ -72,20 +74,23 @@ def test_the_exact_jacobian_agrees_with_central_differences(designed, gait, offs
 
 
 @pytest.mark.parametrize("speed", [-0.5, 0.0])
-def test_the_fixed_point_and_its_multipliers_agree_with_the_differences_version(speed):
+def test_the_fixed_point_its_multipliers_and_the_gsn_agree_with_the_differences_version(speed):
     walker = designed_walker(RealisticSetup(retraction_speed=speed))
     results = {}
     for method in ("differences", "exact"):
         walker.jacobian_method = method
         fp = fixed_point(walker, guess=walker.nominal_state + np.array([2e-3, -2e-3, 1e-2, 1e-2, 0.0, 0.0]))
         multipliers = sorted((m.multiplier for m in floquet_analysis(walker, fp).modes), key=abs)[-3:]
-        results[method] = fp.state, np.array(multipliers)
+        gsn = gait_sensitivity_norm(step_to_step_system(walker, fp))
+        results[method] = fp.state, np.array(multipliers), gsn
     # both converge to the same fixed point (to Newton's tolerance) with the same leading
     # multipliers, to the differences' error: the numerical map jumps by its RK4 error (about
     # 1e-11) where a perturbation moves an event across a grid point, so differences with
     # steps of 1e-5 carry a few 1e-6 of noise (4.5e-6 at -0.5), the exact Jacobian none
     assert np.max(np.abs(results["exact"][0] - results["differences"][0])) < 1e-9
     assert np.max(np.abs(results["exact"][1] - results["differences"][1])) < TOLERANCE
+    # and the same gait sensitivity norm (3e-8 and 2e-6 apart at -0.5 and 0)
+    assert results["exact"][2] == pytest.approx(results["differences"][2], rel=TOLERANCE)
 
 
 def test_verify_jacobian_reports_the_distance_from_the_differences(designed, gait):
