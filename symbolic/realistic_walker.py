@@ -452,13 +452,15 @@ class RealisticWalker(Walker):
             k: getattr(self, k)
             for k in ("parameters", "control", "dt", "hold", "event_tolerance", "_nominal_state", "setup")
             if hasattr(self, k)
-        }
+        } | {"jacobian_method": self.jacobian_method}  # a sweep's workers form the same Jacobian
 
     def __setstate__(self, state):
         self.__init__(state["parameters"], state["control"], state["dt"], state["hold"], state["event_tolerance"])
         self._nominal_state = state["_nominal_state"]
         if "setup" in state:
             self.setup = state["setup"]
+        if "jacobian_method" in state:
+            self.jacobian_method = state["jacobian_method"]
 
     # -- one step of the full model ------------------------------------------------
     def walk_step(

@@ -1,5 +1,6 @@
 """The exact Jacobian of the realistic walker's step map against central differences."""
 
+import pickle
 from dataclasses import replace
 
 import numpy as np
@@ -115,3 +116,10 @@ def test_an_unknown_jacobian_method_is_a_clear_error(designed, gait):
     walker.jacobian_method = "adjoint"
     with pytest.raises(ValueError, match="jacobian_method.*'adjoint'"):
         walker.step(gait.state, jacobian=True)
+
+
+def test_a_pickled_walker_keeps_its_jacobian_method(designed):
+    # a sweep's workers receive the walker pickled: they must form the same Jacobian
+    assert pickle.loads(pickle.dumps(designed)).jacobian_method == "exact"
+    plain = designed.with_control(designed.control)
+    assert pickle.loads(pickle.dumps(plain)).jacobian_method == "differences"
