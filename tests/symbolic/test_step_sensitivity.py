@@ -15,7 +15,7 @@ from symbolic.realistic_walker import RealisticSetup, designed_walker
 #: |exact - differences| <= TOLERANCE max(1, |differences|): the differences' own error.  The
 #: map is accurate to about 1e-11 (events located to 1e-12 s), so a Richardson-extrapolated
 #: central difference with steps 1e-5 and 2e-5 carries about 1e-11 / 1e-5 = 1e-6 of rounding
-#: (measured 1e-7 to 7e-6 at the states below); its truncation error (the step to the fourth
+#: (measured up to 3.5e-6 at the states below); its truncation error (the step to the fourth
 #: power) is far below that.
 TOLERANCE = 2e-5
 STEP = 1e-5
