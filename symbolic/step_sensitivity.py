@@ -68,10 +68,10 @@ class StepDerivatives:
     """The derivative functions of one mechanics' compiled step, start and impact map, for
     ``n`` sensitivity columns, called by name (:meth:`__call__`).
 
-    They are compiled into one library in the background (niced, :func:`~symbolic.compiled.
-    compile_library_later`, cached like the step's own); until it is loaded they run on
-    CasADi's virtual machine (the same numbers to rounding, about ten times slower), and
-    without a compiler they always do."""
+    They are compiled into one library in the background (niced, cached like the step's own:
+    :func:`~symbolic.compiled.compile_library_later`); until it is loaded they run on CasADi's
+    virtual machine (the same numbers, a Jacobian three times slower), and without a compiler
+    they always do."""
 
     def __init__(self, mechanics, n: int):
         self.n, self._mechanics = n, mechanics
