@@ -129,8 +129,8 @@ def _gcc(compiler, name, generated, sources, target):
 
 
 def compile_library_later(
-    make_functions, name: str, key: bytes, placeholders, background: bool = True, generator=None
-) -> "Later":
+    make_functions, name: str, key: bytes, placeholders, background: bool = True, generator=None, compile=True
+) -> "Later | None":
     """:func:`compile_library` with the compiler run in the background: a :class:`Later`
     whose ``done()`` tells whether the compile has ended and whose ``result()`` loads the
     library, the ``{name: CompiledFunction}`` (raising RuntimeError with the compiler's
@@ -145,7 +145,9 @@ def compile_library_later(
     still fills the cache; with ``background=False`` it runs now, in this process's turn.
     ``generator(folder)``, where given, writes what a command needs into ``folder`` and returns
     that command, which generates the C of ``make_functions()`` there (:func:`generate_source`),
-    so that the background process builds the Functions too, not the caller."""
+    so that the background process builds the Functions too, not the caller.  With
+    ``compile=False`` a library that is not in the cache is not compiled, and None is returned
+    (the caller keeps its Functions on CasADi's virtual machine)."""
     compiler = _compiler()
     if compiler is None:
         return Later(lambda: {f.name(): CompiledFunction(f, _lib=None) for f in make_functions()})
@@ -159,6 +161,8 @@ def compile_library_later(
 
     if target.exists():
         return Later(load)
+    if not compile:
+        return None
     if not background or shutil.which("flock") is None:  # now (no queue to wait in without flock)
         functions = [dense(f) for f in make_functions()]
         try:

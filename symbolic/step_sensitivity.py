@@ -38,6 +38,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import inspect
+import os
 from pathlib import Path
 
 import casadi as ca
@@ -53,6 +54,11 @@ REPLAY_TOLERANCE = 1e-9
 #: the swing law's central-difference step [rad, rad/s, s]: its knots are piecewise linear
 #: in the start angle, rate and time, so the difference is exact up to rounding (1e-11)
 LAW_STEP = 1e-5
+#: whether the derivative functions' library (24.5 MB of C, 7 to 11 minutes of one niced core)
+#: is compiled in the background at their first use; without it they run on CasADi's virtual
+#: machine unless the library is already cached (``SWINGLEG_COMPILE_EXACT_JACOBIAN=1`` sets it
+#: in every process; :meth:`StepDerivatives.wait` compiles it now)
+COMPILE = os.environ.get("SWINGLEG_COMPILE_EXACT_JACOBIAN", "") not in ("", "0")
 
 
 class SensitivityUnavailable(RuntimeError):
@@ -68,10 +74,12 @@ class StepDerivatives:
     """The derivative functions of one mechanics' compiled step, start and impact map, for
     ``n`` sensitivity columns, called by name (:meth:`__call__`).
 
-    They are compiled into one library in the background (niced, cached like the step's own:
-    :func:`~symbolic.compiled.compile_library_later`); until it is loaded they run on CasADi's
-    virtual machine (the same numbers, a Jacobian three times slower), and without a compiler
-    they always do."""
+    They run on CasADi's virtual machine unless their library is compiled (the same numbers; a
+    Jacobian three times slower).  The library is 24.5 MB of C, 7 to 11 minutes of one niced
+    core, so it is compiled only when asked: :data:`COMPILE` (``SWINGLEG_COMPILE_EXACT_JACOBIAN=1``)
+    compiles it in the background at the first use (niced, cached like the step's own:
+    :func:`~symbolic.compiled.compile_library_later`), and :meth:`wait` compiles it now.  A
+    library already in the cache is always loaded."""
 
     def __init__(self, mechanics, n: int):
         self.n, self._mechanics = n, mechanics
@@ -86,21 +94,38 @@ class StepDerivatives:
         # without recompiling them
         code = "".join(inspect.getsource(f) for f in (type(self).functions.func, type(self)._sizes))
         key += hashlib.sha256(code.encode()).digest() + str(n).encode()
+        self._key = key
         self._later = compile_library_later(
-            lambda: list(self.functions.values()), "seven_link_sensitivity", key, self._placeholders()
+            lambda: list(self.functions.values()),
+            "seven_link_sensitivity",
+            key,
+            self._placeholders(),
+            compile=COMPILE,
         )
 
     def __call__(self, name: str, *args) -> tuple:
         """The outputs of the function ``name`` at ``args``, as float arrays."""
-        if self._compiled is None and self._later.done():
-            self.wait()
+        if self._compiled is None and self._later is not None and self._later.done():
+            self._take()
         function = self._compiled[name] if self._compiled else self.functions[name]
         out = function(*args)
         return tuple(np.array(o, dtype=float) for o in (out if isinstance(out, tuple) else (out,)))
 
     def wait(self) -> bool:
-        """Wait for the compiled library: whether the calls go to it from now on (not after a
-        failed compile, whose functions stay on the virtual machine)."""
+        """Compile the library now if it is neither compiling nor cached, and wait for it:
+        whether the calls go to it from now on (not after a failed compile, whose functions
+        stay on the virtual machine)."""
+        if self._later is None:
+            self._later = compile_library_later(
+                lambda: list(self.functions.values()),
+                "seven_link_sensitivity",
+                self._key,
+                self._placeholders(),
+                background=False,
+            )
+        return self._take()
+
+    def _take(self) -> bool:
         try:
             self._compiled = self._later.result()
         except (RuntimeError, OSError):
