@@ -660,6 +660,60 @@ def restart_transient_prediction(
     return 2000.0 * sigma
 
 
+def indicator_tails(
+    walker, fixed_point, calibration: Calibration, size_mm: float, trials: int = 100, steps: int = 80, seed: int = 0
+) -> list:
+    """How the walked indicators compare with the norm's Gaussian on random floors of
+    ``size_mm`` [mm] (= 2 sigma).
+
+    Walks ``trials`` floors of ``steps`` steps with the step map, restarting from the fixed
+    point after every fall (the per-step reading), and records every completed step's
+    indicators.  Per mode of ``calibration``: ``walked_std`` and ``linear_std``, the walked
+    and the stationary linear standard deviation of the indicator [its unit]; ``walked_beyond``,
+    the share of completed steps past the threshold on the failing side; ``gaussian_beyond``,
+    the share the norm assumes (one-sided Gaussian of the linear spread); and ``falls_per_step``
+    over all steps.  For the seven-link walker the trials are of its step map on section
+    states, not of its full-state walk."""
+    from symbolic.walker import Fall
+
+    from .rejection import floor_normals, trial_heights
+
+    if not (isinstance(size_mm, (int, float)) and size_mm > 0):
+        raise ValueError(f"size_mm must be a positive floor size [mm], got {size_mm!r}")
+    modes = calibration.modes
+    system = mode_system(walker, fixed_point, modes)
+    index, gamma = _check_walker(walker, fixed_point, modes)
+    names = [m.indicator for m in modes]
+    sigma = size_mm / 2 / 1000  # [m], the system's floor unit
+    linear = channel_norms(system.A, system.B, system.C, system.D) * sigma
+    deviations, falls = [], 0
+    for heights in trial_heights(walker, size_mm, floor_normals(seed, trials, steps)):
+        x = fixed_point.state
+        for h in heights:
+            result = walker.step(x, h)
+            if isinstance(result, Fall):
+                falls, x = falls + 1, fixed_point.state
+                continue
+            deviations.append(indicator_values(result.values, index, gamma, names) - system.nominal)
+            x = result.next_state
+    deviations = np.array(deviations).reshape(-1, len(modes))
+    out = []
+    for k, mode in enumerate(modes):
+        tau = float(calibration.thresholds[k])
+        out.append(
+            {
+                "mode": mode.name,
+                "threshold": tau,
+                "walked_std": float(deviations[:, k].std()) if len(deviations) else math.nan,
+                "linear_std": float(linear[k]),
+                "walked_beyond": float(np.mean(mode.side * deviations[:, k] > tau)) if len(deviations) else math.nan,
+                "gaussian_beyond": float(gaussian.sf(tau / linear[k])) if linear[k] > 0 else 0.0,
+                "falls_per_step": falls / (trials * steps),
+            }
+        )
+    return out
+
+
 def predict(
     walker,
     fixed_point,
@@ -697,6 +751,7 @@ __all__ = [
     "mode_system",
     "parse_modes",
     "predict",
+    "indicator_tails",
     "restart_transient_prediction",
     "transient_channel_norms",
 ]

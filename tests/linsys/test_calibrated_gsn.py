@@ -336,3 +336,21 @@ def test_the_per_step_renewal_rate_matches_a_simulated_renewal():
                 k += 1
     rate = falls / (runs * 80)
     assert abs(_reading(hazards, "per-step") - rate) < 4 * np.sqrt(rate / (runs * 80))
+
+
+def test_indicator_tails_measure_the_walked_indicators_against_the_gaussian():
+    from linsys.calibrated_gsn import calibrate, indicator_tails
+    from linsys.rejection import evaluate_level, floor_normals
+    from symbolic.models import build_walker
+
+    walker = build_walker("simple", {"retraction_speed": -0.2, "push_off_gain": -0.5})
+    gait = fixed_point(walker)
+    calibration = calibrate(walker, gait)
+    tails = {t["mode"]: t for t in indicator_tails(walker, gait, calibration, 3.8, trials=10, seed=5)}
+    backward = tails["backward"]
+    # the spread is the linear system's to within a fifth; its failing tail is far lighter
+    assert backward["walked_std"] == pytest.approx(backward["linear_std"], rel=0.2)
+    assert backward["walked_beyond"] < 0.5 * backward["gaussian_beyond"]
+    # the step map's own trials fall as the per-step reading's walks do on this walker
+    level = evaluate_level(walker, gait.state, 3.8, floor_normals(5, 10, 80), restart=True)
+    assert backward["falls_per_step"] == pytest.approx(level.restart_falls.sum() / 800)
