@@ -376,16 +376,26 @@ def _format(value, unit=""):
 
 
 def write_report(
-    rows, out: Path, seconds: float, quick: bool, figures, rejections: dict | None = None, realistic_source=None
+    rows,
+    out: Path,
+    seconds: float,
+    quick: bool,
+    figures,
+    rejections: dict | None = None,
+    realistic_source=None,
+    reused: int = 0,
 ) -> tuple:
     """``report.md`` and ``report.json`` in ``out``; ``rejections`` (walker model -> its
     random-floor report) adds the table of every criterion (:func:`criteria_table`);
-    ``realistic_source`` names the file the realistic random-floor report was read from."""
+    ``realistic_source`` names the file the realistic random-floor report was read from;
+    ``reused``: how many finished tasks the run read back from ``out`` (its time is then not a
+    run's from scratch, and the report says so)."""
     lines = [
         "# Reproduction report",
         "",
         f"`python -m linsys.reproduce{' --quick' if quick else ''}` in {seconds / 60:.1f} minutes"
-        f"{' (quick: coarse grids and few trials)' if quick else ''}.",
+        f"{' (quick: coarse grids and few trials)' if quick else ''}"
+        f"{f', reusing {reused} finished tasks of an earlier run under its --out' if reused else ''}.",
         "",
     ]
     realistic = (rejections or {}).get("realistic")
@@ -426,6 +436,7 @@ def write_report(
                 {
                     "quick": quick,
                     "seconds": seconds,
+                    "reused_tasks": reused,
                     "figures": [str(f) for f in figures],
                     "rows": [{**asdict(r), "difference": r.difference} for r in rows],
                     "criteria": criteria,
@@ -500,6 +511,7 @@ def reproduce(out: Path, quick: bool = False, runner=None, realistic_rejection: 
         figures,
         {"simple": results["simple_rejection"], "realistic": results.get("realistic_rejection")},
         realistic_source=realistic_rejection.get("source") if realistic_rejection is not None else None,
+        reused=getattr(runner, "reused", 0),
     )
     return json.loads((out / "report.json").read_text())
 

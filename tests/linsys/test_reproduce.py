@@ -232,3 +232,14 @@ def test_a_stored_realistic_run_is_checked_and_named_in_the_report(tmp_path):
     )
     assert "read from `F.json`" in md.read_text()
     assert "(50 trials x 80 steps, criterion per-step, 3 speeds from -0.40 to +0.00)" in md.read_text()
+
+
+def test_a_rerun_says_how_many_finished_tasks_it_reused(tmp_path):
+    from linsys.reproduce import Row, write_report
+
+    rows = [Row("simple_r2", "R2", 0.92, 0.9, 0.06, "cmd")]
+    md, js = write_report(rows, tmp_path, 18.0, False, [], reused=24)
+    assert "in 0.3 minutes, reusing 24 finished tasks of an earlier run under its --out." in md.read_text()
+    assert json.loads(js.read_text())["reused_tasks"] == 24
+    md, _ = write_report(rows, tmp_path, 18.0, False, [])
+    assert "in 0.3 minutes.\n" in md.read_text()
