@@ -202,23 +202,19 @@ def saddle_gait(
 def fall_intervals(walker, start, size_mm: float, trials: int = 50, steps: int = 80, seed: int = 0) -> dict:
     """Random floors of ``size_mm`` [mm] (= 2 sigma), each trial restarting from ``start``
     after every fall, as the per-step reading of the actual rejection walks them
-    (:func:`linsys.rejection.walk_on`, the same floors): ``{"size_mm", "falls_per_step",
+    (:func:`linsys.rejection.falls_on`, the same floors): ``{"size_mm", "falls_per_step",
     "intervals"}``, the second the share of all steps that end in a fall, the third the steps
     from each start or restart to its fall (the walk's remainder after the last fall is not
     one)."""
-    from .rejection import floor_normals, trial_heights, walk
+    from .rejection import falls_on, floor_normals, trial_heights
 
     if not (isinstance(size_mm, (int, float)) and size_mm > 0):
         raise ValueError(f"size_mm must be a positive floor size [mm], got {size_mm!r}")
-    intervals = []
-    for heights in trial_heights(walker, size_mm, floor_normals(seed, trials, steps)):
-        k = 0
-        while k < len(heights):
-            done, fall = walk(walker, start, heights[k:])
-            if fall is None:
-                break
-            intervals.append(done + 1)
-            k += done + 1
+    intervals = [
+        n
+        for heights in trial_heights(walker, size_mm, floor_normals(seed, trials, steps))
+        for n, _ in falls_on(walker, start, heights)
+    ]
     return {"size_mm": size_mm, "falls_per_step": len(intervals) / (trials * steps), "intervals": intervals}
 
 

@@ -490,11 +490,15 @@ def _lyapunov(A, B):
     return 0.5 * (P + P.T)
 
 
+def _output_spread(C, D, P) -> np.ndarray:
+    """Each output's standard deviation per unit white input with state covariance ``P``."""
+    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", C, P, C) + np.sum(D * D, axis=1), 0.0))
+
+
 def channel_norms(A, B, C, D) -> np.ndarray:
     """The H2 norm of every output channel of ``(A, B, C, D)`` (the stationary standard
     deviation of each output per unit white input)."""
-    P = _lyapunov(A, B)
-    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", C, P, C) + np.sum(D * D, axis=1), 0.0))
+    return _output_spread(C, D, _lyapunov(A, B))
 
 
 @dataclass(frozen=True)
@@ -568,7 +572,7 @@ def calibrated_norm_gradient(A, B, C, D, derivatives, p_star) -> tuple:
 
     Returns ``(CalibratedNorm, dGamma / dparameter [1/m per unit])``."""
     P = _lyapunov(A, B)
-    n = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", C, P, C) + np.sum(D * D, axis=1), 0.0))
+    n = _output_spread(C, D, P)
     result = norm_from_channels(n, p_star)
     sigma = 1.0 / (2.0 * result.value)
     active = n > 0
@@ -611,7 +615,7 @@ def transient_channel_norms(A, B, C, D, steps: int) -> np.ndarray:
     transient that :func:`channel_norms` leaves out by taking the stationary ``P``."""
     P, out = np.zeros((A.shape[0], A.shape[0])), []
     for _ in range(steps):
-        out.append(np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", C, P, C) + np.sum(D * D, axis=1), 0.0)))
+        out.append(_output_spread(C, D, P))
         P = A @ P @ A.T + B @ B.T
     return np.array(out)
 

@@ -145,22 +145,27 @@ def walk(walker, start, heights):
     return walker.walk(start, heights)
 
 
-def walk_on(walker, start, heights):
-    """Walk over ``heights``, restarting from ``start`` after every fall.
+def falls_on(walker, start, heights) -> list:
+    """Walk over ``heights``, restarting from ``start`` after every fall: each fall as
+    ``(steps from its start or restart, the falling step included; the Fall)``.
 
     The step that ends in a fall counts as walked; the walker starts again on its limit
-    cycle at the next step of the same floor.  Returns ``(steps completed before the
-    first fall, the kinds of every fall)``."""
-    k, first, kinds = 0, None, []
+    cycle at the next step of the same floor."""
+    k, falls = 0, []
     while k < len(heights):
         done, fall = walk(walker, start, heights[k:])
         if fall is None:
             break
-        if first is None:
-            first = k + done
-        kinds.append(fall.kind.value)
+        falls.append((done + 1, fall))
         k += done + 1
-    return (len(heights) if first is None else first), kinds
+    return falls
+
+
+def walk_on(walker, start, heights):
+    """Walk over ``heights`` as :func:`falls_on` does: ``(steps completed before the first
+    fall, the kinds of every fall)``."""
+    falls = falls_on(walker, start, heights)
+    return (falls[0][0] - 1 if falls else len(heights)), [fall.kind.value for _, fall in falls]
 
 
 def trial_heights(walker, size_mm: float, normals: np.ndarray, floor: str = "differences") -> np.ndarray:

@@ -95,12 +95,12 @@ class StepDerivatives:
         code = "".join(inspect.getsource(f) for f in (type(self).functions.func, type(self)._sizes))
         key += hashlib.sha256(code.encode()).digest() + str(n).encode()
         self._key = key
-        self._later = compile_library_later(
-            lambda: list(self.functions.values()),
-            "seven_link_sensitivity",
-            key,
-            self._placeholders(),
-            compile=COMPILE,
+        self._later = self._library(compile=COMPILE)
+
+    def _library(self, **options):
+        """:func:`~symbolic.compiled.compile_library_later` of the derivative functions."""
+        return compile_library_later(
+            lambda: list(self.functions.values()), "seven_link_sensitivity", self._key, self._placeholders(), **options
         )
 
     def __call__(self, name: str, *args) -> tuple:
@@ -116,13 +116,7 @@ class StepDerivatives:
         whether the calls go to it from now on (not after a failed compile, whose functions
         stay on the virtual machine)."""
         if self._later is None:
-            self._later = compile_library_later(
-                lambda: list(self.functions.values()),
-                "seven_link_sensitivity",
-                self._key,
-                self._placeholders(),
-                background=False,
-            )
+            self._later = self._library(background=False)
         return self._take()
 
     def _take(self) -> bool:

@@ -19,23 +19,16 @@ import argparse
 import time
 
 import symbolic.seven_link as seven_link
-from linsys.rejection import floor_normals, trial_heights
+from linsys.rejection import falls_on, floor_normals, trial_heights
 from symbolic import fixed_point
 from symbolic.realistic_walker import RealisticSetup, designed_walker
 
 
 def walk_all(walker, start, floors):
-    out = []
-    for heights in floors:
-        k = 0
-        while k < len(heights):
-            done, fall = walker.walk(start, heights[k:])
-            if fall is None:
-                out.append((done, None, None))
-                break
-            out.append((done, fall.kind.value, round(fall.time, 9)))
-            k += done + 1
-    return out
+    """Every fall of every trial, restarting after each: (steps from its restart, kind, time)."""
+    return [
+        (n, fall.kind.value, round(fall.time, 9)) for heights in floors for n, fall in falls_on(walker, start, heights)
+    ]
 
 
 def main():
@@ -61,7 +54,7 @@ def main():
             times[name].append(time.perf_counter() - t0)
     seven_link.LARGEST_RUN_EVENTS = largest
     assert results["grown"] == results["python"], "the two event lists give different falls"
-    falls = sum(1 for r in results["grown"] if r[1] is not None)
+    falls = len(results["grown"])
     best = {k: min(v) for k, v in times.items()}
     print(
         f"{args.trials} trials of 80 steps at {args.size:g} mm, speed {args.speed:+g}: "
