@@ -206,10 +206,10 @@ def fall_intervals(walker, start, size_mm: float, trials: int = 50, steps: int =
     "intervals"}``, the second the share of all steps that end in a fall, the third the steps
     from each start or restart to its fall (the walk's remainder after the last fall is not
     one)."""
-    from .rejection import falls_on, floor_normals, trial_heights
+    from .rejection import check_counts, check_size, falls_on, floor_normals, trial_heights
 
-    if not (isinstance(size_mm, (int, float)) and size_mm > 0):
-        raise ValueError(f"size_mm must be a positive floor size [mm], got {size_mm!r}")
+    size_mm = check_size(size_mm)
+    check_counts(trials=trials, steps=steps)
     intervals = [
         n
         for heights in trial_heights(walker, size_mm, floor_normals(seed, trials, steps))

@@ -680,10 +680,10 @@ def indicator_tails(
     states, not of its full-state walk."""
     from symbolic.walker import Fall
 
-    from .rejection import floor_normals, trial_heights
+    from .rejection import check_counts, check_size, floor_normals, trial_heights
 
-    if not (isinstance(size_mm, (int, float)) and size_mm > 0):
-        raise ValueError(f"size_mm must be a positive floor size [mm], got {size_mm!r}")
+    size_mm = check_size(size_mm)
+    check_counts(trials=trials, steps=steps)
     modes = calibration.modes
     system = mode_system(walker, fixed_point, modes)
     index, gamma = _check_walker(walker, fixed_point, modes)

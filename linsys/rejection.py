@@ -130,6 +130,20 @@ TARGET_FRACTION = 0.975
 SUPPORT = (0.85, 0.93, 1.07)
 
 
+def check_counts(**counts) -> None:
+    """A ValueError naming the first of ``counts`` (name -> value) that is not a positive whole number."""
+    for name, value in counts.items():
+        if not (isinstance(value, (int, np.integer)) and value > 0):
+            raise ValueError(f"{name} must be a positive whole number, got {value!r}")
+
+
+def check_size(size_mm) -> float:
+    """``size_mm`` if it is a positive finite floor size [mm], else a ValueError naming it."""
+    if not (isinstance(size_mm, (int, float, np.floating)) and math.isfinite(size_mm) and size_mm > 0):
+        raise ValueError(f"size_mm must be a positive floor size [mm], got {size_mm!r}")
+    return float(size_mm)
+
+
 def check_criterion(criterion: str) -> str:
     """``criterion`` if it is one of :data:`CRITERIA`, else a ValueError that names it."""
     if criterion not in CRITERIA:
@@ -364,9 +378,7 @@ def actual_rejection(
         again, on after each fall, where a cached level ended at first falls).  Each
         estimate uses only the sizes its own search asked for.
     """
-    for name, value in (("steps", steps), ("trials", trials), ("bootstrap", bootstrap)):
-        if not (isinstance(value, (int, np.integer)) and value > 0):
-            raise ValueError(f"{name} must be a positive whole number, got {value!r}")
+    check_counts(steps=steps, trials=trials, bootstrap=bootstrap)
     if not tolerance_mm > 0:
         raise ValueError(f"tolerance_mm must be positive, got {tolerance_mm!r}")
     if not 0 < confidence < 1:

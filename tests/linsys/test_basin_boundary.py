@@ -71,3 +71,15 @@ def test_fall_intervals_count_the_per_step_readings_falls(gaits):
     assert out["falls_per_step"] == pytest.approx(level.restart_falls.sum() / 400)
     # a fall past the basin's edge takes steps: near this saddle (multiplier 1.07) none comes at once
     assert min(out["intervals"]) >= 3
+
+
+@pytest.mark.parametrize(
+    "size, trials, message",
+    [(0.0, 5, "size_mm"), (float("nan"), 5, "size_mm"), (3.0, 0, "trials"), (3.0, 2.5, "trials")],
+)
+def test_fall_intervals_name_their_bad_input(gaits, size, trials, message):
+    from linsys.basin_boundary import fall_intervals
+
+    walker, gait = gaits[0.1]
+    with pytest.raises(ValueError, match=message):
+        fall_intervals(walker, gait.state, size, trials=trials)
