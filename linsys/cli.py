@@ -373,10 +373,50 @@ def add_friction_option(p):
     )
 
 
-def check_friction_option(args):
-    """``--friction`` belongs to the realistic model (its parameters carry it by name)."""
-    if getattr(args, "friction", None) is not None and args.model != "realistic":
-        raise BadInput("--friction applies to the realistic model only")
+def parse_control_change(text: str) -> tuple:
+    """``FIELD=VALUE[,VALUE...]``: one change to the realistic controller
+    (:class:`~symbolic.realistic_walker.RealisticControl`'s field, in its units)."""
+    name, sep, values = text.partition("=")
+    try:
+        numbers = tuple(float(v) for v in values.split(","))
+    except ValueError:
+        numbers = None
+    if not sep or not name or numbers is None or not all(math.isfinite(v) for v in numbers):
+        raise argparse.ArgumentTypeError(
+            f"a control change is FIELD=VALUE or FIELD=VALUE,VALUE with finite numbers, got {text!r}"
+        )
+    return name, numbers[0] if len(numbers) == 1 else numbers
+
+
+def add_control_option(p):
+    """``--control FIELD=VALUE ...``: changes to the realistic walker's controller."""
+    p.add_argument(
+        "--control",
+        type=parse_control_change,
+        nargs="+",
+        default=None,
+        metavar="FIELD=VALUE",
+        help="realistic model: changes to the controller (RealisticControl's fields in SI units), e.g. "
+        "hip_gains=211,18.8 extra_knot=0.401,0.616 push_off_range=0.402 (default: the default controller)",
+    )
+
+
+def realistic_control(args) -> tuple:
+    """``--control``'s changes, checked (a BadInput naming a bad field or value); () without it."""
+    from symbolic.realistic_walker import control_changes
+
+    try:
+        return control_changes(getattr(args, "control", None) or ())
+    except ValueError as exc:
+        raise bad_input(exc) from None
+
+
+def check_realistic_options(args):
+    """``--friction`` and ``--control`` belong to the realistic model (its parameters carry them
+    by name)."""
+    for option in ("friction", "control"):
+        if getattr(args, option, None) is not None and args.model != "realistic":
+            raise BadInput(f"--{option} applies to the realistic model only")
 
 
 def add_gait_options(p: argparse.ArgumentParser):

@@ -21,6 +21,7 @@ from .cli import (  # noqa: F401  (MAX_SPEEDS, MAX_ABS_SPEED, parse_speeds: the 
     MAX_SPEEDS,
     BadInput,
     Parser,
+    add_control_option,
     add_execution_options,
     add_friction_option,
     add_gait_options,
@@ -30,13 +31,14 @@ from .cli import (  # noqa: F401  (MAX_SPEEDS, MAX_ABS_SPEED, parse_speeds: the 
     add_speeds_option,
     add_time_step_option,
     bad_input,
-    check_friction_option,
     check_out_folder,
+    check_realistic_options,
     dump_json,
     finite,
     make_runner,
     parse_speeds,
     positive,
+    realistic_control,
     run,
     slope,
     step_length,
@@ -84,6 +86,7 @@ def gsn_parser() -> argparse.ArgumentParser:
     add_time_step_option(p)
     add_push_off_options(p)
     add_friction_option(p)
+    add_control_option(p)
     p.add_argument(
         "--disturbances",
         type=_disturbances,
@@ -167,6 +170,7 @@ def _realistic_factory(args):
                 push_off_gain=getattr(args, "push_off_gain", 0.0),
                 push_off_maximum=getattr(args, "push_off_maximum", None),
                 friction=getattr(args, "friction", None),
+                control=realistic_control(args),
             )
         )
     except ValueError as exc:
@@ -175,7 +179,7 @@ def _realistic_factory(args):
 
 def run_gsn(args) -> dict:
     """The whole ``linsys.gsn`` job as a JSON-ready dict (figures written if asked)."""
-    check_friction_option(args)
+    check_realistic_options(args)
     if not args.no_figures:
         check_out_folder(args.out)
     if args.model == "passive":

@@ -58,6 +58,9 @@ from .mode_structure import NEAR_ZERO, mode_structure
 
 #: the paper's realistic walker (section V-D/E, Fig. 18): stable range and GSN optimum
 PAPER_TARGETS = {"stable_range": (-1.1, 0.4), "optimum": -0.5}
+#: how far from each target the reproduction report (:mod:`linsys.reproduce`) still calls a
+#: number the paper's: the fast edge, the slow edge, the optimum [normalized retraction speed]
+PAPER_TOLERANCES = {"stable_range": (0.15, 0.1), "optimum": 0.1}
 #: the coarse retraction-speed grid (contains -0.6, -0.3 and 0, where the modes are compared)
 DEFAULT_SPEEDS = tuple(round(-1.5 + 0.3 * k, 10) for k in range(9))
 #: swing-ankle damping per unit of its stiffness [s] (the default controller's 0.015 / 0.5)
@@ -212,6 +215,26 @@ def target_distance(stable_range, optimum, targets=PAPER_TARGETS) -> float | Non
         return None
     (lo, hi), (tlo, thi) = stable_range, targets["stable_range"]
     return float(math.sqrt((lo - tlo) ** 2 + (hi - thi) ** 2 + (optimum - targets["optimum"]) ** 2))
+
+
+def within_tolerances(stable_range, optimum, targets=PAPER_TARGETS, tolerances=PAPER_TOLERANCES) -> bool:
+    """Whether both edges and the optimum each lie within the report's tolerance of the paper's."""
+    if stable_range is None or optimum is None:
+        return False
+    pairs = zip((*stable_range, optimum), (*targets["stable_range"], targets["optimum"]))
+    limits = (*tolerances["stable_range"], tolerances["optimum"])
+    return all(abs(x - t) <= tol for (x, t), tol in zip(pairs, limits))
+
+
+def control_option(values: dict) -> str:
+    """The ``--control`` changes of study ``values``, for ``python -m linsys.gsn --model
+    realistic`` and the other realistic commands (the candidate's controller there)."""
+    parts = []
+    for name, value in sorted(control_changes(values).items()):
+        # repr: the shortest text that reads back as the same float, so the rerun is the candidate
+        text = ",".join(repr(float(v)) for v in value) if isinstance(value, tuple) else repr(float(value))
+        parts.append(f"{name}={text}")
+    return "--control " + " ".join(parts) if parts else ""
 
 
 # -- one candidate ---------------------------------------------------------------------------
@@ -467,6 +490,7 @@ def controller_study(
         **base,
         "rows": rows,
         "ranking": [r["index"] for r in ranked],
+        "within_tolerances": [r["index"] for r in ranked if within_tolerances(r["stable_range"], r["optimum"])],
         "seconds": time.perf_counter() - start,
         "runner": runner.kind,
     }
@@ -555,6 +579,16 @@ def format_table(study: dict) -> str:
             if study.get("rejection_speeds"):
                 tail.append("-" if r.get("rejection_r2") is None else f"{r['rejection_r2']:.3f}")
         lines.append(" | ".join([str(k)] + vals + tail))
+    within = study.get("within_tolerances") or []
+    tol = PAPER_TOLERANCES
+    lines.append(
+        f"within the report's tolerances of the paper's edges and optimum (+-{tol['stable_range'][0]:g}, "
+        f"+-{tol['stable_range'][1]:g}, +-{tol['optimum']:g}): "
+        + (", ".join(f"#{k}" for k in within) if within else "none")
+    )
+    for k in within[:3]:
+        values = by_index[k]["values"]
+        lines.append(f"  #{k}: python -m linsys.gsn --model realistic {control_option(values)}".rstrip())
     return "\n".join(lines)
 
 

@@ -223,5 +223,6 @@ def rejection_figure(report, path):
     ax.set_title(f"{TITLES[report['model']]}: random floors" + (f" ($R^2$ = {r2:.2f})" if r2 else ""), fontsize=10)
     ax.set_xlabel("normalized retraction speed $\\bar{\\dot\\phi}^-$ [-]")
     ax.set_ylabel("disturbance size $2\\sigma$ [mm]")
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:  # a sweep without one stable speed draws nothing to label
+        ax.legend(fontsize=8)
     return save_figure(fig, path)

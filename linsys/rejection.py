@@ -92,6 +92,7 @@ from symbolic.walker import FallKind
 from .cli import (
     BadInput,
     Parser,
+    add_control_option,
     add_count_option,
     add_execution_options,
     add_friction_option,
@@ -102,13 +103,14 @@ from .cli import (
     add_speeds_option,
     add_time_step_option,
     bad_input,
-    check_friction_option,
     check_out_folder,
+    check_realistic_options,
     dump_json,
     join_negative_values,
     make_runner,
     parse_speeds,
     positive,
+    realistic_control,
     run,
     whole,
 )
@@ -724,6 +726,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_time_step_option(p)
     add_push_off_options(p)
     add_friction_option(p)
+    add_control_option(p)
     add_output_options(
         p,
         Path("rejection"),
@@ -756,7 +759,7 @@ def run_rejection(args) -> dict:
     trials = args.trials if args.trials is not None else DEFAULT_TRIALS[args.model]
     steps = args.steps if args.steps is not None else DEFAULT_STEPS[args.model]
     _check_rejection_size(trials, steps, args.bootstrap)
-    check_friction_option(args)
+    check_realistic_options(args)
     check_out_folder(args.out)
     try:
         if args.model == "realistic":
@@ -770,6 +773,8 @@ def run_rejection(args) -> dict:
             parameters["push_off_maximum"] = args.push_off_maximum
         if args.friction is not None:
             parameters["friction"] = args.friction
+        if args.control:
+            parameters["control"] = [[name, value] for name, value in realistic_control(args)]
         if args.model == "realistic":
             RealisticSetup(**parameters)
         else:

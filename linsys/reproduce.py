@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .cli import BadInput, strict
+from .controller_study import PAPER_TARGETS, PAPER_TOLERANCES
 
 #: why a number differs from the paper's (the README's account, in one sentence each)
 EXPLANATIONS = {
@@ -241,18 +242,35 @@ def headline_rows(results: dict, effective: dict | None, response: dict | None, 
     realistic = results["realistic_sweep"]
     rlo, rhi = realistic.stable_range
     rgsn = "python -m linsys.gsn --model realistic --workers 2 --json"
+    (target_lo, target_hi), (tol_lo, tol_hi) = PAPER_TARGETS["stable_range"], PAPER_TOLERANCES["stable_range"]
     rows += [
         _judge(
-            Row("realistic_stable_low", "realistic walker: stable range, fast-retraction edge", -1.1, rlo, 0.15, rgsn)
+            Row(
+                "realistic_stable_low",
+                "realistic walker: stable range, fast-retraction edge",
+                target_lo,
+                rlo,
+                tol_lo,
+                rgsn,
+            )
         ),
-        _judge(Row("realistic_stable_high", "realistic walker: stable range, forward-swing edge", 0.4, rhi, 0.1, rgsn)),
+        _judge(
+            Row(
+                "realistic_stable_high",
+                "realistic walker: stable range, forward-swing edge",
+                target_hi,
+                rhi,
+                tol_hi,
+                rgsn,
+            )
+        ),
         _judge(
             Row(
                 "realistic_optimum",
                 "realistic walker: GSN-optimal retraction speed",
-                -0.50,
+                PAPER_TARGETS["optimum"],
                 realistic.optimal_speed,
-                0.1,
+                PAPER_TOLERANCES["optimum"],
                 rgsn,
             )
         ),

@@ -487,14 +487,17 @@ def _main(argv=None) -> int:
     from .cli import (
         BadInput,
         Parser,
+        add_control_option,
         add_count_option,
         add_execution_options,
         check_out_file,
         check_out_folder,
+        check_realistic_options,
         dump_json,
         join_negative_values,
         make_runner,
         positive,
+        realistic_control,
         whole,
     )
     from .rejection import CRITERIA
@@ -529,6 +532,7 @@ def _main(argv=None) -> int:
         help=f"failure modes, comma-separated, from {', '.join(MODES_BY_NAME)} (the model's: simple "
         "forward,backward; realistic short_step_after_step_down,long_step_after_step_up)",
     )
+    add_control_option(parser)
     add_count_option(parser, "trials", None, "random-floor trials per design (simple 100, realistic 50)", 1, 100_000)
     add_count_option(parser, "steps", 80, "steps per trial (80)", 1, 100_000)
     parser.add_argument("--seed", type=whole("seed", 0), default=5, help="seed of the floors (5)")
@@ -562,6 +566,8 @@ def _main(argv=None) -> int:
     )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    check_realistic_options(args)
+    parameters = {"control": [list(change) for change in realistic_control(args)]} if args.control else None
     if args.model == "realistic":
         for given, option in (
             (args.search, "--search"),
@@ -608,6 +614,7 @@ def _main(argv=None) -> int:
                 tolerance_mm=args.tolerance,
                 bootstrap=args.bootstrap,
                 criterion=args.criterion,
+                parameters=parameters,
                 store=args.out,
                 runner=runner,
             )

@@ -30,10 +30,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .realistic_walker import (
-    GaitTarget,
     RealisticControl,
+    RealisticSetup,
     RealisticWalker,
-    design_gait,
+    control_changes,
+    designed_walker,
     push_off_parameters,
 )
 from .seven_link import END_Q, Witness
@@ -55,10 +56,6 @@ REDUCED = ("energy", "stance_angle", "swing_start_time")
 REDUCED_LABELS = ("E_s [J]", "theta_s [rad]", "t_s [T*]")
 
 
-def _control_value(value):
-    return tuple(value) if isinstance(value, (list, tuple)) else value
-
-
 @dataclass(frozen=True)
 class ControlVariant:
     """The realistic walker with ``changes`` to its controller, designed at each speed.
@@ -78,17 +75,11 @@ class ControlVariant:
     dt: float = 4e-3
 
     def __post_init__(self):
-        fields = RealisticControl.__dataclass_fields__
-        for name, _ in self.changes:
-            if name not in fields or name == "retraction_speed":
-                raise ValueError(
-                    f"{name!r} is not a RealisticControl field a variant can change "
-                    f"(choose from {', '.join(f for f in fields if f != 'retraction_speed')})"
-                )
+        object.__setattr__(self, "changes", control_changes(self.changes))
 
     @classmethod
     def of(cls, **changes) -> ControlVariant:
-        return cls(tuple(sorted((k, _control_value(v)) for k, v in changes.items())))
+        return cls(control_changes(changes))
 
     @property
     def label(self) -> str:
@@ -97,11 +88,18 @@ class ControlVariant:
     def control(self, speed: float) -> RealisticControl:
         return replace(RealisticControl(retraction_speed=float(speed)), **dict(self.changes))
 
+    def setup(self, speed: float) -> RealisticSetup:
+        """The :class:`~symbolic.realistic_walker.RealisticSetup` of this variant at ``speed``."""
+        return RealisticSetup(
+            retraction_speed=float(speed),
+            step_length=self.step_length,
+            froude=self.froude,
+            dt=self.dt,
+            control=self.changes,
+        )
+
     def __call__(self, speed: float) -> RealisticWalker:
-        walker = RealisticWalker(control=self.control(speed), dt=self.dt)
-        designed, state = design_gait(walker, GaitTarget(self.step_length, self.froude))
-        designed._nominal_state = state
-        return designed
+        return designed_walker(self.setup(speed))
 
 
 def swing_start(walker: RealisticWalker, v) -> np.ndarray:

@@ -155,6 +155,12 @@ class RealisticControl:
             )
         if not (math.isfinite(self.step_time) and self.step_time > 0):
             raise ValueError(f"step_time must be positive [s], got {self.step_time!r}")
+        for name in ("hip_gains", "ankle_gains"):
+            gains = getattr(self, name)
+            if not (
+                len(gains) == 2 and all(isinstance(g, (int, float)) and math.isfinite(g) and g >= 0 for g in gains)
+            ):
+                raise ValueError(f"{name} must be two finite gains >= 0 (N m/rad, N m s/rad), got {gains!r}")
 
     @property
     def push_off(self) -> PushOffPolicy:
@@ -1068,6 +1074,10 @@ class RealisticSetup:
     hip_damping : float        the hip spring's damping [N m s/rad]
     friction : float or None   the feet's Coulomb coefficient mu [-]; None, rigid no-slip contact
                                (:attr:`RealisticWalkerParameters.friction`)
+    control : tuple            changes to :class:`RealisticControl`'s fields as sorted
+                               ``(field, value)`` pairs, each in that field's units, e.g.
+                               ``(("hip_gains", (211.0, 18.8)),)`` (a dict or JSON lists are
+                               accepted and stored so); ``()``, the default controller
     """
 
     retraction_speed: float = -0.5
@@ -1079,9 +1089,13 @@ class RealisticSetup:
     hip_stiffness: float | None = None
     hip_damping: float = 0.0
     friction: float | None = None
+    control: tuple = ()
 
     def __post_init__(self):
         check_friction(self.friction)
+        object.__setattr__(self, "control", control_changes(self.control))
+        if self.hip_stiffness is not None and any(name.startswith("hip_spring") for name, _ in self.control):
+            raise ValueError("give the hip spring by hip_stiffness and hip_damping, not by control changes")
         if self.hip_stiffness is not None and not (
             isinstance(self.hip_stiffness, (int, float)) and self.hip_stiffness > 0
         ):
@@ -1096,13 +1110,40 @@ class RealisticSetup:
         PushOffPolicy(self.push_off_gain, self.push_off_maximum)  # checks the policy fields
 
 
+def control_changes(changes) -> tuple:
+    """``changes`` to :class:`RealisticControl` (a dict, or ``(field, value)`` pairs; list values
+    become tuples) as sorted pairs, hashable and the same however they were written.  A name that
+    is not a field, ``retraction_speed`` (every setup has its own) or a value the controller's
+    checks refuse is a ``ValueError`` naming it."""
+    pairs = changes.items() if isinstance(changes, dict) else changes
+    try:
+        pairs = [(name, tuple(v) if isinstance(v, (list, tuple)) else v) for name, v in pairs]
+    except (TypeError, ValueError):
+        raise ValueError(f"control changes must be (field, value) pairs or a dict, got {changes!r}") from None
+    fields = RealisticControl.__dataclass_fields__
+    for name, _ in pairs:
+        if name not in fields or name == "retraction_speed":
+            raise ValueError(
+                f"{name!r} is not a RealisticControl field a setup can change "
+                f"(choose from {', '.join(f for f in fields if f != 'retraction_speed')})"
+            )
+    if len({name for name, _ in pairs}) != len(pairs):
+        raise ValueError(f"a control field is changed twice in {changes!r}")
+    pairs = tuple(sorted(pairs))
+    try:
+        replace(RealisticControl(), **dict(pairs))
+    except TypeError as exc:
+        raise ValueError(f"control changes {dict(pairs)}: {exc}") from None
+    return pairs
+
+
 def designed_walker(setup: RealisticSetup = RealisticSetup()) -> RealisticWalker:
     """The realistic walker at ``setup.retraction_speed`` with its nominal gait solved.
 
     The gait is designed with the constant push-off; a push-off policy is then attached
     with ``K*`` from that gait's heel strike, so that it adds the nominal work there and
     the nominal gait stays the fixed point."""
-    control = RealisticControl(retraction_speed=float(setup.retraction_speed))
+    control = replace(RealisticControl(retraction_speed=float(setup.retraction_speed)), **dict(setup.control))
     if setup.hip_stiffness is not None:
         # start the rest angle's search where the trajectory's line would land
         control = replace(

@@ -629,12 +629,42 @@ def _dataclass_error(make) -> str:
         ("gsn", ["--model", "realistic", "--froude", "0"], lambda: RealisticSetup(froude=0.0)),
         ("gsn", ["--leg-length", "0"], lambda: SimpleWalkerParameters(leg_length=0.0)),
         ("gsn", ["--model", "realistic", "--dt", "0.5"], lambda: RealisticSetup(dt=0.5)),
+        (
+            "gsn",
+            ["--model", "realistic", "--control", "hip_gains=-1,2"],
+            lambda: RealisticSetup(control={"hip_gains": (-1.0, 2.0)}),
+        ),
+        (
+            "rejection",
+            ["--model", "realistic", "--control", "knee_gain=3"],
+            lambda: RealisticSetup(control={"knee_gain": 3.0}),
+        ),
+        (
+            "rejection",
+            ["--model", "realistic", "--control", "extra_knot=0.9,0.5"],
+            lambda: RealisticSetup(control={"extra_knot": (0.9, 0.5)}),
+        ),
     ],
 )
 def test_a_range_is_the_models_and_the_command_shows_its_error(name, argv, make, tmp_path):
     message = _dataclass_error(make)
     line = refused(MAINS[name], [*argv, "--out", str(tmp_path), "--no-figures"])
     assert message in line
+
+
+@pytest.mark.parametrize("name", ["gsn", "rejection", "validate_gsn"])
+def test_control_changes_belong_to_the_realistic_model(name, tmp_path):
+    from linsys import validate_gsn
+
+    main = {**MAINS, "validate_gsn": validate_gsn.main}[name]
+    line = refused(main, ["--control", "hip_gains=300,15", "--out", str(tmp_path)])
+    assert "--control applies to the realistic model only" in line
+
+
+@pytest.mark.parametrize("text", ["hip_gains", "=3", "hip_gains=a,b", "hip_gains=nan,1", "push_off_range=inf"])
+def test_a_control_change_that_is_not_field_equals_numbers_is_refused(text, tmp_path):
+    line = refused(MAINS["gsn"], ["--model", "realistic", "--control", text, "--out", str(tmp_path)])
+    assert "FIELD=VALUE" in line and repr(text) in line
 
 
 def test_the_step_lengths_the_models_take_differ_and_the_commands_follow_them():

@@ -13,10 +13,12 @@ from linsys.controller_study import (
     StudyRanges,
     candidate_task,
     control_changes,
+    control_option,
     controller_study,
     design,
     format_table,
     target_distance,
+    within_tolerances,
 )
 from symbolic.fixed_point import fixed_point
 from symbolic.realistic_probe import ControlVariant
@@ -198,3 +200,24 @@ def test_parameter_effects_recover_a_linear_map():
     assert effects["optimum"]["r2"] == pytest.approx(1.0)
     assert effects["max_inverse_gsn_mm"]["r2"] is None  # constant: nothing to explain
     assert parameter_effects({"ranges": ranges.as_dict(), "rows": rows[:5]}) is None
+
+
+def test_within_tolerances_holds_each_number_to_the_reports_tolerance():
+    assert within_tolerances((-1.209, 0.309), -0.447)
+    assert within_tolerances((-1.249, 0.301), -0.401)  # just inside all three
+    assert not within_tolerances((-1.26, 0.31), -0.45)  # the fast edge 0.16 off
+    assert not within_tolerances((-1.2, 0.29), -0.45)  # the slow edge 0.11 off
+    assert not within_tolerances((-1.1, 0.4), -0.39)  # the optimum 0.11 off
+    assert not within_tolerances(None, None)
+
+
+def test_a_candidates_control_option_gives_its_controller_on_the_command_line():
+    from linsys import commands
+
+    values = {"hip_stiffness": 488.0, "hip_damping": 26.5, "knot_time": 0.42, "ankle_stiffness": 0.559}
+    text = control_option(values)
+    args = commands.gsn_parser().parse_args(["--model", "realistic", *text.split()])
+    from linsys.cli import realistic_control
+
+    assert dict(realistic_control(args)) == control_changes(values)
+    assert control_option({}) == ""

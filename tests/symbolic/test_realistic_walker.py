@@ -270,10 +270,11 @@ def test_a_numerical_failure_is_its_own_outcome_at_the_time_it_happens(designed,
 
     from dataclasses import replace
 
-    diverging = designed.with_control(replace(designed.control, hip_gains=(np.nan, 15.0)))
+    # a hip servo far too stiff for the 4 ms RK4 step blows up within a few steps of the swing start
+    diverging = designed.with_control(replace(designed.control, hip_gains=(1e12, 15.0)))
     failed = diverging.step(gait.state)
     assert failed.kind is FallKind.NUMERICAL and "diverged" in failed.reason
-    assert failed.time == pytest.approx(swing, abs=1e-9)
+    assert swing < failed.time <= swing + 3 * designed.dt
 
 
 def test_a_fall_carries_the_kind_and_time_of_the_fall(designed, gait):
@@ -341,3 +342,37 @@ def test_a_falling_step_stops_its_knee_at_the_flexion_stop(designed, gait):
 def test_the_gait_design_refuses_bad_options(options, message):
     with pytest.raises(ValueError, match=message):
         design_gait(RealisticWalker(), **options)
+
+
+def test_a_setup_carries_controller_changes_in_one_written_form():
+    given = RealisticSetup(control={"hip_gains": [211, 18.8], "push_off_range": 0.4})
+    assert given.control == (("hip_gains", (211, 18.8)), ("push_off_range", 0.4))
+    assert RealisticSetup(control=[["push_off_range", 0.4], ["hip_gains", (211, 18.8)]]) == given
+    for bad, match in (
+        ({"retraction_speed": 0.1}, "not a RealisticControl field"),
+        ({"knee_gain": 1.0}, "not a RealisticControl field"),
+        ([("push_off_range", 0.4), ("push_off_range", 0.5)], "changed twice"),
+        ({"ankle_gains": (0.5, float("nan"))}, "ankle_gains must be two finite gains"),
+        ({"extra_knot": (0.9, 0.5)}, "must come before the join"),
+        (3.0, "pairs or a dict"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            RealisticSetup(control=bad)
+    with pytest.raises(ValueError, match="hip spring"):
+        RealisticSetup(hip_stiffness=10.0, control={"hip_spring": 5.0})
+
+
+def test_a_setups_controller_changes_reach_the_designed_walker():
+    """The changes replace the default controller's fields before the gait design; the design then
+    solves the push-off torque and phi* for them, as for the default."""
+    from symbolic.realistic_probe import ControlVariant
+
+    changes = {"hip_gains": (211.0, 18.8), "extra_knot": (0.401, 0.616), "push_off_range": 0.402}
+    walker = designed_walker(RealisticSetup(retraction_speed=-0.4, control=changes))
+    assert walker.control.hip_gains == (211.0, 18.8) and walker.control.push_off_range == 0.402
+    default = designed_walker(RealisticSetup(retraction_speed=-0.4))
+    assert abs(walker.control.push_off_torque - default.control.push_off_torque) > 1e-3
+    step = walker.step(walker.nominal_state)
+    assert np.max(np.abs(step.next_state - walker.nominal_state)) < 1e-9
+    same = ControlVariant.of(**changes)(-0.4)
+    assert same.control == walker.control and np.array_equal(same.nominal_state, walker.nominal_state)
