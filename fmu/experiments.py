@@ -59,7 +59,7 @@ def effective_retraction_task(arguments: dict) -> dict:
 
     speed, steps = float(arguments["retraction_speed"]), int(arguments["steps"])
     try:
-        walker = designed_walker(RealisticSetup(retraction_speed=speed))
+        walker = designed_walker(RealisticSetup(retraction_speed=speed, control=arguments.get("control", ())))
         gait = fixed_point(walker)
     except NO_GAIT as exc:  # no gait at this speed: a row that says why, the others go on
         return {
@@ -124,13 +124,34 @@ def _run_on_prototype(kind, task, tasks, out, runner, label) -> list:
             runner.close()
 
 
+def _with_control(tasks, control) -> list:
+    """The tasks with the controller's changes (``RealisticSetup.control``), checked; none for the
+    default controller, so that its tasks keep their keys."""
+    from symbolic.realistic_walker import control_changes
+
+    changes = [[name, value] for name, value in control_changes(control or ())]
+    return [{**t, "control": changes} for t in tasks] if changes else tasks
+
+
 def effective_retraction(
-    speeds, steps: int = 300, roughness_mm: float = 0.5, seed: int = 0, out: Path = Path("prototype"), runner=None
+    speeds,
+    steps: int = 300,
+    roughness_mm: float = 0.5,
+    seed: int = 0,
+    out: Path = Path("prototype"),
+    runner=None,
+    control=(),
 ) -> dict:
-    """Fig. 6 for each desired retraction speed."""
+    """Fig. 6 for each desired retraction speed; ``control``: changes to the controller (the
+    realistic walker's, which the virtual prototype's controller takes its parameters from)."""
     tasks = [{"retraction_speed": float(s), "steps": steps, "roughness_mm": roughness_mm, "seed": seed} for s in speeds]
+    tasks = _with_control(tasks, control)
     rows = _run_on_prototype("effective-retraction", effective_retraction_task, tasks, out, runner, "prototype")
-    return {"steps": steps, "roughness_mm": roughness_mm, "seed": seed, "sweep": rows}
+    return {"steps": steps, "roughness_mm": roughness_mm, "seed": seed, "control": _control_of(tasks), "sweep": rows}
+
+
+def _control_of(tasks) -> list:
+    return tasks[0].get("control", []) if tasks else []
 
 
 #: the paper's protocol (section IV-A): a single 4 mm step-down, the next six steps recorded,
@@ -155,7 +176,7 @@ def response_task(arguments: dict) -> dict:
 
     speed, trial = float(arguments["retraction_speed"]), int(arguments["trial"])
     try:
-        walker = designed_walker(RealisticSetup(retraction_speed=speed))
+        walker = designed_walker(RealisticSetup(retraction_speed=speed, control=arguments.get("control", ())))
         gait = fixed_point(walker)
     except NO_GAIT as exc:  # no gait at this speed: a trial that says why
         return {
@@ -212,14 +233,22 @@ def prototype_step_time(rows) -> float:
 
 
 def disturbance_response(
-    speeds, trials: int = 50, roughness_mm: float = 0.5, seed: int = 0, out: Path = Path("prototype"), runner=None
+    speeds,
+    trials: int = 50,
+    roughness_mm: float = 0.5,
+    seed: int = 0,
+    out: Path = Path("prototype"),
+    runner=None,
+    control=(),
 ) -> dict:
-    """Figs. 15 and 18 on the virtual prototype: ``trials`` trials per desired speed."""
+    """Figs. 15 and 18 on the virtual prototype: ``trials`` trials per desired speed;
+    ``control`` as :func:`effective_retraction`'s."""
     tasks = [
         {"retraction_speed": float(s), "trial": k, "warmup": WARMUP_STEPS, "roughness_mm": roughness_mm, "seed": seed}
         for s in speeds
         for k in range(trials)
     ]
+    tasks = _with_control(tasks, control)
     rows = _run_on_prototype("response", response_task, tasks, out, runner, "trials")
     summary = []
     for s in speeds:
@@ -274,6 +303,7 @@ def disturbance_response(
         "roughness_mm": roughness_mm,
         "seed": seed,
         "step_down_mm": STEP_DOWN_MM,
+        "control": _control_of(tasks),
         "summary": summary,
         "rows": rows,
     }
@@ -389,7 +419,15 @@ def main(argv=None) -> int:
 
 def build_parser():
     """The command line's parser (no work done)."""
-    from linsys.cli import Parser, add_count_option, add_execution_options, add_speeds_option, positive, whole
+    from linsys.cli import (
+        Parser,
+        add_control_option,
+        add_count_option,
+        add_execution_options,
+        add_speeds_option,
+        positive,
+        whole,
+    )
 
     p = Parser(
         prog="python -m fmu.experiments",
@@ -410,6 +448,7 @@ def build_parser():
         e.add_argument("--seed", type=whole("seed", 0), default=0, help="seed of the floors (0)")
         e.add_argument("--out", type=Path, default=Path("prototype"), help="folder for the FMU, results, figures")
         e.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+        add_control_option(e)
         add_execution_options(e, "default: in this process")
 
     experiment(
@@ -430,14 +469,17 @@ def build_parser():
 
 
 def _main(argv=None) -> int:
-    from linsys.cli import check_out_folder, dump_json, join_negative_values, make_runner
+    from linsys.cli import check_out_folder, dump_json, join_negative_values, make_runner, realistic_control
 
     p = build_parser()
     args = p.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     check_out_folder(args.out)
+    control = realistic_control(args)
     if args.experiment == "response":
         with make_runner(args, progress=not args.json) as runner:
-            report = disturbance_response(args.speeds, args.trials, args.roughness_mm, args.seed, args.out, runner)
+            report = disturbance_response(
+                args.speeds, args.trials, args.roughness_mm, args.seed, args.out, runner, control=control
+            )
         figures = response_figures(report, args.out)
         if args.json:
             dump_json({k: v for k, v in report.items() if k != "rows"})
@@ -457,7 +499,9 @@ def _main(argv=None) -> int:
                 print("figures written to " + ", ".join(str(f) for f in figures))
         return 0
     with make_runner(args, progress=not args.json) as runner:
-        report = effective_retraction(args.speeds, args.steps, args.roughness_mm, args.seed, args.out, runner)
+        report = effective_retraction(
+            args.speeds, args.steps, args.roughness_mm, args.seed, args.out, runner, control=control
+        )
     figure = retraction_figure(report, args.out / "fig06_effective_retraction.png")
     if args.json:
         dump_json(report)

@@ -90,3 +90,19 @@ def test_the_gsn_over_a_cycle_of_a_one_step_gait_is_the_gsn():
         assert cycle_inverse_gsn_mm(cycle, fixed_point(cycle, guess=gait.fixed_point.state)) == pytest.approx(
             gait.inverse_gsn_mm, rel=1e-12
         )
+
+
+def test_the_prototype_takes_its_controller_from_the_control_changes(drives_fmu):
+    """The virtual Meta's controller reads its gains, knots and push-off from the walker's
+    controller, so a task's ``control`` changes what the prototype walks: the same floor, other
+    steps; and a bad change is refused before any walking."""
+    from fmu.experiments import _with_control
+
+    task = {"retraction_speed": -0.5, "steps": 8, "roughness_mm": 0.5, "seed": 0, "fmu": str(drives_fmu)}
+    changed = effective_retraction_task({**task, "control": [["hip_gains", [397.2, 28.4]], ["push_off_range", 0.43]]})
+    assert changed["fall"] is None and len(changed["step_times"]) == 8
+    before = [float.fromhex(h) for h in BEFORE["retraction"]["step_times"]]
+    assert max(abs(a - b) for a, b in zip(changed["step_times"], before)) > 1e-3
+    assert _with_control([task], ()) == [task]  # the default controller's tasks keep their keys
+    with pytest.raises(ValueError, match="not a RealisticControl field"):
+        _with_control([task], {"knee_gain": 1.0})
