@@ -53,25 +53,35 @@ survives more.
 **The norm** (:func:`calibrated_norm`).  With the thresholds as output weights, channel
 ``i`` of the weighted system ``(A, B, C_i / tau_i, D_i / tau_i)`` has the H2 norm
 ``n_i`` [1/m] (python-control: the stationary standard deviation of ``g_i / tau_i`` per
-metre of white floor noise, from the Lyapunov solution ``P = A P A^T + B B^T``).  On a
-floor of standard deviation ``sigma`` each mode fails in a step with probability
-``Phi(-1 / (sigma n_i))`` (one-sided, Gaussian; exact for the linear system's stationary
-distribution).  Modes are disjoint events at the small probabilities that matter, so a
-step fails with probability ``p(sigma) = sum_i Phi(-1 / (sigma n_i))``.  A constant
-per-step failure probability ``p`` leaves a mean completed fraction
-``F(p) = (1 - p)(1 - (1 - p)^N) / (N p)`` of ``N`` steps; the actual rejection is the
-size where ``F = 0.975`` (:mod:`linsys.rejection`), i.e. ``p = p*`` (6.28e-4 for
-N = 80, ``z* = Phi^-1(1 - p*) = 3.226``).  The predicted rejection is the size ``2 sigma``
-at which ``p(sigma) = p*``, and the **calibrated norm** is its reciprocal
-``Gamma = 1 / (2 sigma)`` [1/m]: ``1000 / Gamma`` is the prediction in mm, as ``1/GSN``
-is the paper's.  With one mode, ``Gamma = z* n / 2``: a weighted H2 norm, exact; with
-several it is a soft maximum over the modes (not their root sum of squares, which
-would count one fall several times), dominated by the mode closest to failing.
+metre of white floor noise, from the Lyapunov solution ``P = A P A^T + B B^T``) and the
+lag-one correlation ``rho_i = (c_i A P c_i^T + c_i B d_i^T) / n_i^2`` (:func:`lag_correlations`).
+On a floor of standard deviation ``sigma`` each mode fails in a step with probability
+``q(u_i, rho_i)``, ``u_i = 1 / (sigma n_i)`` (:func:`step_failure`).  The walker falls the first
+time an indicator passes its threshold, so a step fails when its indicator passes the
+threshold given that the step before had not (``passage="first"``, the default):
+``q = P(g_k > tau | g_{k-1} <= tau) = 2 T(u, a) / Phi(u)`` with Owen's T and
+``a = sqrt((1 - rho) / (1 + rho))``.  For an indicator that is uncorrelated from step to step
+that is ``Phi(-u)``, the one-sided Gaussian exceedance (``passage="exceedance"``, the norm's
+first definition); an indicator carried by a slow mode stays past its threshold for several
+steps of an excursion, and the exceedance counts every one of them as a fall.  Modes are
+disjoint events at the small probabilities that matter, so a step fails with probability
+``p(sigma) = sum_i q(u_i, rho_i)``.  A constant per-step failure probability ``p`` leaves a
+mean completed fraction ``F(p) = (1 - p)(1 - (1 - p)^N) / (N p)`` of ``N`` steps; the actual
+rejection is the size where ``F = 0.975`` (:mod:`linsys.rejection`), i.e. ``p = p*`` (6.28e-4
+for N = 80; :func:`failure_probability` for the other readings).  The predicted rejection is
+the size ``2 sigma`` at which ``p(sigma) = p*``, and the **calibrated norm** is its reciprocal
+``Gamma = 1 / (2 sigma)`` [1/m]: ``1000 / Gamma`` is the prediction in mm, as ``1/GSN`` is
+the paper's.  With one uncorrelated mode, ``Gamma = z* n / 2`` (``z* = Phi^-1(1 - p*)``): a
+weighted H2 norm, exact; with several it is a soft maximum over the modes (not their root sum
+of squares, which would count one fall several times), dominated by the mode closest to
+failing.
 
-**Gradient** (:func:`calibrated_norm_gradient`).  ``p(sigma; n) = p*`` defines sigma; with
-``u_i = 1 / (sigma n_i)``, ``dsigma = -sum_i phi(u_i) u_i dn_i / n_i / (sum_i phi(u_i) u_i / sigma)``,
-and ``dn_i`` from the derivative of the Lyapunov equation with the adjoint
-``Q_i = A^T Q_i A + c_i^T c_i`` (as :func:`linsys.gait_sensitivity.gsn_gradient`).  The
+**Gradient** (:func:`calibrated_norm_gradient`).  ``p(sigma; n, rho) = p*`` defines sigma;
+with ``du_i = -u_i (dsigma / sigma + dn_i / n_i)``,
+``dsigma = sigma (sum_i q_u u_i dn_i / n_i - sum_i q_rho drho_i) / (-sum_i q_u u_i)``, where
+``q_u`` and ``q_rho`` are the partial derivatives of ``q`` (closed forms in Owen's T), and
+``dn_i`` and ``drho_i`` come from ``dP``, the derivative of the Lyapunov equation
+(``dP = A dP A^T + dA P A^T + A P dA^T + dB B^T + B dB^T``, one solve per parameter).  The
 thresholds are held at their calibration; :func:`linsys.optimize.optimize_calibrated` recalibrates at
 each optimum and optimizes again until the thresholds settle.
 """
@@ -84,6 +94,7 @@ from dataclasses import asdict, dataclass
 import control
 import numpy as np
 from scipy.optimize import brentq
+from scipy.special import owens_t
 from scipy.stats import norm as gaussian
 
 from .gait_sensitivity import UnstableGait
@@ -511,7 +522,9 @@ class CalibratedNorm:
     predicted_mm : float     1000 / Gamma: the predicted rejection (2 sigma) [mm]
     channel_norms : ndarray  per mode, the H2 norm of indicator / threshold [1/m]
     shares : ndarray         per mode, its part of the failure probability at the prediction
-    p_star : float
+    p_star : float           the per-step failure probability the trials' criterion allows
+    correlations : ndarray   per mode, the indicator's correlation with itself one step earlier
+    passage : str            how a step's failure is read (:data:`PASSAGES`)
     """
 
     value: float
@@ -519,6 +532,8 @@ class CalibratedNorm:
     channel_norms: np.ndarray
     shares: np.ndarray
     p_star: float
+    correlations: np.ndarray | None = None
+    passage: str = "first"
 
     @property
     def limiting(self) -> int:
@@ -526,69 +541,178 @@ class CalibratedNorm:
         return int(np.argmax(self.shares))
 
 
-def _solve_sigma(n, p_star):
-    """The sigma [m] with ``sum_i Phi(-1/(sigma n_i)) = p*``."""
+#: how a step's failure is read from its indicator (:func:`step_failure`): ``first``, the
+#: walker falls the first time the indicator passes its threshold (the step passes it and the
+#: step before did not); ``exceedance``, every step past the threshold is a fall, independent of
+#: the step before (the norm's first definition)
+PASSAGES = ("first", "exceedance")
+
+
+def check_passage(passage: str) -> str:
+    if passage not in PASSAGES:
+        raise ValueError(f"unknown passage {passage!r}; choose from {', '.join(PASSAGES)}")
+    return passage
+
+
+def _correlation_slope(rho):
+    """``a = sqrt((1 - rho) / (1 + rho))``, the slope of Owen's T for two equal thresholds."""
+    rho = np.clip(np.asarray(rho, dtype=float), -1.0 + 1e-15, 1.0)
+    return np.sqrt((1.0 - rho) / (1.0 + rho))
+
+
+def step_failure(u, rho, passage: str = "first", u_before=None):
+    """The probability that a step fails, for a Gaussian indicator whose threshold lies ``u``
+    standard deviations out (``u > 0``; an array is taken element by element).
+
+    ``exceedance``: ``Phi(-u)``.  ``first``: the indicator passes the threshold in this step,
+    given that it was short of it in the step before (or the walker would have fallen then):
+    ``P(g_k > tau | g_{k-1} <= tau)`` for the pair's correlation ``rho``, the threshold
+    ``u_before`` standard deviations out the step before (default ``u``, the stationary case).
+    With Owen's T function, for equal thresholds ``2 T(u, a) / Phi(u)``, ``a = sqrt((1 - rho) /
+    (1 + rho))``: ``rho = 0`` gives the exceedance, and ``rho -> 1`` nothing (an indicator that
+    never moves never passes).  It conditions on the one step before only: the pair, not the
+    whole history since the last (re)start.
+    """
+    u = np.asarray(u, dtype=float)
+    if check_passage(passage) == "exceedance":
+        return gaussian.sf(u)
+    if u_before is None:
+        return 2.0 * owens_t(u, _correlation_slope(rho)) / gaussian.cdf(u)
+    h, k = u, np.asarray(u_before, dtype=float)
+    root = np.sqrt(np.maximum(1.0 - np.asarray(rho, dtype=float) ** 2, 1e-300))
+    both = (
+        0.5 * (gaussian.sf(h) + gaussian.sf(k))
+        - owens_t(h, (k - rho * h) / (h * root))
+        - owens_t(k, (h - rho * k) / (k * root))
+    )  # P(g_k > tau, g_{k-1} > tau) for h, k > 0
+    return np.maximum(gaussian.sf(h) - both, 0.0) / gaussian.cdf(k)
+
+
+def lag_correlations(A, B, C, D, P=None) -> np.ndarray:
+    """Each output's correlation with itself one step earlier, in the stationary state of
+    ``(A, B, C, D)`` under unit white input: ``(c A P c^T + c B d^T) / n^2``."""
+    P = _lyapunov(A, B) if P is None else P
+    variance = _output_spread(C, D, P) ** 2
+    lagged = np.einsum("ij,jk,ik->i", C @ A, P, C) + np.einsum("ij,ij->i", C @ B, D)
+    return np.clip(lagged / np.where(variance > 0, variance, 1.0), -1.0, 1.0)
+
+
+def _solve_sigma(n, p_star, rho=None, passage: str = "first"):
+    """The sigma [m] with ``sum_i step_failure(1 / (sigma n_i), rho_i) = p*``; ``inf`` where the
+    modes cannot fail that often at any size (a first passage of an indicator so correlated
+    from step to step that even its zero level is passed less often than ``p*``)."""
     n = np.asarray(n, dtype=float)
-    active = n[n > 0]
+    rho = np.zeros_like(n) if rho is None else np.asarray(rho, dtype=float)
+    keep = n > 0
+    active, rho = n[keep], rho[keep]
     if active.size == 0:
         return math.inf
-    z_star = gaussian.isf(p_star)
-    hi = 1.0 / (z_star * active.max())  # the largest mode alone reaches p*
-    lo = 1.0 / (gaussian.isf(p_star / active.size) * active.max())
 
-    def excess(log_sigma):
-        return float(np.sum(gaussian.sf(1.0 / (math.exp(log_sigma) * active)))) - p_star
+    def failing(log_sigma):
+        return float(np.sum(step_failure(1.0 / (math.exp(log_sigma) * active), rho, passage)))
 
-    if active.size == 1 or excess(math.log(hi)) <= 0:
-        return hi  # one mode: sigma = 1 / (z* n), exactly
-    if excess(math.log(lo)) >= 0:
+    def alone(p):  # each mode's sigma at which it alone fails with probability p
+        if passage == "exceedance":
+            return 1.0 / (gaussian.isf(p) * active)
+        ceiling = step_failure(np.full(active.shape, 1e-12), rho, passage)  # the zero level's rate
+        out = np.full(active.shape, math.inf)
+        for i in np.flatnonzero(ceiling > p):
+            u = brentq(lambda u: float(step_failure(u, rho[i], passage)) - p, 1e-12, 50.0, xtol=1e-15, rtol=1e-15)
+            out[i] = 1.0 / (u * active[i])
+        return out
+
+    hi = float(np.min(alone(p_star)))  # the mode nearest to failing alone reaches p*
+    if not math.isfinite(hi):
+        if failing(math.log(1e6)) < p_star:
+            return math.inf
+        hi = 1e6
+    lo = float(np.min(alone(p_star / active.size)))
+    if active.size == 1 or failing(math.log(hi)) <= p_star:
+        return hi  # one mode: exactly its own
+    if failing(math.log(lo)) >= p_star:
         return lo
-    return math.exp(brentq(excess, math.log(lo), math.log(hi), xtol=1e-14, rtol=1e-14))
+    return math.exp(brentq(lambda ls: failing(ls) - p_star, math.log(lo), math.log(hi), xtol=1e-14, rtol=1e-14))
 
 
-def norm_from_channels(n, p_star) -> CalibratedNorm:
-    sigma = _solve_sigma(n, p_star)
+def norm_from_channels(n, p_star, rho=None, passage: str = "first") -> CalibratedNorm:
+    """The norm from each mode's H2 norm ``n`` [1/m] and (first passage) lag-one correlation
+    ``rho`` (default 0: steps independent)."""
     n = np.asarray(n, dtype=float)
+    rho = np.zeros_like(n) if rho is None else np.asarray(rho, dtype=float)
+    sigma = _solve_sigma(n, p_star, rho, passage)
     with np.errstate(divide="ignore"):
-        terms = np.where(n > 0, gaussian.sf(1.0 / (sigma * np.where(n > 0, n, 1.0))), 0.0)
+        u = 1.0 / (sigma * np.where(n > 0, n, 1.0))
+    terms = np.where(n > 0, step_failure(u, rho, passage), 0.0)
     value = 1.0 / (2.0 * sigma)
-    return CalibratedNorm(value, 1000.0 / value, n, terms / max(terms.sum(), 1e-300), p_star)
+    predicted = 1000.0 / value if value > 0 else math.inf
+    return CalibratedNorm(value, predicted, n, terms / max(terms.sum(), 1e-300), p_star, rho, passage)
 
 
 def calibrated_norm(
-    system: ModeSystem, thresholds, steps: int = TRIAL_STEPS, criterion: str = "mean-fraction"
+    system: ModeSystem,
+    thresholds,
+    steps: int = TRIAL_STEPS,
+    criterion: str = "mean-fraction",
+    passage: str = "first",
 ) -> CalibratedNorm:
     """Gamma of ``system`` with the given thresholds (module docstring), for trials of
-    ``steps`` steps judged by ``criterion``; python-control gives each weighted channel's H2
-    norm."""
+    ``steps`` steps judged by ``criterion``, a step's failure read by ``passage``; python-control
+    gives each weighted channel's H2 norm."""
     ss = system.statespace(thresholds)
     A, B, C, D = (np.asarray(m) for m in (ss.A, ss.B, ss.C, ss.D))
-    return norm_from_channels(channel_norms(A, B, C, D), failure_probability(steps, criterion=criterion))
+    P = _lyapunov(A, B)
+    return norm_from_channels(
+        _output_spread(C, D, P),
+        failure_probability(steps, criterion=criterion),
+        lag_correlations(A, B, C, D, P),
+        passage,
+    )
 
 
-def calibrated_norm_gradient(A, B, C, D, derivatives, p_star) -> tuple:
+def calibrated_norm_gradient(A, B, C, D, derivatives, p_star, passage: str = "first") -> tuple:
     """Gamma of the weighted system ``(A, B, C, D)`` (rows already over their thresholds) and its
     derivatives; ``derivatives``: per parameter ``(dA, dB, dC, dD)`` of the same weighted matrices.
 
     Returns ``(CalibratedNorm, dGamma / dparameter [1/m per unit])``."""
     P = _lyapunov(A, B)
     n = _output_spread(C, D, P)
-    result = norm_from_channels(n, p_star)
+    rho = lag_correlations(A, B, C, D, P)
+    result = norm_from_channels(n, p_star, rho, passage)
+    if result.value == 0.0:
+        raise ValueError("the modes never fail as often as p* (a first passage too rare): no gradient")
     sigma = 1.0 / (2.0 * result.value)
     active = n > 0
-    u = np.where(active, 1.0 / (sigma * np.where(active, n, 1.0)), 0.0)
-    weight = np.where(active, gaussian.pdf(u) * u, 0.0)
-    d_sigma_denominator = float(np.sum(weight)) / sigma
-    adjoints = [0.5 * (Q + Q.T) for Q in (control.dlyap(A.T, np.outer(C[i], C[i])) for i in range(len(n)))]
+    safe_n = np.where(active, n, 1.0)
+    u = np.where(active, 1.0 / (sigma * safe_n), 0.0)
+    # the failure probability's partial derivatives in u and in the correlation
+    if passage == "exceedance":
+        q_u, q_rho = -gaussian.pdf(u), np.zeros_like(u)
+    else:
+        a, below = _correlation_slope(rho), gaussian.cdf(u)
+        joint = 2.0 * owens_t(u, a)  # q = joint / below
+        d_joint = -gaussian.pdf(u) * (2.0 * gaussian.cdf(a * u) - 1.0)
+        q_u = d_joint / below - joint * gaussian.pdf(u) / below**2
+        q_a = np.exp(-0.5 * u * u * (1.0 + a * a)) / (math.pi * (1.0 + a * a)) / below
+        q_rho = q_a * -1.0 / (np.maximum(a, 1e-300) * (1.0 + rho) ** 2)
+    q_u, q_rho = np.where(active, q_u, 0.0), np.where(active, q_rho, 0.0)
     grads = []
     for dA, dB, dC, dD in derivatives:
-        forcing = dA @ P @ A.T + A @ P @ dA.T + dB @ B.T + B @ dB.T
-        dn = np.zeros(len(n))
-        for i in range(len(n)):
-            if active[i]:
-                d_sq = np.trace(adjoints[i] @ forcing) + 2 * dC[i] @ P @ C[i] + 2 * dD[i] @ D[i]
-                dn[i] = 0.5 * d_sq / n[i]
-        d_sigma = -float(np.sum(np.where(active, weight * dn / np.where(active, n, 1.0), 0.0))) / d_sigma_denominator
+        forcing = dA @ P @ A.T + dB @ B.T
+        dP = control.dlyap(A, forcing + forcing.T)  # symmetric as written, so that slycot takes it
+        dP = 0.5 * (dP + dP.T)
+        d_var = np.einsum("ij,jk,ik->i", C, dP, C) + 2 * np.einsum("ij,jk,ik->i", dC, P, C) + 2 * np.sum(dD * D, axis=1)
+        dn = 0.5 * d_var / safe_n
+        d_lagged = (
+            np.einsum("ij,jk,ik->i", dC @ A, P, C)
+            + np.einsum("ij,jk,ik->i", C @ dA, P, C)
+            + np.einsum("ij,jk,ik->i", C @ A, dP, C)
+            + np.einsum("ij,jk,ik->i", C @ A, P, dC)
+            + np.einsum("ij,ij->i", dC @ B + C @ dB, D)
+            + np.einsum("ij,ij->i", C @ B, dD)
+        )
+        d_rho = (d_lagged - rho * d_var) / (safe_n * safe_n)
+        # sum_i q(u_i, rho_i) = p*, u_i = 1 / (sigma n_i): du_i = -u_i (dsigma / sigma + dn_i / n_i)
+        d_sigma = sigma * float(np.sum(q_u * u * dn / safe_n) - np.sum(q_rho * d_rho)) / float(-np.sum(q_u * u))
         grads.append(-d_sigma / (2 * sigma**2))
     return result, np.array(grads)
 
@@ -609,15 +733,26 @@ def design_walker(retraction_speed: float, push_off_gain: float, parameters: dic
     return build_walker(model, fields)
 
 
-def transient_channel_norms(A, B, C, D, steps: int) -> np.ndarray:
+def transient_channel_norms(A, B, C, D, steps: int, correlations: bool = False):
     """``(steps, m)``: each output's standard deviation per unit white input in the ``k``-th
     step after a start on the gait (``x_0 = 0``, ``P_k = sum_{j<k} A^j B B^T A^jT``), the
-    transient that :func:`channel_norms` leaves out by taking the stationary ``P``."""
-    P, out = np.zeros((A.shape[0], A.shape[0])), []
+    transient that :func:`channel_norms` leaves out by taking the stationary ``P``.  With
+    ``correlations`` also ``(steps, m)`` of each output's correlation with the step before
+    (0 in the first step, which has none)."""
+    P, out, lag = np.zeros((A.shape[0], A.shape[0])), [], []
+    before, previous = None, P
     for _ in range(steps):
-        out.append(_output_spread(C, D, P))
+        spread = _output_spread(C, D, P)
+        if before is None:
+            lag.append(np.zeros(len(spread)))
+        else:
+            lagged = np.einsum("ij,jk,ik->i", C @ A, previous, C) + np.einsum("ij,ij->i", C @ B, D)
+            scale = spread * before
+            lag.append(np.clip(lagged / np.where(scale > 0, scale, 1.0), -1.0, 1.0))
+        out.append(spread)
+        before, previous = spread, P
         P = A @ P @ A.T + B @ B.T
-    return np.array(out)
+    return (np.array(out), np.array(lag)) if correlations else np.array(out)
 
 
 def _reading(hazards, criterion: str) -> float:
@@ -638,7 +773,7 @@ def _reading(hazards, criterion: str) -> float:
 
 
 def restart_transient_prediction(
-    system: ModeSystem, thresholds, steps: int = TRIAL_STEPS, criterion: str = "per-step"
+    system: ModeSystem, thresholds, steps: int = TRIAL_STEPS, criterion: str = "per-step", passage: str = "first"
 ) -> float:
     """The predicted rejection [mm] of :func:`calibrated_norm` with the variance built up from
     each start and restart on the gait (:func:`transient_channel_norms`) instead of the
@@ -650,14 +785,22 @@ def restart_transient_prediction(
     check_criterion(criterion)
     if criterion not in ("per-step", "mean-fraction"):
         raise ValueError(f"the restart transient is computed for per-step and mean-fraction, not {criterion!r}")
+    check_passage(passage)
     A, B, C, D = (np.asarray(m, dtype=float) for m in system.weighted(thresholds))
-    norms = transient_channel_norms(A, B, C, D, steps)
+    norms, lag = transient_channel_norms(A, B, C, D, steps, correlations=True)
     target = (1.0 - TARGET_FRACTION) if criterion == "per-step" else TARGET_FRACTION
 
     def excess(log_sigma):
         with np.errstate(divide="ignore"):
             z = np.where(norms > 0, 1.0 / (math.exp(log_sigma) * np.where(norms > 0, norms, 1.0)), np.inf)
-        value = _reading(np.clip(gaussian.sf(z).sum(axis=1), 0.0, 1.0), criterion)
+        if passage == "first":  # the first step after a (re)start has no step before: its exceedance
+            before = np.vstack([np.full((1, z.shape[1]), np.inf), z[:-1]])
+            finite = np.isfinite(z) & np.isfinite(before)
+            q = np.where(np.isfinite(z), gaussian.sf(z), 0.0)
+            q[finite] = step_failure(z[finite], lag[finite], "first", before[finite])
+        else:
+            q = gaussian.sf(z)
+        value = _reading(np.clip(q.sum(axis=1), 0.0, 1.0), criterion)
         return value - target if criterion == "per-step" else target - value
 
     sigma = math.exp(brentq(excess, math.log(1e-9), math.log(10.0), xtol=1e-13))
@@ -725,11 +868,12 @@ def predict(
     calibration: Calibration | None = None,
     steps: int = TRIAL_STEPS,
     criterion: str = "mean-fraction",
+    passage: str = "first",
 ) -> tuple:
     """``(Calibration, CalibratedNorm)`` of a walker at its fixed point (calibrating if not given)."""
     calibration = calibration or calibrate(walker, fixed_point, modes)
     return calibration, calibrated_norm(
-        mode_system(walker, fixed_point, calibration.modes), calibration.thresholds, steps, criterion
+        mode_system(walker, fixed_point, calibration.modes), calibration.thresholds, steps, criterion, passage
     )
 
 
@@ -750,6 +894,9 @@ __all__ = [
     "calibrated_norm",
     "calibrated_norm_gradient",
     "channel_norms",
+    "lag_correlations",
+    "step_failure",
+    "PASSAGES",
     "critical_floor_step",
     "failure_probability",
     "mode_system",

@@ -44,15 +44,57 @@ def test_the_failure_probability_matches_the_rejections_completed_fraction():
     assert (1 - p) * (1 - (1 - p) ** 80) / (80 * p) == pytest.approx(0.975, abs=1e-12)
 
 
-def test_one_mode_is_a_weighted_h2_norm_and_several_a_soft_maximum():
+@pytest.mark.parametrize("passage", ["exceedance", "first"])
+def test_one_mode_is_a_weighted_h2_norm_and_several_a_soft_maximum(passage):
+    """Steps uncorrelated with the step before (rho 0): both passages are the exceedance."""
     p = failure_probability(80)
     z = gaussian.isf(p)
-    assert norm_from_channels([200.0], p).value == pytest.approx(z * 200.0 / 2, rel=1e-10)
-    both = norm_from_channels([200.0, 150.0], p).value
+    assert norm_from_channels([200.0], p, passage=passage).value == pytest.approx(z * 200.0 / 2, rel=1e-10)
+    both = norm_from_channels([200.0, 150.0], p, passage=passage).value
     # above the largest mode alone, below twice the failure probability's worth (not an RSS)
     assert z * 200 / 2 < both < gaussian.isf(p / 2) * 200 / 2
     assert both < math.hypot(200.0, 150.0) * z / 2
-    assert norm_from_channels([200.0, 1e-3], p).value == pytest.approx(z * 200 / 2, rel=1e-9)
+    assert norm_from_channels([200.0, 1e-3], p, passage=passage).value == pytest.approx(z * 200 / 2, rel=1e-9)
+
+
+@pytest.mark.parametrize("u, rho, before", [(2.0, 0.9, 2.0), (2.0, -0.5, 2.0), (3.2, 0.7, 3.2), (2.0, 0.6, 2.6)])
+def test_a_first_passage_is_the_bivariate_normals(u, rho, before):
+    from scipy.stats import multivariate_normal
+
+    from linsys.calibrated_gsn import step_failure
+
+    both = multivariate_normal([0.0, 0.0], [[1.0, rho], [rho, 1.0]]).cdf([-u, -before])
+    expected = (gaussian.sf(u) - both) / gaussian.cdf(before)
+    assert step_failure(u, rho, u_before=before) == pytest.approx(expected, rel=1e-6)
+    if before == u:
+        assert step_failure(u, rho) == pytest.approx(expected, rel=1e-6)
+    assert step_failure(u, rho, "exceedance") == gaussian.sf(u)
+
+
+def test_a_correlated_indicator_first_passes_less_often_than_it_exceeds():
+    """An AR(1) indicator g_k = rho g_(k-1) + sqrt(1 - rho^2) w_k: the pair's first passage is
+    the share of the steps short of the threshold that the next step passes, and a walker that
+    restarts at 0 after each fall falls less often still (the pair conditions on one step of
+    the history, not on all of it), but far less often than the exceedance says."""
+    from linsys.calibrated_gsn import step_failure
+
+    rho, u, n = 0.9, 2.0, 400_000
+    w = np.random.default_rng(3).standard_normal(n)
+    root = math.sqrt(1 - rho * rho)
+    g = np.empty(n)
+    g[0] = w[0]
+    for k in range(1, n):
+        g[k] = rho * g[k - 1] + root * w[k]
+    short = g[:-1] <= u
+    passed = float(np.sum(short & (g[1:] > u)) / np.sum(short))
+    first = float(step_failure(u, rho))
+    assert passed == pytest.approx(first, rel=0.05)  # 0.96 %: exact for the stationary pair
+    x, falls = 0.0, 0
+    for k in range(n):
+        x = rho * x + root * w[k]
+        if x > u:
+            falls, x = falls + 1, 0.0
+    assert 0.5 * first < falls / n < first < 0.5 * gaussian.sf(u)  # 0.64 %, 0.96 %, 2.28 %
 
 
 def test_channel_norms_are_python_controls(high_gain):
