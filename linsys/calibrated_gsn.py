@@ -58,12 +58,13 @@ lag-one correlation ``rho_i = (c_i A P c_i^T + c_i B d_i^T) / n_i^2`` (:func:`la
 On a floor of standard deviation ``sigma`` each mode fails in a step with probability
 ``q(u_i, rho_i)``, ``u_i = 1 / (sigma n_i)`` (:func:`step_failure`).  The walker falls the first
 time an indicator passes its threshold, so a step fails when its indicator passes the
-threshold given that the step before had not (``passage="first"``, the default):
+threshold given that the step before had not (``passage="first"``):
 ``q = P(g_k > tau | g_{k-1} <= tau) = 2 T(u, a) / Phi(u)`` with Owen's T and
 ``a = sqrt((1 - rho) / (1 + rho))``.  For an indicator that is uncorrelated from step to step
-that is ``Phi(-u)``, the one-sided Gaussian exceedance (``passage="exceedance"``, the norm's
-first definition); an indicator carried by a slow mode stays past its threshold for several
-steps of an excursion, and the exceedance counts every one of them as a fall.  Modes are
+that is ``Phi(-u)``, the one-sided Gaussian exceedance (``passage="exceedance"``, the
+norm's first definition and still its default, :data:`DEFAULT_PASSAGE`); an indicator
+carried by a slow mode stays past its threshold for several steps of an excursion, and the
+exceedance counts every one of them as a fall.  Modes are
 disjoint events at the small probabilities that matter, so a step fails with probability
 ``p(sigma) = sum_i q(u_i, rho_i)``.  A constant per-step failure probability ``p`` leaves a
 mean completed fraction ``F(p) = (1 - p)(1 - (1 - p)^N) / (N p)`` of ``N`` steps; the actual
@@ -100,6 +101,14 @@ from scipy.stats import norm as gaussian
 from .gait_sensitivity import UnstableGait
 from .rejection import TARGET_FRACTION, walk
 
+#: how a step's failure is read from its indicator (:func:`step_failure`): ``first``, the
+#: walker falls the first time the indicator passes its threshold (the step passes it and the
+#: step before did not); ``exceedance``, every step past the threshold is a fall, independent of
+#: the step before (the norm's first definition)
+PASSAGES = ("first", "exceedance")
+#: the norm's reading until the first passage is validated under every criterion and on the
+#: held-out designs (docs/calibrated_gsn.md, "A fall is a first passage")
+DEFAULT_PASSAGE = "exceedance"
 #: steps of a random-floor trial, as in the paper's actual rejection
 TRIAL_STEPS = 80
 #: steps a single-disturbance calibration trial walks after its floor step
@@ -533,19 +542,12 @@ class CalibratedNorm:
     shares: np.ndarray
     p_star: float
     correlations: np.ndarray | None = None
-    passage: str = "first"
+    passage: str = DEFAULT_PASSAGE
 
     @property
     def limiting(self) -> int:
         """Index of the mode that fails most often at the predicted size."""
         return int(np.argmax(self.shares))
-
-
-#: how a step's failure is read from its indicator (:func:`step_failure`): ``first``, the
-#: walker falls the first time the indicator passes its threshold (the step passes it and the
-#: step before did not); ``exceedance``, every step past the threshold is a fall, independent of
-#: the step before (the norm's first definition)
-PASSAGES = ("first", "exceedance")
 
 
 def check_passage(passage: str) -> str:
@@ -560,7 +562,7 @@ def _correlation_slope(rho):
     return np.sqrt((1.0 - rho) / (1.0 + rho))
 
 
-def step_failure(u, rho, passage: str = "first", u_before=None):
+def step_failure(u, rho, passage: str = DEFAULT_PASSAGE, u_before=None):
     """The probability that a step fails, for a Gaussian indicator whose threshold lies ``u``
     standard deviations out (``u > 0``; an array is taken element by element).
 
@@ -597,7 +599,7 @@ def lag_correlations(A, B, C, D, P=None) -> np.ndarray:
     return np.clip(lagged / np.where(variance > 0, variance, 1.0), -1.0, 1.0)
 
 
-def _solve_sigma(n, p_star, rho=None, passage: str = "first"):
+def _solve_sigma(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE):
     """The sigma [m] with ``sum_i step_failure(1 / (sigma n_i), rho_i) = p*``; ``inf`` where the
     modes cannot fail that often at any size (a first passage of an indicator so correlated
     from step to step that even its zero level is passed less often than ``p*``)."""
@@ -634,7 +636,7 @@ def _solve_sigma(n, p_star, rho=None, passage: str = "first"):
     return math.exp(brentq(lambda ls: failing(ls) - p_star, math.log(lo), math.log(hi), xtol=1e-14, rtol=1e-14))
 
 
-def norm_from_channels(n, p_star, rho=None, passage: str = "first") -> CalibratedNorm:
+def norm_from_channels(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE) -> CalibratedNorm:
     """The norm from each mode's H2 norm ``n`` [1/m] and (first passage) lag-one correlation
     ``rho`` (default 0: steps independent)."""
     n = np.asarray(n, dtype=float)
@@ -653,7 +655,7 @@ def calibrated_norm(
     thresholds,
     steps: int = TRIAL_STEPS,
     criterion: str = "mean-fraction",
-    passage: str = "first",
+    passage: str = DEFAULT_PASSAGE,
 ) -> CalibratedNorm:
     """Gamma of ``system`` with the given thresholds (module docstring), for trials of
     ``steps`` steps judged by ``criterion``, a step's failure read by ``passage``; python-control
@@ -669,7 +671,7 @@ def calibrated_norm(
     )
 
 
-def calibrated_norm_gradient(A, B, C, D, derivatives, p_star, passage: str = "first") -> tuple:
+def calibrated_norm_gradient(A, B, C, D, derivatives, p_star, passage: str = DEFAULT_PASSAGE) -> tuple:
     """Gamma of the weighted system ``(A, B, C, D)`` (rows already over their thresholds) and its
     derivatives; ``derivatives``: per parameter ``(dA, dB, dC, dD)`` of the same weighted matrices.
 
@@ -773,7 +775,11 @@ def _reading(hazards, criterion: str) -> float:
 
 
 def restart_transient_prediction(
-    system: ModeSystem, thresholds, steps: int = TRIAL_STEPS, criterion: str = "per-step", passage: str = "first"
+    system: ModeSystem,
+    thresholds,
+    steps: int = TRIAL_STEPS,
+    criterion: str = "per-step",
+    passage: str = DEFAULT_PASSAGE,
 ) -> float:
     """The predicted rejection [mm] of :func:`calibrated_norm` with the variance built up from
     each start and restart on the gait (:func:`transient_channel_norms`) instead of the
@@ -861,6 +867,79 @@ def indicator_tails(
     return out
 
 
+def step_map_expansion(walker, fixed_point, modes, epsilon: float = 1e-4) -> tuple:
+    """The step map and the modes' indicators about the fixed point to second order in
+    ``z = (state deviation, floor height [m])``: ``(J, H)`` with ``J`` ``(n + m, n + 1)`` and
+    ``H`` ``(n + m, n + 1, n + 1)``, rows the next state's deviation then each indicator's, by
+    central differences of the walker's step (``epsilon`` in the state's units and in metres)."""
+    from symbolic.walker import Fall
+
+    index, gamma = _check_walker(walker, fixed_point, modes)
+    names = [m.indicator for m in modes]
+    x0, L = np.asarray(fixed_point.state, dtype=float), walker.length_unit
+    nominal = indicator_values(fixed_point.step.values, index, gamma, names)
+    n = len(x0)
+
+    def f(z):
+        step = walker.step(x0 + z[:n], z[n] / L)
+        if isinstance(step, Fall):
+            raise ValueError(f"the walker falls {epsilon:g} off its fixed point ({step.kind.value}): no expansion")
+        return np.concatenate([step.next_state - x0, indicator_values(step.values, index, gamma, names) - nominal])
+
+    size = n + 1
+    f0 = f(np.zeros(size))
+    unit = np.eye(size) * epsilon
+    plus, minus = [f(e) for e in unit], [f(-e) for e in unit]
+    J = np.array([(p - m) / (2 * epsilon) for p, m in zip(plus, minus)]).T
+    H = np.zeros((len(f0), size, size))
+    for i in range(size):
+        H[:, i, i] = (plus[i] - 2 * f0 + minus[i]) / epsilon**2
+        for j in range(i):
+            mixed = f(unit[i] + unit[j]) - f(unit[i] - unit[j]) - f(unit[j] - unit[i]) + f(-unit[i] - unit[j])
+            H[:, i, j] = H[:, j, i] = mixed / (4 * epsilon**2)
+    return J, H
+
+
+def surrogate_falls(
+    walker, fixed_point, calibration: Calibration, size_mm: float, order: int = 2, steps: int = 400_000, seed: int = 0
+) -> dict:
+    """The share of steps that fall on random floors of ``size_mm`` [mm] (= 2 sigma) when the
+    walker is replaced by its step map's expansion of ``order`` 1 or 2 (:func:`step_map_expansion`),
+    a step falling the first time an indicator passes its calibrated threshold and the walker
+    restarting on its gait (the per-step reading): ``falls_per_step``, and per mode the share of
+    falls it takes.  It separates what the first passage explains (order 1: the linear system,
+    whose exceedance the norm takes) from what the map's curvature does (order 2)."""
+    from .rejection import check_counts, check_size
+
+    size_mm = check_size(size_mm)
+    check_counts(steps=steps)
+    if order not in (1, 2):
+        raise ValueError(f"order must be 1 or 2, got {order!r}")
+    modes = calibration.modes
+    J, H = step_map_expansion(walker, fixed_point, modes)
+    n = len(fixed_point.state)
+    sides, thresholds = np.array([m.side for m in modes], dtype=float), np.asarray(calibration.thresholds)
+    floors = np.random.default_rng(seed).standard_normal(steps) * size_mm / 2000.0
+    x, falls = np.zeros(n), np.zeros(len(modes), dtype=int)
+    for h in floors:
+        z = np.append(x, h)
+        out = J @ z + (0.5 * np.einsum("kij,i,j->k", H, z, z) if order == 2 else 0.0)
+        failing = sides * out[n:] > thresholds
+        if failing.any():
+            falls[int(np.argmax(sides * out[n:] / thresholds))] += 1
+            x = np.zeros(n)
+        else:
+            x = out[:n]
+    total = int(falls.sum())
+    return {
+        "size_mm": size_mm,
+        "order": order,
+        "steps": steps,
+        "falls_per_step": total / steps,
+        "falls_by_mode": {m.name: int(k) for m, k in zip(modes, falls)},
+    }
+
+
 def predict(
     walker,
     fixed_point,
@@ -868,7 +947,7 @@ def predict(
     calibration: Calibration | None = None,
     steps: int = TRIAL_STEPS,
     criterion: str = "mean-fraction",
-    passage: str = "first",
+    passage: str = DEFAULT_PASSAGE,
 ) -> tuple:
     """``(Calibration, CalibratedNorm)`` of a walker at its fixed point (calibrating if not given)."""
     calibration = calibration or calibrate(walker, fixed_point, modes)
@@ -897,12 +976,15 @@ __all__ = [
     "lag_correlations",
     "step_failure",
     "PASSAGES",
+    "DEFAULT_PASSAGE",
     "critical_floor_step",
     "failure_probability",
     "mode_system",
     "parse_modes",
     "predict",
     "indicator_tails",
+    "step_map_expansion",
+    "surrogate_falls",
     "restart_transient_prediction",
     "transient_channel_norms",
 ]

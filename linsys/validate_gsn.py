@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .calibrated_gsn import DEFAULT_PASSAGE, PASSAGES
+
 #: the validation set: retraction speeds times push-off gains, all stable within the optimizer's
 #: margin (every multiplier inside 0.95), reaching into the high-gain region where 1/GSN stops
 #: predicting (the issue's 0.05:2.8, |multiplier| 0.977, is shown apart: docs/calibrated_gsn.md)
@@ -157,6 +159,7 @@ def prediction(
     parameters: dict | None = None,
     criterion: str = "mean-fraction",
     model: str = "simple",
+    passage: str = DEFAULT_PASSAGE,
 ) -> dict:
     """The calibrated prediction of one design and its calibration (JSON-ready)."""
     from symbolic.fixed_point import fixed_point
@@ -165,7 +168,7 @@ def prediction(
 
     walker = design_walker(speed, gain, parameters, model)
     calibration, norm = predict(
-        walker, fixed_point(walker), parse_modes(",".join(modes)), steps=steps, criterion=criterion
+        walker, fixed_point(walker), parse_modes(",".join(modes)), steps=steps, criterion=criterion, passage=passage
     )
     return {
         "predicted_mm": norm.predicted_mm,
@@ -217,17 +220,19 @@ def validate(
     runner=None,
     store=None,
     workers: int | None = None,
+    passage: str = DEFAULT_PASSAGE,
 ) -> dict:
     """Every design's row and the summary, as the command's JSON.
 
     ``designs`` default: :data:`DEFAULT_DESIGNS` (simple) or :data:`REALISTIC_DESIGNS`;
     ``modes`` (names) default: the model's (:func:`linsys.calibrated_gsn.default_modes`);
     ``trials`` default: :data:`DEFAULT_TRIALS`."""
-    from .calibrated_gsn import DESIGN_MODELS, model_modes
+    from .calibrated_gsn import DESIGN_MODELS, check_passage, model_modes
     from .execution import ResultStore, Runner, task_key
 
     if model not in DESIGN_MODELS:
         raise ValueError(f"unknown model {model!r}; choose from {', '.join(DESIGN_MODELS)}")
+    check_passage(passage)
     if designs is None:
         designs = REALISTIC_DESIGNS if model == "realistic" else DEFAULT_DESIGNS
     if modes is None:
@@ -265,7 +270,7 @@ def validate(
         if own:
             runner.close()
     stable = [
-        r | prediction(r["retraction_speed"], r["push_off_gain"], modes, steps, parameters, criterion, model)
+        r | prediction(r["retraction_speed"], r["push_off_gain"], modes, steps, parameters, criterion, model, passage)
         for r in rows
         if r["stable"]
     ]
@@ -273,6 +278,7 @@ def validate(
     return {
         "model": model,
         "criterion": criterion,
+        "passage": passage,
         "modes": list(modes),
         "steps": steps,
         "trials": trials,
@@ -549,6 +555,14 @@ def _main(argv=None) -> int:
         help="the reading of the paper's 97.5 %% that the actual rejection is measured under and "
         f"the prediction is made for (linsys.rejection) ({DEFAULT_CRITERION})",
     )
+    parser.add_argument(
+        "--passage",
+        choices=PASSAGES,
+        default=DEFAULT_PASSAGE,
+        help="how the calibrated norm reads a step's failure: first (the indicator passes its threshold "
+        "given the step before had not) or exceedance (every step past it) "
+        f"(linsys.calibrated_gsn.step_failure) ({DEFAULT_PASSAGE})",
+    )
     add_execution_options(parser, "default: in this process")
     parser.add_argument("--out", type=Path, default=None, help="result store folder (finished designs are kept)")
     parser.add_argument("--figure", type=Path, default=None, help="figure of predicted against actual (PNG)")
@@ -614,6 +628,7 @@ def _main(argv=None) -> int:
                 tolerance_mm=args.tolerance,
                 bootstrap=args.bootstrap,
                 criterion=args.criterion,
+                passage=args.passage,
                 parameters=parameters,
                 store=args.out,
                 runner=runner,

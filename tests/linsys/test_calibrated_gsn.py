@@ -65,9 +65,9 @@ def test_a_first_passage_is_the_bivariate_normals(u, rho, before):
 
     both = multivariate_normal([0.0, 0.0], [[1.0, rho], [rho, 1.0]]).cdf([-u, -before])
     expected = (gaussian.sf(u) - both) / gaussian.cdf(before)
-    assert step_failure(u, rho, u_before=before) == pytest.approx(expected, rel=1e-6)
+    assert step_failure(u, rho, "first", before) == pytest.approx(expected, rel=1e-6)
     if before == u:
-        assert step_failure(u, rho) == pytest.approx(expected, rel=1e-6)
+        assert step_failure(u, rho, "first") == pytest.approx(expected, rel=1e-6)
     assert step_failure(u, rho, "exceedance") == gaussian.sf(u)
 
 
@@ -87,7 +87,7 @@ def test_a_correlated_indicator_first_passes_less_often_than_it_exceeds():
         g[k] = rho * g[k - 1] + root * w[k]
     short = g[:-1] <= u
     passed = float(np.sum(short & (g[1:] > u)) / np.sum(short))
-    first = float(step_failure(u, rho))
+    first = float(step_failure(u, rho, "first"))
     assert passed == pytest.approx(first, rel=0.05)  # 0.96 %: exact for the stationary pair
     x, falls = 0.0, 0
     for k in range(n):
@@ -262,6 +262,8 @@ def test_the_command(tmp_path):
             "20",
             "--tolerance",
             "0.1",
+            "--passage",
+            "first",
             "--json",
             "--figure",
             str(tmp_path / "v.png"),
@@ -272,6 +274,7 @@ def test_the_command(tmp_path):
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)
     assert [d["retraction_speed"] for d in result["designs"]] == [-0.35]  # -0.35:1 is unstable
+    assert result["passage"] == "first"
     assert result["unstable"][0]["push_off_gain"] == 1.0
     assert (tmp_path / "v.png").exists()
     with pytest.raises(Exception):
@@ -396,3 +399,52 @@ def test_indicator_tails_measure_the_walked_indicators_against_the_gaussian():
     # the step map's own trials fall as the per-step reading's walks do on this walker
     level = evaluate_level(walker, gait.state, 3.8, floor_normals(5, 10, 80), restart=True)
     assert backward["falls_per_step"] == pytest.approx(level.restart_falls.sum() / 800)
+
+
+@pytest.mark.parametrize("passage", ["first", "exceedance"])
+def test_the_norms_gradient_under_either_passage_matches_central_differences(passage):
+    """A two-state, two-mode system whose matrices move with one parameter: the gradient's
+    correlation terms (first passage) and H2 terms against differences of the norm itself."""
+    from linsys.calibrated_gsn import calibrated_norm_gradient, channel_norms, lag_correlations
+
+    A0, A1 = np.array([[0.8, 0.1], [-0.2, 0.5]]), np.array([[0.05, -0.02], [0.03, 0.1]])
+    B0, B1 = np.array([[1.0], [0.4]]), np.array([[0.1], [-0.2]])
+    C0, C1 = np.array([[1.0, 0.5], [-0.3, 1.0]]), np.array([[0.2, 0.0], [0.1, -0.1]])
+    D0, D1 = np.array([[0.3], [0.2]]), np.array([[0.05], [0.02]])
+    p = failure_probability(80, criterion="per-step")
+
+    def value(t):
+        A, B, C, D = A0 + t * A1, B0 + t * B1, C0 + t * C1, D0 + t * D1
+        return norm_from_channels(channel_norms(A, B, C, D), p, lag_correlations(A, B, C, D), passage).value
+
+    result, grad = calibrated_norm_gradient(A0, B0, C0, D0, [(A1, B1, C1, D1)], p, passage)
+    h = 1e-6
+    assert result.value == pytest.approx(value(0.0), rel=1e-12)
+    assert grad[0] == pytest.approx((value(h) - value(-h)) / (2 * h), rel=1e-6)
+    assert result.correlations[0] > 0.5  # the correlation matters here: the passages differ
+    other = "exceedance" if passage == "first" else "first"
+    assert norm_from_channels(result.channel_norms, p, result.correlations, other).value != pytest.approx(
+        result.value, rel=1e-3
+    )
+
+
+def test_the_surrogate_separates_the_first_passage_from_the_maps_curvature():
+    """(-0.2, gain -0.5) at 2.58 mm, the norm's (exceedance) prediction: the linear map with a
+    fall at the first passage falls far less often than the exceedance's 2.5 %, and the map's
+    curvature lowers it further (the walker itself: 0.49 %, docs/calibrated_gsn.md)."""
+    from linsys.calibrated_gsn import design_walker, mode_system, step_map_expansion, surrogate_falls
+
+    walker = design_walker(-0.2, -0.5)
+    fp = fixed_point(walker)
+    cal = calibrate(walker, fp)
+    J, H = step_map_expansion(walker, fp, cal.modes)
+    system, n = mode_system(walker, fp, cal.modes), len(fp.state)
+    assert np.allclose(J[:n, :n], system.A, atol=1e-4) and np.allclose(J[n:, :n], system.C, atol=1e-4)
+    assert np.allclose(J[:n, n:], system.B, rtol=1e-5) and np.allclose(J[n:, n:], system.D, rtol=1e-5)
+    linear = surrogate_falls(walker, fp, cal, 2.58, order=1, steps=100_000)
+    curved = surrogate_falls(walker, fp, cal, 2.58, order=2, steps=100_000)
+    assert 0.004 < linear["falls_per_step"] < 0.015  # 0.83 %: the exceedance says 2.5 %
+    assert 0.002 < curved["falls_per_step"] < 0.8 * linear["falls_per_step"]  # 0.51 %
+    assert curved["falls_by_mode"]["backward"] > 10 * curved["falls_by_mode"]["forward"]
+    with pytest.raises(ValueError, match="order must be 1 or 2"):
+        surrogate_falls(walker, fp, cal, 2.58, order=3)
