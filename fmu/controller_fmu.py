@@ -46,7 +46,7 @@ from hardware.controller import (
     SensorParameters,
     sample_function,
 )
-from hardware.parameters import FRACTION, PARAMETER_RANGES, POSITIVE, MetaHardware, Range
+from hardware.parameters import FRACTION, NON_NEGATIVE, PARAMETER_RANGES, POSITIVE, MetaHardware, Range
 from symbolic.realistic_walker import LAW_PARAMETERS, RealisticControl
 
 MODEL_IDENTIFIER = "MetaController"
@@ -116,10 +116,10 @@ PARAMETERS = (
         _control("extra_knot_time", "1", "the extra knot's time [fraction of T*]", Range(upper=1.0)),
         _control("extra_knot_angle", "1", "the extra knot's angle [fraction of the way to phi*]", Range(upper=1.0)),
         _control("extra_knot_share", "1", "the extra knot's least share of the swing's time", Range(upper=1.0)),
-        _control("hip_kp", "N.m/rad", "hip PD gain on the interleg angle"),
-        _control("hip_kd", "N.m.s/rad", "hip PD gain on the interleg rate"),
-        _control("ankle_kp", "N.m/rad", "swing ankle PD gain on the angle"),
-        _control("ankle_kd", "N.m.s/rad", "swing ankle PD gain on the rate"),
+        _control("hip_kp", "N.m/rad", "hip PD gain on the interleg angle", NON_NEGATIVE),
+        _control("hip_kd", "N.m.s/rad", "hip PD gain on the interleg rate", NON_NEGATIVE),
+        _control("ankle_kp", "N.m/rad", "swing ankle PD gain on the angle", NON_NEGATIVE),
+        _control("ankle_kd", "N.m.s/rad", "swing ankle PD gain on the rate", NON_NEGATIVE),
         _control("swing_ankle_angle", "rad", "swing foot's angle to the lower leg"),
         _control("push_off_torque", "N.m", "push-off ankle torque"),
         _control("push_off_range", "rad", "ankle rotation of the push-off"),

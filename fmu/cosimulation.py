@@ -658,6 +658,8 @@ def _master(
         # the compiled millisecond ran inside the controller's part of the clock
         timings.update(fmu=in_fmu, compiled=in_compiled, mechanics=in_mechanics, controller=in_controller - in_compiled)
     since = t - strikes[-1] if strikes else t - resume.phase + step
+    if fall is not None:  # as a walker's fall does: the next trial decides its own contact views
+        walker.mechanics.forget_views()
     ended_in = Fall(kind, fall, since) if fall is not None else None
     return CoSimulationResult(np.array(strikes), np.array(interleg), ended_in, t), section, landed[3]
 

@@ -27,7 +27,11 @@ space-filling design (:func:`design`, a scrambled Sobol sequence or a Latin hype
    (a multiplier through +1 or -1, or no gait);
 4. optionally (``rejection_speeds``) estimates the actual rejection at a few speeds with
    :func:`linsys.rejection.actual_rejection` (``rejection_options`` are passed through, e.g.
-   ``trials`` or an estimator option) and its R^2 against 1/GSN.
+   ``trials`` or an estimator option) and its R^2 against 1/GSN;
+5. optionally (``calibrated_speeds``) the calibrated norm's prediction at a few speeds
+   (:func:`linsys.calibrated_gsn.predict` on the realistic modes, under ``criterion``), a screen
+   that costs a calibration per speed (seconds) where a random-floor estimate costs minutes: the
+   speed it predicts best and how far that lies from the GSN optimum.
 
 It returns a JSON-ready row; a candidate without a gait is a row with the reason.  The design
 gradient optimizer (:mod:`linsys.optimize`) does not apply here: it differentiates the simple
@@ -401,6 +405,11 @@ def candidate_task(arguments: dict) -> dict:
         modes=modes_summary(grid),
         distance=target_distance((lo, hi), optimum),
     )
+    calibrated_speeds = list(arguments.get("calibrated_speeds") or ())
+    if calibrated_speeds:
+        row["calibrated"] = _calibrated(gaits, calibrated_speeds, arguments.get("criterion", "per-step"))
+        ok = [c for c in row["calibrated"] if c.get("predicted_mm") is not None]
+        row["calibrated_best"] = max(ok, key=lambda c: c["predicted_mm"])["retraction_speed"] if ok else None
     rejection_speeds = list(arguments.get("rejection_speeds") or ())
     if rejection_speeds:
         row["rejection"] = _rejection(gaits, rejection_speeds, dict(arguments.get("rejection_options") or {}))
@@ -412,24 +421,48 @@ def candidate_task(arguments: dict) -> dict:
     return row
 
 
-def _rejection(gaits, speeds, options) -> list:
-    from .rejection import actual_rejection
-
+def _at_speeds(gaits, speeds, key: str, measure) -> list:
+    """Per speed, ``measure(walker, fixed_point, gait row)`` (a dict) where the gait is stable,
+    with the speed's 1/GSN and ``key`` (None until measured); a row with the reason where the
+    gait is not stable or the measure raises."""
     out = []
     for s in speeds:
         g = gaits(float(s))
-        r = {"retraction_speed": float(s), "inverse_gsn_mm": g["inverse_gsn_mm"], "actual_rejection_mm": None}
+        r = {"retraction_speed": float(s), "inverse_gsn_mm": g["inverse_gsn_mm"], key: None}
         if g["stable"] and g["inverse_gsn_mm"] is not None:
             walker, fp = gaits.walkers[float(s)]
             try:
-                est = actual_rejection(walker, fp.state, **{"guess_mm": g["inverse_gsn_mm"], **options})
-                r.update(actual_rejection_mm=float(est.size_mm), ci_mm=[float(x) for x in est.ci_mm])
+                r.update(measure(walker, fp, g))
             except Exception as exc:
                 r["failure"] = _reason(exc)
         else:
             r["failure"] = g.get("failure") or "unstable"
         out.append(r)
     return out
+
+
+def _calibrated(gaits, speeds, criterion: str) -> list:
+    from .calibrated_gsn import model_modes, predict
+
+    def measure(walker, fp, g):
+        calibration, norm = predict(walker, fp, model_modes("realistic"), criterion=criterion)
+        return {
+            "predicted_mm": float(norm.predicted_mm),
+            "limiting_mode": calibration.modes[norm.limiting].name,
+            "relative_thresholds": [float(x) for x in calibration.relative],
+        }
+
+    return _at_speeds(gaits, speeds, "predicted_mm", measure)
+
+
+def _rejection(gaits, speeds, options) -> list:
+    from .rejection import actual_rejection
+
+    def measure(walker, fp, g):
+        est = actual_rejection(walker, fp.state, **{"guess_mm": g["inverse_gsn_mm"], **options})
+        return {"actual_rejection_mm": float(est.size_mm), "ci_mm": [float(x) for x in est.ci_mm]}
+
+    return _at_speeds(gaits, speeds, "actual_rejection_mm", measure)
 
 
 # -- the study -------------------------------------------------------------------------------
@@ -444,6 +477,9 @@ def controller_study(
     include_default: bool = True,
     rejection_speeds=(),
     rejection_options: dict | None = None,
+    calibrated_speeds=(),
+    criterion: str = "per-step",
+    only=None,
     runner=None,
     scheduler: str | None = None,
     workers: int | None = None,
@@ -465,7 +501,15 @@ def controller_study(
         "rejection_speeds": [float(s) for s in rejection_speeds],
         "rejection_options": dict(rejection_options or {}),
     }
+    calibrated_speeds = [float(s) for s in calibrated_speeds]
+    if calibrated_speeds:  # only then, so that the studies without it keep their task keys
+        base.update(calibrated_speeds=calibrated_speeds, criterion=str(criterion))
     tasks = [{"index": k, "values": values, **base} for k, values in enumerate(candidates)]
+    if only is not None:
+        unknown = sorted(set(only) - set(range(len(tasks))))
+        if unknown:
+            raise ValueError(f"--only {unknown}: the design has candidates 0 to {len(tasks) - 1}")
+        tasks = [t for t in tasks if t["index"] in set(only)]
     if store is not None and not isinstance(store, ResultStore):
         store = ResultStore(store)
     keys = [task_key("controller-candidate", {k: v for k, v in t.items() if k != "index"}) for t in tasks]
@@ -477,8 +521,8 @@ def controller_study(
     finally:
         if own:
             runner.close()
-    for k, r in enumerate(rows):  # a stored row keeps the index of the run that made it
-        r["index"] = k
+    for t, r in zip(tasks, rows):  # a stored row keeps the index of the run that made it
+        r["index"] = t["index"]
     ranked = sorted(rows, key=lambda r: (r["distance"] is None, r["distance"] or 0.0))
     return {
         "ranges": ranges.as_dict(),
@@ -559,6 +603,8 @@ def format_table(study: dict) -> str:
     head = ["#"] + [_SHORT[n] for n in names] + ["stable range", "edge causes", "optimum", "1/GSN", "modes", "dist"]
     if study.get("rejection_speeds"):
         head += ["R^2"]
+    if study.get("calibrated_speeds"):
+        head += ["calibrated best"]
     lines = [" | ".join(head)]
     by_index = {r["index"]: r for r in study["rows"]}
     for k in study["ranking"]:
@@ -578,6 +624,8 @@ def format_table(study: dict) -> str:
             ]
             if study.get("rejection_speeds"):
                 tail.append("-" if r.get("rejection_r2") is None else f"{r['rejection_r2']:.3f}")
+            if study.get("calibrated_speeds"):
+                tail.append("-" if r.get("calibrated_best") is None else f"{r['calibrated_best']:+.2f}")
         lines.append(" | ".join([str(k)] + vals + tail))
     within = study.get("within_tolerances") or []
     tol = PAPER_TOLERANCES
@@ -603,6 +651,18 @@ def _parse_ranges(items) -> dict:
     return out
 
 
+def _indices(text: str) -> list:
+    import argparse
+
+    try:
+        out = [int(k) for k in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--only takes candidate indices K,K,..., got {text!r}") from None
+    if any(k < 0 for k in out):
+        raise argparse.ArgumentTypeError(f"--only takes indices >= 0, got {text!r}")
+    return out
+
+
 def main(argv=None) -> int:
     from .cli import run
 
@@ -611,6 +671,7 @@ def main(argv=None) -> int:
 
 def _main(argv=None) -> int:
     from .cli import Parser, check_out_folder, dump_json, join_negative_values, parse_speeds, positive, strict, whole
+    from .rejection import CRITERIA
 
     p = Parser(prog="python -m linsys.controller_study", description=__doc__.split("\n\n")[0])
     p.add_argument(
@@ -648,6 +709,25 @@ def _main(argv=None) -> int:
         default=None,
         help="actual-rejection trials (the estimator's default)",
     )
+    p.add_argument(
+        "--calibrated-speeds",
+        type=parse_speeds,
+        default=None,
+        help="also the calibrated norm's prediction at these speeds (a calibration, seconds, each)",
+    )
+    p.add_argument(
+        "--criterion",
+        choices=tuple(CRITERIA),
+        default="per-step",
+        help="the reading the calibrated prediction is made for (per-step)",
+    )
+    p.add_argument(
+        "--only",
+        type=_indices,
+        default=None,
+        metavar="K,...",
+        help="run only these candidates of the design (their indices in the study's table)",
+    )
     p.add_argument("--workers", type=whole("workers", 0, 1024), default=None, help="local Dask workers")
     p.add_argument("--scheduler", default=None, help="a Dask scheduler address")
     p.add_argument("--out", type=Path, default=None, help="a ResultStore folder; study.json is written there too")
@@ -660,6 +740,9 @@ def _main(argv=None) -> int:
         ranges = StudyRanges(**_parse_ranges(args.range))
     except (TypeError, ValueError) as exc:
         p.error(str(exc))
+    size = args.candidates + (0 if args.no_default else 1)
+    if args.only is not None and max(args.only) >= size:
+        p.error(f"--only {args.only}: the design has candidates 0 to {size - 1}")
     study = controller_study(
         ranges,
         n=args.candidates,
@@ -670,6 +753,9 @@ def _main(argv=None) -> int:
         include_default=not args.no_default,
         rejection_speeds=() if args.rejection_speeds is None else args.rejection_speeds,
         rejection_options=options,
+        calibrated_speeds=() if args.calibrated_speeds is None else args.calibrated_speeds,
+        criterion=args.criterion,
+        only=args.only,
         scheduler=args.scheduler,
         workers=args.workers,
         store=args.out,

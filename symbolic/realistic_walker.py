@@ -510,10 +510,15 @@ class RealisticWalker(Walker):
                 trace.append(entry)
 
         def fall_of(reason, t, qd_):
-            # a genuine fall, its direction that of the hip's motion when it happens
+            # a genuine fall, its direction that of the hip's motion when it happens; a falling
+            # walker meets contact sets at states no gait reaches, so the views it decided
+            # there are forgotten (SevenLinkMechanics.forget_views): the next step's numbers do
+            # not depend on the falls before it
+            m.forget_views()
             return Fall(FallKind.FORWARD if qd_[0] > 0 else FallKind.BACKWARD, reason, t)
 
         def failure(exc, t):
+            m.forget_views()
             return Fall(FallKind.NUMERICAL, getattr(exc, "reason", str(exc)), getattr(exc, "time", t))
 
         events, loss = [], 0.0

@@ -85,6 +85,23 @@ class SimulationFailure(RuntimeError):
         self.reason, self.time = reason, float(time)
 
 
+def _forgetting_views_on_failure(method):
+    """``method`` of a :class:`SevenLinkMechanics` that forgets the cached views when it fails
+    (:meth:`SevenLinkMechanics.forget_views`)."""
+
+    @functools.wraps(method)
+    def run(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except EventListFull:  # not a failure of the walker: the run goes again on a longer list
+            raise
+        except SimulationFailure:
+            self.forget_views()
+            raise
+
+    return run
+
+
 #: the knees' flexion stop: the largest angle between the upper and lower leg [rad]
 KNEE_FLEXION_LIMIT = 1.75
 #: a Coulomb coefficient for rubber soles on a dry hard floor [-] (a rubber-on-concrete or
@@ -872,7 +889,7 @@ class SevenLinkMechanics:
         compiled = compile_library([step, begin, terms], "seven_link_step", sources=C_SOURCES + C_HEADERS)
         self._step, self._start = compiled[step.name()], compiled[begin.name()]
         self._terms = compiled[terms.name()]
-        self._run = self._until = None  # the compiled loop and run, when there is a compiler
+        self._run = self._until = self._forget_views = None  # the compiled loop and run, with a compiler
         self._numpy_arithmetic = False  # whether the C core has numpy's BLAS and LAPACK
         lib = self._step.library
         if lib is not None:
@@ -890,6 +907,12 @@ class SevenLinkMechanics:
             self._section.argtypes = [ctypes.c_void_p, ctypes.c_double] + [ctypes.c_void_p] * 3
             self._strike.restype = ctypes.c_int
             self._strike.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p]
+            self._forget_views = lib.mr_forget_views
+            self._forget_views.restype = None
+            self._forget_views.argtypes = []
+            self.cached_views = lib.mr_cached_views  # this thread's C runs' views (for the tests)
+            self.cached_views.restype = ctypes.c_int
+            self.cached_views.argtypes = []
             self._until = lib.mr_simulate_until
             self._until.restype = ctypes.c_int
             self._until.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_double] * 2 + [ctypes.c_void_p]
@@ -1238,6 +1261,8 @@ class SevenLinkMechanics:
         hit = self._mask_cache.get(key)
         if hit is not None:  # the rank pattern of a contact set does not change within it
             return hit[1]
+        if not np.all(np.isfinite(q)):  # a diverging run must not leave its state's view for later runs
+            raise SimulationFailure("the integration diverged (a non-finite state)", 0.0)
         J = self.terms(q, np.zeros(self.n), np.zeros(3), anchors)[2]
 
         def independent(constraints):
@@ -1314,6 +1339,15 @@ class SevenLinkMechanics:
         """
         return self.simulate_until(q, qd, active, anchors, duration, dt, law_parameters, event_tolerance, hold)[:5]
 
+    def forget_views(self):
+        """Forget every contact set's cached view (:meth:`masks`, and the C runs' of this thread):
+        a failed run may have met a set first at a diverging walker's wild state, where the rank
+        decided need not be the set's, and the runs after it would inherit that."""
+        self._mask_cache.clear()
+        if self._forget_views is not None:
+            self._forget_views()
+
+    @_forgetting_views_on_failure
     def simulate_until(
         self,
         q,
@@ -1598,6 +1632,7 @@ class SevenLinkMechanics:
             raise SimulationFailure(C_FAILURES.get(code, f"the compiled section state failed (code {code})"), 0.0)
         return q, qd, anchors
 
+    @_forgetting_views_on_failure
     def strike(self, q, qd, active, new, anchors):
         """:meth:`make_contacts` of ``new`` at ``(q, qd)`` (at time 0), then :meth:`project` onto
         the contacts it leaves: ``(q, qd, active, event)``, in one C call where the C core has

@@ -126,6 +126,14 @@ typedef struct {
 static __thread CachedView view_cache[VIEW_CACHE];
 static __thread int n_cached, next_slot;
 
+/* A run that fails, or a step that falls (Python calls mr_forget_views), may have met sets
+ * first at the wild states of a falling or diverging walker, where a rank decided there need
+ * not be the set's: its thread forgets every view, so that the runs after it decide theirs
+ * again at their own states and do not depend on the falls before them. */
+static void forget_views(void) { n_cached = next_slot = 0; }
+void mr_forget_views(void) { forget_views(); } /* Python's, where its own part of a run failed */
+int mr_cached_views(void) { return n_cached; } /* for the tests */
+
 /* the step a run takes in the cached set c: its own where registered, else the generic one */
 static const Variant *variant_of(CachedView *c) {
     int n = __atomic_load_n(&n_variants, __ATOMIC_ACQUIRE), i;
@@ -157,6 +165,8 @@ static int view_at(MR_Mechanics *m, const double *q, const Variant **variant) {
             return MC_OK;
         }
     }
+    for (i = 0; i < MC_N; i++) /* a view decided at a non-finite state would be anyone's */
+        if (!isfinite(q[i])) return MC_DIVERGED;
     if ((rc = mc_terms(q, zero, zero_u, m->anchors, &t)) || (rc = mc_masks(&t, m->active, m->n_active, &m->view)))
         return rc;
     c = &view_cache[next_slot];
@@ -277,7 +287,7 @@ static int finish(MR_Until *u, double *q, double *qd, const double *q_end, const
     return MC_OK;
 }
 
-#define FAIL(rc_) return (m->failure_time = t, (rc_))
+#define FAIL(rc_) return (m->failure_time = t, (rc_) != MC_TOO_MANY_EVENTS ? forget_views() : (void)0, (rc_))
 #define EVENT(e_, kind_, t_, loss_)                                              \
     do {                                                                         \
         if (u->events && !((e_) = add_event(u, (kind_), (t_), (loss_)))) FAIL(MC_TOO_MANY_EVENTS); \

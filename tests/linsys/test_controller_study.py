@@ -221,3 +221,28 @@ def test_a_candidates_control_option_gives_its_controller_on_the_command_line():
 
     assert dict(realistic_control(args)) == control_changes(values)
     assert control_option({}) == ""
+
+
+def test_the_calibrated_screen_is_the_calibrated_norms_prediction():
+    """A candidate's calibrated speeds carry the prediction linsys.calibrated_gsn makes for that
+    walker; a speed without a stable gait is a row with the reason."""
+    from linsys.calibrated_gsn import model_modes, predict
+    from linsys.controller_study import NEAR_ZERO, _calibrated, _Gaits
+
+    gaits = _Gaits(ControlVariant(), NEAR_ZERO)
+    rows = _calibrated(gaits, [0.0, 1.2], "per-step")
+    walker, fp = gaits.walkers[0.0]
+    _, norm = predict(walker, fp, model_modes("realistic"), criterion="per-step")
+    assert rows[0]["predicted_mm"] == pytest.approx(norm.predicted_mm, rel=1e-12)
+    assert rows[0]["limiting_mode"] in {m.name for m in model_modes("realistic")}
+    assert rows[1]["predicted_mm"] is None and rows[1]["failure"]
+
+
+def test_only_names_candidates_of_the_design():
+    from linsys.controller_study import main
+
+    with pytest.raises(SystemExit) as refused:
+        main(["--candidates", "2", "--no-default", "--only", "5"])
+    assert refused.value.code == 2
+    with pytest.raises(SystemExit):
+        main(["--only", "a,b"])

@@ -518,3 +518,28 @@ def test_a_failed_background_compile_raises_its_message_and_leaves_the_set_gener
     state, step_time = STORED[(None, 0.0)]
     monkeypatch.setattr(seven_link, "GENERIC_STEP", False)
     assert walker.step(np.array(NOMINAL)).step_time == step_time
+
+
+def test_a_fall_or_a_failed_run_leaves_no_contact_view_for_the_runs_after_it(walker):
+    """A set's view (which rows of its constraints are independent) is cached at the first state
+    it is met in.  A falling or diverging walker meets sets at states no gait reaches, so its
+    thread forgets every view at a fall and at a failed run: before it did, a walker whose hip
+    servo had blown up left views behind on the shared mechanics, and the next walker's runs
+    diverged at 0.028 s."""
+    from dataclasses import replace
+
+    m = walker.mechanics
+    q, qd, active, anchors, pending = walker.section_state(np.array(NOMINAL))
+    qd, active, _ = m.make_contacts(q, qd, active, list(pending), anchors)
+    run = dict(dt=4e-3, hold=False, event_tolerance=1e-12)
+    before = m.simulate_until(q, qd, active, anchors, 0.3, **run)
+    wild = walker.with_control(replace(walker.control, hip_gains=(1e12, 15.0)))
+    assert wild.mechanics is m and isinstance(wild.step(walker.nominal_state), Fall)
+    assert m.cached_views() == 0  # forgotten at the fall
+    m.simulate_until(q, qd, active, anchors, 0.3, **run)
+    assert m.cached_views() > 0
+    with pytest.raises(seven_link.SimulationFailure):  # a failed run: every view forgotten
+        m.simulate_until(np.full_like(q, np.nan), qd, active, anchors, 0.3, **run)
+    assert m.cached_views() == 0
+    after = m.simulate_until(q, qd, active, anchors, 0.3, **run)
+    assert np.array_equal(after[0], before[0]) and np.array_equal(after[1], before[1]) and after[4] == before[4]
