@@ -106,8 +106,9 @@ from .rejection import TARGET_FRACTION, walk
 #: step before did not); ``exceedance``, every step past the threshold is a fall, independent of
 #: the step before (the norm's first definition)
 PASSAGES = ("first", "exceedance")
-#: the norm's reading until the first passage is validated under every criterion and on the
-#: held-out designs (docs/calibrated_gsn.md, "A fall is a first passage")
+#: the norm's reading: the exceedance, in which the documented optimizer results, design plane
+#: and realistic tables were made; the first passage validates as well or better on every set
+#: (docs/calibrated_gsn.md, "A fall is a first passage")
 DEFAULT_PASSAGE = "exceedance"
 #: steps of a random-floor trial, as in the paper's actual rejection
 TRIAL_STEPS = 80
