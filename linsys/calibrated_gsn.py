@@ -591,13 +591,18 @@ def step_failure(u, rho, passage: str = DEFAULT_PASSAGE, u_before=None):
     return np.maximum(gaussian.sf(h) - both, 0.0) / gaussian.cdf(k)
 
 
+def _lagged_covariance(A, B, C, D, P) -> np.ndarray:
+    """Each output's covariance with itself one step earlier, the earlier step's state
+    covariance ``P``, per unit white input: ``c A P c^T + c B d^T``."""
+    return np.einsum("ij,jk,ik->i", C @ A, P, C) + np.einsum("ij,ij->i", C @ B, D)
+
+
 def lag_correlations(A, B, C, D, P=None) -> np.ndarray:
     """Each output's correlation with itself one step earlier, in the stationary state of
     ``(A, B, C, D)`` under unit white input: ``(c A P c^T + c B d^T) / n^2``."""
     P = _lyapunov(A, B) if P is None else P
     variance = _output_spread(C, D, P) ** 2
-    lagged = np.einsum("ij,jk,ik->i", C @ A, P, C) + np.einsum("ij,ij->i", C @ B, D)
-    return np.clip(lagged / np.where(variance > 0, variance, 1.0), -1.0, 1.0)
+    return np.clip(_lagged_covariance(A, B, C, D, P) / np.where(variance > 0, variance, 1.0), -1.0, 1.0)
 
 
 def _solve_sigma(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE):
@@ -749,9 +754,8 @@ def transient_channel_norms(A, B, C, D, steps: int, correlations: bool = False):
         if before is None:
             lag.append(np.zeros(len(spread)))
         else:
-            lagged = np.einsum("ij,jk,ik->i", C @ A, previous, C) + np.einsum("ij,ij->i", C @ B, D)
             scale = spread * before
-            lag.append(np.clip(lagged / np.where(scale > 0, scale, 1.0), -1.0, 1.0))
+            lag.append(np.clip(_lagged_covariance(A, B, C, D, previous) / np.where(scale > 0, scale, 1.0), -1.0, 1.0))
         out.append(spread)
         before, previous = spread, P
         P = A @ P @ A.T + B @ B.T
@@ -907,8 +911,8 @@ def surrogate_falls(
     """The share of steps that fall on random floors of ``size_mm`` [mm] (= 2 sigma) when the
     walker is replaced by its step map's expansion of ``order`` 1 or 2 (:func:`step_map_expansion`),
     a step falling the first time an indicator passes its calibrated threshold and the walker
-    restarting on its gait (the per-step reading): ``falls_per_step``, and per mode the share of
-    falls it takes.  It separates what the first passage explains (order 1: the linear system,
+    restarting on its gait (the per-step reading): ``falls_per_step``, and per mode how many of
+    the falls it takes (``falls_by_mode``).  It separates what the first passage explains (order 1: the linear system,
     whose exceedance the norm takes) from what the map's curvature does (order 2)."""
     from .rejection import check_counts, check_size
 

@@ -355,8 +355,7 @@ def candidate_task(arguments: dict) -> dict:
     }
     try:
         changes = control_changes(values)
-        variant = ControlVariant.of(**changes)
-        variant.control(0.0)  # RealisticControl's own checks
+        variant = ControlVariant.of(**changes)  # control_changes runs RealisticControl's own checks
     except (ValueError, TypeError) as exc:
         row.update(failure=f"invalid controller: {exc}", seconds=time.perf_counter() - start)
         return row
@@ -506,10 +505,8 @@ def controller_study(
         base.update(calibrated_speeds=calibrated_speeds, criterion=str(criterion))
     tasks = [{"index": k, "values": values, **base} for k, values in enumerate(candidates)]
     if only is not None:
-        unknown = sorted(set(only) - set(range(len(tasks))))
-        if unknown:
-            raise ValueError(f"--only {unknown}: the design has candidates 0 to {len(tasks) - 1}")
-        tasks = [t for t in tasks if t["index"] in set(only)]
+        chosen = check_only(only, len(tasks))
+        tasks = [t for t in tasks if t["index"] in chosen]
     if store is not None and not isinstance(store, ResultStore):
         store = ResultStore(store)
     keys = [task_key("controller-candidate", {k: v for k, v in t.items() if k != "index"}) for t in tasks]
@@ -651,6 +648,15 @@ def _parse_ranges(items) -> dict:
     return out
 
 
+def check_only(only, size: int) -> set:
+    """The candidate indices ``only`` as a set, each one of a design of ``size`` candidates, else
+    a ValueError naming them."""
+    unknown = sorted(set(only) - set(range(size)))
+    if unknown:
+        raise ValueError(f"--only {unknown}: the design has candidates 0 to {size - 1}")
+    return set(only)
+
+
 def _indices(text: str) -> list:
     import argparse
 
@@ -740,9 +746,11 @@ def _main(argv=None) -> int:
         ranges = StudyRanges(**_parse_ranges(args.range))
     except (TypeError, ValueError) as exc:
         p.error(str(exc))
-    size = args.candidates + (0 if args.no_default else 1)
-    if args.only is not None and max(args.only) >= size:
-        p.error(f"--only {args.only}: the design has candidates 0 to {size - 1}")
+    if args.only is not None:
+        try:  # before any work, as the study would refuse them
+            check_only(args.only, args.candidates + (0 if args.no_default else 1))
+        except ValueError as exc:
+            p.error(str(exc))
     study = controller_study(
         ranges,
         n=args.candidates,

@@ -774,7 +774,7 @@ def run_rejection(args) -> dict:
         if args.friction is not None:
             parameters["friction"] = args.friction
         if args.control:
-            parameters["control"] = [[name, value] for name, value in realistic_control(args)]
+            parameters["control"] = realistic_control(args)
         if args.model == "realistic":
             RealisticSetup(**parameters)
         else:

@@ -581,7 +581,7 @@ def _main(argv=None) -> int:
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     check_realistic_options(args)
-    parameters = {"control": [list(change) for change in realistic_control(args)]} if args.control else None
+    parameters = {"control": realistic_control(args)} if args.control else None
     if args.model == "realistic":
         for given, option in (
             (args.search, "--search"),

@@ -25,12 +25,11 @@ reaches the swing phase at the time the walker's own step reports.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from .realistic_walker import (
-    RealisticControl,
     RealisticSetup,
     RealisticWalker,
     control_changes,
@@ -84,9 +83,6 @@ class ControlVariant:
     @property
     def label(self) -> str:
         return ", ".join(f"{k}={v}" for k, v in self.changes) or "default controller"
-
-    def control(self, speed: float) -> RealisticControl:
-        return replace(RealisticControl(retraction_speed=float(speed)), **dict(self.changes))
 
     def setup(self, speed: float) -> RealisticSetup:
         """The :class:`~symbolic.realistic_walker.RealisticSetup` of this variant at ``speed``."""
