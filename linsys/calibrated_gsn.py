@@ -62,14 +62,16 @@ threshold given that the step before had not (``passage="first"``):
 ``q = P(g_k > tau | g_{k-1} <= tau) = 2 T(u, a) / Phi(u)`` with Owen's T and
 ``a = sqrt((1 - rho) / (1 + rho))``.  For an indicator that is uncorrelated from step to step
 that is ``Phi(-u)``, the one-sided Gaussian exceedance (``passage="exceedance"``, the
-norm's first definition and still its default, :data:`DEFAULT_PASSAGE`); an indicator
+norm's first definition; the first passage is the default, :data:`DEFAULT_PASSAGE`); an indicator
 carried by a slow mode stays past its threshold for several steps of an excursion, and the
 exceedance counts every one of them as a fall.  Modes are
 disjoint events at the small probabilities that matter, so a step fails with probability
-``p(sigma) = sum_i q(u_i, rho_i)``.  A constant per-step failure probability ``p`` leaves a
-mean completed fraction ``F(p) = (1 - p)(1 - (1 - p)^N) / (N p)`` of ``N`` steps; the actual
-rejection is the size where ``F = 0.975`` (:mod:`linsys.rejection`), i.e. ``p = p*`` (6.28e-4
-for N = 80; :func:`failure_probability` for the other readings).  The predicted rejection is
+``p(sigma) = sum_i q(u_i, rho_i)``.  The trials' criterion (:mod:`linsys.rejection`) fixes the
+per-step failure probability ``p*`` the actual rejection allows (:func:`failure_probability`):
+under the project's per-step reading, the default, the walker restarts after each fall and
+``p*`` is the share of falling steps itself, 0.025; under mean-fraction a constant ``p`` leaves
+a mean completed fraction ``F(p) = (1 - p)(1 - (1 - p)^N) / (N p)`` of ``N`` steps, and
+``F = 0.975`` gives ``p* = 6.28e-4`` for N = 80.  The predicted rejection is
 the size ``2 sigma`` at which ``p(sigma) = p*``, and the **calibrated norm** is its reciprocal
 ``Gamma = 1 / (2 sigma)`` [1/m]: ``1000 / Gamma`` is the prediction in mm, as ``1/GSN`` is
 the paper's.  With one uncorrelated mode, ``Gamma = z* n / 2`` (``z* = Phi^-1(1 - p*)``): a
@@ -99,17 +101,17 @@ from scipy.special import owens_t
 from scipy.stats import norm as gaussian
 
 from .gait_sensitivity import UnstableGait
-from .rejection import TARGET_FRACTION, walk
+from .rejection import DEFAULT_CRITERION, TARGET_FRACTION, walk
 
 #: how a step's failure is read from its indicator (:func:`step_failure`): ``first``, the
 #: walker falls the first time the indicator passes its threshold (the step passes it and the
 #: step before did not); ``exceedance``, every step past the threshold is a fall, independent of
 #: the step before (the norm's first definition)
 PASSAGES = ("first", "exceedance")
-#: the norm's reading: the exceedance, in which the documented optimizer results, design plane
-#: and realistic tables were made; the first passage validates as well or better on every set
-#: (docs/calibrated_gsn.md, "A fall is a first passage")
-DEFAULT_PASSAGE = "exceedance"
+#: the norm's reading: the first passage, which validates as well as the exceedance or better on
+#: every set, and alone keeps every design of the validation set inside 0.7 to 1.4 of its walked
+#: rejection under the project's criterion (docs/calibrated_gsn.md, "A fall is a first passage")
+DEFAULT_PASSAGE = "first"
 #: steps of a random-floor trial, as in the paper's actual rejection
 TRIAL_STEPS = 80
 #: steps a single-disturbance calibration trial walks after its floor step
@@ -118,6 +120,12 @@ CALIBRATION_STEPS = 40
 LARGEST_STEP = 0.1
 #: the critical floor step is located to this [m]
 RESOLUTION = 1e-6
+
+
+class NormUnreachable(ValueError):
+    """The modes cannot fail as often as the criterion's ``p*`` at any floor size: the linear
+    system predicts no finite rejection (no active mode, or a first passage so correlated from
+    step to step that even the zero level is passed less often than ``p*``)."""
 
 
 class NotCalibrated(ValueError):
@@ -474,7 +482,7 @@ def calibrate(
 
 # --------------------------------------------------------------------------- the norm
 def failure_probability(
-    steps: int = TRIAL_STEPS, target: float = TARGET_FRACTION, criterion: str = "mean-fraction"
+    steps: int = TRIAL_STEPS, target: float = TARGET_FRACTION, criterion: str = DEFAULT_CRITERION
 ) -> float:
     """``p*``: the constant per-step failure probability at which ``steps``-step trials meet
     ``criterion`` (:mod:`linsys.rejection`'s readings of the paper's 97.5 %) exactly.
@@ -557,6 +565,17 @@ def check_passage(passage: str) -> str:
     return passage
 
 
+def add_passage_option(parser, purpose: str = "how the calibrated norm reads a step's failure") -> None:
+    """``--passage NAME``: one of :data:`PASSAGES`, default :data:`DEFAULT_PASSAGE`."""
+    parser.add_argument(
+        "--passage",
+        choices=PASSAGES,
+        default=DEFAULT_PASSAGE,
+        help=f"{purpose}: first (the indicator passes its threshold given the step before had not) or "
+        f"exceedance (every step past it counts) (linsys.calibrated_gsn.step_failure); default {DEFAULT_PASSAGE}",
+    )
+
+
 def _correlation_slope(rho):
     """``a = sqrt((1 - rho) / (1 + rho))``, the slope of Owen's T for two equal thresholds."""
     rho = np.clip(np.asarray(rho, dtype=float), -1.0 + 1e-15, 1.0)
@@ -606,15 +625,14 @@ def lag_correlations(A, B, C, D, P=None) -> np.ndarray:
 
 
 def _solve_sigma(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE):
-    """The sigma [m] with ``sum_i step_failure(1 / (sigma n_i), rho_i) = p*``; ``inf`` where the
-    modes cannot fail that often at any size (a first passage of an indicator so correlated
-    from step to step that even its zero level is passed less often than ``p*``)."""
+    """The sigma [m] with ``sum_i step_failure(1 / (sigma n_i), rho_i) = p*``; :class:`NormUnreachable`
+    where the modes cannot fail that often at any size."""
     n = np.asarray(n, dtype=float)
     rho = np.zeros_like(n) if rho is None else np.asarray(rho, dtype=float)
     keep = n > 0
     active, rho = n[keep], rho[keep]
     if active.size == 0:
-        return math.inf
+        raise NormUnreachable("no mode's indicator responds to the floor (every channel's H2 norm is 0)")
 
     def failing(log_sigma):
         return float(np.sum(step_failure(1.0 / (math.exp(log_sigma) * active), rho, passage)))
@@ -632,7 +650,11 @@ def _solve_sigma(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE):
     hi = float(np.min(alone(p_star)))  # the mode nearest to failing alone reaches p*
     if not math.isfinite(hi):
         if failing(math.log(1e6)) < p_star:
-            return math.inf
+            raise NormUnreachable(
+                f"the modes' {passage} passage cannot fail as often as p* = {p_star:.3g} at any size: "
+                f"lag-one correlations {', '.join(f'{r:.4f}' for r in rho)} (an indicator this persistent "
+                "passes even its zero level less often)"
+            )
         hi = 1e6
     lo = float(np.min(alone(p_star / active.size)))
     if active.size == 1 or failing(math.log(hi)) <= p_star:
@@ -644,7 +666,8 @@ def _solve_sigma(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE):
 
 def norm_from_channels(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE) -> CalibratedNorm:
     """The norm from each mode's H2 norm ``n`` [1/m] and (first passage) lag-one correlation
-    ``rho`` (default 0: steps independent)."""
+    ``rho`` (default 0: steps independent).  :class:`NormUnreachable` where no size fails as
+    often as ``p_star``."""
     n = np.asarray(n, dtype=float)
     rho = np.zeros_like(n) if rho is None else np.asarray(rho, dtype=float)
     sigma = _solve_sigma(n, p_star, rho, passage)
@@ -652,15 +675,14 @@ def norm_from_channels(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE) -> C
         u = 1.0 / (sigma * np.where(n > 0, n, 1.0))
     terms = np.where(n > 0, step_failure(u, rho, passage), 0.0)
     value = 1.0 / (2.0 * sigma)
-    predicted = 1000.0 / value if value > 0 else math.inf
-    return CalibratedNorm(value, predicted, n, terms / max(terms.sum(), 1e-300), p_star, rho, passage)
+    return CalibratedNorm(value, 1000.0 / value, n, terms / max(terms.sum(), 1e-300), p_star, rho, passage)
 
 
 def calibrated_norm(
     system: ModeSystem,
     thresholds,
     steps: int = TRIAL_STEPS,
-    criterion: str = "mean-fraction",
+    criterion: str = DEFAULT_CRITERION,
     passage: str = DEFAULT_PASSAGE,
 ) -> CalibratedNorm:
     """Gamma of ``system`` with the given thresholds (module docstring), for trials of
@@ -686,8 +708,6 @@ def calibrated_norm_gradient(A, B, C, D, derivatives, p_star, passage: str = DEF
     n = _output_spread(C, D, P)
     rho = lag_correlations(A, B, C, D, P)
     result = norm_from_channels(n, p_star, rho, passage)
-    if result.value == 0.0:
-        raise ValueError("the modes never fail as often as p* (a first passage too rare): no gradient")
     sigma = 1.0 / (2.0 * result.value)
     active = n > 0
     safe_n = np.where(active, n, 1.0)
@@ -783,7 +803,7 @@ def restart_transient_prediction(
     system: ModeSystem,
     thresholds,
     steps: int = TRIAL_STEPS,
-    criterion: str = "per-step",
+    criterion: str = DEFAULT_CRITERION,
     passage: str = DEFAULT_PASSAGE,
 ) -> float:
     """The predicted rejection [mm] of :func:`calibrated_norm` with the variance built up from
@@ -951,7 +971,7 @@ def predict(
     modes=None,
     calibration: Calibration | None = None,
     steps: int = TRIAL_STEPS,
-    criterion: str = "mean-fraction",
+    criterion: str = DEFAULT_CRITERION,
     passage: str = DEFAULT_PASSAGE,
 ) -> tuple:
     """``(Calibration, CalibratedNorm)`` of a walker at its fixed point (calibrating if not given)."""
@@ -974,6 +994,7 @@ __all__ = [
     "CalibratedNorm",
     "ModeSystem",
     "NotCalibrated",
+    "NormUnreachable",
     "calibrate",
     "calibrated_norm",
     "calibrated_norm_gradient",

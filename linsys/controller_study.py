@@ -59,6 +59,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from .mode_structure import NEAR_ZERO, mode_structure
+from .rejection import DEFAULT_CRITERION
 
 #: the paper's realistic walker (section V-D/E, Fig. 18): stable range and GSN optimum
 PAPER_TARGETS = {"stable_range": (-1.1, 0.4), "optimum": -0.5}
@@ -406,7 +407,7 @@ def candidate_task(arguments: dict) -> dict:
     )
     calibrated_speeds = list(arguments.get("calibrated_speeds") or ())
     if calibrated_speeds:
-        row["calibrated"] = _calibrated(gaits, calibrated_speeds, arguments.get("criterion", "per-step"))
+        row["calibrated"] = _calibrated(gaits, calibrated_speeds, arguments.get("criterion", DEFAULT_CRITERION))
         ok = [c for c in row["calibrated"] if c.get("predicted_mm") is not None]
         row["calibrated_best"] = max(ok, key=lambda c: c["predicted_mm"])["retraction_speed"] if ok else None
     rejection_speeds = list(arguments.get("rejection_speeds") or ())
@@ -477,7 +478,7 @@ def controller_study(
     rejection_speeds=(),
     rejection_options: dict | None = None,
     calibrated_speeds=(),
-    criterion: str = "per-step",
+    criterion: str = DEFAULT_CRITERION,
     only=None,
     runner=None,
     scheduler: str | None = None,
@@ -677,7 +678,7 @@ def main(argv=None) -> int:
 
 def _main(argv=None) -> int:
     from .cli import Parser, check_out_folder, dump_json, join_negative_values, parse_speeds, positive, strict, whole
-    from .rejection import CRITERIA
+    from .rejection import add_criterion_option
 
     p = Parser(prog="python -m linsys.controller_study", description=__doc__.split("\n\n")[0])
     p.add_argument(
@@ -721,12 +722,7 @@ def _main(argv=None) -> int:
         default=None,
         help="also the calibrated norm's prediction at these speeds (a calibration, seconds, each)",
     )
-    p.add_argument(
-        "--criterion",
-        choices=tuple(CRITERIA),
-        default="per-step",
-        help="the reading the calibrated prediction is made for (per-step)",
-    )
+    add_criterion_option(p, "the reading the calibrated prediction is made for")
     p.add_argument(
         "--only",
         type=_indices,

@@ -45,9 +45,12 @@ from symbolic.spring_swing_walker import SpringSwingParameters, SpringSwingWalke
 
 from .calibrated_gsn import (
     DEFAULT_MODES,
+    DEFAULT_PASSAGE,
     TRIAL_STEPS,
+    add_passage_option,
     calibrate,
     calibrated_norm_gradient,
+    check_passage,
     design_walker,
     failure_probability,
     indicator_rows,
@@ -55,6 +58,7 @@ from .calibrated_gsn import (
 )
 from .calibrated_gsn import INDICATORS as CALIBRATED_INDICATORS
 from .gait_sensitivity import UnstableGait, gsn_gradient
+from .rejection import DEFAULT_CRITERION, add_criterion_option
 from .step_to_step import (
     PAPER_DISTURBANCES,
     PAPER_INDICATORS,
@@ -439,6 +443,8 @@ def optimize_design(
     model: str = "simple",
     objective: str = "gsn",
     calibration=None,
+    criterion: str = DEFAULT_CRITERION,
+    passage: str = DEFAULT_PASSAGE,
 ) -> DesignOptimum:
     """Maximize 1/GSN of a walker over the design parameters ``names``.
 
@@ -464,6 +470,9 @@ def optimize_design(
         1000/Gamma [mm] of :mod:`linsys.calibrated_gsn` at the thresholds of ``calibration``
         (its :class:`~linsys.calibrated_gsn.Calibration`, held fixed; the disturbances and
         indicators are then the calibration's).
+    criterion, passage : str
+        The calibrated objective's reading of the trials (:data:`linsys.rejection.CRITERIA`)
+        and of a step's failure (:data:`linsys.calibrated_gsn.PASSAGES`).
     """
     if not 0.0 <= margin < 1.0:
         raise DesignError(f"margin must lie in [0, 1), got {margin!r}")
@@ -473,7 +482,7 @@ def optimize_design(
     if objective == "gsn":
         problem = DesignProblem(parameters, names, disturbances, indicators, model)
     elif objective == "calibrated":
-        problem = calibrated_design_problem(parameters, names, calibration, model)
+        problem = calibrated_design_problem(parameters, names, calibration, model, criterion=criterion, passage=passage)
     else:
         raise DesignError(f"unknown objective {objective!r}; choose gsn or calibrated")
     x0 = problem.start()
@@ -567,10 +576,13 @@ def calibrated_design_problem(
     calibration=None,
     model: str = "simple",
     steps: int = TRIAL_STEPS,
+    criterion: str = DEFAULT_CRITERION,
+    passage: str = DEFAULT_PASSAGE,
 ):
     """A :class:`linsys.optimize.DesignProblem` whose objective is the calibrated prediction
     ``1000 / Gamma`` [mm] (in its ``inverse_gsn_mm`` slot) with the exact gradient, at the
-    thresholds of ``calibration`` (held fixed)."""
+    thresholds of ``calibration`` (held fixed), for ``steps``-step trials judged by
+    ``criterion``, a step's failure read by ``passage``."""
     if model != "simple":
         raise DesignError(f"the calibrated norm is calibrated for the simple walker only, not {model!r}")
     if calibration is None:
@@ -582,7 +594,8 @@ def calibrated_design_problem(
         def __init__(self):
             super().__init__(parameters, names, model=model)
             self.calibration = calibration
-            self.p_star = failure_probability(steps)
+            self.p_star = failure_probability(steps, criterion=criterion)
+            self.passage = check_passage(passage)
             self.weights = 1.0 / np.asarray(calibration.thresholds, dtype=float)
 
         def evaluate(self, values) -> Evaluation:
@@ -617,7 +630,7 @@ def calibrated_design_problem(
             radius = float(np.max(np.abs(multipliers)))
             radius_gradient = self._radius_gradient(A, [d[0] for d in derivatives])
             try:
-                result, d_gamma = calibrated_norm_gradient(A, B, C, D, derivatives, self.p_star)
+                result, d_gamma = calibrated_norm_gradient(A, B, C, D, derivatives, self.p_star, self.passage)
                 value, gradient = result.predicted_mm, -1000.0 * d_gamma / result.value**2
             except UnstableGait:
                 value, gradient = 0.0, np.zeros(len(self.names))
@@ -639,6 +652,8 @@ class CalibratedOptimum:
     calibration: dict
     rounds: list = field(default_factory=list)  #: per round: start, optimum, prediction, thresholds
     seconds: float = 0.0
+    criterion: str = DEFAULT_CRITERION  #: the trials' reading the prediction is made for
+    passage: str = DEFAULT_PASSAGE  #: how the norm reads a step's failure
 
 
 def optimize_calibrated(
@@ -650,8 +665,11 @@ def optimize_calibrated(
     tolerance: float = 0.02,
     parameters=None,
     max_iterations: int = 40,
+    criterion: str = DEFAULT_CRITERION,
+    passage: str = DEFAULT_PASSAGE,
 ) -> CalibratedOptimum:
-    """Maximize the calibrated prediction over (retraction speed, push-off gain).
+    """Maximize the calibrated prediction over (retraction speed, push-off gain), for the
+    paper's 80-step trials judged by ``criterion``, a step's failure read by ``passage``.
 
     Each round calibrates the thresholds at the current design, maximizes ``1000/Gamma``
     with them held (SLSQP with the exact gradient, :func:`linsys.optimize.optimize_design`),
@@ -679,6 +697,8 @@ def optimize_calibrated(
             objective="calibrated",
             calibration=calibration,
             max_iterations=max_iterations,
+            criterion=criterion,
+            passage=passage,
         )
         history.append(
             {
@@ -693,13 +713,15 @@ def optimize_calibrated(
         x = dict(optimum.parameters)
     walker = design_walker(x["retraction_speed"], x["push_off_gain"], parameters)
     fp = fixed_point(walker)
-    calibration, result = predict(walker, fp, modes)
+    calibration, result = predict(walker, fp, modes, criterion=criterion, passage=passage)
     return CalibratedOptimum(
         parameters=x,
         predicted_mm=result.predicted_mm,
         calibration=calibration.as_dict(),
         rounds=history,
         seconds=time.perf_counter() - t0,
+        criterion=criterion,
+        passage=passage,
     )
 
 
@@ -758,6 +780,8 @@ def build_parser():
         help="gsn: maximize 1/GSN; calibrated: the calibrated prediction of linsys.calibrated_gsn, "
         "its thresholds calibrated at the start design and recalibrated at each optimum (gsn)",
     )
+    add_criterion_option(parser, "--objective calibrated: the reading of the trials the prediction is made for")
+    add_passage_option(parser, "--objective calibrated: how the norm reads a step's failure")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     return parser
 
@@ -863,6 +887,8 @@ def _calibrated_main(parser, args) -> int:
             bounds=bounds or None,
             margin=args.margin,
             parameters=_parse_values(args.set) or None,
+            criterion=args.criterion,
+            passage=args.passage,
         )
     except (ValueError, TypeError) as exc:
         parser.error(str(exc))
@@ -870,8 +896,8 @@ def _calibrated_main(parser, args) -> int:
         dump_json(asdict(result), indent=2)
         return 0
     print(
-        f"optimum of the calibrated prediction over retraction_speed, push_off_gain "
-        f"({len(result.rounds)} calibration rounds, {result.seconds:.1f} s):"
+        f"optimum of the calibrated prediction over retraction_speed, push_off_gain, criterion {result.criterion}, "
+        f"{result.passage} passage ({len(result.rounds)} calibration rounds, {result.seconds:.1f} s):"
     )
     for n, v in result.parameters.items():
         print(f"  {n:<18} {v:+.5f}")

@@ -132,6 +132,21 @@ TARGET_FRACTION = 0.975
 SUPPORT = (0.85, 0.93, 1.07)
 
 
+def add_criterion_option(parser, purpose: str) -> None:
+    """``--criterion NAME``: one of :data:`CRITERIA`, default :data:`DEFAULT_CRITERION`; ``purpose``
+    says what it decides in this command (argparse's ``%%`` for a percent sign)."""
+    parser.add_argument(
+        "--criterion",
+        choices=tuple(CRITERIA),
+        default=DEFAULT_CRITERION,
+        help=f"{purpose}: mean-fraction (the mean over trials of the fraction of steps completed "
+        "before the first fall is at least 0.975), per-step (at most 2.5 %% of all steps end in a "
+        "fall, the walker restarting on its limit cycle after each), median-trial (the median trial "
+        "completes ceil(0.975 steps) steps), all-trials (97.5 %% of the trials complete every step); "
+        f"default {DEFAULT_CRITERION}",
+    )
+
+
 def check_counts(**counts) -> None:
     """A ValueError naming the first of ``counts`` (name -> value) that is not a positive whole number."""
     for name, value in counts.items():
@@ -707,16 +722,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="differences",
         help="Gaussian per-step height differences (default) or Gaussian floor levels",
     )
-    p.add_argument(
-        "--criterion",
-        choices=tuple(CRITERIA),
-        default=DEFAULT_CRITERION,
-        help="reading of 'finish 97.5 %% of the steps': mean-fraction (the mean over trials of the "
-        "fraction of steps completed before the first fall is at least 0.975), per-step (at most "
-        "2.5 %% of all steps end in a fall, the walker restarting on its limit cycle after each), "
-        "median-trial (the median trial completes ceil(0.975 steps) steps), all-trials (97.5 %% "
-        f"of the trials complete every step); default {DEFAULT_CRITERION}",
-    )
+    add_criterion_option(p, "the reading of 'finish 97.5 %% of the steps' the actual rejection is estimated under")
     p.add_argument(
         "--compare-criteria",
         action="store_true",

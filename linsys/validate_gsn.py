@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .calibrated_gsn import DEFAULT_PASSAGE, PASSAGES
+from .calibrated_gsn import DEFAULT_PASSAGE, add_passage_option
+from .rejection import DEFAULT_CRITERION
 
 #: the validation set: retraction speeds times push-off gains, all stable within the optimizer's
 #: margin (every multiplier inside 0.95), reaching into the high-gain region where 1/GSN stops
@@ -75,9 +76,6 @@ REALISTIC_DESIGNS = tuple((s, 0.0) for s in (-1.2, -1.05, -0.9, -0.75, -0.6, -0.
 DEFAULT_TRIALS = {"simple": 100, "realistic": 50}
 #: the design space of the search and the optimizer
 SPACE = {"retraction_speed": (-0.8, 0.3), "push_off_gain": (-1.0, 3.0)}
-#: the reading of the paper's 97.5 % that the validation is measured under by default (the
-#: calibrated prediction uses the per-step failure probability of whichever is chosen)
-DEFAULT_CRITERION = "mean-fraction"
 
 
 def parse_designs(text: str) -> tuple:
@@ -157,19 +155,31 @@ def prediction(
     modes,
     steps: int = 80,
     parameters: dict | None = None,
-    criterion: str = "mean-fraction",
+    criterion: str = DEFAULT_CRITERION,
     model: str = "simple",
     passage: str = DEFAULT_PASSAGE,
 ) -> dict:
-    """The calibrated prediction of one design and its calibration (JSON-ready)."""
+    """The calibrated prediction of one design and its calibration (JSON-ready); where the
+    linear system predicts no finite rejection (:class:`~linsys.calibrated_gsn.NormUnreachable`)
+    ``predicted_mm`` is None and ``unpredicted`` says why."""
     from symbolic.fixed_point import fixed_point
 
-    from .calibrated_gsn import design_walker, parse_modes, predict
+    from .calibrated_gsn import NormUnreachable, calibrate, design_walker, parse_modes, predict
 
     walker = design_walker(speed, gain, parameters, model)
-    calibration, norm = predict(
-        walker, fixed_point(walker), parse_modes(",".join(modes)), steps=steps, criterion=criterion, passage=passage
-    )
+    fp = fixed_point(walker)
+    calibration = calibrate(walker, fp, parse_modes(",".join(modes)))
+    try:
+        _, norm = predict(walker, fp, calibration=calibration, steps=steps, criterion=criterion, passage=passage)
+    except NormUnreachable as exc:
+        return {
+            "predicted_mm": None,
+            "limiting_mode": None,
+            "unpredicted": str(exc),
+            "shares": None,
+            "channel_norms": None,
+            "calibration": calibration.as_dict(),
+        }
     return {
         "predicted_mm": norm.predicted_mm,
         "limiting_mode": calibration.modes[norm.limiting].name,
@@ -190,9 +200,12 @@ def r_squared(x, y) -> float | None:
 
 def summary(rows) -> dict:
     """R^2 and prediction/actual ratios of both norms over the stable rows."""
-    ok = [r for r in rows if r.get("stable") and r.get("actual_rejection_mm")]
+    ok = [r for r in rows if r.get("stable") and r.get("actual_rejection_mm") and r.get("predicted_mm") is not None]
     actual = np.array([r["actual_rejection_mm"] for r in ok])
-    out = {"designs_stable": len(ok)}
+    out = {
+        "designs_stable": len(ok),
+        "designs_unpredicted": sum(1 for r in rows if r.get("stable") and r.get("predicted_mm") is None),
+    }
     for key, column in (("paper", "inverse_gsn_mm"), ("calibrated", "predicted_mm")):
         pred = np.array([r[column] for r in ok])
         ratio = pred / actual if len(ok) else np.array([])
@@ -294,6 +307,7 @@ def validate(
                 "relative_thresholds": r["calibration"]["relative"],
                 "critical_floor_steps_m": {k: v["floor_step_m"] for k, v in r["calibration"]["critical"].items()},
             }
+            | ({"unpredicted": r["unpredicted"]} if "unpredicted" in r else {})
             for r in stable
         ],
         "unstable": [
@@ -337,7 +351,14 @@ def compare_modes(result: dict, mode_sets=None, parameters: dict | None = None) 
     out = {}
     for label, names in (mode_sets or MODE_SETS).items():
         modes = parse_modes(",".join(names))
-        pred = np.array([predict(w, fp, modes, steps=result["steps"])[1].predicted_mm for w, fp in walkers])
+        pred = np.array(
+            [
+                predict(w, fp, modes, steps=result["steps"], criterion=result["criterion"], passage=result["passage"])[
+                    1
+                ].predicted_mm
+                for w, fp in walkers
+            ]
+        )
         ratio = pred / actual
         out[label] = {
             "modes": list(names),
@@ -461,6 +482,12 @@ def print_table(result: dict) -> None:
     for r in result["designs"]:
         a = r["actual_rejection_mm"]
         falls = r["falls_at_estimate"]
+        if r["predicted_mm"] is None:
+            print(
+                f"{r['retraction_speed']:+7.3f} {r['push_off_gain']:6.3f} {r['inverse_gsn_mm']:8.2f}  "
+                f"actual {a:.2f} mm, no calibrated prediction: {r['unpredicted']}"
+            )
+            continue
         print(
             f"{r['retraction_speed']:+7.3f} {r['push_off_gain']:6.3f} {r['inverse_gsn_mm']:8.2f} "
             f"{r['predicted_mm']:8.2f} {a:8.2f} {r['ci_mm'][0]:8.2f}-{r['ci_mm'][1]:<8.2f} "
@@ -506,7 +533,7 @@ def _main(argv=None) -> int:
         realistic_control,
         whole,
     )
-    from .rejection import CRITERIA
+    from .rejection import add_criterion_option
 
     parser = Parser(prog="python -m linsys.validate_gsn", description=__doc__.split("\n\n")[0])
     parser.add_argument(
@@ -548,21 +575,10 @@ def _main(argv=None) -> int:
     parser.add_argument(
         "--tolerance", type=positive("tolerance"), default=0.02, help="rejection search tolerance [mm] (0.02)"
     )
-    parser.add_argument(
-        "--criterion",
-        choices=tuple(CRITERIA),
-        default=DEFAULT_CRITERION,
-        help="the reading of the paper's 97.5 %% that the actual rejection is measured under and "
-        f"the prediction is made for (linsys.rejection) ({DEFAULT_CRITERION})",
+    add_criterion_option(
+        parser, "the reading of the paper's 97.5 %% the actual rejection is measured under and the prediction is for"
     )
-    parser.add_argument(
-        "--passage",
-        choices=PASSAGES,
-        default=DEFAULT_PASSAGE,
-        help="how the calibrated norm reads a step's failure: first (the indicator passes its threshold "
-        "given the step before had not) or exceedance (every step past it) "
-        f"(linsys.calibrated_gsn.step_failure) ({DEFAULT_PASSAGE})",
-    )
+    add_passage_option(parser)
     add_execution_options(parser, "default: in this process")
     parser.add_argument("--out", type=Path, default=None, help="result store folder (finished designs are kept)")
     parser.add_argument("--figure", type=Path, default=None, help="figure of predicted against actual (PNG)")

@@ -15,6 +15,7 @@ from scipy.stats import norm as gaussian
 from linsys.calibrated_gsn import (
     DEFAULT_MODES,
     REALISTIC_MODES,
+    NormUnreachable,
     NotCalibrated,
     calibrate,
     calibrated_norm,
@@ -27,6 +28,7 @@ from linsys.calibrated_gsn import (
     single_disturbance_trial,
 )
 from linsys.optimize import calibrated_design_problem, optimize_design
+from linsys.rejection import DEFAULT_CRITERION
 from linsys.validate_gsn import parse_designs, validate
 from symbolic.fixed_point import fixed_point
 
@@ -39,7 +41,7 @@ def high_gain():
 
 
 def test_the_failure_probability_matches_the_rejections_completed_fraction():
-    p = failure_probability(80)
+    p = failure_probability(80, criterion="mean-fraction")
     assert p == pytest.approx(6.2753e-4, rel=1e-4)
     assert (1 - p) * (1 - (1 - p) ** 80) / (80 * p) == pytest.approx(0.975, abs=1e-12)
 
@@ -47,7 +49,7 @@ def test_the_failure_probability_matches_the_rejections_completed_fraction():
 @pytest.mark.parametrize("passage", ["exceedance", "first"])
 def test_one_mode_is_a_weighted_h2_norm_and_several_a_soft_maximum(passage):
     """Steps uncorrelated with the step before (rho 0): both passages are the exceedance."""
-    p = failure_probability(80)
+    p = failure_probability(80, criterion="mean-fraction")
     z = gaussian.isf(p)
     assert norm_from_channels([200.0], p, passage=passage).value == pytest.approx(z * 200.0 / 2, rel=1e-10)
     both = norm_from_channels([200.0, 150.0], p, passage=passage).value
@@ -281,6 +283,17 @@ def test_the_command(tmp_path):
         parse_designs("0.1")
 
 
+def test_a_norm_no_floor_size_fails_often_enough_is_a_typed_error_not_an_infinite_prediction():
+    p = failure_probability(80, criterion="per-step")
+    # rho 0.9999: even the zero level is first passed in 0.45 % of the steps, less than p* = 2.5 %
+    with pytest.raises(NormUnreachable, match=r"cannot fail as often as p\* = 0.025 at any size.*0\.9999"):
+        norm_from_channels([150.0], p, [0.9999], "first")
+    with pytest.raises(NormUnreachable, match="no mode's indicator responds"):
+        norm_from_channels([0.0, 0.0], p)
+    # the same channel, less persistent, has its finite norm
+    assert math.isfinite(norm_from_channels([150.0], p, [0.99], "first").predicted_mm)
+
+
 def test_default_modes_are_forward_and_backward():
     assert [m.name for m in DEFAULT_MODES] == ["forward", "backward"]
 
@@ -304,9 +317,11 @@ def test_the_optimize_command_maximizes_the_calibrated_prediction():
     )
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)
-    # on the ridge where the push-off cancels the first step, and an honest number there (actual 14.8 mm)
+    # on the ridge where the push-off cancels the first step, and an honest number there: the
+    # project's per-step reading walks 23.5 mm at (0.0065, 2.355) (100 trials, seed 5)
     assert 2.2 < result["parameters"]["push_off_gain"] < 2.5
-    assert 13.5 < result["predicted_mm"] < 16.5
+    assert 21.0 < result["predicted_mm"] < 27.0
+    assert result["criterion"] == "per-step" and result["passage"] == "first"
     assert result["rounds"] and result["calibration"]["modes"][0]["name"] == "forward"
 
 
@@ -322,7 +337,8 @@ def test_the_failure_probability_of_each_criterion_meets_it_exactly():
     p = failure_probability(n, criterion="all-trials")
     assert (1 - p) ** n == pytest.approx(0.975, rel=1e-12)
     p = failure_probability(n, criterion="mean-fraction")
-    assert p == failure_probability(n)
+    # the norm's default reading is the project's (linsys.rejection)
+    assert failure_probability(n) == failure_probability(n, criterion=DEFAULT_CRITERION) == pytest.approx(0.025)
     # the mean completed fraction: sum over k of P(complete k steps) / N
     assert sum((1 - p) ** k for k in range(1, n + 1)) / n == pytest.approx(0.975, rel=1e-12)
     with pytest.raises(ValueError, match="criterion"):
