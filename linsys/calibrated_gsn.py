@@ -58,15 +58,19 @@ lag-one correlation ``rho_i = (c_i A P c_i^T + c_i B d_i^T) / n_i^2`` (:func:`la
 On a floor of standard deviation ``sigma`` each mode fails in a step with probability
 ``q(u_i, rho_i)``, ``u_i = 1 / (sigma n_i)`` (:func:`step_failure`).  The walker falls the first
 time an indicator passes its threshold, so a step fails when its indicator passes the
-threshold given that the step before had not (``passage="first"``):
-``q = P(g_k > tau | g_{k-1} <= tau) = 2 T(u, a) / Phi(u)`` with Owen's T and
-``a = sqrt((1 - rho) / (1 + rho))``.  For an indicator that is uncorrelated from step to step
-that is ``Phi(-u)``, the one-sided Gaussian exceedance (``passage="exceedance"``, the
-norm's first definition; the first passage is the default, :data:`DEFAULT_PASSAGE`); an indicator
-carried by a slow mode stays past its threshold for several steps of an excursion, and the
-exceedance counts every one of them as a fall.  Modes are
+threshold given that the steps before had not.  Given the two steps before
+(``passage="first-two"``, the default, :data:`DEFAULT_PASSAGE`),
+``q = P(g_k > tau | g_{k-1} <= tau, g_{k-2} <= tau)``, a one-dimensional integral over the
+middle step with the correlation two steps apart ``rho2_i`` (:func:`two_step_passage`); given
+the step before only (``passage="first"``), ``q = P(g_k > tau | g_{k-1} <= tau) = 2 T(u, a) /
+Phi(u)`` with Owen's T and ``a = sqrt((1 - rho) / (1 + rho))``.  For an indicator that is
+uncorrelated from step to step both are ``Phi(-u)``, the one-sided Gaussian exceedance
+(``passage="exceedance"``, the norm's first definition).  An indicator carried by a slow mode
+stays past its threshold for several steps of an excursion, and one that alternates (a flip
+mode, ``rho`` near -1) passes it every other step; the exceedance counts every such step as a
+fall, the pair the alternating ones still, the triple neither.  Modes are
 disjoint events at the small probabilities that matter, so a step fails with probability
-``p(sigma) = sum_i q(u_i, rho_i)``.  The trials' criterion (:mod:`linsys.rejection`) fixes the
+``p(sigma) = sum_i q(u_i, rho_i, rho2_i)``.  The trials' criterion (:mod:`linsys.rejection`) fixes the
 per-step failure probability ``p*`` the actual rejection allows (:func:`failure_probability`):
 under the project's per-step reading, the default, the walker restarts after each fall and
 ``p*`` is the share of falling steps itself, 0.025; under mean-fraction a constant ``p`` leaves
@@ -82,7 +86,8 @@ failing.
 **Gradient** (:func:`calibrated_norm_gradient`).  ``p(sigma; n, rho) = p*`` defines sigma;
 with ``du_i = -u_i (dsigma / sigma + dn_i / n_i)``,
 ``dsigma = sigma (sum_i q_u u_i dn_i / n_i - sum_i q_rho drho_i) / (-sum_i q_u u_i)``, where
-``q_u`` and ``q_rho`` are the partial derivatives of ``q`` (closed forms in Owen's T), and
+``q_u`` and ``q_rho`` are the partial derivatives of ``q`` (closed forms in Owen's T; for the
+first-two passage those of its quadrature, with a term in ``drho2_i`` too), and
 ``dn_i`` and ``drho_i`` come from ``dP``, the derivative of the Lyapunov equation
 (``dP = A dP A^T + dA P A^T + A P dA^T + dB B^T + B dB^T``, one solve per parameter).  The
 thresholds are held at their calibration; :func:`linsys.optimize.optimize_calibrated` recalibrates at
@@ -103,15 +108,15 @@ from scipy.stats import norm as gaussian
 from .gait_sensitivity import UnstableGait
 from .rejection import DEFAULT_CRITERION, TARGET_FRACTION, walk
 
-#: how a step's failure is read from its indicator (:func:`step_failure`): ``first``, the
-#: walker falls the first time the indicator passes its threshold (the step passes it and the
-#: step before did not); ``exceedance``, every step past the threshold is a fall, independent of
-#: the step before (the norm's first definition)
-PASSAGES = ("first", "exceedance")
-#: the norm's reading: the first passage, which validates as well as the exceedance or better on
-#: every set, and alone keeps every design of the validation set inside 0.7 to 1.4 of its walked
+#: how a step's failure is read from its indicator (:func:`step_failure`): the walker falls the
+#: first time the indicator passes its threshold, ``first-two``: the step passes it and the two
+#: steps before did not, ``first``: the step before did not; ``exceedance``: every step past the
+#: threshold is a fall, independent of the steps before (the norm's first definition)
+PASSAGES = ("first-two", "first", "exceedance")
+#: the norm's reading: the first passage given the two steps before, which alone keeps every
+#: design of the validation set and of the 48 held-out ones inside 0.7 to 1.4 of its walked
 #: rejection under the project's criterion (docs/calibrated_gsn.md, "A fall is a first passage")
-DEFAULT_PASSAGE = "first"
+DEFAULT_PASSAGE = "first-two"
 #: steps of a random-floor trial, as in the paper's actual rejection
 TRIAL_STEPS = 80
 #: steps a single-disturbance calibration trial walks after its floor step
@@ -543,6 +548,7 @@ class CalibratedNorm:
     p_star : float           the per-step failure probability the trials' criterion allows
     correlations : ndarray   per mode, the indicator's correlation with itself one step earlier
     passage : str            how a step's failure is read (:data:`PASSAGES`)
+    correlations_two : ndarray  per mode, its correlation with itself two steps earlier (first-two)
     """
 
     value: float
@@ -552,6 +558,7 @@ class CalibratedNorm:
     p_star: float
     correlations: np.ndarray | None = None
     passage: str = DEFAULT_PASSAGE
+    correlations_two: np.ndarray | None = None
 
     @property
     def limiting(self) -> int:
@@ -582,7 +589,7 @@ def _correlation_slope(rho):
     return np.sqrt((1.0 - rho) / (1.0 + rho))
 
 
-def step_failure(u, rho, passage: str = DEFAULT_PASSAGE, u_before=None):
+def step_failure(u, rho, passage: str = DEFAULT_PASSAGE, u_before=None, rho_two=None):
     """The probability that a step fails, for a Gaussian indicator whose threshold lies ``u``
     standard deviations out (``u > 0``; an array is taken element by element).
 
@@ -592,12 +599,22 @@ def step_failure(u, rho, passage: str = DEFAULT_PASSAGE, u_before=None):
     ``u_before`` standard deviations out the step before (default ``u``, the stationary case).
     With Owen's T function, for equal thresholds ``2 T(u, a) / Phi(u)``, ``a = sqrt((1 - rho) /
     (1 + rho))``: ``rho = 0`` gives the exceedance, and ``rho -> 1`` nothing (an indicator that
-    never moves never passes).  It conditions on the one step before only: the pair, not the
-    whole history since the last (re)start.
+    never moves never passes).  ``first-two``: given that it was short of it in both steps
+    before, ``P(g_k > tau | g_{k-1} <= tau, g_{k-2} <= tau)``, with ``rho_two`` the correlation
+    two steps apart (stationary thresholds only; :func:`two_step_passage`).  An indicator that
+    alternates from step to step (``rho`` near -1) passes its threshold every other step of an
+    excursion: the pair sees each of those as a new passage, the triple does not.
     """
     u = np.asarray(u, dtype=float)
-    if check_passage(passage) == "exceedance":
+    passage = check_passage(passage)
+    if passage == "exceedance":
         return gaussian.sf(u)
+    if passage == "first-two":
+        if u_before is not None:
+            raise ValueError("the first-two passage is computed for stationary thresholds only (no u_before)")
+        if rho_two is None:
+            raise ValueError("the first-two passage needs rho_two, the correlation two steps apart")
+        return two_step_passage(u, rho, rho_two)[0]
     if u_before is None:
         return 2.0 * owens_t(u, _correlation_slope(rho)) / gaussian.cdf(u)
     h, k = u, np.asarray(u_before, dtype=float)
@@ -610,40 +627,117 @@ def step_failure(u, rho, passage: str = DEFAULT_PASSAGE, u_before=None):
     return np.maximum(gaussian.sf(h) - both, 0.0) / gaussian.cdf(k)
 
 
-def _lagged_covariance(A, B, C, D, P) -> np.ndarray:
-    """Each output's covariance with itself one step earlier, the earlier step's state
-    covariance ``P``, per unit white input: ``c A P c^T + c B d^T``."""
-    return np.einsum("ij,jk,ik->i", C @ A, P, C) + np.einsum("ij,ij->i", C @ B, D)
+#: Gauss-Legendre nodes per segment of the first-two passage's integral
+_NODES = np.polynomial.legendre.leggauss(96)
+#: its lower end: the standard normal density below it is under 1e-31
+_LOWEST = -12.0
 
 
-def lag_correlations(A, B, C, D, P=None) -> np.ndarray:
-    """Each output's correlation with itself one step earlier, in the stationary state of
-    ``(A, B, C, D)`` under unit white input: ``(c A P c^T + c B d^T) / n^2``."""
+def _owens_t_partials(h, a):
+    """``dT/dh`` and ``dT/da`` of Owen's T function."""
+    d_h = -gaussian.pdf(h) * (gaussian.cdf(a * h) - 0.5)
+    d_a = np.exp(-0.5 * h * h * (1.0 + a * a)) / (2.0 * math.pi * (1.0 + a * a))
+    return d_h, d_a
+
+
+def two_step_passage(u, rho, rho_two):
+    """The first-two passage ``q = P(g_0 > u | g_1 <= u, g_2 <= u)`` of a stationary standard
+    Gaussian sequence with correlations ``rho`` one step apart and ``rho_two`` two steps apart
+    (the steps taken in either order, the sequence being stationary), and its partial derivatives.
+
+    Returns ``(q, dq/du, dq/drho, dq/drho_two)``, arrays the shape of ``u``.  The numerator
+    conditions on the middle step ``g_1 = x``: then ``g_0`` and ``g_2`` are jointly Gaussian with
+    means ``rho x``, variances ``s^2 = 1 - rho^2`` and correlation ``c = (rho_two - rho^2) / s^2``,
+    and ``P(g_0 > u, g_2 <= u | x) = 2 T(h, a_c)`` with ``h = (u - rho x) / s`` and
+    ``a_c = sqrt((1 - c) / (1 + c))``; so ``P(g_0 > u, g_1 <= u, g_2 <= u) = int_-inf^u phi(x) 2 T(h, a_c) dx``,
+    a smooth one-dimensional integral, taken by Gauss-Legendre on two segments split where
+    ``h = 0``.  The denominator is the pair's ``Phi(u) - 2 T(u, a)``.  The derivatives are
+    those of the same quadrature, so they agree with its central differences to the quadrature's accuracy (tested)."""
+    u, rho, rho_two = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (u, rho, rho_two)))
+    out = [np.empty(u.shape) for _ in range(4)]
+    t, w = _NODES
+    for index in np.ndindex(u.shape):
+        uu, r1 = float(u[index]), float(np.clip(rho[index], -1 + 1e-9, 1 - 1e-9))
+        s2 = 1.0 - r1 * r1
+        s = math.sqrt(s2)
+        c = float(np.clip((float(rho_two[index]) - r1 * r1) / s2, -1 + 1e-12, 1 - 1e-12))
+        a_c = math.sqrt((1.0 - c) / (1.0 + c))
+        middle = uu / r1 if r1 != 0.0 else -math.inf
+        ends = [_LOWEST, middle, uu] if _LOWEST < middle < uu else [min(_LOWEST, uu - 1.0), uu]
+        n_int = n_u = n_r1 = n_r2 = 0.0
+        for lo, hi in zip(ends[:-1], ends[1:]):
+            half = 0.5 * (hi - lo)
+            x = lo + half * (t + 1.0)
+            weight = half * w * gaussian.pdf(x)
+            h = (uu - r1 * x) / s
+            f = 2.0 * owens_t(h, a_c)
+            f_h, f_a = (2.0 * d for d in _owens_t_partials(h, a_c))
+            n_int += weight @ f
+            n_u += weight @ (f_h / s)
+            # dh/drho = (-x s^2 + (u - rho x) rho) / s^3; da_c/dc dc/drho, da_c/dc dc/drho_two
+            n_r1 += weight @ (f_h * (-x * s2 + (uu - r1 * x) * r1) / (s * s2))
+            da_dc = -1.0 / (a_c * (1.0 + c) ** 2)
+            n_r1 += (weight @ f_a) * da_dc * 2.0 * r1 * (float(rho_two[index]) - 1.0) / (s2 * s2)
+            n_r2 += (weight @ f_a) * da_dc / s2
+        # the upper end moves with u: its integrand there
+        n_u += gaussian.pdf(uu) * 2.0 * owens_t((uu - r1 * uu) / s, a_c)
+        a = math.sqrt((1.0 - r1) / (1.0 + r1))
+        t_h, t_a = _owens_t_partials(uu, a)
+        below = gaussian.cdf(uu) - 2.0 * owens_t(uu, a)  # P(g_1 <= u, g_2 <= u)
+        d_below_u = gaussian.pdf(uu) - 2.0 * t_h
+        d_below_r1 = -2.0 * t_a * (-1.0 / (a * (1.0 + r1) ** 2))
+        q = n_int / below
+        out[0][index] = q
+        out[1][index] = (n_u - q * d_below_u) / below
+        out[2][index] = (n_r1 - q * d_below_r1) / below
+        out[3][index] = n_r2 / below
+    return tuple(out)
+
+
+def _lagged_covariance(A, B, C, D, P, lag: int = 1) -> np.ndarray:
+    """Each output's covariance with itself ``lag`` steps earlier, the earlier step's state
+    covariance ``P``, per unit white input: ``c A^lag P c^T + c A^(lag-1) B d^T``."""
+    earlier = np.linalg.matrix_power(A, lag - 1)
+    return np.einsum("ij,jk,ik->i", C @ earlier @ A, P, C) + np.einsum("ij,ij->i", C @ earlier @ B, D)
+
+
+def lag_correlations(A, B, C, D, P=None, lag: int = 1) -> np.ndarray:
+    """Each output's correlation with itself ``lag`` (1 or 2) steps earlier, in the stationary
+    state of ``(A, B, C, D)`` under unit white input: ``(c A^lag P c^T + c A^(lag-1) B d^T) / n^2``."""
+    if lag not in (1, 2):
+        raise ValueError(f"lag must be 1 or 2, got {lag!r}")
     P = _lyapunov(A, B) if P is None else P
     variance = _output_spread(C, D, P) ** 2
-    return np.clip(_lagged_covariance(A, B, C, D, P) / np.where(variance > 0, variance, 1.0), -1.0, 1.0)
+    return np.clip(_lagged_covariance(A, B, C, D, P, lag) / np.where(variance > 0, variance, 1.0), -1.0, 1.0)
 
 
-def _solve_sigma(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE):
-    """The sigma [m] with ``sum_i step_failure(1 / (sigma n_i), rho_i) = p*``; :class:`NormUnreachable`
-    where the modes cannot fail that often at any size."""
+def _solve_sigma(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE, rho_two=None):
+    """The sigma [m] with ``sum_i step_failure(1 / (sigma n_i), rho_i, rho_two_i) = p*``;
+    :class:`NormUnreachable` where the modes cannot fail that often at any size."""
     n = np.asarray(n, dtype=float)
     rho = np.zeros_like(n) if rho is None else np.asarray(rho, dtype=float)
+    rho_two = rho * rho if rho_two is None else np.asarray(rho_two, dtype=float)
     keep = n > 0
-    active, rho = n[keep], rho[keep]
+    active, rho, rho_two = n[keep], rho[keep], rho_two[keep]
     if active.size == 0:
         raise NormUnreachable("no mode's indicator responds to the floor (every channel's H2 norm is 0)")
 
     def failing(log_sigma):
-        return float(np.sum(step_failure(1.0 / (math.exp(log_sigma) * active), rho, passage)))
+        return float(np.sum(step_failure(1.0 / (math.exp(log_sigma) * active), rho, passage, rho_two=rho_two)))
 
     def alone(p):  # each mode's sigma at which it alone fails with probability p
         if passage == "exceedance":
             return 1.0 / (gaussian.isf(p) * active)
-        ceiling = step_failure(np.full(active.shape, 1e-12), rho, passage)  # the zero level's rate
+        ceiling = step_failure(np.full(active.shape, 1e-12), rho, passage, rho_two=rho_two)  # the zero level's
         out = np.full(active.shape, math.inf)
         for i in np.flatnonzero(ceiling > p):
-            u = brentq(lambda u: float(step_failure(u, rho[i], passage)) - p, 1e-12, 50.0, xtol=1e-15, rtol=1e-15)
+            u = brentq(
+                lambda u: float(step_failure(u, rho[i], passage, rho_two=rho_two[i])) - p,
+                1e-12,
+                50.0,
+                xtol=1e-15,
+                rtol=1e-15,
+            )
             out[i] = 1.0 / (u * active[i])
         return out
 
@@ -664,18 +758,21 @@ def _solve_sigma(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE):
     return math.exp(brentq(lambda ls: failing(ls) - p_star, math.log(lo), math.log(hi), xtol=1e-14, rtol=1e-14))
 
 
-def norm_from_channels(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE) -> CalibratedNorm:
-    """The norm from each mode's H2 norm ``n`` [1/m] and (first passage) lag-one correlation
-    ``rho`` (default 0: steps independent).  :class:`NormUnreachable` where no size fails as
-    often as ``p_star``."""
+def norm_from_channels(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE, rho_two=None) -> CalibratedNorm:
+    """The norm from each mode's H2 norm ``n`` [1/m] and (first passages) correlations one
+    step apart ``rho`` (default 0: steps independent) and two steps apart ``rho_two`` (default
+    ``rho^2``, as a first-order autoregression's).  :class:`NormUnreachable` where no size fails
+    as often as ``p_star``."""
     n = np.asarray(n, dtype=float)
     rho = np.zeros_like(n) if rho is None else np.asarray(rho, dtype=float)
-    sigma = _solve_sigma(n, p_star, rho, passage)
+    rho_two = rho * rho if rho_two is None else np.asarray(rho_two, dtype=float)
+    sigma = _solve_sigma(n, p_star, rho, passage, rho_two)
     with np.errstate(divide="ignore"):
         u = 1.0 / (sigma * np.where(n > 0, n, 1.0))
-    terms = np.where(n > 0, step_failure(u, rho, passage), 0.0)
+    terms = np.where(n > 0, step_failure(u, rho, passage, rho_two=rho_two), 0.0)
     value = 1.0 / (2.0 * sigma)
-    return CalibratedNorm(value, 1000.0 / value, n, terms / max(terms.sum(), 1e-300), p_star, rho, passage)
+    shares = terms / max(terms.sum(), 1e-300)
+    return CalibratedNorm(value, 1000.0 / value, n, shares, p_star, rho, passage, rho_two)
 
 
 def calibrated_norm(
@@ -696,6 +793,28 @@ def calibrated_norm(
         failure_probability(steps, criterion=criterion),
         lag_correlations(A, B, C, D, P),
         passage,
+        lag_correlations(A, B, C, D, P, lag=2),
+    )
+
+
+def _lagged_covariance_derivative(A, B, C, D, P, dA, dB, dC, dD, dP, lag: int) -> np.ndarray:
+    """The derivative of :func:`_lagged_covariance` for the derivatives ``dA ... dP``."""
+    powers = [np.linalg.matrix_power(A, k) for k in range(lag + 1)]
+
+    def d_product(k):  # d(C A^k)
+        return dC @ powers[k] + sum((C @ powers[j] @ dA @ powers[k - 1 - j] for j in range(k)), np.zeros_like(C))
+
+    def rows(X, Y, Z=None):
+        return np.einsum("ij,jk,ik->i", X, Y, Z) if Z is not None else np.einsum("ij,ij->i", X, Y)
+
+    state = C @ powers[lag]
+    earlier = C @ powers[lag - 1]
+    return (
+        rows(d_product(lag), P, C)
+        + rows(state, dP, C)
+        + rows(state, P, dC)
+        + rows(d_product(lag - 1) @ B + earlier @ dB, D)
+        + rows(earlier @ B, dD)
     )
 
 
@@ -707,14 +826,18 @@ def calibrated_norm_gradient(A, B, C, D, derivatives, p_star, passage: str = DEF
     P = _lyapunov(A, B)
     n = _output_spread(C, D, P)
     rho = lag_correlations(A, B, C, D, P)
-    result = norm_from_channels(n, p_star, rho, passage)
+    rho_two = lag_correlations(A, B, C, D, P, lag=2)
+    result = norm_from_channels(n, p_star, rho, passage, rho_two)
     sigma = 1.0 / (2.0 * result.value)
     active = n > 0
     safe_n = np.where(active, n, 1.0)
     u = np.where(active, 1.0 / (sigma * safe_n), 0.0)
-    # the failure probability's partial derivatives in u and in the correlation
+    # the failure probability's partial derivatives in u and in the correlations
+    q_rho_two = np.zeros_like(u)
     if passage == "exceedance":
         q_u, q_rho = -gaussian.pdf(u), np.zeros_like(u)
+    elif passage == "first-two":
+        _, q_u, q_rho, q_rho_two = two_step_passage(np.where(active, u, 1.0), rho, rho_two)
     else:
         a, below = _correlation_slope(rho), gaussian.cdf(u)
         joint = 2.0 * owens_t(u, a)  # q = joint / below
@@ -722,7 +845,7 @@ def calibrated_norm_gradient(A, B, C, D, derivatives, p_star, passage: str = DEF
         q_u = d_joint / below - joint * gaussian.pdf(u) / below**2
         q_a = np.exp(-0.5 * u * u * (1.0 + a * a)) / (math.pi * (1.0 + a * a)) / below
         q_rho = q_a * -1.0 / (np.maximum(a, 1e-300) * (1.0 + rho) ** 2)
-    q_u, q_rho = np.where(active, q_u, 0.0), np.where(active, q_rho, 0.0)
+    q_u, q_rho, q_rho_two = (np.where(active, q, 0.0) for q in (q_u, q_rho, q_rho_two))
     grads = []
     for dA, dB, dC, dD in derivatives:
         forcing = dA @ P @ A.T + dB @ B.T
@@ -730,17 +853,13 @@ def calibrated_norm_gradient(A, B, C, D, derivatives, p_star, passage: str = DEF
         dP = 0.5 * (dP + dP.T)
         d_var = np.einsum("ij,jk,ik->i", C, dP, C) + 2 * np.einsum("ij,jk,ik->i", dC, P, C) + 2 * np.sum(dD * D, axis=1)
         dn = 0.5 * d_var / safe_n
-        d_lagged = (
-            np.einsum("ij,jk,ik->i", dC @ A, P, C)
-            + np.einsum("ij,jk,ik->i", C @ dA, P, C)
-            + np.einsum("ij,jk,ik->i", C @ A, dP, C)
-            + np.einsum("ij,jk,ik->i", C @ A, P, dC)
-            + np.einsum("ij,ij->i", dC @ B + C @ dB, D)
-            + np.einsum("ij,ij->i", C @ B, dD)
+        d_rho = (_lagged_covariance_derivative(A, B, C, D, P, dA, dB, dC, dD, dP, 1) - rho * d_var) / (safe_n * safe_n)
+        d_rho_two = (_lagged_covariance_derivative(A, B, C, D, P, dA, dB, dC, dD, dP, 2) - rho_two * d_var) / (
+            safe_n * safe_n
         )
-        d_rho = (d_lagged - rho * d_var) / (safe_n * safe_n)
-        # sum_i q(u_i, rho_i) = p*, u_i = 1 / (sigma n_i): du_i = -u_i (dsigma / sigma + dn_i / n_i)
-        d_sigma = sigma * float(np.sum(q_u * u * dn / safe_n) - np.sum(q_rho * d_rho)) / float(-np.sum(q_u * u))
+        # sum_i q(u_i, rho_i, rho_two_i) = p*, u_i = 1 / (sigma n_i): du_i = -u_i (dsigma / sigma + dn_i / n_i)
+        moved = np.sum(q_u * u * dn / safe_n) - np.sum(q_rho * d_rho) - np.sum(q_rho_two * d_rho_two)
+        d_sigma = sigma * float(moved) / float(-np.sum(q_u * u))
         grads.append(-d_sigma / (2 * sigma**2))
     return result, np.array(grads)
 
@@ -804,19 +923,21 @@ def restart_transient_prediction(
     thresholds,
     steps: int = TRIAL_STEPS,
     criterion: str = DEFAULT_CRITERION,
-    passage: str = DEFAULT_PASSAGE,
+    passage: str = "first",
 ) -> float:
     """The predicted rejection [mm] of :func:`calibrated_norm` with the variance built up from
     each start and restart on the gait (:func:`transient_channel_norms`) instead of the
     stationary one: per-step as a renewal process over those hazards, mean-fraction as the
-    mean completed fraction.  It measures what the norm's stationary assumption costs
+    mean completed fraction; under the ``first`` passage (its thresholds a step apart differ)
+    or the exceedance.  It measures what the norm's stationary assumption costs
     (docs/calibrated_gsn.md); the norm itself, and its gradient, stay stationary."""
     from .rejection import check_criterion
 
     check_criterion(criterion)
     if criterion not in ("per-step", "mean-fraction"):
         raise ValueError(f"the restart transient is computed for per-step and mean-fraction, not {criterion!r}")
-    check_passage(passage)
+    if check_passage(passage) == "first-two":
+        raise ValueError("the restart transient is computed for the first and exceedance passages, not first-two")
     A, B, C, D = (np.asarray(m, dtype=float) for m in system.weighted(thresholds))
     norms, lag = transient_channel_norms(A, B, C, D, steps, correlations=True)
     target = (1.0 - TARGET_FRACTION) if criterion == "per-step" else TARGET_FRACTION
@@ -1000,6 +1121,7 @@ __all__ = [
     "calibrated_norm_gradient",
     "channel_norms",
     "lag_correlations",
+    "two_step_passage",
     "step_failure",
     "PASSAGES",
     "DEFAULT_PASSAGE",

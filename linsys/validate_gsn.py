@@ -2,7 +2,7 @@
 
     python -m linsys.validate_gsn [--model simple|realistic] [--designs SPEED:GAIN,...] [--json]
                                   [--trials 100] [--seed 5] [--workers N | --scheduler ADDRESS]
-                                  [--out DIR] [--figure PNG]
+                                  [--criterion NAME] [--passage NAME] [--out DIR] [--figure PNG]
     python -m linsys.validate_gsn --search N [--json]     (the Monte Carlo search of the design space)
 
 For every design (normalized retraction speed, push-off gain) of the simple walker, or of
@@ -10,7 +10,9 @@ the realistic walker (``--model realistic``: by default the retraction speeds of
 right with the constant push-off): its fixed point, the paper's 1/GSN, the calibrated prediction 1000/Gamma
 (:mod:`linsys.calibrated_gsn`, thresholds calibrated on that design) and the actual
 rejection on random floors (:func:`linsys.rejection.actual_rejection`: 80 steps, the
-bootstrap confidence interval).  Prints the table, the R^2 of each norm against the actual
+bootstrap confidence interval), both under the project's reading of the paper's 97.5 %
+(``--criterion``, per-step by default) and the norm's reading of a fall (``--passage``).
+Prints the table, the R^2 of each norm against the actual
 rejection and their prediction/actual ratios, and draws predicted against actual for both.
 Unstable designs are reported and left out.  Work runs on the Dask execution layer
 (:mod:`linsys.execution`); with ``--out`` every finished design is kept and a rerun reuses it.

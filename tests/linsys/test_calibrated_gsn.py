@@ -97,6 +97,66 @@ def test_a_correlated_indicator_first_passes_less_often_than_it_exceeds():
         if x > u:
             falls, x = falls + 1, 0.0
     assert 0.5 * first < falls / n < first < 0.5 * gaussian.sf(u)  # 0.64 %, 0.96 %, 2.28 %
+    # the triple conditions on one more step: between the pair and the walk (0.83 %)
+    two = float(step_failure(u, rho, "first-two", rho_two=rho * rho))
+    triple = float(np.sum(short[1:] & short[:-1] & (g[2:] > u)) / np.sum(short[1:] & short[:-1]))
+    assert two == pytest.approx(triple, rel=0.05)
+    assert falls / n < two < 0.9 * first
+
+
+def test_an_alternating_indicator_passes_every_other_step_and_the_triple_sees_it():
+    """An AR(1) indicator with rho -0.9 alternates from step to step: an excursion passes the
+    threshold every other step, each of which the pair counts as a new passage (it is as the
+    exceedance), while the triple, conditioning on the two steps before, counts nearer one per
+    excursion, as a walker that restarts after each fall does."""
+    from linsys.calibrated_gsn import step_failure
+
+    rho, u, n = -0.9, 2.0, 400_000
+    w = np.random.default_rng(4).standard_normal(n)
+    root = math.sqrt(1 - rho * rho)
+    x, falls = 0.0, 0
+    for k in range(n):
+        x = rho * x + root * w[k]
+        if x > u:
+            falls, x = falls + 1, 0.0
+    first = float(step_failure(u, rho, "first"))
+    two = float(step_failure(u, rho, "first-two", rho_two=rho * rho))
+    # the pair: two passes in a row all but never happen, so it is Phi(-u) / Phi(u), 2.33 %
+    assert first == pytest.approx(gaussian.sf(u) / gaussian.cdf(u), rel=1e-6)
+    assert falls / n < two < 0.6 * first  # 1.10 %, 1.32 %, 2.33 %
+
+
+@pytest.mark.parametrize("u, rho, rho_two", [(0.5, -0.97, 0.9), (2.0, -0.9, 0.81), (3.0, 0.4, -0.5), (3.2, 0.99, 0.97)])
+def test_the_two_step_passage_is_its_integral_and_its_derivatives_its_differences(u, rho, rho_two):
+    """Against an adaptive quadrature of the same conditional integral (scipy's multivariate
+    normal is too coarse this far out), and the partial derivatives against central differences."""
+    from scipy.integrate import quad
+    from scipy.special import owens_t
+
+    from linsys.calibrated_gsn import two_step_passage
+
+    s = math.sqrt(1 - rho * rho)
+    c = (rho_two - rho * rho) / (s * s)
+    slope = math.sqrt((1 - c) / (1 + c))
+    joint = quad(
+        lambda x: gaussian.pdf(x) * 2 * owens_t((u - rho * x) / s, slope), -np.inf, u, epsabs=1e-16, epsrel=1e-13
+    )
+    below = gaussian.cdf(u) - 2 * owens_t(u, math.sqrt((1 - rho) / (1 + rho)))
+    q, *partials = two_step_passage(u, rho, rho_two)
+    assert float(q) == pytest.approx(joint[0] / below, rel=1e-8)
+    h = 1e-6
+    for k, d in enumerate(np.eye(3)):
+        plus = two_step_passage(*(np.array([u, rho, rho_two]) + h * d))[0]
+        minus = two_step_passage(*(np.array([u, rho, rho_two]) - h * d))[0]
+        assert float(partials[k]) == pytest.approx(float((plus - minus) / (2 * h)), rel=1e-5, abs=1e-9)
+    with pytest.raises(ValueError, match="needs rho_two"):
+        step_failure_without_lag_two(u, rho)
+
+
+def step_failure_without_lag_two(u, rho):
+    from linsys.calibrated_gsn import step_failure
+
+    return step_failure(u, rho, "first-two")
 
 
 def test_channel_norms_are_python_controls(high_gain):
@@ -321,7 +381,7 @@ def test_the_optimize_command_maximizes_the_calibrated_prediction():
     # project's per-step reading walks 23.5 mm at (0.0065, 2.355) (100 trials, seed 5)
     assert 2.2 < result["parameters"]["push_off_gain"] < 2.5
     assert 21.0 < result["predicted_mm"] < 27.0
-    assert result["criterion"] == "per-step" and result["passage"] == "first"
+    assert result["criterion"] == "per-step" and result["passage"] == "first-two"
     assert result["rounds"] and result["calibration"]["modes"][0]["name"] == "forward"
 
 
@@ -377,8 +437,10 @@ def test_the_transient_builds_up_to_the_stationary_norms_and_raises_the_predicti
     assert np.allclose(norms[0], np.abs(system.D[:, 0]))  # the first step sees only the floor's own step
     assert np.all(np.diff(norms, axis=0) >= -1e-15)
     assert np.allclose(norms[-1], channel_norms(*system.weighted([1.0, 1.0])), rtol=1e-12)
-    stationary = calibrated_norm(system, [1.0, 1.0], criterion="per-step").predicted_mm
-    assert restart_transient_prediction(system, [1.0, 1.0]) > 1.02 * stationary
+    stationary = calibrated_norm(system, [1.0, 1.0], criterion="per-step", passage="first").predicted_mm
+    assert restart_transient_prediction(system, [1.0, 1.0], passage="first") > 1.02 * stationary
+    with pytest.raises(ValueError, match="not first-two"):
+        restart_transient_prediction(system, [1.0, 1.0], passage="first-two")
 
 
 def test_the_per_step_renewal_rate_matches_a_simulated_renewal():
@@ -417,10 +479,11 @@ def test_indicator_tails_measure_the_walked_indicators_against_the_gaussian():
     assert backward["falls_per_step"] == pytest.approx(level.restart_falls.sum() / 800)
 
 
-@pytest.mark.parametrize("passage", ["first", "exceedance"])
-def test_the_norms_gradient_under_either_passage_matches_central_differences(passage):
+@pytest.mark.parametrize("passage", ["first-two", "first", "exceedance"])
+def test_the_norms_gradient_under_every_passage_matches_central_differences(passage):
     """A two-state, two-mode system whose matrices move with one parameter: the gradient's
-    correlation terms (first passage) and H2 terms against differences of the norm itself."""
+    correlation terms (first passages: one and two steps apart) and H2 terms against differences
+    of the norm itself."""
     from linsys.calibrated_gsn import calibrated_norm_gradient, channel_norms, lag_correlations
 
     A0, A1 = np.array([[0.8, 0.1], [-0.2, 0.5]]), np.array([[0.05, -0.02], [0.03, 0.1]])
@@ -431,17 +494,18 @@ def test_the_norms_gradient_under_either_passage_matches_central_differences(pas
 
     def value(t):
         A, B, C, D = A0 + t * A1, B0 + t * B1, C0 + t * C1, D0 + t * D1
-        return norm_from_channels(channel_norms(A, B, C, D), p, lag_correlations(A, B, C, D), passage).value
+        rho, rho_two = lag_correlations(A, B, C, D), lag_correlations(A, B, C, D, lag=2)
+        return norm_from_channels(channel_norms(A, B, C, D), p, rho, passage, rho_two).value
 
     result, grad = calibrated_norm_gradient(A0, B0, C0, D0, [(A1, B1, C1, D1)], p, passage)
     h = 1e-6
     assert result.value == pytest.approx(value(0.0), rel=1e-12)
     assert grad[0] == pytest.approx((value(h) - value(-h)) / (2 * h), rel=1e-6)
     assert result.correlations[0] > 0.5  # the correlation matters here: the passages differ
-    other = "exceedance" if passage == "first" else "first"
-    assert norm_from_channels(result.channel_norms, p, result.correlations, other).value != pytest.approx(
-        result.value, rel=1e-3
-    )
+    for other in {"first-two", "first", "exceedance"} - {passage}:
+        assert norm_from_channels(
+            result.channel_norms, p, result.correlations, other, result.correlations_two
+        ).value != pytest.approx(result.value, rel=1e-3)
 
 
 def test_the_surrogate_separates_the_first_passage_from_the_maps_curvature():
