@@ -577,6 +577,133 @@ def parameter_effects(study: dict) -> dict:
     return out
 
 
+#: the speeds whose thresholds :func:`calibrated_map` compares: moderate retraction against none
+THRESHOLD_SPEEDS = (-0.6, 0.0)
+
+
+def _spread(values) -> dict | None:
+    values = np.asarray(values, dtype=float)
+    if values.size == 0:
+        return None
+    return {"min": float(values.min()), "median": float(np.median(values)), "max": float(values.max())}
+
+
+def calibrated_map(studies, labels=None, threshold_speeds=THRESHOLD_SPEEDS) -> dict:
+    """Where the calibrated screen puts each candidate's best against its GSN optimum, across
+    one or more studies (:func:`controller_study` results run with ``calibrated_speeds``).
+
+    Per candidate with a GSN optimum and a screen: the study's label, the index, the stable
+    range, the optimum, ``calibrated_best`` (the screened speed predicted best), whether it is
+    inside the report's tolerances, the prediction at the best, at the screened speed
+    nearest the GSN optimum and without retraction, and each realistic mode's relative threshold at the second of
+    ``threshold_speeds`` over that at the first (None where either is not screened).  Over them:
+    how often each speed is the best, the shift ``calibrated_best - optimum``, the gain of the
+    best over the speed nearest the optimum and over no retraction, the threshold ratios, and the same for the
+    candidates inside the tolerances."""
+    from .calibrated_gsn import model_modes
+
+    names = [m.name for m in model_modes("realistic")]
+    labels = list(labels) if labels is not None else [str(k) for k in range(len(studies))]
+    if len(labels) != len(studies):
+        raise ValueError(f"{len(labels)} labels for {len(studies)} studies")
+    moderate, none = threshold_speeds
+    rows = []
+    for label, study in zip(labels, studies):
+        if not study.get("calibrated_speeds"):
+            raise ValueError(f"study {label!r} has no calibrated screen (run it with --calibrated-speeds)")
+        within = set(study.get("within_tolerances") or [])
+        for r in study["rows"]:
+            if r.get("optimum") is None or r.get("calibrated_best") is None:
+                continue
+            at = {c["retraction_speed"]: c for c in r["calibrated"] if c.get("predicted_mm") is not None}
+            near = min(at, key=lambda v: abs(v - r["optimum"]))
+            ratios = None
+            if moderate in at and none in at:
+                ratios = {
+                    n: at[moderate]["relative_thresholds"][k] / at[none]["relative_thresholds"][k]
+                    for k, n in enumerate(names)
+                }
+            rows.append(
+                {
+                    "study": label,
+                    "index": r["index"],
+                    "stable_range": r["stable_range"],
+                    "optimum": r["optimum"],
+                    "calibrated_best": r["calibrated_best"],
+                    "within_tolerances": r["index"] in within,
+                    "predicted_best_mm": at[r["calibrated_best"]]["predicted_mm"],
+                    "speed_nearest_optimum": near,
+                    "predicted_nearest_optimum_mm": at[near]["predicted_mm"],
+                    "predicted_without_retraction_mm": at[none]["predicted_mm"] if none in at else None,
+                    "threshold_ratios": ratios,
+                }
+            )
+
+    def summary(sub) -> dict:
+        counts = {}
+        for r in sub:
+            counts[r["calibrated_best"]] = counts.get(r["calibrated_best"], 0) + 1
+        return {
+            "candidates": len(sub),
+            "best_counts": {f"{k:+.2f}": v for k, v in sorted(counts.items())},
+            "shift": _spread([r["calibrated_best"] - r["optimum"] for r in sub]),
+            "optimum": _spread([r["optimum"] for r in sub]),
+            "gain_over_optimum": _spread([r["predicted_best_mm"] / r["predicted_nearest_optimum_mm"] - 1 for r in sub]),
+            "gain_over_none": _spread(
+                [
+                    r["predicted_best_mm"] / r["predicted_without_retraction_mm"] - 1
+                    for r in sub
+                    if r["predicted_without_retraction_mm"]
+                ]
+            ),
+            "threshold_ratios": {
+                n: _spread([r["threshold_ratios"][n] for r in sub if r["threshold_ratios"]]) for n in names
+            },
+        }
+
+    return {
+        "threshold_speeds": [moderate, none],
+        "rows": rows,
+        "all": summary(rows),
+        "within_tolerances": summary([r for r in rows if r["within_tolerances"]]),
+    }
+
+
+def format_map(result: dict) -> str:
+    """:func:`calibrated_map` as text."""
+    moderate, none = result["threshold_speeds"]
+    lines = []
+    for key, title in (("all", "every candidate screened"), ("within_tolerances", "inside the report's tolerances")):
+        m = result[key]
+        if not m["candidates"]:
+            lines.append(f"{title}: none")
+            continue
+        lines.append(
+            f"{title}: {m['candidates']}; calibrated best at "
+            + ", ".join(f"{k} ({v})" for k, v in m["best_counts"].items())
+            + f"; GSN optimum {m['optimum']['min']:+.3f} to {m['optimum']['max']:+.3f}"
+        )
+        lines.append(
+            f"  best - GSN optimum {m['shift']['min']:+.2f} to {m['shift']['max']:+.2f} "
+            f"(median {m['shift']['median']:+.2f}); best over the screened speed nearest the optimum "
+            f"+{100 * m['gain_over_optimum']['min']:.1f} to +{100 * m['gain_over_optimum']['max']:.1f} % "
+            f"(median +{100 * m['gain_over_optimum']['median']:.1f} %)"
+        )
+        if m["gain_over_none"]:
+            g = m["gain_over_none"]
+            lines.append(
+                f"  best over no retraction ({none:+.1f}) +{100 * g['min']:.1f} to +{100 * g['max']:.1f} % "
+                f"(median +{100 * g['median']:.1f} %)"
+            )
+        for name, spread in m["threshold_ratios"].items():
+            if spread:
+                lines.append(
+                    f"  {name} threshold at {moderate:+.1f} over at {none:+.1f}: "
+                    f"{spread['min']:.2f} to {spread['max']:.2f} (median {spread['median']:.2f})"
+                )
+    return "\n".join(lines)
+
+
 # -- command line ----------------------------------------------------------------------------
 _SHORT = {
     "hip_stiffness": "Kp",
@@ -730,11 +857,25 @@ def _main(argv=None) -> int:
         metavar="K,...",
         help="run only these candidates of the design (their indices in the study's table)",
     )
+    p.add_argument(
+        "--map",
+        nargs="+",
+        type=Path,
+        default=None,
+        metavar="STUDY_JSON",
+        help="instead of a study: where the calibrated screen of these saved studies (study.json of runs made "
+        "with --calibrated-speeds) puts each candidate's best against its GSN optimum",
+    )
+    p.add_argument("--figure", type=Path, default=None, help="with --map: draw it (PNG)")
     p.add_argument("--workers", type=whole("workers", 0, 1024), default=None, help="local Dask workers")
     p.add_argument("--scheduler", default=None, help="a Dask scheduler address")
     p.add_argument("--out", type=Path, default=None, help="a ResultStore folder; study.json is written there too")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     args = p.parse_args(join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    if args.map is not None:
+        return _map_main(p, args)
+    if args.figure is not None:
+        p.error("--figure draws a --map")
     if args.out is not None:
         check_out_folder(args.out)
     options = {} if args.trials is None else {"trials": args.trials}
@@ -780,6 +921,30 @@ def _main(argv=None) -> int:
                 cells = " ".join(f"{e['effects'][n]:+7.3f}" for n in effects["parameters"])
                 print(f"   {cells}  {r2:>6s}  {name}")
         print(f"{len(study['rows'])} candidates in {study['seconds']:.0f} s ({study['runner']})")
+    return 0
+
+
+def _map_main(parser, args) -> int:
+    from .cli import dump_json
+
+    studies = []
+    for path in args.map:
+        try:
+            studies.append(json.loads(path.read_text()))
+        except (OSError, ValueError) as exc:
+            parser.error(f"--map {path}: not a readable study JSON ({exc})")
+    try:
+        result = calibrated_map(studies, labels=[str(p.parent.name or p.stem) for p in args.map])
+    except (KeyError, ValueError) as exc:
+        parser.error(f"--map: {exc}")
+    if args.figure is not None:
+        from .plots import controller_map_figure
+
+        result["figure"] = str(controller_map_figure(result, args.figure))
+    if args.json:
+        dump_json(result, indent=1)
+    else:
+        print(format_map(result))
     return 0
 
 

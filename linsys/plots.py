@@ -226,3 +226,38 @@ def rejection_figure(report, path):
     if ax.get_legend_handles_labels()[0]:  # a sweep without one stable speed draws nothing to label
         ax.legend(fontsize=8)
     return save_figure(fig, path)
+
+
+def controller_map_figure(result, path) -> Path:
+    """Each screened controller's calibrated best against its GSN optimum (left), and the
+    late step's threshold shrinking with retraction (right), from
+    :func:`linsys.controller_study.calibrated_map`."""
+    rows = result["rows"]
+    moderate, none = result["threshold_speeds"]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4.2))
+    offsets = np.linspace(-0.04, 0.04, 7)
+    for within, style in (
+        (False, dict(c="0.55", s=14, label="explored")),
+        (True, dict(c="tab:red", s=22, label="inside the report's tolerances")),
+    ):
+        sub = [r for r in rows if r["within_tolerances"] == within]
+        if not sub:
+            continue
+        x = [r["optimum"] for r in sub]
+        y = [r["calibrated_best"] + offsets[k % len(offsets)] for k, r in enumerate(sub)]  # spread the grid's ties
+        left.scatter(x, y, zorder=3, **style)
+        ratios = [(r["optimum"], r["threshold_ratios"]) for r in sub if r["threshold_ratios"]]
+        if ratios:
+            names = list(ratios[0][1])
+            right.scatter([o for o, _ in ratios], [t[names[-1]] for _, t in ratios], marker="o", zorder=3, **style)
+    lo = min([r["optimum"] for r in rows] + [-0.6]) - 0.05
+    left.plot([lo, 0.1], [lo, 0.1], "k--", lw=0.8, label="best at the GSN optimum")
+    left.plot([-0.5], [-0.5], marker="*", ms=12, color="k", ls="none", label="the paper's realistic walker")
+    left.set_xlabel("GSN optimum [-]")
+    left.set_ylabel("calibrated best of the screened speeds [-]")
+    left.legend(fontsize=7, loc="upper left")
+    right.axhline(1.0, color="k", lw=0.8, ls=":")
+    right.set_xlabel("GSN optimum [-]")
+    right.set_ylabel(f"long-step threshold at {moderate:+.1f} / at {none:+.1f}")
+    fig.suptitle("The calibrated screen across the explored controllers")
+    return save_figure(fig, path)

@@ -246,3 +246,79 @@ def test_only_names_candidates_of_the_design():
     assert refused.value.code == 2
     with pytest.raises(SystemExit):
         main(["--only", "a,b"])
+
+
+def _screened_study(rows, within=()):
+    return {"calibrated_speeds": [-0.6, -0.4, -0.2, 0.0], "within_tolerances": list(within), "rows": rows}
+
+
+def _screened_row(index, optimum, predicted, thresholds, best):
+    speeds = (-0.6, -0.4, -0.2, 0.0)
+    return {
+        "index": index,
+        "stable_range": [-1.1, 0.35],
+        "optimum": optimum,
+        "calibrated_best": best,
+        "calibrated": [
+            {"retraction_speed": s, "predicted_mm": p, "relative_thresholds": t}
+            for s, p, t in zip(speeds, predicted, thresholds)
+        ],
+    }
+
+
+def test_the_calibrated_map_puts_each_best_against_its_gsn_optimum(tmp_path):
+    from linsys.controller_study import calibrated_map
+
+    t = [[0.30, 0.24], [0.31, 0.27], [0.32, 0.30], [0.32, 0.33]]
+    a = _screened_study(
+        [
+            _screened_row(0, -0.45, [4.0, 4.8, 5.0, 4.7], t, -0.2),
+            {"index": 1, "stable_range": None, "optimum": None, "calibrated_best": None, "calibrated": []},
+        ],
+        within=[0],
+    )
+    b = _screened_study([_screened_row(3, -0.58, [4.6, 5.0, 4.9, 4.4], t, -0.4)])
+    m = calibrated_map([a, b], labels=["a", "b"])
+    assert [(r["study"], r["index"]) for r in m["rows"]] == [("a", 0), ("b", 3)]  # the row without a gait left out
+    assert m["all"]["best_counts"] == {"-0.40": 1, "-0.20": 1}
+    assert m["all"]["shift"]["min"] == pytest.approx(0.18) and m["all"]["shift"]["max"] == pytest.approx(0.25)
+    # the best over the screened speed nearest the optimum: -0.4 for -0.45 (5.0 / 4.8), -0.6 for -0.58
+    assert m["all"]["gain_over_optimum"]["max"] == pytest.approx(5.0 / 4.6 - 1)
+    assert m["all"]["gain_over_none"]["min"] == pytest.approx(5.0 / 4.7 - 1)  # mild retraction helps
+    assert m["within_tolerances"]["candidates"] == 1
+    assert m["within_tolerances"]["gain_over_optimum"]["min"] == pytest.approx(5.0 / 4.8 - 1)
+    ratio = m["all"]["threshold_ratios"]["long_step_after_step_up"]
+    assert ratio["min"] == ratio["max"] == pytest.approx(0.24 / 0.33)
+    with pytest.raises(ValueError, match="'c' has no calibrated screen"):
+        calibrated_map([a, {"rows": []}], labels=["a", "c"])
+    # the command reads saved studies and draws them
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "study.json").write_text(json.dumps(a))
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "linsys.controller_study",
+            "--map",
+            str(tmp_path / "a" / "study.json"),
+            "--figure",
+            str(tmp_path / "map.png"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "calibrated best at -0.20 (1)" in out.stdout and (tmp_path / "map.png").stat().st_size > 1000
+    (tmp_path / "bad.json").write_text("{")
+    out = subprocess.run(
+        [sys.executable, "-m", "linsys.controller_study", "--map", str(tmp_path / "bad.json")],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 2 and "not a readable study JSON" in out.stderr
+    out = subprocess.run(
+        [sys.executable, "-m", "linsys.controller_study", "--figure", str(tmp_path / "x.png")],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 2 and "--figure draws a --map" in out.stderr
