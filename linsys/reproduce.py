@@ -33,20 +33,25 @@ from .controller_study import PAPER_TARGETS, PAPER_TOLERANCES
 EXPLANATIONS = {
     "realistic_stable_low": "The paper gives no controller gains, knot points or push-off details, and the "
     "totter multiplier moves about 0.9 per unit retraction speed, so a small difference "
-    "in the controller moves the fast-retraction edge (README, realistic walker).",
+    "in the controller moves the fast-retraction edge (README, realistic walker). The controller study finds "
+    "controllers with the paper's edges and optimum together (T22: -1.097 to +0.347, optimum -0.413), but none of "
+    "the 127 it explored has its best rejection at the GSN optimum, the rule for adopting one, so the default is "
+    "kept (docs: controller_study.md; figure controller_family_map.png).",
     "realistic_r2": "1/GSN assumes the paper's symmetric failure threshold, 20 % of T*; measured on this walker, "
     "the late step after a step-up fails at 0.33 T* without retraction but 0.22 T* at -0.7 and 0.09 T* at -1.2 "
     "(it lands with the leg already retracted), so 1/GSN credits fast retraction with rejection that step-ups "
     "take away; the same norm with the measured thresholds ranks the speeds as the walker does "
-    "(docs: calibrated_gsn.md, the realistic walker).",
+    "(docs: calibrated_gsn.md, the realistic walker). Across the 127 controllers the study explored it puts the "
+    "best rejection 0.11 to 0.76 milder than every GSN optimum at -0.45 or faster, and no controller reaches the "
+    "paper's shape (docs: controller_study.md, the whole family; figure controller_family_map.png).",
     "realistic_rejection_at_optimum": "The best actual rejection lies at milder retraction than the GSN optimum, "
     "for the reason of the R2 row (docs: walkers/realistic.md, what limits it).",
     "prototype_optimum": "The virtual Meta's eq. (8) estimate rises all the way to no retraction, and so does the "
     "realistic model's own eq. (8) on a 4 mm step-down (its linear 1/GSN peaks at -0.43): the "
     "step-down is not small for this walker, and the difference lies in the realistic model, "
-    "not in the emulation of Meta (README, Meta).",
+    "not in the emulation of Meta (README, Meta; figures fig15_prototype_response.png and fig18_prototype_gsn.png).",
     "prototype_tolerance": "The virtual Meta's best eq. (8) estimate is at no retraction (see the optimum row), "
-    "where it lies above the model's 1/GSN.",
+    "where it lies above the model's 1/GSN (figure fig18_prototype_gsn.png).",
     "simple_r2_quick": "The quick run has 50 trials per size at 9 speeds; the full run gives 0.929 under the "
     "per-step criterion (0.967 under mean-fraction).",
     "simple_above_gsn": "Under this reading of the 97.5 % the walker falls backward before 1/GSN predicts at some "
