@@ -578,8 +578,9 @@ def add_passage_option(parser, purpose: str = "how the calibrated norm reads a s
         "--passage",
         choices=PASSAGES,
         default=DEFAULT_PASSAGE,
-        help=f"{purpose}: first (the indicator passes its threshold given the step before had not) or "
-        f"exceedance (every step past it counts) (linsys.calibrated_gsn.step_failure); default {DEFAULT_PASSAGE}",
+        help=f"{purpose}: first-two (the indicator passes its threshold given the two steps before had not), "
+        "first (given the step before had not) or exceedance (every step past it counts) "
+        f"(linsys.calibrated_gsn.step_failure); default {DEFAULT_PASSAGE}",
     )
 
 
@@ -587,6 +588,11 @@ def _correlation_slope(rho):
     """``a = sqrt((1 - rho) / (1 + rho))``, the slope of Owen's T for two equal thresholds."""
     rho = np.clip(np.asarray(rho, dtype=float), -1.0 + 1e-15, 1.0)
     return np.sqrt((1.0 - rho) / (1.0 + rho))
+
+
+def _slope_rate(a, rho):
+    """``da / drho`` of :func:`_correlation_slope`'s ``a`` at the correlation ``rho``."""
+    return -1.0 / (np.maximum(a, 1e-300) * (1.0 + rho) ** 2)
 
 
 def step_failure(u, rho, passage: str = DEFAULT_PASSAGE, u_before=None, rho_two=None):
@@ -676,16 +682,16 @@ def two_step_passage(u, rho, rho_two):
             n_u += weight @ (f_h / s)
             # dh/drho = (-x s^2 + (u - rho x) rho) / s^3; da_c/dc dc/drho, da_c/dc dc/drho_two
             n_r1 += weight @ (f_h * (-x * s2 + (uu - r1 * x) * r1) / (s * s2))
-            da_dc = -1.0 / (a_c * (1.0 + c) ** 2)
+            da_dc = float(_slope_rate(a_c, c))
             n_r1 += (weight @ f_a) * da_dc * 2.0 * r1 * (float(rho_two[index]) - 1.0) / (s2 * s2)
             n_r2 += (weight @ f_a) * da_dc / s2
         # the upper end moves with u: its integrand there
         n_u += gaussian.pdf(uu) * 2.0 * owens_t((uu - r1 * uu) / s, a_c)
-        a = math.sqrt((1.0 - r1) / (1.0 + r1))
+        a = float(_correlation_slope(r1))
         t_h, t_a = _owens_t_partials(uu, a)
         below = gaussian.cdf(uu) - 2.0 * owens_t(uu, a)  # P(g_1 <= u, g_2 <= u)
         d_below_u = gaussian.pdf(uu) - 2.0 * t_h
-        d_below_r1 = -2.0 * t_a * (-1.0 / (a * (1.0 + r1) ** 2))
+        d_below_r1 = -2.0 * t_a * float(_slope_rate(a, r1))
         q = n_int / below
         out[0][index] = q
         out[1][index] = (n_u - q * d_below_u) / below
@@ -711,12 +717,10 @@ def lag_correlations(A, B, C, D, P=None, lag: int = 1) -> np.ndarray:
     return np.clip(_lagged_covariance(A, B, C, D, P, lag) / np.where(variance > 0, variance, 1.0), -1.0, 1.0)
 
 
-def _solve_sigma(n, p_star, rho=None, passage: str = DEFAULT_PASSAGE, rho_two=None):
-    """The sigma [m] with ``sum_i step_failure(1 / (sigma n_i), rho_i, rho_two_i) = p*``;
-    :class:`NormUnreachable` where the modes cannot fail that often at any size."""
-    n = np.asarray(n, dtype=float)
-    rho = np.zeros_like(n) if rho is None else np.asarray(rho, dtype=float)
-    rho_two = rho * rho if rho_two is None else np.asarray(rho_two, dtype=float)
+def _solve_sigma(n, p_star, rho, passage, rho_two):
+    """The sigma [m] with ``sum_i step_failure(1 / (sigma n_i), rho_i, rho_two_i) = p*`` (arrays,
+    as :func:`norm_from_channels` gives them); :class:`NormUnreachable` where the modes cannot
+    fail that often at any size."""
     keep = n > 0
     active, rho, rho_two = n[keep], rho[keep], rho_two[keep]
     if active.size == 0:
@@ -841,10 +845,9 @@ def calibrated_norm_gradient(A, B, C, D, derivatives, p_star, passage: str = DEF
     else:
         a, below = _correlation_slope(rho), gaussian.cdf(u)
         joint = 2.0 * owens_t(u, a)  # q = joint / below
-        d_joint = -gaussian.pdf(u) * (2.0 * gaussian.cdf(a * u) - 1.0)
-        q_u = d_joint / below - joint * gaussian.pdf(u) / below**2
-        q_a = np.exp(-0.5 * u * u * (1.0 + a * a)) / (math.pi * (1.0 + a * a)) / below
-        q_rho = q_a * -1.0 / (np.maximum(a, 1e-300) * (1.0 + rho) ** 2)
+        t_u, t_a = _owens_t_partials(u, a)
+        q_u = 2.0 * t_u / below - joint * gaussian.pdf(u) / below**2
+        q_rho = 2.0 * t_a / below * _slope_rate(a, rho)
     q_u, q_rho, q_rho_two = (np.where(active, q, 0.0) for q in (q_u, q_rho, q_rho_two))
     grads = []
     for dA, dB, dC, dD in derivatives:
