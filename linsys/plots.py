@@ -248,8 +248,8 @@ def controller_map_figure(result, path) -> Path:
         left.scatter(x, y, zorder=3, **style)
         ratios = [(r["optimum"], r["threshold_ratios"]) for r in sub if r["threshold_ratios"]]
         if ratios:
-            names = list(ratios[0][1])
-            right.scatter([o for o, _ in ratios], [t[names[-1]] for _, t in ratios], marker="o", zorder=3, **style)
+            late = [t["long_step_after_step_up"] for _, t in ratios]  # the mode the panel's label names
+            right.scatter([o for o, _ in ratios], late, marker="o", zorder=3, **style)
     lo = min([r["optimum"] for r in rows] + [-0.6]) - 0.05
     left.plot([lo, 0.1], [lo, 0.1], "k--", lw=0.8, label="best at the GSN optimum")
     left.plot([-0.5], [-0.5], marker="*", ms=12, color="k", ls="none", label="the paper's realistic walker")
