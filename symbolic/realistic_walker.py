@@ -47,6 +47,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
+import threading
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -55,6 +56,8 @@ import numpy as np
 from .contacts import accelerations, check_friction, sliding
 from .push_off import PushOffPolicy
 from .seven_link import (
+    C_CONSTRAINTS,
+    C_FAILURES,
     END_GAPS,
     END_Q,
     HEEL,
@@ -65,6 +68,7 @@ from .seven_link import (
     N_ANCHORS,
     TOE,
     Affine,
+    CWalk,
     FootOffFloor,
     Landing,
     RealisticWalkerParameters,
@@ -354,6 +358,26 @@ def relabel(q, qd, active, anchors):
 SECTION_CONTACTS = ("hip", "knee_1", "knee_2", "heel_2", "toe_2")
 SECTION_LANDING = ("heel_1",)
 
+#: how a step ends (``walk_step.h``'s ``MR_WALK_*``): a step, the falls, a failed simulation
+WALK_STEP, WALK_PUSH_OFF_LONG, WALK_HIP_LOW, WALK_NO_STRIKE, WALK_TRIP, WALK_NEVER_LEFT, WALK_FAILED = range(7)
+
+
+def fall_reason(outcome: int, max_time: float, landing_floor: float = 0.0, foot_floor: float = 0.0) -> str:
+    """Why a step fell, by its outcome (:data:`WALK_PUSH_OFF_LONG` ... :data:`WALK_NEVER_LEFT`),
+    the longest phase [s] and, for a trip, the floors under the swing foot at its landing and
+    where it was [m]."""
+    if outcome == WALK_PUSH_OFF_LONG:
+        return f"push-off did not end within {max_time} s"
+    if outcome == WALK_HIP_LOW:
+        return "the hip dropped below 0.3 m"
+    if outcome == WALK_NO_STRIKE:
+        return f"no heel strike within {max_time} s"
+    if outcome == WALK_TRIP:
+        return f"the swing foot tripped on a {1000 * (landing_floor - foot_floor):.1f} mm step-up it never cleared"
+    if outcome == WALK_NEVER_LEFT:
+        return "the swing foot never left the floor before its heel strike (it did not reach the step-down)"
+    raise ValueError(f"outcome {outcome!r} is not a fall (one of 1 to 5)")
+
 
 @dataclass(frozen=True)
 class WalkingStep:
@@ -452,6 +476,7 @@ class RealisticWalker(Walker):
         self.hold = hold
         self.event_tolerance = event_tolerance
         self._nominal_state = None
+        self._c_walks = threading.local()  # each thread's controller for walk_step.c
 
     def __getstate__(self):  # compiled code is rebuilt (from the cache) in the receiving process
         return {
@@ -501,6 +526,10 @@ class RealisticWalker(Walker):
         cannot go on (no admissible contact set, a singular one, a non-finite state) is
         a ``FallKind.NUMERICAL`` result with its reason and time.
         """
+        if trace is None and record is None:
+            walked = self._walk_step_in_c(q, qd, active, anchors, pending, floor_height, max_time)
+            if walked is not None:
+                return walked
         m, c = self.mechanics, self.control
         active, anchors = list(active), np.array(anchors, dtype=float)
         options = dict(dt=self.dt, hold=self.hold, event_tolerance=self.event_tolerance, record=record, trace=trace)
@@ -552,7 +581,7 @@ class RealisticWalker(Walker):
             return failure(exc, 0.0)
         events += ev
         if t >= max_time - 1e-12:
-            return fall_of(f"push-off did not end within {max_time} s", t, qd)
+            return fall_of(fall_reason(WALK_PUSH_OFF_LONG, max_time), t, qd)
         swing_start = t
         events.append((t, "swing", (), 0.0))
         active = [KNEE_STOP["2"] if k.name == "knee_2" else k for k in active]
@@ -628,21 +657,16 @@ class RealisticWalker(Walker):
         except (RuntimeError, np.linalg.LinAlgError) as exc:
             return failure(exc, t)
         if hip_low(q, qd) <= 0:
-            return fall_of("the hip dropped below 0.3 m", t, qd)
+            return fall_of(fall_reason(WALK_HIP_LOW, max_time), t, qd)
         if not (ev and ev[-1][1] == "pending"):
-            return fall_of(f"no heel strike within {max_time} s", t, qd)
+            return fall_of(fall_reason(WALK_NO_STRIKE, max_time), t, qd)
         if anchors[5] != landing_floor:
             # the floor steps at the swing foot's landing: a foot that lands before it has
             # cleared a raised floor has met the step's riser (a trip), and one that never left
             # the old floor has not stepped; landing on the old level instead would walk on a
             # floor the trial does not have
-            if landing_floor > anchors[5]:
-                reason = (
-                    f"the swing foot tripped on a {1000 * (landing_floor - anchors[5]):.1f} mm step-up it never cleared"
-                )
-            else:
-                reason = "the swing foot never left the floor before its heel strike (it did not reach the step-down)"
-            return fall_of(reason, t, qd)
+            outcome = WALK_TRIP if landing_floor > anchors[5] else WALK_NEVER_LEFT
+            return fall_of(fall_reason(outcome, max_time, landing_floor, anchors[5]), t, qd)
         pending = [k for k in (HEEL["2"], TOE["2"]) if k.name in ev[-1][2]]
         rolled = m.terms(q, qd, np.zeros(3), anchors)[6]
         r = self.parameters.foot_radius
@@ -655,6 +679,62 @@ class RealisticWalker(Walker):
         q[1] -= anchors[4]  # the new stance floor becomes height 0
         anchors[4:] -= anchors[4]
         return WalkingStep(q, qd, tuple(active), anchors, tuple(pending), t, length, interleg, loss, tuple(events))
+
+    def _walk_step_in_c(self, q, qd, active, anchors, pending, floor_height, max_time):
+        """:meth:`walk_step` as one call of ``walk_step.c`` (the same numbers bit for bit), or
+        None where it runs in Python: a push-off policy (its kinetic energy is numpy's), or
+        what :meth:`~symbolic.seven_link.SevenLinkMechanics.walk_in_c` leaves to Python."""
+        if self.control.push_off_gain:
+            return None
+        walk = self._c_walk()
+        walk.floor_height, walk.max_time = float(floor_height), float(max_time)
+        walked = self.mechanics.walk_in_c(q, qd, active, anchors, walk, pending, self.event_tolerance)
+        if walked is None:
+            return None
+        q, qd, active, anchors, events = walked
+        outcome = walk.outcome
+        if outcome == WALK_STEP:
+            pending = tuple(C_CONSTRAINTS[i] for i in walk.pending[: walk.n_pending])
+            return WalkingStep(
+                q,
+                qd,
+                tuple(active),
+                anchors,
+                pending,
+                walk.time,
+                walk.step_length,
+                walk.interleg_angle_at_strike,
+                walk.loss,
+                tuple(events),
+            )
+        self.mechanics.forget_views()  # as the Python step's falls and failures do
+        if outcome == WALK_FAILED:
+            reason = C_FAILURES.get(walk.failure, f"the compiled step failed (code {walk.failure})")
+            return Fall(FallKind.NUMERICAL, reason, walk.time)
+        reason = fall_reason(outcome, max_time, walk.landing_floor, walk.foot_floor)
+        return Fall(FallKind.FORWARD if walk.fall_rate > 0 else FallKind.BACKWARD, reason, walk.time)
+
+    def _c_walk(self) -> CWalk:
+        """This thread's :class:`~symbolic.seven_link.CWalk` of the walker's controller and
+        settings, made again when they change."""
+        key = (self.control, self.dt, self.hold)
+        local = self._c_walks
+        if getattr(local, "key", None) != key:
+            c, p, walk = self.control, self.parameters, CWalk()
+            push = push_off_parameters(c)
+            push[0] = c.push_off_torque
+            walk.push_law[:] = push.tolist()
+            walk.swing_law[:] = swing_parameters(c, 0.0, 0.0, 0.0).tolist()  # the start's entries come in C
+            walk.spring = c.hip_spring is not None
+            walk.step_time, walk.knot_fraction, walk.minimum_swing = c.step_time, c.knot_fraction, c.minimum_swing
+            walk.extra_knot_time, walk.extra_knot_way = c.extra_knot
+            walk.extra_knot_share, walk.interleg_angle = c.extra_knot_share, c.interleg_angle
+            walk.push_off_range, walk.foot_radius = c.push_off_range, p.foot_radius
+            u = walk.until
+            u.dt, u.hold = self.dt, int(bool(self.hold))
+            u.upper_leg_length, u.lower_leg_length = p.upper_leg_length, p.lower_leg_length
+            local.walk, local.key = walk, key
+        return local.walk
 
     # -- the Poincare section ----------------------------------------------------------
     def _checked_state(self, v) -> np.ndarray:

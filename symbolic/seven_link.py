@@ -358,6 +358,10 @@ PYTHON_LOOP = os.environ.get("SWINGLEG_PYTHON_LOOP", "") not in ("", "0")
 #: configuration before the events moved to C (``mechanics_run.c``), for the benchmark;
 #: ``SWINGLEG_PYTHON_EVENTS=1`` sets it in every process
 PYTHON_EVENTS = os.environ.get("SWINGLEG_PYTHON_EVENTS", "") not in ("", "0")
+#: True walks the realistic walker's phases in Python between the C runs (one C call per phase)
+#: instead of the whole step in one call of ``walk_step.c``: the configuration before, for the
+#: benchmark and the tests; ``SWINGLEG_PYTHON_PHASES=1`` sets it in every process
+PYTHON_PHASES = os.environ.get("SWINGLEG_PYTHON_PHASES", "") not in ("", "0")
 #: True runs :meth:`SevenLinkMechanics.simulate_until` on the generic step (every active set
 #: by its masks over all candidate rows) instead of the step specialized to each set, the
 #: baseline the specialized steps are measured and tested against; ``SWINGLEG_GENERIC_STEP=1``
@@ -383,6 +387,10 @@ _C = Path(__file__).with_name("c")
 #: the same files
 C_SOURCES = (_C / "step_loop.c", _C / "mechanics_core.c", _C / "mechanics_run.c")
 C_HEADERS = (_C / "mechanics_core.h", _C / "mechanics_run.h")
+#: the realistic walker's whole step on those runs (``walk_step.c``:
+#: :meth:`SevenLinkMechanics.walk_in_c`), in the step library only (the mechanics' FMU runs
+#: its own controller's steps)
+WALK_SOURCES = (_C / "walk_step.c", _C / "walk_step.h")
 
 
 @dataclass(frozen=True)
@@ -469,13 +477,18 @@ C_CONSTRAINTS = (
 )
 # by equality: a knee's stop and its latch differ in their normal row
 _C_ID = {c: i for i, c in enumerate(C_CONSTRAINTS)}
+#: the largest rate of a running walker [rad/s, m/s]: past it a run has diverged (a servo too
+#: stiff for the time step blows up within a step or two, and its wild state could meet a
+#: fall's witness before it turns non-finite); a falling walker's knees spin at tens of rad/s
+MAX_RATE = 1e4
+DIVERGED = f"the integration diverged (a non-finite state, or a rate beyond {MAX_RATE:g} rad/s or m/s)"
 #: the C core's failure codes (``mechanics_core.h``), as the reasons of a SimulationFailure
 C_FAILURES = {
     1: "a generated function failed",
     2: "a singular contact set",
     3: "more unilateral contacts than the compiled step's four",
     4: "no admissible set of contacts for this impact",
-    5: "the integration diverged (a non-finite state)",
+    5: DIVERGED,
     6: "more contact events in one run than its event list holds",
     7: "no configuration on the section",
 }
@@ -484,13 +497,20 @@ C_FAILURES = {
 C_EVENT_LIST_FULL = 6
 
 
+def _diverged(end) -> bool:
+    """Whether a compiled end has diverged, as ``step_loop.c`` tests it: a NaN or an infinity
+    anywhere in its state (it makes the sum one), or a rate beyond :data:`MAX_RATE`."""
+    return not math.isfinite(end[:27].sum()) or bool(np.max(np.abs(end[9:18])) > MAX_RATE)
+
+
 class EventListFull(SimulationFailure):
     """A compiled run logged more events than its list holds (:data:`MAX_RUN_EVENTS`, grown up
     to :data:`LARGEST_RUN_EVENTS`)."""
 
 
-#: the C run's event kinds (``MR_EVENT_*``), as simulate_until names them
-_C_EVENTS = {1: "release", 2: "impact", 3: "contact", 4: "witness", 5: "pending"}
+#: the C run's event kinds (``MR_EVENT_*``), as simulate_until names them, and the swing's start
+#: in a whole step's list (``walk_step.h``)
+_C_EVENTS = {1: "release", 2: "impact", 3: "contact", 4: "witness", 5: "pending", 6: "swing"}
 _N_PACKED = N_ROWS + 2 * N_ROWS * MAX_FLOOR_CONTACTS + 2 * N_ROWS + MAX_FLOOR_CONTACTS
 #: how many events one compiled run may log at first (a step has about 15)
 MAX_RUN_EVENTS = 1024
@@ -564,6 +584,35 @@ class _CUntil(ctypes.Structure):
         ("n_events", ctypes.c_int),
         ("outcome", ctypes.c_int),
         ("time", ctypes.c_double),
+    ]
+
+
+#: the length of the torque law's parameters in a whole step (``MR_WALK_LAW``)
+WALK_LAW = 15
+
+
+class CWalk(ctypes.Structure):
+    """``MR_Walk`` of ``symbolic/c/walk_step.h``: the controller, the step's settings and what
+    happened, for :meth:`SevenLinkMechanics.walk_in_c`."""
+
+    _fields_ = [
+        ("push_law", ctypes.c_double * WALK_LAW),
+        ("swing_law", ctypes.c_double * WALK_LAW),
+        ("spring", ctypes.c_int),
+        *((name, ctypes.c_double) for name in ("step_time", "knot_fraction", "minimum_swing", "extra_knot_time")),
+        *((name, ctypes.c_double) for name in ("extra_knot_way", "extra_knot_share", "interleg_angle")),
+        *((name, ctypes.c_double) for name in ("push_off_range", "foot_radius", "floor_height", "max_time")),
+        ("pending", ctypes.c_int * 4),
+        ("n_pending", ctypes.c_int),
+        ("until", _CUntil),
+        ("events", ctypes.POINTER(_CEvent)),
+        ("max_events", ctypes.c_int),
+        ("n_events", ctypes.c_int),
+        ("outcome", ctypes.c_int),
+        ("failure", ctypes.c_int),
+        *((name, ctypes.c_double) for name in ("time", "swing_start", "loss", "step_length")),
+        *((name, ctypes.c_double) for name in ("interleg_angle_at_strike", "fall_rate", "landing_floor")),
+        ("foot_floor", ctypes.c_double),
     ]
 
 
@@ -886,7 +935,9 @@ class SevenLinkMechanics:
         self._points = ca.Function("seven_link_points", [mb.q], [ca.horzcat(*drawn)])
         self._terms_function = terms
         step, begin = self._step_function(terms)
-        compiled = compile_library([step, begin, terms], "seven_link_step", sources=C_SOURCES + C_HEADERS)
+        compiled = compile_library(
+            [step, begin, terms], "seven_link_step", sources=C_SOURCES + C_HEADERS + WALK_SOURCES
+        )
         self._step, self._start = compiled[step.name()], compiled[begin.name()]
         self._terms = compiled[terms.name()]
         self._run = self._until = self._forget_views = None  # the compiled loop and run, with a compiler
@@ -916,6 +967,12 @@ class SevenLinkMechanics:
             self._until = lib.mr_simulate_until
             self._until.restype = ctypes.c_int
             self._until.argtypes = [ctypes.c_void_p] * 3 + [ctypes.c_double] * 2 + [ctypes.c_void_p]
+            self._walk = lib.mr_walk_step
+            self._walk.restype = ctypes.c_int
+            self._walk.argtypes = [ctypes.c_void_p] * 4
+            lib.mr_walk_size.restype = ctypes.c_long
+            if lib.mr_walk_size() != ctypes.sizeof(CWalk):
+                raise RuntimeError("symbolic.seven_link.CWalk does not match walk_step.h's MR_Walk")
             self._add_variant = lib.mr_add_variant
             self._add_variant.restype = ctypes.c_int
             self._add_variant.argtypes = [ctypes.c_void_p] * 5
@@ -1262,7 +1319,7 @@ class SevenLinkMechanics:
         if hit is not None:  # the rank pattern of a contact set does not change within it
             return hit[1]
         if not np.all(np.isfinite(q)):  # a diverging run must not leave its state's view for later runs
-            raise SimulationFailure("the integration diverged (a non-finite state)", 0.0)
+            raise SimulationFailure(DIVERGED, 0.0)
         J = self.terms(q, np.zeros(self.n), np.zeros(3), anchors)[2]
 
         def independent(constraints):
@@ -1479,7 +1536,7 @@ class SevenLinkMechanics:
                 clock[0], settings[4] = t, 1.0 if skip else 0.0
                 code = self._run(now.ctypes.data, mode.ctypes.data, clock.ctypes.data, settings.ctypes.data, packed)
                 if code == _RUN_DIVERGED:
-                    raise SimulationFailure("the integration diverged (a non-finite state)", clock[0])
+                    raise SimulationFailure(DIVERGED, clock[0])
                 if code > _RUN_DIVERGED:
                     raise RuntimeError("seven_link_step returned an error code")
                 return code, now, float(clock[0])
@@ -1495,8 +1552,8 @@ class SevenLinkMechanics:
             buffer[:9], buffer[9:18], buffer[18:27] = q_, qd_, 0.0
             buffer[27], buffer[28] = 0.0, t
             out = start_call(buffer, mode)
-            if not math.isfinite(out[:27].sum()):  # a NaN or an infinity anywhere makes the sum one
-                raise SimulationFailure("the integration diverged (a non-finite state)", t)
+            if _diverged(out):
+                raise SimulationFailure(DIVERGED, t)
             if trace is not None:
                 trace.append(("start", t, np.array(q_), np.array(qd_), mode, out))
             return out
@@ -1704,6 +1761,38 @@ class SevenLinkMechanics:
         active = [C_CONSTRAINTS[i] for i in m.active[: m.n_active]]
         return q, qd, active, np.array(m.anchors[:]), events, u.time
 
+    def walk_in_c(self, q, qd, active, anchors, walk: CWalk, pending, tolerance: float):
+        """One whole step of the realistic walker (``walk_step.c``) from ``(q, qd)`` with the
+        contacts ``active`` and ``anchors``, its heel strike making ``pending``, on ``walk``'s
+        controller and settings: ``(q, qd, active, anchors, events)`` after it, relabelled (the
+        outcome, its numbers and the next step's pending contacts in ``walk``), or None where
+        the step cannot run in C (no compiler or numpy's arithmetic, :data:`PYTHON_LOOP`,
+        :data:`PYTHON_EVENTS` or :data:`PYTHON_PHASES`, friction) or logged more events than its
+        list holds (the caller then walks it in Python, which gives the same numbers and has no
+        limit)."""
+        if not self._in_c or PYTHON_PHASES:
+            return None
+        state = self._c_run(active, anchors)
+        if not hasattr(state, "walk_events"):
+            state.walk_events = (_CEvent * MAX_RUN_EVENTS)()
+        m = state.mechanics
+        m.n_end, m.event_tolerance = self._n_end, tolerance
+        walk.events = ctypes.cast(state.walk_events, ctypes.POINTER(_CEvent))
+        walk.max_events = MAX_RUN_EVENTS
+        walk.pending[: len(pending)] = [_C_ID[c] for c in pending]
+        walk.n_pending = len(pending)
+        q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)  # the step's end overwrites them
+        if self._generic_only.value != GENERIC_STEP or self._specialize_after.value != SPECIALIZE_AFTER:
+            self._generic_only.value, self._specialize_after.value = GENERIC_STEP, SPECIALIZE_AFTER
+        code = self._walk(ctypes.addressof(m), q.ctypes.data, qd.ctypes.data, ctypes.addressof(walk))
+        if self._n_requests.value != self._requests_seen or (self._pending and time.monotonic() >= self._next_poll):
+            self._serve_requests()
+        if code == C_EVENT_LIST_FULL:
+            return None
+        events = _events_of(state.walk_events, walk.n_events)
+        active = [C_CONSTRAINTS[i] for i in m.active[: m.n_active]]
+        return q, qd, active, np.array(m.anchors[:]), events
+
     def _run_python(self, now, t, skip, mode, end_time, dt, event_tolerance, witness_of, record, active, anchors):
         """The time-stepping loop of :meth:`simulate_until` in Python, as ``step_loop.c`` runs it:
         from the end ``now`` at time ``t`` to the next thing the caller decides,
@@ -1717,8 +1806,8 @@ class SevenLinkMechanics:
             buffer[:27] = end[:27]
             buffer[27], buffer[28] = h, t
             out = step_call(buffer, mode)
-            if not math.isfinite(out[:27].sum()):  # a NaN or an infinity anywhere makes the sum one
-                raise SimulationFailure("the integration diverged (a non-finite state)", t)
+            if _diverged(out):
+                raise SimulationFailure(DIVERGED, t)
             return out
 
         def event_value(out, with_release):

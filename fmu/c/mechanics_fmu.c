@@ -68,7 +68,7 @@ static const char *reason(int code) {
         case MC_SINGULAR: return "a singular contact set";
         case MC_TOO_MANY: return "more unilateral contacts than the compiled step's four";
         case MC_NO_ADMISSIBLE_SET: return "no admissible set of contacts for this impact";
-        case MC_DIVERGED: return "the integration diverged (a non-finite state)";
+        case MC_DIVERGED: return "the integration diverged (a non-finite state, or a rate beyond 10000 rad/s or m/s)";
         case MC_ERROR: return "a generated function failed";
         default: return "an unknown failure";
     }

@@ -17,6 +17,8 @@
 #define MC_IMPACT_TOLERANCE 1e-9
 #define MC_GAP_TOLERANCE 1e-9
 #define MC_CONTACT_SPEED 1e-3
+/* rates beyond any walker's [rad/s, m/s]: a run past them has diverged (symbolic.seven_link.MAX_RATE) */
+#define MC_MAX_RATE 1e4
 
 /* where a compiled step's flat end holds q, qd, the release rates, forces, torques and each
  * release set's forces */

@@ -202,7 +202,10 @@ static int fresh(MR_Mechanics *m, const Variant *v, const double *q, const doubl
     res[0] = out;
     if (v->start(arg, res, iw, w, 0)) return MC_ERROR;
     for (i = 0; i < 27; i++) total += out[i];
-    return isfinite(total) ? MC_OK : MC_DIVERGED;
+    if (!isfinite(total)) return MC_DIVERGED;
+    for (i = MC_N; i < 2 * MC_N; i++)
+        if (fabs(out[i]) > MC_MAX_RATE) return MC_DIVERGED;
+    return MC_OK;
 }
 
 /* SevenLinkMechanics._violations: the inactive candidates whose gap is negative, by side

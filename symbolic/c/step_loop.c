@@ -25,6 +25,7 @@ enum { RUN_END = 0, RUN_RELEASE = 1, RUN_EVENT = 2, RUN_WITNESS = 3, RUN_DIVERGE
 #define N_START 29
 #define N_STATE 27 /* q, qd, qdd: the part of an end that starts the next step */
 #define MAX_OUT 256
+#define MAX_RATE 1e4 /* symbolic.seven_link.MAX_RATE [rad/s, m/s] */
 #define MAX_WORK 2048 /* the step needs 451 doubles of work; checked at every call */
 
 typedef struct {
@@ -52,7 +53,10 @@ static int advance(Context *c, const double *from, double h, double t, double *e
     res[0] = end;
     if (c->step(arg, res, c->iw, c->w, 0) != 0) return RUN_ERROR;
     for (i = 0; i < N_STATE; i++) total += end[i];
-    return isfinite(total) ? 0 : RUN_DIVERGED;
+    if (!isfinite(total)) return RUN_DIVERGED;
+    for (i = 9; i < 18; i++) /* rates no walker reaches: an integration blowing up (a stiff servo) */
+        if (fabs(end[i]) > MAX_RATE) return RUN_DIVERGED;
+    return 0;
 }
 
 static double event_value(const Context *c, const double *out, int with_release) {

@@ -4,10 +4,12 @@
 
 (a) one step map ``RealisticWalker.step(v)`` (a full step with its heel strike,
     push-off, swing, knee impact and every contact event) at the default time step
-    of 4 ms and at 2 ms, with the change of step time between them, in four
-    configurations alternating in this one run: every phase in one C call on the steps
-    specialized to each active set (the default; the warm-up waits for their compiles),
-    the same on the generic step (``seven_link.GENERIC_STEP``, the configuration before),
+    of 4 ms and at 2 ms, with the change of step time between them, in five
+    configurations alternating in this one run: the whole step in one C call
+    (``walk_step.c``) on the steps specialized to each active set (the default; the
+    warm-up waits for their compiles), every phase in a C call of its own with the
+    phases' logic in Python (``seven_link.PYTHON_PHASES``, the configuration before),
+    the whole step on the generic step (``seven_link.GENERIC_STEP``),
     the compiled time steps with the events handled in Python (``seven_link.PYTHON_EVENTS``),
     and the Python loop (``seven_link.PYTHON_LOOP``, the baseline); prints the ratios,
     the wall and the process's CPU time (a machine shared with other work varies less in
@@ -17,12 +19,12 @@
     from the compiled model terms (the numpy baseline), against the compiled step
     (one C call per time step); prints the ratio;
 (c) one nominal-gait design (push-off torque and phi*) and one fixed point with its
-    finite-difference Jacobian, in the four configurations; then a step with its Jacobian
+    finite-difference Jacobian, in the five configurations; then a step with its Jacobian
     and the fixed point with both Jacobian methods side by side (``jacobian_method``
     ``"differences"`` and ``"exact"``, on the compiled sensitivities, waited for), with
     their ratio and their largest difference;
 (d) with ``--sweep``: ``python -m linsys.gsn --model realistic --workers 2`` over
-    its default 31 speeds, in the four configurations (``SWINGLEG_GENERIC_STEP=1``,
+    its default 31 speeds, in the five configurations (``SWINGLEG_PYTHON_PHASES=1``, ``SWINGLEG_GENERIC_STEP=1``,
     ``SWINGLEG_PYTHON_EVENTS=1``, ``SWINGLEG_PYTHON_LOOP=1``), after a warm-up run that
     compiles the sets the sweep meets (``SWINGLEG_WAIT_FOR_STEPS=1``).
 Targets: (a) <= 1 ms and >= 7 times the Python loop, (c) fixed point <= 20 ms,
@@ -54,12 +56,14 @@ def best_of(fn, repeat=5):
 
 #: the configurations timed against each other: the flags of symbolic.seven_link they set
 CONFIGURATIONS = {
-    "specialized steps": {},
+    "whole step in C": {},
+    "Python phases": {"PYTHON_PHASES": True},
     "generic step": {"GENERIC_STEP": True},
     "Python events": {"PYTHON_EVENTS": True},
     "Python loop": {"PYTHON_LOOP": True},
 }
 ENVIRONMENT = {
+    "PYTHON_PHASES": "SWINGLEG_PYTHON_PHASES",
     "GENERIC_STEP": "SWINGLEG_GENERIC_STEP",
     "PYTHON_EVENTS": "SWINGLEG_PYTHON_EVENTS",
     "PYTHON_LOOP": "SWINGLEG_PYTHON_LOOP",
@@ -93,8 +97,9 @@ def alternating(fn, rounds=8, calls=10):
 
 def compared(best, unit=1e3, digits=2):
     """One line per configuration: wall and CPU time, and the ratios of the others' to it."""
-    (wall, cpu) = best["specialized steps"]
-    parts = [f"specialized steps {unit * wall:.{digits}f} ms (CPU {unit * cpu:.{digits}f})"]
+    first = next(iter(CONFIGURATIONS))
+    (wall, cpu) = best[first]
+    parts = [f"{first} {unit * wall:.{digits}f} ms (CPU {unit * cpu:.{digits}f})"]
     for other in list(CONFIGURATIONS)[1:]:
         o_wall, o_cpu = best[other]
         parts.append(

@@ -7,32 +7,34 @@ from fmu.experiments import effective_retraction_task, response_task
 
 #: rows of ``effective_retraction_task`` (desired -0.5, 8 steps, 0.5 mm, seed 0) and of
 #: ``response_task`` (desired -0.5, trial 1, 4 warm-up steps) at commit d6a9920, each float
-#: written out with ``float.hex``
+#: written out with ``float.hex``, on OpenBLAS's SkylakeX kernels; the code at 61a5e3c gave them
+#: bit for bit there (OPENBLAS_CORETYPE=SkylakeX on an AMD EPYC), and these are its numbers on
+#: the Haswell kernels that tests/conftest.py asks for
 BEFORE = {
     "retraction": {
         "step_times": [
             "0x1.8b43958106253p-1",
             "0x1.a8f5c28f5c03bp-1",
             "0x1.95810624dcfe2p-1",
-            "0x1.a76c8b43954dcp-1",
-            "0x1.8fdf3b6459eccp-1",
-            "0x1.a1cac08313080p-1",
-            "0x1.926e978d50730p-1",
-            "0x1.a666666667018p-1",
+            "0x1.a04189374b944p-1",
+            "0x1.9db22d0e55d5cp-1",
+            "0x1.947ae147aea90p-1",
+            "0x1.a4dd2f1aa0590p-1",
+            "0x1.8fdf3b645aaf8p-1",
         ],
         "interleg_angles": [
-            "0x1.2d0f70ea96022p-1",
-            "0x1.21b8e85db6fb1p-1",
-            "0x1.28fd4ea1bc370p-1",
-            "0x1.22214f5b0c72ap-1",
-            "0x1.2aadf672e47bdp-1",
-            "0x1.241f57aafaf59p-1",
-            "0x1.2a0a1ad514d7bp-1",
-            "0x1.22790767a0284p-1",
+            "0x1.2d0f70d886336p-1",
+            "0x1.21b8e8ef32304p-1",
+            "0x1.28c532020c0b4p-1",
+            "0x1.24f377c6acd52p-1",
+            "0x1.2594c3e02f508p-1",
+            "0x1.290c8643f5091p-1",
+            "0x1.235692a8dae28p-1",
+            "0x1.2ad6d18a6eb69p-1",
         ],
-        "fit_slope": "-0x1.85a7eb9685a1fp-2",
-        "fit_offset": "0x1.c32924d0d0977p-1",
-        "effective_retraction_speed": "-0x1.29a4b94afe6e3p-1",
+        "fit_slope": "-0x1.6b874b275610fp-2",
+        "fit_offset": "0x1.b8bab72e021f0p-1",
+        "effective_retraction_speed": "-0x1.15af88d6c8887p-1",
     },
     "response": {
         "warmup_step_times": [
@@ -42,15 +44,15 @@ BEFORE = {
             "0x1.a2d0e56041568p-1",
         ],
         "deviations": [
-            "-0x1.0624dd2f1a100p-7",
-            "-0x1.9db22d0e50380p-4",
-            "0x1.ba5e353f83f40p-4",
-            "-0x1.cac083123c200p-7",
-            "0x1.fbe76c8b5de00p-6",
-            "-0x1.374bc6a7dcf00p-6",
-            "-0x1.0624dd2fe6800p-9",
+            "0x1.89374bc6aa600p-8",
+            "-0x1.b645a1cabac00p-4",
+            "0x1.1a9fbe76cc4e0p-3",
+            "-0x1.26e978d4f1980p-5",
+            "0x1.0624dd30b4000p-10",
+            "-0x1.374bc6a7dc100p-6",
+            "-0x1.eb851eb883e00p-7",
         ],
-        "gsn": "0x1.d405f0e804ca1p+7",
+        "gsn": "0x1.131cafc8417b1p+8",
     },
 }
 

@@ -313,7 +313,7 @@ def _fmu_replay(path, trace, start_values=None):
     return np.array(errors), switches, times, last
 
 
-def _check_replay(path, trace, result, early, start_values=None):
+def _check_replay(path, trace, result, early, start_values=None, rounding=1e-9):
     errors, switches, times, last = _fmu_replay(path, trace, start_values)
     recorded_switches = [(list(h), list(la)) for _, _, _, h, la in trace[1:]]
     # the trace holds the latches after the controller's release, the FMU releases in doStep:
@@ -321,7 +321,7 @@ def _check_replay(path, trace, result, early, start_values=None):
     differ = [k for k, (a, b) in enumerate(zip(switches, recorded_switches)) if a != b]
     assert len(differ) == 3
     assert all(switches[k][0] == recorded_switches[k][0] for k in differ)  # the heels agree there too
-    assert max(errors) < 1e-9  # the C run's rounding (test_run_follows_the_cosimulation)
+    assert max(errors) < rounding  # the C run's rounding (test_run_follows_the_cosimulation)
     strikes = _heel_strikes(times, [h for h, _ in switches], [la for _, la in switches], early)
     assert np.array_equal(strikes, result.heel_strikes)
     return last
@@ -354,7 +354,10 @@ def test_fmu_steps_down_as_the_cosimulation(mechanics_fmu, walker, drives_fmu, r
     assert result.fall is None
     assert not np.array_equal(result.heel_strikes, recorded["result"].heel_strikes)  # the step down shows
     floors = {f"floor.height[{k + 1}]": h for k, h in enumerate(heights)}
-    last = _check_replay(mechanics_fmu, trace, result, 0.3 * walker.control.step_time, floors)
+    # the FMU's own Cholesky and Jacobi solves round otherwise than numpy's LAPACK under the C
+    # run, and the step-down's extra contacts carry that on: 2.0e-9 at the end of the 2.3 s on
+    # OpenBLAS's Haswell kernels (tests/conftest.py), below 1e-9 on the SkylakeX ones
+    last = _check_replay(mechanics_fmu, trace, result, 0.3 * walker.control.step_time, floors, rounding=4e-9)
     # both feet on the lower floor at the end: 5 mm below the first stance floor
     assert last["floors"] == [-0.005, -0.005]
 

@@ -16,6 +16,10 @@ from hardware.parameters import MetaHardware
 from symbolic.fixed_point import fixed_point
 
 STEPS = 4
+#: the start's offset from the fixed point [rad]: a rounding difference. 1e-12 reached an
+#: encoder's step in the fourth step on OpenBLAS's Haswell kernels (tests/conftest.py; a
+#: reading that lies within about 1e-9 of its step there), not on the SkylakeX ones
+NUDGE = 1e-13
 
 
 def _walk(drives_fmu, walker, state):
@@ -44,7 +48,7 @@ def test_a_difference_below_the_sensors_resolution_grows_and_turns_over_every_st
     about ten steps, and the gaits part by a sample."""
     state = fixed_point(walker).state
     nudged = np.array(state, dtype=float)
-    nudged[0] += 1e-12  # theta, the stance leg's angle [rad]
+    nudged[0] += NUDGE  # theta, the stance leg's angle [rad]
     reference, start = _walk(drives_fmu, walker, state)
     other, moved = _walk(drives_fmu, walker, nudged)
     assert np.array_equal(other.heel_strikes, reference.heel_strikes)
@@ -56,8 +60,9 @@ def test_a_difference_below_the_sensors_resolution_grows_and_turns_over_every_st
     difference = moved[at][:, SAMPLE_STATE][:, 1:] - start[at][:, SAMPLE_STATE][:, 1:]
     size = np.linalg.norm(difference, axis=1)
     turn = np.sum(difference[1:] * difference[:-1], axis=1) / (size[1:] * size[:-1])
-    # measured: 1.2e-8 at the first heel strike, then 6.9, 4.6 and 8.1 times a step (3e-6 at the
-    # fourth, the readings still the same); cosines -0.85, -0.96, -0.95 between steps
+    # measured (a 1e-12 nudge, SkylakeX kernels): 1.2e-8 at the first heel strike, then 6.9, 4.6
+    # and 8.1 times a step (3e-6 at the fourth, the readings still the same); cosines -0.85,
+    # -0.96, -0.95 between steps
     assert np.all(size[1:] / size[:-1] > 3.0), size
     assert np.all(turn < -0.8), turn
     # the limp: long and short steps alternate

@@ -76,8 +76,10 @@ def test_a_short_rejection_is_unchanged(tmp_path):
 
 
 #: python -m linsys.gsn --model realistic --speeds=-0.6,-0.5 --tolerance 0.05 --json: per speed
-#: the totter multiplier and 1/GSN [mm] (to 1e-6: the seven-link map is a finite difference)
-REALISTIC = {-0.6: (-0.36962322280123266, 3.7240839415500866), -0.5: (-0.2639898390324891, 3.78724272045097)}
+#: the totter multiplier and 1/GSN [mm] (to 1e-6: the seven-link map's Jacobian is a central
+#: difference, whose rounding noise OpenBLAS's kernels move by 3e-5 of a multiplier: these are the
+#: Haswell kernels' of tests/conftest.py; the SkylakeX ones gave -0.36962322 and -0.26398984)
+REALISTIC = {-0.6: (-0.36961221136503425, 3.724093998927409), -0.5: (-0.2639936095837914, 3.7872422151164264)}
 
 
 def test_the_realistic_sweep_is_unchanged(capsys):

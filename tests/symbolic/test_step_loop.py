@@ -1,9 +1,11 @@
 """The compiled time-stepping loop (symbolic/c/step_loop.c) and the compiled events around it
 (symbolic/c/mechanics_run.c) against the Python loop they replace.
 
-The stored values were computed with the Python loop before the compiled one existed (the
-designed walker at its default retraction speed and time step), so that both loops are
-held to the same numbers, not only to each other."""
+The stored values are the Python loop's (the designed walker at its default retraction speed
+and time step), so that both loops are held to the same numbers, not only to each other. They
+were first computed before the compiled loop existed, with OpenBLAS's SkylakeX kernels; these
+are the Haswell kernels' that tests/conftest.py asks for, which differ from those by up to
+4.2e-10 in the next state or the step time (test_another_blas_kernel_changes_a_step_only_by_rounding)."""
 
 import os
 import subprocess
@@ -30,32 +32,32 @@ NOMINAL = [
 #: (coordinate, sign of a 1e-3 change, or None for the floor height [m]) -> (next state, step time)
 STORED = {
     (None, 0.0): (
-        [0.32170904983436127, -0.5585447974724962, -1.0494050346815242, 0.32564197342997414, -1.0828255894532148, 0.0],
-        0.8484673175405721,
+        [0.3217090498041804, -0.5585447974067346, -1.0494050344285337, 0.32564197333173206, -1.0828255891460765, 0.0],
+        0.8484673177364662,
     ),
     (0, 1.0): (
-        [0.32174800722801505, -0.5586279976877132, -1.051019547900454, 0.3261619955634312, -1.0847020393309286, 0.0],
-        0.8482374815686408,
+        [0.32174800721158303, -0.5586279976519204, -1.0510195477558462, 0.32616199550580294, -1.0847020391567768, 0.0],
+        0.8482374816752298,
     ),
     (1, -1.0): (
-        [0.32107314603934817, -0.55716008603355, -1.0437643758324113, 0.3234670937510927, -1.0758210244982411, 0.0],
-        0.8525822931660667,
+        [0.32107314599611814, -0.5571600859392632, -1.0437643754969348, 0.32346709363706716, -1.0758210240788135, 0.0],
+        0.8525822934485754,
     ),
     (3, 1.0): (
-        [0.32152080669625305, -0.5581344003725903, -1.047939544409668, 0.32508228858937827, -1.081038019582651, 0.0],
-        0.8496895873896159,
+        [0.3215208066662527, -0.5581344003072063, -1.0479395441621209, 0.32508228849614396, -1.0810380192798275, 0.0],
+        0.8496895875847067,
     ),
     (5, -1.0): (
-        [0.31704948157500196, -0.5483605810692598, -1.015786799983998, 0.317270404462656, -1.0393967271084106, 0.0],
-        0.8791991652998862,
+        [0.3170494815396495, -0.5483605809916754, -1.0157867997769805, 0.3172704044423672, -1.0393967268387523, 0.0],
+        0.8791991655368232,
     ),
     (None, 0.005): (
-        [0.30276554491735774, -0.5528374155181769, -1.087551700818237, 0.31868341809889533, -1.1155611612702288, 0.005],
-        0.8662073745588229,
+        [0.30276554488492335, -0.5528374154517496, -1.0875517006219328, 0.3186834180561833, -1.115561161013131, 0.005],
+        0.8662073747605209,
     ),
     (None, -0.005): (
-        [0.3404493146534748, -0.564565756945038, -1.0201406200466676, 0.34030562096714356, -1.0568614396811291, -0.005],
-        0.8303395418386045,
+        [0.3404493146250409, -0.5645657568789764, -1.0201406196986091, 0.3403056207712176, -1.0568614393305693, -0.005],
+        0.8303395420275989,
     ),
 }
 #: floor heights of a first and a second step [m, step-down positive] -> the fall's kind and time
@@ -119,6 +121,88 @@ def test_events_in_c_are_the_python_events_bit_for_bit(walker, key):
     assert len(in_c.events) >= 15 and in_c.events == in_python.events
     assert np.array_equal(in_c.q, in_python.q) and np.array_equal(in_c.qd, in_python.qd)
     assert in_c.step_time == in_python.step_time and in_c.active == in_python.active
+
+
+def test_the_whole_step_in_c_is_the_python_step_bit_for_bit(walker, monkeypatch):
+    """walk_step.c (the heel strike, the push-off, the swing's plan, its phases with the swing
+    foot's change of floor, the fall tests and the relabelling in one C call) against
+    RealisticWalker.walk_step's Python phases on the same C runs: random states and floors about
+    the nominal gait, steps and falls of every kind, the same numbers, events, contacts, fall
+    reasons and times."""
+    if seven_link._numpy_lapack() is None:
+        pytest.skip("numpy is not built on scipy-openblas: the steps run in Python")
+    m = walker.mechanics
+    calls = []
+    walk = m._walk
+    monkeypatch.setattr(m, "_walk", lambda *a: calls.append(1) or walk(*a))
+    rng = np.random.default_rng(11)
+    scale = np.array([0.02, 0.02, 0.1, 0.1, 0.1, 0.0])
+    seen = set()
+    for k in range(48):
+        v, h = np.array(NOMINAL) + rng.normal(size=6) * scale * (k % 4), rng.normal() * 0.01 * (k % 3)
+        try:
+            start = walker.section_state(v)
+        except ValueError:  # legs too far apart for both feet to reach their floors
+            continue
+        m.forget_views()  # a view is decided at the first state a set is met in: both from none
+        in_c = walker.walk_step(*start, floor_height=h)
+        with monkeypatch.context() as python:
+            python.setattr(seven_link, "PYTHON_PHASES", True)
+            m.forget_views()
+            in_python = walker.walk_step(*start, floor_height=h)
+        if isinstance(in_python, Fall):
+            seen.add(in_python.kind)
+            assert in_c == in_python
+            continue
+        seen.add("step")
+        assert in_c.events == in_python.events and len(in_c.events) >= 15
+        assert np.array_equal(in_c.q, in_python.q) and np.array_equal(in_c.qd, in_python.qd)
+        assert np.array_equal(in_c.anchors, in_python.anchors)
+        assert (in_c.active, in_c.pending) == (in_python.active, in_python.pending)
+        for name in ("step_time", "step_length", "interleg_angle", "heel_strike_loss"):
+            assert getattr(in_c, name) == getattr(in_python, name)
+    assert len(calls) >= 40
+    assert {"step", FallKind.FORWARD, FallKind.BACKWARD} <= seen
+
+
+def test_a_push_off_policy_walks_its_steps_in_python(walker):
+    """The policy's torque comes from numpy's kinetic energy after the heel strike: its steps are
+    Python's phases (on the C runs), not walk_step.c."""
+    from dataclasses import replace
+
+    policy = walker.with_control(replace(walker.control, push_off_gain=0.5, nominal_kinetic_energy=10.0))
+    assert policy._walk_step_in_c(*walker.section_state(np.array(NOMINAL)), 0.0, 2.0) is None
+    assert walker._walk_step_in_c(*walker.section_state(np.array(NOMINAL)), 0.0, 2.0) is not None
+
+
+def test_another_blas_kernel_changes_a_step_only_by_rounding():
+    """The stored steps are OpenBLAS's Haswell kernels' (tests/conftest.py). Other kernels round
+    numpy's products and solves (and the C core's, which calls them) differently: the nominal
+    step and a 5 mm step-down, walked in a process on the Sandybridge kernels (AVX, which every
+    CPU that runs Haswell's has), differ from the stored ones by rounding that the located events
+    carry (at most 2.3e-10 over the seven stored steps; the SkylakeX kernels 4.2e-10, Zen's none: it is
+    Haswell's), not by anything of the model."""
+    if os.environ.get("OPENBLAS_CORETYPE") != "Haswell":
+        pytest.skip("the suite runs on the CPU's own kernels (tests/conftest.py says why)")
+    other = "Sandybridge"
+    script = textwrap.dedent(
+        f"""
+        import json
+        import numpy as np
+        from symbolic import seven_link
+        from symbolic.realistic_walker import designed_walker
+        seven_link.GENERIC_STEP, seven_link.SPECIALIZE_AFTER = True, 0
+        walker = designed_walker()
+        steps = [walker.step(np.array({NOMINAL!r}), floor_height=h) for h in (0.0, 0.005)]
+        print(json.dumps([[*s.next_state.tolist(), s.step_time] for s in steps]))
+        """
+    )
+    env = dict(os.environ, OPENBLAS_CORETYPE=other)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=600)
+    assert done.returncode == 0, done.stderr
+    walked = np.array(__import__("json").loads(done.stdout.splitlines()[-1]))
+    stored = np.array([[*STORED[key][0], STORED[key][1]] for key in ((None, 0.0), (None, 0.005))])
+    assert np.max(np.abs(walked - stored)) < 1e-9
 
 
 def test_the_section_state_in_c_is_pythons_bit_for_bit(walker):
