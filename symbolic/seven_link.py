@@ -1527,7 +1527,9 @@ class SevenLinkMechanics:
         compiled = self._run is not None and record is None and not PYTHON_LOOP
         compiled = compiled and (witness is None or isinstance(witness, Witness))
         if compiled:
-            settings = np.array([end_time, dt, event_tolerance, RELEASE_TOLERANCE, 0.0, self._n_end])
+            settings = np.array(
+                [end_time, dt, event_tolerance, RELEASE_TOLERANCE, 0.0, self._n_end, self._floor_rows_at()]
+            )
             clock = np.zeros(1)
             packed = witness.packed.ctypes.data if witness is not None else None
 
@@ -1793,6 +1795,14 @@ class SevenLinkMechanics:
         active = [C_CONSTRAINTS[i] for i in m.active[: m.n_active]]
         return q, qd, active, np.array(m.anchors[:]), events
 
+    def _floor_rows_at(self) -> int:
+        """Where a run's ``mode`` holds its floor-contact rows, followed by its release tests in
+        use (the loop locates an event on the one part of it that turns negative, see
+        :func:`_negative_parts`), or 0 with friction, whose cone margins are not parts."""
+        if self.friction is not None:
+            return 0
+        return self.mode_layout()[2] + 1 + N_ROWS  # after the hold flag and the closing rows
+
     def _run_python(self, now, t, skip, mode, end_time, dt, event_tolerance, witness_of, record, active, anchors):
         """The time-stepping loop of :meth:`simulate_until` in Python, as ``step_loop.c`` runs it:
         from the end ``now`` at time ``t`` to the next thing the caller decides,
@@ -1809,6 +1819,9 @@ class SevenLinkMechanics:
             if _diverged(out):
                 raise SimulationFailure(DIVERGED, t)
             return out
+
+        at = self._floor_rows_at()
+        floor = mode[at : at + N_ROWS + MAX_FLOOR_CONTACTS] if at else None
 
         def event_value(out, with_release):
             if not with_release:
@@ -1827,14 +1840,22 @@ class SevenLinkMechanics:
             value = event_value(out, with_release)
             if value < 0:
                 start = now
-                h = _locate(
-                    lambda s: event_value(advance(start, s), with_release),
-                    h,
-                    event_tolerance,
-                    event_value(now, with_release),
-                    value,
-                )
-                return _RUN_EVENT, advance(now, h), t + h
+                negative = _negative_parts(out, floor, with_release) if event_value(now, with_release) > 0 else []
+                located, end, last = h, out, None
+                for k in negative:  # each located in turn, on the span before the ones located so far
+                    if not _part_value(end, k) > 0:
+                        last = k
+                        g = lambda s, k=k: _part_value(advance(start, s), k)  # noqa: E731
+                        located = _locate(g, located, event_tolerance, _part_value(now, k), _part_value(end, k))
+                        end = advance(now, located)
+                if last is None or not all(_part_value(end, k) > 0 for k in _parts(floor) if k != last):
+                    # the smallest, the event value (a part turned negative and back within the step)
+                    g = lambda s: event_value(advance(start, s), with_release)  # noqa: E731
+                    if negative:
+                        value = event_value(advance(now, h), with_release)
+                    located = _locate(g, h, event_tolerance, event_value(now, with_release), value)
+                    end = advance(now, located)
+                return _RUN_EVENT, end, t + located
             if witness_of is not None and witness_of(out) <= 0:
                 start = now
                 h = _locate(
@@ -1949,6 +1970,40 @@ def shared_mechanics(parameters: RealisticWalkerParameters, law_factory) -> Seve
     """One compiled mechanics per parameter set and torque law (``law_factory()`` gives the
     CasADi Function), shared by every walker of a sweep or a co-simulation."""
     return SevenLinkMechanics(parameters, law_factory())
+
+
+def _parts(floor) -> list:
+    """The parts of an event in use (``step_loop.c``'s numbering): 0 the closing gap, 1 to 4 the
+    release tests' rates (``floor[N_ROWS:]``, those in use), then the floor contacts' forces
+    (``floor[:N_ROWS]``, the floor rows)."""
+    rates = [1 + i for i in range(MAX_FLOOR_CONTACTS) if floor[N_ROWS + i] != 0.0]
+    return [0, *rates, *(1 + MAX_FLOOR_CONTACTS + j for j in range(N_ROWS) if floor[j] != 0.0)]
+
+
+def _part_value(end, k: int) -> float:
+    """Part ``k`` of the event value at a compiled end, as the event value counts it (the event
+    value is the smallest): the closing gap, a release test's rate margin, a floor force's."""
+    if k == 0:
+        return end[-2]
+    if k <= MAX_FLOOR_CONTACTS:
+        return (RELEASE_TOLERANCE - end[_RATES.start + k - 1]) + RELEASE_TOLERANCE
+    return (end[_FORCES.start + k - 1 - MAX_FLOOR_CONTACTS] + RELEASE_TOLERANCE) + RELEASE_TOLERANCE
+
+
+#: an event with more parts negative at a step's end is located on the event value
+MAX_NEGATIVE = 3
+
+
+def _negative_parts(end, floor, with_release: bool) -> list:
+    """The parts of the event in use that are negative at ``end``, in order, or none (more than
+    :data:`MAX_NEGATIVE`, no release test, or friction). ``step_loop.c`` locates an event on
+    each in turn: the event value, their smallest, has a kink where another part comes within
+    the tolerance of it, which leaves the ITP iteration a bisection (35 trials, twice a step at
+    the nominal gait, where a part alone takes about 6)."""
+    if not with_release or floor is None:
+        return []
+    negative = [k for k in _parts(floor) if _part_value(end, k) < 0]
+    return negative if len(negative) <= MAX_NEGATIVE else []
 
 
 def _locate(g, h, tolerance, g_start, g_end):

@@ -304,7 +304,7 @@ static int finish(MR_Until *u, double *q, double *qd, const double *q_end, const
  * (q, qd) at time t to the end time, the witness, the stop rule after an event or the landing
  * rule before a contact; q and qd are overwritten with the run's end state */
 int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double duration, MR_Until *u) {
-    double now[MR_MAX_END], clock[1], settings[6], end_time = t + duration;
+    double now[MR_MAX_END], clock[1], settings[7], end_time = t + duration;
     int skip = 0, rc, code, i;
     MR_Event *e = NULL;
     const Variant *v = &generic;
@@ -317,6 +317,7 @@ int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double d
     settings[2] = m->event_tolerance;
     settings[3] = MC_RELEASE_TOLERANCE;
     settings[5] = (double)m->n_end;
+    settings[6] = (double)(HEAD + MC_N_ANCHORS + u->n_law + 1 + MC_ROWS); /* fill_mode's floor rows */
     for (;;) {
         clock[0] = t;
         settings[4] = skip ? 1.0 : 0.0;

@@ -23,6 +23,11 @@ typedef int (*work_function)(casadi_int *sz_arg, casadi_int *sz_res, casadi_int 
 enum { RUN_END = 0, RUN_RELEASE = 1, RUN_EVENT = 2, RUN_WITNESS = 3, RUN_DIVERGED = 4, RUN_ERROR = 5 };
 
 #define N_START 29
+#define N_ROWS 13  /* candidate rows (symbolic.seven_link.N_ROWS) */
+#define N_FLOOR 4  /* release tests (MAX_FLOOR_CONTACTS) */
+#define END_RATES (27 + N_ROWS)
+#define END_FORCES (END_RATES + N_FLOOR)
+#define N_PARTS (1 + N_FLOOR + N_ROWS)
 #define N_STATE 27 /* q, qd, qdd: the part of an end that starts the next step */
 #define MAX_OUT 256
 #define MAX_RATE 1e4 /* symbolic.seven_link.MAX_RATE [rad/s, m/s] */
@@ -32,6 +37,7 @@ typedef struct {
     step_function step;
     const double *mode;
     const double *witness; /* packed Witness, or NULL */
+    const double *floor;   /* the mode's floor-contact rows (13) and release tests in use (4), or NULL */
     double release_tolerance;
     int n_out;
     casadi_int iw[64];
@@ -65,6 +71,47 @@ static double event_value(const Context *c, const double *out, int with_release)
     return margin < gap ? margin : gap; /* Python's min(gap, margin) */
 }
 
+/* An event's parts (SevenLinkMechanics._run_python's the same): the closing gap, then per
+ * release test in use its rate's margin, per floor contact its force's, each as the event value
+ * counts it; the event value is the smallest. Where a single part turns negative within a step
+ * the event is located on it: the smallest has a kink where another part comes within the
+ * tolerance of it, which leaves the ITP iteration a bisection (35 trials where the part alone
+ * takes about 6, twice a step at the nominal gait). */
+static int part_in_use(const Context *c, int k) {
+    if (k == 0) return 1;
+    if (k <= N_FLOOR) return c->floor[N_ROWS + k - 1] != 0.0;
+    return c->floor[k - 1 - N_FLOOR] != 0.0;
+}
+
+static double part_value(const Context *c, const double *out, int k) {
+    if (k == 0) return out[c->n_out - 2];
+    if (k <= N_FLOOR) return (c->release_tolerance - out[END_RATES + k - 1]) + c->release_tolerance;
+    return (out[END_FORCES + k - 1 - N_FLOOR] + c->release_tolerance) + c->release_tolerance;
+}
+
+#define MAX_NEGATIVE 3 /* parts located one by one; past them the event value is located */
+
+/* the parts in use negative at `end` (their number, or 0 where there are more than
+ * MAX_NEGATIVE or no release test) */
+static int negative_parts(const Context *c, const double *end, int with_release, int *parts) {
+    int k, n = 0;
+    if (!with_release || c->floor == NULL) return 0;
+    for (k = 0; k < N_PARTS; k++)
+        if (part_in_use(c, k) && part_value(c, end, k) < 0) {
+            if (n == MAX_NEGATIVE) return 0;
+            parts[n++] = k;
+        }
+    return n;
+}
+
+/* whether every part in use but `part` is positive at `end` */
+static int others_positive(const Context *c, const double *end, int part) {
+    int k;
+    for (k = 0; k < N_PARTS; k++)
+        if (k != part && part_in_use(c, k) && !(part_value(c, end, k) > 0)) return 0;
+    return 1;
+}
+
 /* min over groups of max over rows of (sum of weight * out[index], then the constants) */
 static double witness_value(const double *packed, const double *out) {
     int k = 0, n_groups = (int)packed[k++], g, r, j;
@@ -85,11 +132,20 @@ static double witness_value(const double *packed, const double *out) {
     return best;
 }
 
+/* what a located value is: the event value, the witness, or part kind - 2 of the event */
+enum { ON_EVENT = 0, ON_WITNESS = 1, ON_PART = 2 };
+
+static double value_of(const Context *c, int kind, int with_release, const double *out) {
+    if (kind == ON_WITNESS) return witness_value(c->witness, out);
+    if (kind >= ON_PART) return part_value(c, out, kind - ON_PART);
+    return event_value(c, out, with_release);
+}
+
 static int evaluate(Context *c, int kind, int with_release, const double *from, double s, double t, double *end,
                     double *value) {
     int rc = advance(c, from, s, t, end);
     if (rc) return rc;
-    *value = kind ? witness_value(c->witness, end) : event_value(c, end, with_release);
+    *value = value_of(c, kind, with_release, end);
     return 0;
 }
 
@@ -167,6 +223,7 @@ int seven_link_run_with(step_function step, work_function work, double *now, con
     c->mode = mode;
     c->witness = witness;
     c->release_tolerance = settings[3];
+    c->floor = settings[6] > 0 ? mode + (int)settings[6] : NULL;
     memcpy(cur, now, c->n_out * sizeof(double));
     for (;;) {
         int with_release;
@@ -185,16 +242,31 @@ int seven_link_run_with(step_function step, work_function work, double *now, con
         rc = evaluate(c, 0, with_release, cur, h, t, out, &value);
         if (rc) break;
         if (value < 0) {
-            rc = locate(c, 0, with_release, cur, t, h, tolerance, event_value(c, cur, with_release), value, &out, &trial,
-                        &h);
+            int parts[MAX_NEGATIVE], n = 0, i, last = -1;
+            double located = h;
+            if (event_value(c, cur, with_release) > 0) n = negative_parts(c, out, with_release, parts);
+            /* each negative part located in turn, on the span before the ones located so far */
+            for (i = 0; i < n && !rc; i++)
+                if (!(part_value(c, out, parts[i]) > 0)) {
+                    last = parts[i];
+                    rc = locate(c, ON_PART + last, with_release, cur, t, located, tolerance, part_value(c, cur, last),
+                                part_value(c, out, last), &out, &trial, &located);
+                }
             if (rc) break;
+            if (n == 0 || last < 0 || !others_positive(c, out, last)) { /* the smallest, the event value */
+                if (n && (rc = evaluate(c, ON_EVENT, with_release, cur, h, t, out, &value))) break;
+                rc = locate(c, ON_EVENT, with_release, cur, t, h, tolerance, event_value(c, cur, with_release), value,
+                            &out, &trial, &located);
+                if (rc) break;
+            }
             cur = out;
-            t = t + h;
+            t = t + located;
             rc = RUN_EVENT;
             break;
         }
         if (witness != NULL && witness_value(witness, out) <= 0) {
-            rc = locate(c, 1, with_release, cur, t, h, tolerance, witness_value(witness, cur), witness_value(witness, out),
+            rc = locate(c, ON_WITNESS, with_release, cur, t, h, tolerance, witness_value(witness, cur),
+                        witness_value(witness, out),
                         &out, &trial, &h);
             if (rc) break;
             cur = out;
@@ -215,7 +287,9 @@ int seven_link_run_with(step_function step, work_function work, double *now, con
 /* now: the end vector to start from, overwritten with the end reached; clock[0]: its time,
  * overwritten likewise; settings: end time, dt, event tolerance, release tolerance, whether
  * the first step skips the quick release test (the exact one has just kept every contact),
- * the length of an end vector; witness: a packed Witness or NULL. */
+ * the length of an end vector, where the mode holds its floor-contact rows (followed by its
+ * release tests in use; 0 locates every event on the event value: friction's margins are not
+ * parts); witness: a packed Witness or NULL. */
 int seven_link_run(double *now, const double *mode, double *clock, const double *settings, const double *witness) {
     return seven_link_run_with(seven_link_step, seven_link_step_work, now, mode, clock, settings, witness);
 }

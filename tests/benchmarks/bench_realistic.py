@@ -1,6 +1,6 @@
 """Benchmark: the realistic walker's step map, its fixed point, and the whole retraction sweep.
 
-    python tests/benchmarks/bench_realistic.py [--sweep]
+    python tests/benchmarks/bench_realistic.py [--sweep] [--no-exact]
 
 (a) one step map ``RealisticWalker.step(v)`` (a full step with its heel strike,
     push-off, swing, knee impact and every contact event) at the default time step
@@ -22,7 +22,7 @@
     finite-difference Jacobian, in the five configurations; then a step with its Jacobian
     and the fixed point with both Jacobian methods side by side (``jacobian_method``
     ``"differences"`` and ``"exact"``, on the compiled sensitivities, waited for), with
-    their ratio and their largest difference;
+    their ratio and their largest difference (not with ``--no-exact``);
 (d) with ``--sweep``: ``python -m linsys.gsn --model realistic --workers 2`` over
     its default 31 speeds, in the five configurations (``SWINGLEG_PYTHON_PHASES=1``, ``SWINGLEG_GENERIC_STEP=1``,
     ``SWINGLEG_PYTHON_EVENTS=1``, ``SWINGLEG_PYTHON_LOOP=1``), after a warm-up run that
@@ -275,7 +275,8 @@ def main():
         f"(c) nominal-gait design {design:.2f} s; fixed point with its Jacobian ({fp.iterations} Newton "
         f"iterations, residual {fp.residual:.1e}): {compared(best, digits=0)}; target <= 20 ms"
     )
-    jacobian_methods(walker)
+    if "--no-exact" not in sys.argv:  # its derivative library takes 7 to 11 minutes to compile once
+        jacobian_methods(walker)
 
     if "--sweep" in sys.argv:
         command = [

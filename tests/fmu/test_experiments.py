@@ -8,33 +8,34 @@ from fmu.experiments import effective_retraction_task, response_task
 #: rows of ``effective_retraction_task`` (desired -0.5, 8 steps, 0.5 mm, seed 0) and of
 #: ``response_task`` (desired -0.5, trial 1, 4 warm-up steps) at commit d6a9920, each float
 #: written out with ``float.hex``, on OpenBLAS's SkylakeX kernels; the code at 61a5e3c gave them
-#: bit for bit there (OPENBLAS_CORETYPE=SkylakeX on an AMD EPYC), and these are its numbers on
-#: the Haswell kernels that tests/conftest.py asks for
+#: bit for bit there (OPENBLAS_CORETYPE=SkylakeX on an AMD EPYC), and these are the numbers on
+#: the Haswell kernels that tests/conftest.py asks for, each event located on the part that
+#: turned negative (step_loop.c)
 BEFORE = {
     "retraction": {
         "step_times": [
             "0x1.8b43958106253p-1",
             "0x1.a8f5c28f5c03bp-1",
             "0x1.95810624dcfe2p-1",
-            "0x1.a04189374b944p-1",
-            "0x1.9db22d0e55d5cp-1",
-            "0x1.947ae147aea90p-1",
-            "0x1.a4dd2f1aa0590p-1",
-            "0x1.8fdf3b645aaf8p-1",
+            "0x1.a76c8b43954dcp-1",
+            "0x1.8fdf3b6459eccp-1",
+            "0x1.a2d0e56042230p-1",
+            "0x1.91eb851eb8e58p-1",
+            "0x1.a76c8b43961c8p-1",
         ],
         "interleg_angles": [
-            "0x1.2d0f70d886336p-1",
-            "0x1.21b8e8ef32304p-1",
-            "0x1.28c532020c0b4p-1",
-            "0x1.24f377c6acd52p-1",
-            "0x1.2594c3e02f508p-1",
-            "0x1.290c8643f5091p-1",
-            "0x1.235692a8dae28p-1",
-            "0x1.2ad6d18a6eb69p-1",
+            "0x1.2d0f70e9881e8p-1",
+            "0x1.21b8e8635500cp-1",
+            "0x1.28fd4e855cef8p-1",
+            "0x1.22214ff59754ap-1",
+            "0x1.2aadee32ea41ep-1",
+            "0x1.23e07dd68d130p-1",
+            "0x1.2a26bb937634ap-1",
+            "0x1.2256a18189057p-1",
         ],
-        "fit_slope": "-0x1.6b874b275610fp-2",
-        "fit_offset": "0x1.b8bab72e021f0p-1",
-        "effective_retraction_speed": "-0x1.15af88d6c8887p-1",
+        "fit_slope": "-0x1.76432aadbf87ep-2",
+        "fit_offset": "0x1.bd082412532afp-1",
+        "effective_retraction_speed": "-0x1.1de287f127a75p-1",
     },
     "response": {
         "warmup_step_times": [
@@ -44,15 +45,15 @@ BEFORE = {
             "0x1.a2d0e56041568p-1",
         ],
         "deviations": [
-            "0x1.89374bc6aa600p-8",
-            "-0x1.b645a1cabac00p-4",
-            "0x1.1a9fbe76cc4e0p-3",
-            "-0x1.26e978d4f1980p-5",
-            "0x1.0624dd30b4000p-10",
-            "-0x1.374bc6a7dc100p-6",
-            "-0x1.eb851eb883e00p-7",
+            "-0x1.cac083126d600p-8",
+            "-0x1.851eb851e5b00p-4",
+            "0x1.89374bc6aee40p-4",
+            "-0x1.78d4fdf39d400p-6",
+            "0x1.89374bc70ec00p-8",
+            "-0x1.db22d0e54ac00p-6",
+            "0x1.cac0831207400p-8",
         ],
-        "gsn": "0x1.131cafc8417b1p+8",
+        "gsn": "0x1.ad73e00860d75p+7",
     },
 }
 

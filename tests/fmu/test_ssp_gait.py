@@ -16,10 +16,11 @@ from hardware.parameters import MetaHardware
 from symbolic.fixed_point import fixed_point
 
 STEPS = 4
-#: the start's offset from the fixed point [rad]: a rounding difference. 1e-12 reached an
-#: encoder's step in the fourth step on OpenBLAS's Haswell kernels (tests/conftest.py; a
-#: reading that lies within about 1e-9 of its step there), not on the SkylakeX ones
-NUDGE = 1e-13
+#: the start's offset from the fixed point [rad]: a rounding difference. The fourth step's heel
+#: strike is marginal on these numbers (OpenBLAS's Haswell kernels, tests/conftest.py, each event
+#: located on its part): started 1e-13 off, the walker lands 3 ms earlier there (3.209 s against
+#: 3.212 s), started 1e-12 off it does not, and on the SkylakeX kernels neither did
+NUDGE = 1e-12
 
 
 def _walk(drives_fmu, walker, state):

@@ -79,7 +79,7 @@ def test_a_short_rejection_is_unchanged(tmp_path):
 #: the totter multiplier and 1/GSN [mm] (to 1e-6: the seven-link map's Jacobian is a central
 #: difference, whose rounding noise OpenBLAS's kernels move by 3e-5 of a multiplier: these are the
 #: Haswell kernels' of tests/conftest.py; the SkylakeX ones gave -0.36962322 and -0.26398984)
-REALISTIC = {-0.6: (-0.36961221136503425, 3.724093998927409), -0.5: (-0.2639936095837914, 3.7872422151164264)}
+REALISTIC = {-0.6: (-0.3696252156982752, 3.724080311424047), -0.5: (-0.26397108425124155, 3.7872702992323575)}
 
 
 def test_the_realistic_sweep_is_unchanged(capsys):
