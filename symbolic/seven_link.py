@@ -518,6 +518,9 @@ MAX_RUN_EVENTS = 1024
 #: :data:`LARGEST_RUN_EVENTS` (a falling walker's chattering contacts log thousands)
 EVENT_LIST_GROWTH = 16
 LARGEST_RUN_EVENTS = 1 << 16
+#: past this many events one run on Python's events is a numerical failure: contacts that chatter
+#: without end (a Zeno sequence of impacts) would otherwise run on for hours and fill the memory
+MAX_PYTHON_EVENTS = 1 << 18
 
 
 class CView(ctypes.Structure):
@@ -1565,6 +1568,10 @@ class SevenLinkMechanics:
         try:
             now, skip = fresh(q, qd), False
             while True:
+                if len(events) > MAX_PYTHON_EVENTS:
+                    raise SimulationFailure(
+                        f"more than {MAX_PYTHON_EVENTS} contact events in one run (contacts chattering without end)", t
+                    )
                 before = (t, now, skip)
                 code, now, t = run(now, t, skip)
                 if trace is not None:

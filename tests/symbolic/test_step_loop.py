@@ -306,6 +306,19 @@ def test_a_c_run_with_more_events_than_its_list_holds_runs_again(walker, monkeyp
     assert again[4] == python[4]
 
 
+def test_a_run_of_python_events_without_end_is_a_numerical_failure(walker, monkeypatch):
+    """Past MAX_PYTHON_EVENTS events in one run on Python's events (where a run goes once it has
+    outgrown the C list), the run is a SimulationFailure that names the chattering contacts, not a
+    run that goes on for hours and fills the memory."""
+    m = walker.mechanics
+    q, qd, active, anchors, pending = walker.section_state(np.array(NOMINAL))
+    qd, active, _ = m.make_contacts(q, qd, active, list(pending), anchors)
+    monkeypatch.setattr(seven_link, "PYTHON_EVENTS", True)
+    monkeypatch.setattr(seven_link, "MAX_PYTHON_EVENTS", 3)
+    with pytest.raises(seven_link.SimulationFailure, match="more than 3 contact events in one run"):
+        m.simulate_until(q, qd, active, anchors, 0.3, dt=4e-3, hold=False, event_tolerance=1e-12)
+
+
 @pytest.mark.parametrize("python_loop", [False, True], ids=["compiled", "python"])
 @pytest.mark.parametrize("key", list(STORED), ids=str)
 def test_both_loops_give_the_stored_steps(walker, key, python_loop):
