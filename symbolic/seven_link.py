@@ -517,9 +517,10 @@ MAX_RUN_EVENTS = 1024
 #: a run whose events outgrow its list runs again in C on a list this many times longer, up to
 #: :data:`LARGEST_RUN_EVENTS` (a falling walker's chattering contacts log thousands)
 EVENT_LIST_GROWTH = 16
-LARGEST_RUN_EVENTS = 1 << 16
-#: past this many events one run on Python's events is a numerical failure: contacts that chatter
-#: without end (a Zeno sequence of impacts) would otherwise run on for hours and fill the memory
+LARGEST_RUN_EVENTS = 1 << 18
+#: past this many events one run on Python's events (where it goes past :data:`LARGEST_RUN_EVENTS`)
+#: is a numerical failure: contacts that chatter without end (a Zeno sequence of impacts) would
+#: otherwise run on for hours and fill the memory
 MAX_PYTHON_EVENTS = 1 << 18
 
 
