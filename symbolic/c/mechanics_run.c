@@ -453,6 +453,8 @@ int mr_simulate(MR_Mechanics *m, double *q, double *qd, double t, double duratio
 
 /* ------------------------------------------------------------------ co_simulate's part */
 
+int mr_foot_on_floor(const MR_Mechanics *m, int side) { return foot_on_floor(m, side); }
+
 int mr_heel(const MR_Mechanics *m, int side) { return find(m, side == 1 ? MC_HEEL_1 : MC_HEEL_2) >= 0; }
 int mr_latched(const MR_Mechanics *m, int side) { return find(m, side == 1 ? MC_KNEE_LATCH_1 : MC_KNEE_LATCH_2) >= 0; }
 

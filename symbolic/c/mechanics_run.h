@@ -79,6 +79,7 @@ int mr_simulate_until(MR_Mechanics *m, double *q, double *qd, double t, double d
 void mr_sizes(long *out);
 int mr_strike(MR_Mechanics *m, double *q, double *qd, const int *new_, int n_new, MR_Event *event);
 int mr_heel(const MR_Mechanics *m, int side);
+int mr_foot_on_floor(const MR_Mechanics *m, int side);
 int mr_latched(const MR_Mechanics *m, int side);
 int mr_release_knee(MR_Mechanics *m, int side, const double *q);
 int mr_landing_floor(MR_Mechanics *m, const double *q, const double *qd);

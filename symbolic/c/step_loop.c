@@ -11,6 +11,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "mechanics_core.h" /* the end's layout (MC_END_*), MC_MAX_RATE */
+
 typedef long long int casadi_int;
 
 int seven_link_step(const double **arg, double **res, casadi_int *iw, double *w, int mem);
@@ -23,21 +25,16 @@ typedef int (*work_function)(casadi_int *sz_arg, casadi_int *sz_res, casadi_int 
 enum { RUN_END = 0, RUN_RELEASE = 1, RUN_EVENT = 2, RUN_WITNESS = 3, RUN_DIVERGED = 4, RUN_ERROR = 5 };
 
 #define N_START 29
-#define N_ROWS 13  /* candidate rows (symbolic.seven_link.N_ROWS) */
-#define N_FLOOR 4  /* release tests (MAX_FLOOR_CONTACTS) */
-#define END_RATES (27 + N_ROWS)
-#define END_FORCES (END_RATES + N_FLOOR)
-#define N_PARTS (1 + N_FLOOR + N_ROWS)
+#define N_PARTS (1 + MC_MAX_FLOOR + MC_ROWS) /* an event's parts: the gap, the release tests, the floor rows */
 #define N_STATE 27 /* q, qd, qdd: the part of an end that starts the next step */
 #define MAX_OUT 256
-#define MAX_RATE 1e4 /* symbolic.seven_link.MAX_RATE [rad/s, m/s] */
 #define MAX_WORK 2048 /* the step needs 451 doubles of work; checked at every call */
 
 typedef struct {
     step_function step;
     const double *mode;
     const double *witness; /* packed Witness, or NULL */
-    const double *floor;   /* the mode's floor-contact rows (13) and release tests in use (4), or NULL */
+    const double *floor;   /* the mode's floor-contact rows and release tests in use, or NULL */
     double release_tolerance;
     int n_out;
     casadi_int iw[64];
@@ -60,8 +57,8 @@ static int advance(Context *c, const double *from, double h, double t, double *e
     if (c->step(arg, res, c->iw, c->w, 0) != 0) return RUN_ERROR;
     for (i = 0; i < N_STATE; i++) total += end[i];
     if (!isfinite(total)) return RUN_DIVERGED;
-    for (i = 9; i < 18; i++) /* rates no walker reaches: an integration blowing up (a stiff servo) */
-        if (fabs(end[i]) > MAX_RATE) return RUN_DIVERGED;
+    for (i = MC_END_QD; i < MC_END_QD + MC_N; i++) /* rates no walker reaches: a blow-up (a stiff servo) */
+        if (fabs(end[i]) > MC_MAX_RATE) return RUN_DIVERGED;
     return 0;
 }
 
@@ -73,20 +70,20 @@ static double event_value(const Context *c, const double *out, int with_release)
 
 /* An event's parts (SevenLinkMechanics._run_python's the same): the closing gap, then per
  * release test in use its rate's margin, per floor contact its force's, each as the event value
- * counts it; the event value is the smallest. Where a single part turns negative within a step
- * the event is located on it: the smallest has a kink where another part comes within the
- * tolerance of it, which leaves the ITP iteration a bisection (35 trials where the part alone
- * takes about 6, twice a step at the nominal gait). */
+ * counts it; the event value is the smallest. Where one part, or two or three, turn negative
+ * within a step the event is located on each in turn: the smallest has a kink where another
+ * part comes within the tolerance of it, which leaves the ITP iteration a bisection (35 trials
+ * where a part alone takes about 6, twice a step at the nominal gait). */
 static int part_in_use(const Context *c, int k) {
     if (k == 0) return 1;
-    if (k <= N_FLOOR) return c->floor[N_ROWS + k - 1] != 0.0;
-    return c->floor[k - 1 - N_FLOOR] != 0.0;
+    if (k <= MC_MAX_FLOOR) return c->floor[MC_ROWS + k - 1] != 0.0;
+    return c->floor[k - 1 - MC_MAX_FLOOR] != 0.0;
 }
 
 static double part_value(const Context *c, const double *out, int k) {
     if (k == 0) return out[c->n_out - 2];
-    if (k <= N_FLOOR) return (c->release_tolerance - out[END_RATES + k - 1]) + c->release_tolerance;
-    return (out[END_FORCES + k - 1 - N_FLOOR] + c->release_tolerance) + c->release_tolerance;
+    if (k <= MC_MAX_FLOOR) return (c->release_tolerance - out[MC_END_RATES + k - 1]) + c->release_tolerance;
+    return (out[MC_END_FORCES + k - 1 - MC_MAX_FLOOR] + c->release_tolerance) + c->release_tolerance;
 }
 
 #define MAX_NEGATIVE 3 /* parts located one by one; past them the event value is located */
@@ -239,7 +236,7 @@ int seven_link_run_with(step_function step, work_function work, double *now, con
         }
         skip = 0;
         h = end_time - t < dt ? end_time - t : dt; /* Python's min(dt, end_time - t) */
-        rc = evaluate(c, 0, with_release, cur, h, t, out, &value);
+        rc = evaluate(c, ON_EVENT, with_release, cur, h, t, out, &value);
         if (rc) break;
         if (value < 0) {
             int parts[MAX_NEGATIVE], n = 0, i, last = -1;

@@ -65,13 +65,6 @@ static int swapped(int id) {
     return other[id];
 }
 
-static int has(const MR_Mechanics *m, int id) {
-    int i;
-    for (i = 0; i < m->n_active; i++)
-        if (m->active[i] == id) return 1;
-    return 0;
-}
-
 /* one run of simulate_until, its events appended to the step's */
 static int run(MR_Mechanics *m, MR_Walk *w, double *q, double *qd, double t, double duration, const double *law,
                const double *witness, int stop, int landing) {
@@ -138,7 +131,7 @@ int mr_walk_step(MR_Mechanics *m, double *q, double *qd, MR_Walk *w) {
     pack_landing(landing_witness, m->anchors[5], landing_floor);
     /* the phases: 0 the hip's witness stopped by the foot leaving the floor, 1 the landing
      * floor's witness, 2 the hip's witness */
-    if (has(m, MC_HEEL_2) || has(m, MC_TOE_2)) witnesses[n_phases] = 0, stops[n_phases++] = 2;
+    if (mr_foot_on_floor(m, 2)) witnesses[n_phases] = 0, stops[n_phases++] = 2;
     if (landing_floor != m->anchors[5]) witnesses[n_phases] = 1, stops[n_phases++] = 0;
     witnesses[n_phases] = 0, stops[n_phases++] = 0;
     for (phase = 0; phase < n_phases; phase++) {
