@@ -47,7 +47,7 @@ from hardware.controller import (
 from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
 from symbolic.compiled import compile_library
-from symbolic.realistic_walker import SECTION_CONTACTS, relabel
+from symbolic.realistic_walker import FALL_HIP_HEIGHT, SECTION_CONTACTS, WALK_HIP_LOW, fall_reason, relabel
 from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, quiet_end, shared_mechanics
 from symbolic.walker import Fall, FallKind, Step, Walker
 
@@ -68,7 +68,8 @@ def coupling_law() -> ca.Function:
 class CoSimulationResult:
     """Heel strikes [s] and the step times between them, the interleg angle at each heel strike
     after the first [rad, magnitude]; ``fall`` the walkers' own typed :class:`~symbolic.walker.Fall`
-    or None: forward or backward by the hip's motion when the hip dropped below 0.3 m,
+    or None: forward or backward by the hip's motion when the hip dropped below
+    :data:`~symbolic.realistic_walker.FALL_HIP_HEIGHT`,
     NUMERICAL when the mechanics or the drives could not go on (no admissible contact set, a
     non-finite state, an FMU error), its ``time`` into the step [s]; ``time`` when the run
     ended [s]."""
@@ -647,8 +648,8 @@ def _master(
             in_mechanics += perf_counter() - tock
             in_controller += tick - got
             t += step
-            if q[1] < 0.3:
-                fall, kind = "the hip dropped below 0.3 m", FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD
+            if q[1] < FALL_HIP_HEIGHT:
+                fall, kind = fall_reason(WALK_HIP_LOW, 0.0), FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD
                 break
     except (RuntimeError, np.linalg.LinAlgError) as exc:  # no admissible contacts, a singular set, a NaN
         fall, kind = str(exc), FallKind.NUMERICAL

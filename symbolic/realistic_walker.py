@@ -358,18 +358,32 @@ def relabel(q, qd, active, anchors):
 SECTION_CONTACTS = ("hip", "knee_1", "knee_2", "heel_2", "toe_2")
 SECTION_LANDING = ("heel_1",)
 
+#: the hip's height above the stance floor [m] below which a step has fallen: 0.12 m under the
+#: straight leg's 0.62 m.  Walking steps keep their hip above 0.58 m, and below 0.5 m the walker
+#: only collapses: 7,500 random-floor steps at four speeds from -1.0 to 0.2, walked again under
+#: the old 0.3 m, fell at the same steps with the same kinds, bar backward falls onto the swing
+#: heel that 0.3 m counted as a step and a fall early in the next.  The collapse to 0.3 m, its
+#: contacts chattering, took nine tenths of the falls' time (docs/walkers/realistic.md, "Falls").
+FALL_HIP_HEIGHT = 0.5
+
 #: how a step ends (``walk_step.h``'s ``MR_WALK_*``): a step, the falls, a failed simulation
 WALK_STEP, WALK_PUSH_OFF_LONG, WALK_HIP_LOW, WALK_NO_STRIKE, WALK_TRIP, WALK_NEVER_LEFT, WALK_FAILED = range(7)
 
 
-def fall_reason(outcome: int, max_time: float, landing_floor: float = 0.0, foot_floor: float = 0.0) -> str:
+def fall_reason(
+    outcome: int,
+    max_time: float,
+    landing_floor: float = 0.0,
+    foot_floor: float = 0.0,
+    fall_height: float = FALL_HIP_HEIGHT,
+) -> str:
     """Why a step fell, by its outcome (:data:`WALK_PUSH_OFF_LONG` ... :data:`WALK_NEVER_LEFT`),
-    the longest phase [s] and, for a trip, the floors under the swing foot at its landing and
-    where it was [m]."""
+    the longest phase [s], for a trip the floors under the swing foot at its landing and where
+    it was [m], and the hip's height that ends a step as a fall [m]."""
     if outcome == WALK_PUSH_OFF_LONG:
         return f"push-off did not end within {max_time} s"
     if outcome == WALK_HIP_LOW:
-        return "the hip dropped below 0.3 m"
+        return f"the hip dropped below {fall_height} m"
     if outcome == WALK_NO_STRIKE:
         return f"no heel strike within {max_time} s"
     if outcome == WALK_TRIP:
@@ -505,6 +519,7 @@ class RealisticWalker(Walker):
         max_time: float = 2.0,
         record=None,
         trace=None,
+        fall_height: float = FALL_HIP_HEIGHT,
     ):
         """Simulate one step; return a :class:`WalkingStep` or a :class:`~symbolic.walker.Fall`.
 
@@ -521,13 +536,14 @@ class RealisticWalker(Walker):
         :meth:`~symbolic.seven_link.SevenLinkMechanics.simulate_until`, and the heel strike,
         the phases, the swing start and the swing foot's change of floor between them).
 
-        A fall (the hip below 0.3 m, no heel strike in ``max_time``) is forward or
-        backward by the hip's motion when it happens, at that time; a simulation that
+        A fall (the hip below ``fall_height`` [m], :data:`FALL_HIP_HEIGHT` unless given; no
+        heel strike in ``max_time``) is forward or backward by the hip's motion when it
+        happens, at that time; a simulation that
         cannot go on (no admissible contact set, a singular one, a non-finite state) is
         a ``FallKind.NUMERICAL`` result with its reason and time.
         """
         if trace is None and record is None:
-            walked = self._walk_step_in_c(q, qd, active, anchors, pending, floor_height, max_time)
+            walked = self._walk_step_in_c(q, qd, active, anchors, pending, floor_height, max_time, fall_height)
             if walked is not None:
                 return walked
         m, c = self.mechanics, self.control
@@ -600,7 +616,7 @@ class RealisticWalker(Walker):
         left_floor = FootOffFloor(2)
 
         def hip_low(q_, qd_):
-            return q_[1] - 0.3
+            return q_[1] - fall_height
 
         def above_landing(q_, qd_):
             # positive while part of the swing foot is still below the landing floor
@@ -610,7 +626,7 @@ class RealisticWalker(Walker):
         # the same two as witnesses of the compiled step's end, which the compiled loop
         # evaluates itself; above the landing floor is the larger of the heel's and the
         # toe's height above it (the swing foot's floor, anchors[5], is fixed within a phase)
-        hip_witness = Witness.affine(((END_Q + 1, 1.0),), (-0.3,))
+        hip_witness = Witness.affine(((END_Q + 1, 1.0),), (-fall_height,))
         landing_witness = hip_witness.smallest(
             Witness.largest(*(Affine(((END_GAPS + row, -1.0),), (-anchors[5], landing_floor)) for row in (8, 10)))
         )
@@ -657,7 +673,7 @@ class RealisticWalker(Walker):
         except (RuntimeError, np.linalg.LinAlgError) as exc:
             return failure(exc, t)
         if hip_low(q, qd) <= 0:
-            return fall_of(fall_reason(WALK_HIP_LOW, max_time), t, qd)
+            return fall_of(fall_reason(WALK_HIP_LOW, max_time, fall_height=fall_height), t, qd)
         if not (ev and ev[-1][1] == "pending"):
             return fall_of(fall_reason(WALK_NO_STRIKE, max_time), t, qd)
         if anchors[5] != landing_floor:
@@ -680,14 +696,14 @@ class RealisticWalker(Walker):
         anchors[4:] -= anchors[4]
         return WalkingStep(q, qd, tuple(active), anchors, tuple(pending), t, length, interleg, loss, tuple(events))
 
-    def _walk_step_in_c(self, q, qd, active, anchors, pending, floor_height, max_time):
+    def _walk_step_in_c(self, q, qd, active, anchors, pending, floor_height, max_time, fall_height=FALL_HIP_HEIGHT):
         """:meth:`walk_step` as one call of ``walk_step.c`` (the same numbers bit for bit), or
         None where it runs in Python: a push-off policy (its kinetic energy is numpy's), or
         what :meth:`~symbolic.seven_link.SevenLinkMechanics.walk_in_c` leaves to Python."""
         if self.control.push_off_gain:
             return None
         walk = self._c_walk()
-        walk.floor_height, walk.max_time = float(floor_height), float(max_time)
+        walk.floor_height, walk.max_time, walk.fall_height = float(floor_height), float(max_time), float(fall_height)
         walked = self.mechanics.walk_in_c(q, qd, active, anchors, walk, pending, self.event_tolerance)
         if walked is None:
             return None
@@ -711,7 +727,7 @@ class RealisticWalker(Walker):
         if outcome == WALK_FAILED:
             reason = C_FAILURES.get(walk.failure, f"the compiled step failed (code {walk.failure})")
             return Fall(FallKind.NUMERICAL, reason, walk.time)
-        reason = fall_reason(outcome, max_time, walk.landing_floor, walk.foot_floor)
+        reason = fall_reason(outcome, max_time, walk.landing_floor, walk.foot_floor, fall_height)
         return Fall(FallKind.FORWARD if walk.fall_rate > 0 else FallKind.BACKWARD, reason, walk.time)
 
     def _c_walk(self) -> CWalk:

@@ -606,6 +606,7 @@ class CWalk(ctypes.Structure):
         *((name, ctypes.c_double) for name in ("step_time", "knot_fraction", "minimum_swing", "extra_knot_time")),
         *((name, ctypes.c_double) for name in ("extra_knot_way", "extra_knot_share", "interleg_angle")),
         *((name, ctypes.c_double) for name in ("push_off_range", "foot_radius", "floor_height", "max_time")),
+        ("fall_height", ctypes.c_double),
         ("pending", ctypes.c_int * 4),
         ("n_pending", ctypes.c_int),
         ("until", _CUntil),

@@ -44,15 +44,15 @@ static int pack_ankle(double *p, double ankle_end) {
     return 9;
 }
 
-static int pack_hip(double *p) {
-    double v[] = {1, 1, 1, MC_END_Q + 1, 1.0, 1, -0.3};
+static int pack_hip(double *p, double fall_height) {
+    double v[] = {1, 1, 1, MC_END_Q + 1, 1.0, 1, -fall_height};
     memcpy(p, v, sizeof v);
     return 7;
 }
 
 /* the hip's witness, or the larger of the heel's and the toe's heights above the landing floor */
-static int pack_landing(double *p, double foot_floor, double landing_floor) {
-    double v[] = {2,  1, 1, MC_END_Q + 1, 1.0, 1, -0.3, 2, 1, MC_END_GAPS + 8, -1.0, 2, -foot_floor, landing_floor,
+static int pack_landing(double *p, double fall_height, double foot_floor, double landing_floor) {
+    double v[] = {2,  1, 1, MC_END_Q + 1, 1.0, 1, -fall_height, 2, 1, MC_END_GAPS + 8, -1.0, 2, -foot_floor, landing_floor,
                   1, MC_END_GAPS + 10, -1.0, 2, -foot_floor, landing_floor};
     memcpy(p, v, sizeof v);
     return 20;
@@ -127,8 +127,8 @@ int mr_walk_step(MR_Mechanics *m, double *q, double *qd, MR_Walk *w) {
         if (m->active[i] == MC_KNEE_LATCH_2) m->active[i] = MC_KNEE_STOP_2;
     swing_law(w, q[6] - q[3], qd[6] - qd[3], swing_start, law);
     w->swing_start = swing_start;
-    pack_hip(hip);
-    pack_landing(landing_witness, m->anchors[5], landing_floor);
+    pack_hip(hip, w->fall_height);
+    pack_landing(landing_witness, w->fall_height, m->anchors[5], landing_floor);
     /* the phases: 0 the hip's witness stopped by the foot leaving the floor, 1 the landing
      * floor's witness, 2 the hip's witness */
     if (mr_foot_on_floor(m, 2)) witnesses[n_phases] = 0, stops[n_phases++] = 2;
@@ -150,12 +150,12 @@ int mr_walk_step(MR_Mechanics *m, double *q, double *qd, MR_Walk *w) {
             FAILED(rc, m->failure_time);
         t = w->until.time;
         last = w->until.n_events ? w->events[w->n_events - 1].kind : 0;
-        if (!w->until.n_events || last == MR_EVENT_PENDING || q[1] - 0.3 <= 0) break;
+        if (!w->until.n_events || last == MR_EVENT_PENDING || q[1] - w->fall_height <= 0) break;
         if (landing_phase) m->anchors[5] = landing_floor;
     }
     w->time = t;
     w->fall_rate = qd[0];
-    if (q[1] - 0.3 <= 0) FELL(MR_WALK_HIP_LOW, t);
+    if (q[1] - w->fall_height <= 0) FELL(MR_WALK_HIP_LOW, t);
     if (!(w->until.n_events && last == MR_EVENT_PENDING)) FELL(MR_WALK_NO_STRIKE, t);
     if (m->anchors[5] != landing_floor) {
         w->landing_floor = landing_floor;

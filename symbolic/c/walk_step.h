@@ -10,7 +10,7 @@
 enum {
     MR_WALK_STEP = 0,
     MR_WALK_PUSH_OFF_LONG = 1, /* the push-off did not end within max_time */
-    MR_WALK_HIP_LOW = 2,       /* the hip dropped below 0.3 m */
+    MR_WALK_HIP_LOW = 2,       /* the hip dropped below fall_height */
     MR_WALK_NO_STRIKE = 3,     /* no heel strike within max_time of the swing start */
     MR_WALK_TRIP = 4,          /* landed before clearing a raised floor */
     MR_WALK_NEVER_LEFT = 5,    /* never left the old floor before a step-down */
@@ -27,8 +27,9 @@ typedef struct {
     double step_time, knot_fraction, minimum_swing, extra_knot_time, extra_knot_way, extra_knot_share;
     double interleg_angle, push_off_range, foot_radius;
     /* the step: the floor under the landing foot [m, step-down positive], the longest phase [s],
-     * the contacts the heel strike makes (relabelled ones on return: the next step's) */
-    double floor_height, max_time;
+     * the hip's height [m] below which the walker has fallen, the contacts the heel strike makes
+     * (relabelled ones on return: the next step's) */
+    double floor_height, max_time, fall_height;
     int pending[4];
     int n_pending;
     /* the runs' settings (dt, hold, the landing rule's leg lengths) and the step's event list */

@@ -18,6 +18,7 @@ from fmu.cosimulation import CoSimulationResult, coupling_law
 from hardware.controller import ControllerParameters, MetaController, joint_angles
 from hardware.dynamics import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from hardware.parameters import MetaHardware
+from symbolic.realistic_walker import FALL_HIP_HEIGHT, WALK_HIP_LOW, fall_reason
 from symbolic.seven_link import HEEL, KNEE_LATCH, KNEE_STOP, TOE, shared_mechanics
 from symbolic.walker import Fall, FallKind
 
@@ -180,8 +181,8 @@ def baseline_co_simulate(
             clock["mechanics"] += time.perf_counter() - tock
             clock["controller"] += tick - got
             t += step
-            if q[1] < 0.3:
-                fall, kind = "the hip dropped below 0.3 m", FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD
+            if q[1] < FALL_HIP_HEIGHT:
+                fall, kind = fall_reason(WALK_HIP_LOW, 0.0), FallKind.FORWARD if qd[0] > 0 else FallKind.BACKWARD
                 break
     except (RuntimeError, np.linalg.LinAlgError) as exc:  # no admissible contacts, a singular set, a NaN
         fall, kind = str(exc), FallKind.NUMERICAL

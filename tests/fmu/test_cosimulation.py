@@ -8,7 +8,7 @@ from fmu.export import build_fmu
 from hardware.controller import ControllerParameters, DriveGains, SensorParameters
 from hardware.parameters import MetaHardware
 from symbolic.fixed_point import fixed_point
-from symbolic.realistic_walker import RealisticSetup, designed_walker
+from symbolic.realistic_walker import FALL_HIP_HEIGHT, RealisticSetup, designed_walker
 
 
 @pytest.fixture(scope="module")
@@ -192,7 +192,7 @@ def test_a_co_simulated_fall_has_its_kind(setup):
     path, walker, gait = setup
     result = co_simulate(path, walker, gait.state, steps=4, floor_heights=[0.0, 0.03, 0.0, 0.0])
     assert isinstance(result.fall, Fall) and result.fall.kind is FallKind.FORWARD is result.fall_kind
-    assert result.fall.reason == "the hip dropped below 0.3 m"
+    assert result.fall.reason == f"the hip dropped below {FALL_HIP_HEIGHT} m"
     assert 0 < result.fall.time < 2 * walker.control.step_time
     assert len(result.step_times) < 4
     # the prototype as a walker: the same walk, and the random-floor trials' own counting

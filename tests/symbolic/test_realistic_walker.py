@@ -9,6 +9,7 @@ from linsys.step_to_step import step_to_step_system
 from symbolic import seven_link
 from symbolic.fixed_point import fixed_point
 from symbolic.realistic_walker import (
+    FALL_HIP_HEIGHT,
     GaitTarget,
     RealisticControl,
     RealisticSetup,
@@ -280,8 +281,36 @@ def test_a_numerical_failure_is_its_own_outcome_at_the_time_it_happens(designed,
     assert swing <= failed.time < swing + 3 * designed.dt
 
 
+def test_a_fall_decided_at_the_fall_height_falls_at_the_old_rule_too(designed, gait):
+    """FALL_HIP_HEIGHT ends a fall where its collapse begins: on random floors the same steps
+    fall as under the old 0.3 m, of the same kinds and earlier, and the steps are bit for bit."""
+    start = designed.section_state(gait.state)
+    heights = np.random.default_rng(3).normal(size=40) * 9e-3
+    walks = {}
+    for fall_height in (FALL_HIP_HEIGHT, 0.3):
+        state, outcomes = start, []
+        for h in heights:
+            step = designed.walk_step(*state, floor_height=h, fall_height=fall_height)
+            outcomes.append(step)
+            fell = isinstance(step, Fall)
+            state = start if fell else (step.q, step.qd, list(step.active), step.anchors, step.pending)
+        walks[fall_height] = outcomes
+    falls = 0
+    for new, old in zip(walks[FALL_HIP_HEIGHT], walks[0.3]):
+        assert isinstance(new, Fall) == isinstance(old, Fall)
+        if isinstance(new, Fall):
+            falls += "hip dropped" in old.reason
+            if "hip dropped" in old.reason:
+                assert new.kind is old.kind and new.time < old.time
+                assert new.reason == f"the hip dropped below {FALL_HIP_HEIGHT} m"
+        else:
+            assert np.array_equal(new.q, old.q) and np.array_equal(new.qd, old.qd)
+            assert new.step_time == old.step_time
+    assert falls >= 5  # the floors are rough enough to compare falls
+
+
 def test_a_fall_carries_the_kind_and_time_of_the_fall(designed, gait):
-    """A step-up throws the walker backwards: the hip reaches 0.3 m at the fall's time."""
+    """A step-up throws the walker backwards: the hip reaches FALL_HIP_HEIGHT at the fall's time."""
     q, qd, active, anchors, pending = designed.section_state(gait.state)
     for h in (0.0, -0.01, 0.0, 0.0):
         record = []
@@ -292,7 +321,7 @@ def test_a_fall_carries_the_kind_and_time_of_the_fall(designed, gait):
     assert step.kind is FallKind.BACKWARD and "hip dropped" in step.reason
     t_last, q_last, qd_last = record[-1][:3]
     assert step.time == pytest.approx(t_last, abs=designed.dt)
-    assert q_last[1] == pytest.approx(0.3, abs=0.02) and qd_last[0] < 0
+    assert q_last[1] == pytest.approx(FALL_HIP_HEIGHT, abs=0.02) and qd_last[0] < 0
 
 
 def test_a_step_up_the_swing_foot_never_clears_is_a_trip(designed, gait):

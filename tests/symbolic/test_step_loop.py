@@ -69,11 +69,13 @@ STORED = {
         0.8303395418826286,
     ),
 }
-#: floor heights of a first and a second step [m, step-down positive] -> the fall's kind and time
+#: floor heights of a first and a second step [m, step-down positive] -> the fall's kind and time:
+#: the hip at FALL_HIP_HEIGHT (0.5 m; at 0.3 m, the rule before, the same kinds came 0.15 s later,
+#: at 0.7243702148361981, 1.1226123697716948 and 1.4335800556805658 s)
 FALLS = {
-    (0.03, 0.0): (FallKind.FORWARD, 0.7243702148361981),  # a 30 mm step-down
-    (-0.02, 0.0): (FallKind.BACKWARD, 1.1226123697716948),  # a 20 mm step-up
-    (-0.05, None): (FallKind.FORWARD, 1.4335800556805658),  # a 50 mm step-up, within the step
+    (0.03, 0.0): (FallKind.FORWARD, 0.5729251774731272),  # a 30 mm step-down
+    (-0.02, 0.0): (FallKind.BACKWARD, 0.9751921360971296),  # a 20 mm step-up
+    (-0.05, None): (FallKind.FORWARD, 1.2781162249177378),  # a 50 mm step-up, within the step
 }
 
 
@@ -351,10 +353,10 @@ def test_falls_keep_their_kind_and_time(walker, heights, python_loop):
 
 
 def test_a_numerical_failure_is_dated_at_its_located_event_on_both_loops(walker):
-    """A 50 mm step-down, then a step whose impact has no admissible contact set: both loops
-    date it at the impact's located time, which lies off the 4 ms grid."""
-    before = _step(walker, False, np.array(NOMINAL), 0.05)
-    failures = [_step(walker, flag, before.next_state) for flag in (False, True)]
+    """A 10 mm step-down, then a 20 mm step-up whose impact has no admissible contact set: both
+    loops date it at the impact's located time, which lies off the 4 ms grid."""
+    before = _step(walker, False, np.array(NOMINAL), 0.01)
+    failures = [_step(walker, flag, before.next_state, -0.02) for flag in (False, True)]
     for failed in failures:
         assert failed.kind is FallKind.NUMERICAL and "no admissible set" in failed.reason
     assert failures[0].time == failures[1].time
