@@ -538,10 +538,14 @@ class RealisticWalker(Walker):
 
         A fall (the hip below ``fall_height`` [m], :data:`FALL_HIP_HEIGHT` unless given; no
         heel strike in ``max_time``) is forward or backward by the hip's motion when it
-        happens, at that time; a simulation that
-        cannot go on (no admissible contact set, a singular one, a non-finite state) is
-        a ``FallKind.NUMERICAL`` result with its reason and time.
+        happens, at that time; a simulation that cannot go on (no admissible contact set, a
+        singular one, a non-finite state) is a ``FallKind.NUMERICAL`` result with its reason
+        and time.
         """
+        if not 0 < fall_height < self.parameters.leg_length:
+            raise ValueError(
+                f"fall_height must lie between 0 and the leg length {self.parameters.leg_length} m, got {fall_height!r}"
+            )
         if trace is None and record is None:
             walked = self._walk_step_in_c(q, qd, active, anchors, pending, floor_height, max_time, fall_height)
             if walked is not None:

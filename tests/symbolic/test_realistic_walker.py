@@ -309,6 +309,12 @@ def test_a_fall_decided_at_the_fall_height_falls_at_the_old_rule_too(designed, g
     assert falls >= 5  # the floors are rough enough to compare falls
 
 
+@pytest.mark.parametrize("fall_height", [0.0, -0.1, 0.62, float("nan"), float("inf")])
+def test_a_fall_height_off_the_leg_is_an_error(designed, gait, fall_height):
+    with pytest.raises(ValueError, match="fall_height must lie between 0 and the leg length 0.62 m"):
+        designed.walk_step(*designed.section_state(gait.state), fall_height=fall_height)
+
+
 def test_a_fall_carries_the_kind_and_time_of_the_fall(designed, gait):
     """A step-up throws the walker backwards: the hip reaches FALL_HIP_HEIGHT at the fall's time."""
     q, qd, active, anchors, pending = designed.section_state(gait.state)
