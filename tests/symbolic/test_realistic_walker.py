@@ -299,8 +299,8 @@ def test_a_fall_decided_at_the_fall_height_falls_at_the_old_rule_too(designed, g
     for new, old in zip(walks[FALL_HIP_HEIGHT], walks[0.3]):
         assert isinstance(new, Fall) == isinstance(old, Fall)
         if isinstance(new, Fall):
-            falls += "hip dropped" in old.reason
             if "hip dropped" in old.reason:
+                falls += 1
                 assert new.kind is old.kind and new.time < old.time
                 assert new.reason == f"the hip dropped below {FALL_HIP_HEIGHT} m"
         else:
