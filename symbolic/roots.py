@@ -1,4 +1,5 @@
-"""A bracketing root search shared by event location and the rejection estimator."""
+"""Bracketing root searches: :func:`bracket_root` for the rejection estimator, :func:`event_root`
+for locating the seven-link walker's events within a time step."""
 
 from __future__ import annotations
 
@@ -49,3 +50,91 @@ def bracket_root(f, lo: float, hi: float, f_lo: float, f_hi: float, tolerance: f
                 f_hi *= 0.5
             side = 1
     return lo, hi
+
+
+#: the first trial's push towards the midpoint, as a share of the bracket (ITP's truncation,
+#: shrinking with the square of the bracket where a later trial falls back to the secant);
+#: 0.05 gave the fewest trials over 877 events of eleven realistic steps (0.02: 5.0 a locate,
+#: 0.05: 4.4, 0.1: 4.5, 0.4: 4.6), and the C loop (``step_loop.c``) uses the same
+EVENT_PUSH = 0.05
+
+
+def _parabola_root(lo: float, f_lo: float, hi: float, f_hi: float, x3: float, f3: float):
+    """The root in ``(lo, hi)`` of the parabola through the three points, or None.
+
+    With ``f_lo > 0 >= f_hi`` it has exactly one there; rounding can lose it, and then the
+    caller falls back to the secant."""
+    width = hi - lo
+    d1 = (f_hi - f_lo) / width
+    d2 = ((f3 - f_lo) / (x3 - lo) - d1) / (x3 - hi)
+    # in u = s - lo: d2 u^2 + (d1 - d2 width) u + f_lo
+    a, b, c = d2, d1 - d2 * width, f_lo
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return None
+    if a == 0.0:
+        u = -c / b if b != 0.0 else -1.0
+        return lo + u if 0.0 < u < width else None
+    disc = b * b - 4.0 * a * c
+    if not disc >= 0.0:
+        return None
+    q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
+    u1 = q / a
+    u2 = c / q if q != 0.0 else -1.0
+    best = -1.0
+    for u in (u1, u2):
+        if 0.0 < u < width and (best < 0.0 or u < best):
+            best = u
+    return lo + best if best > 0.0 else None
+
+
+def event_root(f, h: float, f_start: float, f_end: float, tolerance: float) -> float:
+    """The first ``s`` in ``(0, h]`` where ``f(s) <= 0``, given ``f(0) = f_start > 0 >= f(h) =
+    f_end``, to ``tolerance``: the right end of the final bracket.
+
+    An event value over one time step is smooth but seldom straight: it starts flat at a
+    contact that was just made or kept at zero force, it rises before it falls, or it bends
+    within the step.  So the trials after the first come from the parabola through the
+    bracket and the point it last gave up (a bracketed Muller step), a quarter of the tolerance
+    past its root away from the nearer end; the first is the secant,
+    pushed towards the midpoint by :data:`EVENT_PUSH` of the bracket.  ITP's projection keeps
+    each trial within a shrinking distance of the midpoint, so it never needs more than three
+    trials beyond bisection.  On the realistic walker's events it takes 4.4 trials where
+    :func:`bracket_root` takes 7.4 (up to 35 where a part rises before it falls).
+    """
+    if not f_start > 0:  # already violated at the start: the event is at the start
+        return 0.0
+    lo, hi, f_lo, f_hi = 0.0, h, f_start, f_end
+    if not hi - lo > tolerance:
+        return hi
+    epsilon = 0.5 * tolerance
+    n_max = math.ceil(math.log2((hi - lo) / tolerance)) + 3
+    k1 = EVENT_PUSH / (hi - lo)
+    third = None
+    j = 0
+    while hi - lo > tolerance:
+        middle, width = 0.5 * (lo + hi), hi - lo
+        radius = epsilon * 2.0 ** (n_max - j) - 0.5 * width
+        s = _parabola_root(lo, f_lo, hi, f_hi, third[0], third[1]) if third is not None else None
+        if s is not None:
+            # a quarter of the tolerance past the parabola's root, away from the nearer end:
+            # near the end the root is known far better than that, and a trial on it would
+            # take its side from rounding (a run on another BLAS, or the FMU, would end a
+            # tolerance apart); this way each trial's side is decided by the search
+            s += 0.5 * epsilon if s - lo < hi - s else -0.5 * epsilon
+        else:
+            s = (hi * f_lo - lo * f_hi) / (f_lo - f_hi) if math.isfinite(f_hi) and f_hi != f_lo else middle
+            towards = math.copysign(1.0, middle - s)
+            delta = k1 * width * width
+            s = s + towards * delta if delta <= abs(middle - s) else middle
+        if abs(s - middle) > radius:
+            s = middle - math.copysign(1.0, middle - s) * radius
+        s = min(max(s, lo + epsilon), hi - epsilon)
+        f_s = f(s)
+        j += 1
+        if f_s <= 0:
+            third = (hi, f_hi)
+            hi, f_hi = s, f_s
+        else:
+            third = (lo, f_lo)
+            lo, f_lo = s, f_s
+    return hi

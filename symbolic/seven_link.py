@@ -72,7 +72,7 @@ from .contacts import (
     release,
 )
 from .multibody import Body, PlanarMultibody
-from .roots import bracket_root
+from .roots import event_root
 
 
 class SimulationFailure(RuntimeError):
@@ -2007,7 +2007,7 @@ def _negative_parts(end, floor, with_release: bool) -> list:
     """The parts of the event in use that are negative at ``end``, in order, or none (more than
     :data:`MAX_NEGATIVE`, no release test, or friction). ``step_loop.c`` locates an event on
     each in turn: the event value, their smallest, has a kink where another part comes within
-    the tolerance of it, which leaves the ITP iteration a bisection (35 trials, twice a step at
+    the tolerance of it, which leaves an interpolating search a bisection (35 trials, twice a step at
     the nominal gait, where a part alone takes about 6)."""
     if not with_release or floor is None:
         return []
@@ -2017,7 +2017,6 @@ def _negative_parts(end, floor, with_release: bool) -> list:
 
 def _locate(g, h, tolerance, g_start, g_end):
     """The first ``s`` in ``(0, h]`` where ``g(s) <= 0``, given ``g(0) = g_start > 0 >= g(h) = g_end``,
-    to ``tolerance``: the right end of the final bracket, where ``g <= 0``."""
-    if not g_start > 0:  # already violated at the start: the event is at the start
-        return 0.0
-    return bracket_root(g, 0.0, h, g_start, g_end, tolerance)[1]
+    to ``tolerance``: the right end of the final bracket, where ``g <= 0``
+    (:func:`~symbolic.roots.event_root`, as ``step_loop.c`` locates it)."""
+    return event_root(g, h, g_start, g_end, tolerance)

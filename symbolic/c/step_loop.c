@@ -5,7 +5,7 @@
  * margin (the exact release test is Python's), a located event value (a gap closing or
  * the quick release test failing within the step), or a located witness.  Every branch
  * and every floating-point operation follows SevenLinkMechanics._run_python and
- * symbolic.roots.bracket_root, so that both give the same numbers: the C loop removes
+ * symbolic.roots.event_root, so that both give the same numbers: the C loop removes
  * Python's per-step cost, not a digit of the result.
  */
 #include <math.h>
@@ -72,7 +72,7 @@ static double event_value(const Context *c, const double *out, int with_release)
  * release test in use its rate's margin, per floor contact its force's, each as the event value
  * counts it; the event value is the smallest. Where one part, or two or three, turn negative
  * within a step the event is located on each in turn: the smallest has a kink where another
- * part comes within the tolerance of it, which leaves the ITP iteration a bisection (35 trials
+ * part comes within the tolerance of it, which leaves an interpolating search a bisection (35 trials
  * where a part alone takes about 6, twice a step at the nominal gait). */
 static int part_in_use(const Context *c, int k) {
     if (k == 0) return 1;
@@ -146,13 +146,46 @@ static int evaluate(Context *c, int kind, int with_release, const double *from, 
     return 0;
 }
 
-/* symbolic.roots.bracket_root on [0, h] (ITP with the Illinois weighting), as _locate calls it.
+/* symbolic.roots._parabola_root: the root in (lo, hi) of the parabola through the three
+ * points, in *s; 0 where rounding lost it (the caller then takes the secant) */
+static int parabola_root(double lo, double f_lo, double hi, double f_hi, double x3, double f3, double *s) {
+    double width = hi - lo, d1, d2, a, b, c, disc, q, u1, u2, best = -1.0;
+    d1 = (f_hi - f_lo) / width;
+    d2 = ((f3 - f_lo) / (x3 - lo) - d1) / (x3 - hi);
+    a = d2;
+    b = d1 - d2 * width;
+    c = f_lo;
+    if (!(isfinite(a) && isfinite(b))) return 0;
+    if (a == 0.0) {
+        double u = b != 0.0 ? -c / b : -1.0;
+        if (!(0.0 < u && u < width)) return 0;
+        *s = lo + u;
+        return 1;
+    }
+    disc = b * b - 4.0 * a * c;
+    if (!(disc >= 0.0)) return 0;
+    q = -0.5 * (b + copysign(sqrt(disc), b));
+    u1 = q / a;
+    u2 = q != 0.0 ? c / q : -1.0;
+    if (0.0 < u1 && u1 < width && (best < 0.0 || u1 < best)) best = u1;
+    if (0.0 < u2 && u2 < width && (best < 0.0 || u2 < best)) best = u2;
+    if (!(best > 0.0)) return 0;
+    *s = lo + best;
+    return 1;
+}
+
+#define EVENT_PUSH 0.05 /* symbolic.roots.EVENT_PUSH */
+
+/* symbolic.roots.event_root on [0, h], as _locate calls it: the secant pushed towards the
+ * midpoint first, then the parabola through the bracket and the point it last gave up (a
+ * quarter of the tolerance past its root, away from the nearer end), each trial projected as
+ * ITP projects it.
  * *end holds the step's end at h on entry and at the located time on return (the buffers
  * are swapped, not copied: a step at the same length gives the same end bit for bit). */
 static int locate(Context *c, int kind, int with_release, const double *from, double t, double h, double tolerance,
                   double f_lo, double f_hi, double **end, double **trial, double *located) {
-    double lo = 0.0, hi = h, epsilon, k1, *swap;
-    int n_max, side = 0, j = 0;
+    double lo = 0.0, hi = h, epsilon, k1, x3 = 0.0, f3 = 0.0, *swap;
+    int n_max, j = 0, third = 0;
     if (!(f_lo > 0)) {
         *located = 0.0;
         return advance(c, from, 0.0, t, *end);
@@ -163,39 +196,45 @@ static int locate(Context *c, int kind, int with_release, const double *from, do
     }
     epsilon = 0.5 * tolerance;
     n_max = (int)ceil(log2((hi - lo) / tolerance)) + 3;
-    k1 = 0.02 / (hi - lo);
+    k1 = EVENT_PUSH / (hi - lo);
     while (hi - lo > tolerance) {
         double middle = 0.5 * (lo + hi), width = hi - lo;
         double radius = epsilon * ldexp(1.0, n_max - j) - 0.5 * width;
-        double s, towards, delta, f_s;
+        double s, f_s;
         int rc;
-        if (isfinite(f_hi) && f_hi != f_lo)
-            s = (hi * f_lo - lo * f_hi) / (f_lo - f_hi);
-        else
-            s = middle;
-        towards = copysign(1.0, middle - s);
-        delta = k1 * width * width;
-        s = delta <= fabs(middle - s) ? s + towards * delta : middle;
-        if (fabs(s - middle) > radius) s = middle - towards * radius;
+        if (third && parabola_root(lo, f_lo, hi, f_hi, x3, f3, &s)) {
+            s += s - lo < hi - s ? 0.5 * epsilon : -0.5 * epsilon; /* a side the search decides */
+        } else {
+            double towards, delta;
+            if (isfinite(f_hi) && f_hi != f_lo)
+                s = (hi * f_lo - lo * f_hi) / (f_lo - f_hi);
+            else
+                s = middle;
+            towards = copysign(1.0, middle - s);
+            delta = k1 * width * width;
+            s = delta <= fabs(middle - s) ? s + towards * delta : middle;
+        }
+        if (fabs(s - middle) > radius) s = middle - copysign(1.0, middle - s) * radius;
         /* min(max(s, lo + epsilon), hi - epsilon) as Python evaluates it */
         if (lo + epsilon > s) s = lo + epsilon;
         if (hi - epsilon < s) s = hi - epsilon;
         rc = evaluate(c, kind, with_release, from, s, t, *trial, &f_s);
         if (rc) return rc;
         j += 1;
+        third = 1;
         if (f_s <= 0) {
+            x3 = hi;
+            f3 = f_hi;
             hi = s;
             f_hi = f_s;
             swap = *end;
             *end = *trial;
             *trial = swap;
-            if (side == -1) f_lo *= 0.5;
-            side = -1;
         } else {
+            x3 = lo;
+            f3 = f_lo;
             lo = s;
             f_lo = f_s;
-            if (side == 1) f_hi *= 0.5;
-            side = 1;
         }
     }
     *located = hi;

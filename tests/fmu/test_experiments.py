@@ -10,50 +10,51 @@ from fmu.experiments import effective_retraction_task, response_task
 #: written out with ``float.hex``, on OpenBLAS's SkylakeX kernels; the code at 61a5e3c gave them
 #: bit for bit there (OPENBLAS_CORETYPE=SkylakeX on an AMD EPYC), and these are the numbers on
 #: the Haswell kernels that tests/conftest.py asks for, each event located on the part that
-#: turned negative (step_loop.c)
+#: turned negative (step_loop.c) by symbolic.roots.event_root (the walks are as sensitive as
+#: test_cosimulation.PREVIOUS_LOOP says: this trial's GSN moved from 214.7 to 173.9)
 BEFORE = {
     "retraction": {
         "step_times": [
             "0x1.8b43958106253p-1",
             "0x1.a8f5c28f5c03bp-1",
             "0x1.95810624dcfe2p-1",
-            "0x1.a76c8b43954dcp-1",
-            "0x1.8fdf3b6459eccp-1",
+            "0x1.a7ef9db22cdb0p-1",
+            "0x1.9374bc6a7ecb8p-1",
             "0x1.a2d0e56042230p-1",
-            "0x1.91eb851eb8e58p-1",
-            "0x1.a76c8b43961c8p-1",
+            "0x1.9374bc6a7f8e0p-1",
+            "0x1.9fbe76c8b4d20p-1",
         ],
         "interleg_angles": [
-            "0x1.2d0f70e9881e8p-1",
-            "0x1.21b8e8635500cp-1",
-            "0x1.28fd4e855cef8p-1",
-            "0x1.22214ff59754ap-1",
-            "0x1.2aadee32ea41ep-1",
-            "0x1.23e07dd68d130p-1",
-            "0x1.2a26bb937634ap-1",
-            "0x1.2256a18189057p-1",
+            "0x1.2d0f70e4e092ep-1",
+            "0x1.21b8e8985f1c2p-1",
+            "0x1.28fd4d8a44403p-1",
+            "0x1.224070ded1d89p-1",
+            "0x1.2975b557073e4p-1",
+            "0x1.24110adae1affp-1",
+            "0x1.2972d5529d134p-1",
+            "0x1.251b85d7fc85fp-1",
         ],
-        "fit_slope": "-0x1.76432aadbf87ep-2",
-        "fit_offset": "0x1.bd082412532afp-1",
-        "effective_retraction_speed": "-0x1.1de287f127a75p-1",
+        "fit_slope": "-0x1.67a4dcea2ae4fp-2",
+        "fit_offset": "0x1.b724e275b3977p-1",
+        "effective_retraction_speed": "-0x1.12b7ed31bebefp-1",
     },
     "response": {
         "warmup_step_times": [
             "0x1.8b43958106253p-1",
             "0x1.a666666666417p-1",
             "0x1.90624dd2f179ap-1",
-            "0x1.a2d0e56041568p-1",
+            "0x1.a24dd2f1a9c94p-1",
         ],
         "deviations": [
-            "-0x1.cac083126d600p-8",
-            "-0x1.851eb851e5b00p-4",
-            "0x1.89374bc6aee40p-4",
-            "-0x1.78d4fdf39d400p-6",
-            "0x1.89374bc70ec00p-8",
-            "-0x1.db22d0e54ac00p-6",
-            "0x1.cac0831207400p-8",
+            "-0x1.cac083126e600p-7",
+            "-0x1.78d4fdf3b0700p-4",
+            "0x1.89374bc6b5440p-5",
+            "-0x1.0624dd2e4ec00p-9",
+            "-0x1.eb851eb839180p-6",
+            "0x1.89374bc6d8f00p-7",
+            "-0x1.eb851eb86a480p-6",
         ],
-        "gsn": "0x1.ad73e00860d75p+7",
+        "gsn": "0x1.5bb540f3371e6p+7",
     },
 }
 

@@ -355,9 +355,12 @@ def test_fmu_steps_down_as_the_cosimulation(mechanics_fmu, walker, drives_fmu, r
     assert not np.array_equal(result.heel_strikes, recorded["result"].heel_strikes)  # the step down shows
     floors = {f"floor.height[{k + 1}]": h for k, h in enumerate(heights)}
     # the FMU's own Cholesky and Jacobi solves round otherwise than numpy's LAPACK under the C
-    # run, and the step-down's extra contacts carry that on: 2.0e-9 at the end of the 2.3 s on
-    # OpenBLAS's Haswell kernels (tests/conftest.py), below 1e-9 on the SkylakeX ones
-    last = _check_replay(mechanics_fmu, trace, result, 0.3 * walker.control.step_time, floors, rounding=4e-9)
+    # run, and the step-down's extra contacts carry that on, by as much as the contacts happen
+    # to amplify it: at the end of the 2.3 s on OpenBLAS's Haswell kernels (tests/conftest.py),
+    # 6.6e-9 here, 3.2e-9 after a 4.5 mm step-down and 3e-11 to 5e-11 after 4, 4.9, 5.1, 5.5 or
+    # 6 mm; with the event search before symbolic.roots.event_root 2.7e-9 here and 5.0e-9 after
+    # 4.5 mm (1e-11 to 3e-11 after the others)
+    last = _check_replay(mechanics_fmu, trace, result, 0.3 * walker.control.step_time, floors, rounding=1e-8)
     # both feet on the lower floor at the end: 5 mm below the first stance floor
     assert last["floors"] == [-0.005, -0.005]
 

@@ -78,8 +78,10 @@ def test_a_short_rejection_is_unchanged(tmp_path):
 #: python -m linsys.gsn --model realistic --speeds=-0.6,-0.5 --tolerance 0.05 --json: per speed
 #: the totter multiplier and 1/GSN [mm] (to 1e-6: the seven-link map's Jacobian is a central
 #: difference, whose rounding noise OpenBLAS's kernels move by 3e-5 of a multiplier: these are the
-#: Haswell kernels' of tests/conftest.py; the SkylakeX ones gave -0.36962322 and -0.26398984)
-REALISTIC = {-0.6: (-0.3696252156982752, 3.724080311424047), -0.5: (-0.26397108425124155, 3.7872702992323575)}
+#: Haswell kernels' of tests/conftest.py; the SkylakeX ones gave -0.36962322 and -0.26398984),
+#: with the events located by symbolic.roots.event_root (the search before it gave -0.36962522
+#: and -0.26397108: the same noise, 1.9e-5 of a multiplier)
+REALISTIC = {-0.6: (-0.36960736350142026, 3.7241128861150985), -0.5: (-0.26398961779928876, 3.7872442168736407)}
 
 
 def test_the_realistic_sweep_is_unchanged(capsys):

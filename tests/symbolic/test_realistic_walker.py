@@ -345,12 +345,14 @@ def test_a_step_up_the_swing_foot_never_clears_is_a_trip(designed, gait):
 def test_the_nominal_gait_does_not_meet_the_knee_flexion_stop(gait):
     """The fixed point at -0.5 stored before the flexion stop existed (on OpenBLAS's SkylakeX
     kernels, every event located on the event value): the same to the rounding those two move
-    (5e-10), and to 1e-10 this code's own on the Haswell kernels of tests/conftest.py."""
+    (5e-10), and to 1e-10 this code's own on the Haswell kernels of tests/conftest.py, with the
+    events located by symbolic.roots.event_root (which moved it by up to 2.6e-10 from the
+    search before it, as far as the 1e-12 s of the event tolerance reach: see test_step_loop)."""
     before = [0.3217090498262509, -0.5585447974556546, -1.0494050343883583, 0.32564197315093524, -1.08282558923066, 0.0]
-    now = [0.3217090498267062, -0.5585447974557738, -1.0494050346261778, 0.3256419734099941, -1.0828255893883125, 0.0]
+    now = [0.3217090498260179, -0.5585447974556549, -1.0494050343806463, 0.3256419731456766, -1.0828255892231036, 0.0]
     assert gait.state == pytest.approx(before, abs=5e-10)
     assert gait.state == pytest.approx(now, abs=1e-10)
-    assert gait.step_time == pytest.approx(0.8484673175196839, abs=1e-10)
+    assert gait.step_time == pytest.approx(0.8484673176147111, abs=1e-10)
 
 
 def test_a_falling_step_stops_its_knee_at_the_flexion_stop(designed, gait):
