@@ -93,13 +93,13 @@ def event_root(f, h: float, f_start: float, f_end: float, tolerance: float) -> f
 
     An event value over one time step is smooth but seldom straight: it starts flat at a
     contact that was just made or kept at zero force, it rises before it falls, or it bends
-    within the step.  So the trials after the first come from the parabola through the
+    within the step.  So the first trial is the secant, pushed towards the midpoint by
+    :data:`EVENT_PUSH` of the bracket, and every later one the root of the parabola through the
     bracket and the point it last gave up (a bracketed Muller step), a quarter of the tolerance
-    past its root away from the nearer end; the first is the secant,
-    pushed towards the midpoint by :data:`EVENT_PUSH` of the bracket.  ITP's projection keeps
-    each trial within a shrinking distance of the midpoint, so it never needs more than three
-    trials beyond bisection.  On the realistic walker's events it takes 4.4 trials where
-    :func:`bracket_root` takes 7.4 (up to 35 where a part rises before it falls).
+    past it, away from the nearer end.  ITP's projection keeps each trial within a shrinking
+    distance of the midpoint, so it never needs more than three trials beyond bisection.  On
+    the realistic walker's events it takes 4.5 trials where :func:`bracket_root` takes 7.3, at
+    most 6 where ITP took up to 35 (a part that rises before it falls; tests/symbolic/test_roots.py).
     """
     if not f_start > 0:  # already violated at the start: the event is at the start
         return 0.0
