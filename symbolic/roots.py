@@ -27,16 +27,8 @@ def bracket_root(f, lo: float, hi: float, f_lo: float, f_hi: float, tolerance: f
     while hi - lo > tolerance:
         middle, width = 0.5 * (lo + hi), hi - lo
         radius = epsilon * 2.0 ** (n_max - j) - 0.5 * width
-        if math.isfinite(f_hi) and f_hi != f_lo:
-            s = (hi * f_lo - lo * f_hi) / (f_lo - f_hi)
-        else:
-            s = middle
-        towards = math.copysign(1.0, middle - s)
-        delta = k1 * width * width
-        s = s + towards * delta if delta <= abs(middle - s) else middle
-        if abs(s - middle) > radius:
-            s = middle - towards * radius
-        s = min(max(s, lo + epsilon), hi - epsilon)
+        s, towards = _secant_trial(lo, hi, f_lo, f_hi, middle, width, k1)
+        s = _projected(s, towards, lo, hi, middle, radius, epsilon)
         f_s = f(s)
         j += 1
         if f_s <= 0:
@@ -50,6 +42,24 @@ def bracket_root(f, lo: float, hi: float, f_lo: float, f_hi: float, tolerance: f
                 f_hi *= 0.5
             side = 1
     return lo, hi
+
+
+def _secant_trial(lo: float, hi: float, f_lo: float, f_hi: float, middle: float, width: float, k1: float) -> tuple:
+    """ITP's interpolation and truncation: the secant's root through the bracket's ends, moved
+    towards the midpoint by ``k1 width**2`` (onto it where that is nearer); and the direction
+    from the secant's root to the midpoint, ``(trial, direction)``."""
+    s = (hi * f_lo - lo * f_hi) / (f_lo - f_hi) if math.isfinite(f_hi) and f_hi != f_lo else middle
+    towards = math.copysign(1.0, middle - s)
+    delta = k1 * width * width
+    return (s + towards * delta if delta <= abs(middle - s) else middle), towards
+
+
+def _projected(s: float, towards: float, lo: float, hi: float, middle: float, radius: float, epsilon: float) -> float:
+    """ITP's projection: the trial ``s`` kept within ``radius`` of the midpoint (moved back along
+    ``towards``) and ``epsilon`` inside the bracket."""
+    if abs(s - middle) > radius:
+        s = middle - towards * radius
+    return min(max(s, lo + epsilon), hi - epsilon)
 
 
 #: the first trial's push towards the midpoint, as a share of the bracket (ITP's truncation,
@@ -122,13 +132,8 @@ def event_root(f, h: float, f_start: float, f_end: float, tolerance: float) -> f
             # tolerance apart); this way each trial's side is decided by the search
             s += 0.5 * epsilon if s - lo < hi - s else -0.5 * epsilon
         else:
-            s = (hi * f_lo - lo * f_hi) / (f_lo - f_hi) if math.isfinite(f_hi) and f_hi != f_lo else middle
-            towards = math.copysign(1.0, middle - s)
-            delta = k1 * width * width
-            s = s + towards * delta if delta <= abs(middle - s) else middle
-        if abs(s - middle) > radius:
-            s = middle - math.copysign(1.0, middle - s) * radius
-        s = min(max(s, lo + epsilon), hi - epsilon)
+            s = _secant_trial(lo, hi, f_lo, f_hi, middle, width, k1)[0]
+        s = _projected(s, math.copysign(1.0, middle - s), lo, hi, middle, radius, epsilon)
         f_s = f(s)
         j += 1
         if f_s <= 0:
