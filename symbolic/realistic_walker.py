@@ -483,6 +483,10 @@ class RealisticWalker(Walker):
         self.control = replace(control, **changes) if changes else control
         if not dt > 0:
             raise ValueError(f"dt must be positive, got {dt!r}")
+        # the event search halves its bracket down to this: zero would never end, and the
+        # mechanics FMU asks the same of its own
+        if not (math.isfinite(event_tolerance) and event_tolerance > 0):
+            raise ValueError(f"event_tolerance must be a positive finite time [s], got {event_tolerance!r}")
         self.mechanics = shared_mechanics(self.parameters, _law)
         self.dt = dt
         #: torques continuous (False: the paper's ideal actuators) or held over each step of

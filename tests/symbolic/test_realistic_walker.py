@@ -315,6 +315,12 @@ def test_a_fall_height_off_the_leg_is_an_error(designed, gait, fall_height):
         designed.walk_step(*designed.section_state(gait.state), fall_height=fall_height)
 
 
+@pytest.mark.parametrize("tolerance", [0.0, -1e-12, float("nan"), float("inf")])
+def test_an_event_tolerance_that_is_no_time_is_an_error(tolerance):
+    with pytest.raises(ValueError, match="event_tolerance must be a positive finite time"):
+        RealisticWalker(event_tolerance=tolerance)
+
+
 def test_a_fall_carries_the_kind_and_time_of_the_fall(designed, gait):
     """A step-up throws the walker backwards: the hip reaches FALL_HIP_HEIGHT at the fall's time."""
     q, qd, active, anchors, pending = designed.section_state(gait.state)
