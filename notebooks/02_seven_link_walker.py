@@ -17,7 +17,8 @@
 # Section II-B and Table I: upper body, two upper legs, two lower legs, two feet; a
 # bisecting hip, latched knees, round heels and toes, rigid unilateral contacts, a
 # PD-tracked hip trajectory and an ankle push-off.  `symbolic.multibody` derives any
-# planar tree of bodies by Lagrange's equations in absolute angles; constraints
+# planar tree of bodies by Lagrange's equations in absolute angles (the bias in
+# d'Alembert's form, the same equations in fewer operations); constraints
 # (joints, contacts) enter as rows with Lagrange multipliers.
 
 # %%

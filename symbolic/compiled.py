@@ -40,8 +40,11 @@ def cache_dir() -> Path:
 
 
 # -march=native: about 17 % faster step maps; no FMA contraction, so that the numbers
-# stay bit-identical to a portable build (GCC never reorders arithmetic without it)
-DEFAULT_CFLAGS = "-O2 -march=native -ffp-contract=off"
+# stay bit-identical to a portable build and to CasADi's virtual machine (GCC never reorders
+# arithmetic without it); no SLP vectorization, because GCC 12's SLP vectorizer fuses a*b+-c
+# pairs into vfmaddsub/vfmsubadd (one rounding) despite -ffp-contract=off: it did so in the
+# co-simulation's steps, 1.4e-14 off the graph's numbers (costing the compiled work 2 to 4 %)
+DEFAULT_CFLAGS = "-O2 -march=native -ffp-contract=off -fno-tree-slp-vectorize"
 
 
 def _cflags() -> list:

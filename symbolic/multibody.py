@@ -1,4 +1,4 @@
-"""Planar multibody dynamics derived by CasADi: Lagrange's equations plus constraints.
+"""Planar multibody dynamics derived by CasADi: the equations of motion plus constraints.
 
 A tree of rigid bodies in the plane (x forward, y up) is described by data:
 each :class:`Body` has a mass, a central moment of inertia, a length and a centre
@@ -17,7 +17,11 @@ From this CasADi derives, symbolically and once:
 
 * the mass matrix ``M(q) = sum m J_cᵀ J_c + I e_thetaᵀ e_theta``;
 * the bias ``h(q, qd)`` = Coriolis/centrifugal terms minus gravity forces, so that
-  ``M qdd + h = Q``;
+  ``M qdd + h = Q``, in d'Alembert's form ``h = sum m J_cᵀ (Jdot_c qd + g e_y)``: for planar
+  bodies, whose inertia about their centre of mass is constant, it equals Lagrange's
+  ``d/dt(M qd) - dT/dq + dV/dq`` (tested), at a quarter of its operations;
+* an elimination order of ``M`` (:attr:`PlanarMultibody.elimination_order`) in which its
+  factorization creates no fill-in;
 * the Jacobian and the velocity-product term ``Jdot qd`` of any constraint
   ``phi(q) = 0`` (a point pinned to the floor, a locked knee, a bisecting hip);
 * the constrained forward dynamics (a KKT system) and the impulsive impact map
@@ -147,19 +151,32 @@ class PlanarMultibody:
         """Time derivative of a position-level expression along qd."""
         return ca.jtimes(expression, self.q, self.qd)
 
+    @property
+    def elimination_order(self) -> list:
+        """The coordinates' indices, every body's angle before its parent's and the root's
+        position last.  A body's angle couples in ``M`` only to its ancestors', its
+        descendants' and the root's position, so eliminating descendants first leaves each
+        pivot's remaining neighbours already coupled: ``M``'s LDLᵀ factorization in this order
+        has no fill-in, where the listed order fills the legs' blocks (the seven-link walker's
+        solve with six right-hand sides: 652 operations against 1,128)."""
+        return list(range(self.n - 1, -1, -1))
+
     def _lagrange(self):
         q, qd = self.q, self.qd
         M = ca.SX.zeros(self.n, self.n)
+        h = ca.SX.zeros(self.n)
         V = 0
+        up = ca.vertcat(0, self.gravity)
         for b in self.bodies:
             c = self.com(b.name)
             Jc = ca.jacobian(c, q)
             Jw = ca.jacobian(self.angle(b.name), q)
             M += b.mass * ca.mtimes(Jc.T, Jc) + b.inertia * ca.mtimes(Jw.T, Jw)
+            # d'Alembert: the centre's acceleration at qdd = 0 and gravity, mapped back by Jcᵀ;
+            # a planar body's rotation adds no velocity-product term (its inertia is constant)
+            h += b.mass * ca.mtimes(Jc.T, ca.jtimes(ca.mtimes(Jc, qd), q, qd) + up)
             V += b.mass * self.gravity * c[1]
         T = 0.5 * ca.mtimes([qd.T, M, qd])
-        # Lagrange: d/dt(M qd) - dT/dq + dV/dq = Q  ->  M qdd + h = Q
-        h = ca.jtimes(ca.mtimes(M, qd), q, qd) - ca.gradient(T, q) + ca.gradient(V, q)
         return M, h, T, V
 
     def constraint_terms(self, constraints):

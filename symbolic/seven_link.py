@@ -734,9 +734,16 @@ def _unpack(packed) -> ModeView:
 _SPECIALIZED: dict = {}
 
 
-def spd_solve(A, b):
+def spd_solve(A, b, order=None):
     """``A \\ b`` for a symmetric positive definite ``A`` by a symbolic LDL^T factorization
-    (half the operations of the QR that ``casadi.solve`` expands to, and no square roots)."""
+    (half the operations of the QR that ``casadi.solve`` expands to, and no square roots),
+    eliminating the unknowns in ``order`` (a permutation of their indices; None: as listed),
+    which saves the operations on entries that are exact zeros when it creates no fill-in."""
+    if order is not None:
+        x = spd_solve(A[order, order], b[order, :])
+        solved = ca.SX(x.shape[0], x.shape[1])
+        solved[order, :] = x
+        return solved
     D, LT, p = ca.ldl(ca.densify(A), False)
     return ca.ldl_solve(ca.densify(b), D, LT, p)
 
@@ -779,10 +786,11 @@ def _step_and_start(suffix, start, mode, rhs, finish) -> tuple:
     return step.expand(), begin.expand()
 
 
-def _specialized_step(terms, torque_law, n_mode: int, layout: tuple, view: ModeView, suffix: str) -> tuple:
+def _specialized_step(terms, torque_law, n_mode: int, layout: tuple, order: list, view: ModeView, suffix: str) -> tuple:
     """The step and start of :meth:`SevenLinkMechanics._step_function` for the one active set
-    ``view``, from the mechanics' model terms, torque law, mode length and
-    :meth:`~SevenLinkMechanics.mode_layout`: the same inputs and the same end.
+    ``view``, from the mechanics' model terms, torque law, mode length,
+    :meth:`~SevenLinkMechanics.mode_layout` and the mass matrix's elimination order: the same
+    inputs and the same end.
 
     Only the set's independent rows enter the KKT solves and the projections, and only
     its own release sets are solved, so a step costs a fraction of the generic one.  The
@@ -809,7 +817,7 @@ def _specialized_step(terms, torque_law, n_mode: int, layout: tuple, view: ModeV
     used = mode[hold_at + 1 + 2 * m : hold_at + 1 + 2 * m + k]
 
     def inverse_mass(M, f, J, wanted):
-        solved = spd_solve(M, ca.horzcat(f, J[wanted, :].T)) if wanted else spd_solve(M, f)
+        solved = spd_solve(M, ca.horzcat(f, J[wanted, :].T), order) if wanted else spd_solve(M, f, order)
         return solved[:, 0], solved[:, 1:]
 
     def constrained(J, Jd, Minv_f, Minv_JT, wanted, kept, weights):
@@ -878,7 +886,8 @@ def _write_specialized(folder):
     request = json.loads((folder / "request.json").read_text())
     terms, law = (ca.Function.load(request[kind]) for kind in ("terms", "law"))
     view = _unpack(np.array(request["packed"], dtype=float))
-    functions = _specialized_step(terms, law, request["n_mode"], tuple(request["layout"]), view, request["suffix"])
+    layout, order = tuple(request["layout"]), request["order"]
+    functions = _specialized_step(terms, law, request["n_mode"], layout, order, view, request["suffix"])
     generate_source([dense(f) for f in functions], request["name"], folder)
 
 
@@ -1028,7 +1037,7 @@ class SevenLinkMechanics:
         mu = ca.SX.sym("mu")
 
         def inverse_mass(M, f, J):
-            solved = spd_solve(M, ca.horzcat(f, J.T))
+            solved = spd_solve(M, ca.horzcat(f, J.T), self.mb.elimination_order)
             return solved[:, 0], solved[:, 1:]
 
         def constrained(M, f, J, Jd, row_mask, inverted=None):
@@ -1104,7 +1113,8 @@ class SevenLinkMechanics:
     def _specialized_functions(self, view: ModeView, suffix: str) -> tuple:
         """:func:`_specialized_step` of this mechanics for the one active set ``view``."""
         n_mode = self._step.function.size1_in(1)
-        return _specialized_step(self._terms_function, self.torque_law, n_mode, self.mode_layout(), view, suffix)
+        order = self.mb.elimination_order
+        return _specialized_step(self._terms_function, self.torque_law, n_mode, self.mode_layout(), order, view, suffix)
 
     @functools.cached_property
     def _variant_key(self) -> bytes:
@@ -1165,6 +1175,7 @@ class SevenLinkMechanics:
             def generator(folder):  # the background process builds the Functions from these
                 n_mode, layout = self._step.function.size1_in(1), self.mode_layout()
                 request = {"packed": packed.tolist(), "n_mode": n_mode, "layout": layout, "suffix": suffix}
+                request["order"] = self.mb.elimination_order
                 request["terms"], request["law"] = self._saved_model
                 (folder / "request.json").write_text(json.dumps({**request, "name": name}))
                 code = "import sys; from symbolic.seven_link import _write_specialized; _write_specialized(sys.argv[1])"

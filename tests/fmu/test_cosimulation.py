@@ -1,5 +1,10 @@
 """The drives' FMU co-simulated with the seven-link mechanics through fmpy."""
 
+import platform
+import re
+import shutil
+import subprocess
+
 import numpy as np
 import pytest
 
@@ -214,7 +219,9 @@ def test_a_co_simulated_fall_has_its_kind(setup):
 #: (tests/benchmarks/baseline_cosimulation.py) gives them bit for bit. Locating the events
 #: otherwise moved the strikes by up to 30 ms and the angles by 5.5 mrad within the ten steps:
 #: the walk is that sensitive, a 1e-12 rad change of the start moving the strikes of the
-#: search before it by up to 17 ms and its angles by 4.3 mrad
+#: search before it by up to 17 ms and its angles by 4.3 mrad. Made again with the bias in
+#: d'Alembert's form and the mass matrix factorized leaves first (symbolic.multibody: one step
+#: call moves q and qd by 1.7e-14), which moved the last four strikes by up to 24 ms
 PREVIOUS_LOOP = {
     "default": (
         # heel strikes [s]
@@ -225,24 +232,24 @@ PREVIOUS_LOOP = {
             "0x1.2ed916872aed0p+1",
             "0x1.96a7ef9db20b7p+1",
             "0x1.fba5e353f7a10p+1",
-            "0x1.3147ae147adc3p+2",
-            "0x1.63f7ced91694bp+2",
-            "0x1.9810624dd3125p+2",
-            "0x1.ca7ef9db23041p+2",
-            "0x1.fe45a1cac0c94p+2",
+            "0x1.315810624dcdep+2",
+            "0x1.646a7ef9db308p+2",
+            "0x1.970a3d70a3f75p+2",
+            "0x1.cac083126ecadp+2",
+            "0x1.fd6041893791ap+2",
         ),
         # interleg angles at the heel strikes after the first [rad]
         (
-            "0x1.2b82485c271cep-1",
-            "0x1.246551fc8ab2bp-1",
-            "0x1.29050508cbf61p-1",
-            "0x1.246f3db53e614p-1",
-            "0x1.281e26b4581aap-1",
-            "0x1.25af041f6e2ecp-1",
-            "0x1.27c908cd67f5ap-1",
-            "0x1.2427d7b976a60p-1",
-            "0x1.284bcd1572508p-1",
-            "0x1.24d868e4b14c7p-1",
+            "0x1.2b82485d3f55cp-1",
+            "0x1.246551f4c00e9p-1",
+            "0x1.2905052ee3850p-1",
+            "0x1.246f3cc53c0cfp-1",
+            "0x1.281e25d791107p-1",
+            "0x1.258a4ada7413ep-1",
+            "0x1.26788a8646810p-1",
+            "0x1.2802abc5ead68p-1",
+            "0x1.2501c0f7eeee1p-1",
+            "0x1.27e3b70e3b3c2p-1",
         ),
     ),
     "floors": (
@@ -255,23 +262,23 @@ PREVIOUS_LOOP = {
             "0x1.af3b645a1c877p+1",
             "0x1.07ffffffffebcp+2",
             "0x1.3d70a3d70a3cdp+2",
-            "0x1.6b126e978d600p+2",
-            "0x1.a6a7ef9db2531p+2",
-            "0x1.dae147ae14b41p+2",
-            "0x1.06872b020c692p+3",
+            "0x1.6b53f7ced926cp+2",
+            "0x1.a570a3d70a630p+2",
+            "0x1.da9fbe76c8ed5p+2",
+            "0x1.0645a1cac0a2ap+3",
         ),
         # interleg angles at the heel strikes after the first [rad]
         (
-            "0x1.2b82485c271cep-1",
-            "0x1.233cf503c8e1ap-1",
-            "0x1.379f0ee7634b1p-1",
-            "0x1.fefdd1492dc7cp-2",
-            "0x1.30a02cd5f72fap-1",
-            "0x1.20d0cbf67042fp-1",
-            "0x1.3d682c1f206fep-1",
-            "0x1.11ea1473bc1f7p-1",
-            "0x1.239c2e7a99b7dp-1",
-            "0x1.292718f32a4b4p-1",
+            "0x1.2b82485d3f55cp-1",
+            "0x1.233cf4fbb97c2p-1",
+            "0x1.379f0f1f5cac8p-1",
+            "0x1.fefdcdaeaf6a1p-2",
+            "0x1.30a0317069f07p-1",
+            "0x1.20dbe1d12ca5ep-1",
+            "0x1.3b926017acfefp-1",
+            "0x1.159e345078998p-1",
+            "0x1.213bb308e93abp-1",
+            "0x1.29c07a1e370a2p-1",
         ),
     ),
     "unquantized": (
@@ -283,24 +290,24 @@ PREVIOUS_LOOP = {
             "0x1.347ae147adfecp+1",
             "0x1.9d70a3d70a1b0p+1",
             "0x1.02c083126e816p+2",
-            "0x1.3645a1cac07fdp+2",
-            "0x1.69cac083127e4p+2",
-            "0x1.9d3f7ced918b0p+2",
-            "0x1.d116872b0241ep+2",
-            "0x1.025e353f7d0f8p+3",
+            "0x1.3656041893718p+2",
+            "0x1.6ad0e56041994p+2",
+            "0x1.9e5604189397bp+2",
+            "0x1.d1ba5e353fb2cp+2",
+            "0x1.02b851eb85407p+3",
         ),
         # interleg angles at the heel strikes after the first [rad]
         (
-            "0x1.278a54138d697p-1",
-            "0x1.23fe7e20dd4bbp-1",
-            "0x1.25a9d31bdaf39p-1",
-            "0x1.234581d777a4fp-1",
-            "0x1.24185fdd49783p-1",
-            "0x1.256ac6c65dcb7p-1",
-            "0x1.25688a5ade055p-1",
-            "0x1.25b212e2c5301p-1",
-            "0x1.24964a4fea2aap-1",
-            "0x1.255dc67dddefbp-1",
+            "0x1.278a5413f9555p-1",
+            "0x1.23fe7e17f345cp-1",
+            "0x1.25a9d3d1e09b2p-1",
+            "0x1.23456da282c3ap-1",
+            "0x1.241a8e18d5af0p-1",
+            "0x1.258262edabb61p-1",
+            "0x1.231f40a1741f6p-1",
+            "0x1.25549a9495048p-1",
+            "0x1.25c20de12c994p-1",
+            "0x1.25043f4556878p-1",
         ),
     ),
 }
@@ -325,6 +332,32 @@ def test_the_compiled_loop_walks_bit_for_bit_as_the_previous_one(setup, name):
     assert result.fall is None
     assert [float(v).hex() for v in result.heel_strikes] == list(strikes)
     assert [float(v).hex() for v in result.interleg_angles] == list(angles)
+
+
+@pytest.mark.skipif(
+    platform.machine() not in ("x86_64", "AMD64") or shutil.which("gcc") is None, reason="x86-64 assembly from gcc"
+)
+def test_the_compiled_steps_fuse_no_multiply_add(setup, tmp_path):
+    """The C of the co-simulation's own step for the double-support set, assembled with the
+    library's flags, holds no fused multiply-add: its numbers are the CasADi graph's, as the
+    generic step's are. GCC 12's SLP vectorizer fused four a*b+-c pairs of it into
+    vfmaddsub/vfmsubadd despite -ffp-contract=off (1.4e-14 off, which parted the walk above
+    from the previous loop's after seven steps); symbolic.compiled.DEFAULT_CFLAGS turns it off."""
+    from fmu.cosimulation import coupling_law
+    from symbolic.compiled import _cflags, dense, generate_source
+    from symbolic.seven_link import C_CONSTRAINTS, shared_mechanics
+
+    _, walker, gait = setup
+    m = shared_mechanics(walker.parameters, coupling_law)
+    q, _, _, anchors, _ = walker.section_state(gait.state)
+    # just after heel strike: the leading heel down, the trailing foot on its toe
+    double_support = [c for c in C_CONSTRAINTS if c.name in ("hip", "knee_1", "knee_2", "heel_1", "toe_2")]
+    view = m.masks(q, double_support, anchors)
+    source = generate_source([dense(f) for f in m._specialized_functions(view, "probe")], "probe", tmp_path)
+    assembly = tmp_path / "probe.s"
+    subprocess.run(["gcc", *_cflags(), "-S", str(source), "-o", str(assembly)], check=True)
+    fused = re.findall(r"\bvfn?m(?:add|sub)\w*|\bvfm(?:addsub|subadd)\w*", assembly.read_text())
+    assert fused == []
 
 
 def test_a_run_leaves_no_unpacked_fmu_behind(setup, tmp_path, monkeypatch):
@@ -401,24 +434,37 @@ def test_a_cycle_of_two_steps_is_the_step_map_twice():
         assert np.max(np.abs((up - down) / (2 * eps) - J[:, i])) < 1e-5 * max(1.0, np.max(np.abs(J[:, i])))
 
 
+#: the one-step cycle of the phase held at 0.5 ms (exact sensors, desired -0.45), to 4 decimals
+ONE_STEP_CYCLE = [
+    0.3305, -0.5719, -1.0664, 0.3076, -0.8409, 0.0, 0.6295, -58.8584, 32.2785, -0.3574,
+    29.2266, 20.4488, 0.1873, 22.1767, 69.8846, 1.3618, 0.4084, 2.2241, -0.5722, 0.317,
+    0.2408, 0.3085, 0.2466, 0.7567, -0.5718, 0.3174, 0.2403, 0.3147, 0.2484, 0.7571,
+]  # fmt: skip
+
+
 def test_with_its_clock_phase_held_the_virtual_meta_locks_onto_a_cycle(setup):
     """The virtual Meta's step map expands along its clock phase; held, the rest of its state
-    (exact sensors, desired -0.45) settles onto a cycle whose length depends on the phase: one
-    step at 0.5 ms, four at 0.25 ms (repeating to 1e-6 after 40 steps, not after one or two).
+    (exact sensors, desired -0.45) settles onto a cycle whose length depends on the phase: four
+    steps at 0.25 ms (repeating to 1e-6 after 40 steps, not after one or two), and at 0.5 ms one
+    step or three, two attractors of the same map. The settled start the code before the
+    d'Alembert bias gave (symbolic.multibody) went to the one-step cycle, today's goes to the
+    three-step one, and today's map takes the earlier start to the one-step cycle too: which of
+    them a start meets depends on its last bits, so both are asserted by their own starts.
     tests/benchmarks/virtual_meta_gait.py takes the cycles' fixed points and multipliers."""
     from fmu.cosimulation import AtClockPhase
 
     path, walker, gait = setup
     meta = VirtualMeta(path, walker, controller=ControllerParameters(sensors=SensorParameters(quantize=False)))
-    start = meta.settle(gait.state)[:-1]
+    settled = meta.settle(gait.state)[:-1]
     repeats = {}
-    for phase in (5e-4, 2.5e-4):
+    for phase, start in ((5e-4, settled), (5e-4, np.array(ONE_STEP_CYCLE)), (2.5e-4, settled)):
         held = AtClockPhase(meta, phase)
         states = [start]
         for _ in range(40):
             states.append(held.step(states[-1]).next_state)
-        repeats[phase] = [np.max(np.abs(states[-1] - states[-1 - p])) for p in (1, 2, 4)]
-    assert repeats[5e-4][0] < 1e-6
-    assert min(repeats[2.5e-4][:2]) > 1e-3 and repeats[2.5e-4][2] < 1e-6
+        repeats[phase, start is settled] = [np.max(np.abs(states[-1] - states[-1 - p])) for p in (1, 2, 3, 4)]
+    assert min(repeats[5e-4, True][0], repeats[5e-4, True][2]) < 1e-6  # one step or three
+    assert repeats[5e-4, False][0] < 1e-6
+    assert min(repeats[2.5e-4, True][:2]) > 1e-3 and repeats[2.5e-4, True][3] < 1e-6
     with pytest.raises(ValueError, match="phase must lie"):
         AtClockPhase(meta, 0.0)

@@ -11,7 +11,10 @@ from fmu.experiments import effective_retraction_task, response_task
 #: bit for bit there (OPENBLAS_CORETYPE=SkylakeX on an AMD EPYC), and these are the numbers on
 #: the Haswell kernels that tests/conftest.py asks for, each event located on the part that
 #: turned negative (step_loop.c) by symbolic.roots.event_root (the walks are as sensitive as
-#: test_cosimulation.PREVIOUS_LOOP says: this trial's GSN moved from 214.7 to 173.9)
+#: test_cosimulation.PREVIOUS_LOOP says: this trial's GSN moved from 214.7 to 173.9), and with
+#: the bias in d'Alembert's form and the mass matrix factorized leaves first (symbolic.multibody,
+#: the same equations to rounding: the GSN of this one trial moved from 173.9 to 323.1, the
+#: effective retraction speed from -0.537 to -0.571)
 BEFORE = {
     "retraction": {
         "step_times": [
@@ -20,41 +23,41 @@ BEFORE = {
             "0x1.95810624dcfe2p-1",
             "0x1.a7ef9db22cdb0p-1",
             "0x1.9374bc6a7ecb8p-1",
-            "0x1.a2d0e56042230p-1",
-            "0x1.9374bc6a7f8e0p-1",
-            "0x1.9fbe76c8b4d20p-1",
+            "0x1.a353f7ced9b08p-1",
+            "0x1.8dd2f1a9fc798p-1",
+            "0x1.a3d70a3d713e0p-1",
         ],
         "interleg_angles": [
-            "0x1.2d0f70e4e092ep-1",
-            "0x1.21b8e8985f1c2p-1",
-            "0x1.28fd4d8a44403p-1",
-            "0x1.224070ded1d89p-1",
-            "0x1.2975b557073e4p-1",
-            "0x1.24110adae1affp-1",
-            "0x1.2972d5529d134p-1",
-            "0x1.251b85d7fc85fp-1",
+            "0x1.2d0f70e3473f1p-1",
+            "0x1.21b8e8a49b0c1p-1",
+            "0x1.28fd4d4dfa520p-1",
+            "0x1.2240723b7b5d3p-1",
+            "0x1.2975b1033aedcp-1",
+            "0x1.238ca9eac7004p-1",
+            "0x1.2bad71f20df8ap-1",
+            "0x1.2386cce9d9d90p-1",
         ],
-        "fit_slope": "-0x1.67a4dcea2ae4fp-2",
-        "fit_offset": "0x1.b724e275b3977p-1",
-        "effective_retraction_speed": "-0x1.12b7ed31bebefp-1",
+        "fit_slope": "-0x1.7ee5404631c07p-2",
+        "fit_offset": "0x1.c06e318adde31p-1",
+        "effective_retraction_speed": "-0x1.247abb21644a5p-1",
     },
     "response": {
         "warmup_step_times": [
             "0x1.8b43958106253p-1",
             "0x1.a666666666417p-1",
             "0x1.90624dd2f179ap-1",
-            "0x1.a24dd2f1a9c94p-1",
+            "0x1.a2d0e56041568p-1",
         ],
         "deviations": [
-            "-0x1.cac083126e600p-7",
-            "-0x1.78d4fdf3b0700p-4",
-            "0x1.89374bc6b5440p-5",
-            "-0x1.0624dd2e4ec00p-9",
-            "-0x1.eb851eb839180p-6",
-            "0x1.89374bc6d8f00p-7",
-            "-0x1.eb851eb86a480p-6",
+            "0x1.89374bc6aa600p-8",
+            "-0x1.d2f1a9fbe1b40p-4",
+            "0x1.5e353f7cf1440p-3",
+            "-0x1.3f7ced915c200p-5",
+            "0x1.89374bc6dba00p-7",
+            "-0x1.ba5e353f6b300p-6",
+            "0x1.cac0831207400p-8",
         ],
-        "gsn": "0x1.5bb540f3371e6p+7",
+        "gsn": "0x1.43235b4d5f6eep+8",
     },
 }
 

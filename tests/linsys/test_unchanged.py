@@ -80,8 +80,10 @@ def test_a_short_rejection_is_unchanged(tmp_path):
 #: difference, whose rounding noise OpenBLAS's kernels move by 3e-5 of a multiplier: these are the
 #: Haswell kernels' of tests/conftest.py; the SkylakeX ones gave -0.36962322 and -0.26398984),
 #: with the events located by symbolic.roots.event_root (the search before it gave -0.36962522
-#: and -0.26397108: the same noise, 1.9e-5 of a multiplier)
-REALISTIC = {-0.6: (-0.36960736350142026, 3.7241128861150985), -0.5: (-0.26398961779928876, 3.7872442168736407)}
+#: and -0.26397108: the same noise, 1.9e-5 of a multiplier), with the bias in d'Alembert's form
+#: and the mass matrix factorized leaves first (symbolic.multibody; before it -0.36960736 and
+#: -0.26398962, 1/GSN 3.72411289 and 3.78724422 mm: 1.8e-7 and 6.2e-7 of a multiplier)
+REALISTIC = {-0.6: (-0.3696071810773616, 3.7241134572838397), -0.5: (-0.26398899715328394, 3.7872441477384666)}
 
 
 def test_the_realistic_sweep_is_unchanged(capsys):

@@ -55,6 +55,40 @@ def test_pivot_force_of_a_hanging_pendulum_is_its_weight():
     assert np.array(f([0, 0, 0], [0, 0, 0])).ravel() == pytest.approx([0, 2 * 9.81])
 
 
+def test_bias_is_lagranges():
+    """The bias in d'Alembert's form against Lagrange's ``d/dt(M qd) - dT/dq + dV/dq``, derived
+    from the model's own energies, at random states of the seven-link walker."""
+    mb = multibody()
+    q, qd = mb.q, mb.qd
+    M, T, V = mb.mass_matrix, mb.kinetic_energy, mb.potential_energy
+    lagrange = ca.jtimes(ca.mtimes(M, qd), q, qd) - ca.gradient(T, q) + ca.gradient(V, q)
+    f = ca.Function("h", [q, qd], [mb.bias, lagrange])
+    for _ in range(50):
+        ours, theirs = (np.array(a).ravel() for a in f(RNG.uniform(-2, 2, mb.n), RNG.uniform(-5, 5, mb.n)))
+        assert np.max(np.abs(ours - theirs)) < 1e-13 * max(1.0, np.max(np.abs(theirs)))
+
+
+@pytest.mark.parametrize("order", [None, "elimination"])
+def test_mass_matrix_solve_in_the_elimination_order(order):
+    """``spd_solve`` in :attr:`PlanarMultibody.elimination_order` solves ``M x = b`` as the
+    listed order does (to rounding), and in fewer operations: that order creates no fill-in."""
+    from symbolic.seven_link import spd_solve
+
+    mb = multibody()
+    b = ca.SX.sym("b", mb.n, 6)
+    listed = ca.Function("x", [mb.q, b], [spd_solve(mb.mass_matrix, b)], {"cse": True})
+    x = spd_solve(mb.mass_matrix, b, None if order is None else mb.elimination_order)
+    ordered = ca.Function("x", [mb.q, b], [x], {"cse": True})
+    M = ca.Function("M", [mb.q], [mb.mass_matrix])
+    for _ in range(20):
+        qs, rhs = RNG.uniform(-1, 1, mb.n), RNG.normal(size=(mb.n, 6))
+        solved = np.array(ordered(qs, rhs))
+        assert np.max(np.abs(np.array(M(qs)) @ solved - rhs)) < 1e-12
+        assert np.max(np.abs(solved - np.array(listed(qs, rhs)))) < 1e-12 * max(1.0, np.max(np.abs(solved)))
+    if order is not None:
+        assert ordered.n_instructions() < 0.7 * listed.n_instructions()
+
+
 def test_seven_link_walker_conserves_energy_in_flight():
     """Passive, unactuated, no contacts: RK4 keeps the derived energy to 1e-9 (relative)."""
     mb = multibody()
