@@ -48,6 +48,7 @@ import functools
 import logging
 import math
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -412,7 +413,9 @@ class WalkingStep:
     step_length: float
     interleg_angle: float
     heel_strike_loss: float
-    events: tuple
+    #: ``(time, kind, names, dissipated energy [J])`` per event: a tuple, or from the compiled
+    #: step a :class:`~symbolic.seven_link.EventLog` (decoded when read, equal to that tuple)
+    events: Sequence
 
 
 class RealisticWalker(Walker):
@@ -729,7 +732,7 @@ class RealisticWalker(Walker):
                 walk.step_length,
                 walk.interleg_angle_at_strike,
                 walk.loss,
-                tuple(events),
+                events,
             )
         self.mechanics.forget_views()  # as the Python step's falls and failures do
         if outcome == WALK_FAILED:

@@ -50,6 +50,7 @@ import os
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import NamedTuple
@@ -670,10 +671,56 @@ _EVENT_DTYPE = np.dtype(
 
 def _events_of(buffer, n: int) -> list:
     """The first ``n`` events of a C run's event list, as simulate_until lists them."""
+    return _decoded(np.frombuffer(buffer, _EVENT_DTYPE, count=n))
+
+
+def _decoded(records: np.ndarray) -> list:
     return [
         (time, _C_EVENTS[kind], tuple(_C_NAMES[i] for i in names[:count]), loss)
-        for time, loss, kind, count, names in np.frombuffer(buffer, _EVENT_DTYPE, count=n).tolist()
+        for time, loss, kind, count, names in records.tolist()
     ]
+
+
+class EventLog(Sequence):
+    """A compiled step's events as :func:`_events_of` lists them (a tuple of ``(time, kind,
+    names, dissipated energy)``), decoded when first read: a walk seldom reads them, and
+    decoding costs about a twentieth of the step.  Equal to the tuple of the same events."""
+
+    __slots__ = ("_records", "_events")
+
+    def __init__(self, records: np.ndarray):
+        self._records, self._events = records, None
+
+    def _tuple(self) -> tuple:
+        if self._events is None:
+            self._events, self._records = tuple(_decoded(self._records)), None
+        return self._events
+
+    def __getitem__(self, index):
+        return self._tuple()[index]
+
+    def __len__(self) -> int:
+        return len(self._tuple()) if self._records is None else len(self._records)
+
+    def __iter__(self):
+        return iter(self._tuple())
+
+    def __eq__(self, other) -> bool:
+        if isinstance(other, (EventLog, tuple, list)):
+            return self._tuple() == tuple(other)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self._tuple())
+
+    def __repr__(self) -> str:
+        return repr(self._tuple())
+
+    def __getstate__(self):
+        return self._tuple()
+
+    def __setstate__(self, events):
+        self._records, self._events = None, events
 
 
 @dataclass(frozen=True)
@@ -1811,7 +1858,7 @@ class SevenLinkMechanics:
             self._serve_requests()
         if code == C_EVENT_LIST_FULL:
             return None
-        events = _events_of(state.walk_events, walk.n_events)
+        events = EventLog(np.frombuffer(state.walk_events, _EVENT_DTYPE, count=walk.n_events).copy())
         active = [C_CONSTRAINTS[i] for i in m.active[: m.n_active]]
         return q, qd, active, np.array(m.anchors[:]), events
 

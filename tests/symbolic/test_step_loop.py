@@ -127,6 +127,27 @@ def _walk(walker, python_events, v, floor_height=0.0):
         seven_link.PYTHON_EVENTS = False
 
 
+def test_the_compiled_steps_events_decode_when_read(walker):
+    """The whole step in C hands its events over undecoded (an EventLog): its length without
+    decoding, then the same tuple as the Python phases' events, by index, in a loop and
+    pickled (a Dask worker's result)."""
+    import pickle
+
+    in_c = walker.walk_step(*walker.section_state(np.array(NOMINAL)))
+    seven_link.PYTHON_PHASES = True
+    try:
+        in_python = walker.walk_step(*walker.section_state(np.array(NOMINAL)))
+    finally:
+        seven_link.PYTHON_PHASES = False
+    events = in_c.events
+    assert isinstance(events, seven_link.EventLog) and isinstance(in_python.events, tuple)
+    assert len(events) == len(in_python.events) >= 15 and events._events is None  # not decoded yet
+    assert events[0] == in_python.events[0] and events[-1] == in_python.events[-1]
+    assert events == in_python.events and in_python.events == events and list(events) == list(in_python.events)
+    assert pickle.loads(pickle.dumps(events)) == in_python.events
+    assert repr(events) == repr(in_python.events) and hash(events) == hash(in_python.events)
+
+
 @pytest.mark.parametrize("key", list(STORED) + [(2, 1.0), (4, -1.0)], ids=str)
 def test_events_in_c_are_the_python_events_bit_for_bit(walker, key):
     """Each phase in one C call (mechanics_run.c: releases, contacts, impacts on numpy's own
