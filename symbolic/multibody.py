@@ -127,7 +127,7 @@ class PlanarMultibody:
                 parent = self.bodies[self.index[b.parent]]
                 along = parent.length if b.attach_along is None else b.attach_along
                 self._proximal[b.name] = self.point(parent.name, along, b.attach_across)
-        self.mass_matrix, self.bias, self.kinetic_energy, self.potential_energy = self._lagrange()
+        self.mass_matrix, self.bias, self.kinetic_energy, self.potential_energy = self._equations_of_motion()
 
     @property
     def n(self) -> int:
@@ -161,7 +161,7 @@ class PlanarMultibody:
         solve with six right-hand sides: 652 operations against 1,128)."""
         return list(range(self.n - 1, -1, -1))
 
-    def _lagrange(self):
+    def _equations_of_motion(self):
         q, qd = self.q, self.qd
         M = ca.SX.zeros(self.n, self.n)
         h = ca.SX.zeros(self.n)
