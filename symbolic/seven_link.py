@@ -795,6 +795,80 @@ def spd_solve(A, b, order=None):
     return ca.ldl_solve(ca.densify(b), D, LT, p)
 
 
+def _dot(a, b):
+    """``sum a_k b_k`` in index order (exact zeros drop out as CasADi builds it)."""
+    total = a[0] * b[0]
+    for x, y in zip(a[1:], b[1:]):
+        total = total + x * y
+    return total
+
+
+class Delassus:
+    """The constrained dynamics' algebra at one state, on the mass matrix's LDLᵀ in its
+    elimination order: ``M[order, order] = Uᵀ diag(D) U`` with ``U = I + LT`` (CasADi's
+    :func:`casadi.ldl`).  Forward substitutions alone give ``z = U⁻ᵀ f`` and, for each of the
+    constraint rows ``rows`` of ``J``, ``y_r = U⁻ᵀ J_rᵀ``; from them the Delassus entries
+    ``(J M⁻¹ Jᵀ)_ab = y_a · (y_b / D)`` (``a <= b``: the matrix is symmetric), the rows' free
+    accelerations ``J_r M⁻¹ f = y_r · (z / D)``, and the accelerations ``M⁻¹ (f + Σ J_rᵀ λ_r)
+    = U⁻¹ ((z + Σ y_r λ_r) / D)`` with one backward substitution.  That is about a quarter less
+    than solving ``M`` for ``f`` and every row (both substitutions each) and forming ``J M⁻¹ Jᵀ``
+    whole.  Every sum runs in index order and each row's terms are the same whichever other
+    rows take part, so a step on a subset of the rows computes each entry it shares with the
+    generic step as the generic step does, bit for bit."""
+
+    def __init__(self, M, f, J, rows, order):
+        D, LT, p = ca.ldl(ca.densify(M[order, order]), False)
+        if list(p) != list(range(len(order))):
+            raise RuntimeError(f"casadi.ldl permuted the rows ({p}) where it was asked not to")
+        n = len(order)
+        self.n, self.order, self.LT = n, list(order), LT
+        self.D = [D[k] for k in range(n)]
+        self.z = self._forward([f[o] for o in order])
+        self.z_D = [v / d for v, d in zip(self.z, self.D)]
+        self.y = {r: self._forward([J[r, o] for o in order]) for r in rows}
+        self.y_D = {r: [v / d for v, d in zip(y, self.D)] for r, y in self.y.items()}
+        self._entries = {}
+
+    def _forward(self, b) -> list:
+        """``U⁻ᵀ b`` (``Uᵀ`` is unit lower triangular)."""
+        y = list(b)
+        for i in range(self.n):
+            for k in range(i):
+                y[i] = y[i] - self.LT[k, i] * y[k]
+        return y
+
+    def _backward(self, b) -> list:
+        """``U⁻¹ b``."""
+        x = list(b)
+        for i in reversed(range(self.n)):
+            for k in range(i + 1, self.n):
+                x[i] = x[i] - self.LT[i, k] * x[k]
+        return x
+
+    def matrix(self, rows):
+        """``J M⁻¹ Jᵀ`` on ``rows`` (a sorted list of rows given to the constructor)."""
+        for a in rows:
+            for b in rows:
+                if a <= b and (a, b) not in self._entries:
+                    self._entries[a, b] = _dot(self.y[a], self.y_D[b])
+        return ca.vertcat(*[ca.horzcat(*[self._entries[min(a, b), max(a, b)] for b in rows]) for a in rows])
+
+    def free(self, rows):
+        """``J M⁻¹ f`` on ``rows``."""
+        return ca.vertcat(*[_dot(self.y[r], self.z_D) for r in rows])
+
+    def acceleration(self, rows, force):
+        """``M⁻¹ (f + Σ J_rᵀ force_r)`` over ``rows``, in their order, and ``force`` aligned with them."""
+        v = list(self.z)
+        for j, r in enumerate(rows):
+            v = [a + b * force[j] for a, b in zip(v, self.y[r])]
+        x = self._backward([a / d for a, d in zip(v, self.D)])
+        out = [None] * self.n
+        for i, o in enumerate(self.order):
+            out[o] = x[i]
+        return ca.vertcat(*out)
+
+
 def _flat_end(q1, qd1, qdd1, phi1, rates, force1, u1, release_forces, closing, floor, used, extra=()):
     """A compiled step's end as one flat vector (a call then costs about 3 us of Python), with
     the two event values the loop needs, so that it reads two numbers per step: the smallest
@@ -850,7 +924,7 @@ def _specialized_step(terms, torque_law, n_mode: int, layout: tuple, order: list
     n_floor = len(view.floor)
     release_rows = [[int(r) for r in np.flatnonzero(view.release_masks[:, i])] for i in range(n_floor)]
     normal_rows = [int(np.flatnonzero(view.release_rows[:, i])[0]) for i in range(n_floor)]
-    # M^-1 J^T is needed for every row any of the sets keeps, in the generic order
+    # the Delassus algebra is needed for every row any of the sets keeps, in the generic order
     columns = sorted(set(rows).union(*release_rows))
     q0, qd0, qdd0 = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
     h, t0 = ca.SX.sym("h"), ca.SX.sym("t")
@@ -863,22 +937,17 @@ def _specialized_step(terms, torque_law, n_mode: int, layout: tuple, order: list
     closing, floor = mode[hold_at + 1 : hold_at + 1 + m], mode[hold_at + 1 + m : hold_at + 1 + 2 * m]
     used = mode[hold_at + 1 + 2 * m : hold_at + 1 + 2 * m + k]
 
-    def inverse_mass(M, f, J, wanted):
-        solved = spd_solve(M, ca.horzcat(f, J[wanted, :].T), order) if wanted else spd_solve(M, f, order)
-        return solved[:, 0], solved[:, 1:]
-
-    def constrained(J, Jd, Minv_f, Minv_JT, wanted, kept, weights):
-        # the generic masked solve on the kept rows of the columns ``wanted`` of M^-1 J^T
+    def constrained(Jd, kkt, kept, weights):
+        # the generic masked solve on the kept rows of the Delassus algebra ``kkt``
         if not kept:
-            return Minv_f, ca.DM.zeros(m)
-        index = [wanted.index(r) for r in kept]
-        Ja, Minv_JaT, w = J[kept, :], Minv_JT[:, index], weights[kept]
+            return kkt.acceleration([], []), ca.DM.zeros(m)
+        w = weights[kept]
         D = ca.diag(w)
-        schur = D @ (Ja @ Minv_JaT) @ D + ca.diag(1 - w)
-        force_a = w * spd_solve(schur, w * (-Jd[kept] - Ja @ Minv_f))
+        schur = D @ kkt.matrix(kept) @ D + ca.diag(1 - w)
+        force_a = w * spd_solve(schur, w * (-Jd[kept] - kkt.free(kept)))
         force = ca.SX.zeros(m)
         force[kept] = force_a
-        return Minv_f + Minv_JaT @ force_a, force
+        return kkt.acceleration(kept, force_a), force
 
     def projected(q1, qd1):
         zero_u = ca.DM.zeros(3)
@@ -900,20 +969,19 @@ def _specialized_step(terms, torque_law, n_mode: int, layout: tuple, order: list
 
     def rhs(tau, q, qd):
         M, f, J, Jd = terms(q, qd, torque(tau, q, qd), anchors)[:4]
-        Minv_f, Minv_JT = inverse_mass(M, f, J, rows)
-        return constrained(J, Jd, Minv_f, Minv_JT, rows, rows, mask)[0]
+        return constrained(Jd, Delassus(M, f, J, rows, order), rows, mask)[0]
 
     def finish(q1, qd1, t1):
         q1, qd1, phi1 = projected(q1, qd1)
         u1 = torque_law(t1, q1, qd1, p)
         M, f, J, Jd = terms(q1, qd1, u1, anchors)[:4]
-        Minv_f, Minv_JT = inverse_mass(M, f, J, columns)
-        qdd1, force1 = constrained(J, Jd, Minv_f, Minv_JT, columns, rows, mask)
+        kkt = Delassus(M, f, J, columns, order)
+        qdd1, force1 = constrained(Jd, kkt, rows, mask)
         rates, release_forces = [], []
         for i in range(k):
             if i < n_floor:
                 kept = release_rows[i]
-                qdd_i, force_i = constrained(J, Jd, Minv_f, Minv_JT, columns, kept, release_masks[:, i])
+                qdd_i, force_i = constrained(Jd, kkt, kept, release_masks[:, i])
                 r = normal_rows[i]
                 rates.append(release_weights[r, i] * (J[r, :] @ qdd_i + Jd[r]))
                 release_forces.append(force_i)
@@ -1083,25 +1151,28 @@ class SevenLinkMechanics:
         slide, stick, slip = ca.SX.sym("slide", m), ca.SX.sym("stick", 2), ca.SX.sym("slip", m)
         mu = ca.SX.sym("mu")
 
+        order, every_row = self.mb.elimination_order, list(range(m))
+
         def inverse_mass(M, f, J):
-            solved = spd_solve(M, ca.horzcat(f, J.T), self.mb.elimination_order)
+            solved = spd_solve(M, ca.horzcat(f, J.T), order)
             return solved[:, 0], solved[:, 1:]
 
         def constrained(M, f, J, Jd, row_mask, inverted=None):
             # masked rows get a unit diagonal and zero right-hand side: their force is zero
-            Minv_f, Minv_JT = inverted or inverse_mass(M, f, J)
             D = ca.diag(row_mask)
             if friction:
                 # M^-1 B^T for the forces' directions B = J + diag(slide) (J shifted down a row)
+                Minv_f, Minv_JT = inverted or inverse_mass(M, f, J)
                 Minv_BT = Minv_JT + ca.horzcat(ca.SX.zeros(n, 1), Minv_JT[:, :-1]) @ ca.diag(slide)
                 schur = D @ (J @ Minv_BT) @ D + ca.diag(1 - row_mask)
                 force = row_mask * ca.solve(schur, row_mask * (-Jd - J @ Minv_f))
                 return Minv_f + Minv_BT @ force, force
-            # J M^-1 J^T once, shared by the release sets: a 0/1 mask scales rows exactly, so
-            # this gives the same numbers as masking J first
-            schur = D @ (J @ Minv_JT) @ D + ca.diag(1 - row_mask)
-            force = row_mask * spd_solve(schur, row_mask * (-Jd - J @ Minv_f))
-            return Minv_f + Minv_JT @ force, force
+            # the Delassus algebra once, shared by the release sets: a 0/1 mask scales rows
+            # exactly, so this gives the same numbers as masking J first
+            kkt = inverted or Delassus(M, f, J, every_row, order)
+            schur = D @ kkt.matrix(every_row) @ D + ca.diag(1 - row_mask)
+            force = row_mask * spd_solve(schur, row_mask * (-Jd - kkt.free(every_row)))
+            return kkt.acceleration(every_row, force), force
 
         u_start = self.torque_law(t0, q0, qd0, p)
 
@@ -1132,7 +1203,8 @@ class SevenLinkMechanics:
             # the end state: the next step's start (a held torque is re-sampled there too)
             u1 = self.torque_law(t1, q1, qd1, p)
             M, f, J, Jd = terms(q1, qd1, u1, anchors)[:4]
-            inverted = inverse_mass(M, f, J)  # shared by the release tests
+            # shared by the release tests
+            inverted = inverse_mass(M, f, J) if friction else Delassus(M, f, J, every_row, order)
             qdd1, force1 = constrained(M, f, J, Jd, mask, inverted)
             rates, release_forces = [], []
             for i in range(k):

@@ -14,7 +14,9 @@ from fmu.experiments import effective_retraction_task, response_task
 #: test_cosimulation.PREVIOUS_LOOP says: this trial's GSN moved from 214.7 to 173.9), and with
 #: the bias in d'Alembert's form and the mass matrix factorized leaves first (symbolic.multibody,
 #: the same equations to rounding: the GSN of this one trial moved from 173.9 to 323.1, the
-#: effective retraction speed from -0.537 to -0.571)
+#: effective retraction speed from -0.537 to -0.571), and with the constraint algebra in Delassus
+#: form (symbolic.seven_link.Delassus, accelerations moved by 5e-16 of their size: the GSN moved
+#: from 323.1 to 155.6, the effective retraction speed from -0.571 to -0.562)
 BEFORE = {
     "retraction": {
         "step_times": [
@@ -25,39 +27,39 @@ BEFORE = {
             "0x1.9374bc6a7ecb8p-1",
             "0x1.a353f7ced9b08p-1",
             "0x1.8dd2f1a9fc798p-1",
-            "0x1.a3d70a3d713e0p-1",
+            "0x1.9fbe76c8b4d20p-1",
         ],
         "interleg_angles": [
-            "0x1.2d0f70e3473f1p-1",
-            "0x1.21b8e8a49b0c1p-1",
-            "0x1.28fd4d4dfa520p-1",
-            "0x1.2240723b7b5d3p-1",
-            "0x1.2975b1033aedcp-1",
-            "0x1.238ca9eac7004p-1",
-            "0x1.2bad71f20df8ap-1",
-            "0x1.2386cce9d9d90p-1",
+            "0x1.2d0f70e46d33cp-1",
+            "0x1.21b8e89bce896p-1",
+            "0x1.28fd4d79557f4p-1",
+            "0x1.22407140ae7e0p-1",
+            "0x1.2975b420129c3p-1",
+            "0x1.23a13fc37069cp-1",
+            "0x1.2b8905a91ba8cp-1",
+            "0x1.24ee7e6883064p-1",
         ],
-        "fit_slope": "-0x1.7ee5404631c07p-2",
-        "fit_offset": "0x1.c06e318adde31p-1",
-        "effective_retraction_speed": "-0x1.247abb21644a5p-1",
+        "fit_slope": "-0x1.78bcd04d1074ap-2",
+        "fit_offset": "0x1.bde570b1b997ap-1",
+        "effective_retraction_speed": "-0x1.1fc68ccce48acp-1",
     },
     "response": {
         "warmup_step_times": [
             "0x1.8b43958106253p-1",
             "0x1.a666666666417p-1",
             "0x1.90624dd2f179ap-1",
-            "0x1.a2d0e56041568p-1",
+            "0x1.a24dd2f1a9c94p-1",
         ],
         "deviations": [
-            "0x1.89374bc6aa600p-8",
-            "-0x1.d2f1a9fbe1b40p-4",
-            "0x1.5e353f7cf1440p-3",
-            "-0x1.3f7ced915c200p-5",
-            "0x1.89374bc6dba00p-7",
-            "-0x1.ba5e353f6b300p-6",
-            "0x1.cac0831207400p-8",
+            "-0x1.a9fbe76c8b100p-7",
+            "-0x1.5c28f5c2897a0p-4",
+            "0x1.a9fbe76ca5680p-6",
+            "-0x1.47ae147a7ba00p-8",
+            "-0x1.eb851eb839180p-6",
+            "0x1.cac08312d5600p-8",
+            "-0x1.26e978d509fc0p-5",
         ],
-        "gsn": "0x1.43235b4d5f6eep+8",
+        "gsn": "0x1.3727f19249db0p+7",
     },
 }
 

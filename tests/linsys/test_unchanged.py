@@ -82,8 +82,10 @@ def test_a_short_rejection_is_unchanged(tmp_path):
 #: with the events located by symbolic.roots.event_root (the search before it gave -0.36962522
 #: and -0.26397108: the same noise, 1.9e-5 of a multiplier), with the bias in d'Alembert's form
 #: and the mass matrix factorized leaves first (symbolic.multibody; before it -0.36960736 and
-#: -0.26398962, 1/GSN 3.72411289 and 3.78724422 mm: 1.8e-7 and 6.2e-7 of a multiplier)
-REALISTIC = {-0.6: (-0.3696071810773616, 3.7241134572838397), -0.5: (-0.26398899715328394, 3.7872441477384666)}
+#: -0.26398962, 1/GSN 3.72411289 and 3.78724422 mm: 1.8e-7 and 6.2e-7 of a multiplier), and with
+#: the constraint algebra in Delassus form (symbolic.seven_link.Delassus; before it -0.36960718
+#: and -0.26398900, 1/GSN 3.72411346 and 3.78724415 mm: 3.9e-7 and 1.9e-6 of a multiplier)
+REALISTIC = {-0.6: (-0.36960757146106366, 3.724111437139004), -0.5: (-0.26399092282925185, 3.7872410478607392)}
 
 
 def test_the_realistic_sweep_is_unchanged(capsys):

@@ -145,3 +145,32 @@ def test_walker_constraints_have_the_stated_geometry():
     com = ca.Function("c", [mb.q], [mb.com("foot_1"), mb.com("body")])(q)
     assert np.array(com[0]).ravel() == pytest.approx([0.1 + 0.0175, 0.02])
     assert np.array(com[1]).ravel() == pytest.approx([0.1 - 0.02, p.leg_length + 0.2])
+
+
+def test_the_delassus_algebra_is_the_kkt_systems():
+    """symbolic.seven_link.Delassus (forward substitutions on M's LDLᵀ, one backward one for the
+    accelerations) against numpy's solves of the same M, f and J at random states: J M⁻¹ Jᵀ,
+    J M⁻¹ f and M⁻¹ (f + Jᵀ λ) on a subset of the rows, to 1e-12 of their size."""
+    from symbolic.seven_link import Delassus, candidate_rows
+
+    p = RealisticWalkerParameters()
+    mb = multibody(p)
+    anchors = ca.SX.sym("x0", 6)
+    J = ca.jacobian(candidate_rows(mb, p, anchors), mb.q)
+    f = ca.SX.sym("f", mb.n)
+    rows = [0, 1, 4, 5, 6]
+    kkt = Delassus(mb.mass_matrix, f, J, rows, mb.elimination_order)
+    force = ca.SX.sym("force", len(rows))
+    algebra = ca.Function(
+        "d", [mb.q, f, anchors, force], [kkt.matrix(rows), kkt.free(rows), kkt.acceleration(rows, force)]
+    )
+    terms = ca.Function("t", [mb.q, anchors], [mb.mass_matrix, J[rows, :]])
+    for _ in range(20):
+        q, fs, a, lam = RNG.uniform(-1, 1, mb.n), RNG.normal(size=mb.n), RNG.uniform(-0.1, 0.1, 6), RNG.normal(size=5)
+        S, free, acc = (np.array(v) for v in algebra(q, fs, a, lam))
+        M, Jr = (np.array(v) for v in terms(q, a))
+        Minv_JT, Minv_f = np.linalg.solve(M, Jr.T), np.linalg.solve(M, fs)
+        assert np.max(np.abs(S - Jr @ Minv_JT)) < 1e-12 * np.max(np.abs(S))
+        assert np.max(np.abs(free.ravel() - Jr @ Minv_f)) < 1e-12 * max(1.0, np.max(np.abs(free)))
+        expected = Minv_f + Minv_JT @ lam
+        assert np.max(np.abs(acc.ravel() - expected)) < 1e-12 * max(1.0, np.max(np.abs(expected)))
