@@ -15,6 +15,7 @@ slower.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import platform
@@ -23,6 +24,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import casadi as ca
@@ -75,6 +77,40 @@ def dense(function: ca.Function) -> ca.Function:
     args = [ca.MX.sym(function.name_in(i), *function.size_in(i)) for i in range(function.n_in())]
     outs = function.call(args)
     return ca.Function(function.name(), args, [ca.densify(o) for o in outs], function.name_in(), function.name_out())
+
+
+def saved_functions(name: str, key: bytes, build) -> list:
+    """The Functions ``build()`` returns, built once and loaded from the cache after that.
+
+    Building a large expression graph in Python costs far more than reading it back: the
+    seven-link walker's step and start take 0.8 s to build and 0.04 s to load, and every new
+    process (a Dask worker, a command) used to build them again.  ``key`` must cover what the
+    graph depends on besides the ``symbolic`` package's own sources, which the file name's
+    hash covers too, with CasADi's version: the model's Functions serialized, for one.  A file
+    that cannot be read back is built again (with a warning)."""
+    digest = hashlib.sha256(key + _package_sources() + ca.__version__.encode()).hexdigest()[:16]
+    path = cache_dir() / f"{name}_{digest}.casadi"
+    if path.exists():
+        try:
+            return list(ca.StringDeserializer(path.read_text()).unpack())
+        except Exception as exc:  # a damaged or partial file from elsewhere: never trusted
+            warnings.warn(f"{path} could not be read back ({exc}); building it again", stacklevel=2)
+    functions = list(build())
+    packed = ca.StringSerializer()
+    packed.pack(functions)
+    partial = path.with_suffix(f".{os.getpid()}.tmp")
+    partial.write_text(packed.encode())
+    os.replace(partial, path)  # atomic: another process never reads half a file
+    return functions
+
+
+@functools.lru_cache(maxsize=None)
+def _package_sources() -> bytes:
+    """The ``symbolic`` package's Python sources, hashed (what builds every saved graph)."""
+    digest = hashlib.sha256()
+    for source in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(source.name.encode() + source.read_bytes())
+    return digest.digest()
 
 
 def compile_library(functions, name: str, sources=()) -> dict:

@@ -58,7 +58,7 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from .compiled import compile_library, compile_library_later, dense, generate_source
+from .compiled import compile_library, compile_library_later, dense, generate_source, saved_functions
 from .contacts import (
     RELEASE_TOLERANCE,
     SLIP_TOLERANCE,
@@ -1063,7 +1063,10 @@ class SevenLinkMechanics:
             ]
         self._points = ca.Function("seven_link_points", [mb.q], [ca.horzcat(*drawn)])
         self._terms_function = terms
-        step, begin = self._step_function(terms)
+        # the step's graph follows from the parameters (friction among them), the model's terms,
+        # the torque law and this package's code
+        graph_key = repr(p).encode() + terms.serialize().encode() + self.torque_law.serialize().encode()
+        step, begin = saved_functions("seven_link_graph", graph_key, lambda: self._step_function(terms))
         compiled = compile_library(
             [step, begin, terms], "seven_link_step", sources=C_SOURCES + C_HEADERS + WALK_SOURCES
         )

@@ -213,3 +213,50 @@ def test_the_quiet_end_flag_decides_as_simulate_until():
         if k % 13 == 0:
             s[-1] = 0.0
         assert bool(flag(s, e)[0]) == rules(s, e)
+
+
+def test_a_saved_graph_is_built_once_and_read_back_as_built(tmp_path, monkeypatch, recwarn):
+    """symbolic.compiled.saved_functions: the first call builds and saves, the next one reads the
+    file back without building (Functions that give the built ones' numbers bit for bit), a new
+    key is a new file, and a damaged file is built again with a warning."""
+    import casadi as ca
+
+    from symbolic.compiled import saved_functions
+
+    monkeypatch.setenv("SWINGLEG_CACHE", str(tmp_path))
+    x = ca.SX.sym("x", 3)
+    built = []
+
+    def build():
+        built.append(1)
+        return [ca.Function("f", [x], [ca.sin(x) * x[0] + ca.exp(x[2])]), ca.Function("g", [x], [ca.sumsqr(x)])]
+
+    first = saved_functions("graph", b"one", build)
+    again = saved_functions("graph", b"one", build)
+    assert len(built) == 1 and [f.name() for f in again] == ["f", "g"]
+    value = np.array([0.3, -1.7, 2.2])
+    for a, b in zip(first, again):
+        assert np.array_equal(np.array(a(value)), np.array(b(value)))
+    saved_functions("graph", b"two", build)
+    files = sorted(tmp_path.glob("graph_*.casadi"))
+    assert len(built) == 2 and len(files) == 2
+    for path in files:
+        path.write_text("not a serialized Function")
+    assert [f.name() for f in saved_functions("graph", b"one", build)] == ["f", "g"] and len(built) == 3
+    assert any("could not be read back" in str(w.message) for w in recwarn.list)
+
+
+def test_the_saved_step_graph_is_the_one_the_model_builds(mechanics):
+    """The seven-link step and start that SevenLinkMechanics reads from the cache give the numbers
+    of the graph built from the model's terms now, bit for bit, at random inputs."""
+    from symbolic.compiled import cache_dir
+
+    assert list(cache_dir().glob("seven_link_graph_*.casadi"))  # saved when the fixture was made
+    loaded = SevenLinkMechanics(mechanics.parameters)  # so this one reads it back
+    step, start = loaded._step_function(loaded._terms_function)
+    rng = np.random.default_rng(3)
+    for built, saved in ((step, loaded._step.function), (start, loaded._start.function)):
+        assert built.n_instructions() == saved.n_instructions()
+        for _ in range(5):
+            args = [rng.normal(size=built.size1_in(i)) for i in range(built.n_in())]
+            assert np.array_equal(np.array(built(*args)), np.array(saved(*args)))
