@@ -325,6 +325,11 @@ class MetaSection:
 
 
 #: the names of :attr:`MetaSection.vector`'s entries
+#: the virtual Meta's step map's own rounding, in each output's scale: last-bit changes of every
+#: coordinate move its outputs by up to 1.1e-10 (events located to 1e-12 s, at the held-phase
+#: cycle of desired -0.45); a difference of 1e-6 of a scale carries 1e-4 of it
+MAP_NOISE = 1e-10
+
 SECTION_NAMES = (
     ("theta", "phi", "thetadot", "phidot", "foot_rate", "floor_offset")
     + tuple(f"drive.{n}" for n in STATE_NAMES)
@@ -679,10 +684,12 @@ class VirtualMeta(Walker):
     exact sensors (``SensorParameters(quantize=False)``) it is smooth between the samples'
     jumps, and its Jacobian is a central difference with steps of :attr:`difference_step`
     of each coordinate's scale: 1e-6 of theta moves the next impact by about 0.01 ms, so a
-    difference rarely takes an event across a sample, while the differences agree from 1e-9
-    to 1e-5 (docs/cosimulation.md).  With quantized sensors a reading crosses a count at far
-    smaller changes (1e-7 of theta moves the next step by 0.35 ms): no difference step gives
-    a derivative there.
+    difference seldom takes an event across a sample.  Where one does, its forward and
+    backward differences disagree, and :meth:`differences` takes that column again on a
+    smaller step (a held-phase cycle's theta, phi and floor columns did: the central
+    differences gave it a multiplier of 15.5, the smaller steps 0.026, docs/cosimulation.md).
+    With quantized sensors a reading crosses a count at far smaller changes (1e-7 of theta
+    moves the next step by 0.35 ms): no difference step gives a derivative there.
 
     :meth:`walk` and :meth:`trial` also start from the realistic walker's six section
     coordinates (a start on the ideal gait, as the random-floor trials and the experiments
@@ -701,6 +708,11 @@ class VirtualMeta(Walker):
     difference_step = 1e-6
     difference_floor = (1e-2,) * 6 + (1.0, 10.0, 10.0) * 3 + (1.0,) * 9 + (1e-1,) * 6 + (1e-3,)
     floor_difference_step = 1e-5
+    #: a column of the Jacobian whose forward and backward differences disagree by more than
+    #: this share straddles a sample's jump on one side; it is differenced again, with a step
+    #: four times smaller each time, up to :attr:`fold_retries` times
+    fold_tolerance = 0.1
+    fold_retries = 3
     #: even, so that a period-two gait is met in the same phase of its alternation
     settling_steps = 20
 
@@ -790,22 +802,56 @@ class VirtualMeta(Walker):
         result = self._step_values(v, floor_height)
         if isinstance(result, Fall) or not jacobian:
             return result
+        found = self.differences(v, floor_height, result)
+        if isinstance(found, Fall):
+            return found
+        return replace(result, jacobian=found[0], jacobian_error=found[1])
+
+    def differences(self, v, floor_height: float, result: Step, columns=None):
+        """``(Jacobian, error, column)`` of the step ``result`` from ``v`` over ``floor_height``, by
+        central differences, on the ``columns`` of ``(v, h)`` (all of them by default), or the
+        Fall of a neighbour.  A column whose forward and backward differences disagree by more
+        than :attr:`fold_tolerance` (in each output's and the input's scale) has a sample's
+        jump within its step on one side; it is differenced again with a step four times
+        smaller, up to :attr:`fold_retries` times.  ``error`` is the largest disagreement left,
+        in the column of ``(v, h)`` numbered ``column``: above :attr:`fold_tolerance`, that
+        column straddles a jump at every step tried (or the map has a kink there), and the
+        Jacobian is not the map's derivative in it."""
+        v = np.asarray(v, dtype=float)
         base = np.append(v, float(floor_height))
         steps = self.difference_steps(v)
         # the phase's step stays inside (0, sample time]
         steps[30] = min(steps[30], 0.5 * min(v[30], self.sample_time - v[30]) or steps[30])
-        columns = []
-        for i, eps in enumerate(steps):
-            sides = []
-            for sign in (1.0, -1.0):
-                x = base.copy()
-                x[i] += sign * eps
-                side = self._step_values(x[:-1], x[-1])
-                if isinstance(side, Fall):
-                    return Fall(side.kind, f"a finite-difference neighbour falls: {side.reason}", side.time)
-                sides.append(side.values)
-            columns.append((sides[0] - sides[1]) / (2 * eps))
-        return replace(result, jacobian=np.column_stack(columns))
+        # outputs and inputs in their scales, so that a column's sides compare in one unit
+        floors = np.append(self.difference_floor, np.full(len(result.values) - len(v), 1e-3))
+        rows = np.maximum(np.abs(result.values), floors)
+        inputs = np.append(np.maximum(np.abs(v), self.difference_floor), 1e-3)  # a floor step's scale: 1 mm
+        found, error, worst = [], 0.0, None
+        for i in range(len(steps)) if columns is None else columns:
+            eps = steps[i]
+            for _ in range(self.fold_retries + 1):
+                sides = []
+                for sign in (1.0, -1.0):
+                    x = base.copy()
+                    x[i] += sign * eps
+                    side = self._step_values(x[:-1], x[-1])
+                    if isinstance(side, Fall):
+                        return Fall(side.kind, f"a finite-difference neighbour falls: {side.reason}", side.time)
+                    sides.append(side.values)
+                forward, backward = (sides[0] - result.values) / eps, (result.values - sides[1]) / eps
+                central = (sides[0] - sides[1]) / (2 * eps)
+                # a sample's jump within eps on one side makes that side's difference jump/eps;
+                # the map's own rounding makes the sides differ by up to 4 MAP_NOISE/eps
+                gap = np.max(np.abs(forward - backward) / rows) * inputs[i]
+                noise = MAP_NOISE * inputs[i] / eps
+                disagreement = max(gap - 4 * noise, 0.0) / max(np.max(np.abs(central) / rows) * inputs[i], noise)
+                if disagreement <= self.fold_tolerance:
+                    break
+                eps *= 0.25
+            if disagreement > error:
+                error, worst = disagreement, i
+            found.append(central)
+        return np.column_stack(found), error, worst
 
     def energy(self, v) -> float:
         """The mechanics' energy on the section [J] (the drives' is not counted)."""
@@ -867,17 +913,23 @@ class AtClockPhase(Walker):
         v = np.asarray(v, dtype=float)
         if v.shape != (len(self.state_names),):
             raise ValueError(f"a state at one clock phase is {len(self.state_names)} numbers, got shape {v.shape}")
-        full = self.meta.step(np.append(v, self.phase), floor_height, jacobian)
+        x = np.append(v, self.phase)
+        full = self.meta.step(x, floor_height)
         if isinstance(full, Fall):
             return full
         n = len(self.state_names)
-        # the next phase becomes an output, the phase's column of the Jacobian goes
+        J = error = None
+        if jacobian:  # the phase is held: its column is not differenced
+            found = self.meta.differences(x, floor_height, full, columns=[*range(n), n + 1])
+            if isinstance(found, Fall):
+                return found
+            J, error, _ = found
+        # the next phase becomes an output
         rows = np.r_[0:n, n + 1 : len(full.values), n]
         index = {name: slice(s.start - 1, s.stop - 1) for name, s in full.index.items() if name != "next_state"}
         index["next_state"], index["clock_phase"] = slice(0, n), slice(len(full.values) - 1, len(full.values))
-        J = None if full.jacobian is None else full.jacobian[rows][:, np.r_[0:n, n + 1]]
-        values = full.values[rows]
-        return Step(values[:n].copy(), full.step_time, full.impact_energy_loss, values, index, J)
+        values, J = full.values[rows], None if J is None else J[rows]
+        return Step(values[:n].copy(), full.step_time, full.impact_energy_loss, values, index, J, error)
 
     def energy(self, v) -> float:
         return self.meta.energy(np.append(v, self.phase))
@@ -946,7 +998,8 @@ class Cycle(Walker):
             blocks = [total[:-1], sum(rows["step_time"]), sum(rows["impact_energy_loss"]), sum(rows["step_length"])]
             blocks += [rows[name][k] for k in range(self.steps) for name in ("step_time", "step_length")]
             J = np.vstack(blocks)
-        return Step(x, time, float(loss), values, index, J)
+        errors = [s.jacobian_error for s in chain if s.jacobian_error is not None]
+        return Step(x, time, float(loss), values, index, J, max(errors) if errors else None)
 
     def energy(self, v) -> float:
         return self.walker.energy(v)

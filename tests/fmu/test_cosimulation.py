@@ -437,6 +437,46 @@ def test_a_cycle_of_two_steps_is_the_step_map_twice():
         assert np.max(np.abs((up - down) / (2 * eps) - J[:, i])) < 1e-5 * max(1.0, np.max(np.abs(J[:, i])))
 
 
+def _jumping_meta(jump_at):
+    """A VirtualMeta whose step is the linear map ``v -> A v`` plus a jump of 1e-3 in every
+    output once ``v[0]`` passes ``jump_at`` (a sample crossed), for its differences alone."""
+    from symbolic.walker import Step
+
+    class Jumping(VirtualMeta):
+        sample_time = 1e-3  # the controller's, without an FMU behind it
+
+    meta = object.__new__(Jumping)
+    A = np.random.default_rng(4).normal(size=(35, 32)) * 0.3
+
+    def values(v, h):
+        x = np.append(v, h)
+        out = A @ x + (1e-3 if v[0] > jump_at else 0.0)
+        return Step(out[:31], float(out[31]), 0.0, out, {"next_state": slice(0, 31)})
+
+    meta._step_values = values
+    return meta, A
+
+
+@pytest.mark.parametrize("offset, straddles", [(None, False), (0.6, False), (1e-5, True)])
+def test_a_difference_that_straddles_a_samples_jump_is_taken_again_on_a_smaller_step(offset, straddles):
+    """VirtualMeta.differences on a map with a jump: a central difference across it would be
+    off by jump / (2 eps) (1e-3 / 2e-8 here).  A jump inside the first step on one side
+    (0.6 of it) is left out by the smaller steps, and the Jacobian is the map's; one closer
+    than the smallest step tried (1e-5 of it) stays, and the error says so."""
+    v = np.full(31, 0.5)
+    eps = VirtualMeta.difference_step * 0.5  # theta's step: its scale is |theta|
+    meta, A = _jumping_meta(np.inf if offset is None else v[0] + offset * eps)
+    J, error, column = meta.differences(v, 0.0, meta._step_values(v, 0.0))
+    assert (error > VirtualMeta.fold_tolerance) == straddles
+    if straddles:
+        assert column == 0
+    if not straddles:
+        assert np.max(np.abs(J - A)) < 1e-6 and error < 1e-6
+    else:
+        assert np.max(np.abs(J[:, 0] - A[:, 0])) > 1.0  # the error flags a column that is not a derivative
+        assert np.max(np.abs(J[:, 1:] - A[:, 1:])) < 1e-6
+
+
 #: the one-step cycle of the phase held at 0.5 ms (exact sensors, desired -0.45), to 4 decimals
 ONE_STEP_CYCLE = [
     0.3305, -0.5719, -1.0664, 0.3076, -0.8409, 0.0, 0.6295, -58.8584, 32.2785, -0.3574,
