@@ -30,6 +30,7 @@ import hashlib
 import json
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -333,7 +334,7 @@ class Runner:
                 return results
             from dask.distributed import as_completed
 
-            futures = client.map(fn, [items[i] for i in todo], pure=False, retries=self.retries)
+            futures = client.map(OneAtATime(fn), [items[i] for i in todo], pure=False, retries=self.retries)
             index = {f.key: i for f, i in zip(futures, todo)}
             try:
                 for future in as_completed(futures):
@@ -347,6 +348,33 @@ class Runner:
             return results
         except KeyboardInterrupt:
             raise RunInterrupted(f"interrupted: {what_was_saved()}") from None
+
+
+#: held while a task runs in this process (:class:`OneAtATime`)
+_TASK_LOCK = threading.Lock()
+
+
+class OneAtATime:
+    """``fn``, run by one thread of a process at a time.
+
+    The models are not safe to run in two threads at once: a compiled Function's call buffers
+    and a walker's caches are shared by the process's threads, and two realistic sweeps run
+    side by side in threads gave wrong numbers (a first-step energy share of -266,610 where it
+    is 1.018).  A Dask worker started with several threads (``dask worker`` takes one per
+    core by default) would run tasks so, so each task takes this lock first: such a worker
+    gives the right numbers, one task at a time.  Workers with one thread each
+    (``--nthreads 1``, as the local cluster's are) run in parallel."""
+
+    def __init__(self, fn):
+        self.fn = fn
+        functools.update_wrapper(self, fn)
+
+    def __call__(self, item):
+        with _TASK_LOCK:
+            return self.fn(item)
+
+    def __reduce__(self):
+        return OneAtATime, (self.fn,)
 
 
 def _silence_dask():

@@ -291,3 +291,22 @@ def test_zero_workers_run_in_this_process():
         assert runner.kind == "in-process"
         assert runner.map(abs, [-1, -2]) == [1, 2]
         assert runner._client is None
+
+
+def _interval(x):
+    begin = time.perf_counter()
+    time.sleep(0.05)
+    return x, begin, time.perf_counter()
+
+
+def test_a_worker_with_several_threads_runs_one_task_at_a_time():
+    """The models are not safe in two threads at once (execution.OneAtATime): on a worker of four
+    threads the tasks still come back in order, and no two of them ran at the same time."""
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=4, processes=False, dashboard_address=":0") as cluster:
+        with Runner(scheduler=cluster.scheduler_address) as runner:
+            results = runner.map(_interval, range(8))
+    assert [r[0] for r in results] == list(range(8))
+    spans = sorted(r[1:] for r in results)
+    assert all(later[0] >= earlier[1] for earlier, later in zip(spans, spans[1:]))
