@@ -52,7 +52,7 @@ import math
 import sys
 import time
 import warnings
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -335,10 +335,12 @@ def candidate_task(arguments: dict) -> dict:
     """One candidate controller (module docstring): a JSON-ready row.
 
     ``arguments``: ``index``, ``values`` (study values, see :class:`StudyRanges`; empty for the
-    default controller), ``speeds`` (the grid), ``tol``, and optionally ``near_zero``,
+    default controller), ``speeds`` (the grid), ``tol``, and optionally ``friction`` (the feet's
+    Coulomb coefficient; rigid contact without it), ``near_zero``,
     ``rejection_speeds`` and ``rejection_options`` (passed to
     :func:`linsys.rejection.actual_rejection`).  Never raises for a candidate without a gait:
     its row has ``failure``."""
+    from symbolic.contacts import check_friction
     from symbolic.realistic_probe import ControlVariant
 
     start = time.perf_counter()
@@ -356,7 +358,8 @@ def candidate_task(arguments: dict) -> dict:
     }
     try:
         changes = control_changes(values)
-        variant = ControlVariant.of(**changes)  # control_changes runs RealisticControl's own checks
+        # control_changes runs RealisticControl's own checks
+        variant = replace(ControlVariant.of(**changes), friction=check_friction(arguments.get("friction")))
     except (ValueError, TypeError) as exc:
         row.update(failure=f"invalid controller: {exc}", seconds=time.perf_counter() - start)
         return row
@@ -479,6 +482,7 @@ def controller_study(
     rejection_options: dict | None = None,
     calibrated_speeds=(),
     criterion: str = DEFAULT_CRITERION,
+    friction: float | None = None,
     only=None,
     runner=None,
     scheduler: str | None = None,
@@ -504,6 +508,8 @@ def controller_study(
     calibrated_speeds = [float(s) for s in calibrated_speeds]
     if calibrated_speeds:  # only then, so that the studies without it keep their task keys
         base.update(calibrated_speeds=calibrated_speeds, criterion=str(criterion))
+    if friction is not None:  # likewise
+        base["friction"] = float(friction)
     tasks = [{"index": k, "values": values, **base} for k, values in enumerate(candidates)]
     if only is not None:
         chosen = check_only(only, len(tasks))
@@ -804,7 +810,17 @@ def main(argv=None) -> int:
 
 
 def _main(argv=None) -> int:
-    from .cli import Parser, check_out_folder, dump_json, join_negative_values, parse_speeds, positive, strict, whole
+    from .cli import (
+        Parser,
+        add_friction_option,
+        check_out_folder,
+        dump_json,
+        join_negative_values,
+        parse_speeds,
+        positive,
+        strict,
+        whole,
+    )
     from .rejection import add_criterion_option
 
     p = Parser(prog="python -m linsys.controller_study", description=__doc__.split("\n\n")[0])
@@ -850,6 +866,7 @@ def _main(argv=None) -> int:
         help="also the calibrated norm's prediction at these speeds (a calibration, seconds, each)",
     )
     add_criterion_option(p, "the reading the calibrated prediction is made for")
+    add_friction_option(p)
     p.add_argument(
         "--only",
         type=_indices,
@@ -900,6 +917,7 @@ def _main(argv=None) -> int:
         rejection_options=options,
         calibrated_speeds=() if args.calibrated_speeds is None else args.calibrated_speeds,
         criterion=args.criterion,
+        friction=args.friction,
         only=args.only,
         scheduler=args.scheduler,
         workers=args.workers,

@@ -72,6 +72,9 @@ class ControlVariant:
     step_length: float = 0.54
     froude: float = 0.16
     dt: float = 4e-3
+    #: the feet's Coulomb friction coefficient, None for rigid no-slip contact
+    #: (:class:`~symbolic.seven_link.RealisticWalkerParameters`)
+    friction: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "changes", control_changes(self.changes))
@@ -82,7 +85,8 @@ class ControlVariant:
 
     @property
     def label(self) -> str:
-        return ", ".join(f"{k}={v}" for k, v in self.changes) or "default controller"
+        label = ", ".join(f"{k}={v}" for k, v in self.changes) or "default controller"
+        return label if self.friction is None else f"{label}, friction {self.friction:g}"
 
     def setup(self, speed: float) -> RealisticSetup:
         """The :class:`~symbolic.realistic_walker.RealisticSetup` of this variant at ``speed``."""
@@ -92,6 +96,7 @@ class ControlVariant:
             froude=self.froude,
             dt=self.dt,
             control=self.changes,
+            friction=self.friction,
         )
 
     def __call__(self, speed: float) -> RealisticWalker:

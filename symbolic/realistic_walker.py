@@ -1086,11 +1086,20 @@ class GaitTarget:
 
 
 class GaitDesignFailed(RuntimeError):
-    """No controller setting gives the nominal gait; ``reason`` says why."""
+    """No controller setting gives the nominal gait; ``reason`` says why, and ``fall`` is the
+    kind of fall that ended it (a :class:`~symbolic.walker.FallKind`), if one did."""
 
-    def __init__(self, reason: str):
+    def __init__(self, reason: str, fall=None):
         super().__init__(reason)
-        self.reason = reason
+        self.reason, self.fall = reason, fall
+
+
+#: how a design whose first guess falls tries again: the push-off torque's guess is scaled by
+#: these factors in turn, up after a backward fall (too little push-off) and down after a
+#: forward one.  A floor that lets the feet slide takes more push-off: at MU = 0.6 the gait
+#: needs 5.08 N m where the rigid one needs 3.09, and a design from 3.09 falls backward
+#: (docs/walkers/realistic.md, Friction)
+PUSH_OFF_RETRIES = (1.25, 1.5, 1.75, 2.0)
 
 
 def design_gait(walker: RealisticWalker, gait: GaitTarget = GaitTarget(), tol: float = 1e-9, max_iterations: int = 12):
@@ -1126,7 +1135,7 @@ def design_gait(walker: RealisticWalker, gait: GaitTarget = GaitTarget(), tol: f
         w = make(z)
         step = w.step(z[:-2])
         if isinstance(step, Fall):
-            raise GaitDesignFailed(f"the walker falls during the design ({step.kind.value}: {step.reason})")
+            raise GaitDesignFailed(f"the walker falls during the design ({step.kind.value}: {step.reason})", step.kind)
         return np.concatenate(
             [
                 step.next_state - z[:-2],
@@ -1135,7 +1144,10 @@ def design_gait(walker: RealisticWalker, gait: GaitTarget = GaitTarget(), tol: f
         )
 
     z = np.concatenate([walker.nominal_state, [walker.control.push_off_torque, getattr(walker.control, free)]])
-    r = residual(z)
+    try:
+        r = residual(z)
+    except GaitDesignFailed as first:
+        z, r = _restart_push_off(z, residual, first)
     steps = np.array([*walker.difference_steps[:-1], 1e-6, 1e-6])
     for _ in range(max_iterations):
         if np.max(np.abs(r)) < tol:
@@ -1162,6 +1174,21 @@ def design_gait(walker: RealisticWalker, gait: GaitTarget = GaitTarget(), tol: f
             alpha *= 0.5
         z, r = z + alpha * delta, trial
     raise GaitDesignFailed(f"no convergence in {max_iterations} iterations (residual {np.max(np.abs(r)):.3g})")
+
+
+def _restart_push_off(z, residual, first: GaitDesignFailed) -> tuple:
+    """A design's first guess ``z`` fell (``first``): the first of :data:`PUSH_OFF_RETRIES`'s
+    push-off torques that walks, ``(z, residual)``; ``first`` again if none does."""
+    if first.fall not in (FallKind.BACKWARD, FallKind.FORWARD):
+        raise first
+    for factor in PUSH_OFF_RETRIES:
+        trial = z.copy()
+        trial[-2] = z[-2] * (factor if first.fall is FallKind.BACKWARD else 1.0 / factor)
+        try:
+            return trial, residual(trial)
+        except GaitDesignFailed:
+            continue
+    raise first
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from linsys.controller_study import (
     target_distance,
     within_tolerances,
 )
+from linsys.sweep import analyse_gait
 from symbolic.fixed_point import fixed_point
 from symbolic.realistic_probe import ControlVariant
 
@@ -83,6 +84,20 @@ def test_a_candidate_without_a_stable_gait_is_a_row_with_the_reason():
     assert row["failure"].startswith("no stable gait on the grid")
     assert row["grid"][0]["radius"] > 1 and row["grid"][0]["kinds"][0] == "speed"
     json.dumps(row)
+
+
+def test_a_candidate_walks_on_the_floor_its_friction_gives():
+    """``friction`` reaches the candidate's walkers (a bad one is the row's reason), and at a
+    coefficient the rigid gait slides on the row's gait is the friction gait's."""
+    bad = candidate_task({"index": 0, "values": {}, "speeds": [0.0], "tol": 0.5, "friction": -1.0})
+    assert bad["failure"].startswith("invalid controller") and "-1.0" in bad["failure"]
+    variant = ControlVariant(friction=2.0)
+    assert variant.setup(0.0).friction == 2.0 and variant.label == "default controller, friction 2"
+    row = candidate_task({"index": 0, "values": {}, "speeds": [0.0], "tol": 0.5, "friction": 2.0})
+    walker = variant(0.0)
+    assert walker.parameters.friction == 2.0
+    direct = analyse_gait(walker, fixed_point(walker).state).inverse_gsn_mm
+    assert row["grid"][0]["inverse_gsn_mm"] == pytest.approx(direct, rel=1e-9)
 
 
 @pytest.fixture(scope="module")

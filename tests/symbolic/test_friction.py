@@ -199,3 +199,27 @@ def test_the_commands_take_a_coefficient_for_the_realistic_walker_only(tmp_path)
     # the coefficient travels by name, as every parameter of a task
     walker = build_walker("realistic", {"retraction_speed": -0.4, "friction": 5.0})
     assert parameters_of(walker)["friction"] == 5.0 and walker.mechanics.friction == 5.0
+
+
+def test_a_rubber_sole_has_a_gait_with_a_stronger_push_off(monkeypatch):
+    """At FRICTION_RUBBER (0.6) the sliding feet take more push-off: designed from the rigid
+    gait's torque (3.09 N m) the walker falls backward, so the design tries stronger push-offs
+    (realistic_walker.PUSH_OFF_RETRIES) and finds a gait with 5.075 N m, a fixed point to 1e-9
+    with both section multipliers inside the unit circle."""
+    from symbolic import realistic_walker
+    from symbolic.fixed_point import fixed_point
+    from symbolic.realistic_walker import GaitDesignFailed
+    from symbolic.seven_link import FRICTION_RUBBER
+    from symbolic.walker import FallKind
+
+    setup = RealisticSetup(retraction_speed=0.0, friction=FRICTION_RUBBER)
+    walker = designed_walker(setup)
+    gait = fixed_point(walker)
+    assert gait.residual < 1e-9
+    assert walker.control.push_off_torque == pytest.approx(5.075, abs=1e-3)
+    multipliers = np.linalg.eigvals(walker.step(gait.state, jacobian=True).derivative("next_state")[:, :-1])
+    assert np.max(np.abs(multipliers)) < 0.25
+    monkeypatch.setattr(realistic_walker, "PUSH_OFF_RETRIES", ())
+    with pytest.raises(GaitDesignFailed, match="falls during the design") as failed:
+        designed_walker(setup)
+    assert failed.value.fall is FallKind.BACKWARD
