@@ -1107,7 +1107,8 @@ def design_gait(walker: RealisticWalker, gait: GaitTarget = GaitTarget(), tol: f
 
     Newton iteration on ``z = (v, push_off_torque, phi*)`` for ``P(v) = v``, step
     time = T* and step length = L*, with a forward-difference Jacobian; the
-    controller's T* is set to the target first.  Returns ``(walker, v)``: a walker with
+    controller's T* is set to the target first.  A first guess that falls is started again
+    from stronger or weaker push-offs (:data:`PUSH_OFF_RETRIES`).  Returns ``(walker, v)``: a walker with
     the solved controller and its fixed point.  With a hip spring the rest angle is
     solved instead of phi*, and phi* is then the interleg angle the gait lands with.
 
