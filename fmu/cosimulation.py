@@ -324,12 +324,12 @@ class MetaSection:
         return cls(v[:6].copy(), v[6:15].copy(), v[15:24].copy(), v[24:30].copy(), float(v[30]))
 
 
-#: the names of :attr:`MetaSection.vector`'s entries
 #: the virtual Meta's step map's own rounding, in each output's scale: last-bit changes of every
 #: coordinate move its outputs by up to 1.1e-10 (events located to 1e-12 s, at the held-phase
 #: cycle of desired -0.45); a difference of 1e-6 of a scale carries 1e-4 of it
 MAP_NOISE = 1e-10
 
+#: the names of :attr:`MetaSection.vector`'s entries
 SECTION_NAMES = (
     ("theta", "phi", "thetadot", "phidot", "foot_rate", "floor_offset")
     + tuple(f"drive.{n}" for n in STATE_NAMES)

@@ -60,8 +60,11 @@ class Step:
     jacobian : ndarray, shape (n_values, n_v + 1), optional
         Derivatives of ``values`` with respect to ``(v, h)``.
     jacobian_error : float, optional
-        For a finite-difference Jacobian, the largest change of an entry when the
-        difference step is made four times larger (None for exact derivatives).
+        For a finite-difference Jacobian, an estimate of its error (None for exact
+        derivatives): the realistic walker's is the largest change of an entry when the
+        difference step is made four times larger; the virtual Meta's the largest
+        disagreement of a column's forward and backward differences, relative to the column
+        (``fmu.cosimulation.VirtualMeta.differences``).
     """
 
     next_state: np.ndarray
