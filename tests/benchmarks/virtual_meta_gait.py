@@ -85,7 +85,8 @@ def settling_ratio(states, fixed, period, scale) -> float | None:
 
 def straddled(at, state, period) -> list:
     """Per step of the held cycle from ``state``: the one-sided differences' largest
-    disagreement and the coordinate it is in (``VirtualMeta.differences``)."""
+    disagreement and the coordinate it is in (``VirtualMeta.differences``, on the columns
+    :class:`AtClockPhase` differences; their largest is the cycle's ``jacobian_error``)."""
     names, n, found = (*at.state_names, "floor_height"), len(at.state_names), []
     for _ in range(period):
         x = np.append(state, at.phase)
@@ -102,10 +103,11 @@ def three_step_cycle(fmu, walker):
     for retries in (0, VirtualMeta.fold_retries):
         held = VirtualMeta(fmu, walker, controller=EXACT)
         held.fold_retries = retries
-        cycle = Cycle(AtClockPhase(held, 5e-4), 3)
+        at = AtClockPhase(held, 5e-4)
+        cycle = Cycle(at, 3)
         fp = fixed_point(cycle, guess=np.array(THREE_STEP_CYCLE))
         modes = floquet_analysis(cycle, fp).modes
-        error = cycle.step(fp.state, jacobian=True).jacobian_error
+        error = max(e for e, _ in straddled(at, fp.state, 3))  # the cycle's jacobian_error
         print(
             f"  the three-step cycle from THREE_STEP_CYCLE ({retries} retries of a difference): residual "
             f"{fp.residual:.1e}, cycle {fp.step_time:.4f} s, multipliers "
@@ -157,10 +159,11 @@ def main(argv=None) -> int:
                     print(f"  no fixed point of the {period}-step map: {exc.reason}")
                     continue
                 modes = floquet_analysis(cycle, fp).modes
-                error = cycle.step(fp.state, jacobian=True).jacobian_error
                 scale = np.maximum(np.abs(fp.state), held.difference_floor[:-1])
                 ratio = settling_ratio(orbit, fp.state, period, scale)
-                worst = ", ".join(f"{e:.2g} in {name}" for e, name in straddled(at, fp.state, period))
+                per_step = straddled(at, fp.state, period)
+                error = max(e for e, _ in per_step)  # the cycle's jacobian_error
+                worst = ", ".join(f"{e:.2g} in {name}" for e, name in per_step)
                 straddles = f"per step {worst}: {'above' if error > held.fold_tolerance else 'within'} the tolerance"
                 print(
                     f"  {period}-step map: residual {fp.residual:.1e}, cycle {fp.step_time:.4f} s, "
