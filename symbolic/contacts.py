@@ -167,6 +167,20 @@ def _hermitian_pinv(a, rcond):
     return np.matmul(np.transpose(vt), np.multiply(s[:, None], np.transpose(u)))
 
 
+def _pinv(a, rcond):
+    """``np.linalg.pinv(a, rcond)`` for a real matrix, operation for operation (its reduced
+    SVD, the cut below ``rcond`` times the largest singular value, the same product), without
+    its checks and dispatch: a fifth of its 28 us on the small matrices of a friction set."""
+    if _lapack is None:
+        return np.linalg.pinv(a, rcond=rcond)
+    with np.errstate(call=_not_converged, invalid="call", over="ignore", divide="ignore", under="ignore"):
+        u, s, vt = _lapack.svd_s(a, signature="d->ddd")
+    large = s > rcond * np.amax(s, axis=-1, keepdims=True)
+    s = np.divide(1, s, where=large, out=s)
+    s[~large] = 0
+    return np.matmul(np.transpose(vt), np.multiply(s[:, None], np.transpose(u)))
+
+
 def accelerations(M, f, J, Jdqd, active):
     """``(qdd, force)`` with the ``active`` constraints: M qdd = f + Jᵀ force, J qdd = -Jdot qd."""
     rows = _rows(active)
@@ -204,13 +218,15 @@ def kkt_solver(M, f, J, Jdqd, mu=None):
     """The solver :func:`choose_release` asks, from the model terms at one instant:
     ``solve(kept) -> (normal_force, normal_rate)``, the normal force [N] on a kept
     unilateral contact and the normal acceleration [m/s^2] of any contact's point.
-    ``mu``: the Coulomb coefficient of sliding contacts in ``kept`` (None: rigid)."""
+    ``mu``: the Coulomb coefficient of sliding contacts in ``kept`` (None: rigid), whose
+    sets share one :class:`SharedInverse` (``solve.shared``)."""
+    shared = None if mu is None else SharedInverse(M, J, f)
 
     def solve(kept):
         if mu is None:
             qdd, force = accelerations(M, f, J, Jdqd, kept)
         else:
-            qdd, force = friction_accelerations(M, f, J, Jdqd, kept, mu)
+            qdd, force = friction_accelerations(M, f, J, Jdqd, kept, mu, shared)
         normal, i = {}, 0
         for c in kept:
             if c.unilateral:
@@ -218,6 +234,7 @@ def kkt_solver(M, f, J, Jdqd, mu=None):
             i += len(c.rows)
         return (lambda c: normal[c.name]), (lambda c: J[c.normal_row] @ qdd + Jdqd[c.normal_row])
 
+    solve.shared = shared
     return solve
 
 
@@ -352,35 +369,48 @@ def sliding(c: Constraint, sign: int) -> Constraint:
     return Constraint(base.name, (base.normal_row,), base.normal_row, int(sign), base.rows)
 
 
-def force_directions(J, active, mu):
-    """``J`` with each sliding contact's normal row turned into its force's direction,
-    ``n - mu s t``: the floor's force on the body is ``B^T force`` (``B = J`` without sliding)."""
-    sliders = [c for c in active if c.sliding]
-    if not sliders:
-        return J
-    B = np.array(J, dtype=float)
-    for c in sliders:
-        B[c.normal_row] = J[c.normal_row] - mu * c.sliding * J[c.tangential_row]
-    return B
+class SharedInverse:
+    """``M⁻¹`` applied to a right-hand side and to every constraint row at one instant, once
+    (one LAPACK solve with ``1 + m`` columns), for every contact set a friction decision
+    tries: a release decision or an impact tries up to a few dozen sets, each a few rows of
+    the same ``M⁻¹ Jᵀ`` (solving ``M`` per set was two thirds of a frictional step's Python).
+
+    ``free``: ``M⁻¹ top`` when it is known already (an impact's ``M⁻¹ M qd⁻`` is ``qd⁻``)."""
+
+    def __init__(self, M, J, top=None, free=None):
+        self.J = J
+        if free is None:
+            solved = np.linalg.solve(M, np.column_stack([top, J.T]))
+            self.free, self.JT = solved[:, 0], solved[:, 1:]
+        else:
+            self.free, self.JT = np.asarray(free, dtype=float), np.linalg.solve(M, J.T)
+
+    def solve(self, active, mu, bottom):
+        """``(x, force)`` with ``M x = top + Baᵀ force`` and ``Ja x = bottom`` for the rows of
+        ``active``, ``Ba`` their forces' directions (a sliding contact's normal row turned into
+        ``n - mu s t``; ``Ba = Ja`` without sliding): minimum-norm forces where rows are
+        redundant, as :func:`_solve_kkt` takes them."""
+        rows = _rows(active)
+        if not rows:
+            return self.free.copy(), np.zeros(0)
+        Ja, Minv_BT = self.J[rows], self.JT[:, rows]
+        sliders = [(rows.index(c.normal_row), c) for c in active if c.sliding]
+        if sliders:
+            Minv_BT = Minv_BT.copy()
+            for i, c in sliders:
+                Minv_BT[:, i] -= mu * c.sliding * self.JT[:, c.tangential_row]
+            inverse = _pinv(Ja @ Minv_BT, 1e-10)
+        else:  # symmetric: the rigid rule's pseudo-inverse
+            inverse = _hermitian_pinv(Ja @ Minv_BT, 1e-10)
+        force = inverse @ (bottom - Ja @ self.free)
+        return self.free + Minv_BT @ force, force
 
 
-def _solve_friction_kkt(M, Ja, Ba, top, bottom):
-    """Solve M x = top + Baᵀ force with Ja x = bottom: :func:`_solve_kkt` with forces along
-    ``Ba`` (no longer ``Ja``: the system is not symmetric), minimum-norm forces again."""
-    Minv_top = np.linalg.solve(M, top)
-    Minv_BT = np.linalg.solve(M, Ba.T)
-    force = np.linalg.pinv(Ja @ Minv_BT, rcond=1e-10) @ (bottom - Ja @ Minv_top)
-    return Minv_top + Minv_BT @ force, force
-
-
-def friction_accelerations(M, f, J, Jdqd, active, mu):
-    """:func:`accelerations` with sliding contacts (their friction in the force); with none,
-    :func:`accelerations` itself."""
-    if not any(c.sliding for c in active):
-        return accelerations(M, f, J, Jdqd, active)
-    rows = _rows(active)
-    B = force_directions(J, active, mu)
-    return _solve_friction_kkt(M, J[rows], B[rows], f, -Jdqd[rows])
+def friction_accelerations(M, f, J, Jdqd, active, mu, shared=None):
+    """:func:`accelerations` with sliding contacts (their friction in the force): ``(qdd,
+    force)``.  ``shared``: a :class:`SharedInverse` of ``(M, J, f)`` to reuse."""
+    shared = shared or SharedInverse(M, J, f)
+    return shared.solve(active, mu, -Jdqd[_rows(active)])
 
 
 def floor_forces(active, force, mu) -> dict:
@@ -455,7 +485,7 @@ def friction_release(M, f, J, Jdqd, qd, active, mu, group=None) -> list:
             if s and s * (J[members[0].tangential_row] @ qd) + SLIP_TOLERANCE >= 0:
                 continue  # still sliding the same way
             trial = [sticking(c) if c in members else c for c in kept]
-            force = friction_accelerations(M, f, J, Jdqd, trial, mu)[1]
+            force = friction_accelerations(M, f, J, Jdqd, trial, mu, solve.shared)[1]
             if cone_margins(trial, force, mu, group)[key] >= 0:
                 kept = trial
             else:
@@ -467,12 +497,11 @@ def friction_release(M, f, J, Jdqd, qd, active, mu, group=None) -> list:
     return state
 
 
-def _friction_impulses(M, J, qd_minus, constraints, mu):
+def _friction_impulses(shared, constraints, mu):
     """Post-impact velocities and ``name -> impulse rows`` (a sliding contact's in its sticking
-    rows' order, its tangential impulse ``-mu s lambda_n``) with ``constraints`` kept."""
-    rows = _rows(constraints)
-    B = force_directions(J, constraints, mu)
-    qd, impulse = _solve_friction_kkt(M, J[rows], B[rows], M @ qd_minus, np.zeros(len(rows)))
+    rows' order, its tangential impulse ``-mu s lambda_n``) with ``constraints`` kept, from the
+    impact's :class:`SharedInverse` (its ``free`` the velocities before)."""
+    qd, impulse = shared.solve(constraints, mu, np.zeros(len(_rows(constraints))))
     by_name, i = {}, 0
     for c in constraints:
         values = impulse[i : i + len(c.rows)]
@@ -522,13 +551,14 @@ def friction_impact(M, J, qd_minus, existing, new, mu, order=None, group=None) -
     active = existing + [c for c in new if c not in existing]
     bilateral = [c for c in active if not c.unilateral]
     touching = [c for c in active if c.unilateral]
+    shared = SharedInverse(M, J, free=qd_minus)
     for kept in _subsets(touching):
         gone = [c for c in touching if c not in kept]
         keys = list(_groups(kept, group))
         for states in product((0, 1, -1), repeat=len(keys)):
             sign = dict(zip(keys, states))
             trial = bilateral + [sliding(c, sign[group(c)]) if c.floor and sign[group(c)] else c for c in kept]
-            qd, impulse, by_name = _friction_impulses(M, J, qd_minus, trial, mu)
+            qd, impulse, by_name = _friction_impulses(shared, trial, mu)
             if not all(J[c.normal_row] @ qd >= -IMPACT_TOLERANCE for c in gone):
                 continue
             normal = [by_name[c.name][sticking(c).rows.index(c.normal_row)] for c in trial if c.unilateral]

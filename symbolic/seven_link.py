@@ -1156,26 +1156,36 @@ class SevenLinkMechanics:
 
         order, every_row = self.mb.elimination_order, list(range(m))
 
-        def inverse_mass(M, f, J):
-            solved = spd_solve(M, ca.horzcat(f, J.T), order)
-            return solved[:, 0], solved[:, 1:]
+        # the floor contacts' normal rows, the only ones that can slide (their tangential row
+        # is the row before)
+        sliding_rows = [c.normal_row for c in (*HEEL.values(), *TOE.values())]
+        sliding_rows.sort()
 
-        def constrained(M, f, J, Jd, row_mask, inverted=None):
-            # masked rows get a unit diagonal and zero right-hand side: their force is zero
-            D = ca.diag(row_mask)
-            if friction:
-                # M^-1 B^T for the forces' directions B = J + diag(slide) (J shifted down a row)
-                Minv_f, Minv_JT = inverted or inverse_mass(M, f, J)
-                Minv_BT = Minv_JT + ca.horzcat(ca.SX.zeros(n, 1), Minv_JT[:, :-1]) @ ca.diag(slide)
-                schur = D @ (J @ Minv_BT) @ D + ca.diag(1 - row_mask)
-                force = row_mask * ca.solve(schur, row_mask * (-Jd - J @ Minv_f))
-                return Minv_f + Minv_BT @ force, force
-            # the Delassus algebra once, shared by the release sets: a 0/1 mask scales rows
+        def constrained(M, f, J, Jd, row_mask, kkt=None):
+            # masked rows get a unit diagonal and zero right-hand side: their force is zero; the
+            # Delassus algebra once, shared by the release sets: a 0/1 mask scales rows
             # exactly, so this gives the same numbers as masking J first
-            kkt = inverted or Delassus(M, f, J, every_row, order)
-            schur = D @ kkt.matrix(every_row) @ D + ca.diag(1 - row_mask)
-            force = row_mask * spd_solve(schur, row_mask * (-Jd - kkt.free(every_row)))
-            return kkt.acceleration(every_row, force), force
+            kkt = kkt or Delassus(M, f, J, every_row, order)
+            D = ca.diag(row_mask)
+            G = kkt.matrix(every_row)
+            schur = D @ G @ D + ca.diag(1 - row_mask)
+            rhs = row_mask * (-Jd - kkt.free(every_row))
+            if not friction:
+                force = row_mask * spd_solve(schur, rhs)
+                return kkt.acceleration(every_row, force), force
+            # A sliding contact's force pushes along B_r = J_r + slide_r J_(r-1) (n - mu s t),
+            # so the Schur matrix is the symmetric one plus one column per sliding row r:
+            # mask * G[:, r-1] * slide_r * mask_r.  Woodbury's identity keeps the symmetric
+            # LDLᵀ and adds a 4 x 4 solve (an exact identity when nothing slides, which leaves
+            # the rigid step's numbers); the general 13 x 13 solve cost 5,200 instructions.
+            U = ca.horzcat(*[row_mask * G[:, r - 1] * (slide[r] * row_mask[r]) for r in sliding_rows])
+            solved = spd_solve(schur, ca.horzcat(rhs, U))
+            y, Z = solved[:, 0], solved[:, 1:]
+            capacitance = ca.DM.eye(len(sliding_rows)) + Z[sliding_rows, :]
+            force = row_mask * (y - Z @ ca.solve(capacitance, y[sliding_rows]))
+            # the forces along B as forces along J's rows: a sliding row's also on the row before
+            along_J = force + ca.vertcat(slide[1:] * force[1:], 0)
+            return kkt.acceleration(every_row, along_J), force
 
         u_start = self.torque_law(t0, q0, qd0, p)
 
@@ -1207,7 +1217,7 @@ class SevenLinkMechanics:
             u1 = self.torque_law(t1, q1, qd1, p)
             M, f, J, Jd = terms(q1, qd1, u1, anchors)[:4]
             # shared by the release tests
-            inverted = inverse_mass(M, f, J) if friction else Delassus(M, f, J, every_row, order)
+            inverted = Delassus(M, f, J, every_row, order)
             qdd1, force1 = constrained(M, f, J, Jd, mask, inverted)
             rates, release_forces = [], []
             for i in range(k):

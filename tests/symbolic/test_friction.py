@@ -10,6 +10,7 @@ import symbolic.seven_link as seven_link
 from symbolic.contacts import (
     IMPACT_TOLERANCE,
     Constraint,
+    SharedInverse,
     check_friction,
     cone_margins,
     friction_accelerations,
@@ -20,7 +21,7 @@ from symbolic.contacts import (
     sticking,
 )
 from symbolic.realistic_walker import RealisticSetup, RealisticWalker, RealisticWalkerParameters, designed_walker
-from symbolic.seven_link import _FORCES, _U
+from symbolic.seven_link import _FORCES, _Q, _QD, _U
 
 G = 9.81
 POINT = Constraint("point", (0, 1), normal_row=1)
@@ -113,6 +114,29 @@ def test_every_friction_impact_lies_in_the_cone_and_never_adds_energy():
             assert J[0] @ out.qd == pytest.approx(0.0, abs=1e-12)
         assert 0.5 * out.qd @ M @ out.qd <= 0.5 * qd @ M @ qd + 1e-12
     assert 50 < slid < 250  # both laws were exercised
+
+
+def test_a_shared_inverse_solves_every_sliding_set_of_a_random_system():
+    """One ``M⁻¹ [f, Jᵀ]`` serves every set a decision tries: for random masses and rows, each
+    set's answer satisfies its KKT equations (M x = f + Baᵀ force, Ja x = bottom, the sliding
+    rows' forces along n - mu s t) to rounding."""
+    rng = np.random.default_rng(7)
+    contacts = [Constraint(f"c{k}", (2 * k, 2 * k + 1), normal_row=2 * k + 1) for k in range(2)]
+    for _ in range(20):
+        a = rng.normal(size=(6, 6))
+        M, J, f = a @ a.T + 6 * np.eye(6), rng.normal(size=(4, 6)), rng.normal(size=6)
+        bottom = rng.normal(size=4)
+        shared, mu = SharedInverse(M, J, f), rng.uniform(0.2, 1.5)
+        for s0, s1 in [(0, 0), (1, 0), (0, -1), (-1, 1)]:
+            active = [sliding(c, s) if s else c for c, s in zip(contacts, (s0, s1))]
+            rows = [r for c in active for r in c.rows]
+            x, force = shared.solve(active, mu, bottom[: len(rows)])
+            B = np.array(J[rows])
+            for i, c in enumerate(active):
+                if c.sliding:
+                    B[rows.index(c.normal_row)] -= mu * c.sliding * J[c.tangential_row]
+            assert np.max(np.abs(M @ x - f - B.T @ force)) < 1e-12 * np.max(np.abs(M))
+            assert np.max(np.abs(J[rows] @ x - bottom[: len(rows)])) < 1e-12
 
 
 @pytest.fixture(scope="module")
@@ -223,3 +247,34 @@ def test_a_rubber_sole_has_a_gait_with_a_stronger_push_off(monkeypatch):
     with pytest.raises(GaitDesignFailed, match="falls during the design") as failed:
         designed_walker(setup)
     assert failed.value.fall is FallKind.BACKWARD
+
+
+@pytest.mark.parametrize("foot_1", [0, 1, -1])
+@pytest.mark.parametrize("foot_2", [0, 1, -1])
+def test_the_compiled_step_solves_each_friction_state_as_the_python_algebra(rigid, foot_1, foot_2):
+    """The compiled step's accelerations and floor forces at a double stance (the heel strike's
+    three floor contacts) with each foot sticking or sliding either way are
+    :func:`friction_accelerations`' (its Woodbury form of the sliding columns against the
+    general solve), to rounding: the normal forces and each foot's tangential sum (a flat foot's
+    two tangential rows share one direction, which only their sum has)."""
+    mu = 0.6
+    walker = RealisticWalker(RealisticWalkerParameters(friction=mu), rigid.control, dt=rigid.dt)
+    m = walker.mechanics
+    q, qd, active, anchors, pending = walker.section_state(rigid._nominal_state)
+    signs = {"1": foot_1, "2": foot_2}
+    active = [sliding(c, signs[c.name[-1]]) if c.floor and signs[c.name[-1]] else c for c in active + list(pending)]
+    q, qd = m.project(q, qd, active, anchors)
+    mode = np.empty(m.step_functions[0].size1_in(1))
+    m.fill_mode(mode, m.masks(q, active, anchors), anchors, np.zeros(m.n_law_parameters), True)
+    out = m._start.call_flat(np.concatenate([q, qd, np.zeros(9), [0.0, 0.0]]), mode)
+    M, f, J, Jd = m.terms(out[_Q], out[_QD], out[_U], anchors)[:4]
+    qdd, force = friction_accelerations(M, f, J, Jd, active, mu)
+    rows = [r for c in active for r in c.rows]
+    python, compiled = np.zeros(seven_link.N_ROWS), out[_FORCES]
+    python[rows] = force
+    assert np.max(np.abs(out[18:27] - qdd)) < 1e-10 * np.max(np.abs(qdd))
+    scale = np.max(np.abs(python))
+    normals = [4, 6, 8, 10]
+    assert np.max(np.abs(compiled[normals] - python[normals])) < 1e-10 * scale
+    for heel, toe in ((3, 5), (7, 9)):
+        assert compiled[heel] + compiled[toe] == pytest.approx(python[heel] + python[toe], abs=1e-10 * scale)
