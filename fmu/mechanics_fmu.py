@@ -63,16 +63,7 @@ class Terms(ctypes.Structure):
 
 
 View = sl.CView
-
-
-class Impact(ctypes.Structure):
-    _fields_ = [
-        ("qd", ctypes.c_double * 9),
-        ("active", ctypes.c_int * len(CONSTRAINTS)),
-        ("n_active", ctypes.c_int),
-        ("released", ctypes.c_int * len(CONSTRAINTS)),
-        ("n_released", ctypes.c_int),
-    ]
+Impact = sl.CImpact
 
 
 class CoreFailure(RuntimeError):

@@ -30,9 +30,13 @@ Also not in Table I: ``friction``, the feet's Coulomb coefficient.  The default 
 paper's rigid no-slip contact, and its numbers are unchanged.  With a coefficient, a foot slides
 when its tangential force would leave the cone, and impacts follow the Coulomb law of
 :mod:`symbolic.contacts`.  That step is compiled apart, with the friction inputs at the end of
-its mode.  Sliding and sticking are located events of the compiled step's release margin, so
-the compiled loop runs them too, with the Python loop's numbers.  The decisions themselves
-(:func:`~symbolic.contacts.friction_release`) are made in Python, as the release test's are.
+its mode; a sliding foot's columns of its contact solve are added to the symmetric one by
+Woodbury's identity.  Sliding and sticking are located events of the compiled step's release
+margin, so the compiled loop runs them too, with the Python loop's numbers.  The decisions
+(:func:`~symbolic.contacts.friction_release`, :func:`~symbolic.contacts.friction_impact`) are
+made between the runs by their C twins in ``mechanics_core.c``, with numpy's arithmetic and so
+the Python's numbers to the bit (the Python ones without numpy's LAPACK there, or with
+:data:`PYTHON_EVENTS`).
 
 Angles are absolute (see :mod:`symbolic.multibody`): a leg at angle 0 hangs straight
 down; positive angles turn counter-clockwise, with the walker walking towards +x.
@@ -63,6 +67,7 @@ from .contacts import (
     RELEASE_TOLERANCE,
     SLIP_TOLERANCE,
     Constraint,
+    ImpactResult,
     accelerations,
     check_friction,
     choose_release,
@@ -71,6 +76,8 @@ from .contacts import (
     impact,
     kkt_solver,
     release,
+    sliding,
+    sticking,
 )
 from .multibody import Body, PlanarMultibody
 from .roots import event_root
@@ -356,8 +363,10 @@ END_Q, END_GAPS = _Q.start, _GAPS.start
 PYTHON_LOOP = os.environ.get("SWINGLEG_PYTHON_LOOP", "") not in ("", "0")
 #: True keeps the compiled time steps but handles every event in Python (the loop of
 #: ``step_loop.c`` returning to Python at each release, contact and impact): the
-#: configuration before the events moved to C (``mechanics_run.c``), for the benchmark;
-#: ``SWINGLEG_PYTHON_EVENTS=1`` sets it in every process
+#: configuration before the events moved to C (``mechanics_run.c``), for the benchmark, and a
+#: frictional walker's decisions in Python (``contacts.friction_release`` and
+#: ``friction_impact`` in place of their C twins); ``SWINGLEG_PYTHON_EVENTS=1`` sets it in every
+#: process
 PYTHON_EVENTS = os.environ.get("SWINGLEG_PYTHON_EVENTS", "") not in ("", "0")
 #: True walks the realistic walker's phases in Python between the C runs (one C call per phase)
 #: instead of the whole step in one call of ``walk_step.c``: the configuration before, for the
@@ -525,6 +534,33 @@ LARGEST_RUN_EVENTS = 1 << 18
 MAX_PYTHON_EVENTS = 1 << 18
 
 
+class CImpact(ctypes.Structure):
+    """``MC_Impact`` of ``symbolic/c/mechanics_core.h``: an impact's result."""
+
+    _fields_ = [
+        ("qd", ctypes.c_double * 9),
+        ("active", ctypes.c_int * len(C_CONSTRAINTS)),
+        ("n_active", ctypes.c_int),
+        ("released", ctypes.c_int * len(C_CONSTRAINTS)),
+        ("n_released", ctypes.c_int),
+        ("impulse", ctypes.c_double * N_ROWS),
+    ]
+
+
+class CFrictionImpact(ctypes.Structure):
+    """``MC_FrictionImpact`` of ``symbolic/c/mechanics_core.h``: a frictional impact's result."""
+
+    _fields_ = [
+        ("qd", ctypes.c_double * 9),
+        ("active", ctypes.c_int * len(C_CONSTRAINTS)),
+        ("slide", ctypes.c_int * len(C_CONSTRAINTS)),
+        ("n_active", ctypes.c_int),
+        ("released", ctypes.c_int * len(C_CONSTRAINTS)),
+        ("n_released", ctypes.c_int),
+        ("impulse", ctypes.c_double * N_ROWS),
+    ]
+
+
 class CView(ctypes.Structure):
     """``MC_View`` of ``symbolic/c/mechanics_core.h``: a :class:`ModeView` as the C core keeps it."""
 
@@ -648,6 +684,18 @@ def _numpy_lapack():
     )
     try:
         return tuple(ctypes.cast(getattr(lib, n), ctypes.c_void_p).value for n in names)
+    except AttributeError:
+        return None
+
+
+def _numpy_svd():
+    """The address of LAPACK dgesdd in numpy's own BLAS (what ``np.linalg.svd`` calls), for the
+    C core's friction decisions, or None (see :func:`_numpy_lapack`)."""
+    if _numpy_lapack() is None:
+        return None
+    (found,) = sorted((Path(np.__file__).parent.parent / "numpy.libs").glob("libscipy_openblas64_*.so"))
+    try:
+        return ctypes.cast(ctypes.CDLL(str(found)).scipy_dgesdd_64_, ctypes.c_void_p).value
     except AttributeError:
         return None
 
@@ -1074,6 +1122,7 @@ class SevenLinkMechanics:
         self._terms = compiled[terms.name()]
         self._run = self._until = self._forget_views = None  # the compiled loop and run, with a compiler
         self._numpy_arithmetic = False  # whether the C core has numpy's BLAS and LAPACK
+        self._c_friction = None
         lib = self._step.library
         if lib is not None:
             self._run = lib.seven_link_run
@@ -1084,6 +1133,17 @@ class SevenLinkMechanics:
                 lib.mc_use_numpy_lapack.argtypes = [ctypes.c_void_p] * 6
                 lib.mc_use_numpy_lapack(*numpy_lapack)
             self._numpy_arithmetic = bool(lib.mc_has_numpy_lapack())
+            self._c_friction = None  # the C core's friction decisions, with numpy's SVD too
+            numpy_svd = _numpy_svd() if self._numpy_arithmetic else None
+            if numpy_svd is not None:
+                lib.mc_use_numpy_svd.argtypes = [ctypes.c_void_p]
+                lib.mc_use_numpy_svd(numpy_svd)
+                release, impact = lib.mc_friction_release, lib.mc_friction_impact
+                release.restype = impact.restype = ctypes.c_int
+                release.argtypes = [ctypes.c_void_p] * 6 + [ctypes.c_int, ctypes.c_double] + [ctypes.c_void_p] * 3
+                impact.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
+                impact.argtypes += [ctypes.c_void_p]
+                self._c_friction = (release, impact)
             self._strike = lib.mr_strike
             self._section = lib.mc_section_state
             self._section.restype = ctypes.c_int
@@ -1407,6 +1467,8 @@ class SevenLinkMechanics:
         return release(M, f, J, Jd, active)
 
     def impact(self, q, qd, active, new, anchors):
+        if self.friction is not None and self._friction_in_c:
+            return self._friction_impact_in_c(q, qd, active, new, anchors)
         M, _, J = self.terms(q, qd, np.zeros(3), anchors)[:3]
         if self.friction is not None:
             return friction_impact(M, J, qd, list(active), list(new), self.friction, IMPACT_ORDER, _foot)
@@ -1415,8 +1477,95 @@ class SevenLinkMechanics:
     def friction_release(self, q, qd, u, active, anchors):
         """:func:`~symbolic.contacts.friction_release` at ``(q, qd)`` with the torques ``u``:
         the active set the floor holds, each foot sticking or sliding."""
+        if self._friction_in_c:
+            return self._friction_release_in_c(q, qd, u, active, anchors)
         M, f, J, Jd = self.terms(q, qd, u, anchors)[:4]
         return friction_release(M, f, J, Jd, qd, active, self.friction, _foot)
+
+    @property
+    def _friction_in_c(self) -> bool:
+        """Whether the friction decisions go to ``mechanics_core.c`` (``mc_friction_release``,
+        ``mc_friction_impact``): with numpy's BLAS, LAPACK and SVD there, and not
+        :data:`PYTHON_EVENTS`.  They give the Python's decisions and numbers to the bit
+        (``tests/symbolic/test_friction.py``), at about a tenth of its cost."""
+        return self._c_friction is not None and not PYTHON_EVENTS
+
+    @staticmethod
+    def _c_states(contacts) -> tuple:
+        """The C core's ids and slide signs of ``contacts``, as ctypes arrays."""
+        ids = (ctypes.c_int * len(C_CONSTRAINTS))(*[_C_ID[sticking(c)] for c in contacts])
+        slides = (ctypes.c_int * len(C_CONSTRAINTS))(*[c.sliding for c in contacts])
+        return ids, slides
+
+    @staticmethod
+    def _from_c_states(ids, slides, n) -> list:
+        out = []
+        for i in range(n):
+            c = C_CONSTRAINTS[ids[i]]
+            out.append(sliding(c, slides[i]) if slides[i] else c)
+        return out
+
+    def _c_failure(self, code, what):
+        if code == 4:
+            raise RuntimeError(f"no admissible set of contacts for this {what}, with friction")
+        if code == 2:
+            raise np.linalg.LinAlgError(f"a singular contact set in the {what}, with friction")
+        raise RuntimeError(f"the C core's friction {what} failed: {C_FAILURES.get(code, code)}")
+
+    def _friction_release_in_c(self, q, qd, u, active, anchors):
+        release = self._c_friction[0]
+        q, qd, u, anchors = (np.ascontiguousarray(x, dtype=float) for x in (q, qd, u, anchors))
+        ids, slides = self._c_states(active)
+        kept, kept_slides = (ctypes.c_int * len(C_CONSTRAINTS))(), (ctypes.c_int * len(C_CONSTRAINTS))()
+        n = ctypes.c_int()
+        code = release(
+            q.ctypes.data,
+            qd.ctypes.data,
+            u.ctypes.data,
+            anchors.ctypes.data,
+            ids,
+            slides,
+            len(active),
+            self.friction,
+            kept,
+            kept_slides,
+            ctypes.byref(n),
+        )
+        if code:
+            self._c_failure(code, "release test")
+        return self._from_c_states(kept, kept_slides, n.value)
+
+    def _friction_impact_in_c(self, q, qd, active, new, anchors):
+        impact_c = self._c_friction[1]
+        q, qd, anchors = (np.ascontiguousarray(x, dtype=float) for x in (q, qd, anchors))
+        ids, slides = self._c_states(active)
+        new_ids, _ = self._c_states(new)
+        out = CFrictionImpact()
+        code = impact_c(
+            q.ctypes.data,
+            qd.ctypes.data,
+            anchors.ctypes.data,
+            ids,
+            slides,
+            len(active),
+            new_ids,
+            len(new),
+            self.friction,
+            ctypes.byref(out),
+        )
+        if code:
+            self._c_failure(code, "impact")
+        kept = self._from_c_states(out.active, out.slide, out.n_active)
+        impulse, by_name, i = np.array(out.impulse[:]), {}, 0
+        for c in kept:  # as contacts._friction_impulses names them
+            values = impulse[i : i + len(c.rows)]
+            if c.sliding:
+                pair = {c.normal_row: values[0], c.tangential_row: -self.friction * c.sliding * values[0]}
+                values = np.array([pair[r] for r in c.sticking_rows])
+            by_name[c.name] = values
+            i += len(c.rows)
+        released = tuple(C_CONSTRAINTS[out.released[k]].name for k in range(out.n_released))
+        return ImpactResult(np.array(out.qd[:]), tuple(kept), by_name, released)
 
     def restick(self, q, qd, before, after, anchors):
         """Set the rolling anchors of the contacts that slid in ``before`` and stick in

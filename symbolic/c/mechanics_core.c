@@ -578,12 +578,15 @@ typedef void (*Syevd)(char *, char *, lp_int *, double *, lp_int *, double *, do
 typedef double (*Dot)(lp_int, const double *, lp_int, const double *, lp_int);
 typedef void (*Gelsd)(lp_int *, lp_int *, lp_int *, double *, lp_int *, double *, lp_int *, double *, double *,
                       lp_int *, double *, lp_int *, lp_int *, lp_int *);
+typedef void (*Gesdd)(char *, lp_int *, lp_int *, double *, lp_int *, double *, double *, lp_int *, double *, lp_int *,
+                      double *, lp_int *, lp_int *, lp_int *, size_t);
 static Gemm np_gemm;
 static Gemv np_gemv;
 static Gesv np_gesv;
 static Syevd np_syevd;
 static Dot np_dot;
 static Gelsd np_gelsd;
+static Gesdd np_gesdd; /* the friction decisions' pseudo-inverse (numpy's svd) */
 enum { ROW_MAJOR = 101, COL_MAJOR = 102, NO_TRANS = 111, TRANS = 112 };
 
 void mc_use_numpy_lapack(void *gemm, void *gemv, void *gesv, void *syevd, void *dot, void *gelsd) {
@@ -597,6 +600,8 @@ void mc_use_numpy_lapack(void *gemm, void *gemv, void *gesv, void *syevd, void *
 
 int mc_has_numpy_lapack(void) { return np_gemm && np_gemv && np_gesv && np_syevd && np_dot && np_gelsd; }
 
+void mc_use_numpy_svd(void *gesdd) { np_gesdd = (Gesdd)gesdd; }
+
 /* numpy's matmul of a C-ordered rows x cols matrix and a vector: cblas gemv, column-major, transposed */
 static void np_matvec(const double *a, int rows, int cols, const double *x, double *y) {
     np_gemv(COL_MAJOR, TRANS, cols, rows, 1.0, a, cols, x, 1, 0.0, y, 1);
@@ -605,7 +610,7 @@ static void np_matvec(const double *a, int rows, int cols, const double *x, doub
 /* _umath_linalg.solve(A, B) for the C-ordered n x n A and n x nrhs B: gesv on the column-major
  * copies, X C-ordered */
 static int np_solve(int n, const double *a, const double *b, int nrhs, double *x) {
-    double fa[MC_N * MC_N], fb[MC_N * MC_ROWS];
+    double fa[MC_N * MC_N], fb[MC_N * (MC_ROWS + 1)];
     lp_int order = n, k = nrhs, lda = n, ipiv[MC_N], info = 0;
     int i, j;
     for (i = 0; i < n; i++)
@@ -831,11 +836,22 @@ static double impulse_of(const ImpactSolve *s, const int *set, int n, int id) {
     return NAN;
 }
 
-static double separation(const MC_Terms *t, const double *qd, int id) {
+static double row_dot(const MC_Terms *t, int row, const double *v) {
     int k;
     double s = 0.0;
-    for (k = 0; k < MC_N; k++) s += J_AT(t, C[id].normal, k) * qd[k];
+    for (k = 0; k < MC_N; k++) s += J_AT(t, row, k) * v[k];
     return s;
+}
+
+static double separation(const MC_Terms *t, const double *qd, int id) { return row_dot(t, C[id].normal, qd); }
+
+/* the touching constraints an impact's kept `set` leaves that existed before it, in order */
+static int released_by(const int *set, int k, const int *touching, int n_touching, const int *existing, int n_existing,
+                       int *released) {
+    int j, n = 0;
+    for (j = 0; j < n_touching; j++)
+        if (!contains(set, k, touching[j]) && contains(existing, n_existing, touching[j])) released[n++] = touching[j];
+    return n;
 }
 
 int mc_impact(const MC_Terms *t, const double *qd_minus, const int *existing, int n_existing, const int *new_, int n_new,
@@ -878,6 +894,7 @@ int mc_impact(const MC_Terms *t, const double *qd_minus, const int *existing, in
             if (!(separation(t, s.qd, released[i]) >= -MC_IMPACT_TOLERANCE)) separating = 0;
         if (separating) {
             memcpy(out->qd, s.qd, sizeof s.qd);
+            memcpy(out->impulse, s.impulse, sizeof s.impulse);
             memcpy(out->active, active, (size_t)n * sizeof(int));
             out->n_active = n;
             memcpy(out->released, released, (size_t)n_released * sizeof(int));
@@ -899,12 +916,10 @@ int mc_impact(const MC_Terms *t, const double *qd_minus, const int *existing, in
             if (!contains(set, k, touching[j]) && !(separation(t, s.qd, touching[j]) >= -MC_IMPACT_TOLERANCE)) ok = 0;
         if (ok) {
             memcpy(out->qd, s.qd, sizeof s.qd);
+            memcpy(out->impulse, s.impulse, sizeof s.impulse);
             memcpy(out->active, set, (size_t)k * sizeof(int));
             out->n_active = k;
-            out->n_released = 0;
-            for (j = 0; j < n_touching; j++)
-                if (!contains(set, k, touching[j]) && contains(existing, n_existing, touching[j]))
-                    out->released[out->n_released++] = touching[j];
+            out->n_released = released_by(set, k, touching, n_touching, existing, n_existing, out->released);
             return MC_OK;
         }
     }
@@ -939,4 +954,435 @@ int mc_make_contacts(const double *q, const double *qd, const int *active, int n
     *impacted = 1;
     *loss = t.energy - after.energy;
     return MC_OK;
+}
+
+/* ------------------------------------------------------------------ friction
+ *
+ * contacts.friction_release and contacts.friction_impact with numpy's arithmetic, so that a
+ * frictional walk decides in C what it decided in Python, to the bit.  A contact state is a
+ * constraint id with its slide sign: 0 sticking (or not a floor contact), +1 or -1 sliding with
+ * that slip direction (its normal row alone is a constraint; the floor's force on it is
+ * lambda_n (n - mu s t)).  Every product is dispatched as numpy dispatches it for the layouts its
+ * arrays have there (contacts.SharedInverse: its M^-1 J^T columns picked for a set are Fortran
+ * ordered, a sliding set's copy C ordered), and every loop runs in the Python's order. */
+
+static int is_floor(int id) { return id >= MC_HEEL_1 && id <= MC_TOE_2; }
+static int foot_of(int id) { return id == MC_HEEL_1 || id == MC_TOE_1 ? 0 : 1; } /* seven_link._foot */
+static int tangential_of(int id) { return C[id].rows[0]; }                         /* a floor contact's (t, n) rows */
+
+static int state_rows(const int *set, const int *slide, int n, int *rows) {
+    int i, j, k = 0;
+    for (i = 0; i < n; i++) {
+        if (slide[i])
+            rows[k++] = C[set[i]].normal;
+        else
+            for (j = 0; j < C[set[i]].n_rows; j++) rows[k++] = C[set[i]].rows[j];
+    }
+    return k;
+}
+
+/* numpy's matmul of an F-ordered rows x cols matrix (column j at a + j * rows) and a vector */
+static void np_matvec_f(const double *a, int rows, int cols, const double *x, double *y) {
+    np_gemv(ROW_MAJOR, TRANS, cols, rows, 1.0, a, rows, x, 1, 0.0, y, 1);
+}
+
+/* contacts._pinv(a, rcond) for the C-ordered m x m a: numpy's reduced SVD (gesdd on the
+ * column-major copy), the cut, and transpose(vt) @ (s[:, None] * transpose(u)), both operands
+ * Fortran ordered as numpy lays them out */
+static int np_general_pinv(int m, const double *a, double rcond, double *out) {
+    double fa[MC_ROWS * MC_ROWS], s[MC_ROWS], u[MC_ROWS * MC_ROWS], vt[MC_ROWS * MC_ROWS], right[MC_ROWS * MC_ROWS];
+    double query, work[4096], largest = 0.0;
+    lp_int rows = m, cols = m, ld = m, lwork = -1, iwork[8 * MC_ROWS], info = 0;
+    char jobz = 'S';
+    int i, k;
+    if (!np_gesdd) return MC_ERROR;
+    for (i = 0; i < m; i++)
+        for (k = 0; k < m; k++) fa[k * m + i] = a[i * m + k];
+    np_gesdd(&jobz, &rows, &cols, fa, &ld, s, u, &ld, vt, &ld, &query, &lwork, iwork, &info, 1);
+    if (info != 0) return MC_SINGULAR;
+    lwork = (lp_int)query;
+    if (lwork > 4096) return MC_ERROR;
+    np_gesdd(&jobz, &rows, &cols, fa, &ld, s, u, &ld, vt, &ld, work, &lwork, iwork, &info, 1);
+    if (info != 0) return MC_SINGULAR;
+    /* u and vt column-major here; numpy's u[i, k] = u[k * m + i], vt[k, j] = vt[j * m + k] */
+    for (k = 0; k < m; k++)
+        if (s[k] > largest) largest = s[k];
+    for (k = 0; k < m; k++) s[k] = s[k] > rcond * largest ? 1.0 / s[k] : 0.0;
+    /* right = s[:, None] * transpose(u), F-ordered k x m: (k, i) at i * m + k */
+    for (i = 0; i < m; i++)
+        for (k = 0; k < m; k++) right[i * m + k] = s[k] * u[k * m + i];
+    /* transpose(vt) is the F-ordered view of numpy's C-ordered vt, whose buffer is vt[k, j] at
+     * k * m + j: our column-major vt transposed */
+    {
+        double vt_c[MC_ROWS * MC_ROWS];
+        int j;
+        for (k = 0; k < m; k++)
+            for (j = 0; j < m; j++) vt_c[k * m + j] = vt[j * m + k];
+        np_gemm(ROW_MAJOR, TRANS, TRANS, m, m, m, 1.0, vt_c, m, right, m, 0.0, out, m);
+    }
+    return MC_OK;
+}
+
+/* contacts.SharedInverse: M^-1 [top, J^T] (the release's, `stride` 14: free and J^T's columns
+ * are views of one solve) or M^-1 J^T with free given (an impact's, stride 13) */
+typedef struct {
+    double J[MC_ROWS * MC_N]; /* C-ordered */
+    double solved[MC_N * (MC_ROWS + 1)];
+    const double *free; /* element i at free[i * free_stride] */
+    int free_stride;
+    const double *JT; /* (M^-1 J^T)[i, r] at JT[i * stride + r] */
+    int stride;
+    double given_free[MC_N];
+} Shared;
+
+static int shared_inverse(const MC_Terms *t, const double *top, const double *free, Shared *sh) {
+    double Mc[MC_N * MC_N], b[MC_N * (MC_ROWS + 1)];
+    int i, k, r, rc, width = free ? MC_ROWS : MC_ROWS + 1, offset = free ? 0 : 1;
+    for (i = 0; i < MC_N; i++)
+        for (k = 0; k < MC_N; k++) Mc[i * MC_N + k] = t->M[i + MC_N * k];
+    for (r = 0; r < MC_ROWS; r++)
+        for (k = 0; k < MC_N; k++) sh->J[r * MC_N + k] = J_AT(t, r, k);
+    for (i = 0; i < MC_N; i++) {
+        if (!free) b[i * width] = top[i];
+        for (r = 0; r < MC_ROWS; r++) b[i * width + offset + r] = sh->J[r * MC_N + i];
+    }
+    if ((rc = np_solve(MC_N, Mc, b, width, sh->solved))) return rc;
+    sh->stride = width;
+    sh->JT = sh->solved + offset;
+    if (free) {
+        memcpy(sh->given_free, free, sizeof sh->given_free);
+        sh->free = sh->given_free;
+        sh->free_stride = 1;
+    } else {
+        sh->free = sh->solved;
+        sh->free_stride = width;
+    }
+    return MC_OK;
+}
+
+/* SharedInverse.solve: (x, force) for the set's rows, `bottom` by them */
+static int shared_solve(const Shared *sh, const int *set, const int *slide, int n, double mu, const double *bottom,
+                        double *x, double *force) {
+    double Ja[MC_ROWS * MC_N], B[MC_N * MC_ROWS], W[MC_ROWS * MC_ROWS], inverse[MC_ROWS * MC_ROWS];
+    double free[MC_N], y[MC_ROWS], r[MC_ROWS], z[MC_N];
+    int rows[MC_ROWS], m = state_rows(set, slide, n, rows), i, j, k, rc, sliders = 0;
+    for (k = 0; k < MC_N; k++) free[k] = sh->free[k * sh->free_stride];
+    if (m == 0) {
+        memcpy(x, free, sizeof free);
+        return MC_OK;
+    }
+    if (m < 2) return MC_ERROR; /* numpy's products of a single row take other paths; a walker's sets hold the hip */
+    for (i = 0; i < m; i++)
+        for (k = 0; k < MC_N; k++) Ja[i * MC_N + k] = sh->J[rows[i] * MC_N + k];
+    for (i = 0; i < n; i++)
+        if (slide[i]) sliders = 1;
+    if (sliders) {
+        /* the copy of JT[:, rows] is C-ordered 9 x m; each sliding column less mu s JT[:, t] */
+        for (k = 0; k < MC_N; k++)
+            for (j = 0; j < m; j++) B[k * m + j] = sh->JT[k * sh->stride + rows[j]];
+        for (i = 0; i < n; i++)
+            if (slide[i]) {
+                int column = -1, t_row = tangential_of(set[i]);
+                double scale = mu * (double)slide[i];
+                for (j = 0; j < m; j++)
+                    if (rows[j] == C[set[i]].normal) column = j;
+                for (k = 0; k < MC_N; k++) B[k * m + column] = B[k * m + column] - scale * sh->JT[k * sh->stride + t_row];
+            }
+        np_gemm(ROW_MAJOR, NO_TRANS, NO_TRANS, m, m, MC_N, 1.0, Ja, MC_N, B, m, 0.0, W, m);
+        if ((rc = np_general_pinv(m, W, 1e-10, inverse))) return rc;
+    } else {
+        /* JT[:, rows] itself: F-ordered 9 x m, column j at B + j * 9 */
+        for (j = 0; j < m; j++)
+            for (k = 0; k < MC_N; k++) B[j * MC_N + k] = sh->JT[k * sh->stride + rows[j]];
+        np_gemm(ROW_MAJOR, NO_TRANS, TRANS, m, m, MC_N, 1.0, Ja, MC_N, B, MC_N, 0.0, W, m);
+        if ((rc = np_pinv(m, W, 1e-10, inverse))) return rc;
+    }
+    np_matvec(Ja, m, MC_N, free, y);
+    for (i = 0; i < m; i++) r[i] = bottom[i] - y[i];
+    np_matvec(inverse, m, m, r, force);
+    if (sliders)
+        np_matvec(B, MC_N, m, force, z);
+    else
+        np_matvec_f(B, MC_N, m, force, z);
+    for (k = 0; k < MC_N; k++) x[k] = free[k] + z[k];
+    for (k = 0; k < MC_N; k++)
+        if (!isfinite(x[k])) return MC_SINGULAR;
+    return MC_OK;
+}
+
+/* the normal force (or impulse) of member i of a solved set, from its stacked rows */
+static double state_normal(const int *set, const int *slide, int n, const double *force, int i) {
+    int j, offset = 0;
+    for (j = 0; j < i; j++) offset += slide[j] ? 1 : C[set[j]].n_rows;
+    return force[offset + (slide[i] || C[set[i]].n_rows == 1 ? 0 : 1)];
+}
+
+/* contacts.group_forces for one foot: its summed (tangential, normal) force; whether it has
+ * floor contacts in the set */
+static int foot_forces(const int *set, const int *slide, int n, const double *force, double mu, int foot, double *t,
+                       double *nf) {
+    int i, offset = 0, any = 0;
+    double ts = 0.0, ns = 0.0;
+    for (i = 0; i < n; i++) {
+        int width = slide[i] ? 1 : C[set[i]].n_rows;
+        if (is_floor(set[i]) && foot_of(set[i]) == foot) {
+            double normal = force[offset + (slide[i] ? 0 : 1)];
+            double tangential = slide[i] ? -mu * (double)slide[i] * normal : force[offset];
+            ts = any ? ts + tangential : 0.0 + tangential; /* Python's sum starts from 0 */
+            ns = any ? ns + normal : 0.0 + normal;
+            any = 1;
+        }
+        offset += width;
+    }
+    *t = ts;
+    *nf = ns;
+    return any;
+}
+
+/* the feet of a set's floor contacts in order of appearance (contacts._groups) */
+static int feet_of(const int *set, int n, int *feet) {
+    int i, k = 0;
+    for (i = 0; i < n; i++)
+        if (is_floor(set[i]) && !(k > 0 && feet[0] == foot_of(set[i])) && !(k > 1 && feet[1] == foot_of(set[i])))
+            feet[k++] = foot_of(set[i]);
+    return k;
+}
+
+typedef struct {
+    const MC_Terms *t;
+    Shared shared;
+    double mu;
+} FrictionContext;
+
+/* kkt_solver(mu)'s solve for a kept set: its accelerations and forces */
+static int friction_solve(FrictionContext *fc, const int *set, const int *slide, int n, double *qdd, double *force) {
+    int rows[MC_ROWS], m = state_rows(set, slide, n, rows), i;
+    double bottom[MC_ROWS];
+    for (i = 0; i < m; i++) bottom[i] = -fc->t->Jdqd[rows[i]];
+    return shared_solve(&fc->shared, set, slide, n, fc->mu, bottom, qdd, force);
+}
+
+/* choose_release on the friction states of `set` (kept written to out, out_slide) */
+static int friction_choose(FrictionContext *fc, const int *set, const int *slide, int n, int *out, int *out_slide,
+                           int *n_out) {
+    int uni[MC_N_CONSTRAINTS], uni_slide[MC_N_CONSTRAINTS], bi[MC_N_CONSTRAINTS], bi_slide[MC_N_CONSTRAINTS];
+    int n_uni = 0, n_bi = 0, leaving[MC_N_CONSTRAINTS], i, j, k, rc, index;
+    int trial[MC_N_CONSTRAINTS], trial_slide[MC_N_CONSTRAINTS];
+    double qdd[MC_N], force[MC_ROWS];
+    for (i = 0; i < n; i++) {
+        if (mc_unilateral(set[i])) {
+            uni[n_uni] = set[i];
+            uni_slide[n_uni++] = slide[i];
+        } else {
+            bi[n_bi] = set[i];
+            bi_slide[n_bi++] = slide[i];
+        }
+    }
+    for (i = 0; i < n_uni; i++) { /* each unilateral contact's rate with the others kept */
+        k = 0;
+        for (j = 0; j < n; j++)
+            if (!(set[j] == uni[i])) {
+                trial[k] = set[j];
+                trial_slide[k++] = slide[j];
+            }
+        if ((rc = friction_solve(fc, trial, trial_slide, k, qdd, force))) return rc;
+        leaving[i] = row_dot(fc->t, C[uni[i]].normal, qdd) + fc->t->Jdqd[C[uni[i]].normal] > MC_RELEASE_TOLERANCE;
+    }
+    for (index = -1;; index++) {
+        int pick[MC_N_CONSTRAINTS], size, ok = 1, in[MC_N_CONSTRAINTS] = {0};
+        k = 0;
+        for (j = 0; j < n_bi; j++) {
+            trial[k] = bi[j];
+            trial_slide[k++] = bi_slide[j];
+        }
+        if (index < 0) {
+            for (j = 0; j < n_uni; j++)
+                if (!leaving[j]) {
+                    trial[k] = uni[j];
+                    trial_slide[k++] = uni_slide[j];
+                    in[j] = 1;
+                }
+        } else {
+            size = subset(n_uni, index, pick);
+            if (size < 0) break;
+            for (j = 0; j < size; j++) {
+                trial[k] = uni[pick[j]];
+                trial_slide[k++] = uni_slide[pick[j]];
+                in[pick[j]] = 1;
+            }
+        }
+        if ((rc = friction_solve(fc, trial, trial_slide, k, qdd, force))) return rc;
+        for (j = 0; ok && j < k; j++)
+            if (mc_unilateral(trial[j]) && state_normal(trial, trial_slide, k, force, j) < -MC_RELEASE_TOLERANCE) ok = 0;
+        for (j = 0; ok && j < n_uni; j++)
+            if (!in[j] && !(row_dot(fc->t, C[uni[j]].normal, qdd) + fc->t->Jdqd[C[uni[j]].normal] >= -MC_RELEASE_TOLERANCE))
+                ok = 0;
+        if (ok) {
+            memcpy(out, trial, (size_t)k * sizeof(int));
+            memcpy(out_slide, trial_slide, (size_t)k * sizeof(int));
+            *n_out = k;
+            return MC_OK;
+        }
+    }
+    k = 0;
+    for (j = 0; j < n_bi; j++) {
+        out[k] = bi[j];
+        out_slide[k++] = bi_slide[j];
+    }
+    for (j = 0; j < n_uni; j++)
+        if (!leaving[j]) {
+            out[k] = uni[j];
+            out_slide[k++] = uni_slide[j];
+        }
+    *n_out = k;
+    return MC_OK;
+}
+
+#define SLIP_TOLERANCE 1e-9 /* contacts.SLIP_TOLERANCE */
+
+int mc_friction_release(const double *q, const double *qd, const double *u, const double *anchors, const int *active,
+                        const int *slide, int n, double mu, int *kept, int *kept_slide, int *n_kept) {
+    static __thread FrictionContext fc; /* about 2 kB: off the stack of a deep run */
+    MC_Terms t;
+    int state[MC_N_CONSTRAINTS], state_slide[MC_N_CONSTRAINTS], n_state = n, round, i, rc;
+    if (!mc_has_numpy_lapack() || !np_gesdd) return MC_ERROR;
+    if ((rc = mc_terms(q, qd, u, anchors, &t))) return rc;
+    fc.t = &t;
+    fc.mu = mu;
+    if ((rc = shared_inverse(&t, t.f, NULL, &fc.shared))) return rc;
+    memcpy(state, active, (size_t)n * sizeof(int));
+    memcpy(state_slide, slide, (size_t)n * sizeof(int));
+    for (round = 0; round < 4; round++) {
+        int k_ids[MC_N_CONSTRAINTS], k_slide[MC_N_CONSTRAINTS], nk, feet[2], n_feet, f, same;
+        if ((rc = friction_choose(&fc, state, state_slide, n_state, k_ids, k_slide, &nk))) return rc;
+        n_feet = feet_of(k_ids, nk, feet);
+        for (f = 0; f < n_feet; f++) {
+            int foot = feet[f], first = -1, trial_slide[MC_N_CONSTRAINTS];
+            double qdd[MC_N], force[MC_ROWS], tf, nf;
+            for (i = 0; i < nk && first < 0; i++)
+                if (is_floor(k_ids[i]) && foot_of(k_ids[i]) == foot) first = i;
+            if (k_slide[first] && (double)k_slide[first] * row_dot(&t, tangential_of(k_ids[first]), qd) + SLIP_TOLERANCE >= 0)
+                continue; /* still sliding the same way */
+            for (i = 0; i < nk; i++)
+                trial_slide[i] = is_floor(k_ids[i]) && foot_of(k_ids[i]) == foot ? 0 : k_slide[i];
+            if ((rc = friction_solve(&fc, k_ids, trial_slide, nk, qdd, force))) return rc;
+            foot_forces(k_ids, trial_slide, nk, force, mu, foot, &tf, &nf);
+            if (mu * fabs(nf) - fabs(tf) >= 0) {
+                memcpy(k_slide, trial_slide, (size_t)nk * sizeof(int));
+            } else {
+                int sign = tf > 0 ? -1 : 1;
+                for (i = 0; i < nk; i++)
+                    if (is_floor(k_ids[i]) && foot_of(k_ids[i]) == foot) k_slide[i] = sign;
+            }
+        }
+        same = nk == n_state;
+        for (i = 0; same && i < nk; i++)
+            if (k_ids[i] != state[i] || k_slide[i] != state_slide[i]) same = 0;
+        memcpy(state, k_ids, (size_t)nk * sizeof(int));
+        memcpy(state_slide, k_slide, (size_t)nk * sizeof(int));
+        n_state = nk;
+        if (same) break;
+    }
+    memcpy(kept, state, (size_t)n_state * sizeof(int));
+    memcpy(kept_slide, state_slide, (size_t)n_state * sizeof(int));
+    *n_kept = n_state;
+    return MC_OK;
+}
+
+/* ImpactResult of contacts.friction_impact: the impulses stacked by the rows of the kept states */
+int mc_friction_impact(const double *q, const double *qd_minus, const double *anchors, const int *existing,
+                       const int *existing_slide, int n_existing, const int *new_, int n_new, double mu,
+                       MC_FrictionImpact *out) {
+    static const double zero_u[3] = {0.0, 0.0, 0.0};
+    static __thread Shared shared;
+    static const int zeros[MC_N_CONSTRAINTS] = {0};
+    MC_Terms t;
+    MC_Impact rigid;
+    int active[MC_N_CONSTRAINTS], n = 0, touching[MC_N_CONSTRAINTS], n_touching = 0, bi[MC_N_CONSTRAINTS], n_bi = 0;
+    int i, j, rc, index;
+    (void)existing_slide; /* the impact starts with every existing contact sticking */
+    if (!mc_has_numpy_lapack() || !np_gesdd) return MC_ERROR;
+    if ((rc = mc_terms(q, qd_minus, zero_u, anchors, &t))) return rc;
+    rc = mc_impact(&t, qd_minus, existing, n_existing, new_, n_new, &rigid);
+    if (rc == MC_OK) {
+        int feet[2], n_feet = feet_of(rigid.active, rigid.n_active, feet), inside = 1;
+        for (i = 0; i < n_feet; i++) {
+            double tf, nf;
+            foot_forces(rigid.active, zeros, rigid.n_active, rigid.impulse, mu, feet[i], &tf, &nf);
+            if (!(mu * fabs(nf) - fabs(tf) >= -MC_IMPACT_TOLERANCE)) inside = 0;
+        }
+        if (inside) {
+            memcpy(out->qd, rigid.qd, sizeof rigid.qd);
+            memcpy(out->active, rigid.active, (size_t)rigid.n_active * sizeof(int));
+            memset(out->slide, 0, sizeof out->slide);
+            out->n_active = rigid.n_active;
+            memcpy(out->released, rigid.released, (size_t)rigid.n_released * sizeof(int));
+            out->n_released = rigid.n_released;
+            memcpy(out->impulse, rigid.impulse, sizeof rigid.impulse);
+            return MC_OK;
+        }
+    } else if (rc != MC_NO_ADMISSIBLE_SET) {
+        return rc;
+    }
+    for (i = 0; i < n_existing; i++) active[n++] = existing[i];
+    for (i = 0; i < n_new; i++)
+        if (!contains(existing, n_existing, new_[i])) active[n++] = new_[i];
+    for (i = 0; i < n; i++) {
+        if (mc_unilateral(active[i]))
+            touching[n_touching++] = active[i];
+        else
+            bi[n_bi++] = active[i];
+    }
+    if ((rc = shared_inverse(&t, NULL, qd_minus, &shared))) return rc;
+    for (index = 0;; index++) {
+        int pick[MC_N_CONSTRAINTS], size = subset(n_touching, index, pick), kept[MC_N_CONSTRAINTS], n_kept = 0;
+        int feet[2], n_feet, states, combo;
+        if (size < 0) break;
+        for (j = 0; j < size; j++) kept[n_kept++] = touching[pick[j]];
+        n_feet = feet_of(kept, n_kept, feet);
+        states = n_feet == 0 ? 1 : n_feet == 1 ? 3 : 9;
+        for (combo = 0; combo < states; combo++) {
+            /* itertools.product((0, 1, -1), repeat=len(keys)): the first foot varies slowest */
+            static const int value[3] = {0, 1, -1};
+            int sign[2] = {0, 0}, set[MC_N_CONSTRAINTS], set_slide[MC_N_CONSTRAINTS], k = 0, ok = 1;
+            double qd[MC_N], impulse[MC_ROWS], zero[MC_ROWS] = {0}, slips[2] = {0, 0};
+            if (n_feet == 1) sign[feet[0]] = value[combo];
+            if (n_feet == 2) {
+                sign[feet[0]] = value[combo / 3];
+                sign[feet[1]] = value[combo % 3];
+            }
+            for (j = 0; j < n_bi; j++) {
+                set[k] = bi[j];
+                set_slide[k++] = 0;
+            }
+            for (j = 0; j < n_kept; j++) {
+                set[k] = kept[j];
+                set_slide[k++] = is_floor(kept[j]) ? sign[foot_of(kept[j])] : 0;
+            }
+            if ((rc = shared_solve(&shared, set, set_slide, k, mu, zero, qd, impulse))) return rc;
+            for (j = 0; ok && j < n_touching; j++)
+                if (!contains(set, k, touching[j]) && !(separation(&t, qd, touching[j]) >= -MC_IMPACT_TOLERANCE))
+                    ok = 0;
+            for (j = 0; ok && j < k; j++)
+                if (mc_unilateral(set[j]) && state_normal(set, set_slide, k, impulse, j) < -MC_IMPACT_TOLERANCE) ok = 0;
+            for (j = 0; ok && j < n_feet; j++) {
+                double tf, nf;
+                foot_forces(set, set_slide, k, impulse, mu, feet[j], &tf, &nf);
+                if (sign[feet[j]] == 0 && mu * fabs(nf) - fabs(tf) < -MC_IMPACT_TOLERANCE) ok = 0;
+            }
+            for (j = 0; j < k; j++) /* each foot's slip: its last floor contact's, as the Python's dict keeps */
+                if (is_floor(set[j])) slips[foot_of(set[j])] = row_dot(&t, tangential_of(set[j]), qd);
+            for (j = 0; ok && j < n_feet; j++)
+                if (sign[feet[j]] != 0 && (double)sign[feet[j]] * slips[feet[j]] < -MC_IMPACT_TOLERANCE) ok = 0;
+            if (!ok) continue;
+            memcpy(out->qd, qd, sizeof qd);
+            memcpy(out->active, set, (size_t)k * sizeof(int));
+            memcpy(out->slide, set_slide, (size_t)k * sizeof(int));
+            out->n_active = k;
+            memcpy(out->impulse, impulse, sizeof impulse);
+            out->n_released = released_by(set, k, touching, n_touching, existing, n_existing, out->released);
+            return MC_OK;
+        }
+    }
+    return MC_NO_ADMISSIBLE_SET;
 }

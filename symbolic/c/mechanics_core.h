@@ -71,7 +71,19 @@ typedef struct {
     int n_active;
     int released[MC_N_CONSTRAINTS];
     int n_released;
+    double impulse[MC_ROWS]; /* stacked by the rows of `active` */
 } MC_Impact;
+
+/* contacts.friction_impact's result: `slide` the kept contacts' slide signs (0 sticking) */
+typedef struct {
+    double qd[MC_N];
+    int active[MC_N_CONSTRAINTS];
+    int slide[MC_N_CONSTRAINTS];
+    int n_active;
+    int released[MC_N_CONSTRAINTS];
+    int n_released;
+    double impulse[MC_ROWS]; /* stacked by the rows of the kept states (a sliding contact's normal row only) */
+} MC_FrictionImpact;
 
 void mc_use_numpy_lapack(void *gemm, void *gemv, void *gesv, void *syevd, void *dot, void *gelsd);
 int mc_has_numpy_lapack(void);
@@ -85,6 +97,12 @@ int mc_release_at(const double *end, const int *active, int n, const double *anc
                   int *n_kept);
 int mc_impact(const MC_Terms *t, const double *qd_minus, const int *existing, int n_existing, const int *new_, int n_new,
               MC_Impact *out);
+void mc_use_numpy_svd(void *gesdd);
+int mc_friction_release(const double *q, const double *qd, const double *u, const double *anchors, const int *active,
+                        const int *slide, int n, double mu, int *kept, int *kept_slide, int *n_kept);
+int mc_friction_impact(const double *q, const double *qd_minus, const double *anchors, const int *existing,
+                       const int *existing_slide, int n_existing, const int *new_, int n_new, double mu,
+                       MC_FrictionImpact *out);
 int mc_make_contacts(const double *q, const double *qd, const int *active, int n, const int *new_, int n_new,
                      const double *anchors, MC_Impact *out, int *impacted, double *loss);
 

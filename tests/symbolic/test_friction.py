@@ -20,7 +20,13 @@ from symbolic.contacts import (
     sliding,
     sticking,
 )
-from symbolic.realistic_walker import RealisticSetup, RealisticWalker, RealisticWalkerParameters, designed_walker
+from symbolic.realistic_walker import (
+    RealisticSetup,
+    RealisticWalker,
+    RealisticWalkerParameters,
+    WalkingStep,
+    designed_walker,
+)
 from symbolic.seven_link import _FORCES, _Q, _QD, _U
 
 G = 9.81
@@ -278,3 +284,38 @@ def test_the_compiled_step_solves_each_friction_state_as_the_python_algebra(rigi
     assert np.max(np.abs(compiled[normals] - python[normals])) < 1e-10 * scale
     for heel, toe in ((3, 5), (7, 9)):
         assert compiled[heel] + compiled[toe] == pytest.approx(python[heel] + python[toe], abs=1e-10 * scale)
+
+
+def test_the_c_friction_decisions_walk_as_the_python_ones(monkeypatch):
+    """The friction release test and impact of ``mechanics_core.c`` against
+    :func:`~symbolic.contacts.friction_release` and :func:`~symbolic.contacts.friction_impact`
+    on a rubber sole's random-floor walk (sliding and sticking feet, about a hundred decisions):
+    the same states, events and impacts, bit for bit."""
+    walker = designed_walker(RealisticSetup(retraction_speed=-0.4, friction=seven_link.FRICTION_RUBBER))
+    m = walker.mechanics
+    if m._c_friction is None:
+        pytest.skip("the C core has no numpy LAPACK here: the decisions are Python's")
+    heights = np.random.default_rng(4).uniform(-0.002, 0.002, 6)
+
+    def walk():
+        monkeypatch.setattr(m, "impact_log", [])
+        q, qd, active, anchors, pending = walker.section_state(walker.nominal_state)
+        steps = []
+        for h in heights:
+            step = walker.walk_step(q, qd, active, anchors, pending, floor_height=float(h))
+            steps.append(step)
+            assert isinstance(step, WalkingStep), step
+            q, qd, active, anchors, pending = step.q, step.qd, list(step.active), step.anchors, step.pending
+        return steps, m.impact_log
+
+    in_c, c_impacts = walk()
+    monkeypatch.setattr(seven_link, "PYTHON_EVENTS", True)
+    in_python, python_impacts = walk()
+    assert {"slide", "stick"} <= {e[1] for s in in_c for e in s.events}
+    for a, b in zip(in_c, in_python):
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.qd, b.qd) and a.events == b.events
+    assert len(c_impacts) == len(python_impacts) > 20
+    for (_, _, a), (_, _, b) in zip(c_impacts, python_impacts):
+        assert a.active == b.active and a.released == b.released and np.array_equal(a.qd, b.qd)
+        assert a.impulses.keys() == b.impulses.keys()
+        assert all(np.array_equal(a.impulses[k], b.impulses[k]) for k in a.impulses)
