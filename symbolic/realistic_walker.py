@@ -1150,13 +1150,16 @@ def design_gait(walker: RealisticWalker, gait: GaitTarget = GaitTarget(), tol: f
     except GaitDesignFailed as first:
         z, r = _restart_push_off(z, residual, first)
     steps = np.array([*walker.difference_steps[:-1], 1e-6, 1e-6])
-    for _ in range(max_iterations):
+    # max_iterations Newton steps, each followed by the test (the last one's too)
+    for iteration in range(max_iterations + 1):
         if np.max(np.abs(r)) < tol:
             w = make(z)
             if spring:
                 landed = w.step(z[:-2]).output("interleg_angle")
                 w = w.with_control(replace(w.control, interleg_angle=float(landed)))
             return w, z[:-2]
+        if iteration == max_iterations:
+            break
         J = np.empty((len(r), len(z)))
         for i, eps in enumerate(steps):
             dz = z.copy()

@@ -426,3 +426,33 @@ def test_a_setups_controller_changes_reach_the_designed_walker():
     assert np.max(np.abs(step.next_state - walker.nominal_state)) < 1e-9
     same = ControlVariant.of(**changes)(-0.4)
     assert same.control == walker.control and np.array_equal(same.nominal_state, walker.nominal_state)
+
+
+def test_a_design_that_converges_at_its_last_newton_step_is_a_gait(monkeypatch):
+    """``max_iterations`` counts Newton steps, and the residual after the last one is tested
+    too: a design that needs N steps succeeds with max_iterations = N and fails with N - 1
+    (the test had been skipped after the last step, so the controller study counted gaits
+    converged to 3e-12 as "no gait" edges)."""
+    import symbolic.realistic_walker as realistic_walker
+    from symbolic.realistic_walker import GaitDesignFailed
+
+    updates = []
+    lstsq = np.linalg.lstsq
+
+    walker = RealisticWalker(RealisticWalkerParameters(), RealisticControl(retraction_speed=-0.5))
+    unknowns = len(walker.nominal_state) + 2  # the state, the push-off torque and phi*
+
+    def counted(a, *args, **kwargs):
+        if np.shape(a) == (unknowns, unknowns):  # a Newton step's (the projections solve 9 columns)
+            updates.append(1)
+        return lstsq(a, *args, **kwargs)
+
+    monkeypatch.setattr(realistic_walker.np.linalg, "lstsq", counted)
+    design_gait(walker)
+    n = len(updates)
+    monkeypatch.setattr(realistic_walker.np.linalg, "lstsq", lstsq)
+    assert n >= 2
+    designed, v = design_gait(walker, max_iterations=n)
+    assert np.max(np.abs(designed.step(v).next_state - v)) < 1e-9
+    with pytest.raises(GaitDesignFailed, match=f"no convergence in {n - 1} iterations"):
+        design_gait(walker, max_iterations=n - 1)
