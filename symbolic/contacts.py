@@ -34,7 +34,10 @@ coefficient ``mu`` keeps these rules and adds the cone (see the section "Frictio
   row is dropped and the floor's force on each contact is ``lambda_n (n - mu s t)``, its
   tangential part ``-mu lambda_n s`` against the slip direction ``s``.  A sliding group
   sticks again where its slip velocity reaches zero with the sticking force inside the
-  cone (:func:`friction_release`);
+  cone (:func:`friction_release`).  Where rigid contact has no admissible set (the Painlevé
+  case: a kept contact pulls, released it would accelerate into the floor) the friction
+  states are searched for a consistent one, such as a heel that slides with the floor
+  pushing it;
 * an **impact** (:func:`friction_impact`) is first the rigid one; if an impulse of it
   lies outside its cone, the contact states are enumerated (each touching contact kept
   or released, each group of kept floor contacts sticking or sliding either way) and the
@@ -242,6 +245,12 @@ def choose_release(active, solve):
     """:func:`release`'s decision on any ``solve(kept) -> (normal_force, normal_rate)``
     (see :func:`kkt_solver`), so that a model that has the forces and rates of some
     sets already (a compiled step computes them) can serve those without a solve."""
+    return _choice(active, solve)[0]
+
+
+def _choice(active, solve):
+    """:func:`choose_release`'s kept set and whether it is admissible (False: no set was, and
+    the paper's test decided)."""
     active = list(active)
     unilateral = [c for c in active if c.unilateral]
     bilateral = [c for c in active if not c.unilateral]
@@ -254,8 +263,8 @@ def choose_release(active, solve):
     for kept in [first] + _subsets(unilateral):
         force, rate = solve(bilateral + kept)
         if _admissible(bilateral + kept, force, [c for c in unilateral if c not in kept], rate, RELEASE_TOLERANCE):
-            return bilateral + kept
-    return bilateral + first
+            return bilateral + kept, True
+    return bilateral + first, False
 
 
 def _admissible(active, normal_force, released, normal_rate, tolerance):
@@ -469,7 +478,9 @@ def friction_release(M, f, J, Jdqd, qd, active, mu, group=None) -> list:
     instant, each floor contact sticking or sliding.
 
     The release decision of :func:`choose_release` (with the current contact states'
-    forces), then each group of floor contacts (``group(c)``, default one per contact):
+    forces; where no set is admissible with them, the first consistent set of contacts and
+    friction states, :func:`_consistent_states`, and only if there is none the paper's
+    rule), then each group of floor contacts (``group(c)``, default one per contact):
     a sliding group whose slip velocity has not reversed slides on; any other group
     sticks if its sticking force lies inside the cone, and else slides against that
     force (``s = -sign`` of the tangential force it would need).  Repeated (at most four
@@ -478,7 +489,9 @@ def friction_release(M, f, J, Jdqd, qd, active, mu, group=None) -> list:
     solve = kkt_solver(M, f, J, Jdqd, mu)
     state = list(active)
     for _ in range(4):
-        kept = choose_release(state, solve)
+        kept, admissible = _choice(state, solve)
+        if not admissible:  # the Painlevé case of these friction states: others may be consistent
+            kept = _consistent_states(state, J, Jdqd, qd, mu, group, solve.shared) or kept
         for key in _groups(kept, group):
             members = [c for c in kept if c.floor and group(c) == key]
             s = members[0].sliding
@@ -495,6 +508,65 @@ def friction_release(M, f, J, Jdqd, qd, active, mu, group=None) -> list:
             return kept
         state = kept
     return state
+
+
+def _consistent_states(state, J, Jdqd, qd, mu, group, shared):
+    """The Painlevé case resolved by friction: where no subset of ``state``'s contacts is
+    admissible in their current friction states (rigid contact's paradox: a kept heel pulls,
+    released it would accelerate into the floor), the first consistent set of contacts and
+    friction states, or None.
+
+    The kept sets in :func:`choose_release`'s order (largest first) and, within one, each
+    group of floor contacts sticking, sliding forwards (+1) or backwards (-1) in turn, the
+    first group varying slowest, as :func:`friction_impact` enumerates them.  Consistent: every
+    kept normal force >= 0 and every released contact's normal acceleration >= 0 (to
+    :data:`RELEASE_TOLERANCE`); a sticking group at rest (its slip velocity within
+    :data:`SLIP_TOLERANCE`) with its force inside the cone; a sliding group moving along its
+    sign, or at rest and accelerating along it."""
+    state = list(state)
+    unilateral = [c for c in state if c.unilateral]
+    bilateral = [c for c in state if not c.unilateral]
+    slips = {}
+    for c in state:
+        if c.floor:
+            slips.setdefault(group(c), J[c.tangential_row] @ qd)
+    for kept in _subsets(unilateral):
+        gone = [c for c in unilateral if c not in kept]
+        keys = list(_groups(kept, group))
+        for states in product((0, 1, -1), repeat=len(keys)):
+            sign = dict(zip(keys, states))
+            # a sticking group must be at rest, a sliding one not moving against its sign
+            if any(
+                abs(slips[k]) > SLIP_TOLERANCE if s == 0 else s * slips[k] + SLIP_TOLERANCE < 0 for k, s in sign.items()
+            ):
+                continue
+            trial = bilateral + [
+                sliding(sticking(c), sign[group(c)]) if c.floor and sign[group(c)] else sticking(c) for c in kept
+            ]
+            qdd, force = friction_accelerations(None, None, J, Jdqd, trial, mu, shared)
+            normal, i = [], 0
+            for c in trial:
+                if c.unilateral:
+                    normal.append(force[i + c.rows.index(c.normal_row)])
+                i += len(c.rows)
+            if min(normal, default=0.0) < -RELEASE_TOLERANCE:
+                continue
+            if any(J[c.normal_row] @ qdd + Jdqd[c.normal_row] < -RELEASE_TOLERANCE for c in gone):
+                continue
+            margins = cone_margins(trial, force, mu, group)
+            if any(s == 0 and margins[k] < 0 for k, s in sign.items()):
+                continue
+            accelerations = {}
+            for c in trial:
+                if c.floor:
+                    accelerations.setdefault(group(c), J[c.tangential_row] @ qdd + Jdqd[c.tangential_row])
+            if any(
+                s != 0 and abs(slips[k]) <= SLIP_TOLERANCE and s * accelerations[k] < -RELEASE_TOLERANCE
+                for k, s in sign.items()
+            ):
+                continue
+            return trial
+    return None
 
 
 def _friction_impulses(shared, constraints, mu):

@@ -1148,6 +1148,33 @@ static int feet_of(const int *set, int n, int *feet) {
     return k;
 }
 
+/* itertools.product((0, 1, -1), repeat=n_feet)'s state number `combo` (the first foot varying
+ * slowest) as each foot's slide sign; how many states there are */
+static int foot_states(int combo, int n_feet, const int *feet, int *sign) {
+    static const int value[3] = {0, 1, -1};
+    sign[0] = sign[1] = 0;
+    if (n_feet == 1) sign[feet[0]] = value[combo];
+    if (n_feet == 2) {
+        sign[feet[0]] = value[combo / 3];
+        sign[feet[1]] = value[combo % 3];
+    }
+    return n_feet == 0 ? 1 : n_feet == 1 ? 3 : 9;
+}
+
+/* the trial set: the bilateral constraints, then the kept ones, each floor contact in its foot's state */
+static int states_set(const int *bi, int n_bi, const int *kept, int n_kept, const int *sign, int *set, int *slide) {
+    int j, k = 0;
+    for (j = 0; j < n_bi; j++) {
+        set[k] = bi[j];
+        slide[k++] = 0;
+    }
+    for (j = 0; j < n_kept; j++) {
+        set[k] = kept[j];
+        slide[k++] = is_floor(kept[j]) ? sign[foot_of(kept[j])] : 0;
+    }
+    return k;
+}
+
 typedef struct {
     const MC_Terms *t;
     Shared shared;
@@ -1164,7 +1191,7 @@ static int friction_solve(FrictionContext *fc, const int *set, const int *slide,
 
 /* choose_release on the friction states of `set` (kept written to out, out_slide) */
 static int friction_choose(FrictionContext *fc, const int *set, const int *slide, int n, int *out, int *out_slide,
-                           int *n_out) {
+                           int *n_out, int *admissible_set) {
     int uni[MC_N_CONSTRAINTS], uni_slide[MC_N_CONSTRAINTS], bi[MC_N_CONSTRAINTS], bi_slide[MC_N_CONSTRAINTS];
     int n_uni = 0, n_bi = 0, leaving[MC_N_CONSTRAINTS], i, j, k, rc, index;
     int trial[MC_N_CONSTRAINTS], trial_slide[MC_N_CONSTRAINTS];
@@ -1221,6 +1248,7 @@ static int friction_choose(FrictionContext *fc, const int *set, const int *slide
             memcpy(out, trial, (size_t)k * sizeof(int));
             memcpy(out_slide, trial_slide, (size_t)k * sizeof(int));
             *n_out = k;
+            *admissible_set = 1;
             return MC_OK;
         }
     }
@@ -1235,10 +1263,82 @@ static int friction_choose(FrictionContext *fc, const int *set, const int *slide
             out_slide[k++] = uni_slide[j];
         }
     *n_out = k;
+    *admissible_set = 0;
     return MC_OK;
 }
 
 #define SLIP_TOLERANCE 1e-9 /* contacts.SLIP_TOLERANCE */
+
+/* contacts._consistent_states: the Painlevé case resolved by friction, the first consistent set
+ * of contacts and friction states in `out` (*found 1), or none (*found 0) */
+static int friction_consistent(FrictionContext *fc, const double *qd, const int *set, int n, int *out, int *out_slide,
+                               int *n_out, int *found) {
+    int uni[MC_N_CONSTRAINTS], bi[MC_N_CONSTRAINTS], n_uni = 0, n_bi = 0, have[2] = {0, 0}, i, j, rc, index;
+    double slips[2] = {0.0, 0.0};
+    for (i = 0; i < n; i++) {
+        if (mc_unilateral(set[i]))
+            uni[n_uni++] = set[i];
+        else
+            bi[n_bi++] = set[i];
+        if (is_floor(set[i]) && !have[foot_of(set[i])]) {
+            slips[foot_of(set[i])] = row_dot(fc->t, tangential_of(set[i]), qd);
+            have[foot_of(set[i])] = 1;
+        }
+    }
+    *found = 0;
+    for (index = 0;; index++) {
+        int pick[MC_N_CONSTRAINTS], size = subset(n_uni, index, pick), kept[MC_N_CONSTRAINTS], feet[2], n_feet, combo;
+        int in[MC_N_CONSTRAINTS] = {0}, sign0[2], states;
+        if (size < 0) break;
+        for (j = 0; j < size; j++) {
+            kept[j] = uni[pick[j]];
+            in[pick[j]] = 1;
+        }
+        n_feet = feet_of(kept, size, feet);
+        states = foot_states(0, n_feet, feet, sign0);
+        for (combo = 0; combo < states; combo++) {
+            int sign[2], trial[MC_N_CONSTRAINTS], trial_slide[MC_N_CONSTRAINTS], k, ok = 1, seen[2] = {0, 0};
+            double qdd[MC_N], force[MC_ROWS], accel[2] = {0.0, 0.0};
+            foot_states(combo, n_feet, feet, sign);
+            for (j = 0; ok && j < n_feet; j++) {
+                int s = sign[feet[j]];
+                double v = slips[feet[j]];
+                if (s == 0 ? fabs(v) > SLIP_TOLERANCE : (double)s * v + SLIP_TOLERANCE < 0) ok = 0;
+            }
+            if (!ok) continue;
+            k = states_set(bi, n_bi, kept, size, sign, trial, trial_slide);
+            if ((rc = friction_solve(fc, trial, trial_slide, k, qdd, force))) return rc;
+            for (j = 0; ok && j < k; j++)
+                if (mc_unilateral(trial[j]) && state_normal(trial, trial_slide, k, force, j) < -MC_RELEASE_TOLERANCE) ok = 0;
+            for (j = 0; ok && j < n_uni; j++)
+                if (!in[j] && row_dot(fc->t, C[uni[j]].normal, qdd) + fc->t->Jdqd[C[uni[j]].normal] < -MC_RELEASE_TOLERANCE)
+                    ok = 0;
+            for (j = 0; ok && j < n_feet; j++) {
+                double tf, nf;
+                foot_forces(trial, trial_slide, k, force, fc->mu, feet[j], &tf, &nf);
+                if (sign[feet[j]] == 0 && fc->mu * fabs(nf) - fabs(tf) < 0) ok = 0;
+            }
+            for (j = 0; j < k; j++) /* each foot's slip acceleration: its first floor contact's */
+                if (is_floor(trial[j]) && !seen[foot_of(trial[j])]) {
+                    int row = tangential_of(trial[j]);
+                    accel[foot_of(trial[j])] = row_dot(fc->t, row, qdd) + fc->t->Jdqd[row];
+                    seen[foot_of(trial[j])] = 1;
+                }
+            for (j = 0; ok && j < n_feet; j++) {
+                int s = sign[feet[j]];
+                if (s != 0 && fabs(slips[feet[j]]) <= SLIP_TOLERANCE && (double)s * accel[feet[j]] < -MC_RELEASE_TOLERANCE)
+                    ok = 0;
+            }
+            if (!ok) continue;
+            memcpy(out, trial, (size_t)k * sizeof(int));
+            memcpy(out_slide, trial_slide, (size_t)k * sizeof(int));
+            *n_out = k;
+            *found = 1;
+            return MC_OK;
+        }
+    }
+    return MC_OK;
+}
 
 int mc_friction_release(const double *q, const double *qd, const double *u, const double *anchors, const int *active,
                         const int *slide, int n, double mu, int *kept, int *kept_slide, int *n_kept) {
@@ -1253,8 +1353,17 @@ int mc_friction_release(const double *q, const double *qd, const double *u, cons
     memcpy(state, active, (size_t)n * sizeof(int));
     memcpy(state_slide, slide, (size_t)n * sizeof(int));
     for (round = 0; round < 4; round++) {
-        int k_ids[MC_N_CONSTRAINTS], k_slide[MC_N_CONSTRAINTS], nk, feet[2], n_feet, f, same;
-        if ((rc = friction_choose(&fc, state, state_slide, n_state, k_ids, k_slide, &nk))) return rc;
+        int k_ids[MC_N_CONSTRAINTS], k_slide[MC_N_CONSTRAINTS], nk, feet[2], n_feet, f, same, admissible_set;
+        if ((rc = friction_choose(&fc, state, state_slide, n_state, k_ids, k_slide, &nk, &admissible_set))) return rc;
+        if (!admissible_set) { /* the Painlevé case of these friction states: others may be consistent */
+            int c_ids[MC_N_CONSTRAINTS], c_slide[MC_N_CONSTRAINTS], nc, found;
+            if ((rc = friction_consistent(&fc, qd, state, n_state, c_ids, c_slide, &nc, &found))) return rc;
+            if (found) {
+                memcpy(k_ids, c_ids, sizeof c_ids);
+                memcpy(k_slide, c_slide, sizeof c_slide);
+                nk = nc;
+            }
+        }
         n_feet = feet_of(k_ids, nk, feet);
         for (f = 0; f < n_feet; f++) {
             int foot = feet[f], first = -1, trial_slide[MC_N_CONSTRAINTS];
@@ -1336,29 +1445,16 @@ int mc_friction_impact(const double *q, const double *qd_minus, const double *an
     if ((rc = shared_inverse(&t, NULL, qd_minus, &shared))) return rc;
     for (index = 0;; index++) {
         int pick[MC_N_CONSTRAINTS], size = subset(n_touching, index, pick), kept[MC_N_CONSTRAINTS], n_kept = 0;
-        int feet[2], n_feet, states, combo;
+        int feet[2], n_feet, states, combo, sign0[2];
         if (size < 0) break;
         for (j = 0; j < size; j++) kept[n_kept++] = touching[pick[j]];
         n_feet = feet_of(kept, n_kept, feet);
-        states = n_feet == 0 ? 1 : n_feet == 1 ? 3 : 9;
+        states = foot_states(0, n_feet, feet, sign0);
         for (combo = 0; combo < states; combo++) {
-            /* itertools.product((0, 1, -1), repeat=len(keys)): the first foot varies slowest */
-            static const int value[3] = {0, 1, -1};
-            int sign[2] = {0, 0}, set[MC_N_CONSTRAINTS], set_slide[MC_N_CONSTRAINTS], k = 0, ok = 1;
+            int sign[2], set[MC_N_CONSTRAINTS], set_slide[MC_N_CONSTRAINTS], k, ok = 1;
             double qd[MC_N], impulse[MC_ROWS], zero[MC_ROWS] = {0}, slips[2] = {0, 0};
-            if (n_feet == 1) sign[feet[0]] = value[combo];
-            if (n_feet == 2) {
-                sign[feet[0]] = value[combo / 3];
-                sign[feet[1]] = value[combo % 3];
-            }
-            for (j = 0; j < n_bi; j++) {
-                set[k] = bi[j];
-                set_slide[k++] = 0;
-            }
-            for (j = 0; j < n_kept; j++) {
-                set[k] = kept[j];
-                set_slide[k++] = is_floor(kept[j]) ? sign[foot_of(kept[j])] : 0;
-            }
+            foot_states(combo, n_feet, feet, sign);
+            k = states_set(bi, n_bi, kept, n_kept, sign, set, set_slide);
             if ((rc = shared_solve(&shared, set, set_slide, k, mu, zero, qd, impulse))) return rc;
             for (j = 0; ok && j < n_touching; j++)
                 if (!contains(set, k, touching[j]) && !(separation(&t, qd, touching[j]) >= -MC_IMPACT_TOLERANCE))

@@ -154,15 +154,22 @@ def _walk_step(walker, rigid):
     return walker.walk_step(*walker.section_state(rigid._nominal_state))
 
 
-def test_a_very_large_coefficient_walks_the_rigid_step(rigid):
-    """With mu = 1e6 no contact slides: the step is the rigid one (the continuous phases
-    differ only by the general solve in place of the symmetric one)."""
+def test_a_very_large_coefficient_walks_the_rigid_step_up_to_the_painleve_case(rigid):
+    """With mu = 1e6 no contact slides and the step is the rigid one (the continuous phases
+    differ only by the sliding columns' solve), event for event to 1e-9 s, up to the knee
+    impact. There the rigid rule keeps the stance heel pulling on the floor (the Painlevé
+    case: no admissible set); friction finds it sliding forwards with the floor pushing, until
+    the toe lands about 9 ms later: the one slide of the step."""
     frictional = RealisticWalker(RealisticWalkerParameters(friction=1e6), rigid.control, dt=rigid.dt)
     a, b = _walk_step(rigid, rigid), _walk_step(frictional, rigid)
-    assert not any(e[1] in ("slide", "stick") for e in b.events)
-    assert np.max(np.abs(a.q - b.q)) < 1e-9 and np.max(np.abs(a.qd - b.qd)) < 1e-9
-    assert b.step_time == pytest.approx(a.step_time, abs=1e-9)
-    assert [e[1:3] for e in a.events if e[1] == "impact"] == [e[1:3] for e in b.events if e[1] == "impact"]
+    knee = next(i for i, e in enumerate(a.events) if e[1] == "impact" and e[2][0] == "knee_2")
+    assert [e[1:3] for e in a.events[: knee + 1]] == [e[1:3] for e in b.events[: knee + 1]]
+    assert np.max(np.abs([x[0] - y[0] for x, y in zip(a.events[: knee + 1], b.events[: knee + 1])])) < 1e-9
+    slides = [e for e in b.events if e[1] in ("slide", "stick")]
+    assert [e[1:3] for e in slides] == [("slide", ("heel_1",))]
+    assert slides[0][0] == b.events[knee][0]
+    toe = b.events[knee + 2]
+    assert toe[1:3] == ("impact", ("toe_1",)) and 0 < toe[0] - slides[0][0] < 0.015
 
 
 def test_a_frictional_step_keeps_its_forces_in_the_cone_and_both_loops_agree(rigid, monkeypatch):
@@ -319,3 +326,38 @@ def test_the_c_friction_decisions_walk_as_the_python_ones(monkeypatch):
         assert a.active == b.active and a.released == b.released and np.array_equal(a.qd, b.qd)
         assert a.impulses.keys() == b.impulses.keys()
         assert all(np.array_equal(a.impulses[k], b.impulses[k]) for k in a.impulses)
+
+
+def test_friction_resolves_the_painleve_case_by_a_sliding_heel():
+    """Rigid contact keeps the stance heel pulling on the floor after the knee impact (about
+    -60 N; released it would accelerate into the floor: no admissible set). With MU = 2 the
+    release decision searches the friction states there and finds the heel sliding forwards
+    with a pushing floor: every decision of the step keeps only contacts the floor pushes, one
+    by that search, and the step logs the heel's slide."""
+    from symbolic.contacts import RELEASE_TOLERANCE, _choice, kkt_solver
+
+    walker = designed_walker(RealisticSetup(retraction_speed=-0.4, friction=2.0))
+    m = walker.mechanics
+    decisions = []
+    decide = m.friction_release
+
+    def recorded(q, qd, u, active, anchors):
+        kept = decide(q, qd, u, active, anchors)
+        decisions.append((m.terms(q, qd, u, anchors)[:4], list(active), kept))
+        return kept
+
+    m.friction_release = recorded
+    try:
+        step = walker.walk_step(*walker.section_state(walker.nominal_state))
+    finally:
+        del m.friction_release
+    searched = 0
+    for (M, f, J, Jd), active, kept in decisions:
+        solve = kkt_solver(M, f, J, Jd, 2.0)
+        force, _ = solve(kept)
+        assert all(force(c) >= -RELEASE_TOLERANCE for c in kept if c.unilateral)
+        if not _choice(active, solve)[1]:
+            searched += 1
+            assert any(c.name == "heel_1" and c.sliding == 1 for c in kept)
+    assert searched >= 1
+    assert any(e[1] == "slide" and e[2] == ("heel_1",) for e in step.events)
