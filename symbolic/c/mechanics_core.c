@@ -631,14 +631,21 @@ static int np_pinv(int m, const double *a, double rcond, double *out) {
     double fa[MC_ROWS * MC_ROWS], w[MC_ROWS], u[MC_ROWS * MC_ROWS], s[MC_ROWS], sign[MC_ROWS];
     double left[MC_ROWS * MC_ROWS], right[MC_ROWS * MC_ROWS], largest = 0.0, query, work[2048];
     lp_int n = m, lwork = -1, liwork = -1, iquery, iwork[512], info = 0;
+    /* the workspace query's answer depends on m alone: asked once per size (the same lwork numpy
+     * asks for and passes, so the same numbers; each query is a LAPACK call of its own) */
+    static __thread lp_int asked_lwork[MC_ROWS + 1], asked_liwork[MC_ROWS + 1];
     char jobz = 'V', uplo = 'L';
     int order[MC_ROWS], i, j, k;
     for (i = 0; i < m; i++)
         for (j = 0; j < m; j++) fa[j * m + i] = a[i * m + j];
-    np_syevd(&jobz, &uplo, &n, fa, &n, w, &query, &lwork, &iquery, &liwork, &info, 1, 1);
-    if (info != 0) return MC_SINGULAR;
-    lwork = (lp_int)query;
-    liwork = iquery;
+    if (!asked_lwork[m]) {
+        np_syevd(&jobz, &uplo, &n, fa, &n, w, &query, &lwork, &iquery, &liwork, &info, 1, 1);
+        if (info != 0) return MC_SINGULAR;
+        asked_lwork[m] = (lp_int)query;
+        asked_liwork[m] = iquery;
+    }
+    lwork = asked_lwork[m];
+    liwork = asked_liwork[m];
     if (lwork > 2048 || liwork > 512) return MC_ERROR;
     np_syevd(&jobz, &uplo, &n, fa, &n, w, work, &lwork, iwork, &liwork, &info, 1, 1);
     if (info != 0) return MC_SINGULAR;
@@ -683,14 +690,20 @@ static int np_lstsq(const double *a, int m, const double *b, double *x) {
     double fa[MC_ROWS * MC_N], fb[MC_ROWS], sv[MC_N], query, work[4096], rcond;
     lp_int rows = m, cols = MC_N, nrhs = 1, lda = m, ldb = m > MC_N ? m : MC_N, rank, lwork = -1, iquery;
     lp_int iwork[1024], info = 0;
+    static __thread lp_int asked_lwork[MC_ROWS + 1], asked_liwork[MC_ROWS + 1]; /* as np_pinv's */
     int i, j;
     rcond = 2.220446049250313e-16 * (double)(m > MC_N ? m : MC_N);
     for (j = 0; j < MC_N; j++)
         for (i = 0; i < m; i++) fa[j * m + i] = a[i * MC_N + j];
     for (i = 0; i < (int)ldb; i++) fb[i] = i < m ? b[i] : 0.0;
-    np_gelsd(&rows, &cols, &nrhs, fa, &lda, fb, &ldb, sv, &rcond, &rank, &query, &lwork, &iquery, &info);
-    if (info != 0) return MC_SINGULAR;
-    lwork = (lp_int)query;
+    if (!asked_lwork[m]) {
+        np_gelsd(&rows, &cols, &nrhs, fa, &lda, fb, &ldb, sv, &rcond, &rank, &query, &lwork, &iquery, &info);
+        if (info != 0) return MC_SINGULAR;
+        asked_lwork[m] = (lp_int)query;
+        asked_liwork[m] = iquery;
+    }
+    lwork = asked_lwork[m];
+    iquery = asked_liwork[m];
     if (lwork > 4096 || iquery > 1024) return MC_ERROR;
     np_gelsd(&rows, &cols, &nrhs, fa, &lda, fb, &ldb, sv, &rcond, &rank, work, &lwork, iwork, &info);
     if (info != 0) return MC_SINGULAR;
@@ -993,14 +1006,18 @@ static int np_general_pinv(int m, const double *a, double rcond, double *out) {
     double fa[MC_ROWS * MC_ROWS], s[MC_ROWS], u[MC_ROWS * MC_ROWS], vt[MC_ROWS * MC_ROWS], right[MC_ROWS * MC_ROWS];
     double query, work[4096], largest = 0.0;
     lp_int rows = m, cols = m, ld = m, lwork = -1, iwork[8 * MC_ROWS], info = 0;
+    static __thread lp_int asked_lwork[MC_ROWS + 1]; /* as np_pinv's: one query per size */
     char jobz = 'S';
     int i, k;
     if (!np_gesdd) return MC_ERROR;
     for (i = 0; i < m; i++)
         for (k = 0; k < m; k++) fa[k * m + i] = a[i * m + k];
-    np_gesdd(&jobz, &rows, &cols, fa, &ld, s, u, &ld, vt, &ld, &query, &lwork, iwork, &info, 1);
-    if (info != 0) return MC_SINGULAR;
-    lwork = (lp_int)query;
+    if (!asked_lwork[m]) {
+        np_gesdd(&jobz, &rows, &cols, fa, &ld, s, u, &ld, vt, &ld, &query, &lwork, iwork, &info, 1);
+        if (info != 0) return MC_SINGULAR;
+        asked_lwork[m] = (lp_int)query;
+    }
+    lwork = asked_lwork[m];
     if (lwork > 4096) return MC_ERROR;
     np_gesdd(&jobz, &rows, &cols, fa, &ld, s, u, &ld, vt, &ld, work, &lwork, iwork, &info, 1);
     if (info != 0) return MC_SINGULAR;
