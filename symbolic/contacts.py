@@ -543,7 +543,7 @@ def _consistent_states(state, J, Jdqd, qd, mu, group, shared):
             trial = bilateral + [
                 sliding(sticking(c), sign[group(c)]) if c.floor and sign[group(c)] else sticking(c) for c in kept
             ]
-            qdd, force = friction_accelerations(None, None, J, Jdqd, trial, mu, shared)
+            qdd, force = shared.solve(trial, mu, -Jdqd[_rows(trial)])
             normal, i = [], 0
             for c in trial:
                 if c.unilateral:
@@ -570,10 +570,16 @@ def _consistent_states(state, J, Jdqd, qd, mu, group, shared):
 
 
 def _friction_impulses(shared, constraints, mu):
-    """Post-impact velocities and ``name -> impulse rows`` (a sliding contact's in its sticking
-    rows' order, its tangential impulse ``-mu s lambda_n``) with ``constraints`` kept, from the
-    impact's :class:`SharedInverse` (its ``free`` the velocities before)."""
+    """Post-impact velocities and the impulses (stacked, and :func:`impulses_by_name`) with
+    ``constraints`` kept, from the impact's :class:`SharedInverse` (its ``free`` the
+    velocities before)."""
     qd, impulse = shared.solve(constraints, mu, np.zeros(len(_rows(constraints))))
+    return qd, impulse, impulses_by_name(constraints, impulse, mu)
+
+
+def impulses_by_name(constraints, impulse, mu) -> dict:
+    """``name -> impulse rows`` of the impulses stacked by the rows of ``constraints``: a
+    sliding contact's in its sticking rows' order, its tangential impulse ``-mu s lambda_n``."""
     by_name, i = {}, 0
     for c in constraints:
         values = impulse[i : i + len(c.rows)]
@@ -582,7 +588,7 @@ def _friction_impulses(shared, constraints, mu):
             values = np.array([pair[r] for r in c.sticking_rows])
         by_name[c.name] = values
         i += len(c.rows)
-    return qd, impulse, by_name
+    return by_name
 
 
 def impulse_groups(result: ImpactResult, group=None) -> dict:

@@ -74,6 +74,7 @@ from .contacts import (
     friction_impact,
     friction_release,
     impact,
+    impulses_by_name,
     kkt_solver,
     release,
     sliding,
@@ -1133,7 +1134,7 @@ class SevenLinkMechanics:
                 lib.mc_use_numpy_lapack.argtypes = [ctypes.c_void_p] * 6
                 lib.mc_use_numpy_lapack(*numpy_lapack)
             self._numpy_arithmetic = bool(lib.mc_has_numpy_lapack())
-            self._c_friction = None  # the C core's friction decisions, with numpy's SVD too
+            # the C core's friction decisions, with numpy's SVD there too
             numpy_svd = _numpy_svd() if self._numpy_arithmetic else None
             if numpy_svd is not None:
                 lib.mc_use_numpy_svd.argtypes = [ctypes.c_void_p]
@@ -1556,14 +1557,7 @@ class SevenLinkMechanics:
         if code:
             self._c_failure(code, "impact")
         kept = self._from_c_states(out.active, out.slide, out.n_active)
-        impulse, by_name, i = np.array(out.impulse[:]), {}, 0
-        for c in kept:  # as contacts._friction_impulses names them
-            values = impulse[i : i + len(c.rows)]
-            if c.sliding:
-                pair = {c.normal_row: values[0], c.tangential_row: -self.friction * c.sliding * values[0]}
-                values = np.array([pair[r] for r in c.sticking_rows])
-            by_name[c.name] = values
-            i += len(c.rows)
+        by_name = impulses_by_name(kept, np.array(out.impulse[:]), self.friction)
         released = tuple(C_CONSTRAINTS[out.released[k]].name for k in range(out.n_released))
         return ImpactResult(np.array(out.qd[:]), tuple(kept), by_name, released)
 
