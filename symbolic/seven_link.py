@@ -1853,6 +1853,7 @@ class SevenLinkMechanics:
 
         if trace is not None:
             trace.append(("until", dt, end_time, witness))
+        idle = None  # the last impact that changed nothing: (time, names)
         try:
             now, skip = fresh(q, qd), False
             while True:
@@ -1917,9 +1918,19 @@ class SevenLinkMechanics:
                 if before_contact is not None and before_contact(q1, qd1, active, new):
                     events.append((t, "pending", tuple(c.name for c in new), 0.0))
                     return q1, qd1, active, anchors, events, t
-                qd_before = qd1
+                qd_before, before = qd1, list(active)
                 qd1, active, event = self.make_contacts(q1, qd1, active, new, anchors, t)
                 events.append(event)
+                if active == before:
+                    # an impact that made no contact and released none (a frictional one can
+                    # release the contacts it met; its velocities are then the bilateral
+                    # constraints' own, to rounding): met again at the same instant, it is
+                    # located there again and again, up to MAX_PYTHON_EVENTS
+                    if idle == (t, event[2]):
+                        raise SimulationFailure(
+                            f"contacts {', '.join(event[2])} met again at the same instant without effect", t
+                        )
+                    idle = (t, event[2])
                 masks = self.masks(q1, active, anchors)
                 if trace is not None:
                     trace.append(("contact", np.array(q1), np.array(qd_before), qd1, set_anchors, event[1], masks.mask))

@@ -361,3 +361,24 @@ def test_friction_resolves_the_painleve_case_by_a_sliding_heel():
             assert any(c.name == "heel_1" and c.sliding == 1 for c in kept)
     assert searched >= 1
     assert any(e[1] == "slide" and e[2] == ("heel_1",) for e in step.events)
+
+
+def test_an_impact_that_makes_no_contact_twice_at_one_instant_is_a_numerical_failure(monkeypatch):
+    """A frictional impact can release the very contacts it met. Where it makes no contact and
+    releases none, the same gap is located again at the same instant, and before, the run went
+    round that 262,144 times (about two minutes) before it failed; one controller of the
+    rubber-sole study met it in a design. Now the second such impact at one instant fails the
+    run, at that instant, with its reason."""
+    walker = designed_walker(RealisticSetup(retraction_speed=-0.4, friction=seven_link.FRICTION_RUBBER))
+    m = walker.mechanics
+    made = []
+
+    def no_contact(q, qd, active, new, anchors, time=0.0):
+        made.append(time)
+        return qd, list(active), (time, "impact", tuple(c.name for c in new), 0.0)
+
+    monkeypatch.setattr(m, "make_contacts", no_contact)
+    q, qd, active, anchors, _ = walker.section_state(walker.nominal_state)
+    with pytest.raises(seven_link.SimulationFailure, match="met again at the same instant without effect") as failure:
+        m.simulate_until(q, qd, active, anchors, 1.0, dt=walker.dt)
+    assert len(made) == 2 and made[0] == made[1] == failure.value.time
