@@ -510,15 +510,30 @@ def friction_release(M, f, J, Jdqd, qd, active, mu, group=None) -> list:
     return state
 
 
+def _state_trials(bilateral, touching, group):
+    """The contact states :func:`friction_impact` and :func:`_consistent_states` try, in order:
+    the kept subsets of ``touching`` (largest first) and, within one, each group of its floor
+    contacts sticking, sliding forwards (+1) or backwards (-1), the first group varying
+    slowest. Yields ``(gone, sign, trial)``: the touching contacts left out, ``group -> sign``,
+    and the trial set (``bilateral``, then the kept contacts in their states)."""
+    for kept in _subsets(touching):
+        gone = [c for c in touching if c not in kept]
+        keys = list(_groups(kept, group))
+        for states in product((0, 1, -1), repeat=len(keys)):
+            sign = dict(zip(keys, states))
+            kept_states = [
+                sliding(sticking(c), sign[group(c)]) if c.floor and sign[group(c)] else sticking(c) for c in kept
+            ]
+            yield gone, sign, bilateral + kept_states
+
+
 def _consistent_states(state, J, Jdqd, qd, mu, group, shared):
     """The Painlevé case resolved by friction: where no subset of ``state``'s contacts is
     admissible in their current friction states (rigid contact's paradox: a kept heel pulls,
     released it would accelerate into the floor), the first consistent set of contacts and
     friction states, or None.
 
-    The kept sets in :func:`choose_release`'s order (largest first) and, within one, each
-    group of floor contacts sticking, sliding forwards (+1) or backwards (-1) in turn, the
-    first group varying slowest, as :func:`friction_impact` enumerates them.  Consistent: every
+    The states in :func:`_state_trials`' order, as :func:`friction_impact` tries them.  Consistent: every
     kept normal force >= 0 and every released contact's normal acceleration >= 0 (to
     :data:`RELEASE_TOLERANCE`); a sticking group at rest (its slip velocity within
     :data:`SLIP_TOLERANCE`) with its force inside the cone; a sliding group moving along its
@@ -530,42 +545,35 @@ def _consistent_states(state, J, Jdqd, qd, mu, group, shared):
     for c in state:
         if c.floor:
             slips.setdefault(group(c), J[c.tangential_row] @ qd)
-    for kept in _subsets(unilateral):
-        gone = [c for c in unilateral if c not in kept]
-        keys = list(_groups(kept, group))
-        for states in product((0, 1, -1), repeat=len(keys)):
-            sign = dict(zip(keys, states))
-            # a sticking group must be at rest, a sliding one not moving against its sign
-            if any(
-                abs(slips[k]) > SLIP_TOLERANCE if s == 0 else s * slips[k] + SLIP_TOLERANCE < 0 for k, s in sign.items()
-            ):
-                continue
-            trial = bilateral + [
-                sliding(sticking(c), sign[group(c)]) if c.floor and sign[group(c)] else sticking(c) for c in kept
-            ]
-            qdd, force = shared.solve(trial, mu, -Jdqd[_rows(trial)])
-            normal, i = [], 0
-            for c in trial:
-                if c.unilateral:
-                    normal.append(force[i + c.rows.index(c.normal_row)])
-                i += len(c.rows)
-            if min(normal, default=0.0) < -RELEASE_TOLERANCE:
-                continue
-            if any(J[c.normal_row] @ qdd + Jdqd[c.normal_row] < -RELEASE_TOLERANCE for c in gone):
-                continue
-            margins = cone_margins(trial, force, mu, group)
-            if any(s == 0 and margins[k] < 0 for k, s in sign.items()):
-                continue
-            accelerations = {}
-            for c in trial:
-                if c.floor:
-                    accelerations.setdefault(group(c), J[c.tangential_row] @ qdd + Jdqd[c.tangential_row])
-            if any(
-                s != 0 and abs(slips[k]) <= SLIP_TOLERANCE and s * accelerations[k] < -RELEASE_TOLERANCE
-                for k, s in sign.items()
-            ):
-                continue
-            return trial
+    for gone, sign, trial in _state_trials(bilateral, unilateral, group):
+        # a sticking group must be at rest, a sliding one not moving against its sign
+        if any(
+            abs(slips[k]) > SLIP_TOLERANCE if s == 0 else s * slips[k] + SLIP_TOLERANCE < 0 for k, s in sign.items()
+        ):
+            continue
+        qdd, force = shared.solve(trial, mu, -Jdqd[_rows(trial)])
+        normal, i = [], 0
+        for c in trial:
+            if c.unilateral:
+                normal.append(force[i + c.rows.index(c.normal_row)])
+            i += len(c.rows)
+        if min(normal, default=0.0) < -RELEASE_TOLERANCE:
+            continue
+        if any(J[c.normal_row] @ qdd + Jdqd[c.normal_row] < -RELEASE_TOLERANCE for c in gone):
+            continue
+        margins = cone_margins(trial, force, mu, group)
+        if any(s == 0 and margins[k] < 0 for k, s in sign.items()):
+            continue
+        accelerations = {}
+        for c in trial:
+            if c.floor:
+                accelerations.setdefault(group(c), J[c.tangential_row] @ qdd + Jdqd[c.tangential_row])
+        if any(
+            s != 0 and abs(slips[k]) <= SLIP_TOLERANCE and s * accelerations[k] < -RELEASE_TOLERANCE
+            for k, s in sign.items()
+        ):
+            continue
+        return trial
     return None
 
 
@@ -630,23 +638,18 @@ def friction_impact(M, J, qd_minus, existing, new, mu, order=None, group=None) -
     bilateral = [c for c in active if not c.unilateral]
     touching = [c for c in active if c.unilateral]
     shared = SharedInverse(M, J, free=qd_minus)
-    for kept in _subsets(touching):
-        gone = [c for c in touching if c not in kept]
-        keys = list(_groups(kept, group))
-        for states in product((0, 1, -1), repeat=len(keys)):
-            sign = dict(zip(keys, states))
-            trial = bilateral + [sliding(c, sign[group(c)]) if c.floor and sign[group(c)] else c for c in kept]
-            qd, impulse, by_name = _friction_impulses(shared, trial, mu)
-            if not all(J[c.normal_row] @ qd >= -IMPACT_TOLERANCE for c in gone):
-                continue
-            normal = [by_name[c.name][sticking(c).rows.index(c.normal_row)] for c in trial if c.unilateral]
-            if min(normal, default=0.0) < -IMPACT_TOLERANCE:
-                continue
-            margins = cone_margins(trial, impulse, mu, group)
-            if any(s == 0 and margins[k] < -IMPACT_TOLERANCE for k, s in sign.items()):
-                continue
-            slips = {group(c): J[c.tangential_row] @ qd for c in trial if c.floor}
-            if any(s != 0 and s * slips[k] < -IMPACT_TOLERANCE for k, s in sign.items()):
-                continue
-            return ImpactResult(qd, tuple(trial), by_name, tuple(c.name for c in gone if c in existing))
+    for gone, sign, trial in _state_trials(bilateral, touching, group):
+        qd, impulse, by_name = _friction_impulses(shared, trial, mu)
+        if not all(J[c.normal_row] @ qd >= -IMPACT_TOLERANCE for c in gone):
+            continue
+        normal = [by_name[c.name][sticking(c).rows.index(c.normal_row)] for c in trial if c.unilateral]
+        if min(normal, default=0.0) < -IMPACT_TOLERANCE:
+            continue
+        margins = cone_margins(trial, impulse, mu, group)
+        if any(s == 0 and margins[k] < -IMPACT_TOLERANCE for k, s in sign.items()):
+            continue
+        slips = {group(c): J[c.tangential_row] @ qd for c in trial if c.floor}
+        if any(s != 0 and s * slips[k] < -IMPACT_TOLERANCE for k, s in sign.items()):
+            continue
+        return ImpactResult(qd, tuple(trial), by_name, tuple(c.name for c in gone if c in existing))
     raise RuntimeError("no admissible set of contacts for this impact, with friction")

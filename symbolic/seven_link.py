@@ -1142,7 +1142,7 @@ class SevenLinkMechanics:
                 release, impact = lib.mc_friction_release, lib.mc_friction_impact
                 release.restype = impact.restype = ctypes.c_int
                 release.argtypes = [ctypes.c_void_p] * 6 + [ctypes.c_int, ctypes.c_double] + [ctypes.c_void_p] * 3
-                impact.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
+                impact.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.c_double]
                 impact.argtypes += [ctypes.c_void_p]
                 self._c_friction = (release, impact)
             self._strike = lib.mr_strike
@@ -1539,7 +1539,7 @@ class SevenLinkMechanics:
     def _friction_impact_in_c(self, q, qd, active, new, anchors):
         impact_c = self._c_friction[1]
         q, qd, anchors = (np.ascontiguousarray(x, dtype=float) for x in (q, qd, anchors))
-        ids, slides = self._c_states(active)
+        ids, _ = self._c_states(active)  # the impact makes every existing contact stick first
         new_ids, _ = self._c_states(new)
         out = CFrictionImpact()
         code = impact_c(
@@ -1547,7 +1547,6 @@ class SevenLinkMechanics:
             qd.ctypes.data,
             anchors.ctypes.data,
             ids,
-            slides,
             len(active),
             new_ids,
             len(new),

@@ -1165,9 +1165,11 @@ static int feet_of(const int *set, int n, int *feet) {
     return k;
 }
 
-/* itertools.product((0, 1, -1), repeat=n_feet)'s state number `combo` (the first foot varying
- * slowest) as each foot's slide sign; how many states there are */
-static int foot_states(int combo, int n_feet, const int *feet, int *sign) {
+/* how many states itertools.product((0, 1, -1), repeat=n_feet) has */
+static int n_foot_states(int n_feet) { return n_feet == 0 ? 1 : n_feet == 1 ? 3 : 9; }
+
+/* its state number `combo` (the first foot varying slowest) as each foot's slide sign */
+static void foot_states(int combo, int n_feet, const int *feet, int *sign) {
     static const int value[3] = {0, 1, -1};
     sign[0] = sign[1] = 0;
     if (n_feet == 1) sign[feet[0]] = value[combo];
@@ -1175,7 +1177,11 @@ static int foot_states(int combo, int n_feet, const int *feet, int *sign) {
         sign[feet[0]] = value[combo / 3];
         sign[feet[1]] = value[combo % 3];
     }
-    return n_feet == 0 ? 1 : n_feet == 1 ? 3 : 9;
+}
+
+/* the normal acceleration of constraint id's point with accelerations qdd (kkt_solver's rate) */
+static double normal_acceleration(const MC_Terms *t, int id, const double *qdd) {
+    return row_dot(t, C[id].normal, qdd) + t->Jdqd[C[id].normal];
 }
 
 /* the trial set: the bilateral constraints, then the kept ones, each floor contact in its foot's state */
@@ -1230,7 +1236,7 @@ static int friction_choose(FrictionContext *fc, const int *set, const int *slide
                 trial_slide[k++] = slide[j];
             }
         if ((rc = friction_solve(fc, trial, trial_slide, k, qdd, force))) return rc;
-        leaving[i] = row_dot(fc->t, C[uni[i]].normal, qdd) + fc->t->Jdqd[C[uni[i]].normal] > MC_RELEASE_TOLERANCE;
+        leaving[i] = normal_acceleration(fc->t, uni[i], qdd) > MC_RELEASE_TOLERANCE;
     }
     for (index = -1;; index++) {
         int pick[MC_N_CONSTRAINTS], size, ok = 1, in[MC_N_CONSTRAINTS] = {0};
@@ -1259,8 +1265,7 @@ static int friction_choose(FrictionContext *fc, const int *set, const int *slide
         for (j = 0; ok && j < k; j++)
             if (mc_unilateral(trial[j]) && state_normal(trial, trial_slide, k, force, j) < -MC_RELEASE_TOLERANCE) ok = 0;
         for (j = 0; ok && j < n_uni; j++)
-            if (!in[j] && !(row_dot(fc->t, C[uni[j]].normal, qdd) + fc->t->Jdqd[C[uni[j]].normal] >= -MC_RELEASE_TOLERANCE))
-                ok = 0;
+            if (!in[j] && !(normal_acceleration(fc->t, uni[j], qdd) >= -MC_RELEASE_TOLERANCE)) ok = 0;
         if (ok) {
             memcpy(out, trial, (size_t)k * sizeof(int));
             memcpy(out_slide, trial_slide, (size_t)k * sizeof(int));
@@ -1305,14 +1310,14 @@ static int friction_consistent(FrictionContext *fc, const double *qd, const int 
     *found = 0;
     for (index = 0;; index++) {
         int pick[MC_N_CONSTRAINTS], size = subset(n_uni, index, pick), kept[MC_N_CONSTRAINTS], feet[2], n_feet, combo;
-        int in[MC_N_CONSTRAINTS] = {0}, sign0[2], states;
+        int in[MC_N_CONSTRAINTS] = {0}, states;
         if (size < 0) break;
         for (j = 0; j < size; j++) {
             kept[j] = uni[pick[j]];
             in[pick[j]] = 1;
         }
         n_feet = feet_of(kept, size, feet);
-        states = foot_states(0, n_feet, feet, sign0);
+        states = n_foot_states(n_feet);
         for (combo = 0; combo < states; combo++) {
             int sign[2], trial[MC_N_CONSTRAINTS], trial_slide[MC_N_CONSTRAINTS], k, ok = 1, seen[2] = {0, 0};
             double qdd[MC_N], force[MC_ROWS], accel[2] = {0.0, 0.0};
@@ -1328,8 +1333,7 @@ static int friction_consistent(FrictionContext *fc, const double *qd, const int 
             for (j = 0; ok && j < k; j++)
                 if (mc_unilateral(trial[j]) && state_normal(trial, trial_slide, k, force, j) < -MC_RELEASE_TOLERANCE) ok = 0;
             for (j = 0; ok && j < n_uni; j++)
-                if (!in[j] && row_dot(fc->t, C[uni[j]].normal, qdd) + fc->t->Jdqd[C[uni[j]].normal] < -MC_RELEASE_TOLERANCE)
-                    ok = 0;
+                if (!in[j] && normal_acceleration(fc->t, uni[j], qdd) < -MC_RELEASE_TOLERANCE) ok = 0;
             for (j = 0; ok && j < n_feet; j++) {
                 double tf, nf;
                 foot_forces(trial, trial_slide, k, force, fc->mu, feet[j], &tf, &nf);
@@ -1417,16 +1421,14 @@ int mc_friction_release(const double *q, const double *qd, const double *u, cons
 
 /* ImpactResult of contacts.friction_impact: the impulses stacked by the rows of the kept states */
 int mc_friction_impact(const double *q, const double *qd_minus, const double *anchors, const int *existing,
-                       const int *existing_slide, int n_existing, const int *new_, int n_new, double mu,
-                       MC_FrictionImpact *out) {
+                       int n_existing, const int *new_, int n_new, double mu, MC_FrictionImpact *out) {
     static const double zero_u[3] = {0.0, 0.0, 0.0};
     static __thread Shared shared;
     static const int zeros[MC_N_CONSTRAINTS] = {0};
     MC_Terms t;
     MC_Impact rigid;
     int active[MC_N_CONSTRAINTS], n = 0, touching[MC_N_CONSTRAINTS], n_touching = 0, bi[MC_N_CONSTRAINTS], n_bi = 0;
-    int i, j, rc, index;
-    (void)existing_slide; /* the impact starts with every existing contact sticking */
+    int i, j, rc, index; /* the impact starts with every existing contact sticking: no slide signs */
     if (!mc_has_numpy_lapack() || !np_gesdd) return MC_ERROR;
     if ((rc = mc_terms(q, qd_minus, zero_u, anchors, &t))) return rc;
     rc = mc_impact(&t, qd_minus, existing, n_existing, new_, n_new, &rigid);
@@ -1462,11 +1464,11 @@ int mc_friction_impact(const double *q, const double *qd_minus, const double *an
     if ((rc = shared_inverse(&t, NULL, qd_minus, &shared))) return rc;
     for (index = 0;; index++) {
         int pick[MC_N_CONSTRAINTS], size = subset(n_touching, index, pick), kept[MC_N_CONSTRAINTS], n_kept = 0;
-        int feet[2], n_feet, states, combo, sign0[2];
+        int feet[2], n_feet, states, combo;
         if (size < 0) break;
         for (j = 0; j < size; j++) kept[n_kept++] = touching[pick[j]];
         n_feet = feet_of(kept, n_kept, feet);
-        states = foot_states(0, n_feet, feet, sign0);
+        states = n_foot_states(n_feet);
         for (combo = 0; combo < states; combo++) {
             int sign[2], set[MC_N_CONSTRAINTS], set_slide[MC_N_CONSTRAINTS], k, ok = 1;
             double qd[MC_N], impulse[MC_ROWS], zero[MC_ROWS] = {0}, slips[2] = {0, 0};

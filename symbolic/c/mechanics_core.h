@@ -101,8 +101,7 @@ void mc_use_numpy_svd(void *gesdd);
 int mc_friction_release(const double *q, const double *qd, const double *u, const double *anchors, const int *active,
                         const int *slide, int n, double mu, int *kept, int *kept_slide, int *n_kept);
 int mc_friction_impact(const double *q, const double *qd_minus, const double *anchors, const int *existing,
-                       const int *existing_slide, int n_existing, const int *new_, int n_new, double mu,
-                       MC_FrictionImpact *out);
+                       int n_existing, const int *new_, int n_new, double mu, MC_FrictionImpact *out);
 int mc_make_contacts(const double *q, const double *qd, const int *active, int n, const int *new_, int n_new,
                      const double *anchors, MC_Impact *out, int *impacted, double *loss);
 
