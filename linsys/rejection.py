@@ -66,7 +66,9 @@ resample that misses at no evaluated size counts at the largest one (a lower
 bound of its crossing; :attr:`RejectionEstimate.censored` gives their share).
 So that a resample's crossing is interpolated between nearby sizes, sizes at
 0.85, 0.93 and 1.07 times the estimate are evaluated too, unless one is already
-close.
+close, and where as many resamples as the interval's lower tail miss at the
+smallest evaluated size, 0.85 times that size as well (the search walks the
+guess first and half of it only where the guess misses).
 """
 
 from __future__ import annotations
@@ -428,9 +430,12 @@ def actual_rejection(
         # exactly at the target the criterion holds: keep the sign of the exact comparison
         return max(value, 1e-12) if _met(total, trials, denominator, target) else min(value, 0.0)
 
-    # bracket the crossing around the guess (the GSN's prediction), then shrink the bracket
+    # bracket the crossing around the guess (the GSN's prediction), then shrink the bracket.
+    # The guess is walked first: where it meets the criterion the bracket grows upwards from
+    # it and half the guess is never walked (the same bracket, one size fewer)
     lo, hi = 0.5 * guess_mm, guess_mm
-    m_lo, m_hi = margin(lo), margin(hi)
+    m_hi = margin(hi)
+    m_lo = m_hi if m_hi > 0 else margin(lo)
     while m_lo <= 0:
         hi, m_hi, lo = lo, m_lo, 0.5 * lo
         if lo < tolerance_mm:
@@ -461,12 +466,19 @@ def actual_rejection(
         size = estimate * factor
         if size > 0 and np.min(np.abs(sizes - size)) > 0.4 * abs(factor - 1) * estimate:
             level(size)
-    sizes, numerators, denominator = table()
     rng = np.random.default_rng(np.random.SeedSequence([seed, 2**31 - 1]))
     picks = rng.integers(0, trials, size=(bootstrap, trials))
-    boot = [_crossing(sizes, numerators[:, pick], denominator, target) for pick in picks]
-    values = [b[0] for b in boot]
     alpha = (1 - confidence) / 2
+    while True:
+        sizes, numerators, denominator = table()
+        boot = [_crossing(sizes, numerators[:, pick], denominator, target) for pick in picks]
+        # a resample that misses at the smallest size walked would count there, whatever
+        # its crossing below: where as many as the interval's tail do, walk a smaller size
+        below = sum(not _met(int(numerators[0, pick].sum()), trials, denominator, target) for pick in picks)
+        if below < alpha * bootstrap or sizes[0] <= tolerance_mm:
+            break
+        level(SUPPORT[0] * sizes[0])
+    values = [b[0] for b in boot]
     ci = (float(np.quantile(values, alpha)), float(np.quantile(values, 1 - alpha)))
     return RejectionEstimate(
         criterion,

@@ -366,6 +366,8 @@ SECTION_LANDING = ("heel_1",)
 #: heel that 0.3 m counted as a step and a fall early in the next.  The collapse to 0.3 m, its
 #: contacts chattering, took nine tenths of the falls' time (docs/walkers/realistic.md, "Falls").
 FALL_HIP_HEIGHT = 0.5
+#: the longest push-off, and the longest swing [s]: a step that takes longer has fallen
+MAX_PHASE_TIME = 2.0
 
 #: how a step ends (``walk_step.h``'s ``MR_WALK_*``): a step, the falls, a failed simulation
 WALK_STEP, WALK_PUSH_OFF_LONG, WALK_HIP_LOW, WALK_NO_STRIKE, WALK_TRIP, WALK_NEVER_LEFT, WALK_FAILED = range(7)
@@ -523,7 +525,7 @@ class RealisticWalker(Walker):
         anchors,
         pending=(),
         floor_height: float = 0.0,
-        max_time: float = 2.0,
+        max_time: float = MAX_PHASE_TIME,
         record=None,
         trace=None,
         fall_height: float = FALL_HIP_HEIGHT,
@@ -557,6 +559,14 @@ class RealisticWalker(Walker):
             walked = self._walk_step_in_c(q, qd, active, anchors, pending, floor_height, max_time, fall_height)
             if walked is not None:
                 return walked
+        return self._walk_step_phases(
+            q, qd, active, anchors, pending, floor_height, max_time, record, trace, fall_height
+        )
+
+    def _walk_step_phases(self, q, qd, active, anchors, pending, floor_height, max_time, record, trace, fall_height):
+        """:meth:`walk_step` phase by phase from Python, each run in C where it can be: with a
+        record or a trace, a push-off policy, or a step that logs more events than the whole
+        step's list in C holds."""
         m, c = self.mechanics, self.control
         active, anchors = list(active), np.array(anchors, dtype=float)
         options = dict(dt=self.dt, hold=self.hold, event_tolerance=self.event_tolerance, record=record, trace=trace)
@@ -719,8 +729,7 @@ class RealisticWalker(Walker):
         if walked is None:
             return None
         q, qd, active, anchors, events = walked
-        outcome = walk.outcome
-        if outcome == WALK_STEP:
+        if walk.outcome == WALK_STEP:
             pending = tuple(C_CONSTRAINTS[i] for i in walk.pending[: walk.n_pending])
             return WalkingStep(
                 q,
@@ -734,12 +743,34 @@ class RealisticWalker(Walker):
                 walk.loss,
                 events,
             )
+        return self._c_fall(walk, max_time, fall_height)
+
+    def _c_fall(self, walk: CWalk, max_time: float, fall_height: float) -> Fall:
+        """The Fall of a C step that did not end in a step, by ``walk``'s outcome."""
         self.mechanics.forget_views()  # as the Python step's falls and failures do
-        if outcome == WALK_FAILED:
+        if walk.outcome == WALK_FAILED:
             reason = C_FAILURES.get(walk.failure, f"the compiled step failed (code {walk.failure})")
             return Fall(FallKind.NUMERICAL, reason, walk.time)
-        reason = fall_reason(outcome, max_time, walk.landing_floor, walk.foot_floor, fall_height)
+        reason = fall_reason(walk.outcome, max_time, walk.landing_floor, walk.foot_floor, fall_height)
         return Fall(FallKind.FORWARD if walk.fall_rate > 0 else FallKind.BACKWARD, reason, walk.time)
+
+    def _walk_steps_in_c(self, q, qd, active, anchors, pending, floors):
+        """:meth:`walk_step` over ``floors`` in one call of ``walk_step.c`` (the same numbers bit
+        for bit), as :meth:`walk` walks them: ``(steps walked, (q, qd, active, anchors, pending)
+        after them, the Fall of the next one or None, whether that one logged more events than
+        the list holds)``; None where steps do not walk in C."""
+        if self.control.push_off_gain:
+            return None
+        walk = self._c_walk()
+        walk.max_time, walk.fall_height = MAX_PHASE_TIME, FALL_HIP_HEIGHT
+        walked = self.mechanics.walk_steps_in_c(q, qd, active, anchors, walk, pending, self.event_tolerance, floors)
+        if walked is None:
+            return None
+        done, q, qd, active, anchors, full = walked
+        if done == len(floors) or full:
+            pending = tuple(C_CONSTRAINTS[i] for i in walk.pending[: walk.n_pending])
+            return done, (q, qd, active, anchors, pending), None, full
+        return done, (q, qd, active, anchors, ()), self._c_fall(walk, MAX_PHASE_TIME, FALL_HIP_HEIGHT), False
 
     def _c_walk(self) -> CWalk:
         """This thread's :class:`~symbolic.seven_link.CWalk` of the walker's controller and
@@ -998,12 +1029,31 @@ class RealisticWalker(Walker):
             q, qd, active, anchors, pending = self.section_state(v)
         except (ValueError, np.linalg.LinAlgError) as exc:
             return 0, Fall(FallKind.OFF_SECTION, str(exc), 0.0)
-        for k, h in enumerate(heights):
-            step = self.walk_step(q, qd, active, anchors, pending, floor_height=float(h))
+        k, n = 0, len(heights)
+        while k < n:  # the steps in C, one call for as many as it walks
+            walked = self._walk_steps_in_c(q, qd, active, anchors, pending, heights[k:])
+            if walked is None:
+                break
+            done, (q, qd, active, anchors, pending), fall, full = walked
+            k += done
+            if fall is not None:
+                return k, fall
+            if not full:
+                return n, None
+            # its events outgrew the C list: this one step phase by phase, then C again
+            step = self._walk_step_phases(
+                q, qd, active, anchors, pending, float(heights[k]), MAX_PHASE_TIME, None, None, FALL_HIP_HEIGHT
+            )
             if isinstance(step, Fall):
                 return k, step
             q, qd, active, anchors, pending = step.q, step.qd, list(step.active), step.anchors, step.pending
-        return len(heights), None
+            k += 1
+        for k in range(k, n):
+            step = self.walk_step(q, qd, active, anchors, pending, floor_height=float(heights[k]))
+            if isinstance(step, Fall):
+                return k, step
+            q, qd, active, anchors, pending = step.q, step.qd, list(step.active), step.anchors, step.pending
+        return n, None
 
     def energy(self, v) -> float:
         """Mechanical energy on the section [J], potential energy from the stance floor."""

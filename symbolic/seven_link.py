@@ -1163,6 +1163,9 @@ class SevenLinkMechanics:
             self._walk = lib.mr_walk_step
             self._walk.restype = ctypes.c_int
             self._walk.argtypes = [ctypes.c_void_p] * 4
+            self._walk_steps = lib.mr_walk_steps
+            self._walk_steps.restype = ctypes.c_int
+            self._walk_steps.argtypes = [ctypes.c_void_p] * 5 + [ctypes.c_int, ctypes.c_void_p]
             lib.mr_walk_size.restype = ctypes.c_long
             if lib.mr_walk_size() != ctypes.sizeof(CWalk):
                 raise RuntimeError("symbolic.seven_link.CWalk does not match walk_step.h's MR_Walk")
@@ -2077,6 +2080,47 @@ class SevenLinkMechanics:
         :data:`PYTHON_EVENTS` or :data:`PYTHON_PHASES`, friction) or logged more events than its
         list holds (the caller then walks it in Python, which gives the same numbers and has no
         limit)."""
+        state = self._walk_state(active, anchors, walk, pending, tolerance)
+        if state is None:
+            return None
+        q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)  # the step's end overwrites them
+        code = self._walk(ctypes.addressof(state.mechanics), q.ctypes.data, qd.ctypes.data, ctypes.addressof(walk))
+        self._after_walk()
+        if code == C_EVENT_LIST_FULL:
+            return None
+        events = EventLog(np.frombuffer(state.walk_events, _EVENT_DTYPE, count=walk.n_events).copy())
+        return q, qd, self._active_of(state), np.array(state.mechanics.anchors[:]), events
+
+    def walk_steps_in_c(self, q, qd, active, anchors, walk: CWalk, pending, tolerance: float, floors):
+        """:meth:`walk_in_c` step after step over the floors ``floors`` [m, step-down positive]
+        in one C call, each step from where the one before ended (the same numbers bit for bit),
+        until one does not end in a step: ``(steps walked, q, qd, active, anchors)`` after the
+        last step walked (the outcome of the one after it in ``walk``, and the next step's
+        pending contacts), and whether that next step logged more events than its list holds
+        (put back as it started: the caller walks it in Python and calls again for the rest).
+        None where :meth:`walk_in_c` would be."""
+        state = self._walk_state(active, anchors, walk, pending, tolerance)
+        if state is None:
+            return None
+        floors = np.ascontiguousarray(floors, dtype=float)
+        q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)
+        done = ctypes.c_int(0)
+        code = self._walk_steps(
+            ctypes.addressof(state.mechanics),
+            q.ctypes.data,
+            qd.ctypes.data,
+            ctypes.addressof(walk),
+            floors.ctypes.data,
+            len(floors),
+            ctypes.byref(done),
+        )
+        self._after_walk()
+        anchors = np.array(state.mechanics.anchors[:])
+        return done.value, q, qd, self._active_of(state), anchors, code == C_EVENT_LIST_FULL
+
+    def _walk_state(self, active, anchors, walk: CWalk, pending, tolerance: float):
+        """This thread's C run holding ``active``, ``anchors`` and the walk's event list, with
+        ``walk`` pointing at it and holding ``pending``; None where steps do not walk in C."""
         if not self._in_c or PYTHON_PHASES:
             return None
         state = self._c_run(active, anchors)
@@ -2088,17 +2132,19 @@ class SevenLinkMechanics:
         walk.max_events = MAX_RUN_EVENTS
         walk.pending[: len(pending)] = [_C_ID[c] for c in pending]
         walk.n_pending = len(pending)
-        q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)  # the step's end overwrites them
         if self._generic_only.value != GENERIC_STEP or self._specialize_after.value != SPECIALIZE_AFTER:
             self._generic_only.value, self._specialize_after.value = GENERIC_STEP, SPECIALIZE_AFTER
-        code = self._walk(ctypes.addressof(m), q.ctypes.data, qd.ctypes.data, ctypes.addressof(walk))
+        return state
+
+    def _after_walk(self):
+        """Serve the specialized steps the C runs asked for, as after every run."""
         if self._n_requests.value != self._requests_seen or (self._pending and time.monotonic() >= self._next_poll):
             self._serve_requests()
-        if code == C_EVENT_LIST_FULL:
-            return None
-        events = EventLog(np.frombuffer(state.walk_events, _EVENT_DTYPE, count=walk.n_events).copy())
-        active = [C_CONSTRAINTS[i] for i in m.active[: m.n_active]]
-        return q, qd, active, np.array(m.anchors[:]), events
+
+    @staticmethod
+    def _active_of(state) -> list:
+        m = state.mechanics
+        return [C_CONSTRAINTS[i] for i in m.active[: m.n_active]]
 
     def _floor_rows_at(self) -> int:
         """Where a run's ``mode`` holds its floor-contact rows, followed by its release tests in

@@ -194,5 +194,40 @@ int mr_walk_step(MR_Mechanics *m, double *q, double *qd, MR_Walk *w) {
     return MC_OK;
 }
 
+/* mr_walk_step over the floors floors[0 .. n), each step from where the one before ended, until
+ * one ends otherwise than in a step (a fall or a failure, in w): the steps walked in *done. The
+ * trials of a random floor walk here in one call instead of one call a step. A step whose events
+ * outgrow the list is put back as it started (the state, the contacts, their anchors, the
+ * pending ones) and ends the call with MC_TOO_MANY_EVENTS, *done at it: the caller walks that
+ * step on its longer lists and calls again for the rest. */
+int mr_walk_steps(MR_Mechanics *m, double *q, double *qd, MR_Walk *w, const double *floors, int n, int *done) {
+    double q0[MC_N], qd0[MC_N], anchors0[MC_N_ANCHORS];
+    int active0[MC_N_CONSTRAINTS], pending0[4], n_active0, n_pending0, k, rc = MC_OK;
+    for (k = 0; k < n; k++) {
+        memcpy(q0, q, sizeof q0);
+        memcpy(qd0, qd, sizeof qd0);
+        memcpy(anchors0, m->anchors, sizeof anchors0);
+        memcpy(active0, m->active, sizeof active0);
+        memcpy(pending0, w->pending, sizeof pending0);
+        n_active0 = m->n_active;
+        n_pending0 = w->n_pending;
+        w->floor_height = floors[k];
+        rc = mr_walk_step(m, q, qd, w);
+        if (rc == MC_TOO_MANY_EVENTS) {
+            memcpy(q, q0, sizeof q0);
+            memcpy(qd, qd0, sizeof qd0);
+            memcpy(m->anchors, anchors0, sizeof anchors0);
+            memcpy(m->active, active0, sizeof active0);
+            memcpy(w->pending, pending0, sizeof pending0);
+            m->n_active = n_active0;
+            w->n_pending = n_pending0;
+            break;
+        }
+        if (rc || w->outcome != MR_WALK_STEP) break;
+    }
+    *done = k;
+    return rc;
+}
+
 /* the size of MR_Walk, which symbolic.seven_link.CWalk lays out again */
 long mr_walk_size(void) { return (long)sizeof(MR_Walk); }

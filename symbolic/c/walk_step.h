@@ -47,6 +47,7 @@ typedef struct {
 #define MR_EVENT_SWING 6 /* the swing's start, in a step's event list */
 
 int mr_walk_step(MR_Mechanics *m, double *q, double *qd, MR_Walk *w);
+int mr_walk_steps(MR_Mechanics *m, double *q, double *qd, MR_Walk *w, const double *floors, int n, int *done);
 long mr_walk_size(void);
 
 #endif

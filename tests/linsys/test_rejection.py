@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from linsys.execution import ResultStore, Runner, SchedulerUnreachable, task_key
+from linsys.gait_sensitivity import inverse_gsn_mm
 from linsys.rejection import (
     CRITERIA,
     DEFAULT_CRITERION,
@@ -25,6 +26,7 @@ from linsys.rejection import (
     rejection_task,
     walk_on,
 )
+from linsys.step_to_step import step_to_step_system
 from symbolic import SimpleWalker, fixed_point
 from symbolic.walker import Fall, FallKind, Walker
 
@@ -72,6 +74,32 @@ def test_estimate_lies_where_the_mean_miss_crosses_the_target(criterion):
     assert not np.any(missed < below)  # the crossing found is the first one among the sizes
     assert est.ci_mm[0] <= est.size_mm <= est.ci_mm[1]
     assert 1.0 < est.size_mm < 10.0
+
+
+def test_a_guess_that_meets_the_criterion_starts_the_bracket_and_half_of_it_is_not_walked():
+    walker = SimpleWalker(retraction_speed=-0.35)
+    start = fixed_point(walker).state
+    options = dict(steps=40, trials=40, tolerance_mm=0.02, bootstrap=300, criterion="per-step")
+    cache = {}
+    low = actual_rejection(walker, start, guess_mm=2.0, cache=cache, **options)
+    assert 1.0 not in cache and 2.0 in cache and low.size_mm > 4.0  # 2 and 4 mm met: the bracket [4, 8]
+    # from a guess of 4 mm the bracket is the same, and so is everything the search finds in it
+    high = actual_rejection(walker, start, guess_mm=4.0, **options)
+    assert low.size_mm == high.size_mm and low.ci_mm == high.ci_mm
+
+
+def test_the_intervals_lower_end_lies_above_the_smallest_size_walked():
+    # median-trial at -0.64 over 60 trials spreads its resamples widely; its guess, 1/GSN
+    # (3.83 mm), meets the criterion and is the smallest size the search itself walks
+    walker = SimpleWalker(retraction_speed=-0.64)
+    fp = fixed_point(walker)
+    guess = inverse_gsn_mm(step_to_step_system(walker, fp))
+    est = actual_rejection(
+        walker, fp.state, steps=80, trials=60, guess_mm=guess, bootstrap=200, criterion="median-trial"
+    )
+    assert est.size_mm > guess
+    assert est.sizes_mm.min() < guess  # a smaller size walked for the resamples that miss at the guess
+    assert est.ci_mm[0] > est.sizes_mm.min()
 
 
 def _level(completed, steps, restart_falls=None):

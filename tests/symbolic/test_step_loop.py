@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from symbolic import seven_link
-from symbolic.realistic_walker import designed_walker
+from symbolic import fixed_point, seven_link
+from symbolic.realistic_walker import RealisticWalker, designed_walker
 from symbolic.seven_link import END_GAPS, END_Q, Affine, Witness
 from symbolic.walker import Fall, FallKind
 
@@ -197,6 +197,40 @@ def test_the_whole_step_in_c_is_the_python_step_bit_for_bit(walker, monkeypatch)
             assert getattr(in_c, name) == getattr(in_python, name)
     assert len(calls) >= 40
     assert {"step", FallKind.FORWARD, FallKind.BACKWARD} <= seen
+
+
+@pytest.mark.parametrize("room", [None, 16], ids=["its list", "a short list"])
+def test_a_walk_in_one_c_call_falls_where_a_call_a_step_falls(walker, monkeypatch, room):
+    """RealisticWalker.walk walks a floor's steps in one call of walk_step.c's loop: the same
+    falls, at the same steps, of the same kinds and times to the bit, as a C call a step. On a
+    short event list most steps outgrow it: each is put back as it started, walked phase by
+    phase, and the loop goes on after it."""
+    if seven_link._numpy_lapack() is None:
+        pytest.skip("numpy is not built on scipy-openblas: the steps run in Python")
+    from linsys.rejection import falls_on, floor_normals, trial_heights
+
+    start = fixed_point(walker).state
+    floors = trial_heights(walker, 6.0, floor_normals(0, 6, 30))
+
+    def falls():
+        walker.mechanics.forget_views()
+        return [[(n, f.kind, f.time, f.reason) for n, f in falls_on(walker, start, h)] for h in floors]
+
+    loops = []
+    loop = walker.mechanics.walk_steps_in_c
+    monkeypatch.setattr(walker.mechanics, "walk_steps_in_c", lambda *a: loops.append(1) or loop(*a))
+    if room is not None:
+        monkeypatch.setattr(walker.mechanics, "_c_state", __import__("threading").local())
+        monkeypatch.setattr(seven_link, "MAX_RUN_EVENTS", room)
+    phases = []
+    by_phases = RealisticWalker._walk_step_phases
+    monkeypatch.setattr(RealisticWalker, "_walk_step_phases", lambda *a: phases.append(1) or by_phases(*a))
+    in_one_call = falls()
+    assert loops and (len(phases) > 20 if room else not phases)
+    with monkeypatch.context() as each:
+        each.setattr(RealisticWalker, "_walk_steps_in_c", lambda self, *a: None)
+        assert falls() == in_one_call
+    assert sum(map(len, in_one_call)) >= 6
 
 
 def test_a_push_off_policy_walks_its_steps_in_python(walker):
