@@ -34,9 +34,11 @@ space-filling design (:func:`design`, a scrambled Sobol sequence or a Latin hype
    speed it predicts best and how far that lies from the GSN optimum.
 
 It returns a JSON-ready row; a candidate without a gait is a row with the reason.  The design
-gradient optimizer (:mod:`linsys.optimize`) does not apply here: it differentiates the simple
-and spring walkers' compiled step maps, and the realistic walker's step is simulated with
-events, so the controller space is sampled and the retraction speed searched per candidate.
+gradient optimizer (:mod:`linsys.optimize`) does not apply here: the GSN's gradient needs the
+step map's second derivatives (A, B, C, D differentiated by the design), which CasADi gives for
+the simple and spring walkers' compiled step maps; the realistic step has an exact first-order
+Jacobian through its events and no second order, so the controller space is sampled and the
+retraction speed searched per candidate.
 
 :func:`controller_study` maps :func:`candidate_task` over the design on a
 :class:`~linsys.execution.Runner` (in-process, a local Dask cluster or a scheduler) with an
