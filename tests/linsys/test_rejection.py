@@ -292,8 +292,9 @@ def test_cli_json(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
-    assert set(report) == {"model", "steps", "trials", "seed", "floor", "criterion", "sweep", "r2"}
+    assert set(report) == {"model", "parameters", "steps", "trials", "seed", "floor", "criterion", "sweep", "r2"}
     assert report["criterion"] == DEFAULT_CRITERION == "per-step"
+    assert report["parameters"] == {}  # the simple walker's own defaults
     rows = {r["retraction_speed"]: r for r in report["sweep"]}
     assert set(rows[-0.35]) >= {
         "retraction_speed",
@@ -332,7 +333,9 @@ def test_cli_realistic_model(tmp_path):
         "--json",
     )
     assert done.returncode == 0, done.stderr
-    row = json.loads(done.stdout)["sweep"][0]
+    report = json.loads(done.stdout)
+    assert report["parameters"] == {"dt": 0.004}  # the settings that say which walker was walked
+    row = report["sweep"][0]
     assert row["stable"] and 3.0 < row["inverse_gsn_mm"] < 4.5
     assert 1.0 < row["actual_rejection_mm"] < 10.0
     # 18 trial-steps: one fall already misses 97.5 %, so the estimate sits between no fall and the first
