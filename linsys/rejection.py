@@ -679,8 +679,8 @@ def rejection_sweep(
             runner.close()
     report = {
         "model": model,
-        # the walker's own settings (a friction coefficient, a controller), so that a saved
-        # report says which walker it measured
+        # the walker's settings (its gait, a friction coefficient, a controller), so that a
+        # saved report says which walker it measured
         "parameters": {k: v for k, v in (parameters or {}).items() if v is not None},
         "steps": steps,
         "trials": trials,

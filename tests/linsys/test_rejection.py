@@ -294,7 +294,7 @@ def test_cli_json(tmp_path):
     report = json.loads(done.stdout)
     assert set(report) == {"model", "parameters", "steps", "trials", "seed", "floor", "criterion", "sweep", "r2"}
     assert report["criterion"] == DEFAULT_CRITERION == "per-step"
-    assert report["parameters"] == {}  # the simple walker's own defaults
+    assert report["parameters"] == {"step_length": 0.54, "froude": 0.16, "leg_length": 1.0}  # the defaults
     rows = {r["retraction_speed"]: r for r in report["sweep"]}
     assert set(rows[-0.35]) >= {
         "retraction_speed",
@@ -334,7 +334,8 @@ def test_cli_realistic_model(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
-    assert report["parameters"] == {"dt": 0.004}  # the settings that say which walker was walked
+    # the settings that say which walker was walked (a friction coefficient would be among them)
+    assert report["parameters"] == {"step_length": 0.54, "froude": 0.16, "dt": 0.004}
     row = report["sweep"][0]
     assert row["stable"] and 3.0 < row["inverse_gsn_mm"] < 4.5
     assert 1.0 < row["actual_rejection_mm"] < 10.0
