@@ -471,13 +471,13 @@ def actual_rejection(
     alpha = (1 - confidence) / 2
     while True:
         sizes, numerators, denominator = table()
-        boot = [_crossing(sizes, numerators[:, pick], denominator, target) for pick in picks]
         # a resample that misses at the smallest size walked would count there, whatever
         # its crossing below: where as many as the interval's tail do, walk a smaller size
         below = sum(not _met(int(numerators[0, pick].sum()), trials, denominator, target) for pick in picks)
         if below < alpha * bootstrap or sizes[0] <= tolerance_mm:
             break
         level(SUPPORT[0] * sizes[0])
+    boot = [_crossing(sizes, numerators[:, pick], denominator, target) for pick in picks]
     values = [b[0] for b in boot]
     ci = (float(np.quantile(values, alpha)), float(np.quantile(values, 1 - alpha)))
     return RejectionEstimate(

@@ -2022,7 +2022,7 @@ class SevenLinkMechanics:
         )
         if code:
             raise SimulationFailure(C_FAILURES.get(code, f"the compiled heel strike failed (code {code})"), 0.0)
-        return q, qd, [C_CONSTRAINTS[i] for i in m.active[: m.n_active]], _events_of(state.events, 1)[0]
+        return q, qd, self._active_of(state), _events_of(state.events, 1)[0]
 
     def _simulate_in_c(
         self,
@@ -2058,18 +2058,15 @@ class SevenLinkMechanics:
         if before is not None:
             u.upper_leg_length, u.lower_leg_length = before.upper_leg_length, before.lower_leg_length
         q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)  # the run's end overwrites them
-        if self._generic_only.value != GENERIC_STEP or self._specialize_after.value != SPECIALIZE_AFTER:
-            self._generic_only.value, self._specialize_after.value = GENERIC_STEP, SPECIALIZE_AFTER
+        self._use_step_settings()
         code = self._until(ctypes.addressof(m), q.ctypes.data, qd.ctypes.data, t, duration, ctypes.addressof(u))
-        if self._n_requests.value != self._requests_seen or (self._pending and time.monotonic() >= self._next_poll):
-            self._serve_requests()
+        self._serve_due_requests()
         if code == C_EVENT_LIST_FULL:
             raise EventListFull(C_FAILURES[code], m.failure_time)
         if code:
             raise SimulationFailure(C_FAILURES.get(code, f"the compiled run failed (code {code})"), m.failure_time)
         events = _events_of(state.events, u.n_events)
-        active = [C_CONSTRAINTS[i] for i in m.active[: m.n_active]]
-        return q, qd, active, np.array(m.anchors[:]), events, u.time
+        return q, qd, self._active_of(state), np.array(m.anchors[:]), events, u.time
 
     def walk_in_c(self, q, qd, active, anchors, walk: CWalk, pending, tolerance: float):
         """One whole step of the realistic walker (``walk_step.c``) from ``(q, qd)`` with the
@@ -2085,7 +2082,7 @@ class SevenLinkMechanics:
             return None
         q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)  # the step's end overwrites them
         code = self._walk(ctypes.addressof(state.mechanics), q.ctypes.data, qd.ctypes.data, ctypes.addressof(walk))
-        self._after_walk()
+        self._serve_due_requests()
         if code == C_EVENT_LIST_FULL:
             return None
         events = EventLog(np.frombuffer(state.walk_events, _EVENT_DTYPE, count=walk.n_events).copy())
@@ -2114,7 +2111,7 @@ class SevenLinkMechanics:
             len(floors),
             ctypes.byref(done),
         )
-        self._after_walk()
+        self._serve_due_requests()
         anchors = np.array(state.mechanics.anchors[:])
         return done.value, q, qd, self._active_of(state), anchors, code == C_EVENT_LIST_FULL
 
@@ -2132,17 +2129,22 @@ class SevenLinkMechanics:
         walk.max_events = MAX_RUN_EVENTS
         walk.pending[: len(pending)] = [_C_ID[c] for c in pending]
         walk.n_pending = len(pending)
-        if self._generic_only.value != GENERIC_STEP or self._specialize_after.value != SPECIALIZE_AFTER:
-            self._generic_only.value, self._specialize_after.value = GENERIC_STEP, SPECIALIZE_AFTER
+        self._use_step_settings()
         return state
 
-    def _after_walk(self):
-        """Serve the specialized steps the C runs asked for, as after every run."""
+    def _use_step_settings(self):
+        """Hand :data:`GENERIC_STEP` and :data:`SPECIALIZE_AFTER` to the C runs, as they are now."""
+        if self._generic_only.value != GENERIC_STEP or self._specialize_after.value != SPECIALIZE_AFTER:
+            self._generic_only.value, self._specialize_after.value = GENERIC_STEP, SPECIALIZE_AFTER
+
+    def _serve_due_requests(self):
+        """Serve the specialized steps the C runs asked for, after every C run."""
         if self._n_requests.value != self._requests_seen or (self._pending and time.monotonic() >= self._next_poll):
             self._serve_requests()
 
     @staticmethod
     def _active_of(state) -> list:
+        """The contacts a C run of ``state`` left active."""
         m = state.mechanics
         return [C_CONSTRAINTS[i] for i in m.active[: m.n_active]]
 
