@@ -45,8 +45,12 @@ def cache_dir() -> Path:
 # stay bit-identical to a portable build and to CasADi's virtual machine (GCC never reorders
 # arithmetic without it); no SLP vectorization, because GCC 12's SLP vectorizer fuses a*b+-c
 # pairs into vfmaddsub/vfmsubadd (one rounding) despite -ffp-contract=off: it did so in the
-# co-simulation's steps, 1.4e-14 off the graph's numbers (costing the compiled work 2 to 4 %)
-DEFAULT_CFLAGS = "-O2 -march=native -ffp-contract=off -fno-tree-slp-vectorize"
+# co-simulation's steps, 1.4e-14 off the graph's numbers (costing the compiled work 2 to 4 %);
+# no semantic interposition, because CasADi's helpers (casadi_sq, casadi_fmin) are exported
+# functions, which -fPIC otherwise calls through the PLT: 132 calls of x*x in a set's step,
+# each spilling every live xmm register. Bound locally they inline (about 12 % less work, the
+# same operations)
+DEFAULT_CFLAGS = "-O2 -march=native -ffp-contract=off -fno-tree-slp-vectorize -fno-semantic-interposition"
 
 
 def _cflags() -> list:
