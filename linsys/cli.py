@@ -68,6 +68,15 @@ def fail(prog: str, message, code: int) -> int:
     return code
 
 
+def _quiet_dask() -> None:
+    """The Dask client logs its own tracebacks when a scheduler goes away; a command's one line
+    says it (unless ``SWINGLEG_TRACEBACK`` asks for the whole story)."""
+    if not os.environ.get("SWINGLEG_TRACEBACK"):
+        from . import execution
+
+        execution.QUIET_DASK = True
+
+
 def run(prog: str, body, argv=None) -> int:
     """``body(argv)`` with every failure turned into one line on stderr and its exit code."""
     prog = _program_name or prog
@@ -75,10 +84,7 @@ def run(prog: str, body, argv=None) -> int:
 
     if os.environ.get("SWINGLEG_TRACEBACK"):
         return body(argv)
-    # the Dask client logs its own tracebacks when a scheduler goes away; the one line says it
-    from . import execution
-
-    execution.QUIET_DASK = True
+    _quiet_dask()
     try:
         return body(argv)
     except BadInput as exc:
@@ -311,6 +317,25 @@ def add_execution_options(p: argparse.ArgumentParser, default_workers: str):
         metavar="ADDRESS",
         help="address of an existing Dask scheduler, e.g. tcp://10.0.0.5:8786",
     )
+
+
+def prepare_workers(argv, preload: tuple) -> None:
+    """Where ``argv`` asks for a local cluster (``--workers N``, N >= 1, no ``--scheduler``),
+    start the server its workers will be forked from, importing ``preload``, before the command
+    loads its own modules (python-control, CasADi, SciPy: about 2 s, then as long again in each
+    worker). Options it cannot read are left to the command's parser to refuse."""
+    reader = argparse.ArgumentParser(add_help=False, exit_on_error=False)
+    reader.add_argument("--workers")
+    reader.add_argument("--scheduler")
+    try:
+        known, _ = reader.parse_known_args(sys.argv[1:] if argv is None else list(argv))
+        workers = int(known.workers) if known.scheduler is None and known.workers is not None else 0
+    except (argparse.ArgumentError, ValueError, SystemExit):
+        workers = 0
+    if workers >= 1:
+        from .execution import start_worker_server
+
+        start_worker_server(preload)
 
 
 def make_runner(args, progress: bool, auto_workers: int | None = None):

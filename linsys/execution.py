@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import contextlib
 import functools
 import hashlib
 import json
@@ -215,14 +216,23 @@ class Runner:
         Show a progress bar on a terminal.
     retries : int
         Times Dask resubmits a task whose worker failed.
+    preload : tuple of str
+        Modules a local cluster's workers have loaded as they start (the tasks' own): imported
+        once, by the server process the workers are forked from (:func:`start_worker_server`).
     """
 
     def __init__(
-        self, scheduler: str | None = None, workers: int | None = None, progress: bool = False, retries: int = 3
+        self,
+        scheduler: str | None = None,
+        workers: int | None = None,
+        progress: bool = False,
+        retries: int = 3,
+        preload: tuple = (),
     ):
         if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
             raise ValueError(f"workers must be a whole number >= 0 (0: in this process), got {workers!r}")
         self.scheduler, self.workers, self.progress, self.retries = scheduler, workers, progress, retries
+        self.preload = tuple(preload)
         self._client = None
         self._cluster = None
         self.reused = 0  #: stored results read back instead of computed, over every map
@@ -234,8 +244,11 @@ class Runner:
         return f"local cluster of {self.workers}" if self.workers else "in-process"
 
     def _connect(self):
-        if self._client is not None or not (self.scheduler or self.workers):
-            return self._client
+        if self._client is None and (self.scheduler or self.workers):
+            self._open()
+        return self._client
+
+    def _open(self):
         from dask.distributed import Client, LocalCluster
 
         if QUIET_DASK:
@@ -248,11 +261,15 @@ class Runner:
             except (OSError, TimeoutError, ValueError) as exc:
                 raise SchedulerUnreachable(f"no Dask scheduler answers at {self.scheduler!r}: {exc}") from None
         else:
-            self._cluster = LocalCluster(
-                n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=":0"
-            )  # any free port: 8787 may be taken
+            with _worker_processes(self.preload):
+                self._cluster = LocalCluster(
+                    n_workers=self.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=":0",  # any free port: 8787 may be taken
+                    preload=list(self.preload),
+                )
             self._client = Client(self._cluster)
-        return self._client
 
     def connect(self) -> "Runner":
         """Connect now (a scheduler's address is checked before any work); else at the first map."""
@@ -375,6 +392,52 @@ class OneAtATime:
 
     def __reduce__(self):
         return OneAtATime, (self.fn,)
+
+
+def _forkserver(preload: tuple):
+    """multiprocessing's forkserver context with ``preload`` to import, or None where the
+    platform has none. Its server starts single-threaded BLAS, as Dask's spawned workers are."""
+    import multiprocessing
+
+    import dask
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return None
+    from distributed.utils import get_mp_context
+
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(name, "1")  # read by the server's imports, which its workers inherit
+    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
+        context = get_mp_context()  # Dask's own preload list, set once per process: ours replaces it
+    context.set_forkserver_preload(["distributed", *preload])
+    return context
+
+
+@contextlib.contextmanager
+def _worker_processes(preload: tuple):
+    """A local cluster's worker processes forked from a server process that has imported
+    ``preload`` once, instead of each spawned afresh and importing it on its own (about 2 s of
+    CPU a worker, and the command's 2 s before its first map); spawned where there is no
+    forkserver."""
+    if _forkserver(preload) is None:
+        yield
+        return
+    import dask
+
+    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
+        yield
+
+
+def start_worker_server(preload: tuple) -> None:
+    """Start the server that a local cluster's workers will be forked from now, importing
+    ``preload`` while this process loads its own modules: a command line that will start a
+    cluster calls it first. Nothing is started where the platform has no forkserver; a server
+    that is running already is kept (with the modules it has)."""
+    context = _forkserver(preload)
+    if context is not None:
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
 
 
 def _silence_dask():

@@ -310,3 +310,47 @@ def test_a_worker_with_several_threads_runs_one_task_at_a_time():
     assert [r[0] for r in results] == list(range(8))
     spans = sorted(r[1:] for r in results)
     assert all(later[0] >= earlier[1] for earlier, later in zip(spans, spans[1:]))
+
+
+# --------------------------------------------------------------------------- workers that start loaded
+def _loaded(name):
+    import os
+    import sys
+
+    return name in sys.modules, os.environ.get("OPENBLAS_NUM_THREADS")
+
+
+def test_a_clusters_workers_have_the_preload_loaded_before_their_first_task():
+    """This test module does not import linsys.calibrated_gsn, so only the preload can have; and
+    the workers' BLAS is single-threaded, forked or spawned."""
+    with Runner(workers=1, preload=("linsys.calibrated_gsn",)) as runner:
+        assert runner.map(_loaded, ["linsys.calibrated_gsn", "linsys.controller_study"]) == [(True, "1"), (False, "1")]
+
+
+def test_a_cluster_whose_workers_cannot_start_says_so_at_its_first_map():
+    with Runner(workers=1, preload=("no_such_module_of_swingleg",)) as runner:
+        with pytest.raises(Exception, match="no_such_module_of_swingleg|failed to start"):
+            runner.map(abs, [-1])
+
+
+@pytest.mark.parametrize(
+    "argv, started",
+    [
+        (["--model", "realistic", "--workers", "2", "--speeds=-0.3:0.1:0.1"], True),
+        (["--workers=1"], True),
+        (["--workers", "0"], False),
+        (["--workers", "two"], False),
+        (["--workers"], False),
+        (["--workers", "2", "--scheduler", "tcp://10.0.0.5:8786"], False),
+        (["--model", "simple"], False),
+    ],
+)
+def test_a_command_starts_its_workers_server_only_where_it_asks_for_a_local_cluster(argv, started, monkeypatch):
+    """cli.prepare_workers reads --workers before the command's modules load (the command's own
+    parser refuses what it cannot read)."""
+    from linsys import cli
+
+    calls = []
+    monkeypatch.setattr(execution, "start_worker_server", calls.append)
+    cli.prepare_workers(argv, ("linsys.sweep",))
+    assert calls == ([("linsys.sweep",)] if started else [])
