@@ -396,7 +396,10 @@ class OneAtATime:
 
 def _forkserver(preload: tuple):
     """multiprocessing's forkserver context with ``preload`` to import, or None where the
-    platform has none. Its server starts single-threaded BLAS, as Dask's spawned workers are."""
+    platform has none. The server starts in the environment a Dask nanny gives the workers it
+    spawns (single-threaded BLAS, glibc's trim threshold, Python's hash seed), which its forked
+    workers then inherit: a nanny sets it in this process only as it starts them, after a server
+    started early (:func:`start_worker_server`)."""
     import multiprocessing
 
     import dask
@@ -405,8 +408,11 @@ def _forkserver(preload: tuple):
         return None
     from distributed.utils import get_mp_context
 
-    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ.setdefault(name, "1")  # read by the server's imports, which its workers inherit
+    for name, value in (dask.config.get("distributed.nanny.pre-spawn-environ") or {}).items():
+        if value is not None:
+            os.environ.setdefault(name, str(value))
+    if os.environ.get("PYTHONHASHSEED") in (None, "0"):
+        os.environ["PYTHONHASHSEED"] = "6640"  # the nanny's own choice, so that every worker hashes alike
     with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
         context = get_mp_context()  # Dask's own preload list, set once per process: ours replaces it
     context.set_forkserver_preload(["distributed", *preload])

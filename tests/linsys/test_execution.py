@@ -4,6 +4,7 @@ and what a run says when its scheduler goes away or it is interrupted."""
 import json
 import re
 import socket
+import sys
 import threading
 import time
 
@@ -313,18 +314,65 @@ def test_a_worker_with_several_threads_runs_one_task_at_a_time():
 
 
 # --------------------------------------------------------------------------- workers that start loaded
-def _loaded(name):
+#: what a Dask nanny sets for the workers it spawns (distributed.nanny.pre-spawn-environ, and the hash seed)
+_NANNY_ENVIRONMENT = (
+    "OPENBLAS_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "MALLOC_TRIM_THRESHOLD_",
+    "PYTHONHASHSEED",
+)
+
+
+def _environment(name):
+    """Whether a worker has ``name`` loaded, and the environment its parent process (the server
+    it was forked from) started with: what glibc and OpenBLAS read as the server loaded."""
     import os
     import sys
+    from pathlib import Path
 
-    return name in sys.modules, os.environ.get("OPENBLAS_NUM_THREADS")
+    started = dict(
+        entry.split("=", 1) for entry in Path(f"/proc/{os.getppid()}/environ").read_text().split("\0") if "=" in entry
+    )
+    return [name in sys.modules] + [started.get(k) for k in _NANNY_ENVIRONMENT]
 
 
+@pytest.mark.skipif(sys.platform != "linux", reason="reads the server's environment in /proc")
 def test_a_clusters_workers_have_the_preload_loaded_before_their_first_task():
-    """This test module does not import linsys.calibrated_gsn, so only the preload can have; and
-    the workers' BLAS is single-threaded, forked or spawned."""
+    """This test module does not import linsys.calibrated_gsn, so only the preload can have."""
     with Runner(workers=1, preload=("linsys.calibrated_gsn",)) as runner:
-        assert runner.map(_loaded, ["linsys.calibrated_gsn", "linsys.controller_study"]) == [(True, "1"), (False, "1")]
+        loaded, other = runner.map(_environment, ["linsys.calibrated_gsn", "linsys.controller_study"])
+    assert loaded[0] and not other[0]
+    assert loaded[1:4] == ["1", "1", "1"]  # single-threaded BLAS
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="reads the server's environment in /proc")
+def test_workers_forked_from_a_server_started_early_have_a_spawned_workers_environment():
+    """A server started before any cluster (as python -m linsys.gsn --workers N starts it) gives
+    its workers what a nanny gives the workers it spawns: single-threaded BLAS, glibc's trim
+    threshold, one hash seed. Run in a process of its own, started without them."""
+    import os
+    import subprocess
+    from pathlib import Path
+
+    code = (
+        "from linsys.execution import Runner, start_worker_server\n"
+        "start_worker_server(('linsys.calibrated_gsn',))\n"
+        "from tests.linsys.test_execution import _environment\n"
+        "with Runner(workers=1) as runner:\n"
+        "    print(runner.map(_environment, ['linsys.calibrated_gsn'])[0])\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in _NANNY_ENVIRONMENT}
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=Path(__file__).parents[2],
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines()[-1] == str([True, "1", "1", "1", "65536", "6640"])
 
 
 def test_a_cluster_whose_workers_cannot_start_says_so_at_its_first_map():
