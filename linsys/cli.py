@@ -68,15 +68,6 @@ def fail(prog: str, message, code: int) -> int:
     return code
 
 
-def _quiet_dask() -> None:
-    """The Dask client logs its own tracebacks when a scheduler goes away; a command's one line
-    says it (unless ``SWINGLEG_TRACEBACK`` asks for the whole story)."""
-    if not os.environ.get("SWINGLEG_TRACEBACK"):
-        from . import execution
-
-        execution.QUIET_DASK = True
-
-
 def run(prog: str, body, argv=None) -> int:
     """``body(argv)`` with every failure turned into one line on stderr and its exit code."""
     prog = _program_name or prog
@@ -84,7 +75,10 @@ def run(prog: str, body, argv=None) -> int:
 
     if os.environ.get("SWINGLEG_TRACEBACK"):
         return body(argv)
-    _quiet_dask()
+    # the Dask client logs its own tracebacks when a scheduler goes away; the one line says it
+    from . import execution
+
+    execution.QUIET_DASK = True
     try:
         return body(argv)
     except BadInput as exc:
