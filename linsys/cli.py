@@ -319,14 +319,12 @@ def prepare_workers(argv, preload: tuple) -> None:
     loads its own modules (python-control, CasADi, SciPy: about 2 s, then as long again in each
     worker). Options it cannot read are left to the command's parser to refuse."""
     reader = argparse.ArgumentParser(add_help=False, exit_on_error=False)
-    reader.add_argument("--workers")
-    reader.add_argument("--scheduler")
+    add_execution_options(reader, "")
     try:
         known, _ = reader.parse_known_args(sys.argv[1:] if argv is None else list(argv))
-        workers = int(known.workers) if known.scheduler is None and known.workers is not None else 0
-    except (argparse.ArgumentError, ValueError, SystemExit):
-        workers = 0
-    if workers >= 1:
+    except (argparse.ArgumentError, SystemExit):
+        return
+    if known.workers and known.scheduler is None:
         from .execution import start_worker_server
 
         start_worker_server(preload)
