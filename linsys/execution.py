@@ -231,6 +231,8 @@ class Runner:
     ):
         if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
             raise ValueError(f"workers must be a whole number >= 0 (0: in this process), got {workers!r}")
+        if isinstance(preload, str) or not all(isinstance(name, str) and name for name in preload):
+            raise ValueError(f"preload must be a sequence of module names, such as ('linsys.sweep',), got {preload!r}")
         self.scheduler, self.workers, self.progress, self.retries = scheduler, workers, progress, retries
         self.preload = tuple(preload)
         self._client = None

@@ -287,6 +287,12 @@ def test_a_runner_names_a_bad_worker_count(workers):
         Runner(workers=workers)
 
 
+@pytest.mark.parametrize("preload", ["linsys.sweep", ("linsys.sweep", ""), (3,)])
+def test_a_runner_names_a_bad_preload(preload):
+    with pytest.raises(ValueError, match=r"preload must be a sequence of module names, .* got"):
+        Runner(workers=1, preload=preload)
+
+
 def test_zero_workers_run_in_this_process():
     with Runner(workers=0) as runner:
         assert runner.kind == "in-process"
